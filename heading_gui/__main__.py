@@ -1,0 +1,3 @@
+from heading_gui.cli import main
+
+raise SystemExit(main())

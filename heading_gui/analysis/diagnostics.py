@@ -1,0 +1,201 @@
+"""The paper's checks of its own assumptions (step 9). They are reported, never change a verdict.
+
+- Normality of the differences x (after drift removal), of each sensor's symmetrical first
+  differences phi_(i-1) - phi_(i+1) (which cancel the true heading's slow part, section B), and of each
+  sensor's residuals from a symmetrical moving average.
+- Stationarity: the run cut into segments whose means and variances are compared.
+
+With n in the millions every normality test rejects any real data, so the test (D'Agostino-Pearson
+K^2, built from skewness and kurtosis and valid for large n) is reported for completeness while the
+plain-language reading rests on the effect sizes (skewness, excess kurtosis: 0 for a normal,
+-1.2 for a uniform).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats
+
+from .results import Diagnostics, DistributionCheck, Stationarity
+from .units import unwrap_deg, wrap180
+
+MOVING_AVERAGE_WINDOW = 11
+SEGMENTS = 10
+
+
+def _moments(x: np.ndarray) -> tuple[float, float, float]:
+    """(variance, skewness, excess kurtosis), population moments, in two passes over x."""
+    n = x.size
+    d = x - x.mean()
+    d2 = d * d
+    m2 = float(d2.sum()) / n
+    m3 = float(np.dot(d2, d)) / n
+    m4 = float(np.dot(d2, d2)) / n
+    if m2 <= 0:
+        return 0.0, 0.0, 0.0
+    return m2, m3 / m2**1.5, m4 / (m2 * m2) - 3.0
+
+
+def _k2_test(n: int, skew: float, kurt: float) -> tuple[float, float]:
+    """D'Agostino-Pearson K^2 from the moments (same transforms as scipy.stats.normaltest)."""
+    if n < 20:
+        return math.nan, math.nan
+    # skewtest
+    y = skew * math.sqrt(((n + 1) * (n + 3)) / (6.0 * (n - 2)))
+    beta2 = 3.0 * (n * n + 27 * n - 70) * (n + 1) * (n + 3) / ((n - 2.0) * (n + 5) * (n + 7) * (n + 9))
+    w2 = -1 + math.sqrt(2 * (beta2 - 1))
+    delta = 1 / math.sqrt(0.5 * math.log(w2))
+    alpha = math.sqrt(2.0 / (w2 - 1))
+    y = y if y != 0 else 1e-300
+    zs = delta * math.log(y / alpha + math.sqrt((y / alpha) ** 2 + 1))
+    # kurtosistest (b2 is the non-excess kurtosis)
+    b2 = kurt + 3.0
+    e = 3.0 * (n - 1) / (n + 1)
+    varb2 = 24.0 * n * (n - 2) * (n - 3) / ((n + 1) * (n + 1.0) * (n + 3) * (n + 5))
+    xk = (b2 - e) / math.sqrt(varb2)
+    sqrtbeta1 = (
+        6.0
+        * (n * n - 5 * n + 2)
+        / ((n + 7) * (n + 9))
+        * math.sqrt((6.0 * (n + 3) * (n + 5)) / (n * (n - 2) * (n - 3)))
+    )
+    a = 6.0 + 8.0 / sqrtbeta1 * (2.0 / sqrtbeta1 + math.sqrt(1 + 4.0 / (sqrtbeta1**2)))
+    term1 = 1 - 2 / (9.0 * a)
+    denom = 1 + xk * math.sqrt(2 / (a - 4.0))
+    term2 = math.copysign(((1 - 2.0 / a) / abs(denom)) ** (1 / 3.0), denom) if denom != 0 else math.inf
+    zk = (term1 - term2) / math.sqrt(2 / (9.0 * a))
+    k2 = zs * zs + zk * zk
+    return k2, float(stats.chi2.sf(k2, 2))
+
+
+def reading(skew: float, kurt: float) -> str:
+    """Plain-language reading of the shape from skewness and excess kurtosis."""
+    if not (math.isfinite(skew) and math.isfinite(kurt)):
+        return "not enough data"
+    if kurt <= -0.8:
+        shape = "closer to uniform (flat top, short tails)"
+    elif kurt <= -0.25:
+        shape = "between normal and uniform (as a normal-uniform composition)"
+    elif kurt < 0.25:
+        shape = "close to normal"
+    elif kurt < 1.5:
+        shape = "somewhat heavier tails than normal"
+    else:
+        shape = "much heavier tails than normal (outliers or a varying spread)"
+    if abs(skew) >= 0.5:
+        shape += ", clearly skewed"
+    elif abs(skew) >= 0.2:
+        shape += ", slightly skewed"
+    return shape
+
+
+def check_distribution(name: str, x: np.ndarray) -> DistributionCheck:
+    n = int(x.size)
+    if n < 8:
+        return DistributionCheck(
+            name, n, math.nan, math.nan, "D'Agostino-Pearson K²", math.nan, math.nan, "not enough data"
+        )
+    _, skew, kurt = _moments(x)
+    k2, p = _k2_test(n, skew, kurt)
+    return DistributionCheck(name, n, skew, kurt, "D'Agostino-Pearson K²", k2, p, reading(skew, kurt))
+
+
+def symmetric_first_differences(heading: np.ndarray, unwrapped: np.ndarray | None = None) -> np.ndarray:
+    """phi_(i-1) - phi_(i+1), wrapped into [-180, 180)."""
+    if unwrapped is not None:
+        # On the unwrapped series the difference needs no wrapping (steps are far below 180°).
+        return wrap180(unwrapped[:-2] - unwrapped[2:])
+    return wrap180(heading[:-2] - heading[2:])
+
+
+def moving_average_residuals(
+    heading: np.ndarray, window: int = MOVING_AVERAGE_WINDOW, unwrapped: np.ndarray | None = None
+) -> np.ndarray:
+    """Residuals of the unwrapped heading from its symmetrical moving average (edges dropped)."""
+    h = unwrap_deg(heading) if unwrapped is None else unwrapped
+    half = window // 2
+    # Centered moving average by cumulative sums; the heading is offset by its first value first
+    # so the running sum stays small and keeps its precision over millions of samples.
+    base = h[0]
+    c = np.cumsum(h - base)
+    ma = np.empty(h.size - 2 * half)
+    ma[0] = c[window - 1]
+    ma[1:] = c[window:] - c[:-window]
+    ma /= window
+    ma += base
+    return h[half : h.size - half] - ma
+
+
+def stationarity(x: np.ndarray, segments: int = SEGMENTS) -> Stationarity | None:
+    n = x.size
+    if n < segments * 10:
+        return None
+    parts = np.array_split(x, segments)
+    means = np.array([p.mean() for p in parts])
+    variances = np.array([p.var(ddof=1) for p in parts])
+    std = float(np.sqrt(x.var(ddof=1)))
+    spread = float((means.max() - means.min()) / std) if std > 0 else 0.0
+    ratio = float(variances.max() / variances.min()) if variances.min() > 0 else math.inf
+    problems = []
+    if spread > 0.5:
+        problems.append(f"the segment means wander by {spread:.2f} standard deviations")
+    if ratio > 1.5:
+        problems.append(f"the segment variances differ by a factor of {ratio:.2f}")
+    if problems:
+        text = "not stationary: " + " and ".join(problems)
+    else:
+        text = (
+            f"stationary: segment means within {spread:.2f} standard deviations, "
+            f"variances within a factor of {ratio:.2f}"
+        )
+    return Stationarity(
+        segments,
+        tuple(float(v) for v in means),
+        tuple(float(v) for v in np.sqrt(variances)),
+        spread,
+        ratio,
+        text,
+    )
+
+
+def lag1_autocorrelation(x: np.ndarray) -> float:
+    if x.size < 3:
+        return 0.0
+    d = x - x.mean()
+    den = float(np.dot(d, d))
+    return float(np.dot(d[:-1], d[1:]) / den) if den > 0 else 0.0
+
+
+def effective_n(n: int, rho1: float) -> float:
+    """Sample size of independent draws with the same variance of the mean, AR(1) approximation."""
+    r = min(max(rho1, 0.0), 0.999999)
+    return max(1.0, n * (1.0 - r) / (1.0 + r))
+
+
+def diagnose(x: np.ndarray, ts: np.ndarray, rs: np.ndarray, rho1: float | None = None) -> Diagnostics:
+    """All checks of step 9 for one run: x in the result unit, headings in degrees."""
+    checks = [check_distribution("differences x", x)]
+    if ts.size > MOVING_AVERAGE_WINDOW:
+        for label, h in (("TS", ts), ("RS", rs)):
+            hu = unwrap_deg(h)
+            checks.append(
+                check_distribution(
+                    f"{label} symmetrical first differences", symmetric_first_differences(h, hu)
+                )
+            )
+            checks.append(
+                check_distribution(
+                    f"{label} residuals from moving average", moving_average_residuals(h, unwrapped=hu)
+                )
+            )
+        # Keep the order: x, TS first differences, RS first differences, TS residuals, RS residuals.
+        checks = [checks[0], checks[1], checks[3], checks[2], checks[4]]
+    st = stationarity(x)
+    rho = lag1_autocorrelation(x) if rho1 is None else rho1
+    n_eff = effective_n(x.size, rho)
+    summary = f"Differences x: {checks[0].reading}."
+    if st is not None:
+        summary += f" Run {st.reading}."
+    return Diagnostics(tuple(checks), st, rho, n_eff, MOVING_AVERAGE_WINDOW, summary)

@@ -1,0 +1,419 @@
+"""The intercomparison method of Granovskii & Kudryavtsev, per run and per trial.
+
+Equation numbers are the paper's: (4) sample variance, (5) variance criterion with dead zone,
+(6) count criterion with bands (*) and (**), (7) confidence limits of the TS total error.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+from scipy import stats
+
+from .._version import __version__
+from . import diagnostics as diag
+from .drift import remove_drift
+from .kfactor import band_factor, normal_quantile_two_sided, single_factor
+from .results import (
+    ConfidenceLimits,
+    Criterion5,
+    Criterion6,
+    Preprocessing,
+    RunResult,
+    Series,
+    TrialResult,
+    Verdict,
+    WorstCase,
+)
+from .run import Run
+from .settings import Settings
+from .units import SYMBOL, heading_difference
+
+MIN_SAMPLES = 3
+SOFTWARE = {"name": "heading-gui", "version": __version__}
+
+
+class AnalysisError(ValueError):
+    """Data that cannot be analysed (for example too few samples left); names the run."""
+
+    def __init__(self, run: str, problem: str) -> None:
+        self.run = run
+        self.problem = problem
+        super().__init__(f"run {run!r}: {problem}")
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """A run after steps 1-2, with the moments of step 3."""
+
+    run: Run
+    series: Series
+    preprocessing: Preprocessing
+    n: int
+    mean: float
+    variance: float
+    rho1: float
+
+
+def fmt(v: float, digits: int = 4) -> str:
+    """Numbers in sentences: enough significant digits to tell a value from its limit."""
+    if not math.isfinite(v):
+        return str(v)
+    if v == 0:
+        return "0"
+    return f"{v:.{digits}g}"
+
+
+def fmt_apart(a: float, b: float) -> tuple[str, str]:
+    """Two numbers with just enough digits that unequal values never print the same."""
+    for digits in range(4, 17):
+        sa, sb = fmt(a, digits), fmt(b, digits)
+        if sa != sb or a == b:
+            return sa, sb
+    return fmt(a, 17), fmt(b, 17)
+
+
+def allowed_count(n: int, p: float) -> Fraction:
+    """n·(1 - P), exactly: P as the decimal the user wrote (its shortest repr), so that 0.997 of
+    100 000 samples allows exactly 300, not 300.0000000000003."""
+    return n * (1 - Fraction(repr(float(p))))
+
+
+def mean_and_variance(x: np.ndarray) -> tuple[float, float]:
+    """x-bar and D~x by (4) with the n - 1 denominator.
+
+    Corrected two-pass algorithm (Chan, Golub & LeVeque 1983): the sum of squared deviations from
+    the computed mean, minus the square of the deviations' sum over n, which removes the rounding
+    error of the mean. Stays exact when the mean is large compared with the spread, where the
+    one-pass sum(x^2) - n·x-bar^2 loses every digit.
+    """
+    n = x.size
+    mean = float(np.mean(x))
+    d = x - mean
+    comp = float(d.sum())
+    np.square(d, out=d)
+    ss = float(d.sum()) - comp * comp / n
+    mean += comp / n
+    return mean, max(ss, 0.0) / (n - 1)
+
+
+def prepare(run: Run, settings: Settings) -> Prepared:
+    """Steps 1-3: differences, preprocessing (each step recorded), n, x-bar, D~x."""
+    t, ts, rs = run.t, run.ts, run.rs
+    n_raw = t.size
+    if n_raw == 0:
+        raise AnalysisError(run.name, "no samples")
+    steps: list[str] = []
+    finite_t = np.isfinite(t)
+    t0 = float(np.min(t[finite_t])) if finite_t.any() else 0.0
+    keep: np.ndarray | None = None  # None: every sample kept (the fast path)
+
+    n_trimmed = 0
+    if settings.trim_start > 0:
+        keep = t >= t0 + settings.trim_start
+        n_trimmed = int(n_raw - np.count_nonzero(keep))
+        steps.append(f"dropped {n_trimmed} samples of the first {fmt(settings.trim_start)} s (stabilization)")
+
+    n_excluded = 0
+    for a, b in run.excluded:
+        inside = (t >= t0 + a) & (t <= t0 + b)
+        if keep is not None:
+            inside &= keep
+            keep &= ~inside
+        else:
+            keep = ~inside
+        k = int(np.count_nonzero(inside))
+        n_excluded += k
+        steps.append(f"excluded {k} samples in {fmt(a)}–{fmt(b)} s")
+
+    x = heading_difference(ts, rs)
+    finite = np.isfinite(x)
+    finite &= finite_t
+    all_finite = bool(finite.all())
+    n_nonfinite = 0
+    if not all_finite:
+        if keep is not None:
+            n_nonfinite = int(np.count_nonzero(keep & ~finite))
+            keep &= finite
+        else:
+            n_nonfinite = int(n_raw - np.count_nonzero(finite))
+            keep = finite
+        steps.append(f"dropped {n_nonfinite} non-finite samples")
+
+    if keep is not None:
+        t, ts, rs, x = t[keep], ts[keep], rs[keep], x[keep]
+    n = int(x.size)
+    if n < MIN_SAMPLES:
+        raise AnalysisError(
+            run.name,
+            f"only {n} samples left after preprocessing (of {n_raw}); at least {MIN_SAMPLES} are needed",
+        )
+    if settings.per_degree != 1.0:
+        x *= settings.per_degree
+    elapsed = t - t0
+
+    drift_arr = None
+    params: dict[str, float] = {}
+    ptp = 0.0
+    if settings.detrend != "none":
+        x, drift_arr, params = remove_drift(elapsed, x, settings.detrend)
+        if drift_arr is not None:
+            ptp = float(np.ptp(drift_arr))
+            steps.append(
+                f"removed a {settings.detrend} drift (peak-to-peak {fmt(ptp)} {SYMBOL[settings.units]})"
+            )
+    mean, variance = mean_and_variance(x)
+    rho1 = diag.lag1_autocorrelation(x)
+    pre = Preprocessing(
+        n_raw=n_raw,
+        n_trimmed=n_trimmed,
+        n_excluded=n_excluded,
+        n_nonfinite=n_nonfinite,
+        n_used=n,
+        trim_start=settings.trim_start,
+        excluded=run.excluded,
+        detrend=settings.detrend,
+        detrend_params=params,
+        detrend_removed_ptp=ptp,
+        t_start=float(elapsed[0]),
+        t_end=float(elapsed[-1]),
+        steps=tuple(steps) or ("none",),
+    )
+    epoch0 = run.t_epoch0 + t0 if run.t_epoch0 is not None else None
+    series = Series(t=elapsed, x=x, ts=ts, rs=rs, drift=drift_arr, epoch0=epoch0)
+    return Prepared(run, series, pre, n, mean, variance, rho1)
+
+
+def _criterion5(variance: float, settings: Settings) -> Criterion5:
+    e = settings.effective()
+    limit_bad = e.sigma_max**2 + e.sigma_ref_max**2
+    limit_good = e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2
+    if variance > limit_bad:
+        v = Verdict.BAD
+    elif variance <= limit_good:
+        v = Verdict.GOOD
+    else:
+        v = Verdict.UNDECIDED
+    return Criterion5(variance, limit_bad, limit_good, v)
+
+
+def band_factors(settings: Settings) -> tuple[float, float]:
+    """K* and K** for the composition of the TS and RS models at P (band (**) uses M·sigma_ref,max)."""
+    e = settings.effective()
+    k1 = band_factor(settings.p, settings.ts_model, e.sigma_max, settings.rs_model, e.sigma_ref_max)
+    k2 = band_factor(
+        settings.p, settings.ts_model, e.sigma_max, settings.rs_model, settings.m * e.sigma_ref_max
+    )
+    return k1, k2
+
+
+def band_limits(settings: Settings) -> tuple[float, float, float, float]:
+    """(K*, K**, L*, L**)."""
+    e = settings.effective()
+    k1, k2 = band_factors(settings)
+    l1 = k1 * math.sqrt(e.sigma_max**2 + e.sigma_ref_max**2)
+    l2 = k2 * math.sqrt(e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2)
+    return k1, k2, l1, l2
+
+
+def _criterion6(
+    x: np.ndarray, center: float, settings: Settings, bands: tuple[float, float, float, float]
+) -> Criterion6:
+    k1, k2, l1, l2 = bands
+    dev = np.subtract(x, center) if center != 0.0 else x.copy()
+    np.abs(dev, out=dev)
+    n_plus = int(np.count_nonzero(dev > l1))
+    n_plus_plus = int(np.count_nonzero(dev > l2))
+    allowed = allowed_count(x.size, settings.p)
+    if n_plus > allowed:
+        v = Verdict.BAD
+    elif n_plus_plus <= allowed:
+        v = Verdict.GOOD
+    else:
+        v = Verdict.UNDECIDED
+    return Criterion6(k1, k2, l1, l2, center, n_plus, n_plus_plus, float(allowed), v)
+
+
+def _run_reason(name: str, c5: Criterion5, c6: Criterion6, verdict: Verdict, unit: str) -> str:
+    u2 = f"{SYMBOL[unit]}²" if unit != "mrad" else "mrad²"
+    if verdict is Verdict.BAD:
+        parts = []
+        if c5.verdict is Verdict.BAD:
+            dv, lb = fmt_apart(c5.variance, c5.limit_bad)
+            parts.append(f"D̃x = {dv} {u2} exceeds σ_max² + σ_ref,max² = {lb} {u2} (criterion (5))")
+        if c6.verdict is Verdict.BAD:
+            parts.append(
+                f"n+ = {c6.n_plus} samples lie beyond the band (*) ±{fmt(c6.limit_star)}, "
+                f"more than the allowed {fmt(c6.allowed)} (criterion (6))"
+            )
+        return f"BAD — run {name}: " + "; ".join(parts)
+    if verdict is Verdict.UNDECIDED:
+        parts = []
+        if c5.verdict is Verdict.UNDECIDED:
+            dv, lg = fmt_apart(c5.variance, c5.limit_good)
+            _, lb = fmt_apart(c5.variance, c5.limit_bad)
+            parts.append(f"lies in the dead zone of criterion (5): D̃x = {dv} {u2} between {lg} and {lb}")
+        if c6.verdict is Verdict.UNDECIDED:
+            parts.append(
+                f"lies in the dead zone of criterion (6): n+ = {c6.n_plus} <= {fmt(c6.allowed)} < "
+                f"n++ = {c6.n_plus_plus}"
+            )
+        return f"UNDECIDED — run {name} " + "; ".join(parts)
+    dv, lg = fmt_apart(c5.variance, c5.limit_good)
+    return (
+        f"GOOD — run {name}: D̃x = {dv} {u2} <= {lg} (criterion (5)) and n++ = {c6.n_plus_plus} "
+        f"<= {fmt(c6.allowed)} (criterion (6))"
+    )
+
+
+def evaluate(
+    prep: Prepared, settings: Settings, center: float, with_diagnostics: bool | None = None
+) -> RunResult:
+    """Steps 4-7 for one prepared run about the given center c, plus the diagnostics of step 9."""
+    e = settings.effective()
+    c5 = _criterion5(prep.variance, settings)
+    c6 = _criterion6(prep.series.x, center, settings, band_limits(settings))
+    verdict = Verdict.combine(c5.verdict, c6.verdict)
+    sigma_ts = math.sqrt(max(prep.variance - e.sigma_ref**2, 0.0))
+    k_ts = single_factor(settings.p, settings.ts_model)
+    cl = ConfidenceLimits(k_ts, center, sigma_ts, center - k_ts * sigma_ts, center + k_ts * sigma_ts)
+    warnings: list[str] = []
+    if prep.variance < e.sigma_ref**2:
+        warnings.append(
+            f"D̃x = {fmt(prep.variance)} is below σ_ref² = {fmt(e.sigma_ref**2)}: "
+            "the known σ_ref of the RS is "
+            "larger than the scatter of the differences, so σ̂_TS is set to 0; check σ_ref."
+        )
+    n_eff = diag.effective_n(prep.n, prep.rho1)
+    if settings.variant == "A":
+        z = normal_quantile_two_sided(settings.p)
+        se = math.sqrt(prep.variance / n_eff) if prep.variance > 0 else 0.0
+        if se > 0 and abs(prep.mean) > z * se:
+            warnings.append(
+                f"variant A assumes no bias, but x̄ = {fmt(prep.mean)} is not consistent with zero "
+                f"(|x̄| > {fmt(z)}·σ/√n_eff = {fmt(z * se)}, n_eff = {fmt(n_eff)}); consider variant B or C."
+            )
+    do_diag = settings.diagnostics if with_diagnostics is None else with_diagnostics
+    dg = diag.diagnose(prep.series.x, prep.series.ts, prep.series.rs, prep.rho1) if do_diag else None
+    return RunResult(
+        name=prep.run.name,
+        unit=settings.units,
+        n=prep.n,
+        mean=prep.mean,
+        variance=prep.variance,
+        std=math.sqrt(prep.variance),
+        sigma_ts=sigma_ts,
+        criterion5=c5,
+        criterion6=c6,
+        confidence_limits=cl,
+        verdict=verdict,
+        reason=_run_reason(prep.run.name, c5, c6, verdict, settings.units),
+        preprocessing=prep.preprocessing,
+        diagnostics=dg,
+        warnings=tuple(warnings),
+        source=dict(prep.run.source),
+        series=prep.series,
+    )
+
+
+def pooled_mean(preps: Sequence[Prepared]) -> float:
+    """Mean of all runs' samples together (variant B's center)."""
+    total = sum(p.n for p in preps)
+    return math.fsum(p.mean * p.n for p in preps) / total
+
+
+def center_for(settings: Settings, prep: Prepared, pooled: float) -> float:
+    return {"A": 0.0, "B": pooled, "C": prep.mean}[settings.variant]
+
+
+def analyze_run(run: Run, settings: Settings, *, center: float | None = None) -> RunResult:
+    """One run on its own (variant B's pooled mean is then the run's mean unless a center is given)."""
+    prep = prepare(run, settings)
+    c = center if center is not None else center_for(settings, prep, prep.mean)
+    return evaluate(prep, settings, c)
+
+
+def _worst(results: Sequence[RunResult], unit: str) -> WorstCase:
+    iv = max(range(len(results)), key=lambda i: results[i].variance)
+    isg = max(range(len(results)), key=lambda i: results[i].sigma_ts)
+    verdict = Verdict.worst([r.verdict for r in results])
+    carriers = tuple(r.name for r in results if r.verdict is verdict)
+    low = min(r.confidence_limits.low for r in results)
+    up = max(r.confidence_limits.up for r in results)
+    first = next(r for r in results if r.verdict is verdict)
+    if len(results) == 1:
+        reason = first.reason
+    elif verdict is Verdict.GOOD:
+        reason = (
+            f"GOOD — all {len(results)} runs pass both criteria; the largest D̃x is "
+            f"{fmt(results[iv].variance)} (run {results[iv].name})"
+        )
+    else:
+        others = f" (also {', '.join(carriers[1:])})" if len(carriers) > 1 else ""
+        reason = first.reason + others
+    return WorstCase(
+        variance=results[iv].variance,
+        variance_run=results[iv].name,
+        sigma_ts=results[isg].sigma_ts,
+        sigma_ts_run=results[isg].name,
+        verdict=verdict,
+        verdict_runs=carriers,
+        low=low,
+        up=up,
+        reason=reason,
+    )
+
+
+def _means_disagree(preps: Sequence[Prepared], p: float) -> str | None:
+    """Variant B assumes one bias for all runs: a chi-square test of equal means (AR(1)-corrected)."""
+    if len(preps) < 2:
+        return None
+    w, m = [], []
+    for pr in preps:
+        se2 = pr.variance / diag.effective_n(pr.n, pr.rho1)
+        if se2 <= 0:
+            return None
+        w.append(1.0 / se2)
+        m.append(pr.mean)
+    wa, ma = np.array(w), np.array(m)
+    mw = float((wa * ma).sum() / wa.sum())
+    chi2 = float((wa * (ma - mw) ** 2).sum())
+    pval = float(stats.chi2.sf(chi2, len(preps) - 1))
+    if pval < 1.0 - p:
+        spread = ", ".join(f"{pr.run.name}: {fmt(pr.mean)}" for pr in preps)
+        return (
+            f"variant B assumes one constant bias, but the runs' means disagree ({spread}; "
+            f"χ² = {fmt(chi2)} on {len(preps) - 1} degrees of freedom, p = {fmt(pval, 2)}); "
+            "consider variant C."
+        )
+    return None
+
+
+def analyze_trial(runs: Sequence[Run], settings: Settings) -> TrialResult:
+    """Problem (a) for every run and problem (b): the worst case over the runs."""
+    if not runs:
+        raise AnalysisError("-", "the trial has no runs")
+    names = [r.name for r in runs]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise AnalysisError(sorted(dup)[0], "two runs have the same name")
+    preps = [prepare(r, settings) for r in runs]
+    pooled = pooled_mean(preps)
+    results = tuple(evaluate(p, settings, center_for(settings, p, pooled)) for p in preps)
+    warnings: list[str] = [f"run {r.name}: {w}" for r in results for w in r.warnings]
+    if settings.variant == "B":
+        msg = _means_disagree(preps, settings.p)
+        if msg:
+            warnings.append(msg)
+    return TrialResult(
+        settings=settings,
+        runs=results,
+        worst=_worst(results, settings.units),
+        pooled_mean=pooled,
+        warnings=tuple(warnings),
+        software=dict(SOFTWARE),
+    )

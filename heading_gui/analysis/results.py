@@ -1,0 +1,235 @@
+"""Result objects: frozen dataclasses of plain numbers, the single source of truth for the window,
+the protocol and the JSON output."""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+class Verdict(enum.StrEnum):
+    GOOD = "good"
+    UNDECIDED = "undecided"
+    BAD = "bad"
+
+    @property
+    def rank(self) -> int:
+        return {"good": 0, "undecided": 1, "bad": 2}[self.value]
+
+    @property
+    def label(self) -> str:
+        return self.value.upper()
+
+    @staticmethod
+    def worst(verdicts: list[Verdict] | tuple[Verdict, ...]) -> Verdict:
+        return max(verdicts, key=lambda v: v.rank)
+
+    @staticmethod
+    def combine(a: Verdict, b: Verdict) -> Verdict:
+        """Step 6: BAD if either is BAD, GOOD if both are GOOD, otherwise UNDECIDED."""
+        return Verdict.worst([a, b])
+
+
+@dataclass(frozen=True)
+class Preprocessing:
+    n_raw: int
+    n_trimmed: int  # dropped before t0 + trim
+    n_excluded: int  # dropped in user-excluded intervals
+    n_nonfinite: int
+    n_used: int
+    trim_start: float
+    excluded: tuple[tuple[float, float], ...]
+    detrend: str
+    detrend_params: dict[str, float]
+    detrend_removed_ptp: float  # peak-to-peak of the removed drift, in the result unit
+    t_start: float  # elapsed seconds of the first and last used samples (from the run's first sample)
+    t_end: float
+    steps: tuple[str, ...]  # what was done, in words
+
+
+@dataclass(frozen=True)
+class Criterion5:
+    """Variance criterion (5): BAD if D > sigma_max^2 + sigma_ref,max^2; GOOD if D <= ... M^2 ..."""
+
+    variance: float
+    limit_bad: float
+    limit_good: float
+    verdict: Verdict
+
+
+@dataclass(frozen=True)
+class Criterion6:
+    """Count criterion (6) with the bands (*) and (**) about the center c."""
+
+    k_star: float
+    k_star_star: float
+    limit_star: float
+    limit_star_star: float
+    center: float
+    n_plus: int
+    n_plus_plus: int
+    allowed: float
+    verdict: Verdict
+
+
+@dataclass(frozen=True)
+class ConfidenceLimits:
+    """Confidence limits (7) of the TS total error: center ± K_TS·sigma_TS."""
+
+    k: float
+    center: float
+    sigma_ts: float
+    low: float
+    up: float
+
+
+@dataclass(frozen=True)
+class DistributionCheck:
+    name: str
+    n: int
+    skewness: float
+    excess_kurtosis: float
+    test: str
+    statistic: float
+    p_value: float
+    reading: str
+
+
+@dataclass(frozen=True)
+class Stationarity:
+    segments: int
+    segment_means: tuple[float, ...]
+    segment_stds: tuple[float, ...]
+    mean_spread: float  # (max - min) of the segment means, in units of the run's std
+    variance_ratio: float  # largest / smallest segment variance
+    reading: str
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    distributions: tuple[DistributionCheck, ...]
+    stationarity: Stationarity | None
+    lag1_autocorrelation: float
+    effective_n: float
+    moving_average_window: int
+    summary: str
+
+
+@dataclass(frozen=True, eq=False)
+class Series:
+    """The preprocessed arrays behind a result, for plots (never serialised)."""
+
+    t: np.ndarray  # elapsed seconds from the run's first sample
+    x: np.ndarray  # differences after preprocessing, in the result unit
+    ts: np.ndarray  # headings (deg) of the used samples
+    rs: np.ndarray
+    drift: np.ndarray | None  # the removed drift at each used sample (result unit), if any
+    epoch0: float | None = None  # POSIX time of elapsed 0, when the run's clock is absolute
+
+
+@dataclass(frozen=True)
+class RunResult:
+    name: str
+    unit: str
+    n: int
+    mean: float
+    variance: float
+    std: float
+    sigma_ts: float
+    criterion5: Criterion5
+    criterion6: Criterion6
+    confidence_limits: ConfidenceLimits
+    verdict: Verdict
+    reason: str
+    preprocessing: Preprocessing
+    diagnostics: Diagnostics | None
+    warnings: tuple[str, ...]
+    source: dict[str, Any] = field(default_factory=dict, compare=False)
+    series: Series | None = field(default=None, compare=False, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = _plain(self, skip={"series", "source"})
+        src = self.source or {}
+        files = src.get("files") or []
+        d["file"] = files[0]["path"] if files else src.get("file")
+        d["sha256"] = files[0]["sha256"] if files else src.get("sha256")
+        d["files"] = files
+        if "import" in src:
+            d["import"] = src["import"]
+        if "alignment" in src:
+            d["alignment"] = src["alignment"]
+        return d
+
+
+@dataclass(frozen=True)
+class WorstCase:
+    variance: float
+    variance_run: str
+    sigma_ts: float
+    sigma_ts_run: str
+    verdict: Verdict
+    verdict_runs: tuple[str, ...]  # the runs that carry the worst verdict
+    low: float
+    up: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    settings: Any  # Settings (typed loosely to keep this module free of import cycles)
+    runs: tuple[RunResult, ...]
+    worst: WorstCase
+    pooled_mean: float
+    warnings: tuple[str, ...]
+    software: dict[str, str]
+
+    @property
+    def verdict(self) -> Verdict:
+        return self.worst.verdict
+
+    def run(self, name: str) -> RunResult:
+        for r in self.runs:
+            if r.name == name:
+                return r
+        raise KeyError(name)
+
+    def to_dict(self) -> dict[str, Any]:
+        worst = _plain(self.worst)
+        worst["confidence_limits"] = {"low": self.worst.low, "up": self.worst.up}
+        return {
+            "software": dict(self.software),
+            "settings": self.settings.to_dict(),
+            "settings_sha256": self.settings.digest(),
+            "runs": [r.to_dict() for r in self.runs],
+            "worst": worst,
+            "pooled_mean": self.pooled_mean,
+            "verdict": self.verdict.value,
+            "warnings": list(self.warnings),
+        }
+
+
+def _plain(obj: Any, skip: set[str] | None = None) -> Any:
+    """Dataclasses to JSON-able dicts; enums to their values; non-finite floats to None."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {
+            f.name: _plain(getattr(obj, f.name))
+            for f in dataclasses.fields(obj)
+            if not (skip and f.name in skip)
+        }
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj

@@ -1,0 +1,155 @@
+"""A realistic synthetic trial, reproducible by seed.
+
+The true heading has straight legs joined by turns, with a yaw oscillation on top, and starts near
+north so that it crosses 0°/360°. Each sensor adds its own random error (normal, or uniform
+U(-sqrt(3) sigma, sqrt(3) sigma)); the TS adds a bias per run, a thermal-stabilization transient
+at the start and a slow drift, and can lag the true heading. Outliers and dropouts are optional.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from .run import Run
+
+SQRT3 = math.sqrt(3.0)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    name: str
+    duration_s: float = 3600.0
+    rate_hz: float = 10.0
+    sigma_ts: float = 0.07  # degrees
+    sigma_rs: float = 0.08
+    ts_model: str = "normal"
+    rs_model: str = "normal"
+    bias: float = 0.0  # TS systematic error a (degrees)
+    transient_amp: float = 0.0  # thermal-stabilization transient b·exp(-t/tau) at the start (degrees)
+    transient_tau_s: float = 300.0
+    drift_per_h: float = 0.0  # slow linear drift of the TS error (degrees per hour)
+    lag_s: float = 0.0  # TS reports the true heading of lag_s seconds earlier
+    outlier_fraction: float = 0.0  # fraction of TS samples replaced by gross errors
+    outlier_size: float = 2.0  # degrees
+    dropout_fraction: float = 0.0  # fraction of samples missing (NaN in the TS)
+    start_heading: float = 355.0
+    yaw_amp: float = 1.5  # degrees
+    yaw_period_s: float = 9.0
+    seed: int = 0
+    notes: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def true_heading(
+    t: np.ndarray, rng: np.random.Generator, start: float, yaw_amp: float, yaw_period_s: float
+) -> np.ndarray:
+    """Unwrapped true heading (degrees): legs of 5-15 min joined by 1-3 °/s turns, plus yaw."""
+    t_end = float(t[-1]) if t.size else 0.0
+    knots_t = [0.0]
+    knots_h = [start]
+    tt, h = 0.0, start
+    while tt < t_end + 1.0:
+        tt += float(rng.uniform(300.0, 900.0))  # straight leg
+        knots_t.append(tt)
+        knots_h.append(h)
+        turn = float(rng.uniform(30.0, 180.0)) * (1 if rng.random() < 0.5 else -1)
+        rate = float(rng.uniform(1.0, 3.0))
+        tt += abs(turn) / rate
+        h += turn
+        knots_t.append(tt)
+        knots_h.append(h)
+    base = np.interp(t, knots_t, knots_h)
+    phase = float(rng.uniform(0, 2 * math.pi))
+    return base + yaw_amp * np.sin(2 * math.pi * t / yaw_period_s + phase)
+
+
+def _errors(rng: np.random.Generator, model: str, sigma: float, n: int) -> np.ndarray:
+    if model == "uniform":
+        return rng.uniform(-SQRT3 * sigma, SQRT3 * sigma, n)
+    return rng.normal(0.0, sigma, n)
+
+
+def simulate_run(spec: RunSpec, t_epoch0: float | None = 1_714_550_400.0) -> Run:
+    rng = np.random.default_rng(spec.seed)
+    n = round(spec.duration_s * spec.rate_hz)
+    t = np.arange(n, dtype=np.float64) / spec.rate_hz
+    # One fine grid for the truth so the lagged TS sees the same trajectory.
+    fine_t = np.arange(-abs(spec.lag_s) - 1.0, spec.duration_s + 1.0, 0.02)
+    fine_h = true_heading(fine_t - fine_t[0], rng, spec.start_heading, spec.yaw_amp, spec.yaw_period_s)
+    truth = np.interp(t, fine_t, fine_h)
+    truth_lagged = np.interp(t - spec.lag_s, fine_t, fine_h) if spec.lag_s else truth
+    e_ts = _errors(rng, spec.ts_model, spec.sigma_ts, n)
+    e_rs = _errors(rng, spec.rs_model, spec.sigma_rs, n)
+    systematic = (
+        spec.bias + spec.transient_amp * np.exp(-t / spec.transient_tau_s) + spec.drift_per_h * t / 3600.0
+    )
+    ts = truth_lagged + systematic + e_ts
+    rs = truth + e_rs
+    if spec.outlier_fraction > 0:
+        k = rng.random(n) < spec.outlier_fraction
+        ts[k] += rng.choice([-1.0, 1.0], int(k.sum())) * spec.outlier_size
+    if spec.dropout_fraction > 0:
+        k = rng.random(n) < spec.dropout_fraction
+        ts[k] = np.nan
+    source = {"simulated": {k: v for k, v in spec.__dict__.items() if k != "extra"}}
+    return Run(spec.name, t, np.mod(ts, 360.0), np.mod(rs, 360.0), t_epoch0=t_epoch0, source=source)
+
+
+#: The demo trial: a GOOD, an UNDECIDED and a BAD run under DEMO_SETTINGS (sigma_max 0.10°,
+#: sigma_ref,max 0.08°, M = 0.7, P = 0.997, variant C, 900 s trim).
+DEMO_SPECS: tuple[RunSpec, ...] = (
+    RunSpec(
+        "run1",
+        sigma_ts=0.070,
+        sigma_rs=0.078,
+        bias=0.15,
+        transient_amp=0.8,
+        drift_per_h=0.0,
+        seed=101,
+        start_heading=352.0,
+        notes="TS well within its norm (σ = 0.070°, bias +0.15°): expected GOOD",
+    ),
+    RunSpec(
+        "run2",
+        sigma_ts=0.092,
+        sigma_rs=0.080,
+        bias=-0.05,
+        transient_amp=0.6,
+        seed=202,
+        start_heading=8.0,
+        notes="TS just within its norm (σ = 0.092°): lands in the dead zone, expected UNDECIDED",
+    ),
+    RunSpec(
+        "run3",
+        sigma_ts=0.130,
+        sigma_rs=0.080,
+        bias=0.30,
+        transient_amp=1.0,
+        lag_s=0.0,
+        outlier_fraction=2e-4,
+        seed=303,
+        start_heading=340.0,
+        notes="TS out of its norm (σ = 0.130°, bias +0.30°, a few outliers): expected BAD",
+    ),
+)
+
+DEMO_SETTINGS: dict[str, Any] = {
+    "norms": {"sigma_max": 0.10, "sigma_ref_max": 0.08},
+    "m": 0.7,
+    "p": 0.997,
+    "ts_model": "normal",
+    "rs_model": "normal",
+    "variant": "C",
+    "units": "deg",
+    "trim_start": 900.0,
+    "detrend": "none",
+}
+
+
+def demo_runs(scale: float = 1.0) -> list[Run]:
+    """The demo trial's runs (scale shortens them for tests)."""
+    return [simulate_run(replace(s, duration_s=s.duration_s * scale)) for s in DEMO_SPECS]

@@ -1,0 +1,69 @@
+"""Angle units. Headings are read in degrees; results are reported in the unit the user picks."""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+
+Unit = Literal["deg", "arcmin", "arcsec", "mrad"]
+
+#: How many of each unit make one degree.
+PER_DEGREE: dict[str, float] = {
+    "deg": 1.0,
+    "arcmin": 60.0,
+    "arcsec": 3600.0,
+    "mrad": 1000.0 * math.pi / 180.0,
+}
+
+SYMBOL: dict[str, str] = {"deg": "°", "arcmin": "′", "arcsec": "″", "mrad": "mrad"}
+
+
+def check_unit(unit: str) -> str:
+    if unit not in PER_DEGREE:
+        raise ValueError(f"unknown unit {unit!r}: choose one of {', '.join(PER_DEGREE)}")
+    return unit
+
+
+def wrap180(x: np.ndarray | float) -> np.ndarray:
+    """Wrap angles in degrees into [-180, 180).
+
+    floor() rather than np.mod: it is several times faster on large arrays and exact for the
+    differences of two headings, whose magnitude stays below 720.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    return x - 360.0 * np.floor((x + 180.0) / 360.0)
+
+
+def heading_difference(ts: np.ndarray, rs: np.ndarray) -> np.ndarray:
+    """x_i = phi_i - phi_ref,i wrapped into [-180, 180): 359.9 vs 0.1 gives -0.2, never 359.8."""
+    d = np.subtract(ts, rs, dtype=np.float64)
+    # In-place steps keep the peak memory at one extra array on multi-million-sample runs.
+    k = d + 180.0
+    k /= 360.0
+    np.floor(k, out=k)
+    k *= 360.0
+    d -= k
+    return d
+
+
+def unwrap_deg(heading: np.ndarray) -> np.ndarray:
+    """Unwrap a heading series in degrees (steps beyond ±180° are taken as wraps).
+
+    Same result as np.unwrap(period=360) for headings sampled fast enough to turn less than 180°
+    per step, but several times faster: wraps are rare, so the correction is built from the few
+    jump positions with one cumulative sum instead of np.unwrap's per-element modulo.
+    """
+    h = np.asarray(heading, dtype=np.float64)
+    if h.size < 2:
+        return h.copy()
+    d = np.diff(h)
+    jumps = np.flatnonzero(np.abs(d) > 180.0)
+    if jumps.size == 0:
+        return h.copy()
+    corr = np.zeros(h.size)
+    corr[jumps + 1] = -360.0 * np.round(d[jumps] / 360.0)
+    np.cumsum(corr, out=corr)
+    corr += h
+    return corr

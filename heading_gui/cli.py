@@ -1,0 +1,353 @@
+"""Command line: `heading-gui` opens the window; `analyze`, `report` and `demo-data` run headless
+on the same analysis, io and report code."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ._version import __version__
+
+EXIT_BAD_INPUT = 2
+SUBCOMMANDS = ("analyze", "demo-data", "report")
+
+
+class CliError(Exception):
+    """Bad input: printed as one clear line on stderr, exit status 2."""
+
+
+def _add_settings_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("norms and settings (in --units)")
+    g.add_argument("--sigma-max", type=float, help="TS norm σ_max")
+    g.add_argument("--sigma-ref-max", type=float, help="RS norm σ_ref,max")
+    g.add_argument("--sigma-ref", type=float, help="known σ_ref of the RS (default: σ_ref,max)")
+    g.add_argument("--m", type=float, help="dead-zone coefficient M in (0, 1] (default 1.0)")
+    g.add_argument("--p", type=float, help="confidence probability P in (0, 1) (default 0.997)")
+    g.add_argument("--ts-model", choices=("normal", "uniform"))
+    g.add_argument("--rs-model", choices=("normal", "uniform"))
+    g.add_argument("--variant", type=str.upper, choices=("A", "B", "C"))
+    g.add_argument("--units", choices=("deg", "arcmin", "arcsec", "mrad"))
+    g.add_argument("--trim-start", type=float, metavar="SECONDS", help="stabilization time dropped per run")
+    g.add_argument("--detrend", choices=("none", "poly1", "poly2", "poly3", "exp"))
+    g.add_argument("--latitude", type=float, metavar="DEG", help="trial latitude (for --secant-norms)")
+    g.add_argument(
+        "--secant-norms", action="store_true", default=None, help="σ_max is X in a norm X·sec(latitude)"
+    )
+    g.add_argument("--no-diagnostics", action="store_true", help="skip the assumption checks (step 9)")
+
+
+def _add_input_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("input")
+    g.add_argument(
+        "--run",
+        action="append",
+        nargs="+",
+        metavar="FILE",
+        default=[],
+        help="one run made of several files (one log per sensor, or a split log); repeatable",
+    )
+    g.add_argument("--time", metavar="NAME", help="time column")
+    g.add_argument("--ts", metavar="NAME", help="TS column or NMEA channel (e.g. HEHDT)")
+    g.add_argument("--rs", metavar="NAME", help="RS column or NMEA channel (e.g. INHDT)")
+    g.add_argument("--sheet", help="Excel sheet name or number")
+    g.add_argument("--encoding", help="text encoding (default: detected)")
+    g.add_argument(
+        "--align-lag",
+        action="store_true",
+        default=None,
+        help="apply the estimated TS-RS time offset (default: report it only)",
+    )
+    g.add_argument("--verbose", action="store_true", help="print the import report")
+
+
+def build_parser() -> dict[str, argparse.ArgumentParser]:
+    analyze = argparse.ArgumentParser(
+        prog="heading-gui analyze",
+        description="Decide GOOD / UNDECIDED / BAD for each run and the worst case over the trial.",
+    )
+    analyze.add_argument(
+        "inputs",
+        nargs="*",
+        metavar="RUN_FILE",
+        help="run files (one run each) or one trial project (.hgtrial)",
+    )
+    _add_input_options(analyze)
+    _add_settings_options(analyze)
+    analyze.add_argument("--json", metavar="PATH|-", help="write the results as JSON ('-' for stdout)")
+
+    demo = argparse.ArgumentParser(prog="heading-gui demo-data", description="Write the demo trial.")
+    demo.add_argument("outdir", help="folder to write the demo runs into")
+
+    report = argparse.ArgumentParser(prog="heading-gui report", description="Write the test protocol (PDF).")
+    report.add_argument("project", help="trial project (.hgtrial)")
+    report.add_argument("-o", "--output", required=True, help="PDF file to write")
+    report.add_argument("--protocol-number")
+    report.add_argument("--operator")
+    report.add_argument("--page-size", choices=("A4", "Letter"), default="A4")
+
+    gui = argparse.ArgumentParser(
+        prog="heading-gui",
+        description="Intercomparison of inertial heading sensors: open the window, or run a sub-command "
+        f"({', '.join(SUBCOMMANDS)}; see `heading-gui SUBCOMMAND --help`).",
+    )
+    gui.add_argument("--version", action="version", version=f"heading-gui {__version__}")
+    gui.add_argument("--demo", action="store_true", help="open the built-in demo trial")
+    gui.add_argument("files", nargs="*", help="a trial project (.hgtrial) or run files to open")
+    return {"analyze": analyze, "demo-data": demo, "report": report, "gui": gui}
+
+
+SETTING_OPTIONS = {
+    "sigma_max": "sigma_max",
+    "sigma_ref_max": "sigma_ref_max",
+    "sigma_ref": "sigma_ref",
+    "m": "m",
+    "p": "p",
+    "ts_model": "ts_model",
+    "rs_model": "rs_model",
+    "variant": "variant",
+    "units": "units",
+    "trim_start": "trim_start",
+    "detrend": "detrend",
+    "latitude": "latitude",
+    "secant_norms": "secant_norms",
+}
+
+
+def settings_from_args(args: argparse.Namespace, base: Any = None) -> Any:
+    """Settings from the options, over a project's settings (base) when there is one."""
+    from .analysis.settings import Norms, Settings
+
+    given = {k: getattr(args, a) for a, k in SETTING_OPTIONS.items() if getattr(args, a) is not None}
+    if args.no_diagnostics:
+        given["diagnostics"] = False
+    if base is not None:
+        return base.with_changes(**given)
+    missing = [o for o in ("sigma_max", "sigma_ref_max") if o not in given]
+    if missing:
+        raise CliError("missing norm(s): " + ", ".join("--" + m.replace("_", "-") for m in missing))
+    norms = Norms(given.pop("sigma_max"), given.pop("sigma_ref_max"), given.pop("sigma_ref", None))
+    return Settings(norms=norms, **given)
+
+
+def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any]:
+    """The runs to analyse, and the project's settings if a project was given."""
+    from .io.loader import load_run
+
+    inputs = [Path(p) for p in args.inputs]
+    projects = [p for p in inputs if p.suffix.lower() == ".hgtrial"]
+    base_settings = None
+    runs: list[Any] = []
+    opts = {
+        "ts": args.ts,
+        "rs": args.rs,
+        "time": args.time,
+        "sheet": args.sheet,
+        "encoding": args.encoding,
+        "align_lag": bool(args.align_lag),
+    }
+    if projects:
+        if len(projects) > 1 or len(inputs) > 1 or args.run:
+            raise CliError("give either one trial project or run files, not both")
+        from .io.project import load_project
+
+        project = load_project(projects[0])
+        base_settings = project.settings
+        overrides = {k: v for k, v in opts.items() if v not in (None, False)}
+        runs = [lr.run for lr in project.load_runs(**overrides)]
+        return runs, base_settings
+    groups = [[p] for p in inputs] + [[Path(f) for f in group] for group in args.run]
+    if not groups:
+        raise CliError("no run files given")
+    for group in groups:
+        loaded = load_run(group, **opts)
+        if args.verbose:
+            print(format_import_report(loaded.report), file=sys.stderr)
+        runs.append(loaded.run)
+    names = [r.name for r in runs]
+    if len(set(names)) != len(names):
+        # Same file stems in different folders: number them so every run stays identifiable.
+        from dataclasses import replace
+
+        runs = [replace(r, name=f"{i + 1}:{r.name}") for i, r in enumerate(runs)]
+    return runs, base_settings
+
+
+def format_import_report(report: dict[str, Any]) -> str:
+    lines = [f"import report: {', '.join(str(f.get('path', f)) for f in report.get('files', []))}"]
+    for key in ("lines_read", "lines_used"):
+        if key in report:
+            lines.append(f"  {key.replace('_', ' ')}: {report[key]}")
+    for ch in report.get("channels", []):
+        rate = ch.get("rate_hz")
+        rate_s = f"{rate:.3g} Hz" if rate else "rate n/a"
+        lines.append(f"  channel {ch.get('name')}: {ch.get('count')} samples, {rate_s}")
+    for kind, info in (report.get("rejected") or {}).items():
+        first = ", ".join(str(x) for x in info.get("first_lines", []))
+        lines.append(f"  dropped {info.get('count')}: {kind}" + (f" (lines {first}, ...)" if first else ""))
+    for g in report.get("gaps", [])[:10]:
+        lines.append(f"  gap: {g}")
+    if "lag" in report:
+        lines.append(f"  estimated lag: {report['lag']}")
+    for w in report.get("warnings", []):
+        lines.append(f"  warning: {w}")
+    return "\n".join(lines)
+
+
+def format_table(result: Any) -> str:
+    from .analysis.method import fmt
+    from .analysis.units import SYMBOL
+
+    unit = SYMBOL[result.settings.units]
+    s = result.settings
+    e = s.effective()
+    out = [
+        f"heading-gui {__version__} — variant {s.variant}, P = {s.p:g}, M = {s.m:g}, "
+        f"TS {s.ts_model}, RS {s.rs_model}, σ_max = {fmt(e.sigma_max, 6)}{unit}, "
+        f"σ_ref,max = {fmt(e.sigma_ref_max, 6)}{unit}, σ_ref = {fmt(e.sigma_ref, 6)}{unit}",
+        "",
+    ]
+    head = (
+        "run",
+        "n",
+        "x̄",
+        "D̃x",
+        "σ̂_TS",
+        "n+",
+        "n++",
+        "allowed",
+        "K*",
+        "K**",
+        "(5)",
+        "(6)",
+        "verdict",
+        "conf. limits",
+    )
+    rows = [head]
+    for r in result.runs:
+        c5, c6, cl = r.criterion5, r.criterion6, r.confidence_limits
+        rows.append(
+            (
+                r.name,
+                str(r.n),
+                fmt(r.mean, 5),
+                fmt(r.variance, 5),
+                fmt(r.sigma_ts, 5),
+                str(c6.n_plus),
+                str(c6.n_plus_plus),
+                fmt(c6.allowed, 5),
+                f"{c6.k_star:.4f}",
+                f"{c6.k_star_star:.4f}",
+                c5.verdict.value,
+                c6.verdict.value,
+                r.verdict.label,
+                f"[{fmt(cl.low, 5)}, {fmt(cl.up, 5)}]",
+            )
+        )
+    w = result.worst
+    rows.append(
+        (
+            "worst",
+            "",
+            "",
+            fmt(w.variance, 5),
+            fmt(w.sigma_ts, 5),
+            "",
+            "",
+            "",
+            "",
+            "",
+            "",
+            "",
+            w.verdict.label,
+            f"[{fmt(w.low, 5)}, {fmt(w.up, 5)}]",
+        )
+    )
+    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
+    for row in rows:
+        out.append("  ".join(c.ljust(widths[i]) for i, c in enumerate(row)).rstrip())
+    out += [
+        "",
+        f"bands: L* = ±{fmt(result.runs[0].criterion6.limit_star, 6)}{unit}, "
+        f"L** = ±{fmt(result.runs[0].criterion6.limit_star_star, 6)}{unit}",
+        f"overall: {w.reason}",
+    ]
+    for r in result.runs:
+        if r.diagnostics is not None:
+            out.append(f"diagnostics {r.name}: {r.diagnostics.summary}")
+    for msg in result.warnings:
+        out.append(f"warning: {msg}")
+    return "\n".join(out)
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis import analyze_trial
+    from .atomic import write_text_atomic
+
+    runs, base = _load_runs(args)
+    settings = settings_from_args(args, base)
+    result = analyze_trial(runs, settings)
+    if args.json:
+        text = json.dumps(result.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
+        if args.json == "-":
+            sys.stdout.write(text + "\n")
+        else:
+            write_text_atomic(args.json, text + "\n")
+            print(format_table(result))
+    else:
+        print(format_table(result))
+    return 0
+
+
+def cmd_demo_data(args: argparse.Namespace) -> int:
+    from .io.demo import write_demo_trial
+
+    files = write_demo_trial(args.outdir)
+    print(f"wrote {len(files)} demo runs to {args.outdir}: {', '.join(f.name for f in files)}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    try:
+        from .report.protocol import write_protocol_cli
+    except ImportError:
+        raise CliError("the test protocol is not available in this version") from None
+    return write_protocol_cli(args)
+
+
+def cmd_gui(args: argparse.Namespace) -> int:
+    from .ui.app import run_gui
+
+    return run_gui(files=args.files, demo=args.demo)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from .analysis.method import AnalysisError
+    from .analysis.settings import SettingsError
+    from .io.model import HeadingImportError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parsers = build_parser()
+    if argv and argv[0] in SUBCOMMANDS:
+        name, rest = argv[0], argv[1:]
+    else:
+        name, rest = "gui", argv
+    try:
+        args = parsers[name].parse_args(rest)
+    except SystemExit as e:  # argparse: usage errors are exit status 2 already
+        return int(e.code or 0)
+    handler = {"analyze": cmd_analyze, "demo-data": cmd_demo_data, "report": cmd_report, "gui": cmd_gui}[name]
+    try:
+        return handler(args)
+    except (CliError, HeadingImportError, AnalysisError, SettingsError) as e:
+        print(f"heading-gui: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as e:
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        print(f"heading-gui: error: {where}{e.strerror or e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130

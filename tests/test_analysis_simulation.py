@@ -1,0 +1,119 @@
+"""Validation by simulation, the demo trial, the diagnostics and the no-Qt rule."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from heading_gui.analysis import Norms, Settings, Verdict, analyze_run, analyze_trial
+from heading_gui.analysis.diagnostics import check_distribution, stationarity
+from heading_gui.analysis.simulate import DEMO_SETTINGS, RunSpec, demo_runs, simulate_run
+
+SIGMA_MAX, SIGMA_REF_MAX = 0.1, 0.08
+
+
+def _fraction(verdict, sigma_ts, m, n_runs=200, ts_model="normal"):
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=m, ts_model=ts_model, diagnostics=False)
+    hits = 0
+    for seed in range(n_runs):
+        spec = RunSpec(
+            "sim",
+            duration_s=2000.0,
+            rate_hz=10.0,
+            sigma_ts=sigma_ts,
+            sigma_rs=SIGMA_REF_MAX,
+            ts_model=ts_model,
+            bias=0.05,
+            seed=seed,
+        )
+        hits += analyze_run(simulate_run(spec), s).verdict is verdict
+    return hits / n_runs
+
+
+def test_ts_beyond_its_norm_is_bad_in_99_percent():
+    assert _fraction(Verdict.BAD, 1.3 * SIGMA_MAX, m=1.0) >= 0.99
+
+
+def test_ts_within_its_norm_is_good_in_99_percent():
+    assert _fraction(Verdict.GOOD, 0.7 * SIGMA_MAX, m=1.0) >= 0.99
+
+
+def test_uniform_ts_within_its_norm_is_good_with_the_uniform_model():
+    assert _fraction(Verdict.GOOD, 0.7 * SIGMA_MAX, m=1.0, n_runs=50, ts_model="uniform") >= 0.99
+
+
+def test_simulated_run_has_the_specified_statistics():
+    spec = RunSpec("s", duration_s=20_000, rate_hz=10, sigma_ts=0.1, sigma_rs=0.05, bias=0.2, seed=4)
+    run = simulate_run(spec)
+    assert run.t.size == 200_000
+    assert np.all((run.ts >= 0) & (run.ts < 360))
+    crosses = np.abs(np.diff(run.rs)) > 180
+    assert crosses.any()  # the true heading crosses north
+    r = analyze_run(run, Settings(Norms(0.1, 0.05), diagnostics=False))
+    assert r.mean == pytest.approx(0.2, abs=0.002)
+    assert r.variance == pytest.approx(0.1**2 + 0.05**2, rel=0.02)
+    assert r.sigma_ts == pytest.approx(0.1, rel=0.02)
+
+
+def test_demo_trial_shows_good_undecided_bad():
+    tr = analyze_trial(demo_runs(), Settings.from_dict(DEMO_SETTINGS))
+    assert [r.verdict for r in tr.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD]
+    assert tr.verdict is Verdict.BAD
+
+
+def test_normality_test_equals_scipy_and_readings():
+    rng = np.random.default_rng(0)
+    for sample in (rng.normal(0, 1, 50_000), rng.uniform(-1, 1, 50_000), rng.standard_t(4, 50_000)):
+        c = check_distribution("x", sample)
+        ref = stats.normaltest(sample)
+        assert c.statistic == pytest.approx(ref.statistic, rel=1e-9)
+        assert c.p_value == pytest.approx(ref.pvalue, rel=1e-6, abs=1e-300)
+        assert c.skewness == pytest.approx(stats.skew(sample), rel=1e-9, abs=1e-12)
+        assert c.excess_kurtosis == pytest.approx(stats.kurtosis(sample), rel=1e-9)
+    assert check_distribution("n", rng.normal(0, 1, 100_000)).reading == "close to normal"
+    assert check_distribution("u", rng.uniform(-1, 1, 100_000)).reading.startswith("closer to uniform")
+    assert "heavier tails" in check_distribution("t", rng.standard_t(3, 100_000)).reading
+
+
+def test_stationarity_flags_a_change_of_spread():
+    rng = np.random.default_rng(2)
+    steady = rng.normal(0, 1, 100_000)
+    assert stationarity(steady).reading.startswith("stationary")
+    changing = np.concatenate([rng.normal(0, 1, 50_000), rng.normal(0, 2, 50_000)])
+    st = stationarity(changing)
+    assert st.reading.startswith("not stationary") and st.variance_ratio > 3
+
+
+def test_diagnostics_of_sensor_differences_see_the_uniform_ts():
+    spec = RunSpec(
+        "u", duration_s=5000, rate_hz=10, sigma_ts=0.2, sigma_rs=0.01, ts_model="uniform", seed=9, yaw_amp=0.0
+    )
+    r = analyze_run(simulate_run(spec), Settings(Norms(0.2, 0.01)))
+    names = [d.name for d in r.diagnostics.distributions]
+    assert names[0] == "differences x" and len(names) == 5
+    assert r.diagnostics.distributions[0].reading.startswith("closer to uniform")
+
+
+def test_analysis_never_imports_qt():
+    code = (
+        "import sys, heading_gui.analysis, heading_gui.analysis.simulate, heading_gui.analysis.diagnostics\n"
+        "import heading_gui.analysis.drift\n"
+        "bad = [m for m in sys.modules if m.startswith(('PySide6', 'shiboken6', 'pyqtgraph'))]\n"
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_io_never_imports_qt():
+    code = (
+        "import sys, importlib, pkgutil, heading_gui.io\n"
+        "for m in pkgutil.iter_modules(heading_gui.io.__path__):\n"
+        "    importlib.import_module('heading_gui.io.' + m.name)\n"
+        "bad = [m for m in sys.modules if m.startswith(('PySide6', 'shiboken6', 'pyqtgraph'))]\n"
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
