@@ -199,23 +199,27 @@ def format_import_report(report: dict[str, Any]) -> str:
 
 def format_table(result: Any) -> str:
     from .analysis.method import fmt
-    from .analysis.units import SYMBOL
+    from .analysis.units import unit_label, with_unit
 
-    unit = SYMBOL[result.settings.units]
+    def wu(text: str) -> str:
+        return with_unit(text, result.settings.units)
+
+    u1, u2 = unit_label(result.settings.units), unit_label(result.settings.units, 2)
     s = result.settings
     e = s.effective()
     out = [
         f"heading-gui {__version__} — variant {s.variant}, P = {s.p:g}, M = {s.m:g}, "
-        f"TS {s.ts_model}, RS {s.rs_model}, σ_max = {fmt(e.sigma_max, 6)}{unit}, "
-        f"σ_ref,max = {fmt(e.sigma_ref_max, 6)}{unit}, σ_ref = {fmt(e.sigma_ref, 6)}{unit}",
+        f"TS {s.ts_model}, RS {s.rs_model}, σ_max = {wu(fmt(e.sigma_max, 6))}"
+        + (f" (= {fmt(s.norms.sigma_max, 6)}·sec {fmt(s.latitude)}°)" if s.secant_norms else "")
+        + f", σ_ref,max = {wu(fmt(e.sigma_ref_max, 6))}, σ_ref = {wu(fmt(e.sigma_ref, 6))}",
         "",
     ]
     head = (
         "run",
         "n",
-        "x̄",
-        "D̃x",
-        "σ̂_TS",
+        f"x̄ [{u1}]",
+        f"D̃x [{u2}]",
+        f"σ̂_TS [{u1}]",
         "n+",
         "n++",
         "allowed",
@@ -224,7 +228,7 @@ def format_table(result: Any) -> str:
         "(5)",
         "(6)",
         "verdict",
-        "conf. limits",
+        f"conf. limits [{u1}]",
     )
     rows = [head]
     for r in result.runs:
@@ -271,8 +275,8 @@ def format_table(result: Any) -> str:
         out.append("  ".join(c.ljust(widths[i]) for i, c in enumerate(row)).rstrip())
     out += [
         "",
-        f"bands: L* = ±{fmt(result.runs[0].criterion6.limit_star, 6)}{unit}, "
-        f"L** = ±{fmt(result.runs[0].criterion6.limit_star_star, 6)}{unit}",
+        f"bands: L* = ±{wu(fmt(result.runs[0].criterion6.limit_star, 6))}, "
+        f"L** = ±{wu(fmt(result.runs[0].criterion6.limit_star_star, 6))}",
         f"overall: {w.reason}",
     ]
     for r in result.runs:

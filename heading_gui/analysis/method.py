@@ -31,7 +31,7 @@ from .results import (
 )
 from .run import Run
 from .settings import Settings
-from .units import SYMBOL, heading_difference
+from .units import heading_difference, with_unit
 
 MIN_SAMPLES = 3
 SOFTWARE = {"name": "heading-gui", "version": __version__}
@@ -164,7 +164,7 @@ def prepare(run: Run, settings: Settings) -> Prepared:
         if drift_arr is not None:
             ptp = float(np.ptp(drift_arr))
             steps.append(
-                f"removed a {settings.detrend} drift (peak-to-peak {fmt(ptp)} {SYMBOL[settings.units]})"
+                f"removed a {settings.detrend} drift (peak-to-peak {with_unit(fmt(ptp), settings.units)})"
             )
     mean, variance = mean_and_variance(x)
     rho1 = diag.lag1_autocorrelation(x)
@@ -238,34 +238,48 @@ def _criterion6(
     return Criterion6(k1, k2, l1, l2, center, n_plus, n_plus_plus, float(allowed), v)
 
 
+def run_label(name: str) -> str:
+    """'run 2' for a run named '2', but 'run3' (not 'run run3') for one named 'run3'."""
+    return name if name.lower().startswith("run") else f"run {name}"
+
+
 def _run_reason(name: str, c5: Criterion5, c6: Criterion6, verdict: Verdict, unit: str) -> str:
-    u2 = f"{SYMBOL[unit]}²" if unit != "mrad" else "mrad²"
+    who = run_label(name)
+
+    def v2(text: str) -> str:
+        return with_unit(text, unit, 2)
+
+    def v1(text: str) -> str:
+        return with_unit(text, unit)
+
     if verdict is Verdict.BAD:
         parts = []
         if c5.verdict is Verdict.BAD:
             dv, lb = fmt_apart(c5.variance, c5.limit_bad)
-            parts.append(f"D̃x = {dv} {u2} exceeds σ_max² + σ_ref,max² = {lb} {u2} (criterion (5))")
+            parts.append(f"D̃x = {v2(dv)} exceeds σ_max² + σ_ref,max² = {v2(lb)} (criterion (5))")
         if c6.verdict is Verdict.BAD:
             parts.append(
-                f"n+ = {c6.n_plus} samples lie beyond the band (*) ±{fmt(c6.limit_star)}, "
+                f"n+ = {c6.n_plus} samples lie beyond the band (*) ±{v1(fmt(c6.limit_star))}, "
                 f"more than the allowed {fmt(c6.allowed)} (criterion (6))"
             )
-        return f"BAD — run {name}: " + "; ".join(parts)
+        return f"BAD — {who}: " + "; ".join(parts)
     if verdict is Verdict.UNDECIDED:
         parts = []
         if c5.verdict is Verdict.UNDECIDED:
             dv, lg = fmt_apart(c5.variance, c5.limit_good)
             _, lb = fmt_apart(c5.variance, c5.limit_bad)
-            parts.append(f"lies in the dead zone of criterion (5): D̃x = {dv} {u2} between {lg} and {lb}")
+            parts.append(
+                f"lies in the dead zone of criterion (5): D̃x = {v2(dv)} between {v2(lg)} and {v2(lb)}"
+            )
         if c6.verdict is Verdict.UNDECIDED:
             parts.append(
                 f"lies in the dead zone of criterion (6): n+ = {c6.n_plus} <= {fmt(c6.allowed)} < "
                 f"n++ = {c6.n_plus_plus}"
             )
-        return f"UNDECIDED — run {name} " + "; ".join(parts)
+        return f"UNDECIDED — {who} " + "; and ".join(parts)
     dv, lg = fmt_apart(c5.variance, c5.limit_good)
     return (
-        f"GOOD — run {name}: D̃x = {dv} {u2} <= {lg} (criterion (5)) and n++ = {c6.n_plus_plus} "
+        f"GOOD — {who}: D̃x = {v2(dv)} <= {v2(lg)} (criterion (5)) and n++ = {c6.n_plus_plus} "
         f"<= {fmt(c6.allowed)} (criterion (6))"
     )
 
@@ -350,7 +364,7 @@ def _worst(results: Sequence[RunResult], unit: str) -> WorstCase:
     elif verdict is Verdict.GOOD:
         reason = (
             f"GOOD — all {len(results)} runs pass both criteria; the largest D̃x is "
-            f"{fmt(results[iv].variance)} (run {results[iv].name})"
+            f"{with_unit(fmt(results[iv].variance), unit, 2)} ({run_label(results[iv].name)})"
         )
     else:
         others = f" (also {', '.join(carriers[1:])})" if len(carriers) > 1 else ""

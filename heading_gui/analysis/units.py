@@ -67,3 +67,14 @@ def unwrap_deg(heading: np.ndarray) -> np.ndarray:
     np.cumsum(corr, out=corr)
     corr += h
     return corr
+
+
+def with_unit(text: str, unit: str, power: int = 1) -> str:
+    """'0.1' + unit: no space before °, ′, ″ (as written for angles), a space before mrad."""
+    sym = SYMBOL[unit] + ("²" if power == 2 else "")
+    return f"{text} {sym}" if unit == "mrad" else f"{text}{sym}"
+
+
+def unit_label(unit: str, power: int = 1) -> str:
+    """The unit as a column-header suffix, e.g. '°²' or 'mrad²'."""
+    return SYMBOL[unit] + ("²" if power == 2 else "")
