@@ -45,9 +45,7 @@ def _csv(path: Path, t, ts, rs, header="t,ts,rs"):
 
 
 def test_version(capsys):
-    with pytest.raises(SystemExit) as e:
-        main(["--version"])
-    assert e.value.code == 0 or e.value.code is None
+    assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"heading-gui {__version__}"
 
 

@@ -1,0 +1,1491 @@
+"""Delimited text reader (comma, semicolon or tab separated), plus the column logic shared with Excel.
+
+The first part of this module (column names, cell profiles, column roles, parsing of numbers and
+times, row validation and channel assembly) is format-neutral and also used by ``excel.py``, so both
+readers recognise columns and reject rows in exactly the same way.
+
+Reading a delimited file: sniff encoding, delimiter, decimal mark, header and column roles on the
+first 64 KiB; then one multi-threaded pyarrow pass over a memory map of the file, reading only the
+time and heading columns as float64; then vectorised numpy checks. Only when that fast pass fails
+(text in a numeric column, bad bytes...) is the file read again as strings and parsed carefully, to
+find and count the bad values with their line numbers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import datetime as _dt
+import mmap
+import os
+import re
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.csv as pacsv
+
+from heading_gui.io.model import Channel, FileImport, HeadingImportError, RejectCounter
+from heading_gui.io.textdecode import (
+    BINARY_CONTROL_RATIO,
+    TextEncoding,
+    Utf8Recoder,
+    control_ratio,
+    detect_encoding,
+    magic_kind,
+)
+
+__all__ = [
+    "ColumnProfile",
+    "ColumnValues",
+    "Roles",
+    "assemble",
+    "choose_roles",
+    "guess_roles",
+    "is_heading_name",
+    "is_time_name",
+    "numbers_from_strings",
+    "profile_cells",
+    "read_delimited",
+    "seconds_time",
+    "time_from_strings",
+]
+
+# --------------------------------------------------------------------------------------------------
+# Column names
+# --------------------------------------------------------------------------------------------------
+
+_TIME_WORDS = frozenset(
+    "t time sec secs second seconds timestamp datetime utc gmt epoch unix posix tod clock время".split()
+)
+_TS_WORDS = (
+    "ts test tested gyro gyrocompass hdg_ts heading_ts dut sut phi гирокомпас гиро гк испытуемый".split()
+)
+_RS_WORDS = "rs ref reference hdg_ref heading_ref phi_ref gnss gps эталон эталонный опорный снс".split()
+# Words that may make up a heading column's name ("gyro_heading", "hdg_ts", "heading (deg)").
+_HEADING_WORDS = frozenset(
+    {w for name in _TS_WORDS + _RS_WORDS for w in name.split("_")}
+    | set("heading hdg hdt yaw course psi deg degrees true курс".split())
+)
+_INDEX_WORDS = frozenset("index idx n no nr num number sample samples row rows id count №".split())
+
+_UNITS = re.compile(r"[\[\(\{][^\]\)\}]*[\]\)\}]")
+
+
+def _norm(name: str) -> str:
+    """Lower-case name with units in brackets removed and separators turned into '_'."""
+    s = _UNITS.sub(" ", str(name)).strip().lower()
+    return re.sub(r"[^\w]+", "_", s).strip("_")
+
+
+def _tokens(name: str) -> list[str]:
+    # "gyro1" and "ref2" are the same kind of column as "gyro" and "ref".
+    return [tok.rstrip("0123456789") or tok for tok in _norm(name).split("_") if tok]
+
+
+def is_time_name(name: str) -> bool:
+    """True for names like 't', 'Time [s]', 'UTC', 'date_time', 'Время'."""
+    toks = _tokens(name)
+    if not toks:
+        return False
+    if any(tok in _TIME_WORDS for tok in toks):
+        return not any(tok in _HEADING_WORDS and tok not in _TIME_WORDS for tok in toks)
+    return _norm(name) in ("date_time", "datetime")
+
+
+def is_heading_name(name: str) -> bool:
+    """True when every word of the name is a heading word ('ts', 'hdg_ref', 'Gyro heading (deg)')."""
+    toks = _tokens(name)
+    return bool(toks) and all(tok in _HEADING_WORDS for tok in toks) and not is_time_name(name)
+
+
+def _is_index_name(name: str) -> bool:
+    n = _norm(name)
+    return n == "" or n in _INDEX_WORDS or str(name).strip() in ("#", "№")
+
+
+def _score(name: str, words: Sequence[str]) -> int:
+    """3: the name is one of the words; 2: one of its words is; 1: a long word is inside it."""
+    n = _norm(name)
+    if n in words or n.rstrip("0123456789") in words:
+        return 3
+    if any(tok in words for tok in _tokens(name)):
+        return 2
+    if any(len(w) >= 4 and w in n for w in words):
+        return 1
+    return 0
+
+
+def guess_roles(names: list[str]) -> tuple[str | None, str | None]:
+    """The most likely (TS, RS) among heading column names; else the first two in order."""
+    cands = [n for n in names if not is_time_name(n)] or list(names)
+    score = {n: (_score(n, _TS_WORDS), _score(n, _RS_WORDS)) for n in cands}
+    # "phi_ref", "gyro_ref": a reference qualifier beats a sensor word.
+    ts_c = [n for n in cands if score[n][0] > score[n][1]]
+    rs_c = [n for n in cands if score[n][1] >= score[n][0] and score[n][1] > 0]
+    ts = max(ts_c, key=lambda n: score[n][0], default=None)
+    rs = max(rs_c, key=lambda n: score[n][1], default=None)
+    others = [n for n in cands if n not in (ts, rs)]
+    if ts is None and others:
+        ts = others.pop(0)
+    if rs is None and others:
+        rs = others.pop(0)
+    return ts, rs
+
+
+# --------------------------------------------------------------------------------------------------
+# Cells: what a single value looks like
+# --------------------------------------------------------------------------------------------------
+
+# The same set as pyarrow's default null strings, so fast and careful paths agree.
+NULL_STRINGS = (
+    "",
+    "#N/A",
+    "#N/A N/A",
+    "#NA",
+    "-1.#IND",
+    "-1.#QNAN",
+    "-NaN",
+    "-nan",
+    "1.#IND",
+    "1.#QNAN",
+    "N/A",
+    "NA",
+    "NULL",
+    "NaN",
+    "n/a",
+    "nan",
+    "null",
+)
+_NULL_SET = frozenset(NULL_STRINGS)
+
+_NUM = {
+    ".": r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:[iI][nN][fF](?:[iI][nN][iI][tT][yY])?)",
+    ",": r"[+-]?(?:\d+(?:,\d*)?|,\d+)(?:[eE][+-]?\d+)?|[+-]?(?:[iI][nN][fF](?:[iI][nN][iI][tT][yY])?)",
+}
+_NUM_PY = {d: re.compile(rf"(?:{p})\Z", re.ASCII) for d, p in _NUM.items()}
+_DATE = r"(?:\d{4}[-/]\d{2}[-/]\d{2}|\d{2}\.\d{2}\.\d{4})"
+_CLOCK = r"\d{2}:\d{2}(?::\d{2}(?:[.,]\d+)?)?"
+_ZONE = r"(?:\s*(?:Z|UTC|GMT)|\s*[+-]\d{2}(?::?\d{2})?)?"
+_DATETIME_PY = re.compile(rf"{_DATE}[T ]\s*{_CLOCK}{_ZONE}\Z", re.ASCII | re.IGNORECASE)
+_TOD_PY = re.compile(r"\d{1,2}:\d{2}:\d{2}(?:[.,]\d+)?\Z", re.ASCII)
+_DECIMAL_COMMA_PY = re.compile(r"[+-]?\d+,\d+\Z", re.ASCII)
+_DECIMAL_DOT_PY = re.compile(r"[+-]?\d*\.\d+\Z", re.ASCII)
+
+_DATE_ONLY_PY = re.compile(rf"{_DATE}\Z", re.ASCII)
+_EPOCH_MIN, _EPOCH_MAX = 946684800.0, 4102444800.0  # 2000-01-01 .. 2100-01-01: POSIX seconds
+
+CellKind = Literal["empty", "number", "datetime", "date", "tod", "text"]
+
+
+def string_kind(s: str, decimal: str) -> CellKind:
+    """Kind of one text cell (already stripped)."""
+    if s in _NULL_SET:
+        return "empty"
+    if _NUM_PY[decimal].match(s):
+        return "number"
+    if _DATETIME_PY.match(s):
+        return "datetime"
+    if _TOD_PY.match(s):
+        return "tod"
+    if _DATE_ONLY_PY.match(s):
+        return "date"
+    return "text"
+
+
+def parse_number(s: str, decimal: str) -> float | None:
+    """A number from text, or None when it is not one (nulls also give None)."""
+    if s in _NULL_SET or not _NUM_PY[decimal].match(s):
+        return None
+    return float(s.replace(",", ".")) if decimal == "," else float(s)
+
+
+@dataclass
+class ColumnProfile:
+    """What the first rows of a column look like; decides the column's role."""
+
+    name: str
+    counts: Counter[str]
+    numbers: list[float]  # the numeric cells, in order
+    first_text: tuple[int | None, str] | None  # (line, text) of the first text cell
+
+    @property
+    def kind(self) -> CellKind:
+        """The majority kind of the non-empty cells ('empty' when there are none)."""
+        filled = {k: v for k, v in self.counts.items() if k != "empty" and v}
+        if not filled:
+            return "empty"
+        return max(filled, key=lambda k: (filled[k], k != "text"))  # type: ignore[return-value]
+
+    def in_heading_range(self) -> bool:
+        vals = np.asarray(self.numbers, dtype=np.float64)
+        vals = vals[np.isfinite(vals)]
+        return vals.size > 0 and float(np.mean((vals >= 0) & (vals <= 360))) >= 0.9
+
+    def increasing(self) -> bool:
+        """Non-decreasing for at least 95 % of the steps, and actually moving."""
+        vals = np.asarray(self.numbers, dtype=np.float64)
+        vals = vals[np.isfinite(vals)]
+        if vals.size < 2:
+            return False
+        d = np.diff(vals)
+        return bool(np.mean(d >= 0) >= 0.95 and np.count_nonzero(d > 0) >= max(1, d.size // 2))
+
+
+def profile_cells(
+    name: str, cells: Sequence[Any], lines: Sequence[int | None], decimal: str
+) -> ColumnProfile:
+    """Profile a column from its first cells (str from text files, Python objects from Excel)."""
+    counts: Counter[str] = Counter()
+    numbers: list[float] = []
+    first_text: tuple[int | None, str] | None = None
+    for cell, line in zip(cells, lines, strict=False):
+        if cell is None:
+            kind: str = "empty"
+        elif isinstance(cell, str):
+            s = cell.strip()
+            kind = string_kind(s, decimal)
+            if kind == "number":
+                numbers.append(float(s.replace(",", ".")) if decimal == "," else float(s))
+        elif isinstance(cell, bool):
+            kind = "text"
+        elif isinstance(cell, int | float):
+            kind = "empty" if isinstance(cell, float) and np.isnan(cell) else "number"
+            if kind == "number":
+                numbers.append(float(cell))
+        elif isinstance(cell, _dt.datetime):
+            kind = "datetime"
+        elif isinstance(cell, _dt.date):
+            kind = "date"
+        elif isinstance(cell, _dt.time):
+            kind = "tod"
+        elif isinstance(cell, _dt.timedelta):
+            kind = "number"
+            numbers.append(cell.total_seconds())
+        else:
+            kind = "text"
+        counts[kind] += 1
+        if kind == "text" and first_text is None:
+            first_text = (line, str(cell))
+    return ColumnProfile(name, counts, numbers, first_text)
+
+
+# --------------------------------------------------------------------------------------------------
+# Column roles
+# --------------------------------------------------------------------------------------------------
+
+TimeFormat = Literal["seconds", "datetime", "tod"]
+
+
+@dataclass
+class Roles:
+    """Which column is the time, which are headings, and why."""
+
+    time: str
+    time_format: TimeFormat
+    headings: list[str]
+    ignored: list[str]
+    time_from: str  # "caller", "name" or "content"
+    headings_from: str
+    date: str | None = None  # a date column completing a time-of-day column
+
+
+def _clip(text: str, n: int = 40) -> str:
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _find_column(file: str, names: list[str], wanted: str, what: str) -> str:
+    if wanted in names:
+        return wanted
+    low = {n.strip().lower(): n for n in names}
+    hit = low.get(str(wanted).strip().lower())
+    if hit is not None:
+        return hit
+    raise HeadingImportError(file, f"no {what} column named {wanted!r} (columns: {', '.join(names)})")
+
+
+def _time_format(p: ColumnProfile) -> TimeFormat | None:
+    kind = p.kind
+    if kind == "number":
+        return "seconds"
+    if kind == "datetime":
+        return "datetime"
+    if kind == "tod":
+        return "tod"
+    return None
+
+
+def choose_roles(
+    file: str,
+    names: list[str],
+    profiles: dict[str, ColumnProfile],
+    *,
+    time: str | None = None,
+    columns: Sequence[str] | None = None,
+    min_headings: int = 2,
+) -> Roles:
+    """Decide the time and heading columns: the caller's choice, else by name, else by content."""
+    listing = ", ".join(names)
+    # Time column.
+    if time is not None:
+        tname = _find_column(file, names, time, "time")
+        time_from = "caller"
+    else:
+        tname = None
+        time_from = "name"
+        for n in names:
+            if is_time_name(n) and _time_format(profiles[n]) is not None:
+                tname = n
+                break
+        if tname is None:
+            named = [n for n in names if is_time_name(n) and profiles[n].kind == "text"]
+            if named and profiles[named[0]].first_text is not None:
+                line, text = profiles[named[0]].first_text  # type: ignore[misc]
+                raise HeadingImportError(file, f"text {_clip(text)!r} in time column {named[0]!r}", line)
+            time_from = "content"
+            for n in names:  # a date-time or time-of-day column anywhere
+                if profiles[n].kind in ("datetime", "tod"):
+                    tname = n
+                    break
+            else:
+                for n in names:  # else the first numeric column that keeps increasing
+                    p = profiles[n]
+                    if p.kind == "number" and not is_heading_name(n) and not _is_index_name(n):
+                        if p.increasing():
+                            tname = n
+                            break
+        if tname is None:
+            raise HeadingImportError(file, f"no time column found (columns: {listing})")
+    tprof = profiles[tname]
+    tfmt = _time_format(tprof)
+    if tfmt is None:
+        if tprof.kind == "empty":
+            raise HeadingImportError(file, f"time column {tname!r} is empty")
+        line, text = tprof.first_text or (None, "?")
+        raise HeadingImportError(file, f"text {_clip(text)!r} in time column {tname!r}", line)
+
+    # Heading columns.
+    if columns is not None:
+        heads = []
+        for c in columns:
+            h = _find_column(file, names, c, "heading")
+            if h == tname:
+                raise HeadingImportError(file, f"column {h!r} is the time column; it cannot be a heading")
+            if h not in heads:
+                heads.append(h)
+        headings_from = "caller"
+        by_name = set(heads)
+    else:
+        heads = []
+        by_name = set()
+        for n in names:
+            if n == tname or _is_index_name(n):
+                continue
+            p = profiles[n]
+            if is_heading_name(n) and p.kind in ("number", "empty", "text"):
+                heads.append(n)
+                by_name.add(n)
+            elif p.kind == "number" and p.in_heading_range():
+                heads.append(n)
+        headings_from = "name" if heads and set(heads) == by_name else "content"
+    for h in heads:
+        p = profiles[h]
+        if h in by_name and p.kind == "text" and p.first_text is not None:
+            line, text = p.first_text
+            raise HeadingImportError(file, f"text {_clip(text)!r} in heading column {h!r}", line)
+    if not heads:
+        raise HeadingImportError(
+            file,
+            f"no heading column found (columns: {listing}); headings are numeric columns "
+            "with values in [0, 360]",
+        )
+    if len(heads) < min_headings:
+        raise HeadingImportError(file, f"only one heading column ({heads[0]!r}); need the TS and the RS")
+    # "Date;Time;..." exports: a date column turns the time of day into an absolute time.
+    date = None
+    if tfmt == "tod":
+        free = [n for n in names if n != tname and n not in heads]
+        dated = [n for n in free if profiles[n].kind == "date"]
+        dated += [n for n in free if _norm(n) in ("date", "дата") and profiles[n].kind == "datetime"]
+        named = [n for n in dated if _norm(n) in ("date", "дата")]
+        date = (named or dated or [None])[0]
+    ignored = [n for n in names if n not in (tname, date) and n not in heads]
+    return Roles(tname, tfmt, heads, ignored, time_from, headings_from, date)
+
+
+# --------------------------------------------------------------------------------------------------
+# Values: parsed columns with their problems
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ColumnValues:
+    """One parsed column: float64 values (NaN where unusable) and where they were missing / text."""
+
+    values: np.ndarray
+    missing: np.ndarray | None = None  # bool; None = computed as isnan(values) on demand
+    nonnum: np.ndarray | None = None  # bool; None = no text in this column
+    text_at: Callable[[int], str] | None = None  # the original text of a row, for messages
+
+    def missing_mask(self) -> np.ndarray:
+        if self.missing is None:
+            self.missing = np.isnan(self.values)
+        return self.missing
+
+    def nonnum_mask(self) -> np.ndarray:
+        if self.nonnum is None:
+            self.nonnum = np.zeros(self.values.shape, dtype=bool)
+        return self.nonnum
+
+    def has_text(self) -> bool:
+        return self.nonnum is not None and bool(self.nonnum.any())
+
+
+@dataclass
+class TimeValues(ColumnValues):
+    """The parsed time column: seconds (epoch or relative) and how they were read."""
+
+    kind: Literal["epoch", "relative"] = "relative"
+    fmt: str = "seconds"
+    rollovers: int = 0
+
+
+def _to_numpy_f64(arr: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    out = arr.to_numpy(zero_copy_only=False) if isinstance(arr, pa.Array) else arr.to_numpy()
+    return np.asarray(out, dtype=np.float64)
+
+
+def _to_numpy_bool(arr: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    filled = pc.fill_null(arr, False)
+    out = filled.to_numpy(zero_copy_only=False) if isinstance(filled, pa.Array) else filled.to_numpy()
+    return np.asarray(out, dtype=bool)
+
+
+def _text_getter(arr: pa.Array | pa.ChunkedArray) -> Callable[[int], str]:
+    def text_at(row: int) -> str:
+        v = arr[int(row)].as_py()
+        return "" if v is None else str(v)
+
+    return text_at
+
+
+_NULLS_PA = pa.array(list(NULL_STRINGS), type=pa.large_string())
+
+
+def _flat(arr: pa.Array | pa.ChunkedArray) -> pa.Array:
+    """One contiguous string array (large offsets, so a big careful read cannot overflow)."""
+    if isinstance(arr, pa.ChunkedArray):
+        arr = arr.cast(pa.large_string()).combine_chunks()
+    elif not pa.types.is_large_string(arr.type):
+        arr = arr.cast(pa.large_string())
+    return arr
+
+
+def numbers_from_strings(arr: pa.Array | pa.ChunkedArray, decimal: str = ".") -> ColumnValues:
+    """Parse a string column into numbers, marking missing cells and text cells (vectorised)."""
+    arr = _flat(arr)
+    s = pc.utf8_trim_whitespace(arr)
+    missing = _to_numpy_bool(pc.or_kleene(pc.is_null(s), pc.is_in(s, value_set=_NULLS_PA)))
+    isnum = pc.match_substring_regex(s, f"^(?:{_NUM[decimal]})$")
+    if decimal == ",":
+        s = pc.replace_substring(s, ",", ".")
+    picked = pc.if_else(isnum, s, pa.scalar(None, s.type))
+    try:
+        values = _to_numpy_f64(pc.cast(picked, pa.float64()))
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        # Our pattern accepted something Arrow's parser does not: let pandas decide per cell.
+        ser = pd.Series(picked.to_pylist(), dtype=object)
+        values = pd.to_numeric(ser, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
+    nonnum = np.isnan(values) & ~missing  # numbers (even inf) are never NaN here
+    return ColumnValues(values, missing, nonnum if nonnum.any() else None, _text_getter(arr))
+
+
+def _ns_to_seconds(ns: np.ndarray) -> np.ndarray:
+    # Split whole and fractional seconds so float64 keeps sub-microsecond detail of epoch times.
+    whole = np.floor_divide(ns, 1_000_000_000)
+    return whole.astype(np.float64) + (ns - whole * 1_000_000_000).astype(np.float64) * 1e-9
+
+
+def _datetime_seconds(s: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """Epoch seconds (NaN where unreadable) of trimmed ISO-like date-time strings; naive = UTC."""
+    s = pc.replace_substring_regex(s, r"^(\d{2})\.(\d{2})\.(\d{4})", r"\3-\2-\1")
+    s = pc.replace_substring_regex(s, r"^(\d{4})/(\d{2})/(\d{2})", r"\1-\2-\3")
+    s = pc.replace_substring_regex(s, r"(:\d{2}),(\d+)", r"\1.\2")
+    s = pc.replace_substring_regex(s, r"(?i)\s*(?:Z|UTC|GMT)$", "Z")
+    s = pc.replace_substring_regex(s, r"\s+([+-]\d{2}(?::?\d{2})?)$", r"\1")
+    s = pc.replace_substring_regex(s, r"^(\S+)\s+(\d)", r"\1 \2")
+    zoned = _to_numpy_bool(pc.match_substring_regex(s, r"(?:Z|[+-]\d{2}(?::?\d{2})?)$"))
+    valid = ~_to_numpy_bool(pc.is_null(s))
+    try:
+        out = np.full(len(s), np.nan)
+        for zone_mask, typ in ((zoned, pa.timestamp("ns", "UTC")), (~zoned, pa.timestamp("ns"))):
+            sel = zone_mask & valid
+            if not sel.any():
+                continue
+            part = pc.if_else(pa.array(sel), s, pa.scalar(None, s.type))
+            ts = pc.cast(part, typ)
+            ns = pc.cast(ts, pa.int64())
+            ns_np = ns.to_numpy(zero_copy_only=False) if isinstance(ns, pa.Array) else ns.to_numpy()
+            ns_np = np.asarray(ns_np, dtype=np.float64)  # NaN for the rows of the other group
+            good = sel & np.isfinite(ns_np)
+            out[good] = _ns_to_seconds(ns_np[good].astype(np.int64))
+        return out
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError, OverflowError):
+        # An impossible date somewhere (month 13...): pandas can skip single bad cells.
+        vals = s.to_pylist()
+        dt = pd.to_datetime(pd.Series(vals, dtype=object), format="ISO8601", utc=True, errors="coerce")
+        secs = (dt - pd.Timestamp("1970-01-01", tz="UTC")).dt.total_seconds()
+        return secs.to_numpy(dtype=np.float64, na_value=np.nan)
+
+
+def _tod_seconds(s: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """Seconds since midnight (NaN where unreadable) of trimmed 'hh:mm:ss(.sss)' strings."""
+    st = pc.extract_regex(s, r"^(?P<h>\d{1,2}):(?P<m>\d{2}):(?P<s>\d{2}(?:[.,]\d*)?)$")
+    h = _to_numpy_f64(pc.cast(pc.struct_field(st, "h"), pa.float64()))
+    m = _to_numpy_f64(pc.cast(pc.struct_field(st, "m"), pa.float64()))
+    sec = _to_numpy_f64(pc.cast(pc.replace_substring(pc.struct_field(st, "s"), ",", "."), pa.float64()))
+    out = h * 3600.0 + m * 60.0 + sec
+    out[(h >= 24) | (m >= 60) | (sec >= 61)] = np.nan
+    return out
+
+
+def apply_rollover(tv: TimeValues) -> None:
+    """Times of day that jump back by more than 12 h passed midnight: add 86400 s after each."""
+    values = tv.values
+    idx = np.flatnonzero(np.isfinite(values))
+    if idx.size < 2:
+        return
+    jumps = np.diff(values[idx]) < -43200.0
+    n = int(np.count_nonzero(jumps))
+    if n:
+        values = values.copy()
+        values[idx[1:]] += np.cumsum(jumps) * 86400.0
+        tv.values = values
+    tv.rollovers = n
+
+
+def time_from_strings(
+    arr: pa.Array | pa.ChunkedArray, fmt: TimeFormat, decimal: str = ".", *, rollover: bool = True
+) -> TimeValues:
+    """Parse a string time column: plain seconds, ISO date-times (epoch) or times of day
+    (``rollover``: add 86400 s after each midnight)."""
+    if fmt == "seconds":
+        cv = numbers_from_strings(arr, decimal)
+        return seconds_time(cv)
+    arr = _flat(arr)
+    s = pc.utf8_trim_whitespace(arr)
+    missing = _to_numpy_bool(pc.or_kleene(pc.is_null(s), pc.is_in(s, value_set=_NULLS_PA)))
+    if fmt == "datetime":
+        values = _datetime_seconds(s)
+        kind: Literal["epoch", "relative"] = "epoch"
+        label = "ISO 8601 date-time (UTC)"
+    else:
+        values = _tod_seconds(s)
+        kind = "relative"
+        label = "time of day (hh:mm:ss)"
+    nonnum = np.isnan(values) & ~missing
+    tv = TimeValues(values, missing, nonnum if nonnum.any() else None, _text_getter(arr), kind, label)
+    if fmt == "tod" and rollover:
+        apply_rollover(tv)
+    return tv
+
+
+def date_and_time_from_strings(
+    date: pa.Array | pa.ChunkedArray, tod: pa.Array | pa.ChunkedArray
+) -> TimeValues:
+    """Epoch seconds from a date column and a time-of-day column (naive = UTC)."""
+    d = pc.utf8_trim_whitespace(_flat(date))
+    t = pc.utf8_trim_whitespace(_flat(tod))
+    joined = pc.binary_join_element_wise(d.fill_null(""), t.fill_null(""), pa.scalar(" ", pa.large_string()))
+    tv = time_from_strings(joined, "datetime")
+    # A row is missing when its time of day is; a bad or missing date makes it unreadable.
+    tmiss = _to_numpy_bool(pc.or_kleene(pc.is_null(t), pc.is_in(t, value_set=_NULLS_PA)))
+    tv.values = np.where(tmiss, np.nan, tv.values)  # "2024-05-02 " alone would read as midnight
+    nonnum = np.isnan(tv.values) & ~tmiss
+    tv.missing = tmiss
+    tv.nonnum = nonnum if nonnum.any() else None
+    tv.fmt = "date + time of day (UTC)"
+    return tv
+
+
+def seconds_time(cv: ColumnValues) -> TimeValues:
+    # POSIX seconds or seconds from some start? Relative times never come near 2000-01-01 in
+    # seconds, so every 1000th value (and the last) decide: no full pass over a big column.
+    v = cv.values
+    probe = np.concatenate((v[::1000], v[-1:]))
+    fin = probe[np.isfinite(probe)]
+    epoch = bool(fin.size and fin.min() >= _EPOCH_MIN and fin.max() <= _EPOCH_MAX)
+    return TimeValues(
+        cv.values,
+        cv.missing,
+        cv.nonnum,
+        cv.text_at,
+        "epoch" if epoch else "relative",
+        "POSIX seconds" if epoch else "seconds",
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Assembly: validate rows, sort times, build channels, write the report
+# --------------------------------------------------------------------------------------------------
+
+K_NONNUM = "non-numeric value"
+K_MISSING = "missing value"
+K_RANGE = "heading outside [0, 360)"
+K_UNSORTED = "time not increasing (sorted)"
+K_DUP = "duplicated time (dropped)"
+K_NONFINITE = "non-finite time"
+K_FIELDS = "wrong number of fields"
+K_TRUNC = "truncated last line"
+
+_KIND_ORDER = [K_FIELDS, K_TRUNC, K_MISSING, K_NONNUM, K_NONFINITE, K_RANGE, K_UNSORTED, K_DUP]
+
+
+def _lines_text(lines: list[int], count: int, unit: str) -> str:
+    shown = ", ".join(str(x) for x in lines)
+    more = ", ..." if count > len(lines) else ""
+    word = unit if len(lines) == 1 and count == 1 else unit + "s"
+    return f"{word} {shown}{more}" if lines else ""
+
+
+def role_map(names: list[str], roles: Roles) -> dict[str, str]:
+    """Column name -> 'time', 'date', 'heading' or 'ignored', for the import report."""
+
+    def role(c: str) -> str:
+        if c == roles.time:
+            return "time"
+        if c == roles.date:
+            return "date"
+        return "heading" if c in roles.headings else "ignored"
+
+    return {c: role(c) for c in names}
+
+
+def warning_sentences(rejected: RejectCounter, notes: dict[str, str], unit: str = "line") -> list[str]:
+    """Plain sentences for the import report, one per kind of rejected row, with counts and lines."""
+    out = []
+    kinds = sorted(rejected.counts, key=lambda k: _KIND_ORDER.index(k) if k in _KIND_ORDER else 99)
+    for kind in kinds:
+        n = rejected.counts[kind]
+        where = _lines_text(rejected.lines.get(kind, []), n, unit)
+        where = f" ({where})" if where else ""
+        rows = "row" if n == 1 else "rows"
+        note = notes.get(kind, "")
+        if kind == K_UNSORTED:
+            out.append(f"{n} {rows} out of time order, sorted into place: time not increasing{note}{where}")
+        elif kind == K_DUP:
+            out.append(f"{n} {rows} dropped: duplicated time{note}{where}")
+        else:
+            out.append(f"{n} {rows} dropped: {kind}{note}{where}")
+    return out
+
+
+def assemble(
+    *,
+    file: str,
+    label: str,
+    fmt: Literal["delimited", "excel", "nmea"],
+    n_rows: int,
+    line_of: Callable[[np.ndarray], np.ndarray],
+    time_name: str,
+    time: TimeValues,
+    headings: dict[str, ColumnValues],
+    rejected: RejectCounter,
+    extra_rows_read: int,
+    details: dict[str, Any],
+    warnings: list[str],
+    min_headings: int = 2,
+    unit: str = "line",
+    truncated_row: int | None = None,
+) -> FileImport:
+    """Validate rows and build one Channel per heading column on the common time.
+
+    ``n_rows`` table rows (``line_of`` maps row indices to line numbers); ``rejected`` already holds
+    rows dropped before parsing (wrong number of fields...), counted in ``extra_rows_read``;
+    ``truncated_row`` is a row to drop whole as a truncated last line.
+    Raises HeadingImportError when fewer than 3 valid rows remain.
+    """
+    t = time.values
+    names = list(headings)
+    hv = {n: headings[n].values for n in names}
+    notes: dict[str, str] = {}
+    by_column: dict[str, dict[str, int]] = {}
+
+    def clean_heading(v: np.ndarray) -> bool:
+        if v.size == 0:
+            return True
+        lo, hi = float(v.min()), float(v.max())  # NaN propagates and fails both tests
+        return lo >= 0.0 and hi <= 360.0
+
+    # Common case first, with a few whole-array reductions: clean, strictly increasing data.
+    fast = (
+        n_rows >= 3
+        and time.nonnum is None
+        and all(cv.nonnum is None for cv in headings.values())
+        and bool(np.isfinite(t[0]))
+        and bool(np.isfinite(t[-1]))
+        and bool(np.all(t[1:] > t[:-1]))  # NaN compares False
+        and all(clean_heading(v) for v in hv.values())
+    )
+    blank_rows = 0
+    if fast:
+        t_shared = t
+        t_shared.flags.writeable = False
+        channels = []
+        for n in names:
+            h = hv[n]
+            if h.max() == 360.0:
+                h = np.where(h == 360.0, 0.0, h)
+            channels.append(Channel(n, t_shared, h, time.kind))
+        lines_used = n_rows
+    else:
+        tmiss = time.missing_mask()
+        tnon = time.nonnum_mask()
+        hmiss = {n: headings[n].missing_mask() for n in names}
+        hnon = {n: headings[n].nonnum_mask() for n in names}
+        # Rows with nothing at all in the used columns are blank lines, not rejected data.
+        blank = tmiss.copy()
+        for n in names:
+            blank &= hmiss[n]
+        blank_rows = int(np.count_nonzero(blank))
+        valid_t = np.isfinite(t)
+        kind_masks: dict[str, np.ndarray] = {
+            K_MISSING: tmiss & ~blank,
+            K_NONNUM: tnon & ~tmiss,
+            K_NONFINITE: ~valid_t & ~tmiss & ~tnon,
+        }
+        if truncated_row is not None:
+            valid_t[truncated_row] = False
+            for m in kind_masks.values():
+                m[truncated_row] = False
+            rejected.add(K_TRUNC, int(line_of(np.asarray([truncated_row]))[0]))
+        by_column[time_name] = {k: int(np.count_nonzero(m)) for k, m in kind_masks.items()}
+        ok_h: dict[str, np.ndarray] = {}
+        range_any = np.zeros(n_rows, dtype=bool)
+        for n in names:
+            v = hv[n]
+            miss = hmiss[n] & valid_t
+            non = hnon[n] & valid_t & ~miss
+            with np.errstate(invalid="ignore"):
+                inrange = (v >= 0.0) & (v <= 360.0)
+            out = valid_t & ~miss & ~non & ~inrange
+            ok_h[n] = valid_t & inrange
+            kind_masks[K_MISSING] |= miss
+            kind_masks[K_NONNUM] |= non
+            range_any |= out
+            by_column[n] = {
+                K_MISSING: int(np.count_nonzero(miss)),
+                K_NONNUM: int(np.count_nonzero(non)),
+                K_RANGE: int(np.count_nonzero(out)),
+            }
+        kind_masks[K_RANGE] = range_any
+        # Say which columns the bad values were in, and show one bad text, in the sentences.
+        for kind in (K_MISSING, K_NONNUM, K_RANGE, K_NONFINITE):
+            parts = [f"time column {time_name!r}"] if by_column[time_name].get(kind) else []
+            cols = [repr(c) for c in names if by_column[c].get(kind)]
+            if cols:
+                parts.append(("heading columns " if parts else "") + ", ".join(cols))
+            if parts:
+                notes[kind] = " in " + " and ".join(parts)
+        first_non = np.flatnonzero(kind_masks[K_NONNUM])
+        if first_non.size:
+            r = int(first_non[0])
+            for cv in [time, *headings.values()]:
+                if cv.nonnum is not None and cv.nonnum[r] and cv.text_at is not None:
+                    notes[K_NONNUM] += f", e.g. {_clip(cv.text_at(r))!r}"
+                    break
+        for kind, mask in kind_masks.items():
+            rows = np.flatnonzero(mask)
+            if rows.size:
+                rejected.add_many(kind, line_of(rows))
+
+        # Time order: sort what is out of order, drop exact duplicates (the first one is kept).
+        idx = np.flatnonzero(valid_t)
+        tv = t[idx]
+        back = np.flatnonzero(tv[1:] < tv[:-1]) + 1
+        if back.size:
+            rejected.add_many(K_UNSORTED, line_of(idx[back]))
+            order = np.argsort(tv, kind="stable")
+            idx = idx[order]
+            tv = tv[order]
+        dup = np.flatnonzero(tv[1:] == tv[:-1]) + 1
+        if dup.size:
+            rejected.add_many(K_DUP, np.sort(line_of(idx[dup])))
+            keep = np.ones(idx.size, dtype=bool)
+            keep[dup] = False
+            idx = idx[keep]
+        used = np.zeros(n_rows, dtype=bool)
+        channels = []
+        for n in names:
+            sel = idx[ok_h[n][idx]]
+            used[sel] = True
+            h = hv[n][sel]
+            h[h == 360.0] = 0.0  # fancy indexing made a copy: safe to change
+            tc = t[sel]
+            tc.flags.writeable = False
+            channels.append(Channel(n, tc, h, time.kind))
+        lines_used = int(np.count_nonzero(used))
+    lines_read = n_rows - blank_rows + extra_rows_read
+    details["blank_lines"] = blank_rows
+    details["rejected_by_column"] = {
+        c: {k: v for k, v in d.items() if v} for c, d in by_column.items() if any(d.values())
+    }
+    warnings.extend(warning_sentences(rejected, notes, unit))
+    if time.rollovers:
+        warnings.append(f"the time of day passed midnight {time.rollovers} time(s): 86400 s added each time")
+
+    summary = "; ".join(f"{c} {k}" for k, c in rejected.counts.items())
+    tail = f"{lines_read} data rows read" + (f"; rejected: {summary}" if summary else "")
+    if lines_used < 3:
+        raise HeadingImportError(label, f"fewer than 3 valid rows ({tail})")
+    kept = [ch for ch in channels if ch.count >= 3]
+    for ch in channels:
+        if ch.count < 3:
+            warnings.append(f"heading column {ch.name!r} dropped: only {ch.count} valid values")
+    if len(kept) < min(min_headings, len(channels)):
+        short = next(ch.name for ch in channels if ch.count < 3)
+        raise HeadingImportError(label, f"fewer than 3 valid rows in heading column {short!r} ({tail})")
+    return FileImport(
+        file=file,
+        format=fmt,
+        channels=kept,
+        lines_read=lines_read,
+        lines_used=lines_used,
+        rejected=rejected,
+        details=details,
+        warnings=warnings,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Delimited text: sniffing
+# --------------------------------------------------------------------------------------------------
+
+HEAD_BYTES = 64 * 1024
+BLOCK_BYTES = 4 << 20  # pyarrow block: longer lines are refused with a clear message
+_PROFILE_ROWS = 500
+_DELIMS = {"\t": "tab", ";": "semicolon", ",": "comma"}
+_LINE_END = re.compile(rb"\r\n|\n|\r")
+
+
+@dataclass
+class _Line:
+    number: int  # physical, 1-based
+    start: int  # byte offset in the buffer
+    end: int  # byte offset of the line terminator
+    after: int  # byte offset of the next line
+    text: str
+
+
+@dataclass
+class _Sniff:
+    enc: TextEncoding
+    delimiter: str
+    decimal: str
+    names: list[str]
+    header_line: int | None
+    data_line: int  # physical line number of the first line given to pyarrow
+    data_offset: int  # its byte offset in the buffer
+    preamble: int
+    profiles: dict[str, ColumnProfile]
+    n_fields: int
+    details: dict[str, Any] = field(default_factory=dict)
+
+
+def _split_head(head: bytes, start: int, complete: bool, codec: str) -> tuple[list[_Line], int | None]:
+    """Lines of the sample; also the start offset of a cut last line (None when all are whole)."""
+    lines: list[_Line] = []
+    pos = start
+    number = 1
+    for m in _LINE_END.finditer(head, start):
+        lines.append(_Line(number, pos, m.start(), m.end(), ""))
+        pos = m.end()
+        number += 1
+    cut = None
+    if pos < len(head):
+        if complete:
+            lines.append(_Line(number, pos, len(head), len(head), ""))
+        else:
+            cut = pos
+    for ln in lines:
+        ln.text = head[ln.start : ln.end].decode(codec, errors="replace").replace("\x00", "")
+    return lines, cut
+
+
+def _fields(text: str, delimiter: str) -> list[str]:
+    try:
+        return next(csv.reader([text], delimiter=delimiter, quotechar='"', strict=False))
+    except (csv.Error, StopIteration):
+        return text.split(delimiter)
+
+
+def _value_like(cells: Sequence[str], decimal: str | None) -> int:
+    """How many cells hold a number or a time (``decimal`` None: either mark)."""
+    decs = (".", ",") if decimal is None else (decimal,)
+    return max(
+        sum(1 for c in cells if string_kind(c.strip(), d) in ("number", "datetime", "tod")) for d in decs
+    )
+
+
+def _has_text(cells: Sequence[str], decimal: str) -> bool:
+    return any(string_kind(c.strip(), decimal) == "text" for c in cells)
+
+
+def _sniff_delimiter(texts: list[str]) -> str | None:
+    """The delimiter giving the most consistent field count; then the one whose fields are values
+    ('12,5;13,25' splits consistently on both, but only ';' gives numbers); then tab, ';', ','."""
+    best: tuple[float, float, int, str] | None = None
+    for rank, d in enumerate(_DELIMS):
+        rows = [_fields(t, d) for t in texts]
+        counts = [len(r) for r in rows]
+        multi = [c for c in counts if c >= 2]
+        if not multi:
+            continue
+        mode = Counter(multi).most_common(1)[0][0]
+        support = sum(1 for c in counts if c == mode) / len(counts)
+        cells = [c for r in rows[:200] if len(r) == mode for c in r]
+        values = _value_like(cells, None) / len(cells) if cells else 0.0
+        score = (round(support, 1), round(values, 1), -rank, d)
+        if best is None or score > best:
+            best = score
+    return None if best is None else best[3]
+
+
+def _sniff_decimal(rows: list[list[str]]) -> str:
+    comma = dot = 0
+    for cells in rows:
+        for c in cells:
+            s = c.strip()
+            if _DECIMAL_COMMA_PY.match(s):
+                comma += 1
+            elif _DECIMAL_DOT_PY.match(s):
+                dot += 1
+    return "," if comma > dot else "."
+
+
+def _unique_names(raw: list[str], n: int) -> list[str]:
+    names: list[str] = []
+    for i in range(n):
+        base = raw[i].strip().strip('"').strip() if i < len(raw) else ""
+        base = base or f"col{i + 1}"
+        name, k = base, 2
+        while name in names:
+            name, k = f"{base}_{k}", k + 1
+        names.append(name)
+    return names
+
+
+def _sniff(
+    label: str,
+    head: bytes,
+    complete: bool,
+    enc: TextEncoding,
+    *,
+    delimiter: str | None,
+    decimal: str | None,
+    skip_rows: int | None,
+) -> _Sniff:
+    codec = "utf-8" if not enc.ascii_compatible else enc.codec  # non-ASCII ones were transcoded
+    start = enc.bom if enc.ascii_compatible else 0
+    lines, cut = _split_head(head, start, complete, codec)
+    skip = max(0, skip_rows or 0)
+    body = [ln for ln in lines[skip:] if ln.text.strip()]
+    if not body:
+        if cut is not None:
+            number = lines[-1].number + 1 if lines else 1
+            raise HeadingImportError(
+                label, f"line {number} is longer than {HEAD_BYTES // 1024} KB; not a delimited text file"
+            )
+        if skip and any(ln.text.strip() for ln in lines):
+            raise HeadingImportError(label, f"no lines left after skipping {skip} rows")
+        raise HeadingImportError(label, "empty file")
+    texts = [ln.text for ln in body[: _PROFILE_ROWS + 20]]
+
+    if delimiter is None:
+        delim = _sniff_delimiter(texts)
+        if delim is None:
+            raise HeadingImportError(
+                label, "only one column found: fields must be separated by comma, semicolon or tab"
+            )
+    else:
+        delim = delimiter
+
+    field_rows = [_fields(t, delim) for t in texts]
+    counts = [len(f) for f in field_rows]
+    multi = [c for c in counts if c >= 2]
+    if not multi:
+        raise HeadingImportError(label, f"only one column found with delimiter {_DELIMS.get(delim, delim)!r}")
+    # The commonest field count is the table's width; ties go to the wider one.
+    freq = Counter(multi)
+    width = max(freq, key=lambda c: (freq[c], c))
+
+    # Find the first line of the table: skip a free-text preamble (unless the caller said how much).
+    b = 0
+    if skip_rows is None:
+        while b < len(counts):
+            if counts[b] == width:
+                break
+            nxt = b + 1 < len(field_rows) and counts[b + 1] == width and _value_like(field_rows[b + 1], None)
+            if counts[b] >= 2 and nxt and _value_like(field_rows[b], None) == 0:
+                break  # a header right above the data but with a different count: checked below
+            b += 1
+        if b == len(counts):
+            b = 0
+    first = field_rows[b]
+    dec = decimal
+    data_rows_for_decimal = [
+        r for r, c in zip(field_rows[b + 1 :], counts[b + 1 :], strict=True) if c == width
+    ]
+    if dec is None:
+        dec = "." if delim == "," else _sniff_decimal(data_rows_for_decimal or [first])
+    ref_vl = Counter(_value_like(r, dec) for r in data_rows_for_decimal[:50]).most_common(1)
+    ref = ref_vl[0][0] if ref_vl else 0
+    vl_first = _value_like(first, dec)
+    # A header has text where the data rows have values; a data row with a gap has no text.
+    is_header = (vl_first < ref and _has_text(first, dec)) or (
+        vl_first == 0 and any(c.strip() for c in first)
+    )
+    header_line = body[b].number if is_header else None
+    if is_header:
+        raw_names = list(first)
+        while len(raw_names) > width and not raw_names[-1].strip():
+            raw_names.pop()  # "t,ts,rs," over rows of 3 fields
+        if len(raw_names) > width:
+            raise HeadingImportError(
+                label,
+                f"the header names {len(raw_names)} columns ({', '.join(n.strip() for n in raw_names)}) "
+                f"but the data rows have {width} fields",
+                body[b].number,
+            )
+        names = _unique_names(raw_names, width)
+        data_idx = b + 1
+    else:
+        names = _unique_names([], width)
+        data_idx = b
+    data_lines = body[data_idx:]
+    if not data_lines:
+        if cut is not None:
+            number = lines[-1].number + 1 if lines else 1
+            raise HeadingImportError(
+                label, f"line {number} is longer than {HEAD_BYTES // 1024} KB; not a delimited text file"
+            )
+        raise HeadingImportError(label, "header only, no data rows")
+
+    # Profile the columns on the first data rows with the table's width.
+    cells: list[list[str]] = [[] for _ in names]
+    cell_lines: list[int] = []
+    for ln, row, c in zip(body[data_idx:], field_rows[data_idx:], counts[data_idx:], strict=False):
+        if c != width:
+            continue
+        cell_lines.append(ln.number)
+        for i in range(width):
+            cells[i].append(row[i])
+        if len(cell_lines) >= _PROFILE_ROWS:
+            break
+    profiles = {n: profile_cells(n, cells[i], cell_lines, dec) for i, n in enumerate(names)}
+
+    # pyarrow starts right after the header (blank lines included, so its row numbers stay physical).
+    if header_line is not None:
+        data_line = body[b].number + 1
+        data_offset = body[b].after
+    else:
+        data_line = body[b].number
+        data_offset = body[b].start
+    preamble = body[b].number - 1
+    return _Sniff(
+        enc=enc,
+        delimiter=delim,
+        decimal=dec,
+        names=names,
+        header_line=header_line,
+        data_line=data_line,
+        data_offset=data_offset,
+        preamble=preamble,
+        profiles=profiles,
+        n_fields=width,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Delimited text: reading
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Invalid:
+    number: int | None  # 1-based row number in the stream given to pyarrow
+    text: str
+    actual: int
+
+
+def _normalize_delimiter(label: str, delimiter: str | None) -> str | None:
+    if delimiter is None:
+        return None
+    alias = {"tab": "\t", "\\t": "\t", "comma": ",", "semicolon": ";", "semi": ";"}
+    d = alias.get(delimiter.strip().lower(), delimiter) if delimiter.strip() else delimiter
+    if len(d) != 1 or d in '\r\n"':
+        raise HeadingImportError(label, f"unusable delimiter {delimiter!r}; use comma, semicolon or tab")
+    return d
+
+
+def _open_buffer(label: str, path: Path) -> tuple[Any, int, Any]:
+    """Open the file read-only: (bytes-like view of it, size, closer)."""
+    try:
+        f = open(path, "rb")  # kept open for the memory map's lifetime
+    except FileNotFoundError:
+        raise HeadingImportError(label, "file not found") from None
+    except IsADirectoryError:
+        raise HeadingImportError(label, "is a folder, not a file") from None
+    except PermissionError:
+        raise HeadingImportError(label, "permission denied") from None
+    except OSError as exc:
+        raise HeadingImportError(label, f"cannot open: {exc.strerror or exc}") from None
+    try:
+        size = os.fstat(f.fileno()).st_size
+        if size > 0:
+            try:
+                mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+            except (OSError, ValueError):
+                mm = None
+            if mm is not None:
+
+                def close_mm() -> None:
+                    with contextlib.suppress(BufferError):
+                        mm.close()  # fails while pyarrow still holds a view; GC then closes it
+                    f.close()
+
+                return mm, size, close_mm
+        data = f.read()  # special files or empty files: plain read
+        f.close()
+        return data, len(data), lambda: None
+    except OSError as exc:
+        f.close()
+        raise HeadingImportError(label, f"cannot read: {exc.strerror or exc}") from None
+
+
+def _find_long_line(data: Any, start: int, limit: int) -> tuple[int, int] | None:
+    """(number of lines before, length) of the first line longer than ``limit`` bytes from ``start``."""
+    arr = np.frombuffer(data, dtype=np.uint8)
+    chunk = 16 << 20
+    lines_before = 0
+    last_nl = start - 1
+    pos = start
+    while pos < arr.size:
+        block = arr[pos : pos + chunk]
+        nl = np.flatnonzero(block == 10) + pos
+        if nl.size:
+            prev = np.concatenate(([last_nl], nl[:-1]))
+            long = np.flatnonzero(nl - prev - 1 > limit)
+            if long.size:
+                k = int(long[0])
+                return lines_before + k, int(nl[k] - prev[k] - 1)
+            lines_before += nl.size
+            last_nl = int(nl[-1])
+        pos += chunk
+    if arr.size - last_nl - 1 > limit:
+        return lines_before, int(arr.size - last_nl - 1)
+    return None
+
+
+def _arrow_read(
+    source: Any,
+    sn: _Sniff,
+    include: list[str],
+    types: dict[str, pa.DataType],
+    *,
+    threads: bool,
+) -> tuple[pa.Table, list[_Invalid]]:
+    invalid: list[_Invalid] = []
+
+    def on_invalid(row: Any) -> str:
+        invalid.append(_Invalid(row.number, row.text or "", row.actual_columns))
+        return "skip"
+
+    table = pacsv.read_csv(
+        source,
+        read_options=pacsv.ReadOptions(
+            column_names=sn.names, use_threads=threads, block_size=BLOCK_BYTES, encoding="utf8"
+        ),
+        parse_options=pacsv.ParseOptions(
+            delimiter=sn.delimiter,
+            quote_char='"',
+            double_quote=True,
+            escape_char=False,
+            newlines_in_values=False,
+            ignore_empty_lines=False,  # blank lines stay as empty rows: row numbers stay physical
+            invalid_row_handler=on_invalid,
+        ),
+        convert_options=pacsv.ConvertOptions(
+            include_columns=include,
+            column_types=types,
+            decimal_point=sn.decimal,
+            null_values=list(NULL_STRINGS),
+            strings_can_be_null=True,
+            quoted_strings_can_be_null=True,
+        ),
+    )
+    return table, invalid
+
+
+def _is_ascii(view: memoryview) -> bool:
+    """True when every byte is below 128 (one vectorised pass, no copy)."""
+    if len(view) == 0:
+        return True
+    return int(np.frombuffer(view, dtype=np.uint8).max()) < 128
+
+
+def _is_long_line_error(exc: Exception) -> bool:
+    msg = str(exc).lower()
+    return "straddl" in msg or "block size" in msg
+
+
+def read_delimited(
+    path: str | os.PathLike[str],
+    *,
+    time: str | None = None,
+    columns: list[str] | None = None,
+    encoding: str | None = None,
+    delimiter: str | None = None,
+    decimal: str | None = None,
+    skip_rows: int | None = None,
+    min_headings: int = 2,
+) -> FileImport:
+    """Read a comma/semicolon/tab separated file into one Channel per heading column.
+
+    Encoding, delimiter, decimal mark, header and column roles are detected unless given.
+    ``min_headings`` (default 2: TS and RS) may be lowered when the other heading comes from
+    another file. Raises only HeadingImportError.
+    """
+    p = Path(path)
+    label = p.name or str(p)
+    try:
+        return _read_delimited(p, label, time, columns, encoding, delimiter, decimal, skip_rows, min_headings)
+    except HeadingImportError:
+        raise
+    except MemoryError:
+        raise HeadingImportError(label, "not enough memory to read this file") from None
+    except Exception as exc:  # a reader may only raise HeadingImportError
+        raise HeadingImportError(
+            label, f"unexpected error while reading ({type(exc).__name__}: {exc})"
+        ) from exc
+
+
+def _read_delimited(
+    p: Path,
+    label: str,
+    time: str | None,
+    columns: list[str] | None,
+    encoding: str | None,
+    delimiter: str | None,
+    decimal: str | None,
+    skip_rows: int | None,
+    min_headings: int,
+) -> FileImport:
+    delim = _normalize_delimiter(label, delimiter)
+    if decimal is not None and decimal not in (".", ","):
+        raise HeadingImportError(label, f"unusable decimal mark {decimal!r}; use '.' or ','")
+    if delim is not None and decimal == "," and delim == ",":
+        raise HeadingImportError(label, "decimal comma needs a delimiter other than comma")
+    data, size, close = _open_buffer(label, p)
+    try:
+        if size == 0:
+            raise HeadingImportError(label, "empty file")
+        head_raw = bytes(data[:HEAD_BYTES])
+        complete = size <= HEAD_BYTES
+        try:
+            enc = detect_encoding(head_raw, complete=complete, given=encoding)
+        except LookupError:
+            raise HeadingImportError(label, f"unknown encoding {encoding!r}") from None
+        what = magic_kind(head_raw) if not enc.bom else None
+        if what is not None:
+            raise HeadingImportError(label, f"binary data, not a text file ({what})")
+        if enc.ascii_compatible:
+            if control_ratio(head_raw[enc.bom :]) > BINARY_CONTROL_RATIO:
+                raise HeadingImportError(label, "binary data, not a text file")
+            buf = data
+        else:
+            # UTF-16/32: transcode once to UTF-8 (in chunks) so lines can be split on bytes.
+            recoder = Utf8Recoder(memoryview(data)[enc.bom :], enc.codec)
+            buf = b"".join(iter(lambda: recoder.read(Utf8Recoder.CHUNK), b""))
+            del recoder
+            if not buf.strip():
+                raise HeadingImportError(label, "empty file")
+            if control_ratio(bytes(buf[:HEAD_BYTES])) > BINARY_CONTROL_RATIO:
+                raise HeadingImportError(label, "binary data, not a text file")
+        if not enc.ascii_compatible:
+            head, complete = bytes(buf[:HEAD_BYTES]), len(buf) <= HEAD_BYTES
+        else:
+            head = head_raw
+        sn = _sniff(label, head, complete, enc, delimiter=delim, decimal=decimal, skip_rows=skip_rows)
+        roles = choose_roles(
+            label, sn.names, sn.profiles, time=time, columns=columns, min_headings=min_headings
+        )
+        return _read_table(p, label, buf, sn, roles, min_headings)
+    finally:
+        close()
+
+
+def _read_table(p: Path, label: str, buf: Any, sn: _Sniff, roles: Roles, min_headings: int) -> FileImport:
+    include = [roles.time, *roles.headings] + ([roles.date] if roles.date else [])
+    fast_types: dict[str, pa.DataType] = {h: pa.float64() for h in roles.headings}
+    fast_types[roles.time] = pa.float64() if roles.time_format == "seconds" else pa.string()
+    if roles.date:
+        fast_types[roles.date] = pa.string()
+    view = memoryview(buf)[sn.data_offset :]
+    # pyarrow decodes the text of bad rows as UTF-8 for the row handler and cannot be told otherwise:
+    # bytes that are not ASCII (any encoding) go through a stream that recodes them to valid UTF-8.
+    raw_ok = _is_ascii(view)
+    codec = sn.enc.codec if sn.enc.ascii_compatible else "utf-8"
+
+    def source() -> Any:
+        if raw_ok:
+            return pa.BufferReader(pa.py_buffer(view))
+        return pa.PythonFile(Utf8Recoder(view, codec), mode="r")
+
+    parser = "fast"
+    table: pa.Table | None = None
+    invalid: list[_Invalid] = []
+    try:
+        try:
+            table, invalid = _arrow_read(source(), sn, include, fast_types, threads=True)
+            if invalid:
+                # Threaded parsing does not know the row numbers of bad rows: read again, serially.
+                parser = "fast (serial)"
+                table, invalid = _arrow_read(source(), sn, include, fast_types, threads=False)
+        except pa.ArrowException as exc:
+            if _is_long_line_error(exc):
+                raise
+            table = None
+        if table is None:
+            parser = "careful"
+            str_types = {c: pa.string() for c in include}
+            table, invalid = _arrow_read(source(), sn, include, str_types, threads=False)
+    except pa.ArrowException as exc:
+        if _is_long_line_error(exc):
+            found = _find_long_line(buf, sn.data_offset, BLOCK_BYTES // 4)
+            if found is not None:
+                before, length = found
+                raise HeadingImportError(
+                    label,
+                    f"line too long ({length / 1e6:.1f} MB); not a delimited text file?",
+                    sn.data_line + before,
+                ) from None
+            raise HeadingImportError(label, "a line is too long; not a delimited text file?") from None
+        raise HeadingImportError(label, f"cannot read as delimited text: {_clip(str(exc), 200)}") from None
+    return _build(p, label, buf, sn, roles, table, invalid, parser, min_headings)
+
+
+def _build(
+    p: Path,
+    label: str,
+    buf: Any,
+    sn: _Sniff,
+    roles: Roles,
+    table: pa.Table,
+    invalid: list[_Invalid],
+    parser: str,
+    min_headings: int,
+) -> FileImport:
+    n = table.num_rows
+    rejected = RejectCounter()
+    # Skipped rows (bad field count, whitespace-only lines) shift the table's rows against the lines.
+    gaps = sorted(iv.number for iv in invalid if iv.number is not None)
+    gap_rows = np.asarray(gaps, dtype=np.int64) - np.arange(len(gaps), dtype=np.int64) - 1
+    base = sn.data_line - 1
+
+    def line_of(rows: np.ndarray) -> np.ndarray:
+        rows = np.asarray(rows, dtype=np.int64)
+        return base + rows + 1 + np.searchsorted(gap_rows, rows, side="right")
+
+    # The last line without a line break and with too few fields was cut off while writing.
+    ends_nl = len(buf) > 0 and buf[len(buf) - 1 : len(buf)] in (b"\n", b"\r")
+    last_num = max((iv.number for iv in invalid if iv.number is not None), default=None)
+    tail_text = ""
+    if not ends_nl:
+        cut = max(buf.rfind(b"\n"), buf.rfind(b"\r")) + 1
+        tail_codec = sn.enc.codec if sn.enc.ascii_compatible else "utf-8"
+        tail_text = bytes(buf[cut:]).decode(tail_codec, errors="replace").strip()
+    extra = 0
+    tail_is_invalid = False
+    for iv in invalid:
+        if not iv.text.strip():
+            continue  # whitespace-only line: a blank line
+        extra += 1
+        line = base + iv.number if iv.number is not None else None
+        is_tail = iv.number == last_num and bool(tail_text) and iv.text.strip() == tail_text
+        tail_is_invalid |= is_tail
+        if is_tail and iv.actual < sn.n_fields:
+            rejected.add(K_TRUNC, line)
+        else:
+            rejected.add(K_FIELDS, line)
+
+    tcol = table.column(roles.time)
+    if roles.date:
+        tv = date_and_time_from_strings(table.column(roles.date), tcol)
+    elif pa.types.is_floating(tcol.type):
+        tv = seconds_time(ColumnValues(_to_numpy_f64(tcol)))
+    else:
+        tv = time_from_strings(tcol, roles.time_format, sn.decimal)
+    heads: dict[str, ColumnValues] = {}
+    for h in roles.headings:
+        col = table.column(h)
+        if pa.types.is_floating(col.type):
+            heads[h] = ColumnValues(_to_numpy_f64(col))
+        else:
+            heads[h] = numbers_from_strings(col, sn.decimal)
+    del table
+    # An unterminated last line with an empty or broken value was most likely cut off too.
+    truncated_row = None
+    if tail_text and not tail_is_invalid and n:
+        r = n - 1
+        cvs = [tv, *heads.values()]
+        flags = [bool(cv.missing_mask()[r]) or bool(cv.nonnum_mask()[r]) for cv in cvs]
+        if any(flags) and not all(bool(cv.missing_mask()[r]) for cv in cvs):
+            truncated_row = r
+
+    ts_guess, rs_guess = guess_roles(roles.headings)
+    details: dict[str, Any] = {
+        "encoding": sn.enc.label,
+        "encoding_detected": sn.enc.detected,
+        "delimiter": sn.delimiter,
+        "delimiter_name": _DELIMS.get(sn.delimiter, sn.delimiter),
+        "decimal": sn.decimal,
+        "header_row": sn.header_line,
+        "first_data_line": sn.data_line,
+        "skipped_lines": sn.preamble,
+        "columns": sn.names,
+        "time_column": roles.time,
+        "date_column": roles.date,
+        "heading_columns": roles.headings,
+        "ignored_columns": roles.ignored,
+        "roles": role_map(sn.names, roles),
+        "roles_from": {"time": roles.time_from, "headings": roles.headings_from},
+        "time_format": tv.fmt,
+        "time_kind": tv.kind,
+        "midnight_rollovers": tv.rollovers,
+        "parser": parser,
+        "guess": {"ts": ts_guess, "rs": rs_guess},
+    }
+    warnings: list[str] = []
+    return assemble(
+        file=str(p),
+        label=label,
+        fmt="delimited",
+        n_rows=n,
+        line_of=line_of,
+        time_name=roles.time,
+        time=tv,
+        headings=heads,
+        rejected=rejected,
+        extra_rows_read=extra,
+        details=details,
+        warnings=warnings,
+        min_headings=min_headings,
+        truncated_row=truncated_row,
+    )

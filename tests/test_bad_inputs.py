@@ -1,0 +1,211 @@
+"""Malformed inputs: the committed corpus (tests/data/bad/) and fuzzed bytes and mutations.
+
+Each corpus file goes through the top-level loader when it exists (heading_gui.io.loader.load_run),
+else straight to the delimited or Excel reader; NMEA files need the loader and are skipped without
+it. Whatever happens, only HeadingImportError may escape, its message names the file, and the file
+is left exactly as it was.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from heading_gui.io.delimited import read_delimited
+from heading_gui.io.excel import read_excel
+from heading_gui.io.model import FileImport, HeadingImportError
+
+BAD = Path(__file__).parent / "data" / "bad"
+EXPECTED: dict[str, dict[str, Any]] = json.loads((BAD / "EXPECTED.json").read_text(encoding="utf-8"))
+
+try:  # the loader is written in parallel; until it lands, use the readers directly
+    from heading_gui.io.loader import load_run
+except ImportError:
+    load_run = None
+
+
+def _load(path: Path) -> Any:
+    if load_run is not None:
+        return load_run([path])
+    if path.suffix.lower() in (".xlsx", ".xls", ".xlsm"):
+        return read_excel(path)
+    if path.suffix.lower() in (".nmea", ".log", ".nme"):
+        pytest.skip("NMEA files need heading_gui.io.loader")
+    return read_delimited(path)
+
+
+def _rejected_total(result: Any) -> int | None:
+    """Rejected rows in a FileImport or a LoadedRun (whatever shape its report has)."""
+    if isinstance(result, FileImport):
+        return result.rejected.total()
+    report = getattr(result, "report", None)
+    if callable(report):
+        report = report()
+    if isinstance(report, dict):
+        rej = report.get("rejected")
+        if isinstance(rej, dict):
+            return sum(int(v["count"]) if isinstance(v, dict) else int(v) for v in rej.values())
+    for attr in ("imports", "files", "file_imports"):
+        items = getattr(result, attr, None)
+        if isinstance(items, list | tuple) and items and all(isinstance(i, FileImport) for i in items):
+            return sum(i.rejected.total() for i in items)
+    return None
+
+
+def _fingerprint(path: Path) -> tuple[str, int]:
+    return hashlib.sha256(path.read_bytes()).hexdigest(), path.stat().st_mtime_ns
+
+
+def test_corpus_is_complete() -> None:
+    files = {p.name for p in BAD.iterdir() if p.is_file() and p.name != "EXPECTED.json"}
+    assert files == set(EXPECTED), "EXPECTED.json and tests/data/bad/ disagree; rerun make_bad_corpus.py"
+    assert len(files) >= 30
+    assert all(p.stat().st_size < 100_000 for p in BAD.iterdir())
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_corpus_file(name: str) -> None:
+    path = BAD / name
+    expect = EXPECTED[name]
+    before = _fingerprint(path)
+    try:
+        result = _load(path)
+    except HeadingImportError as exc:
+        message = str(exc)
+        assert path.name in message, f"message does not name the file: {message}"
+        assert expect["outcome"] == "error", f"{name}: unexpected error: {message}"
+        wanted = expect["contains"]
+        wanted = [wanted] if isinstance(wanted, str) else wanted
+        assert any(w in message for w in wanted), f"{name}: {message!r} lacks any of {wanted}"
+        assert "unexpected error" not in message
+    else:
+        assert expect["outcome"] == "ok", f"{name}: loaded, but expected an error with {expect['contains']!r}"
+        total = _rejected_total(result)
+        if total is not None:
+            assert total >= expect["dropped_at_least"], f"{name}: only {total} rows rejected"
+    finally:
+        assert _fingerprint(path) == before, f"{name} was modified"
+
+
+# ----------------------------------------------------------------------------------------------
+# Fuzzing: random bytes and mutations of valid files
+# ----------------------------------------------------------------------------------------------
+
+VALID_CSV = (
+    "t,ts,rs\n"
+    + "".join(f"{i * 0.1:.1f},{(100 + i * 0.5) % 360:.2f},{(100.3 + i * 0.5) % 360:.2f}\n" for i in range(30))
+).encode()
+
+
+def _valid_xlsx() -> bytes:
+    import openpyxl
+
+    wb = openpyxl.Workbook()
+    ws = wb.active
+    ws.append(["t", "ts", "rs"])
+    for i in range(20):
+        ws.append([i * 0.1, 100 + i, 101 + i])
+    buf = io.BytesIO()
+    wb.save(buf)
+    return buf.getvalue()
+
+
+VALID_XLSX = _valid_xlsx()
+_TMP = tempfile.TemporaryDirectory(prefix="heading_fuzz_")
+FUZZ_DIR = Path(_TMP.name)
+
+
+def _check_reader(reader: Any, data: bytes, suffix: str) -> None:
+    path = FUZZ_DIR / f"fuzz{suffix}"
+    path.write_bytes(data)
+    try:
+        reader(path)
+    except HeadingImportError as exc:
+        assert path.name in str(exc)
+        # The readers' catch-all turns bugs into this message: a fuzz hit is still a bug.
+        assert "unexpected error" not in str(exc), str(exc)
+
+
+@st.composite
+def mutated(draw: st.DrawFn, base: bytes) -> bytes:
+    data = bytearray(base)
+    for _ in range(draw(st.integers(1, 6))):
+        op = draw(st.sampled_from(["flip", "truncate", "dup_line", "junk", "delete"]))
+        if not data:
+            break
+        pos = draw(st.integers(0, len(data) - 1))
+        if op == "flip":
+            data[pos] ^= draw(st.integers(1, 255))
+        elif op == "truncate":
+            del data[pos:]
+        elif op == "dup_line":
+            start = data.rfind(b"\n", 0, pos) + 1
+            end = data.find(b"\n", pos)
+            end = len(data) if end < 0 else end + 1
+            data[start:start] = data[start:end]
+        elif op == "junk":
+            data[pos:pos] = draw(st.binary(min_size=1, max_size=40))
+        else:
+            del data[pos : pos + draw(st.integers(1, 50))]
+    return bytes(data)
+
+
+def _xlsx_with_mutated_sheet(sheet_mutation: bytes) -> bytes:
+    """Rebuild the valid workbook with the sheet XML replaced, so openpyxl parses broken XML."""
+    src = zipfile.ZipFile(io.BytesIO(VALID_XLSX))
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w") as z:
+        for item in src.infolist():
+            data = sheet_mutation if item.filename == "xl/worksheets/sheet1.xml" else src.read(item)
+            z.writestr(item, data)
+    return out.getvalue()
+
+
+SHEET_XML = zipfile.ZipFile(io.BytesIO(VALID_XLSX)).read("xl/worksheets/sheet1.xml")
+
+FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@FUZZ
+@given(st.binary(max_size=2000))
+def test_random_bytes_delimited(data: bytes) -> None:
+    _check_reader(read_delimited, data, ".csv")
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.binary(max_size=2000))
+def test_random_bytes_excel(data: bytes) -> None:
+    _check_reader(read_excel, data, ".xlsx")
+
+
+@FUZZ
+@given(mutated(VALID_CSV))
+def test_mutated_csv(data: bytes) -> None:
+    _check_reader(read_delimited, data, ".csv")
+
+
+@FUZZ
+@given(st.text(alphabet='0123456789.,;\t -:TZe+\nabc\r"', max_size=400))
+def test_csv_like_text(text: str) -> None:
+    _check_reader(read_delimited, ("t,ts,rs\n" + text).encode(), ".csv")
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated(VALID_XLSX))
+def test_mutated_xlsx_bytes(data: bytes) -> None:
+    _check_reader(read_excel, data, ".xlsx")
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated(SHEET_XML))
+def test_mutated_xlsx_sheet_xml(xml: bytes) -> None:
+    _check_reader(read_excel, _xlsx_with_mutated_sheet(xml), ".xlsx")
