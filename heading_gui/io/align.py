@@ -1,0 +1,443 @@
+"""Putting the TS and RS heading series on common epochs, and estimating their time offset.
+
+Headings are angles: they are interpolated on the unwrapped series (so that 359.9° -> 0.1° goes
+the short way round) and wrapped back into [0, 360). The faster sensor is interpolated onto the
+slower one's epochs, never across a gap and never outside its own span: an epoch without a valid
+pair of neighbours is dropped (and counted), not invented.
+
+Sign convention of the lag: ``lag_s`` is positive when the TS lags the RS, i.e. the TS reports at
+time t the heading the RS reported at t - lag (ts(t) ≈ rs(t - lag)). Applying it means shifting
+the TS time stamps by -lag. A lag belongs to the sensor under test, so it is applied only on
+request.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from .model import Channel
+
+__all__ = ["Aligned", "LagEstimate", "align", "estimate_lag", "interpolate_heading", "wrap180", "wrap360"]
+
+Epochs = Literal["slower", "ts", "rs"]
+_TIE = 0.01  # sample periods within 1 % count as the same rate
+_MAX_LAG_GRID = 1 << 17  # points of the uniform grid used for the cross-correlation
+_MAX_REFINE = 10_000  # epochs used in the golden-section refinement
+_MAX_STD = 50_000  # epochs used for std_at_lag / std_at_zero
+_MIN_GRID_S = 0.1  # the rate correlation needs no finer grid: the golden-section search refines
+_LEVEL = 0.8  # the refined lag is the midpoint of the rate covariance's crossings of this level
+_RATE_SPAN_S = 0.5  # heading rates are differences over this span: the same low-pass on both sides
+
+
+def wrap180(x: np.ndarray | float) -> np.ndarray:
+    """Angle differences wrapped into [-180, 180)."""
+    return np.mod(np.asarray(x, dtype=np.float64) + 180.0, 360.0) - 180.0
+
+
+def wrap360(x: np.ndarray) -> np.ndarray:
+    """Angles into [0, 360): np.mod alone returns 360.0 for tiny negative inputs."""
+    r = np.mod(x, 360.0)
+    return np.where(r >= 360.0, 0.0, r)
+
+
+def _unwrap(h: np.ndarray) -> np.ndarray:
+    """Unwrap headings in degrees (np.unwrap with period=360, without its overhead)."""
+    if h.size < 2:
+        return h.astype(np.float64, copy=True)
+    d = np.diff(h)
+    d -= 360.0 * np.round(d / 360.0)
+    out = np.empty(h.size)
+    out[0] = h[0]
+    np.cumsum(d, out=out[1:])
+    out[1:] += h[0]
+    return out
+
+
+def _median_period(t: np.ndarray) -> float:
+    """Median sample period (from at most ~20 000 intervals: plenty, and fast on long records)."""
+    if t.size < 2:
+        return float("inf")
+    d = np.diff(t)
+    return float(np.median(d[:: max(1, d.size // 20_000)]))
+
+
+def interpolate_heading(
+    t_new: np.ndarray, t: np.ndarray, heading: np.ndarray, max_gap: float, unwrapped: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Heading at ``t_new`` from the series (t, heading), wrap-safe.
+
+    Returns (values in [0, 360), valid, reason) where reason is 0 valid, 1 outside the series'
+    span, 2 the bracketing samples are more than ``max_gap`` apart. Exact time matches are always
+    valid. Invalid values are NaN.
+    """
+    t_new = np.asarray(t_new, dtype=np.float64)
+    u = _unwrap(heading) if unwrapped is None else unwrapped
+    n = t.size
+    reason = np.zeros(t_new.size, dtype=np.int8)
+    if n == 0:
+        reason[:] = 1
+        return np.full(t_new.size, np.nan), np.zeros(t_new.size, dtype=bool), reason
+    if n == 1:
+        exact = t_new == t[0]
+        reason[~exact] = 1
+        return np.where(exact, wrap360(u[0]), np.nan), exact, reason
+    # one binary search, then the linear interpolation by hand (np.interp would search again)
+    i = np.clip(np.searchsorted(t, t_new, side="right") - 1, 0, n - 2)
+    t0, t1 = t[i], t[i + 1]
+    outside = (t_new < t[0]) | (t_new > t[-1])
+    span = t1 - t0
+    exact = (t_new == t0) | (t_new == t1)
+    gap = ~exact & ~outside & (span > max_gap)
+    reason[outside] = 1
+    reason[gap] = 2
+    valid = reason == 0
+    u0 = u[i]
+    values = u0 + (u[i + 1] - u0) * ((t_new - t0) / span)
+    values = wrap360(values)
+    values[~valid] = np.nan
+    return values, valid, reason
+
+
+def _gaps(t: np.ndarray, max_gap: float, sensor: str) -> list[dict[str, Any]]:
+    d = np.diff(t)
+    idx = np.flatnonzero(d > max_gap)
+    return [
+        {"start": float(t[i]), "end": float(t[i + 1]), "duration": float(d[i]), "sensor": sensor}
+        for i in idx.tolist()
+    ]
+
+
+@dataclass(frozen=True, eq=False)
+class Aligned:
+    """TS and RS headings on common epochs ``t`` (in the RS time frame when a lag was applied)."""
+
+    t: np.ndarray
+    ts: np.ndarray
+    rs: np.ndarray
+    epochs: Literal["ts", "rs"]
+    dropped: dict[str, int] = field(default_factory=dict)
+    gaps: list[dict[str, Any]] = field(default_factory=list)
+    details: dict[str, Any] = field(default_factory=dict)
+
+
+def align(
+    ts: Channel, rs: Channel, *, epochs: Epochs = "slower", max_gap: float | None = None, lag: float = 0.0
+) -> Aligned:
+    """Put TS and RS on common epochs (by default the slower sensor's; the faster is interpolated).
+
+    ``max_gap`` (seconds; default twice the slower sensor's median sample period): no
+    interpolation across a longer gap, and gaps longer than this are reported. ``lag`` (seconds,
+    positive when the TS lags): the TS time stamps are shifted by -lag first.
+    """
+    if epochs not in ("slower", "ts", "rs"):
+        raise ValueError(f"epochs must be 'slower', 'ts' or 'rs' (got {epochs!r})")
+    if ts.time_kind != rs.time_kind:
+        raise ValueError(f"cannot align {ts.name} ({ts.time_kind} time) with {rs.name} ({rs.time_kind} time)")
+    t_ts = ts.t - lag if lag else ts.t
+    p_ts, p_rs = _median_period(t_ts), _median_period(rs.t)
+    if epochs == "slower":
+        tie = abs(p_ts - p_rs) <= _TIE * max(p_ts, p_rs)
+        # on a tie keep the TS samples as they are: it is the sensor under test
+        which: Literal["ts", "rs"] = "ts" if tie or p_ts > p_rs else "rs"
+    else:
+        which = epochs
+    slower = max(p_ts, p_rs)
+    if max_gap is None:
+        max_gap = 2.0 * slower if np.isfinite(slower) else float("inf")
+    gaps = _gaps(t_ts, max_gap, "ts") + _gaps(rs.t, max_gap, "rs")
+    gaps.sort(key=lambda g: g["start"])
+    details: dict[str, Any] = {
+        "periods_s": {"ts": p_ts, "rs": p_rs},
+        "max_gap_s": max_gap,
+        "lag_applied_s": float(lag),
+    }
+    if t_ts.size == rs.t.size and np.array_equal(t_ts, rs.t):
+        details["interpolated"] = None
+        details["identical_stamps"] = True
+        return Aligned(t_ts.copy(), ts.heading.copy(), rs.heading.copy(), which, {}, gaps, details)
+    details["identical_stamps"] = False
+    if which == "rs":
+        t, own = rs.t, rs.heading
+        other, valid, reason = interpolate_heading(t, t_ts, ts.heading, max_gap)
+        details["interpolated"] = "ts"
+    else:
+        t, own = t_ts, ts.heading
+        other, valid, reason = interpolate_heading(t, rs.t, rs.heading, max_gap)
+        details["interpolated"] = "rs"
+    n_out = int(np.count_nonzero(reason == 1))
+    n_gap = int(np.count_nonzero(reason == 2))
+    dropped = {"outside_span": n_out, "in_gap": n_gap}
+    if n_out + n_gap:
+        t, own, other = t[valid], own[valid], other[valid]
+    else:
+        t, own = t.copy(), own.copy()
+    out_ts, out_rs = (other, own) if which == "rs" else (own, other)
+    return Aligned(t, out_ts, out_rs, which, dropped, gaps, details)
+
+
+@dataclass(frozen=True)
+class LagEstimate:
+    """Time offset between TS and RS; ``lag_s`` > 0 when the TS lags (None: not observable)."""
+
+    lag_s: float | None
+    std_at_lag: float | None  # std of the wrapped TS - RS differences with the lag applied
+    std_at_zero: float | None  # ... without it
+    correlation: float | None  # normalised cross-correlation of the heading rates at the peak
+    observable: bool = False
+    note: str = ""
+    window_s: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "lag_s": self.lag_s,
+            "std_at_lag": self.std_at_lag,
+            "std_at_zero": self.std_at_zero,
+            "correlation": self.correlation,
+            "observable": self.observable,
+            "note": self.note,
+            "window_s": self.window_s,
+        }
+
+
+class _Pair:
+    """Wrapped differences TS - RS on (up to ``limit`` of) the slower sensor's epochs, for a trial lag."""
+
+    def __init__(
+        self,
+        ts: Channel,
+        rs: Channel,
+        max_gap: float,
+        limit: int | None,
+        periods: tuple[float, float],
+        unwrapped: tuple[np.ndarray, np.ndarray],
+    ) -> None:
+        self.ts_slower = periods[0] >= periods[1]
+        slow, fast = (ts, rs) if self.ts_slower else (rs, ts)
+        step = max(1, slow.t.size // limit) if limit else 1
+        self.t = slow.t[::step]
+        self.h = slow.heading[::step]
+        self.ft, self.fh = fast.t, fast.heading
+        self.fu = unwrapped[1] if self.ts_slower else unwrapped[0]
+        self.max_gap = max_gap
+
+    def diffs(self, lag: float) -> np.ndarray:
+        # ts(t) ≈ rs(t - lag): on RS epochs compare ts(t + lag) with rs(t), on TS ones ts(t) with rs(t - lag)
+        shift = lag if not self.ts_slower else -lag
+        other, valid, _ = interpolate_heading(self.t + shift, self.ft, self.fh, self.max_gap, self.fu)
+        d = self.h[valid] - other[valid] if self.ts_slower else other[valid] - self.h[valid]
+        return wrap180(d)
+
+    def std(self, lag: float) -> float:
+        d = self.diffs(lag)
+        return float(np.std(d)) if d.size > 1 else float("nan")
+
+
+def estimate_lag(
+    ts: Channel,
+    rs: Channel,
+    *,
+    max_lag: float | None = None,
+    max_gap: float | None = None,
+    min_correlation: float = 0.5,
+    refine: bool = True,
+) -> LagEstimate:
+    """Estimate the TS-RS time offset from the cross-correlation of the heading rates.
+
+    The rates are first differences of the unwrapped headings on a common uniform grid (at the
+    faster rate, coarsened for very long records), correlated by FFT within ±``max_lag`` (default
+    the smaller of 10 s and 5 % of the common span); the peak is refined by parabolic interpolation
+    and then by a golden-section search minimising the variance of the wrapped differences. Without
+    turns (rates no more than noise) the lag is reported as not observable.
+    """
+    p_ts, p_rs = _median_period(ts.t), _median_period(rs.t)
+    if max_gap is None:
+        max_gap = 2.0 * max(p_ts, p_rs)
+    # the spread of the differences is a diagnostic: 50 000 epochs pin it down to 0.3 %
+    unwrapped = (_unwrap(ts.heading), _unwrap(rs.heading))
+    periods = (p_ts, p_rs)
+    pair_std = _Pair(ts, rs, max_gap, _MAX_STD, periods, unwrapped) if ts.count > 1 and rs.count > 1 else None
+    std0 = pair_std.std(0.0) if pair_std is not None else None
+
+    def nothing(note: str, window: float = 0.0, corr: float | None = None) -> LagEstimate:
+        return LagEstimate(None, None, std0, corr, False, note, window)
+
+    if not (ts.count > 3 and rs.count > 3):
+        return nothing("too few samples to estimate a lag")
+    a = max(float(ts.t[0]), float(rs.t[0]))
+    b = min(float(ts.t[-1]), float(rs.t[-1]))
+    span = b - a
+    if span <= 0:
+        return nothing("the TS and RS records do not overlap in time")
+    window = float(max_lag) if max_lag is not None else min(10.0, 0.05 * span)
+    dt = max(min(p_ts, p_rs), span / _MAX_LAG_GRID, _MIN_GRID_S)
+    n = int(span / dt) + 1
+    k_max = int(np.ceil(window / dt))
+    if n < 4 * k_max + 8 or k_max < 1:
+        return nothing("the records are too short for the lag search window", window)
+    grid = a + np.arange(n) * dt
+    # rates as differences over ~0.5 s: the same smoothing on both sides leaves the peak in place
+    # but lifts the turn signal above the sample-to-sample noise
+    m = max(1, round(_RATE_SPAN_S / dt))
+    if n <= m + 4 * k_max + 8:
+        return nothing("the records are too short for the lag search window", window)
+    rates = []
+    valid = np.ones(n - m, dtype=bool)
+    for ch, p, u in ((ts, p_ts, unwrapped[0]), (rs, p_rs, unwrapped[1])):
+        g = np.interp(grid, ch.t, u)
+        ok = np.ones(n, dtype=bool)
+        for gp in _gaps(ch.t, max(max_gap, 2.0 * p), ""):
+            ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
+        bad = np.concatenate(([0], np.cumsum(~ok)))
+        valid &= (bad[m + 1 :] - bad[: n - m]) == 0  # no invalid grid point within the difference
+        rates.append(g[m:] - g[:-m])
+    # the differences over m steps are smooth: every (m // 2)-th is enough for the coarse peak
+    q = max(1, m // 2)
+    r_ts, r_rs = (r[::q].copy() for r in rates)
+    valid = valid[::q]
+    dt *= q
+    k_max = int(np.ceil(window / dt))
+    for r in (r_ts, r_rs):
+        r[~valid] = 0.0
+        if valid.any():
+            r[valid] -= r[valid].mean()
+    e_ts, e_rs = float(np.dot(r_ts, r_ts)), float(np.dot(r_rs, r_rs))
+    if e_ts <= 0 or e_rs <= 0:
+        return nothing("the heading does not change: the lag is not observable", window)
+    # c[k] = sum_j r_ts[j + k] r_rs[j]: peaks at k = lag / dt when ts(t) ≈ rs(t - lag)
+    lags = np.arange(-k_max, k_max + 1)
+    c = _xcorr(r_ts, r_rs, k_max) / np.sqrt(e_ts * e_rs)
+    i = int(np.argmax(c))
+    corr = float(c[i])
+    if corr < min_correlation:
+        return nothing(
+            f"heading rates of TS and RS correlate at most {corr:.2f} (< {min_correlation}): "
+            "too few turns, the lag is not observable",
+            window,
+            corr,
+        )
+    if i == 0 or i == c.size - 1:
+        return nothing(f"the correlation peaks at the edge of the ±{window:g} s search window", window, corr)
+    c0, c1, c2 = c[i - 1], c[i], c[i + 1]
+    denom = c0 - 2 * c1 + c2
+    delta = 0.5 * (c0 - c2) / denom if denom < 0 else 0.0
+    lag = (lags[i] + float(np.clip(delta, -0.5, 0.5))) * dt
+    if refine:
+        lag = _refine_lag(ts, rs, unwrapped, (p_ts, p_rs), max_gap, a, b, window, lag, dt)
+    std_lag = pair_std.std(lag) if pair_std is not None else None
+    return LagEstimate(float(lag), std_lag, std0, corr, True, "", window)
+
+
+def _refine_lag(
+    ts: Channel,
+    rs: Channel,
+    unwrapped: tuple[np.ndarray, np.ndarray],
+    periods: tuple[float, float],
+    max_gap: float,
+    a: float,
+    b: float,
+    window: float,
+    lag: float,
+    coarse_dt: float,
+) -> float:
+    """Refine the lag to a small fraction of the sample period.
+
+    The covariance of the heading rates, C(k) = sum_j r_ts(t_j + k dt) r_rs(t_j), is computed at
+    whole steps of a fine grid around the coarse peak; the lag is the midpoint of the two points
+    where C falls to 80 % of its peak (linear interpolation between steps). C is symmetric about the
+    true lag (it is the rates' autocovariance, shifted), so the midpoint is unbiased wherever the
+    lag falls between grid points. Deliberately not the variance of the differences: linear
+    interpolation between noisy samples averages their noise, so that variance is smallest half a
+    sample period away from the true lag.
+    """
+    fine_dt = max(min(periods), (b - a) / _MAX_LAG_GRID)
+    k0 = round(lag / fine_dt)
+    lo, hi = a + window + 2 * coarse_dt, b - window - 2 * coarse_dt
+    grid = np.arange(lo, hi, fine_dt)
+    m = max(1, round(_RATE_SPAN_S / fine_dt))
+    n = grid.size - m
+    if n < 10 * (abs(k0) + 2):
+        return lag
+    u_ts, u_rs = unwrapped
+    rates, valid = [], np.ones(n, dtype=bool)
+    for ch, u, p in ((ts, u_ts, periods[0]), (rs, u_rs, periods[1])):
+        g = np.interp(grid, ch.t, u)
+        ok = np.ones(grid.size, dtype=bool)
+        for gp in _gaps(ch.t, max(max_gap, 2.0 * p), ""):
+            ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
+        bad = np.concatenate(([0], np.cumsum(~ok)))
+        valid &= (bad[m + 1 :] - bad[:n]) == 0
+        rates.append(g[m:] - g[:-m])
+    r_ts, r_rs = (np.where(valid, r - r[valid].mean(), 0.0) if valid.any() else r for r in rates)
+    cache: dict[int, float] = {}
+
+    k_lim = int(np.ceil(window / fine_dt))
+    if n <= 4 * k_lim + 8:
+        return lag
+    # a Hann taper on the RS stretch: without it the edges of a finite record make the covariance
+    # of a slowly swinging heading lopsided, which moves the level crossings
+    core = r_rs[2 * k_lim : n - 2 * k_lim] * np.hanning(n - 4 * k_lim)
+
+    def cov(k: int) -> float:
+        # the same RS stretch for every shift: a sum over a shrinking overlap would tilt the peak
+        # towards zero lag
+        if k not in cache:
+            cache[k] = float(np.dot(r_ts[2 * k_lim + k : n - 2 * k_lim + k], core))
+        return cache[k]
+
+    # climb to the peak, then walk down each side to the crossing of the level; the peak's width
+    # depends on the heading's spectrum (a slow swing gives a broad peak), so the walk is adaptive
+    k = k0
+    while abs(k) < k_lim and max(cov(k - 1), cov(k + 1)) > cov(k):
+        k = k - 1 if cov(k - 1) > cov(k + 1) else k + 1
+    peak = cov(k)
+    if peak <= 0 or abs(k) >= k_lim:
+        return lag
+    level = _LEVEL * peak
+    left, right = k, k
+    while cov(left - 1) > level:
+        left -= 1
+        if k - left > k_lim or left <= -2 * k_lim:
+            return lag
+    while cov(right + 1) > level:
+        right += 1
+        if right - k > k_lim or right >= 2 * k_lim:
+            return lag
+    # crossings of the level, by linear interpolation between the grid steps
+    x_left = left - 1 + (level - cov(left - 1)) / (cov(left) - cov(left - 1))
+    x_right = right + (cov(right) - level) / (cov(right) - cov(right + 1))
+    return float(0.5 * (x_left + x_right) * fine_dt)
+
+
+def _xcorr(a: np.ndarray, b: np.ndarray, k_max: int) -> np.ndarray:
+    """sum_j a[j + k] b[j] for k = -k_max..k_max: by FFT, or by dot products when the window is small."""
+    n = a.size
+    nfft = 1 << int(np.ceil(np.log2(n + k_max + 1)))
+    if (2 * k_max + 1) * n > 20 * nfft * np.log2(nfft):
+        cc = np.fft.irfft(np.fft.rfft(a, nfft) * np.conj(np.fft.rfft(b, nfft)), nfft)
+        return cc[np.arange(-k_max, k_max + 1) % nfft]
+    out = np.empty(2 * k_max + 1)
+    for i, k in enumerate(range(-k_max, k_max + 1)):
+        out[i] = np.dot(a[k:], b[: n - k]) if k >= 0 else np.dot(a[: n + k], b[-k:])
+    return out
+
+
+def _golden(f: Any, lo: float, hi: float, tol: float, max_iter: int = 40) -> float:
+    """Minimum of a unimodal function on [lo, hi] by golden-section search."""
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    f1, f2 = f(x1), f(x2)
+    for _ in range(max_iter):
+        if hi - lo <= tol:
+            break
+        if f1 <= f2:
+            hi, x2, f2 = x2, x1, f1
+            x1 = hi - g * (hi - lo)
+            f1 = f(x1)
+        else:
+            lo, x1, f1 = x1, x2, f2
+            x2 = lo + g * (hi - lo)
+            f2 = f(x2)
+    return 0.5 * (lo + hi)
