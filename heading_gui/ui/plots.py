@@ -1,0 +1,1230 @@
+"""Plot widgets of the main window (pyqtgraph). They only DRAW analysis results.
+
+Every number drawn comes from the result objects of :mod:`heading_gui.analysis`: the center c and
+the limits L*, L** from ``RunResult.criterion6``, σ̂_TS and the confidence limits from the
+``RunResult``, the densities from :func:`~heading_gui.analysis.kfactor.composition_pdf`, the Q-Q
+reference quantiles from :func:`~heading_gui.analysis.kfactor.composition_ppf` (scipy's normal
+when both models are normal). What is computed here is display only: histogram bins, decimation,
+which out-of-band samples to mark (|x − c| > L**, the same test the count criterion makes, so the
+marks agree with n++ exactly).
+
+pyqtgraph configuration
+    Importing this module sets ``pg.setConfigOptions(antialias=False, background='w',
+    foreground='k')`` unless the application already changed pyqtgraph's background/foreground
+    defaults (see :func:`heading_gui.ui.plots_common._configure_pyqtgraph`). Colours are the
+    Okabe-Ito colour-blind-safe palette (``plots_common.OKABE_ITO``/``COLORS``/``VERDICT_COLORS``).
+
+API (all widgets are QWidget subclasses; ``plot_widget`` is their ``pg.PlotWidget``,
+``plot_item`` its ``PlotItem``; ``save_png(path, width=None) -> Path`` writes the plot atomically):
+
+``DifferencePlot``
+    ``set_result(run_result | None, settings)``, ``set_time_mode("elapsed" | "clock")``,
+    ``time_mode`` (mode in effect: "clock" falls back to "elapsed" without ``series.epoch0``).
+    Signal ``trim_region_changed(float)``: new stabilization trim in seconds, emitted when the
+    user finishes dragging the trim line (``trim_line``, a movable vertical InfiniteLine).
+    ``set_trim_line(seconds)`` moves it without emitting.
+    Items: ``curve`` (PlotDataItem of x(t), peak-decimated, clipped to view), ``center_line``,
+    ``band_star_upper``/``band_star_lower`` (c ± L*), ``band_star_star_upper``/``band_star_star_lower``
+    (c ± L**) (horizontal InfiniteLines; ``.value()`` is the y), ``beyond_star`` (ScatterPlotItem of
+    samples with |x − c| > L*), ``beyond_star_star_only`` (L** < |x − c| <= L*), ``highlight_total``
+    (samples with |x − c| > L**), ``highlight_drawn``, ``highlight_capped`` (True when more than
+    ``max_highlight`` exist; then an even subset is drawn and the plot's tooltip says so),
+    ``trim_region`` (LinearRegionItem [0, trim_start]), ``excluded_regions`` (list of
+    LinearRegionItem), ``dead_zone_upper``/``dead_zone_lower`` (QGraphicsRectItems shading the
+    zone between the bands), ``vline``/``hline`` (crosshair), ``readout`` (QLabel above the plot:
+    "t = 01:23:45.6 (elapsed)   x = 0.0123°   nearest sample: …"; ``readout_text(t, y)`` builds it),
+    ``time_axis`` (TimeAxisItem), ``legend``.
+    Large series: one PlotDataItem with ``setDownsampling(auto=True, method="peak")`` and
+    ``setClipToView(True)`` after it is added, a width-1 cosmetic pen, no symbols,
+    ``skipFiniteCheck=True`` (the analysis drops non-finite samples), and one min/max pair per
+    pixel column (see ``_one_chunk_per_pixel``): 4.32 M samples repaint in ~20-30 ms offscreen.
+``HistogramPlot``
+    ``set_result(run_result | None, settings)``. ``bars`` (step curve), ``hist_edges``,
+    ``hist_density`` (normalised by all n samples, so the integral is the fraction inside the
+    shown range), ``n_outside``, ``model_curve`` (composition_pdf of the fitted model, centred at
+    x̄), ``normal_curve`` (normal with x̄ and s), vertical InfiniteLines ``center_line``,
+    ``band_star_upper``/``_lower``, ``band_star_star_upper``/``_lower``.
+``HeadingsPlot``
+    ``set_result(run_result | None, settings)``, ``set_time_mode(mode)``. ``ts_curve``,
+    ``rs_curve`` (NaN breaks at 0/360° wraps and excluded intervals), ``time_axis``.
+``QQPlot``
+    ``set_result(run_result | None, settings)``. ``points`` (PlotDataItem: x = model quantile,
+    y = sample quantile of x − x̄, at most ``MAX_QQ_POINTS``), ``identity_line``,
+    ``model_quantiles``, ``sample_quantiles`` (arrays).
+``OverviewPlot``
+    ``set_trial(trial | None)``. ``run_names``, ``verdict_labels`` (TextItems), ``verdict_texts()``
+    (their strings, e.g. ["GOOD", "UNDECIDED", "BAD"]), ``bars`` (σ̂_TS per run), ``error_bars``,
+    ``center_points``, ``sigma_max_line``, ``k_sigma_upper``/``k_sigma_lower`` (± K_TS·σ_max),
+    ``legend`` (in its own layout column right of the view). With more than 8 runs the verdict
+    labels turn vertical.
+``PlotPanel(QTabWidget)``
+    Tabs "Differences", "Histogram", "Headings", "Q-Q", "Overview"; attributes ``differences``,
+    ``histogram``, ``headings``, ``qq``, ``overview``. ``set_result(run_result | None, settings)``
+    (the Differences tab and the current tab update at once; other hidden tabs when first shown —
+    ``refresh_all()`` forces them), ``set_trial(trial | None)``, ``set_time_mode(mode)``,
+    ``current_plot()``, ``save_png(path, width=None)`` (the current tab's plot).
+    Signal ``trim_region_changed(float)`` (forwarded from the Differences tab). Switching between
+    the Differences and Headings tabs carries the visible time interval over.
+
+Empty states: ``set_result(None, …)`` shows "No run selected"; a result without ``series`` (not
+loaded) still draws its band lines and says "samples not loaded".
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6 import QtCore, QtGui, QtWidgets
+from PySide6.QtCore import Signal
+from scipy import stats
+
+from ..analysis.kfactor import composition_pdf, composition_ppf
+from ..analysis.results import RunResult, TrialResult, Verdict
+from ..analysis.settings import Settings
+from .plots_common import (
+    COLORS,
+    MAX_HIGHLIGHT_POINTS,
+    OKABE_ITO,
+    TIME_MODES,
+    VERDICT_COLORS,
+    VERDICT_SYMBOLS,
+    TimeAxisItem,
+    TimeMode,
+    break_wraps,
+    brush,
+    even_subset,
+    fmt_count,
+    fmt_value,
+    format_elapsed,
+    gap_connect,
+    is_non_decreasing,
+    pen,
+    qcolor,
+    save_pixmap_atomic,
+    unit_symbol,
+)
+
+__all__ = [
+    "MAX_HIGHLIGHT_POINTS",
+    "MAX_QQ_POINTS",
+    "DifferencePlot",
+    "HeadingsPlot",
+    "HistogramPlot",
+    "OverviewPlot",
+    "PlotPanel",
+    "QQPlot",
+]
+
+MAX_QQ_POINTS = 2000
+_LABEL_FILL = (255, 255, 255, 235)  # behind line labels, so they read over the dense trace
+_MODEL_NAMES = {"normal": "N", "uniform": "U"}
+
+
+def _line_label_opts(color: str, position: float, above: bool) -> dict[str, Any]:
+    # Both anchors equal: the label stays on its chosen side of the line whatever the view
+    # (pyqtgraph would otherwise flip it when the line crosses the view's middle, and the labels
+    # of two close lines would collide).
+    anchor = (1.0, 1.0) if above else (1.0, 0.0)
+    return {"position": position, "color": color, "fill": _LABEL_FILL, "anchors": [anchor, anchor]}
+
+
+def _vline_label_opts(color: str, position: float, right: bool = True) -> dict[str, Any]:
+    # Labels of the upper limits to the right, of the lower ones to the left: away from the bulk.
+    anchor = (0.0, 0.5) if right else (1.0, 0.5)
+    return {"position": position, "color": color, "fill": _LABEL_FILL, "anchors": [anchor, anchor]}
+
+
+def _trim_region() -> pg.LinearRegionItem:
+    reg = pg.LinearRegionItem(
+        (0.0, 0.0), movable=False, brush=brush(OKABE_ITO["grey"], 55), pen=pen(OKABE_ITO["grey"], 1)
+    )
+    reg.setZValue(-20)
+    # Horizontal text just right of t = 0, under the legend: the trimmed interval holds no samples, so
+    # the label never hides data (legends sit at the top left, the trim handle's label at the bottom).
+    pg.InfLineLabel(
+        reg.lines[0],
+        "trimmed (stabilization)",
+        position=0.78,
+        anchors=[(0, 0.5), (0, 0.5)],
+        color="#333333",
+        fill=_LABEL_FILL,
+    )
+    return reg
+
+
+def _excluded_region(a: float, b: float) -> pg.LinearRegionItem:
+    reg = pg.LinearRegionItem(
+        (a, b),
+        movable=False,
+        brush=brush(OKABE_ITO["reddish_purple"], 45),
+        pen=pen(OKABE_ITO["reddish_purple"], 1),
+    )
+    # Above the curve: the interval holds no samples, so the shading hides nothing and its label,
+    # written down the inside of its left edge, stays readable over a dense trace.
+    reg.setZValue(5)
+    pg.InfLineLabel(
+        reg.lines[0],
+        "excluded",
+        position=0.97,
+        rotateAxis=(1, 0),
+        anchors=[(1, 0), (1, 0)],
+        color="#6b2f55",
+        fill=_LABEL_FILL,
+    )
+    return reg
+
+
+def _one_chunk_per_pixel(item: pg.PlotDataItem) -> None:
+    """Peak decimation to one min/max pair per pixel column instead of pyqtgraph's five.
+
+    With method="peak" every chunk already draws its minimum and maximum, so one chunk per pixel
+    keeps the full envelope on screen; the default of five makes ten vertical strokes per
+    pixel, which costs about three times the paint time on a 4 M-sample series for the same
+    picture. "autoDownsampleFactor" is a PlotDataItem option without a setter in pyqtgraph 0.14.
+    """
+    if "autoDownsampleFactor" in item.opts:
+        item.opts["autoDownsampleFactor"] = 1.0
+
+
+def _legend_proxy_line(p: QtGui.QPen) -> pg.PlotDataItem:
+    """An empty curve that only lends its pen to a legend entry (InfiniteLines have no sample)."""
+    return pg.PlotDataItem(pen=p)
+
+
+def _legend_proxy_area(b: QtGui.QBrush) -> pg.BarGraphItem:
+    return pg.BarGraphItem(x=[0.0], height=[0.0], width=0.0, brush=b, pen=pg.mkPen(None))
+
+
+class _PlotBase(QtWidgets.QWidget):
+    """A PlotWidget with an optional one-line read-out above it; PNG export."""
+
+    def __init__(
+        self,
+        parent: QtWidgets.QWidget | None = None,
+        *,
+        axis_items: dict[str, pg.AxisItem] | None = None,
+        with_readout: bool = False,
+    ) -> None:
+        super().__init__(parent)
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.setContentsMargins(2, 2, 2, 2)
+        layout.setSpacing(2)
+        self.readout = QtWidgets.QLabel(" ")
+        self.readout.setTextInteractionFlags(QtCore.Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.readout.setVisible(with_readout)
+        layout.addWidget(self.readout)
+        self.plot_widget = pg.PlotWidget(axisItems=axis_items or {})
+        self.plot_item: pg.PlotItem = self.plot_widget.getPlotItem()
+        self.plot_item.showGrid(x=True, y=True, alpha=0.18)
+        self.plot_item.hideButtons()
+        for name in ("left", "bottom"):
+            # No "(x0.001)" scale factors: the unit is in the label and values stay as they are.
+            self.plot_item.getAxis(name).enableAutoSIPrefix(
+                False
+            )  # the "A" autorange button overlaps the axis labels in PNGs
+        layout.addWidget(self.plot_widget, 1)
+        self._result: RunResult | None = None
+        self._settings: Settings | None = None
+
+    def _add_legend(self, **kwargs: Any) -> pg.LegendItem:
+        """A legend in the view's top left corner, placed without pyqtgraph's anchor.
+
+        PlotItem.addLegend(offset=...) anchors the legend with a geometryChanged slot that reads the
+        ViewBox; when a plot widget is destroyed the ViewBox goes first and that slot raises
+        "Internal C++ object (ViewBox) already deleted" (pyqtgraph/pyqtgraph#2770). A legend
+        without offset has no such slot; at the top left it simply keeps a fixed position.
+        """
+        legend = pg.LegendItem(
+            offset=None, brush=pg.mkBrush(255, 255, 255, 220), pen=pen("#999999"), **kwargs
+        )
+        legend.setParentItem(self.plot_item.vb)
+        self.plot_item.legend = legend  # so items added with a name join it, as with addLegend
+        legend.setPos(8, 8)
+        return legend
+
+    # Items that must not appear in an exported picture (crosshair etc.).
+    def _transient_items(self) -> list[QtWidgets.QGraphicsItem]:
+        return []
+
+    def grab_plot(self) -> QtGui.QPixmap:
+        """The plot as shown (without the read-out line and the crosshair)."""
+        hidden = [it for it in self._transient_items() if it.isVisible()]
+        for it in hidden:
+            it.setVisible(False)
+        try:
+            return self.plot_widget.grab()
+        finally:
+            for it in hidden:
+                it.setVisible(True)
+
+    def save_png(self, path: str | os.PathLike[str], width: int | None = None) -> Path:
+        """Save the plot as PNG (atomically). Without `width` the picture has the widget's size
+        (times the screen's device pixel ratio); with it, the scene is re-rendered at that width."""
+        if width is None:
+            return save_pixmap_atomic(self.grab_plot(), path)
+        from pyqtgraph.exporters import ImageExporter
+
+        hidden = [it for it in self._transient_items() if it.isVisible()]
+        for it in hidden:
+            it.setVisible(False)
+        try:
+            exporter = ImageExporter(self.plot_item)
+            exporter.parameters()["width"] = int(width)
+            image = exporter.export(toBytes=True)
+        finally:
+            for it in hidden:
+                it.setVisible(True)
+        return save_pixmap_atomic(image, path)
+
+    def _clear_title(self, text: str) -> None:
+        self.plot_item.setTitle(f"<span style='color:#555'>{text}</span>", size="10pt")
+
+
+# --------------------------------------------------------------------------------------------
+# Differences
+# --------------------------------------------------------------------------------------------
+
+
+class DifferencePlot(_PlotBase):
+    """x(t) with the center c, the bands (*) c ± L* and (**) c ± L**, out-of-band samples, the
+    trimmed and excluded intervals, a crosshair read-out and a draggable stabilization trim."""
+
+    trim_region_changed = Signal(float)
+
+    def __init__(
+        self, parent: QtWidgets.QWidget | None = None, *, max_highlight: int = MAX_HIGHLIGHT_POINTS
+    ) -> None:
+        self.time_axis = TimeAxisItem("bottom")
+        super().__init__(parent, axis_items={"bottom": self.time_axis}, with_readout=True)
+        self.max_highlight = int(max_highlight)
+        pi = self.plot_item
+        self._unit = "deg"
+        self._t = np.empty(0)
+        self._x = np.empty(0)
+        self._epoch0: float | None = None
+        self._time_mode: TimeMode = "elapsed"
+
+        # Shaded intervals first, so the data draws over them.
+        self.trim_region = _trim_region()
+        pi.addItem(self.trim_region, ignoreBounds=True)
+        self.excluded_regions: list[pg.LinearRegionItem] = []
+
+        # The zone between the bands (**) and (*): samples there count in n++ but not in n+.
+        # Plain QGraphicsRectItems in data coordinates, not LinearRegionItems: they are painted
+        # in C++ and cost nothing per zoom/pan step (each LinearRegionItem brings two InfiniteLines
+        # whose Python geometry updates run on every view change).
+        self._dead_zone_y = (0.0, 0.0)
+        self.dead_zone_upper = QtWidgets.QGraphicsRectItem()
+        self.dead_zone_lower = QtWidgets.QGraphicsRectItem()
+        for r in (self.dead_zone_upper, self.dead_zone_lower):
+            r.setBrush(brush(OKABE_ITO["yellow"], 70))
+            r.setPen(pg.mkPen(None))
+            r.setZValue(-15)
+            pi.addItem(r, ignoreBounds=True)
+
+        # The series: thin cosmetic pen, no symbols, no finite check (the analysis drops
+        # non-finite samples). Decimation and clipping are switched on after the item is in the
+        # plot, as pyqtgraph 0.14 expects (clipToView in the constructor raises with PySide6 6.12).
+        self.curve = pg.PlotDataItem(
+            pen=pen("trace", 1), skipFiniteCheck=True, antialias=False, name="x = φ − φ_ref"
+        )
+        pi.addItem(self.curve)
+        self.curve.setDownsampling(auto=True, method="peak")
+        self.curve.setClipToView(True)
+        _one_chunk_per_pixel(self.curve)
+
+        self.center_line = pg.InfiniteLine(
+            angle=0,
+            pen=pen("center", 1.5),
+            label="c",
+            labelOpts=_line_label_opts(COLORS["center"], 0.99, True),
+        )
+        p_star = pen("band_star", 2)
+        p_star2 = pen("band_star_star", 2, "dash")
+        self.band_star_upper = pg.InfiniteLine(
+            angle=0, pen=p_star, label="(*)", labelOpts=_line_label_opts(COLORS["band_star"], 0.99, True)
+        )
+        self.band_star_lower = pg.InfiniteLine(
+            angle=0, pen=p_star, label="(*)", labelOpts=_line_label_opts(COLORS["band_star"], 0.99, False)
+        )
+        self.band_star_star_upper = pg.InfiniteLine(
+            angle=0,
+            pen=p_star2,
+            label="(**)",
+            labelOpts=_line_label_opts(COLORS["band_star_star_text"], 0.99, False),
+        )
+        self.band_star_star_lower = pg.InfiniteLine(
+            angle=0,
+            pen=p_star2,
+            label="(**)",
+            labelOpts=_line_label_opts(COLORS["band_star_star_text"], 0.99, True),
+        )
+        for ln in self._band_lines():
+            # Above the marks (z 20): a line's label is its child and can only draw as high as it.
+            ln.setZValue(22)
+            pi.addItem(ln, ignoreBounds=True)
+
+        self.beyond_star_star_only = pg.ScatterPlotItem(
+            size=6,
+            symbol="t1",
+            pen=pen("beyond_star_star", 1),
+            brush=brush("beyond_star_star", 200),
+            name="L** < |x − c| ≤ L*",
+        )
+        self.beyond_star = pg.ScatterPlotItem(
+            size=6, symbol="o", pen=pen("black", 0.8), brush=brush("beyond_star", 230), name="|x − c| > L*"
+        )
+        for sc in (self.beyond_star_star_only, self.beyond_star):
+            sc.setZValue(20)
+            pi.addItem(sc)
+        self.highlight_total = 0
+        self.highlight_drawn = 0
+        self.highlight_capped = False
+
+        self.trim_line = pg.InfiniteLine(
+            angle=90,
+            movable=True,
+            pen=pen(OKABE_ITO["black"], 2, "dashdot"),
+            hoverPen=pen(OKABE_ITO["blue"], 3),
+            label="trim",
+            labelOpts={"position": 0.06, "color": "#000", "fill": _LABEL_FILL, "movable": False},
+        )
+        self.trim_line.setZValue(25)
+        self.trim_line.setToolTip("Drag to change the stabilization trim (the run is re-analysed on release)")
+        self.trim_line.sigPositionChanged.connect(self._on_trim_moving)
+        self.trim_line.sigPositionChangeFinished.connect(self._on_trim_finished)
+        pi.addItem(self.trim_line, ignoreBounds=True)
+
+        self.vline = pg.InfiniteLine(angle=90, movable=False, pen=pen("crosshair", 1, "dot"))
+        self.hline = pg.InfiniteLine(angle=0, movable=False, pen=pen("crosshair", 1, "dot"))
+        for ln in (self.vline, self.hline):
+            ln.setZValue(30)
+            ln.setVisible(False)
+            pi.addItem(ln, ignoreBounds=True)
+        self.plot_widget.scene().sigMouseMoved.connect(self._on_mouse_moved)
+        self.plot_widget.viewport().installEventFilter(self)  # to hide the crosshair on leave
+
+        legend = self._add_legend(colCount=3)
+        legend.addItem(self.curve, "x = φ − φ_ref")
+        legend.addItem(self.beyond_star, "beyond (*): |x − c| > L*")
+        legend.addItem(self.beyond_star_star_only, "beyond (**) only")
+        legend.addItem(_legend_proxy_line(pen("center", 1.5)), "center c")
+        legend.addItem(_legend_proxy_line(p_star), "(*) c ± L*")
+        legend.addItem(_legend_proxy_line(p_star2), "(**) c ± L**")
+        legend.addItem(_legend_proxy_area(brush(OKABE_ITO["yellow"], 110)), "between (**) and (*)")
+        self.legend = legend
+        self.plot_item.setLabel("left", "x = φ − φ_ref [°]")
+        self.plot_item.setLabel("bottom", self.time_axis.label_text())
+        self.set_result(None, None)
+
+    def _band_lines(self) -> tuple[pg.InfiniteLine, ...]:
+        return (
+            self.center_line,
+            self.band_star_upper,
+            self.band_star_lower,
+            self.band_star_star_upper,
+            self.band_star_star_lower,
+        )
+
+    def _transient_items(self) -> list[QtWidgets.QGraphicsItem]:
+        return [self.vline, self.hline]
+
+    @property
+    def time_mode(self) -> TimeMode:
+        return self.time_axis.mode
+
+    def set_time_mode(self, mode: TimeMode) -> None:
+        """ "elapsed" (h:mm:ss from the run's first sample) or "clock" (UTC time of day; needs
+        ``series.epoch0``, else the axis stays elapsed)."""
+        if mode not in TIME_MODES:
+            raise ValueError(f"time mode must be 'elapsed' or 'clock', got {mode!r}")
+        self._time_mode = mode
+        self.time_axis.set_time_mode(mode, self._epoch0)
+        self.plot_item.setLabel("bottom", self.time_axis.label_text())
+
+    def set_trim_line(self, seconds: float) -> None:
+        """Move the trim line (e.g. from a spin box) without emitting trim_region_changed."""
+        with QtCore.QSignalBlocker(self.trim_line):
+            self.trim_line.setValue(float(seconds))
+        self._on_trim_moving()
+
+    def set_result(self, run_result: RunResult | None, settings: Settings | None) -> None:
+        self._result, self._settings = run_result, settings
+        self._clear_excluded()
+        if run_result is None:
+            self._show_empty("No run selected")
+            return
+        r = run_result
+        c6 = r.criterion6
+        unit = self._unit = r.unit
+        c, l1, l2 = c6.center, c6.limit_star, c6.limit_star_star
+        sym = unit_symbol(unit)
+        self.plot_item.setLabel("left", f"x = φ − φ_ref [{sym}]")
+        # Values straight from criterion (6): the window's test compares them with the analysis.
+        for ln in self._band_lines():
+            ln.setVisible(True)  # first: a hidden line's label ignores setFormat
+        self.center_line.setValue(c)
+        self.band_star_upper.setValue(c + l1)
+        self.band_star_lower.setValue(c - l1)
+        self.band_star_star_upper.setValue(c + l2)
+        self.band_star_star_lower.setValue(c - l2)
+        self.center_line.label.setFormat(f"c = {fmt_value(c, unit)}")
+        # The lines sit at c ± L; the labels say so and give L itself.
+        self.band_star_upper.label.setFormat(f"(*) c + L*, L* = {fmt_value(l1, unit)}")
+        self.band_star_lower.label.setFormat(f"(*) c − L*, L* = {fmt_value(l1, unit)}")
+        self.band_star_star_upper.label.setFormat(f"(**) c + L**, L** = {fmt_value(l2, unit)}")
+        self.band_star_star_lower.label.setFormat(f"(**) c − L**, L** = {fmt_value(l2, unit)}")
+        lo2, hi2 = sorted((l1, l2))
+        self._dead_zone_y = (lo2, hi2)
+        self._place_dead_zones(0.0, 1.0)
+
+        pre = r.preprocessing
+        self.trim_region.setRegion((0.0, pre.trim_start))
+        self.trim_region.setVisible(pre.trim_start > 0)
+        for a, b in pre.excluded:
+            reg = _excluded_region(a, b)
+            self.plot_item.addItem(reg, ignoreBounds=True)
+            self.excluded_regions.append(reg)
+
+        s = r.series
+        title = (
+            f"Run {r.name}: <b>{r.verdict.label}</b> — n+ = {fmt_count(c6.n_plus)} beyond (*), "
+            f"n++ = {fmt_count(c6.n_plus_plus)} beyond (**), allowed n(1 − P) = {fmt_count(c6.allowed)}"
+        )
+        if s is None or s.t.size == 0:
+            self._t = self._x = np.empty(0)
+            self.curve.clear()
+            self._set_highlight(np.empty(0), np.empty(0), np.empty(0), np.empty(0), 0)
+            self._epoch0 = None
+            self.set_time_mode(self._time_mode)
+            self.plot_item.setTitle(title + " (samples not loaded)", size="10pt")
+            self.trim_line.setVisible(False)
+            self.plot_item.setYRange(c - 1.3 * max(l1, l2), c + 1.3 * max(l1, l2))
+            return
+
+        t, x = s.t, s.x
+        if not is_non_decreasing(t):
+            # clipToView bisects t; a stable sort keeps the drawing right for unsorted input.
+            order = np.argsort(t, kind="stable")
+            t, x = t[order], x[order]
+        self._t, self._x = t, x
+        self._place_dead_zones(min(0.0, float(t[0])), float(t[-1]))
+        self._epoch0 = s.epoch0
+        self.set_time_mode(self._time_mode)
+        self.curve.setData(t, x, connect=gap_connect(t, pre.excluded), skipFiniteCheck=True)
+
+        # Marks: the samples criterion (6) counts in n++ (|x − c| > L**), split at L*.
+        dev = np.subtract(x, c)
+        np.abs(dev, out=dev)
+        l_outer, l_inner = max(l1, l2), min(l1, l2)
+        idx = np.flatnonzero(dev > l_inner)
+        total = int(idx.size)
+        shown = even_subset(idx, self.max_highlight)
+        outer = dev[shown] > l_outer
+        i_star, i_only = shown[outer], shown[~outer]
+        self._set_highlight(t[i_star], x[i_star], t[i_only], x[i_only], total)
+
+        self.trim_line.setVisible(True)
+        self.trim_line.setBounds((0.0, max(float(t[-1]), pre.trim_start)))
+        self.set_trim_line(pre.trim_start)
+        self.plot_item.setTitle(title, size="10pt")
+
+        # Initial view: the whole run from 0 (so the trimmed interval shows) and every sample,
+        # but not more than 10 L* away from c, so that one gross error does not squash the bands.
+        x_lo, x_hi = float(x.min()), float(x.max())
+        span = 10.0 * l_outer
+        y_lo = min(max(x_lo, c - span), c - 1.15 * l_outer)
+        y_hi = max(min(x_hi, c + span), c + 1.15 * l_outer)
+        self.plot_item.setRange(
+            xRange=(min(0.0, float(t[0])), float(t[-1])), yRange=(y_lo, y_hi), padding=0.02
+        )
+        self.readout.setText(
+            f"{fmt_count(r.n)} samples, x̄ = {fmt_value(r.mean, unit)}, s = {fmt_value(r.std, unit)} — "
+            "move the mouse over the plot for a read-out"
+        )
+
+    def _place_dead_zones(self, t0: float, t1: float) -> None:
+        """Span the (**)-(*) zones far beyond the run, so that panning never shows their ends."""
+        c = self.center_line.value()
+        lo2, hi2 = self._dead_zone_y
+        span = 10.0 * (t1 - t0) + 1.0
+        x0, width = t0 - span, (t1 - t0) + 2.0 * span
+        self.dead_zone_upper.setRect(QtCore.QRectF(x0, c + lo2, width, hi2 - lo2))
+        self.dead_zone_lower.setRect(QtCore.QRectF(x0, c - hi2, width, hi2 - lo2))
+        self.dead_zone_upper.setVisible(hi2 > lo2)
+        self.dead_zone_lower.setVisible(hi2 > lo2)
+
+    def _set_highlight(
+        self, t_star: np.ndarray, x_star: np.ndarray, t_only: np.ndarray, x_only: np.ndarray, total: int
+    ) -> None:
+        self.beyond_star.setData(x=t_star, y=x_star)
+        self.beyond_star_star_only.setData(x=t_only, y=x_only)
+        self.highlight_total = total
+        self.highlight_drawn = int(t_star.size + t_only.size)
+        self.highlight_capped = self.highlight_drawn < total
+        if self.highlight_capped:
+            self.plot_widget.setToolTip(
+                f"{fmt_count(total)} samples lie beyond the band (**); only "
+                f"{fmt_count(self.highlight_drawn)} of them, evenly spread over the run, are marked."
+            )
+        else:
+            self.plot_widget.setToolTip("")
+
+    def _show_empty(self, text: str) -> None:
+        self._t = self._x = np.empty(0)
+        self.curve.clear()
+        self._set_highlight(np.empty(0), np.empty(0), np.empty(0), np.empty(0), 0)
+        for ln in (*self._band_lines(), self.trim_line, self.vline, self.hline):
+            ln.setVisible(False)
+        for item in (self.trim_region, self.dead_zone_upper, self.dead_zone_lower):
+            item.setVisible(False)
+        self._epoch0 = None
+        self.set_time_mode(self._time_mode)
+        self._clear_title(text)
+        self.readout.setText(" ")
+
+    def _clear_excluded(self) -> None:
+        for reg in self.excluded_regions:
+            self.plot_item.removeItem(reg)
+        self.excluded_regions = []
+
+    def _on_trim_moving(self) -> None:
+        v = float(self.trim_line.value())
+        self.trim_line.label.setFormat(f"trim {format_elapsed(v)}")
+        if self._result is not None:
+            # Live feedback while dragging; the analysis is redone by the window on release.
+            self.trim_region.setRegion((0.0, v))
+            self.trim_region.setVisible(v > 0)
+
+    def _on_trim_finished(self) -> None:
+        self.trim_region_changed.emit(max(0.0, float(self.trim_line.value())))
+
+    def _on_mouse_moved(self, scene_pos: QtCore.QPointF) -> None:
+        vb = self.plot_item.vb
+        if self._result is None or not vb.sceneBoundingRect().contains(scene_pos):
+            return
+        p = vb.mapSceneToView(scene_pos)
+        t, y = float(p.x()), float(p.y())
+        self.vline.setPos(t)
+        self.hline.setPos(y)
+        self.vline.setVisible(True)
+        self.hline.setVisible(True)
+        self.readout.setText(self.readout_text(t, y))
+
+    def eventFilter(self, obj: QtCore.QObject, event: QtCore.QEvent) -> bool:
+        if event.type() == QtCore.QEvent.Type.Leave and obj is self.plot_widget.viewport():
+            self.vline.setVisible(False)
+            self.hline.setVisible(False)
+        return super().eventFilter(obj, event)
+
+    def readout_text(self, t: float, y: float) -> str:
+        """The crosshair read-out for the cursor at (t, y), plus the nearest sample."""
+        unit = self._unit
+        if self.time_mode == "clock":
+            ts = (
+                f"t = {self.time_axis.format_time(t, 1, with_date=True)} UTC (elapsed {format_elapsed(t, 1)})"
+            )
+        else:
+            ts = f"t = {format_elapsed(t, 1)} (elapsed)"
+        text = f"{ts}   x = {fmt_value(y, unit)}"
+        if self._t.size:
+            i = int(np.searchsorted(self._t, t))
+            i = min(max(i, 0), self._t.size - 1)
+            if i > 0 and abs(self._t[i - 1] - t) <= abs(self._t[i] - t):
+                i -= 1
+            text += (
+                f"   <span style='color:#555'>nearest sample: t = {format_elapsed(float(self._t[i]), 2)}, "
+                f"x = {fmt_value(float(self._x[i]), unit)}</span>"
+            )
+        return text
+
+
+# --------------------------------------------------------------------------------------------
+# Histogram
+# --------------------------------------------------------------------------------------------
+
+
+class HistogramPlot(_PlotBase):
+    """Density histogram of x with the fitted composition model, a normal for comparison and the
+    band limits c ± L*, c ± L**."""
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        pi = self.plot_item
+        legend = self._add_legend(colCount=2)
+        self.bars = pg.PlotDataItem(
+            stepMode="center",
+            fillLevel=0,
+            fillBrush=brush("hist", 110),
+            pen=pen(OKABE_ITO["blue"], 1),
+            name="histogram of x (density)",
+        )
+        pi.addItem(self.bars)
+        self.model_curve = pg.PlotDataItem(pen=pen("model", 2.5), name="fitted model")
+        self.normal_curve = pg.PlotDataItem(pen=pen("normal", 1.5, "dash"), name="normal (x̄, s)")
+        pi.addItem(self.model_curve)
+        pi.addItem(self.normal_curve)
+        self.center_line = pg.InfiniteLine(angle=90, pen=pen("center", 1.2, "dot"))
+        p_star = pen("band_star", 2)
+        p_star2 = pen("band_star_star", 2, "dash")
+        self.band_star_upper = pg.InfiniteLine(
+            angle=90, pen=p_star, label="(*) +L*", labelOpts=_vline_label_opts(COLORS["band_star"], 0.45)
+        )
+        self.band_star_lower = pg.InfiniteLine(
+            angle=90,
+            pen=p_star,
+            label="(*) −L*",
+            labelOpts=_vline_label_opts(COLORS["band_star"], 0.45, False),
+        )
+        self.band_star_star_upper = pg.InfiniteLine(
+            angle=90,
+            pen=p_star2,
+            label="(**) +L**",
+            labelOpts=_vline_label_opts(COLORS["band_star_star_text"], 0.37),
+        )
+        self.band_star_star_lower = pg.InfiniteLine(
+            angle=90,
+            pen=p_star2,
+            label="(**) −L**",
+            labelOpts=_vline_label_opts(COLORS["band_star_star_text"], 0.37, False),
+        )
+        for ln in self._band_lines():
+            ln.setZValue(10)
+            pi.addItem(ln, ignoreBounds=True)
+        legend.addItem(_legend_proxy_line(pen("center", 1.2, "dot")), "center c")
+        legend.addItem(_legend_proxy_line(p_star), "(*) c ± L*")
+        legend.addItem(_legend_proxy_line(p_star2), "(**) c ± L**")
+        self.legend = legend
+        self.hist_edges = np.empty(0)
+        self.hist_density = np.empty(0)
+        self.n_outside = 0
+        pi.setLabel("left", "probability density [1/°]")
+        pi.setLabel("bottom", "x = φ − φ_ref [°]")
+        self.set_result(None, None)
+
+    def _band_lines(self) -> tuple[pg.InfiniteLine, ...]:
+        return (
+            self.center_line,
+            self.band_star_upper,
+            self.band_star_lower,
+            self.band_star_star_upper,
+            self.band_star_star_lower,
+        )
+
+    def set_result(self, run_result: RunResult | None, settings: Settings | None) -> None:
+        self._result, self._settings = run_result, settings
+        r = run_result
+        if r is None or settings is None or r.series is None or r.series.x.size == 0:
+            self.bars.clear()
+            self.model_curve.clear()
+            self.normal_curve.clear()
+            self.hist_edges = np.empty(0)
+            self.hist_density = np.empty(0)
+            self.n_outside = 0
+            for ln in self._band_lines():
+                ln.setVisible(r is not None)
+            self._clear_title("No run selected" if r is None else f"Run {r.name}: samples not loaded")
+            return
+        x = r.series.x
+        unit, sym = r.unit, unit_symbol(r.unit)
+        c6 = r.criterion6
+        c, l1, l2 = c6.center, c6.limit_star, c6.limit_star_star
+        mean, std, n = r.mean, r.std, x.size
+
+        # Display range: the bulk of the data (x̄ ± 5 s) and the bands; rarer samples are
+        # counted in the title rather than stretching the axis.
+        l_out = max(l1, l2)
+        spread = std if std > 0 else max(l_out, 1e-12)
+        lo = min(mean - 5.0 * spread, c - 1.2 * l_out)
+        hi = max(mean + 5.0 * spread, c + 1.2 * l_out)
+        width_scott = 3.49 * spread * n ** (-1.0 / 3.0)  # Scott's rule, from the analysed s
+        nbins = int(np.clip(round((hi - lo) / width_scott), 30, 240))
+        counts, edges = np.histogram(x, bins=nbins, range=(lo, hi))
+        density = counts / (n * np.diff(edges))  # over all n: integral = fraction shown
+        self.hist_edges, self.hist_density = edges, density
+        self.n_outside = int(n - counts.sum())
+        self.bars.setData(edges, density)
+
+        e = settings.effective()
+        grid = np.linspace(lo, hi, 801)
+        model_name = f"{_MODEL_NAMES[settings.ts_model]}∗{_MODEL_NAMES[settings.rs_model]}"
+        sig_ts, sig_ref = r.sigma_ts, e.sigma_ref
+        y_max = float(density.max()) if density.size else 1.0
+        if math.hypot(sig_ts, sig_ref) > 0:
+            model = composition_pdf(grid - mean, settings.ts_model, sig_ts, settings.rs_model, sig_ref)
+            self.model_curve.setData(grid, model)
+            y_max = max(y_max, float(np.max(model)))
+        else:
+            self.model_curve.clear()
+        self.legend.getLabel(self.model_curve).setText(
+            f"fitted model {model_name} at x̄: est. σ_TS = {fmt_value(sig_ts, unit)}, "
+            f"σ_ref = {fmt_value(sig_ref, unit)}"
+        )
+        if std > 0:
+            normal = stats.norm.pdf(grid, loc=mean, scale=std)
+            self.normal_curve.setData(grid, normal)
+            y_max = max(y_max, float(np.max(normal)))
+        else:
+            self.normal_curve.clear()
+        self.legend.getLabel(self.normal_curve).setText(
+            f"normal: x̄ = {fmt_value(mean, unit)}, s = {fmt_value(std, unit)}"
+        )
+
+        self.center_line.setValue(c)
+        self.band_star_upper.setValue(c + l1)
+        self.band_star_lower.setValue(c - l1)
+        self.band_star_star_upper.setValue(c + l2)
+        self.band_star_star_lower.setValue(c - l2)
+        for ln in self._band_lines():
+            ln.setVisible(True)
+        self.plot_item.setLabel("left", f"probability density [1/{sym}]")
+        self.plot_item.setLabel("bottom", f"x = φ − φ_ref [{sym}]")
+        title = f"Run {r.name}: {fmt_count(n)} samples, {nbins} bins"
+        if self.n_outside:
+            title += f"; {fmt_count(self.n_outside)} outside the shown range"
+        self.plot_item.setTitle(title, size="10pt")
+        # Headroom above the peak for the legend.
+        self.plot_item.setRange(xRange=(lo, hi), yRange=(0.0, 1.45 * y_max), padding=0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Headings
+# --------------------------------------------------------------------------------------------
+
+
+class HeadingsPlot(_PlotBase):
+    """φ (TS) and φ_ref (RS) over time, 0-360°, decimated; no vertical strokes at the 0/360 wrap."""
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
+        self.time_axis = TimeAxisItem("bottom")
+        super().__init__(parent, axis_items={"bottom": self.time_axis})
+        pi = self.plot_item
+        self._add_legend()
+        # The two headings differ by a fraction of a degree, so one line would hide the other: the
+        # RS is a wide light band underneath, the TS a thin dark line on top, inside it.
+        self.ts_curve = pg.PlotDataItem(pen=pen("trace", 1), connect="finite", antialias=False, name="TS")
+        self.rs_curve = pg.PlotDataItem(
+            pen=pen("trace2", 4, alpha=150), connect="finite", antialias=False, name="RS"
+        )
+        self.rs_curve.setZValue(-1)
+        for cv in (self.ts_curve, self.rs_curve):
+            pi.addItem(cv)
+            cv.setDownsampling(auto=True, method="peak")
+            cv.setClipToView(True)
+            _one_chunk_per_pixel(cv)
+        self.trim_region = _trim_region()
+        pi.addItem(self.trim_region, ignoreBounds=True)
+        self.excluded_regions: list[pg.LinearRegionItem] = []
+        self._epoch0: float | None = None
+        self._time_mode: TimeMode = "elapsed"
+        pi.setLabel("left", "heading [°]")
+        pi.getAxis("left").setTicks(
+            [[(v, f"{v:g}") for v in range(0, 361, 90)], [(v, "") for v in range(0, 361, 30)]]
+        )
+        pi.setLabel("bottom", self.time_axis.label_text())
+        self.set_result(None, None)
+
+    @property
+    def time_mode(self) -> TimeMode:
+        return self.time_axis.mode
+
+    def set_time_mode(self, mode: TimeMode) -> None:
+        if mode not in TIME_MODES:
+            raise ValueError(f"time mode must be 'elapsed' or 'clock', got {mode!r}")
+        self._time_mode = mode
+        self.time_axis.set_time_mode(mode, self._epoch0)
+        self.plot_item.setLabel("bottom", self.time_axis.label_text())
+
+    def set_result(self, run_result: RunResult | None, settings: Settings | None) -> None:
+        self._result, self._settings = run_result, settings
+        r = run_result
+        for reg in self.excluded_regions:
+            self.plot_item.removeItem(reg)
+        self.excluded_regions = []
+        self.trim_region.setVisible(r is not None and r.preprocessing.trim_start > 0)
+        if r is not None:
+            self.trim_region.setRegion((0.0, r.preprocessing.trim_start))
+            for a, b in r.preprocessing.excluded:
+                reg = _excluded_region(a, b)
+                self.plot_item.addItem(reg, ignoreBounds=True)
+                self.excluded_regions.append(reg)
+        if r is None or r.series is None or r.series.t.size == 0:
+            self.ts_curve.clear()
+            self.rs_curve.clear()
+            self._epoch0 = None
+            self.set_time_mode(self._time_mode)
+            self._clear_title("No run selected" if r is None else f"Run {r.name}: samples not loaded")
+            return
+        s = r.series
+        t = s.t
+        ts, rs = s.ts, s.rs
+        if not is_non_decreasing(t):
+            order = np.argsort(t, kind="stable")
+            t, ts, rs = t[order], ts[order], rs[order]
+        excl = r.preprocessing.excluded
+        self.ts_curve.setData(*break_wraps(t, ts, excl), connect="finite")
+        self.rs_curve.setData(*break_wraps(t, rs, excl), connect="finite")
+        self._epoch0 = s.epoch0
+        self.set_time_mode(self._time_mode)
+        self.plot_item.setTitle(f"Run {r.name}: headings of the used samples", size="10pt")
+        self.plot_item.setRange(
+            xRange=(min(0.0, float(t[0])), float(t[-1])), yRange=(0.0, 360.0), padding=0.02
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Q-Q
+# --------------------------------------------------------------------------------------------
+
+
+class QQPlot(_PlotBase):
+    """Quantiles of x − x̄ against those of the fitted composition model, with the identity."""
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        pi = self.plot_item
+        self._add_legend()
+        self.identity_line = pg.PlotDataItem(pen=pen("normal", 1.5, "dash"), name="identity (perfect fit)")
+        self.points = pg.PlotDataItem(
+            pen=None,
+            symbol="o",
+            symbolSize=5,
+            symbolPen=pen(OKABE_ITO["blue"], 1),
+            symbolBrush=brush(OKABE_ITO["sky_blue"], 160),
+            name="quantiles",
+        )
+        pi.addItem(self.identity_line)
+        pi.addItem(self.points)
+        self.model_quantiles = np.empty(0)
+        self.sample_quantiles = np.empty(0)
+        pi.setLabel("bottom", "model quantile [°]")
+        pi.setLabel("left", "sample quantile of x − x̄ [°]")
+        self.set_result(None, None)
+
+    def set_result(self, run_result: RunResult | None, settings: Settings | None) -> None:
+        self._result, self._settings = run_result, settings
+        r = run_result
+        if r is None or settings is None or r.series is None or r.series.x.size < 2:
+            self.points.clear()
+            self.identity_line.clear()
+            self.model_quantiles = self.sample_quantiles = np.empty(0)
+            self._clear_title("No run selected" if r is None else f"Run {r.name}: samples not loaded")
+            return
+        x = r.series.x
+        n = x.size
+        m = min(MAX_QQ_POINTS, n)
+        u = (np.arange(m) + 0.5) / m  # plotting positions, symmetric about 1/2
+        # Sample quantiles: exact order statistics from one sort (about 0.1 s for 4 M samples),
+        # linearly interpolated at the plotting positions.
+        srt = np.sort(x)
+        pos = u * (n - 1)
+        i0 = np.floor(pos).astype(np.intp)
+        i1 = np.minimum(i0 + 1, n - 1)
+        frac = pos - i0
+        sample_q = srt[i0] + frac * (srt[i1] - srt[i0]) - r.mean
+
+        e = settings.effective()
+        sig_ts, sig_ref = r.sigma_ts, e.sigma_ref
+        ts_m, rs_m = settings.ts_model, settings.rs_model
+        if math.hypot(sig_ts, sig_ref) == 0:
+            model_q = np.zeros(m)
+        elif ts_m == rs_m == "normal":
+            model_q = stats.norm.ppf(u, scale=math.hypot(sig_ts, sig_ref))
+        else:
+            # composition_ppf is a root search per point; the model is symmetric, so solve the
+            # upper half only and mirror it.
+            half = np.flatnonzero(u >= 0.5)
+            upper = composition_ppf(u[half], ts_m, sig_ts, rs_m, sig_ref)
+            model_q = np.empty(m)
+            model_q[half] = upper
+            model_q[m - 1 - half] = -upper
+        self.model_quantiles, self.sample_quantiles = model_q, sample_q
+        self.points.setData(model_q, sample_q)
+        # Equal ranges on both axes, so the identity runs at 45° and a departure reads the same in
+        # both directions; the view is set by the model's quantiles plus a margin (and by the sample's
+        # only when both still fit, otherwise the title counts what lies beyond, e.g. gross errors).
+        lim_x = float(max(np.max(np.abs(model_q)), 1e-12))
+        lim_y = float(np.max(np.abs(sample_q)))
+        lim = lim_y if lim_y <= 1.25 * lim_x else 1.1 * lim_x
+        lim = max(lim, lim_x)
+        n_beyond = int(np.count_nonzero(np.abs(sample_q) > lim))
+        big = float(max(lim_y, lim_x))
+        self.identity_line.setData([-big, big], [-big, big])
+        unit, sym = r.unit, unit_symbol(r.unit)
+        model_name = (
+            f"{_MODEL_NAMES[ts_m]}(est. σ_TS = {fmt_value(sig_ts, unit)}) ∗ "
+            f"{_MODEL_NAMES[rs_m]}(σ_ref = {fmt_value(sig_ref, unit)})"
+        )
+        self.plot_item.setLabel("bottom", f"quantile of the fitted model {model_name} [{sym}]")
+        self.plot_item.setLabel("left", f"sample quantile of x − x̄ [{sym}]")
+        title = f"Run {r.name}: Q-Q plot, {m} quantiles of {fmt_count(n)} samples"
+        if n_beyond:
+            title += f"; {n_beyond} beyond the view (up to {fmt_value(lim_y, unit)}; zoom out to see them)"
+        self.plot_item.setTitle(title, size="10pt")
+        self.plot_item.setRange(xRange=(-lim, lim), yRange=(-lim, lim), padding=0.05)
+
+
+# --------------------------------------------------------------------------------------------
+# Overview
+# --------------------------------------------------------------------------------------------
+
+
+class OverviewPlot(_PlotBase):
+    """Per run: σ̂_TS (bar) against σ_max, and the confidence limits low..up around c (error bar)
+    against ±K_TS·σ_max; colour and a text label give the verdict."""
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.plot_item.setMouseEnabled(x=False, y=True)
+        self.run_names: list[str] = []
+        self.verdict_labels: list[pg.TextItem] = []
+        self.bars: pg.BarGraphItem | None = None
+        self.error_bars: list[pg.ErrorBarItem] = []
+        self.center_points: pg.ScatterPlotItem | None = None
+        self._items: list[QtWidgets.QGraphicsItem] = []
+        self.sigma_max_line = pg.InfiniteLine(
+            angle=0,
+            pen=pen("norm_line", 3),
+            label="σ_max",
+            labelOpts=_line_label_opts("#000000", 0.01, True) | {"anchors": [(0, 1), (0, 1)]},
+        )
+        kp = pen(OKABE_ITO["blue"], 1.5, "dash")
+        self.k_sigma_upper = pg.InfiniteLine(
+            angle=0,
+            pen=kp,
+            label="+K·σ_max",
+            labelOpts=_line_label_opts(OKABE_ITO["blue"], 0.01, True) | {"anchors": [(0, 1), (0, 1)]},
+        )
+        self.k_sigma_lower = pg.InfiniteLine(
+            angle=0,
+            pen=kp,
+            label="−K·σ_max",
+            labelOpts=_line_label_opts(OKABE_ITO["blue"], 0.01, False) | {"anchors": [(0, 0), (0, 0)]},
+        )
+        self.zero_line = pg.InfiniteLine(angle=0, pen=pen("#999999", 1))
+        for ln in (self.zero_line, self.sigma_max_line, self.k_sigma_upper, self.k_sigma_lower):
+            ln.setZValue(5)
+            self.plot_item.addItem(ln, ignoreBounds=True)
+        # The legend gets its own column of the PlotItem's layout, right of the view: however many
+        # runs there are, it never covers a bar or a verdict label.
+        legend = pg.LegendItem(offset=None, brush=pg.mkBrush(255, 255, 255, 0), pen=pg.mkPen(None))
+        self.plot_item.layout.addItem(legend, 2, 3)
+        self.plot_item.layout.setColumnStretchFactor(3, 0)
+        legend.addItem(_legend_proxy_area(brush(OKABE_ITO["grey"], 150)), "estimated σ_TS (bar)")
+        legend.addItem(
+            pg.ScatterPlotItem(symbol="|", size=16, pen=pen("#000000", 2), brush=brush("#000000")),
+            "confidence limits (7): c ± K_TS·σ_TS (error bar)",
+        )
+        legend.addItem(_legend_proxy_line(pen("norm_line", 3)), "norm σ_max")
+        legend.addItem(_legend_proxy_line(kp), "allowed limits ±K_TS·σ_max")
+        for v in (Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD):
+            legend.addItem(
+                pg.ScatterPlotItem(
+                    symbol=VERDICT_SYMBOLS[v], size=10, brush=brush(VERDICT_COLORS[v]), pen=pen("#000")
+                ),
+                v.label,
+            )
+        # Its natural size, at the top of its column (a layout would otherwise stretch its rows
+        # to the view's height).
+        legend.updateSize()
+        legend.setSizePolicy(QtWidgets.QSizePolicy.Policy.Fixed, QtWidgets.QSizePolicy.Policy.Fixed)
+        legend.setMaximumHeight(legend.boundingRect().height())
+        self.plot_item.layout.setAlignment(legend, QtCore.Qt.AlignmentFlag.AlignTop)
+        self.legend = legend
+        self.plot_item.setLabel("bottom", "run")
+        self.plot_item.setLabel("left", "estimated σ_TS, confidence limits [°]")
+        self.set_trial(None)
+
+    def verdict_texts(self) -> list[str]:
+        return [lab.textItem.toPlainText() for lab in self.verdict_labels]
+
+    def _clear(self) -> None:
+        for it in self._items:
+            self.plot_item.removeItem(it)
+        self._items = []
+        self.run_names, self.verdict_labels, self.error_bars = [], [], []
+        self.bars = self.center_points = None
+
+    def set_trial(self, trial: TrialResult | None) -> None:
+        self._clear()
+        if trial is None or not trial.runs:
+            for ln in (self.sigma_max_line, self.k_sigma_upper, self.k_sigma_lower, self.zero_line):
+                ln.setVisible(False)
+            self.plot_item.getAxis("bottom").setTicks([[]])
+            self._clear_title("No trial analysed")
+            return
+        settings = trial.settings
+        unit = trial.runs[0].unit
+        sym = unit_symbol(unit)
+        sigma_max = settings.effective().sigma_max
+        k_ts = trial.runs[0].confidence_limits.k  # the same K_TS for every run (one P, one TS model)
+        runs = trial.runs
+        xs = np.arange(len(runs), dtype=float)
+        self.run_names = [r.name for r in runs]
+        colors = [VERDICT_COLORS[r.verdict] for r in runs]
+
+        self.bars = pg.BarGraphItem(
+            x=xs - 0.17,
+            height=[r.sigma_ts for r in runs],
+            width=0.28,
+            brushes=[brush(c, 150) for c in colors],
+            pens=[pen("#000000", 1) for _ in runs],
+        )
+        self._add(self.bars)
+        for i, r in enumerate(runs):
+            cl = r.confidence_limits
+            eb = pg.ErrorBarItem(
+                x=np.array([xs[i] + 0.17]),
+                y=np.array([cl.center]),
+                top=np.array([cl.up - cl.center]),
+                bottom=np.array([cl.center - cl.low]),
+                beam=0.14,
+                pen=pen("#000000", 2),
+            )
+            self._add(eb)
+            self.error_bars.append(eb)
+        self.center_points = pg.ScatterPlotItem(
+            x=xs + 0.17,
+            y=[r.confidence_limits.center for r in runs],
+            size=11,
+            symbol=[VERDICT_SYMBOLS[r.verdict] for r in runs],
+            brush=[brush(c) for c in colors],
+            pen=pen("#000000", 1),
+        )
+        self.center_points.setZValue(8)
+        self._add(self.center_points)
+
+        k_lim = k_ts * sigma_max
+        top = max(max(r.confidence_limits.up for r in runs), max(r.sigma_ts for r in runs), sigma_max, k_lim)
+        bottom = min(min(r.confidence_limits.low for r in runs), -k_lim, 0.0)
+        span = top - bottom
+        for i, r in enumerate(runs):
+            # Upright text while it fits; with many runs it turns vertical rather than overlap.
+            upright = len(runs) <= 8
+            lab = pg.TextItem(
+                r.verdict.label,
+                color=qcolor("#000000"),
+                # Vertical text hangs down from its position (anchor at the text's end).
+                anchor=(0.5, 1.0) if upright else (1.0, 0.5),
+                angle=0 if upright else 90,
+                fill=pg.mkBrush(qcolor(VERDICT_COLORS[r.verdict], 90)),
+                border=pen("#000000", 1),
+            )
+            font = QtGui.QFont()
+            font.setBold(True)
+            lab.setFont(font)
+            lab.setPos(xs[i], top + (0.12 if upright else 0.28) * span)
+            self._add(lab)
+            self.verdict_labels.append(lab)
+
+        for ln in (self.sigma_max_line, self.k_sigma_upper, self.k_sigma_lower, self.zero_line):
+            ln.setVisible(True)  # first: a hidden line's label ignores setFormat
+        self.sigma_max_line.setValue(sigma_max)
+        self.sigma_max_line.label.setFormat(f"σ_max = {fmt_value(sigma_max, unit)}")
+        self.k_sigma_upper.setValue(k_lim)
+        self.k_sigma_lower.setValue(-k_lim)
+        self.k_sigma_upper.label.setFormat(f"+K_TS·σ_max = {fmt_value(k_lim, unit)} (K_TS = {k_ts:.4g})")
+        self.k_sigma_lower.label.setFormat(f"−K_TS·σ_max = −{fmt_value(k_lim, unit)}")
+        self.zero_line.setValue(0.0)
+        self.plot_item.getAxis("bottom").setTicks(
+            [[(float(x), name) for x, name in zip(xs, self.run_names, strict=True)]]
+        )
+        self.plot_item.setLabel("left", f"estimated σ_TS, confidence limits [{sym}]")
+        worst = trial.worst
+        self.plot_item.setTitle(
+            f"Trial verdict: <b>{worst.verdict.label}</b> ({', '.join(worst.verdict_runs)}) — "
+            f"limits of the TS total error {fmt_value(worst.low, unit)} … {fmt_value(worst.up, unit)}",
+            size="10pt",
+        )
+        self.plot_item.setRange(
+            xRange=(-0.6, len(runs) - 0.4),
+            yRange=(bottom - 0.05 * span, top + 0.3 * span),
+            padding=0.0,
+        )
+
+    def _add(self, item: QtWidgets.QGraphicsItem) -> None:
+        self.plot_item.addItem(item)
+        self._items.append(item)
+
+
+# --------------------------------------------------------------------------------------------
+# Panel
+# --------------------------------------------------------------------------------------------
+
+
+class PlotPanel(QtWidgets.QTabWidget):
+    """The five plots as tabs. Hidden run tabs are refreshed when first shown (they each cost up
+    to ~0.1 s on 4 M samples); the Differences tab and the overview always update at once."""
+
+    trim_region_changed = Signal(float)
+    TAB_NAMES: tuple[str, ...] = ("Differences", "Histogram", "Headings", "Q-Q", "Overview")
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.differences = DifferencePlot()
+        self.histogram = HistogramPlot()
+        self.headings = HeadingsPlot()
+        self.qq = QQPlot()
+        self.overview = OverviewPlot()
+        self._widgets: tuple[_PlotBase, ...] = (
+            self.differences,
+            self.histogram,
+            self.headings,
+            self.qq,
+            self.overview,
+        )
+        for w, name in zip(self._widgets, self.TAB_NAMES, strict=True):
+            self.addTab(w, name)
+        self._stale: set[_PlotBase] = set()
+        self._result: RunResult | None = None
+        self._settings: Settings | None = None
+        self.differences.trim_region_changed.connect(self.trim_region_changed)
+        self._last_time_tab: _PlotBase = self.differences
+        self.currentChanged.connect(self._on_tab_changed)
+
+    def current_plot(self) -> _PlotBase:
+        return self._widgets[self.currentIndex()]
+
+    def set_result(self, run_result: RunResult | None, settings: Settings | None) -> None:
+        self._result, self._settings = run_result, settings
+        self.differences.set_result(run_result, settings)
+        self._stale = {self.histogram, self.headings, self.qq}
+        cur = self.current_plot()
+        if cur in self._stale:
+            self._refresh(cur)
+
+    def set_trial(self, trial: TrialResult | None) -> None:
+        self.overview.set_trial(trial)
+
+    def set_time_mode(self, mode: TimeMode) -> None:
+        self.differences.set_time_mode(mode)
+        self.headings.set_time_mode(mode)
+
+    def refresh_all(self) -> None:
+        """Bring every hidden tab up to date now (e.g. before reading their items in a test)."""
+        for w in list(self._stale):
+            self._refresh(w)
+
+    def save_png(self, path: str | os.PathLike[str], width: int | None = None) -> Path:
+        """Save the current tab's plot as PNG (atomically)."""
+        return self.current_plot().save_png(path, width)
+
+    def _refresh(self, w: _PlotBase) -> None:
+        self._stale.discard(w)
+        w.set_result(self._result, self._settings)  # type: ignore[attr-defined]
+
+    def _on_tab_changed(self, index: int) -> None:
+        w = self._widgets[index]
+        if w in self._stale:
+            self._refresh(w)
+        # The two time plots show the same interval: carry a zoom over when switching between them.
+        if w in (self.differences, self.headings):
+            other = self.headings if w is self.differences else self.differences
+            if other is self._last_time_tab and other._result is w._result and w._result is not None:
+                w.plot_item.setXRange(*other.plot_item.viewRange()[0], padding=0.0)
+            self._last_time_tab = w
