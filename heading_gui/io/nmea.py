@@ -1335,6 +1335,14 @@ class _Parser:
         line = np.flatnonzero(self.hcode != -2)
         if line.size == 0:
             return None
+        if line.size == self.hcode.size:
+            # every line is a heading sentence (a plain heading log): the arrays are the record
+            alt = self.halt
+            own = self.hown
+            rec = _HeadRec(line, self.sid, self.hdg, alt, self.hcode, self.href, own)
+            self.hdg = np.zeros(0)
+            self.halt = self.hown = None
+            return rec
         rec = _HeadRec(
             line,
             self.sid[line],
