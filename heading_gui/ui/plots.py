@@ -231,7 +231,7 @@ class _PlotBase(QtWidgets.QWidget):
         self._result: RunResult | None = None
         self._settings: Settings | None = None
 
-    def _add_legend(self, **kwargs: Any) -> pg.LegendItem:
+    def _add_legend(self, below: bool = False, **kwargs: Any) -> pg.LegendItem:
         """A legend in the view's top left corner, placed without pyqtgraph's anchor.
 
         PlotItem.addLegend(offset=...) anchors the legend with a geometryChanged slot that reads the
@@ -239,12 +239,21 @@ class _PlotBase(QtWidgets.QWidget):
         "Internal C++ object (ViewBox) already deleted" (pyqtgraph/pyqtgraph#2770). A legend
         without offset has no such slot; at the top left it simply keeps a fixed position.
         """
-        legend = pg.LegendItem(
-            offset=None, brush=pg.mkBrush(255, 255, 255, 220), pen=pen("#999999"), **kwargs
-        )
-        legend.setParentItem(self.plot_item.vb)
+        if below:
+            # In the PlotItem's own layout under the time axis: a dense series fills the whole view,
+            # so a legend inside it would always cover samples and labels.
+            legend = pg.LegendItem(
+                offset=None, brush=pg.mkBrush(255, 255, 255, 0), pen=pg.mkPen(None), **kwargs
+            )
+            self.plot_item.layout.addItem(legend, 4, 1)
+            self.plot_item.layout.setRowStretchFactor(4, 0)
+        else:
+            legend = pg.LegendItem(
+                offset=None, brush=pg.mkBrush(255, 255, 255, 220), pen=pen("#999999"), **kwargs
+            )
+            legend.setParentItem(self.plot_item.vb)
+            legend.setPos(8, 8)
         self.plot_item.legend = legend  # so items added with a name join it, as with addLegend
-        legend.setPos(8, 8)
         return legend
 
     # Items that must not appear in an exported picture (crosshair etc.).
@@ -409,7 +418,7 @@ class DifferencePlot(_PlotBase):
         self.plot_widget.scene().sigMouseMoved.connect(self._on_mouse_moved)
         self.plot_widget.viewport().installEventFilter(self)  # to hide the crosshair on leave
 
-        legend = self._add_legend(colCount=3)
+        legend = self._add_legend(below=True, colCount=4)
         legend.addItem(self.curve, "x = φ − φ_ref")
         legend.addItem(self.beyond_star, "beyond (*): |x − c| > L*")
         legend.addItem(self.beyond_star_star_only, "beyond (**) only")

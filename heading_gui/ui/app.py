@@ -1,0 +1,95 @@
+"""Start the window: the QApplication, its names (for QSettings and the data folder), the
+exception hook and the main window."""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from types import TracebackType
+from typing import Any
+
+from PySide6.QtCore import QCoreApplication, QTimer
+from PySide6.QtWidgets import QApplication, QWidget
+
+from .._version import __version__
+from . import dialogs, state
+
+_in_hook = False
+
+
+def configure_application(app: QCoreApplication) -> None:
+    """Names QSettings and QStandardPaths use, so the preferences and the data folder are per app."""
+    app.setApplicationName(state.APP_NAME)
+    app.setOrganizationName(state.ORG_NAME)
+    app.setApplicationVersion(__version__)
+    if isinstance(app, QApplication):
+        app.setApplicationDisplayName("heading-gui")
+        from .mainwindow import app_icon
+
+        app.setWindowIcon(app_icon())
+
+
+def handle_exception(
+    exc_type: type[BaseException], exc: BaseException, tb: TracebackType | None, parent: QWidget | None = None
+) -> None:
+    """Log an unhandled exception and show it; the application goes on running.
+
+    The trial itself is safe in the recovery file, which is written after every change.
+    """
+    global _in_hook
+    if issubclass(exc_type, KeyboardInterrupt):
+        QCoreApplication.quit()
+        return
+    details = "".join(traceback.format_exception(exc_type, exc, tb))
+    log = state.log_crash(details)
+    sys.stderr.write(details)
+    if _in_hook:  # an error while showing the error: logged, never a dialog loop
+        return
+    _in_hook = True
+    try:
+        if parent is None:
+            parent = _main_window()
+        dialogs.show_error(
+            parent,
+            "Unexpected error",
+            f"An unexpected error occurred: {exc_type.__name__}: {exc}\n\n"
+            f"heading-gui goes on running and your trial is autosaved. The details were written to {log}; "
+            "please send them with a description of what you were doing.",
+            details,
+        )
+    except Exception:  # the hook must never raise
+        sys.stderr.write(traceback.format_exc())
+    finally:
+        _in_hook = False
+
+
+def _main_window() -> QWidget | None:
+    app = QApplication.instance()
+    if not isinstance(app, QApplication):
+        return None
+    from .mainwindow import MainWindow
+
+    return next((w for w in app.topLevelWidgets() if isinstance(w, MainWindow) and w.isVisible()), None)
+
+
+def install_excepthook() -> Any:
+    """Route unhandled exceptions (also those raised in Qt slots) to handle_exception; returns
+    the previous hook."""
+    previous = sys.excepthook
+    sys.excepthook = handle_exception
+    return previous
+
+
+def run_gui(files: list[str] | None = None, demo: bool = False) -> int:
+    """Entry point of `heading-gui [FILE...] [--demo]`; returns the exit status."""
+    app = QApplication.instance()
+    if app is None:
+        app = QApplication(sys.argv[:1])
+    configure_application(app)
+    install_excepthook()
+    from .mainwindow import open_main_window
+
+    holder: dict[str, Any] = {}
+    # Build the window once the event loop runs, so that the first paint is not delayed by imports.
+    QTimer.singleShot(0, lambda: holder.setdefault("window", open_main_window(list(files or []), demo)))
+    return int(app.exec())

@@ -1,0 +1,1241 @@
+"""The main window: runs, settings and results docked around the plots.
+
+The window holds the trial (an ``io.project.Project``), the imported runs and the last
+``TrialResult``. Imports and analyses run in workers; every change of a setting, an excluded
+interval or the run list re-analyses at once (debounced), and the last valid result stays on
+screen while a value is invalid.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import shutil
+import traceback
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import QByteArray, Qt, QTimer, QUrl, Slot
+from PySide6.QtGui import (
+    QAction,
+    QCloseEvent,
+    QDesktopServices,
+    QDragEnterEvent,
+    QDropEvent,
+    QIcon,
+    QKeySequence,
+)
+from PySide6.QtWidgets import (
+    QApplication,
+    QDockWidget,
+    QLabel,
+    QMainWindow,
+    QMenu,
+    QProgressBar,
+    QPushButton,
+    QStyle,
+    QToolBar,
+    QWidget,
+)
+
+from .._version import __version__
+from ..analysis import AnalysisError, Norms, Settings, SettingsError, TrialResult
+from ..io.hashing import sha256_file
+from ..io.model import HeadingImportError
+from ..io.project import SUFFIX, Project, ProjectError, RunEntry, TrialMeta, load_project
+from ..resources import demo_dir, resources_dir
+from . import dialogs, state
+from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel
+from .workers import AnalysisRunner, Progress, TaskRunner
+
+RUN_SUFFIXES = {".csv", ".txt", ".tsv", ".dat", ".log", ".nmea", ".nme", ".xlsx", ".xlsm"}
+AUTOSAVE_DELAY_MS = 300
+DEFAULT_SETTINGS = Settings(norms=Norms(sigma_max=0.1, sigma_ref_max=0.08), m=1.0, p=0.997)
+
+
+def app_icon() -> QIcon:
+    path = resources_dir() / "icons" / "heading-gui.svg"
+    return QIcon(str(path)) if path.is_file() else QIcon()
+
+
+@dataclass
+class Outcome:
+    """What an import job returns for one run."""
+
+    entry: RunEntry | None  # the project entry it belongs to (None for a new run)
+    name: str
+    loaded: Any | None = None
+    error: str | None = None
+    details: str = ""
+    sha256: list[str] | None = None
+    files: list[Path] | None = None
+    options: dict[str, Any] | None = None
+    duration_s: float | None = None
+    samples: int | None = None
+    rate_hz: float | None = None
+
+
+def _hashes(loaded: Any, files: list[Path]) -> list[str]:
+    """The SHA-256 of each input: the loader already hashed the bytes it read; a file it did not
+    report is hashed here."""
+    reported = {}
+    for f in (getattr(loaded, "report", {}) or {}).get("files", []) or []:
+        if isinstance(f, dict) and f.get("path") and f.get("sha256"):
+            reported[str(Path(f["path"]).resolve())] = f["sha256"]
+    return [reported.get(str(Path(f).resolve())) or sha256_file(f) for f in files]
+
+
+def _summary(loaded: Any) -> tuple[float | None, int, float | None]:
+    """Duration, samples and rate of an imported (paired) run for the runs table; in the worker."""
+    run = loaded.run
+    n = int(run.n_raw)
+    if n < 2:
+        return None, n, None
+    duration = float(run.t[-1] - run.t[0])  # the loader returns t sorted
+    return duration, n, ((n - 1) / duration if duration > 0 else None)
+
+
+class MainWindow(QMainWindow):
+    def __init__(self, *, restore_layout: bool = True) -> None:
+        super().__init__()
+        self.setWindowIcon(app_icon())
+        self.setAcceptDrops(True)
+        self.setDockNestingEnabled(True)
+        self.project = Project()
+        self.loaded: dict[int, Any] = {}  # id(RunEntry) -> LoadedRun
+        self.run_info: dict[int, RunRow] = {}
+        self.result: TrialResult | None = None
+        self.dirty = False
+        self.is_demo = False
+        self.import_dialog: dialogs.ImportDialog | None = None
+        self._report_dialogs: list[QWidget] = []
+        self._project_generation = 0
+        self._import_job: int | None = None
+        self._import_pending: list[Any] = []
+        self._shown_run: str | None = None
+        self._plots_pending = False
+        self.last_error: str | None = None
+
+        self.tasks = TaskRunner(self)
+        self.tasks.done.connect(self._on_import_done)
+        self.tasks.failed.connect(self._on_import_failed)
+        self.tasks.progress.connect(self._on_import_progress)
+        self.analysis = AnalysisRunner(self)
+        self.analysis.result_ready.connect(self._on_result)
+        self.analysis.failed.connect(self._on_analysis_failed)
+        self.analysis.busy_changed.connect(self._on_analysis_busy)
+        self._autosave_timer = QTimer(self)
+        self._autosave_timer.setSingleShot(True)
+        self._autosave_timer.setInterval(AUTOSAVE_DELAY_MS)
+        self._autosave_timer.timeout.connect(self.autosave)
+
+        self._build_central()
+        self._build_docks()
+        self._build_actions()
+        self._build_menus()
+        self._build_statusbar()
+        self.resize(1600, 1000)
+        self._default_state = self.saveState()
+        if restore_layout:
+            self._restore_layout()
+        self._set_project(Project(settings=self._initial_settings()), dirty=False)
+
+    # --- construction ------------------------------------------------------------------------
+
+    def _build_central(self) -> None:
+        try:
+            from .plots import PlotPanel
+
+            self.plot_panel: Any = PlotPanel()
+            self.plot_panel.trim_region_changed.connect(self._on_trim_dragged)
+        except ImportError as e:  # the window must still open without the plots (e.g. a broken pyqtgraph)
+            self.plot_panel = QLabel(f"Plots are not available: {e}")
+            self.plot_panel.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.setCentralWidget(self.plot_panel)
+
+    def _dock(self, title: str, name: str, widget: QWidget, area: Qt.DockWidgetArea) -> QDockWidget:
+        d = QDockWidget(title, self)
+        d.setObjectName(name)  # saveState() needs object names
+        d.setWidget(widget)
+        d.setFeatures(
+            QDockWidget.DockWidgetFeature.DockWidgetMovable
+            | QDockWidget.DockWidgetFeature.DockWidgetFloatable
+            | QDockWidget.DockWidgetFeature.DockWidgetClosable
+        )
+        self.addDockWidget(area, d)
+        return d
+
+    def _build_docks(self) -> None:
+        self.runs_panel = RunsPanel()
+        self.settings_panel = SettingsPanel()
+        self.results_panel = ResultsPanel()
+        self.runs_dock = self._dock(
+            "Runs", "runs_dock", self.runs_panel, Qt.DockWidgetArea.LeftDockWidgetArea
+        )
+        self.settings_dock = self._dock(
+            "Norms and settings", "settings_dock", self.settings_panel, Qt.DockWidgetArea.LeftDockWidgetArea
+        )
+        self.results_dock = self._dock(
+            "Results", "results_dock", self.results_panel, Qt.DockWidgetArea.BottomDockWidgetArea
+        )
+        self.splitDockWidget(self.runs_dock, self.settings_dock, Qt.Orientation.Vertical)
+        # The left column spans the full height; the results sit under the plots only.
+        self.setCorner(Qt.Corner.BottomLeftCorner, Qt.DockWidgetArea.LeftDockWidgetArea)
+        self.resizeDocks([self.runs_dock, self.settings_dock], [200, 730], Qt.Orientation.Vertical)
+        self.resizeDocks([self.runs_dock], [440], Qt.Orientation.Horizontal)
+        self.resizeDocks([self.results_dock], [400], Qt.Orientation.Vertical)
+
+        rp, sp, res = self.runs_panel, self.settings_panel, self.results_panel
+        rp.selection_changed.connect(self._on_run_selected)
+        rp.include_changed.connect(self._on_include_changed)
+        rp.rename_requested.connect(self.rename_run)
+        rp.remove_requested.connect(self.remove_runs)
+        rp.move_requested.connect(self.move_run)
+        rp.add_requested.connect(self.add_runs_dialog)
+        rp.report_requested.connect(self.show_import_report)
+        sp.settings_changed.connect(self._on_settings_changed)
+        sp.settings_invalid.connect(self._on_settings_invalid)
+        sp.latitude_changed.connect(self._on_latitude_changed)
+        sp.excluded_changed.connect(self._on_excluded_changed)
+        sp.view_range_provider = self._zoomed_range
+        res.save_png_requested.connect(self.save_png)
+        res.export_csv_requested.connect(self.export_csv)
+        res.run_activated.connect(rp.select)
+
+    def _action(
+        self,
+        text: str,
+        slot: Any = None,
+        shortcut: Any = None,
+        icon: QStyle.StandardPixmap | None = None,
+        tip: str = "",
+    ) -> QAction:
+        a = QAction(text, self)
+        if slot is not None:
+            a.triggered.connect(slot)
+        if shortcut is not None:
+            a.setShortcut(QKeySequence(shortcut))
+        if icon is not None:
+            a.setIcon(self.style().standardIcon(icon))
+        if tip:
+            a.setToolTip(tip)
+            a.setStatusTip(tip)
+        return a
+
+    def _build_actions(self) -> None:
+        sp = QStyle.StandardPixmap
+        self.act_new = self._action(
+            "&New trial", self.new_trial, QKeySequence.StandardKey.New, sp.SP_FileIcon, "Start an empty trial"
+        )
+        self.act_open = self._action(
+            "&Open…",
+            self.open_dialog,
+            QKeySequence.StandardKey.Open,
+            sp.SP_DialogOpenButton,
+            "Open a trial project or run files",
+        )
+        self.act_save = self._action(
+            "&Save",
+            self.save,
+            QKeySequence.StandardKey.Save,
+            sp.SP_DialogSaveButton,
+            "Save the trial project",
+        )
+        self.act_save_as = self._action(
+            "Save &As…",
+            self.save_as,
+            QKeySequence.StandardKey.SaveAs,
+            None,
+            "Save the trial project under a new name",
+        )
+        self.act_add = self._action(
+            "&Add runs…",
+            self.add_runs_dialog,
+            "Ctrl+I",
+            sp.SP_FileDialogNewFolder,
+            "Add run files (CSV / text, Excel, NMEA); or drop them onto the window",
+        )
+        self.act_meta = self._action(
+            "Trial &metadata…",
+            self.edit_metadata,
+            "Ctrl+M",
+            sp.SP_FileDialogDetailedView,
+            "Ship, sensors and serial numbers, operator, place and latitude",
+        )
+        self.act_csv = self._action(
+            "&Export results CSV…", self.export_csv, "Ctrl+E", None, "Save the results table as CSV"
+        )
+        self.act_png = self._action(
+            "Save plot &PNG…", self.save_png, "Ctrl+Shift+P", None, "Save the plot on screen as a PNG picture"
+        )
+        self.act_pdf = self._action(
+            "Export protocol &PDF…",
+            None,
+            "Ctrl+Shift+E",
+            None,
+            "The signed test protocol comes in a later version",
+        )
+        self.act_print = self._action(
+            "&Print…",
+            None,
+            QKeySequence.StandardKey.Print,
+            None,
+            "Printing the test protocol comes in a later version",
+        )
+        for a in (self.act_pdf, self.act_print):
+            a.setEnabled(False)
+        self.act_quit = self._action(
+            "&Quit", self.close, QKeySequence.StandardKey.Quit, None, "Quit heading-gui"
+        )
+        self.act_copy = self._action(
+            "&Copy results table",
+            self.copy_table,
+            "Ctrl+Shift+C",
+            None,
+            "Copy the results table to the clipboard (tab-separated)",
+        )
+        self.act_clock = self._action(
+            "Time of &day (UTC) on the time axes",
+            self._toggle_clock,
+            None,
+            None,
+            "Show time of day instead of the elapsed time (for runs with absolute time)",
+        )
+        self.act_clock.setCheckable(True)
+        self.act_reset_layout = self._action(
+            "&Reset layout",
+            self.reset_layout,
+            None,
+            None,
+            "Put the panels back where they were at first start",
+        )
+        self.act_about = self._action(
+            "&About heading-gui",
+            lambda: dialogs.show_about(self),
+            QKeySequence.StandardKey.HelpContents,
+            sp.SP_MessageBoxInformation,
+        )
+        self.act_log = self._action(
+            "Open the &data folder", self._open_data_folder, None, None, "Crash log and recovery file"
+        )
+        self.act_demo = self._action(
+            "Open the &demo trial",
+            self.open_demo,
+            None,
+            None,
+            "A simulated trial with a GOOD, an UNDECIDED and a BAD run",
+        )
+
+    def _build_menus(self) -> None:
+        mb = self.menuBar()
+        m = mb.addMenu("&File")
+        m.setToolTipsVisible(True)  # so the disabled protocol actions say why
+        for a in (self.act_new, self.act_open):
+            m.addAction(a)
+        self.recent_menu = QMenu("Open &Recent", self)
+        self.recent_menu.aboutToShow.connect(self._fill_recent)
+        m.addMenu(self.recent_menu)
+        m.addAction(self.act_demo)
+        m.addSeparator()
+        for a in (self.act_save, self.act_save_as):
+            m.addAction(a)
+        m.addSeparator()
+        for a in (self.act_add, self.act_meta):
+            m.addAction(a)
+        m.addSeparator()
+        for a in (self.act_csv, self.act_png, self.act_pdf, self.act_print):
+            m.addAction(a)
+        m.addSeparator()
+        m.addAction(self.act_quit)
+        e = mb.addMenu("&Edit")
+        e.addAction(self.act_copy)
+        v = mb.addMenu("&View")
+        for d in (self.runs_dock, self.settings_dock, self.results_dock):
+            v.addAction(d.toggleViewAction())
+        v.addSeparator()
+        v.addAction(self.act_clock)
+        v.addAction(self.act_reset_layout)
+        h = mb.addMenu("&Help")
+        h.addAction(self.act_about)
+        h.addAction(self.act_log)
+
+        tb = QToolBar("Main toolbar", self)
+        tb.setObjectName("main_toolbar")
+        tb.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextBesideIcon)
+        for a in (self.act_new, self.act_open, self.act_save, self.act_add, self.act_meta):
+            tb.addAction(a)
+        tb.addSeparator()
+        self.act_csv.setIcon(self.style().standardIcon(QStyle.StandardPixmap.SP_DialogSaveButton))
+        self.act_png.setIcon(self.style().standardIcon(QStyle.StandardPixmap.SP_DesktopIcon))
+        for a in (self.act_csv, self.act_png, self.act_pdf):
+            tb.addAction(a)
+        self.addToolBar(tb)
+        self.toolbar = tb
+
+    def _build_statusbar(self) -> None:
+        sb = self.statusBar()
+        self.analysis_label = QLabel("")
+        self.progress = QProgressBar()
+        self.progress.setMaximumWidth(220)
+        self.progress.setVisible(False)
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.setVisible(False)
+        self.cancel_button.clicked.connect(self.cancel_import)
+        sb.addPermanentWidget(self.analysis_label)
+        sb.addPermanentWidget(self.progress)
+        sb.addPermanentWidget(self.cancel_button)
+
+    # --- layout and preferences --------------------------------------------------------------
+
+    def _restore_layout(self) -> None:
+        qs = state.qsettings()
+        geom = qs.value("window/geometry")
+        if isinstance(geom, QByteArray) and not geom.isEmpty():
+            self.restoreGeometry(geom)
+        st = qs.value("window/state")
+        if isinstance(st, QByteArray) and not st.isEmpty():
+            self.restoreState(st)
+        self.act_clock.setChecked(str(qs.value("view/time_mode", "elapsed")) == "clock")
+        self._toggle_clock()
+
+    def _save_layout(self) -> None:
+        qs = state.qsettings()
+        qs.setValue("window/geometry", self.saveGeometry())
+        qs.setValue("window/state", self.saveState())
+        qs.setValue("view/time_mode", "clock" if self.act_clock.isChecked() else "elapsed")
+        qs.sync()
+
+    @Slot()
+    def reset_layout(self) -> None:
+        self.restoreState(self._default_state)
+        for d in (self.runs_dock, self.settings_dock, self.results_dock):
+            d.setVisible(True)
+            d.setFloating(False)
+
+    def _initial_settings(self) -> Settings:
+        """The norms the user worked with last (QSettings), else the defaults."""
+        d = state.last_settings()
+        if d:
+            try:
+                return Settings.from_dict(d)
+            except (SettingsError, TypeError):
+                pass
+        return DEFAULT_SETTINGS
+
+    @Slot()
+    def _fill_recent(self) -> None:
+        self.recent_menu.clear()
+        files = state.recent_files()
+        for f in files:
+            a = self.recent_menu.addAction(f)
+            a.triggered.connect(lambda _=False, path=f: self.open_project(path))
+        if not files:
+            a = self.recent_menu.addAction("(none)")
+            a.setEnabled(False)
+        else:
+            self.recent_menu.addSeparator()
+            self.recent_menu.addAction("Clear the list", state.clear_recent_files)
+
+    @Slot()
+    def _toggle_clock(self) -> None:
+        if hasattr(self.plot_panel, "set_time_mode"):
+            self.plot_panel.set_time_mode("clock" if self.act_clock.isChecked() else "elapsed")
+
+    # --- the trial -----------------------------------------------------------------------------
+
+    @property
+    def busy(self) -> bool:
+        """An import or an analysis is running or waiting (tests wait on this)."""
+        return self._import_job is not None or self.analysis.busy or self._plots_pending
+
+    def trial_name(self) -> str:
+        if self.project.path is not None and not self.is_demo:
+            return self.project.path.name
+        if self.is_demo:
+            return "demo trial"
+        return self.project.meta.title or "untitled trial"
+
+    def _update_title(self) -> None:
+        self.setWindowTitle(f"{self.trial_name()}[*] — heading-gui {__version__}")
+        self.setWindowModified(self.dirty)
+
+    def _set_project(self, project: Project, *, dirty: bool) -> None:
+        self._project_generation += 1
+        self.analysis.cancel()
+        if self._import_job is not None:
+            self.tasks.cancel(self._import_job)
+            self._import_job = None
+            self._show_progress(False)
+        self.project = project
+        self.loaded = {}
+        self.run_info = {id(e): RunRow(e.name, e.include, status="loading…") for e in project.runs}
+        self.result = None
+        self._shown_run = None
+        settings = project.settings or self._initial_settings()
+        self.settings_panel.set_settings(settings, project.meta.latitude)
+        built = self.settings_panel.settings()
+        if project.settings is None or built is None:
+            project.settings = built or settings
+        elif built != project.settings:
+            # The trial's latitude (metadata) is the one the settings use; not a user change.
+            project.settings = built
+        self.results_panel.set_result(None)
+        self.results_panel.set_stale(None)
+        self.settings_panel.set_derived(None)
+        if hasattr(self.plot_panel, "set_trial"):
+            self.plot_panel.set_trial(None)
+            self.plot_panel.set_result(None, None)
+        self._refresh_runs()
+        self.dirty = dirty
+        self._update_title()
+        if dirty:
+            self._autosave_timer.start()
+
+    def _mark_dirty(self) -> None:
+        self.dirty = True
+        self._update_title()
+        self._autosave_timer.start()
+
+    @Slot()
+    def autosave(self) -> None:
+        """Write the recovery file (the trial as it is, saved or not) after each change."""
+        if not self.dirty:
+            return
+        try:
+            state.write_recovery(self.project)
+        except (OSError, ValueError) as e:
+            self.statusBar().showMessage(f"Autosave failed: {e}", 5000)
+
+    def _maybe_save(self) -> bool:
+        """True when the current trial may be replaced (saved, discarded or unchanged)."""
+        if not self.dirty:
+            return True
+        answer = dialogs.ask_unsaved(self, self.trial_name())
+        if answer == "save":
+            return self.save()
+        return answer == "discard"
+
+    @Slot()
+    def new_trial(self) -> bool:
+        if not self._maybe_save():
+            return False
+        self.is_demo = False
+        settings = self.settings_panel.settings() or self._initial_settings()
+        self._set_project(Project(meta=TrialMeta(), settings=settings), dirty=False)
+        state.clear_recovery()
+        return True
+
+    @Slot()
+    def open_dialog(self) -> None:
+        folder = str(self.project.folder) if self.project.path else ""
+        paths = dialogs.get_open_paths(self, "Open a trial or run files", folder)
+        if paths:
+            self.open_paths(paths)
+
+    def open_paths(self, paths: list[str | os.PathLike[str]]) -> None:
+        """Projects are opened (the first one); other files are added as runs via the import dialog."""
+        expanded = self._expand(paths)
+        projects = [p for p in expanded if p.suffix.lower() == SUFFIX]
+        others = [p for p in expanded if p.suffix.lower() != SUFFIX]
+        if projects:
+            if self.open_project(projects[0]) and len(projects) > 1:
+                self.statusBar().showMessage(
+                    f"Opened {projects[0].name}; only one trial can be open at a time", 8000
+                )
+        if others:
+            self.add_run_files(others)
+
+    @staticmethod
+    def _expand(paths: list[str | os.PathLike[str]]) -> list[Path]:
+        """Folders become the run files and projects inside them (sorted, not recursive)."""
+        out: list[Path] = []
+        for p in map(Path, paths):
+            if p.is_dir():
+                out += sorted(
+                    f for f in p.iterdir() if f.is_file() and f.suffix.lower() in RUN_SUFFIXES | {SUFFIX}
+                )
+            else:
+                out.append(p)
+        return out
+
+    def open_project(self, path: str | os.PathLike[str], *, demo: bool = False) -> bool:
+        if not self._maybe_save():
+            return False
+        try:
+            project = load_project(path)
+        except (ProjectError, HeadingImportError, OSError) as e:
+            self._error("Cannot open the trial", str(e), traceback.format_exc())
+            return False
+        self.is_demo = demo
+        self._set_project(project, dirty=False)
+        if not demo:
+            state.add_recent_file(project.path or path)
+        state.clear_recovery()
+        self._load_entries(list(project.runs))
+        return True
+
+    @Slot()
+    def open_demo(self) -> bool:
+        """The built-in demo, copied to the data folder so that nothing is written into resources/."""
+        src = demo_dir()
+        dst = state.data_dir() / "demo"
+        try:
+            dst.mkdir(parents=True, exist_ok=True)
+            for f in src.iterdir():
+                if f.is_file():
+                    shutil.copy2(f, dst / f.name)
+        except OSError as e:
+            self._error("Cannot open the demo trial", f"copying {src} to {dst}: {e}", traceback.format_exc())
+            return False
+        return self.open_project(dst / "demo.hgtrial", demo=True)
+
+    @Slot()
+    def save(self) -> bool:
+        if self.project.path is None or self.is_demo:
+            return self.save_as()
+        return self._save_to(self.project.path)
+
+    @Slot()
+    def save_as(self, path: str | os.PathLike[str] | None = None) -> bool:
+        if path is None or isinstance(path, bool):  # triggered(bool) from the action
+            suggested = (
+                str(self.project.path.with_suffix(SUFFIX))
+                if self.project.path and not self.is_demo
+                else (str(Path.home() / f"{self.project.meta.title or 'trial'}{SUFFIX}"))
+            )
+            path = dialogs.get_save_path(self, "Save the trial as", suggested, dialogs.PROJECT_FILTER)
+            if not path:
+                return False
+        return self._save_to(Path(path))
+
+    def _save_to(self, path: Path) -> bool:
+        self.project.settings = self.settings_panel.settings() or self.project.settings
+        try:
+            saved = self.project.save(path)
+        except (OSError, ValueError) as e:
+            self._error("Cannot save the trial", f"{path}: {e}", traceback.format_exc())
+            return False
+        self.is_demo = False
+        self.dirty = False
+        state.clear_recovery()
+        state.add_recent_file(saved)
+        self._update_title()
+        self.statusBar().showMessage(f"Saved {saved}", 5000)
+        return True
+
+    def offer_recovery(self) -> bool:
+        """After a crash: offer the autosaved trial of the session that did not end cleanly."""
+        found = state.read_recovery()
+        if found is None:
+            return False
+        project, blob = found
+        pid = blob.get("pid")
+        if isinstance(pid, int) and pid != os.getpid() and _process_alive(pid):
+            return False  # another heading-gui is running: its autosave is not a crash
+        where = str(project.path) if project.path else "a trial that was never saved"
+        text = (
+            "heading-gui did not close properly last time. "
+            f"Recover the trial with {len(project.runs)} run(s) "
+            f"from {where}, as autosaved at {blob.get('written', '?')}?"
+        )
+        if not dialogs.ask_yes_no(self, "Recover the trial?", text):
+            state.clear_recovery()
+            return False
+        self.is_demo = False
+        self._set_project(project, dirty=True)
+        self._load_entries(list(project.runs))
+        return True
+
+    @Slot()
+    def edit_metadata(self) -> None:
+        meta = dialogs.edit_metadata(self, copy.deepcopy(self.project.meta))
+        if meta is None:
+            return
+        changed = meta != self.project.meta
+        self.project.meta = meta
+        if changed:
+            self.settings_panel.set_latitude(meta.latitude)  # re-analyses when the latitude matters
+            self._mark_dirty()
+            self._update_title()
+
+    # --- runs ----------------------------------------------------------------------------------
+
+    def entry(self, name: str) -> RunEntry | None:
+        return next((e for e in self.project.runs if e.name == name), None)
+
+    @Slot()
+    def add_runs_dialog(self) -> None:
+        folder = str(self.project.folder) if self.project.path else ""
+        paths = dialogs.get_open_paths(self, "Add run files", folder, dialogs.RUN_FILE_FILTER)
+        if paths:
+            self.add_run_files(paths)
+
+    def add_run_files(self, paths: list[str | os.PathLike[str]]) -> None:
+        """Open the import dialog (non-blocking) for new runs."""
+        files = [Path(p) for p in paths]
+        missing = [p for p in files if not p.is_file()]
+        if missing:
+            self._error("Cannot add runs", "Not a file: " + ", ".join(str(p) for p in missing))
+            files = [p for p in files if p.is_file()]
+        if not files:
+            return
+        if self.import_dialog is not None:
+            self.import_dialog.reject()
+        dlg = dialogs.ImportDialog(files, self, existing_names=[e.name for e in self.project.runs])
+        dlg.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        dlg.accepted.connect(self._on_import_accepted)
+        dlg.finished.connect(self._on_import_dialog_closed)
+        self.import_dialog = dlg
+        dlg.open()
+
+    @Slot()
+    def _on_import_accepted(self) -> None:
+        dlg = self.import_dialog
+        if dlg is None:
+            return
+        self.import_choices(dlg.choices())
+
+    @Slot()
+    def _on_import_dialog_closed(self) -> None:
+        self.import_dialog = None
+
+    def import_choices(self, choices: list[dialogs.ImportChoice]) -> None:
+        """Hash and import new runs in a worker; they join the trial when the worker is done."""
+        if not choices:
+            return
+
+        def work(progress: Progress) -> list[Outcome]:
+            out = []
+            for i, c in enumerate(choices):
+                if progress.cancelled:
+                    break
+                progress.report(i, len(choices), f"importing {c.name}…")
+                o = Outcome(None, c.name, files=list(c.files), options=dict(c.options))
+                try:
+                    from ..io.loader import load_run
+
+                    loaded = (
+                        c.loaded
+                        if c.loaded is not None
+                        else load_run(list(c.files), name=c.name, **c.options)
+                    )
+                    o.loaded = loaded
+                    o.sha256 = _hashes(loaded, c.files)
+                    o.duration_s, o.samples, o.rate_hz = _summary(loaded)
+                except (HeadingImportError, OSError, ValueError) as e:
+                    o.error, o.details = str(e), traceback.format_exc()
+                out.append(o)
+            return out
+
+        self._start_import(work, "Importing runs")
+
+    def _load_entries(self, entries: list[RunEntry]) -> None:
+        """Import a project's runs (hash-checked, excluded intervals applied) in a worker."""
+        if not entries:
+            self._request_analysis()
+            return
+        project = self.project
+        jobs = [(e, copy.deepcopy(e)) for e in entries]  # the worker never sees the GUI's live objects change
+
+        def work(progress: Progress) -> list[Outcome]:
+            out = []
+            for i, (entry, snapshot) in enumerate(jobs):
+                if progress.cancelled:
+                    break
+                progress.report(i, len(jobs), f"importing {snapshot.name}…")
+                o = Outcome(entry, snapshot.name)
+                try:
+                    o.loaded = project.load_run(snapshot)
+                    o.duration_s, o.samples, o.rate_hz = _summary(o.loaded)
+                except (HeadingImportError, OSError, ValueError) as e:
+                    o.error, o.details = str(e), traceback.format_exc()
+                out.append(o)
+            return out
+
+        self._start_import(work, "Importing the trial's runs")
+
+    def _start_import(self, work: Any, what: str) -> None:
+        if self._import_job is not None:
+            # One import at a time: the next starts when this one is done.
+            self._import_pending.append((work, what))
+            return
+        generation = self._project_generation
+        self._import_job, _ = self.tasks.submit(work)
+        self._import_generation = generation
+        self.progress.setRange(0, 0)
+        self.progress.setFormat(what)
+        self._show_progress(True)
+        self.statusBar().showMessage(what + "…")
+
+    def _show_progress(self, on: bool) -> None:
+        self.progress.setVisible(on)
+        self.cancel_button.setVisible(on)
+
+    @Slot()
+    def cancel_import(self) -> None:
+        if self._import_job is not None:
+            self.tasks.cancel(self._import_job)
+            self._import_pending.clear()
+            self.statusBar().showMessage("Cancelling the import after the current file…")
+
+    @Slot(int, int, int, str)
+    def _on_import_progress(self, job_id: int, done: int, total: int, message: str) -> None:
+        if job_id != self._import_job:
+            return
+        if total > 0:
+            self.progress.setRange(0, total)
+            self.progress.setValue(done)
+        self.progress.setFormat(message or "%p%")
+        self.statusBar().showMessage(message)
+
+    def _import_finished(self) -> None:
+        self._import_job = None
+        self._show_progress(False)
+        self.statusBar().clearMessage()
+        if self._import_pending:
+            work, what = self._import_pending.pop(0)
+            self._start_import(work, what)
+
+    @Slot(int, object)
+    def _on_import_done(self, job_id: int, outcomes: list[Outcome]) -> None:
+        if job_id != self._import_job:
+            return
+        stale = self._import_generation != self._project_generation
+        self._import_finished()
+        if stale:
+            return  # another trial was opened meanwhile
+        errors = []
+        added = False
+        for o in outcomes:
+            if o.entry is None and o.error is None:  # a new run
+                name = self._unique_name(o.name)
+                entry = self.project.add_run(
+                    name, [str(f) for f in o.files or []], o.options, sha256=o.sha256
+                )
+                loaded = o.loaded
+                if name != loaded.run.name:
+                    loaded = replace(loaded, run=replace(loaded.run, name=name))
+                self.loaded[id(entry)] = loaded
+                self.run_info[id(entry)] = RunRow(name, True, o.duration_s, o.samples, o.rate_hz)
+                added = True
+            elif o.entry is not None and any(o.entry is e for e in self.project.runs):
+                row = self.run_info.get(id(o.entry)) or RunRow(o.entry.name, o.entry.include)
+                if o.error is None:
+                    self.loaded[id(o.entry)] = o.loaded
+                    row.duration_s, row.samples, row.rate_hz, row.status = (
+                        o.duration_s,
+                        o.samples,
+                        o.rate_hz,
+                        "",
+                    )
+                else:
+                    row.status = o.error
+                self.run_info[id(o.entry)] = row
+            if o.error is not None:
+                errors.append((o.name, o.error, o.details))
+        # Entries the cancelled job never reached stay "not loaded".
+        for e in self.project.runs:
+            row = self.run_info.get(id(e))
+            if row is not None and row.status == "loading…" and id(e) not in self.loaded:
+                row.status = "not imported (cancelled)"
+        self._refresh_runs()
+        if added:
+            self._mark_dirty()
+            names = self.runs_panel.rows()
+            if names:
+                self.runs_panel.select(names[-1].name)
+        if errors:
+            msg = "\n".join(f"{name}: {err}" for name, err, _ in errors)
+            self._error("Some runs could not be imported", msg, "\n\n".join(d for *_, d in errors))
+        self._request_analysis()
+
+    @Slot(int, object, str)
+    def _on_import_failed(self, job_id: int, exc: BaseException, tb: str) -> None:
+        if job_id != self._import_job:
+            return
+        self._import_finished()
+        self._error("The import failed", f"{type(exc).__name__}: {exc}", tb)
+
+    def _unique_name(self, base: str) -> str:
+        names = {e.name for e in self.project.runs}
+        name, i = base, 2
+        while name in names:
+            name = f"{base} ({i})"
+            i += 1
+        return name
+
+    def _refresh_runs(self) -> None:
+        rows = []
+        for e in self.project.runs:
+            info = self.run_info.get(id(e)) or RunRow(e.name, e.include, status="not imported")
+            info.name, info.include = e.name, e.include
+            if self.result is not None and e.include:
+                try:
+                    info.verdict = self.result.run(e.name).verdict
+                except KeyError:
+                    info.verdict = None
+            rows.append(info)
+        self.runs_panel.set_rows(rows)
+        self.act_csv.setEnabled(self.result is not None)
+
+    @Slot(str, bool)
+    def _on_include_changed(self, name: str, include: bool) -> None:
+        e = self.entry(name)
+        if e is not None and e.include != include:
+            e.include = include
+            self._mark_dirty()
+            self._refresh_runs()
+            self._request_analysis()
+
+    @Slot(str, str)
+    def rename_run(self, old: str, new: str) -> bool:
+        e = self.entry(old)
+        new = new.strip()
+        if e is None or new == old:
+            return False
+        if not new or self.entry(new) is not None:
+            why = "a run needs a name" if not new else f"the trial already has a run named “{new}”"
+            self.statusBar().showMessage(f"Cannot rename {old}: {why}", 8000)
+            return False
+        e.name = new
+        lr = self.loaded.get(id(e))
+        if lr is not None:
+            self.loaded[id(e)] = replace(lr, run=replace(lr.run, name=new))
+        if self._shown_run == old:
+            self._shown_run = new
+        self._mark_dirty()
+        self._refresh_runs()
+        self.runs_panel.select(new)
+        self._request_analysis()
+        return True
+
+    @Slot(list)
+    def remove_runs(self, names: list[str]) -> None:
+        keep = []
+        for e in self.project.runs:
+            if e.name in names:
+                self.loaded.pop(id(e), None)
+                self.run_info.pop(id(e), None)
+            else:
+                keep.append(e)
+        if len(keep) != len(self.project.runs):
+            self.project.runs = keep
+            self._mark_dirty()
+            self._refresh_runs()
+            self._request_analysis()
+
+    @Slot(str, int)
+    def move_run(self, name: str, delta: int) -> None:
+        runs = self.project.runs
+        i = next((k for k, e in enumerate(runs) if e.name == name), None)
+        if i is None:
+            return
+        j = min(max(i + delta, 0), len(runs) - 1)
+        if i == j:
+            return
+        runs.insert(j, runs.pop(i))
+        self._mark_dirty()
+        self._refresh_runs()
+        self.runs_panel.select(name)
+        self._request_analysis()
+
+    @Slot(str)
+    def show_import_report(self, name: str) -> None:
+        e = self.entry(name)
+        lr = self.loaded.get(id(e)) if e is not None else None
+        if lr is None:
+            row = self.run_info.get(id(e)) if e is not None else None
+            self.statusBar().showMessage(
+                f"{name}: {row.status if row and row.status else 'not imported'}", 8000
+            )
+            return
+        dlg = dialogs.ReportDialog(
+            self,
+            f"Import report — {name}",
+            getattr(lr, "report", {}) or {},
+            getattr(lr, "alignment", {}) or {},
+        )
+        dlg.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        dlg.show()
+
+    @Slot(str)
+    def _on_run_selected(self, name: str) -> None:
+        e = self.entry(name) if name else None
+        self.settings_panel.set_excluded_run(e.name if e else None, e.excluded if e else [])
+        self._show_selected_plot()
+
+    def selected_run_name(self) -> str | None:
+        return self.runs_panel.selected_name()
+
+    # --- settings and analysis -----------------------------------------------------------------
+
+    @Slot(object)
+    def _on_settings_changed(self, settings: Settings) -> None:
+        self.results_panel.set_stale(None)
+        if settings == self.project.settings and self.result is not None:
+            return  # e.g. "0.10" typed over "0.1": nothing to re-analyse, nothing unsaved
+        self.project.settings = settings
+        try:
+            state.save_last_settings(settings.to_dict())
+        except (TypeError, ValueError):
+            pass
+        self.results_panel.set_stale(None)
+        self._mark_dirty()
+        self._request_analysis()
+
+    @Slot(object)
+    def _on_settings_invalid(self, error: SettingsError) -> None:
+        if self.result is not None:
+            self.results_panel.set_stale(
+                f"⚠ {error.field}: {error.problem}. The results shown are for the last valid settings."
+            )
+
+    @Slot(object)
+    def _on_latitude_changed(self, latitude: float | None) -> None:
+        if self.project.meta.latitude != latitude:
+            self.project.meta.latitude = latitude
+            self._mark_dirty()
+
+    @Slot(str, list)
+    def _on_excluded_changed(self, name: str, intervals: list[tuple[float, float]]) -> None:
+        e = self.entry(name)
+        if e is None:
+            return
+        e.excluded = [(float(a), float(b)) for a, b in intervals]
+        self._mark_dirty()
+        self._request_analysis()
+
+    @Slot(float)
+    def _on_trim_dragged(self, seconds: float) -> None:
+        self.settings_panel.set_trim(seconds)
+
+    def _analysis_runs(self) -> list[Any]:
+        """The included, imported runs with their current names and excluded intervals (cheap:
+        dataclasses.replace shares the sample arrays)."""
+        runs = []
+        for e in self.project.runs:
+            lr = self.loaded.get(id(e))
+            if e.include and lr is not None:
+                runs.append(replace(lr.run, name=e.name, excluded=tuple(tuple(x) for x in e.excluded)))
+        return runs
+
+    def _request_analysis(self) -> None:
+        settings = self.settings_panel.settings()
+        runs = self._analysis_runs()
+        if settings is None or not runs:
+            self.analysis.cancel()
+            if not runs:
+                self._on_result(None, None)
+            return
+        self.analysis.request(runs, settings)
+
+    @Slot(object, object)
+    def _on_result(self, result: TrialResult | None, _request: Any) -> None:
+        self.result = result
+        self.results_panel.set_result(result)
+        if self.settings_panel.error is None:
+            self.results_panel.set_stale(None)
+        self.settings_panel.set_derived(result)
+        self.runs_panel.set_verdicts({r.name: r.verdict for r in result.runs} if result else {})
+        self.act_csv.setEnabled(result is not None)
+        # The plots in their own event: redrawing a multi-million-sample run costs the GUI thread
+        # about 0.1 s, and must not add to the table update in one long freeze.
+        if not self._plots_pending:
+            self._plots_pending = True
+            QTimer.singleShot(0, self._update_plots)
+
+    @Slot()
+    def _update_plots(self) -> None:
+        if hasattr(self.plot_panel, "set_trial"):
+            self.plot_panel.set_trial(self.result)
+        # The run's plot in one more event of its own: each stays short.
+        QTimer.singleShot(0, self._update_run_plot)
+
+    @Slot()
+    def _update_run_plot(self) -> None:
+        self._plots_pending = False
+        self._show_selected_plot()
+
+    @property
+    def plots_current(self) -> bool:
+        """The plots show the current result (tests wait on this)."""
+        return not self._plots_pending
+
+    @Slot(object, object, str)
+    def _on_analysis_failed(self, exc: BaseException, _request: Any, tb: str) -> None:
+        if isinstance(exc, (AnalysisError, SettingsError, ValueError)):
+            # Data that cannot be analysed with these settings (e.g. a trim longer than the run):
+            # said where the results are, the last valid result stays.
+            self.last_error = str(exc)
+            self.results_panel.set_stale(
+                f"⚠ Cannot analyse: {exc}. The results shown are the last valid ones."
+            )
+            self.statusBar().showMessage(f"Cannot analyse: {exc}", 10000)
+        else:
+            self._error("The analysis failed", f"{type(exc).__name__}: {exc}", tb)
+
+    @Slot(bool)
+    def _on_analysis_busy(self, busy: bool) -> None:
+        self.analysis_label.setText("analysing…" if busy else "")
+
+    def _show_selected_plot(self) -> None:
+        if not hasattr(self.plot_panel, "set_result"):
+            return
+        name = self.runs_panel.selected_name()
+        rr = None
+        if self.result is not None and name:
+            try:
+                rr = self.result.run(name)
+            except KeyError:
+                rr = None
+        diff = getattr(self.plot_panel, "differences", None)
+        keep = diff is not None and rr is not None and name == self._shown_run
+        view = diff.plot_item.viewRange() if keep else None
+        self.plot_panel.set_result(rr, self.result.settings if self.result else None)
+        if view is not None and rr is not None:
+            # Re-analysis of the run on screen: keep the user's zoom rather than jumping back.
+            diff.plot_item.setRange(xRange=view[0], yRange=view[1], padding=0.0)
+        self._shown_run = name if rr is not None else None
+        self.results_panel.highlight_run(self._shown_run)
+
+    def _zoomed_range(self) -> tuple[float, float] | None:
+        """The time span on the difference plot when the user zoomed in; None when the whole run shows."""
+        diff = getattr(self.plot_panel, "differences", None)
+        if diff is None or self.result is None or self._shown_run is None:
+            return None
+        try:
+            pre = self.result.run(self._shown_run).preprocessing
+        except KeyError:
+            return None
+        lo, hi = diff.plot_item.viewRange()[0]
+        lo, hi = max(lo, 0.0), min(hi, pre.t_end)
+        if hi <= lo or (hi - lo) > 0.9 * max(pre.t_end, 1e-9):
+            return None
+        return lo, hi
+
+    # --- output --------------------------------------------------------------------------------
+
+    @Slot()
+    def copy_table(self) -> None:
+        self.results_panel.copy_table()
+        self.statusBar().showMessage("Results table copied to the clipboard", 4000)
+
+    @Slot()
+    def export_csv(self, path: str | os.PathLike[str] | None = None) -> Path | None:
+        if self.result is None:
+            return None
+        if path is None or isinstance(path, bool):
+            base = (
+                self.project.path.with_suffix("")
+                if self.project.path and not self.is_demo
+                else Path.home() / "trial"
+            )
+            path = dialogs.get_save_path(
+                self, "Export the results as CSV", f"{base}-results.csv", "CSV files (*.csv)"
+            )
+            if not path:
+                return None
+        try:
+            out = self.results_panel.write_csv(path)
+        except OSError as e:
+            self._error("Cannot write the CSV file", f"{path}: {e.strerror or e}", traceback.format_exc())
+            return None
+        self.statusBar().showMessage(f"Wrote {out}", 5000)
+        return out
+
+    @Slot()
+    def save_png(self, path: str | os.PathLike[str] | None = None) -> Path | None:
+        if not hasattr(self.plot_panel, "save_png"):
+            return None
+        if path is None or isinstance(path, bool):
+            tab = self.plot_panel.tabText(self.plot_panel.currentIndex()).lower().replace(" ", "-")
+            run = self.runs_panel.selected_name() or "trial"
+            base = self.project.folder if self.project.path and not self.is_demo else Path.home()
+            path = dialogs.get_save_path(
+                self, "Save the plot as PNG", str(base / f"{run}-{tab}.png"), "PNG pictures (*.png)"
+            )
+            if not path:
+                return None
+        try:
+            out = self.plot_panel.save_png(path)
+        except OSError as e:
+            self._error("Cannot write the picture", f"{path}: {e}", traceback.format_exc())
+            return None
+        self.statusBar().showMessage(f"Wrote {out}", 5000)
+        return Path(out)
+
+    @Slot()
+    def _open_data_folder(self) -> None:
+        QDesktopServices.openUrl(QUrl.fromLocalFile(str(state.data_dir())))
+
+    def _error(self, title: str, message: str, details: str = "") -> None:
+        self.last_error = message
+        dialogs.show_error(self, title, message, details)
+
+    # --- drag and drop -------------------------------------------------------------------------
+
+    def dragEnterEvent(self, event: QDragEnterEvent) -> None:
+        md = event.mimeData()
+        if md.hasUrls() and any(u.isLocalFile() for u in md.urls()):
+            event.acceptProposedAction()
+        else:
+            event.ignore()
+
+    def dragMoveEvent(self, event: Any) -> None:
+        if event.mimeData().hasUrls():
+            event.acceptProposedAction()
+
+    def dropEvent(self, event: QDropEvent) -> None:
+        paths = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
+        if not paths:
+            event.ignore()
+            return
+        event.acceptProposedAction()
+        # After the drop returns: the source application is not kept waiting on our dialogs.
+        QTimer.singleShot(0, lambda: self.open_paths(paths))
+
+    # --- closing -------------------------------------------------------------------------------
+
+    def closeEvent(self, event: QCloseEvent) -> None:
+        if not self._maybe_save():
+            event.ignore()
+            return
+        self._autosave_timer.stop()
+        self.analysis.cancel()
+        if self._import_job is not None:
+            self.tasks.cancel(self._import_job)
+        self._save_layout()
+        state.clear_recovery()  # a clean end: nothing to recover next time
+        event.accept()
+
+
+def _process_alive(pid: int) -> bool:
+    if os.name != "posix":
+        return False  # no cheap check: better to offer a recovery once too often than never
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def open_main_window(files: list[str] | None = None, demo: bool = False) -> MainWindow:
+    """Create and show the window, offer a recovery, then open the demo or the files."""
+    w = MainWindow()
+    w.show()
+    QApplication.processEvents()
+    recovered = w.offer_recovery()
+    if not recovered:
+        if demo:
+            w.open_demo()
+        elif files:
+            w.open_paths(list(files))
+    return w
+
+
+__all__ = ["MainWindow", "app_icon", "open_main_window"]

@@ -1,0 +1,1286 @@
+"""The three docked panels: runs, settings (norms and method), results.
+
+No statistics here: the settings panel builds a ``Settings`` (its validation names the bad field)
+and the results panel formats the numbers of the ``TrialResult`` it is given.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import io
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PySide6.QtCore import QSignalBlocker, Qt, Signal, Slot
+from PySide6.QtGui import QColor, QFont, QGuiApplication, QPalette
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QButtonGroup,
+    QCheckBox,
+    QComboBox,
+    QFormLayout,
+    QFrame,
+    QGridLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QRadioButton,
+    QScrollArea,
+    QSizePolicy,
+    QSplitter,
+    QStyle,
+    QTableWidget,
+    QTableWidgetItem,
+    QTextBrowser,
+    QToolButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+from ..analysis import Norms, Run, Settings, SettingsError, TrialResult, Verdict
+from ..analysis.settings import DETRENDS, VARIANTS
+from ..analysis.units import PER_DEGREE, SYMBOL
+from ..atomic import write_text_atomic
+from .dialogs import INVALID_STYLE, parse_latitude, parse_number
+
+# Verdict colours: the Okabe-Ito colours of the plots (colour-blind safe), a light tint for table
+# cells so the black word stays readable, the full colour for the large overall label.
+VERDICT_COLOR = {Verdict.GOOD: "#009E73", Verdict.UNDECIDED: "#E69F00", Verdict.BAD: "#D55E00"}
+VERDICT_TINT = {Verdict.GOOD: "#bfe9dc", Verdict.UNDECIDED: "#fbe3b0", Verdict.BAD: "#f5cdb0"}
+VERDICT_TEXT = {Verdict.GOOD: "#ffffff", Verdict.UNDECIDED: "#000000", Verdict.BAD: "#ffffff"}
+# A mark as well as the colour, so the badge reads in black and white and for colour-blind readers.
+VERDICT_MARK = {Verdict.GOOD: "✓", Verdict.UNDECIDED: "?", Verdict.BAD: "✗"}
+
+UNIT_NAMES = {
+    "deg": "degrees (°)",
+    "arcmin": "arc minutes (′)",
+    "arcsec": "arc seconds (″)",
+    "mrad": "milliradians",
+}
+DETREND_NAMES = {
+    "none": "none",
+    "poly1": "linear drift",
+    "poly2": "quadratic drift",
+    "poly3": "cubic drift",
+    "exp": "exponential (settling) drift",
+}
+P_PRESETS = ("0.95", "0.99", "0.997")
+
+
+def badge(v: Verdict) -> str:
+    return f"{VERDICT_MARK[v]} {v.label}"
+
+
+def num(v: float | None, digits: int = 4) -> str:
+    """A result number for the screen: `digits` significant digits, no exponent for usual sizes."""
+    if v is None:
+        return "—"
+    v = float(v)
+    if not math.isfinite(v):
+        return "∞" if v > 0 else ("−∞" if v < 0 else "—")
+    if v == 0:
+        return "0"
+    s = f"{v:.{digits}g}"
+    return s.replace("-", "−")
+
+
+def group(n: int) -> str:
+    """4 320 000: thin (narrow no-break) spaces as thousands separators, as SI writes them."""
+    return f"{int(n):,}".replace(",", "\u202f")
+
+
+def count(v: float) -> str:
+    return f"{int(v)}" if float(v).is_integer() else f"{v:.1f}"
+
+
+def unit_sym(unit: str) -> str:
+    return SYMBOL.get(unit, unit)
+
+
+def with_unit(v: float | None, unit: str, digits: int = 4, squared: bool = False) -> str:
+    """ "0.1°", "6′", "1.745 mrad", "0.0164°²": angle symbols hug the number, unit names do not."""
+    sym = unit_sq(unit) if squared else unit_sym(unit)
+    text = num(v, digits)
+    return f"{text}{sym}" if sym[0] in "°′″" else f"{text} {sym}"
+
+
+def unit_sq(unit: str) -> str:
+    s = unit_sym(unit)
+    return f"{s}²"
+
+
+def light_selection(table: QTableWidget) -> None:
+    """A pale selection with black text: the selected row stays visible without hiding the badges."""
+    pal = table.palette()
+    for group in (QPalette.ColorGroup.Active, QPalette.ColorGroup.Inactive):
+        pal.setColor(group, QPalette.ColorRole.Highlight, QColor("#cfe0f3"))
+        pal.setColor(group, QPalette.ColorRole.HighlightedText, QColor("#000000"))
+    table.setPalette(pal)
+
+
+def _mark(widget: QWidget, problem: str | None, tip: str = "") -> None:
+    widget.setStyleSheet(INVALID_STYLE if problem else "")
+    widget.setToolTip(problem or tip)
+    widget.setProperty("invalid", bool(problem))
+
+
+# --- runs -----------------------------------------------------------------------------------------
+
+
+@dataclass
+class RunRow:
+    """What the runs table shows for one run (from the project entry and the imported data)."""
+
+    name: str
+    include: bool
+    duration_s: float | None = None
+    samples: int | None = None
+    rate_hz: float | None = None
+    status: str = ""  # "" when loaded; "loading…"; or an error message
+    verdict: Verdict | None = None
+
+
+def fmt_duration(seconds: float | None) -> str:
+    if seconds is None or not math.isfinite(seconds):
+        return "—"
+    s = round(seconds)
+    h, rem = divmod(s, 3600)
+    m, sec = divmod(rem, 60)
+    return f"{h}:{m:02d}:{sec:02d}"
+
+
+class RunsPanel(QWidget):
+    """The trial's runs: include box, name (editable), duration, samples, rate, verdict badge."""
+
+    selection_changed = Signal(str)
+    include_changed = Signal(str, bool)
+    rename_requested = Signal(str, str)
+    remove_requested = Signal(list)
+    move_requested = Signal(str, int)
+    add_requested = Signal()
+    report_requested = Signal(str)
+
+    COLUMNS = ("Use", "Run", "Duration", "Samples", "Rate [Hz]", "Verdict")
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.table = QTableWidget(0, len(self.COLUMNS))
+        self.table.setHorizontalHeaderLabels(list(self.COLUMNS))
+        self.table.horizontalHeaderItem(0).setToolTip("Include the run in the analysis")
+        self.table.horizontalHeaderItem(2).setToolTip("Duration of the run [h:mm:ss]")
+        self.table.horizontalHeaderItem(3).setToolTip("Paired TS/RS samples imported (before trimming)")
+        self.table.verticalHeader().setVisible(False)
+        self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+        self.table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
+        self.table.setEditTriggers(
+            QAbstractItemView.EditTrigger.DoubleClicked | QAbstractItemView.EditTrigger.EditKeyPressed
+        )
+        self.table.setAlternatingRowColors(True)
+        light_selection(self.table)
+        hh = self.table.horizontalHeader()
+        hh.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        hh.setSectionResizeMode(1, QHeaderView.ResizeMode.Stretch)
+        self.table.itemChanged.connect(self._item_changed)
+        self.table.itemSelectionChanged.connect(self._selection_changed)
+        self.table.cellDoubleClicked.connect(self._double_clicked)
+        self.empty_hint = QLabel(
+            "No runs yet. Drop run files or folders onto the window, or use <b>Add runs…</b> "
+            "(CSV / text, Excel, NMEA 0183 logs)."
+        )
+        self.empty_hint.setWordWrap(True)
+        self.empty_hint.setStyleSheet("color: #555; padding: 6px;")
+
+        st = self.style()
+        self.add_button = QPushButton(
+            st.standardIcon(QStyle.StandardPixmap.SP_FileDialogNewFolder), "Add runs…"
+        )
+        self.remove_button = QToolButton()
+        self.remove_button.setIcon(st.standardIcon(QStyle.StandardPixmap.SP_TrashIcon))
+        self.remove_button.setToolTip("Remove the selected run from the trial (its files are not touched)")
+        self.up_button = QToolButton()
+        self.up_button.setIcon(st.standardIcon(QStyle.StandardPixmap.SP_ArrowUp))
+        self.up_button.setToolTip("Move the run up")
+        self.down_button = QToolButton()
+        self.down_button.setIcon(st.standardIcon(QStyle.StandardPixmap.SP_ArrowDown))
+        self.down_button.setToolTip("Move the run down")
+        self.report_button = QToolButton()
+        self.report_button.setIcon(st.standardIcon(QStyle.StandardPixmap.SP_FileDialogInfoView))
+        self.report_button.setToolTip("Show the import report of the selected run")
+        self.add_button.clicked.connect(self.add_requested)
+        self.remove_button.clicked.connect(self._remove)
+        self.up_button.clicked.connect(lambda: self._move(-1))
+        self.down_button.clicked.connect(lambda: self._move(1))
+        self.report_button.clicked.connect(self._report)
+        buttons = QHBoxLayout()
+        buttons.addWidget(self.add_button)
+        buttons.addStretch(1)
+        for b in (self.report_button, self.up_button, self.down_button, self.remove_button):
+            buttons.addWidget(b)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        lay.addWidget(self.table, 1)
+        lay.addWidget(self.empty_hint)
+        lay.addLayout(buttons)
+        self._rows: list[RunRow] = []
+        self._update_buttons()
+
+    # content
+    def set_rows(self, rows: Sequence[RunRow]) -> None:
+        before = selected = self.selected_name()
+        self._rows = list(rows)
+        with QSignalBlocker(self.table):
+            self.table.setRowCount(len(rows))
+            for i, r in enumerate(rows):
+                use = QTableWidgetItem()
+                use.setFlags(
+                    Qt.ItemFlag.ItemIsUserCheckable | Qt.ItemFlag.ItemIsEnabled | Qt.ItemFlag.ItemIsSelectable
+                )
+                use.setCheckState(Qt.CheckState.Checked if r.include else Qt.CheckState.Unchecked)
+                use.setData(Qt.ItemDataRole.UserRole, r.name)
+                use.setToolTip("Include this run in the analysis")
+                name = QTableWidgetItem(r.name)
+                name.setData(Qt.ItemDataRole.UserRole, r.name)
+                name.setToolTip("Double-click to rename")
+                self.table.setItem(i, 0, use)
+                self.table.setItem(i, 1, name)
+                self.table.setItem(i, 2, self._ro(fmt_duration(r.duration_s)))
+                self.table.setItem(i, 3, self._ro("—" if r.samples is None else group(r.samples)))
+                self.table.setItem(i, 4, self._ro("—" if r.rate_hz is None else num(r.rate_hz, 4)))
+                self.table.setItem(i, 5, self._verdict_item(r))
+            if selected is None and rows:
+                selected = rows[0].name
+            self._select(selected)
+        self.empty_hint.setVisible(not rows)
+        self._update_buttons()
+        new = self.selected_name()
+        if new != before:
+            self.selection_changed.emit(new or "")
+
+    def set_verdicts(self, verdicts: dict[str, Verdict]) -> None:
+        """Update only the badges (after each analysis: per run, no full rebuild)."""
+        with QSignalBlocker(self.table):
+            for i, r in enumerate(self._rows):
+                r.verdict = verdicts.get(r.name) if r.include else None
+                self.table.setItem(i, 5, self._verdict_item(r))
+
+    def rows(self) -> list[RunRow]:
+        return list(self._rows)
+
+    @staticmethod
+    def _ro(text: str) -> QTableWidgetItem:
+        it = QTableWidgetItem(text)
+        it.setFlags(Qt.ItemFlag.ItemIsEnabled | Qt.ItemFlag.ItemIsSelectable)
+        it.setTextAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
+        return it
+
+    def _verdict_item(self, r: RunRow) -> QTableWidgetItem:
+        if r.status:
+            it = self._ro("⚠ error" if r.status != "loading…" else "loading…")
+            it.setToolTip(r.status)
+            if r.status != "loading…":
+                it.setForeground(QColor("#c62828"))
+        elif not r.include:
+            it = self._ro("not used")
+            it.setForeground(QColor("#777777"))
+        elif r.verdict is None:
+            it = self._ro("…")
+        else:
+            it = self._ro(badge(r.verdict))
+            it.setBackground(QColor(VERDICT_TINT[r.verdict]))
+            it.setForeground(QColor("#000000"))
+            f = QFont(it.font())
+            f.setBold(True)
+            it.setFont(f)
+        it.setTextAlignment(Qt.AlignmentFlag.AlignCenter)
+        return it
+
+    # selection
+    def selected_name(self) -> str | None:
+        rows = self.table.selectionModel().selectedRows()
+        if not rows:
+            return None
+        it = self.table.item(rows[0].row(), 1)
+        return it.data(Qt.ItemDataRole.UserRole) if it is not None else None
+
+    def select(self, name: str | None) -> None:
+        self._select(name)
+
+    def _select(self, name: str | None) -> None:
+        for i in range(self.table.rowCount()):
+            it = self.table.item(i, 1)
+            if it is not None and it.data(Qt.ItemDataRole.UserRole) == name:
+                self.table.selectRow(i)
+                return
+        self.table.clearSelection()
+
+    @Slot()
+    def _selection_changed(self) -> None:
+        self._update_buttons()
+        self.selection_changed.emit(self.selected_name() or "")
+
+    def _update_buttons(self) -> None:
+        has = self.selected_name() is not None
+        for b in (self.remove_button, self.up_button, self.down_button, self.report_button):
+            b.setEnabled(has)
+
+    @Slot(QTableWidgetItem)
+    def _item_changed(self, item: QTableWidgetItem) -> None:
+        old = item.data(Qt.ItemDataRole.UserRole)
+        if item.column() == 0:
+            self.include_changed.emit(old, item.checkState() == Qt.CheckState.Checked)
+        elif item.column() == 1:
+            new = item.text().strip()
+            if new != old:
+                with QSignalBlocker(self.table):
+                    item.setText(old)  # the window renames (or refuses) and rebuilds the table
+                self.rename_requested.emit(old, new)
+
+    @Slot()
+    def _remove(self) -> None:
+        name = self.selected_name()
+        if name is not None:
+            self.remove_requested.emit([name])
+
+    def _move(self, delta: int) -> None:
+        name = self.selected_name()
+        if name is not None:
+            self.move_requested.emit(name, delta)
+
+    @Slot()
+    def _report(self) -> None:
+        name = self.selected_name()
+        if name is not None:
+            self.report_requested.emit(name)
+
+    @Slot(int, int)
+    def _double_clicked(self, row: int, col: int) -> None:
+        if col >= 2:
+            it = self.table.item(row, 1)
+            if it is not None:
+                self.report_requested.emit(it.data(Qt.ItemDataRole.UserRole))
+
+
+# --- settings -------------------------------------------------------------------------------------
+
+
+class SettingsPanel(QWidget):
+    """Norms and method settings. Every edit builds a Settings at once; an invalid value is marked
+    in its field with the reason and the last valid Settings stays in force."""
+
+    settings_changed = Signal(object)  # Settings
+    settings_invalid = Signal(object)  # SettingsError
+    latitude_changed = Signal(object)  # float | None
+    excluded_changed = Signal(str, list)  # run name, [(start, end), ...] in seconds
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self._last_valid: Settings | None = None
+        self._unit = "deg"
+        self._loading = False
+        self.error: SettingsError | None = None
+        self.excluded_error: str | None = None
+        self._excluded_run: str | None = None
+        self.view_range_provider: Callable[[], tuple[float, float] | None] | None = None
+        self._build()
+
+    def _line(self, tip: str, placeholder: str = "") -> QLineEdit:
+        e = QLineEdit()
+        e.setToolTip(tip)
+        e.setProperty("tip", tip)
+        e.setPlaceholderText(placeholder)
+        e.setMinimumWidth(80)
+        e.textChanged.connect(self._changed)
+        return e
+
+    def _build(self) -> None:
+        # Norms
+        self.units = QComboBox()
+        for u, label in UNIT_NAMES.items():
+            self.units.addItem(label, u)
+        self.units.setToolTip("Unit of the norms and of every result")
+        self.units.currentIndexChanged.connect(self._units_changed)
+        self.sigma_max = self._line("σ_max: the TS norm (standard deviation of its total error)")
+        self.secant = QCheckBox("TS norm given as X·sec φ")
+        self.secant.setToolTip(
+            "Gyrocompass norms (IMO, ISO 8728) are written as X·sec φ: σ_max above is X and the norm used "
+            "is X / cos φ at the trial's latitude φ"
+        )
+        self.secant.toggled.connect(self._changed)
+        self.latitude = self._line(
+            "The trial's latitude φ (degrees, north positive); saved in the trial metadata", "e.g. 59.9"
+        )
+        self.effective_label = QLabel("")
+        self.effective_label.setWordWrap(True)
+        self.effective_label.setStyleSheet("color: #444;")
+        self.sigma_ref_max = self._line("σ_ref,max: the RS norm")
+        self.sigma_ref = self._line("Known σ_ref of the RS, used for σ̂_TS (empty: σ_ref,max)", "= σ_ref,max")
+        self.unit_labels: list[QLabel] = [QLabel() for _ in range(3)]
+
+        norms = QGridLayout()
+        norms.setColumnStretch(1, 1)
+        norms.addWidget(QLabel("Units:"), 0, 0)
+        norms.addWidget(self.units, 0, 1, 1, 2)
+        rows = [
+            ("σ_max:", self.sigma_max),
+            ("σ_ref,max:", self.sigma_ref_max),
+            ("known σ_ref:", self.sigma_ref),
+        ]
+        for i, (label, edit) in enumerate(rows):
+            norms.addWidget(QLabel(label), 1 + i, 0)
+            norms.addWidget(edit, 1 + i, 1)
+            norms.addWidget(self.unit_labels[i], 1 + i, 2)
+        norms.addWidget(self.secant, 4, 0, 1, 3)
+        norms.addWidget(QLabel("Latitude φ:"), 5, 0)
+        norms.addWidget(self.latitude, 5, 1)
+        norms.addWidget(QLabel("°"), 5, 2)
+        norms.addWidget(self.effective_label, 6, 0, 1, 3)
+        norms_box = QGroupBox("Norms")
+        norms_box.setLayout(norms)
+
+        # Decision
+        self.m = self._line("M in (0, 1]: the dead-zone coefficient; smaller M widens the dead zone")
+        self.dead_zone = QLabel("")
+        self.dead_zone.setWordWrap(True)
+        self.dead_zone.setStyleSheet("color: #444;")
+        self.p = QComboBox()
+        self.p.setEditable(True)
+        self.p.addItems(list(P_PRESETS))
+        self.p.setToolTip("Confidence probability P in (0, 1): pick a preset or type a value")
+        self.p.setProperty("tip", self.p.toolTip())
+        self.p.currentTextChanged.connect(self._changed)
+        self.ts_model = QComboBox()
+        self.rs_model = QComboBox()
+        for c, who in ((self.ts_model, "TS"), (self.rs_model, "RS")):
+            c.addItem("normal", "normal")
+            c.addItem("uniform", "uniform")
+            c.setToolTip(f"Error distribution model of the {who}")
+            c.currentIndexChanged.connect(self._changed)
+        decision = QFormLayout()
+        decision.addRow("M:", self.m)
+        decision.addRow(self.dead_zone)
+        decision.addRow("P:", self.p)
+        decision.addRow("TS model:", self.ts_model)
+        decision.addRow("RS model:", self.rs_model)
+        self.variant_group = QButtonGroup(self)
+        self.variant_buttons: dict[str, QRadioButton] = {}
+        vbox = QVBoxLayout()
+        vbox.setSpacing(2)
+        for key, text in VARIANTS.items():
+            b = QRadioButton(f"Variant {key}")
+            b.setToolTip(text)
+            self.variant_group.addButton(b)
+            self.variant_buttons[key] = b
+            expl = QLabel(text[0].upper() + text[1:])
+            expl.setWordWrap(True)
+            expl.setStyleSheet("color: #444; margin-left: 22px;")
+            vbox.addWidget(b)
+            vbox.addWidget(expl)
+        self.variant_group.buttonToggled.connect(self._variant_toggled)
+        decision.addRow(vbox)
+        decision_box = QGroupBox("Decision rule")
+        decision_box.setLayout(decision)
+
+        # Preprocessing
+        self.trim = self._line(
+            "Seconds dropped at the start of each run (thermal stabilization of the TS); "
+            "also set by dragging the trim line on the difference plot",
+            "0",
+        )
+        self.detrend = QComboBox()
+        for d in DETRENDS:
+            self.detrend.addItem(DETREND_NAMES.get(d, d), d)
+        self.detrend.setToolTip("Slow drift of the differences removed before the criteria")
+        self.detrend.currentIndexChanged.connect(self._changed)
+        self.diagnostics = QCheckBox("Check the assumptions (normality, stationarity)")
+        self.diagnostics.setToolTip(
+            "Step 9: distribution and stationarity checks, shown as text under the results"
+        )
+        self.diagnostics.toggled.connect(self._changed)
+        pre = QFormLayout()
+        trim_row = QHBoxLayout()
+        trim_row.addWidget(self.trim, 1)
+        trim_row.addWidget(QLabel("s"))
+        pre.addRow("Stabilization trim:", trim_row)
+        pre.addRow("Drift removal:", self.detrend)
+        pre.addRow(self.diagnostics)
+        pre_box = QGroupBox("Preprocessing")
+        pre_box.setLayout(pre)
+
+        # Excluded intervals of the selected run
+        self.excluded_table = QTableWidget(0, 2)
+        self.excluded_table.setHorizontalHeaderLabels(["from [s]", "to [s]"])
+        self.excluded_table.verticalHeader().setVisible(False)
+        self.excluded_table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
+        self.excluded_table.setMaximumHeight(110)
+        self.excluded_table.setToolTip(
+            "Intervals of the selected run left out of the analysis, in seconds from the run's first sample"
+        )
+        self.excluded_table.itemChanged.connect(self._excluded_edited)
+        self.excluded_add = QPushButton("Add")
+        self.excluded_add.setToolTip(
+            "Add an interval (the time span visible on the difference plot, if zoomed)"
+        )
+        self.excluded_remove = QPushButton("Remove")
+        self.excluded_add.clicked.connect(self._add_interval)
+        self.excluded_remove.clicked.connect(self._remove_interval)
+        self.excluded_status = QLabel("")
+        self.excluded_status.setWordWrap(True)
+        ex = QVBoxLayout()
+        ex.addWidget(self.excluded_table)
+        exb = QHBoxLayout()
+        exb.addWidget(self.excluded_add)
+        exb.addWidget(self.excluded_remove)
+        exb.addStretch(1)
+        ex.addLayout(exb)
+        ex.addWidget(self.excluded_status)
+        self.excluded_box = QGroupBox("Excluded intervals")
+        self.excluded_box.setLayout(ex)
+
+        self.status = QLabel("")
+        self.status.setWordWrap(True)
+        self.status.setFrameShape(QFrame.Shape.StyledPanel)
+        self.status.setContentsMargins(4, 2, 4, 2)
+
+        inner = QWidget()
+        il = QVBoxLayout(inner)
+        il.setContentsMargins(4, 4, 4, 4)
+        for w in (norms_box, decision_box, pre_box, self.excluded_box):
+            il.addWidget(w)
+        il.addStretch(1)
+        scroll = QScrollArea()
+        scroll.setWidgetResizable(True)
+        scroll.setFrameShape(QFrame.Shape.NoFrame)
+        scroll.setWidget(inner)
+        scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(scroll, 1)
+        lay.addWidget(self.status)
+
+        self.field_widgets: dict[str, QWidget] = {
+            "sigma_max": self.sigma_max,
+            "norms.sigma_max": self.sigma_max,
+            "sigma_ref_max": self.sigma_ref_max,
+            "norms.sigma_ref_max": self.sigma_ref_max,
+            "sigma_ref": self.sigma_ref,
+            "m": self.m,
+            "p": self.p,
+            "ts_model": self.ts_model,
+            "rs_model": self.rs_model,
+            "units": self.units,
+            "trim_start": self.trim,
+            "detrend": self.detrend,
+            "latitude": self.latitude,
+        }
+        self.set_excluded_run(None, [])
+        self._update_unit_labels()
+
+    # programmatic
+    def set_settings(self, settings: Settings, latitude: float | None) -> None:
+        """Show a Settings (a project was opened); emits nothing."""
+        self._loading = True
+        try:
+            n = settings.norms
+            self._unit = settings.units
+            self.units.setCurrentIndex(max(self.units.findData(settings.units), 0))
+            self.sigma_max.setText(f"{n.sigma_max:.10g}")
+            self.sigma_ref_max.setText(f"{n.sigma_ref_max:.10g}")
+            self.sigma_ref.setText("" if n.sigma_ref is None else f"{n.sigma_ref:.10g}")
+            self.secant.setChecked(settings.secant_norms)
+            lat = latitude if latitude is not None else settings.latitude
+            self.latitude.setText("" if lat is None else f"{lat:.10g}")
+            self.m.setText(f"{settings.m:.10g}")
+            self.p.setCurrentText(f"{settings.p:.10g}")
+            self.ts_model.setCurrentIndex(max(self.ts_model.findData(settings.ts_model), 0))
+            self.rs_model.setCurrentIndex(max(self.rs_model.findData(settings.rs_model), 0))
+            self.variant_buttons[settings.variant].setChecked(True)
+            self.trim.setText(f"{settings.trim_start:.10g}")
+            self.detrend.setCurrentIndex(max(self.detrend.findData(settings.detrend), 0))
+            self.diagnostics.setChecked(settings.diagnostics)
+        finally:
+            self._loading = False
+        self._update_unit_labels()
+        try:
+            self._last_valid = self.build()
+            self._show_problem(None)
+        except SettingsError as e:
+            self._last_valid = settings
+            self._show_problem(e)
+
+    def settings(self) -> Settings | None:
+        """The last valid settings (what the results on screen are computed with)."""
+        return self._last_valid
+
+    def set_trim(self, seconds: float) -> None:
+        """From dragging the trim line on the difference plot."""
+        self.trim.setText(f"{max(float(seconds), 0.0):.6g}")
+
+    def set_latitude(self, latitude: float | None) -> None:
+        """From the metadata dialog: the latitude belongs to the trial."""
+        self.latitude.setText("" if latitude is None else f"{latitude:.10g}")
+
+    def set_derived(self, result: TrialResult | None) -> None:
+        """The dead zone and the bands of the settings in force, as the analysis computed them."""
+        if result is None or not result.runs:
+            self.dead_zone.setText("Dead zone and bands: shown once a run is analysed.")
+            self.effective_label.setText(self._secant_text(None))
+            return
+        s = result.settings
+        r = result.runs[0]
+        c5, c6 = r.criterion5, r.criterion6
+        u = s.units
+        self.dead_zone.setText(
+            f"Dead zone of (5): {num(c5.limit_good)} < D̃x ≤ {with_unit(c5.limit_bad, u, squared=True)} is "
+            f"UNDECIDED. Bands of (6): L** = ±{with_unit(c6.limit_star_star, u)}, "
+            f"L* = ±{with_unit(c6.limit_star, u)}."
+        )
+        self.effective_label.setText(self._secant_text(s))
+
+    def _secant_text(self, s: Settings | None) -> str:
+        s = s or self._last_valid
+        if s is None or not s.secant_norms:
+            return ""
+        e = s.effective()
+        return (
+            f"Norm used: σ_max = {with_unit(s.norms.sigma_max, s.units)} · sec {num(s.latitude)}° = "
+            f"{with_unit(e.sigma_max, s.units)} (factor {num(e.secant)})"
+        )
+
+    # building
+    def _number(self, field: str, widget: QLineEdit | QComboBox, *, optional: bool = False) -> float | None:
+        text = widget.currentText() if isinstance(widget, QComboBox) else widget.text()
+        if not text.strip():
+            if optional:
+                return None
+            raise SettingsError(field, "is empty: type a number")
+        try:
+            return parse_number(text)
+        except ValueError:
+            raise SettingsError(field, f"must be a number, got {text.strip()!r}") from None
+
+    def build(self) -> Settings:
+        """A Settings from the fields; raises SettingsError naming the field."""
+        sigma_max = self._number("sigma_max", self.sigma_max)
+        sigma_ref_max = self._number("sigma_ref_max", self.sigma_ref_max)
+        sigma_ref = self._number("sigma_ref", self.sigma_ref, optional=True)
+        try:
+            latitude = parse_latitude(self.latitude.text())
+        except ValueError as e:
+            raise SettingsError("latitude", str(e)) from None
+        norms = Norms(sigma_max, sigma_ref_max, sigma_ref)
+        variant = next((k for k, b in self.variant_buttons.items() if b.isChecked()), "C")
+        trim = self._number("trim_start", self.trim, optional=True) or 0.0
+        return Settings(
+            norms=norms,
+            m=self._number("m", self.m),
+            p=self._number("p", self.p),
+            ts_model=self.ts_model.currentData(),
+            rs_model=self.rs_model.currentData(),
+            variant=variant,
+            units=self.units.currentData(),
+            trim_start=trim,
+            detrend=self.detrend.currentData(),
+            latitude=latitude,
+            secant_norms=self.secant.isChecked(),
+            diagnostics=self.diagnostics.isChecked(),
+        )
+
+    @Slot()
+    def _changed(self) -> None:
+        if self._loading:
+            return
+        try:
+            s = self.build()
+        except SettingsError as e:
+            self._show_problem(e)
+            self.settings_invalid.emit(e)
+            return
+        lat_changed = self._last_valid is None or s.latitude != self._last_valid.latitude
+        self._last_valid = s
+        self._show_problem(None)
+        self.effective_label.setText(self._secant_text(s))
+        if lat_changed:
+            self.latitude_changed.emit(s.latitude)
+        self.settings_changed.emit(s)
+
+    @Slot()
+    def _variant_toggled(self, *_: Any) -> None:
+        self._changed()
+
+    def _show_problem(self, e: SettingsError | None) -> None:
+        self.error = e
+        target = self.field_widgets.get(e.field) if e is not None else None
+        for w in set(self.field_widgets.values()):
+            _mark(w, e.problem if w is target and e is not None else None, w.property("tip") or "")
+        if e is None:
+            self.status.setText("✓ Settings valid — results follow every change.")
+            self.status.setStyleSheet("color: #1b5e20;")
+        else:
+            label = {
+                "sigma_max": "σ_max",
+                "norms.sigma_max": "σ_max",
+                "sigma_ref_max": "σ_ref,max",
+                "norms.sigma_ref_max": "σ_ref,max",
+                "sigma_ref": "known σ_ref",
+                "m": "M",
+                "p": "P",
+                "trim_start": "Stabilization trim",
+                "latitude": "Latitude",
+            }.get(e.field, e.field)
+            self.status.setText(f"✗ {label}: {e.problem}. The results shown are for the last valid settings.")
+            self.status.setStyleSheet("color: #c62828; font-weight: bold;")
+
+    @Slot()
+    def _units_changed(self) -> None:
+        """Convert the typed norms to the new unit, so 0.1° becomes 6′ and not 0.1′."""
+        new = self.units.currentData()
+        old = self._unit
+        self._unit = new
+        if not self._loading and new != old:
+            factor = PER_DEGREE[new] / PER_DEGREE[old]
+            self._loading = True
+            try:
+                for e in (self.sigma_max, self.sigma_ref_max, self.sigma_ref):
+                    try:
+                        v = parse_number(e.text())
+                    except ValueError:
+                        continue  # leave an empty or invalid field as typed
+                    e.setText(f"{v * factor:.10g}")
+            finally:
+                self._loading = False
+        self._update_unit_labels()
+        self._changed()
+
+    def _update_unit_labels(self) -> None:
+        sym = unit_sym(self.units.currentData() or "deg")
+        for lab in self.unit_labels:
+            lab.setText(sym)
+
+    # excluded intervals
+    def set_excluded_run(self, name: str | None, intervals: Sequence[Sequence[float]]) -> None:
+        self._excluded_run = name
+        self.excluded_box.setTitle(f"Excluded intervals — {name}" if name else "Excluded intervals")
+        with QSignalBlocker(self.excluded_table):
+            self.excluded_table.setRowCount(len(intervals))
+            for i, (a, b) in enumerate(intervals):
+                self.excluded_table.setItem(i, 0, QTableWidgetItem(f"{a:.10g}"))
+                self.excluded_table.setItem(i, 1, QTableWidgetItem(f"{b:.10g}"))
+        enabled = name is not None
+        for w in (self.excluded_table, self.excluded_add, self.excluded_remove):
+            w.setEnabled(enabled)
+        self._excluded_problem(None if enabled else "")
+        if not enabled:
+            self.excluded_status.setText("Select a run to edit its excluded intervals.")
+
+    def excluded_intervals(self) -> list[tuple[float, float]]:
+        """The table's intervals; raises ValueError with the reason when one is not valid."""
+        out = []
+        for i in range(self.excluded_table.rowCount()):
+            cells = [self.excluded_table.item(i, j) for j in (0, 1)]
+            texts = [c.text() if c is not None else "" for c in cells]
+            try:
+                a, b = (parse_number(t) for t in texts)
+            except ValueError:
+                raise ValueError(
+                    f"row {i + 1}: type two numbers of seconds, got {texts[0]!r} and {texts[1]!r}"
+                ) from None
+            out.append((a, b))
+        name = self._excluded_run or "run"
+        try:  # the Run's own rule (start < end, finite) decides, so the UI never disagrees with it
+            Run(name, np.empty(0), np.empty(0), np.empty(0), excluded=tuple(out))
+        except ValueError as e:
+            raise ValueError(str(e)) from None
+        return out
+
+    @Slot()
+    def _excluded_edited(self, *_: Any) -> None:
+        if self._excluded_run is None:
+            return
+        try:
+            intervals = self.excluded_intervals()
+        except ValueError as e:
+            self._excluded_problem(str(e))
+            return
+        self._excluded_problem(None)
+        self.excluded_changed.emit(self._excluded_run, intervals)
+
+    def _excluded_problem(self, problem: str | None) -> None:
+        self.excluded_error = problem or None
+        _mark(self.excluded_table, problem or None, "")
+        if problem:
+            self.excluded_status.setText(f"✗ {problem}; the previous intervals stay in force.")
+            self.excluded_status.setStyleSheet("color: #c62828;")
+        else:
+            n = self.excluded_table.rowCount()
+            self.excluded_status.setText(f"{n} interval(s) excluded." if n else "No interval excluded.")
+            self.excluded_status.setStyleSheet("color: #444;")
+
+    @Slot()
+    def _add_interval(self) -> None:
+        span = self.view_range_provider() if self.view_range_provider else None
+        if span is None:
+            start = self._last_valid.trim_start if self._last_valid else 0.0
+            span = (start, start + 60.0)
+        row = self.excluded_table.rowCount()
+        with QSignalBlocker(self.excluded_table):
+            self.excluded_table.setRowCount(row + 1)
+            self.excluded_table.setItem(row, 0, QTableWidgetItem(f"{span[0]:.6g}"))
+            self.excluded_table.setItem(row, 1, QTableWidgetItem(f"{span[1]:.6g}"))
+        self._excluded_edited()
+
+    @Slot()
+    def _remove_interval(self) -> None:
+        rows = sorted({i.row() for i in self.excluded_table.selectedIndexes()}, reverse=True)
+        if not rows and self.excluded_table.rowCount():
+            rows = [self.excluded_table.rowCount() - 1]
+        with QSignalBlocker(self.excluded_table):
+            for r in rows:
+                self.excluded_table.removeRow(r)
+        self._excluded_edited()
+
+
+# --- results --------------------------------------------------------------------------------------
+
+
+class ResultsPanel(QWidget):
+    """Per-run table with the worst-case row, the overall verdict and its reason, the diagnostics."""
+
+    save_png_requested = Signal()
+    export_csv_requested = Signal()
+    run_activated = Signal(str)
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.result: TrialResult | None = None
+        self._diagnostics_first: str | None = None
+        self.verdict_label = QLabel("—")
+        self.verdict_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.verdict_label.setMinimumWidth(210)
+        self.verdict_label.setSizePolicy(QSizePolicy.Policy.Fixed, QSizePolicy.Policy.Preferred)
+        f = QFont(self.verdict_label.font())
+        f.setPointSizeF(max(f.pointSizeF(), 9) * 2.0)
+        f.setBold(True)
+        self.verdict_label.setFont(f)
+        self.reason_label = QLabel("Add runs to see the verdicts.")
+        self.reason_label.setWordWrap(True)
+        self.reason_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        rf = QFont(self.reason_label.font())
+        rf.setPointSizeF(max(rf.pointSizeF(), 9) * 1.1)
+        self.reason_label.setFont(rf)
+        self.stale_label = QLabel("")
+        self.stale_label.setWordWrap(True)
+        self.stale_label.setStyleSheet(
+            "background: #fff3cd; color: #6b4e00; padding: 3px; border-radius: 3px;"
+        )
+        self.stale_label.setVisible(False)
+
+        st = self.style()
+        self.copy_button = QPushButton(
+            st.standardIcon(QStyle.StandardPixmap.SP_DialogSaveButton), "Copy table"
+        )
+        self.copy_button.setIcon(st.standardIcon(QStyle.StandardPixmap.SP_FileDialogContentsView))
+        self.copy_button.setToolTip(
+            "Copy the results table to the clipboard (tab-separated, for spreadsheets)"
+        )
+        self.csv_button = QPushButton(
+            st.standardIcon(QStyle.StandardPixmap.SP_DialogSaveButton), "Export CSV…"
+        )
+        self.csv_button.setToolTip("Save the results table as a CSV file")
+        self.png_button = QPushButton(st.standardIcon(QStyle.StandardPixmap.SP_DesktopIcon), "Save plot PNG…")
+        self.png_button.setToolTip("Save the plot on screen as a PNG picture")
+        self.copy_button.clicked.connect(self.copy_table)
+        self.csv_button.clicked.connect(self.export_csv_requested)
+        self.png_button.clicked.connect(self.save_png_requested)
+
+        self.table = QTableWidget(0, 0)
+        self.table.verticalHeader().setVisible(False)
+        self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+        self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+        self.table.setAlternatingRowColors(True)
+        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        self.table.horizontalHeader().setStretchLastSection(False)
+        light_selection(self.table)
+        self.table.cellDoubleClicked.connect(self._activated)
+        self.diagnostics = QTextBrowser()
+        self.diagnostics.setOpenLinks(False)
+        self.diagnostics.setPlaceholderText("Diagnostics (normality, stationarity) appear here.")
+
+        head = QHBoxLayout()
+        head.addWidget(self.verdict_label)
+        text = QVBoxLayout()
+        text.addWidget(self.reason_label, 1)
+        text.addWidget(self.stale_label)
+        head.addLayout(text, 1)
+        btns = QVBoxLayout()
+        for b in (self.copy_button, self.csv_button, self.png_button):
+            btns.addWidget(b)
+        btns.addStretch(1)
+        head.addLayout(btns)
+        # Table above the diagnostics: the table needs the full width for its 15 columns.
+        self.split = QSplitter(Qt.Orientation.Vertical)
+        self.split.addWidget(self.table)
+        self.split.addWidget(self.diagnostics)
+        self.split.setStretchFactor(0, 3)
+        self.split.setStretchFactor(1, 2)
+        self.split.setChildrenCollapsible(False)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        lay.addLayout(head)
+        lay.addWidget(self.split, 1)
+        self._set_headers("deg")
+        self.set_result(None)
+
+    # columns: (header, tooltip); units filled in from the result
+    def headers(self, unit: str) -> list[str]:
+        u, u2 = unit_sym(unit), unit_sq(unit)
+        return [
+            "Run",
+            "n",
+            f"x̄ [{u}]",
+            f"D̃x [{u2}]",
+            f"σ̂_TS [{u}]",
+            "n+",
+            "n++",
+            "allowed",
+            "K*",
+            "K**",
+            "(5)",
+            "(6)",
+            "Verdict",
+            f"low (7) [{u}]",
+            f"up (7) [{u}]",
+        ]
+
+    TOOLTIPS = (
+        "Run name",
+        "Samples used (after trim, excluded intervals and non-finite values)",
+        "Mean of the differences x = TS − RS",
+        "Sample variance of the differences, (4)",
+        "Estimated standard deviation of the TS: √(D̃x − σ_ref²)",
+        "Samples outside the band (*) ±L* about the center",
+        "Samples outside the band (**) ±L** about the center",
+        "Samples allowed outside a band: n·(1 − P)",
+        "Band factor K* of band (*)",
+        "Band factor K** of band (**) (with M·σ_ref,max)",
+        "Verdict of the variance criterion (5)",
+        "Verdict of the count criterion (6)",
+        "Verdict of the run: GOOD if both are GOOD, BAD if either is BAD",
+        "Lower confidence limit (7) of the TS total error",
+        "Upper confidence limit (7) of the TS total error",
+    )
+
+    def _set_headers(self, unit: str) -> None:
+        heads = self.headers(unit)
+        self.table.setColumnCount(len(heads))
+        self.table.setHorizontalHeaderLabels(heads)
+        for i, tip in enumerate(self.TOOLTIPS):
+            self.table.horizontalHeaderItem(i).setToolTip(tip)
+
+    def set_result(self, result: TrialResult | None) -> None:
+        self.result = result
+        if result is None:
+            self.table.setRowCount(0)
+            self.verdict_label.setText("—")
+            self.verdict_label.setStyleSheet(
+                "border: 2px solid #999; border-radius: 6px; color: #777; padding: 6px;"
+            )
+            self.reason_label.setText(
+                "No result yet: add runs (drop files onto the window) to see the verdicts."
+            )
+            self.diagnostics.setHtml("")
+            for b in (self.copy_button, self.csv_button):
+                b.setEnabled(False)
+            return
+        for b in (self.copy_button, self.csv_button):
+            b.setEnabled(True)
+        self._set_headers(result.settings.units)
+        rows = self.rows(result)
+        verdicts = [r.verdict for r in result.runs] + [result.worst.verdict]
+        c5s = [r.criterion5.verdict for r in result.runs] + [None]
+        c6s = [r.criterion6.verdict for r in result.runs] + [None]
+        self.table.setRowCount(len(rows))
+        bold = QFont(self.table.font())
+        bold.setBold(True)
+        for i, row in enumerate(rows):
+            worst = i == len(rows) - 1
+            for j, text in enumerate(row):
+                it = QTableWidgetItem(text)
+                align = Qt.AlignmentFlag.AlignLeft if j == 0 else Qt.AlignmentFlag.AlignRight
+                if j in (10, 11, 12):
+                    align = Qt.AlignmentFlag.AlignCenter
+                it.setTextAlignment(align | Qt.AlignmentFlag.AlignVCenter)
+                v = {10: c5s[i], 11: c6s[i], 12: verdicts[i]}.get(j)
+                if v is not None:
+                    it.setBackground(QColor(VERDICT_TINT[v]))
+                    it.setForeground(QColor("#000000"))
+                if worst or j == 12:
+                    it.setFont(bold)
+                if worst:
+                    it.setToolTip(self._worst_tip(result, j))
+                self.table.setItem(i, j, it)
+        w = result.worst
+        self.verdict_label.setText(badge(w.verdict))
+        self.verdict_label.setStyleSheet(
+            f"background: {VERDICT_COLOR[w.verdict]}; color: {VERDICT_TEXT[w.verdict]}; border-radius: 6px; "
+            "padding: 6px 14px;"
+        )
+        self.verdict_label.setToolTip(
+            f"Overall verdict of the trial: the worst run ({', '.join(w.verdict_runs)})"
+        )
+        self.reason_label.setText(w.reason)
+        self.diagnostics.setHtml(self.diagnostics_html(result, self._diagnostics_first))
+        self._fit_table()
+
+    def showEvent(self, event: Any) -> None:
+        super().showEvent(event)
+        if self.result is not None:
+            self._fit_table()
+
+    def _fit_table(self) -> None:
+        """Give the table the height of its rows and the diagnostics the rest (no empty grid)."""
+        h = self.table.horizontalHeader().height() + 2 * self.table.frameWidth() + 4
+        h += sum(self.table.rowHeight(i) for i in range(self.table.rowCount()))
+        if self.table.horizontalScrollBar().isVisible():
+            h += self.table.horizontalScrollBar().height()
+        total = sum(self.split.sizes()) or self.split.height()
+        if total > 0:
+            table_h = min(h, max(total - 60, total // 2))
+            self.split.setSizes([table_h, max(total - table_h, 60)])
+
+    @staticmethod
+    def _worst_tip(result: TrialResult, col: int) -> str:
+        w = result.worst
+        return {
+            3: f"largest D̃x: run {w.variance_run}",
+            4: f"largest σ̂_TS: run {w.sigma_ts_run}",
+            12: f"worst verdict: {', '.join(w.verdict_runs)}",
+            13: "lowest lower limit over the runs",
+            14: "highest upper limit over the runs",
+        }.get(col, "Worst case over the trial's runs")
+
+    def set_stale(self, message: str | None) -> None:
+        """A banner saying that what is shown is not for the settings typed (invalid value, failed run)."""
+        self.stale_label.setText(message or "")
+        self.stale_label.setVisible(bool(message))
+
+    @staticmethod
+    def rows(result: TrialResult) -> list[list[str]]:
+        """The table's cells as shown: the result's numbers, formatted."""
+        out = []
+        for r in result.runs:
+            c5, c6, cl = r.criterion5, r.criterion6, r.confidence_limits
+            out.append(
+                [
+                    r.name,
+                    group(r.n),
+                    num(r.mean),
+                    num(r.variance),
+                    num(r.sigma_ts),
+                    str(c6.n_plus),
+                    str(c6.n_plus_plus),
+                    count(c6.allowed),
+                    num(c6.k_star),
+                    num(c6.k_star_star),
+                    c5.verdict.value,
+                    c6.verdict.value,
+                    badge(r.verdict),
+                    num(cl.low),
+                    num(cl.up),
+                ]
+            )
+        w = result.worst
+        out.append(
+            [
+                "worst case",
+                "",
+                "",
+                num(w.variance),
+                num(w.sigma_ts),
+                "",
+                "",
+                "",
+                "",
+                "",
+                "",
+                "",
+                badge(w.verdict),
+                num(w.low),
+                num(w.up),
+            ]
+        )
+        return out
+
+    def table_text(self) -> str:
+        """Tab-separated, header included: pastes into a spreadsheet as cells."""
+        if self.result is None:
+            return ""
+        lines = ["\t".join(self.headers(self.result.settings.units))]
+        # ASCII minus signs: spreadsheets do not read "−0.05" (U+2212) as a number.
+        lines += [
+            "\t".join(cell.replace("\u2212", "-").replace("\u202f", "") for cell in row)
+            for row in self.rows(self.result)
+        ]
+        return "\n".join(lines) + "\n"
+
+    @Slot()
+    def copy_table(self) -> None:
+        QGuiApplication.clipboard().setText(self.table_text())
+
+    def csv_text(self) -> str:
+        """Full-precision numbers (repr) for the CSV, so nothing is lost to the screen rounding."""
+        result = self.result
+        if result is None:
+            return ""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        unit = result.settings.units
+        w.writerow(
+            [
+                "run",
+                "n",
+                f"mean_{unit}",
+                f"variance_{unit}2",
+                f"sigma_ts_{unit}",
+                "n_plus",
+                "n_plus_plus",
+                "allowed",
+                "k_star",
+                "k_star_star",
+                "criterion5",
+                "criterion6",
+                "verdict",
+                f"limit_low_{unit}",
+                f"limit_up_{unit}",
+                f"limit_star_{unit}",
+                f"limit_star_star_{unit}",
+                f"center_{unit}",
+            ]
+        )
+        for r in result.runs:
+            c5, c6, cl = r.criterion5, r.criterion6, r.confidence_limits
+            w.writerow(
+                [
+                    r.name,
+                    r.n,
+                    repr(r.mean),
+                    repr(r.variance),
+                    repr(r.sigma_ts),
+                    c6.n_plus,
+                    c6.n_plus_plus,
+                    repr(c6.allowed),
+                    repr(c6.k_star),
+                    repr(c6.k_star_star),
+                    c5.verdict.value,
+                    c6.verdict.value,
+                    r.verdict.value,
+                    repr(cl.low),
+                    repr(cl.up),
+                    repr(c6.limit_star),
+                    repr(c6.limit_star_star),
+                    repr(c6.center),
+                ]
+            )
+        wc = result.worst
+        w.writerow(
+            [
+                "worst",
+                "",
+                "",
+                repr(wc.variance),
+                repr(wc.sigma_ts),
+                "",
+                "",
+                "",
+                "",
+                "",
+                "",
+                "",
+                wc.verdict.value,
+                repr(wc.low),
+                repr(wc.up),
+                "",
+                "",
+                "",
+            ]
+        )
+        return buf.getvalue()
+
+    def write_csv(self, path: str | Path) -> Path:
+        target = Path(path)
+        write_text_atomic(target, self.csv_text())  # temp file + os.replace
+        return target
+
+    @staticmethod
+    def diagnostics_html(result: TrialResult, first: str | None = None) -> str:
+        """The assumption checks as text; the run shown in the plots comes first."""
+        e = html.escape
+        parts: list[str] = []
+        if result.warnings:
+            parts.append(
+                "<p style='color:#8a4b00; margin:0 0 6px 0'><b>Warnings</b><br>"
+                + "<br>".join(f"• {e(w)}" for w in result.warnings)
+                + "</p>"
+            )
+        runs = sorted(result.runs, key=lambda r: r.name != first)
+        for r in runs:
+            head = (
+                f"<b>{e(r.name)}</b> <span style='background:{VERDICT_TINT[r.verdict]}'>"
+                f"&nbsp;{e(badge(r.verdict))}&nbsp;</span>"
+            )
+            lines = [f"<i>{e(r.reason)}</i>"]
+            d = r.diagnostics
+            if d is None:
+                lines.append("Assumption checks switched off.")
+            else:
+                lines.append(e(d.summary))
+                for c in d.distributions:
+                    if math.isfinite(c.p_value):
+                        lines.append(
+                            f"&nbsp;&nbsp;• {e(c.name)}: {e(c.reading)} (skewness {num(c.skewness, 2)}, "
+                            f"excess kurtosis {num(c.excess_kurtosis, 2)}; "
+                            f"{e(c.test)} p = {num(c.p_value, 2)})"
+                        )
+                    else:
+                        lines.append(f"&nbsp;&nbsp;• {e(c.name)}: {e(c.reading)}")
+                n_eff = group(round(d.effective_n)) if d.effective_n >= 1000 else num(d.effective_n, 3)
+                lines.append(
+                    f"Lag-1 autocorrelation {num(d.lag1_autocorrelation, 3)}, effective sample size ≈ "
+                    f"{n_eff} of n = {group(r.n)}."
+                )
+            pre = r.preprocessing
+            lines.append(
+                "Preprocessing: "
+                + e("; ".join(pre.steps))
+                + f" (used {group(pre.n_used)} of {group(pre.n_raw)} samples)."
+            )
+            parts.append(f"<p style='margin:0 0 8px 0'>{head}<br>" + "<br>".join(lines) + "</p>")
+        return "".join(parts)
+
+    def highlight_run(self, name: str | None) -> None:
+        """Select the row of the run shown in the plots, so table and plot visibly belong together."""
+        if self.result is None:
+            return
+        names = [r.name for r in self.result.runs]
+        with QSignalBlocker(self.table):
+            if name in names:
+                self.table.selectRow(names.index(name))
+            else:
+                self.table.clearSelection()
+        if name != self._diagnostics_first:
+            self._diagnostics_first = name
+            bar = self.diagnostics.verticalScrollBar()
+            self.diagnostics.setHtml(self.diagnostics_html(self.result, name))
+            bar.setValue(0)
+
+    @Slot(int, int)
+    def _activated(self, row: int, _col: int) -> None:
+        if self.result is not None and row < len(self.result.runs):
+            self.run_activated.emit(self.result.runs[row].name)
