@@ -1,0 +1,921 @@
+"""What the protocol says, as layout blocks: every number comes from the result objects.
+
+Numbers in the tables are printed with ``fmt(value, DIGITS)`` (six significant digits), the same
+function the rest of the application uses, so a test can format the results the same way and find
+them in the PDF. Text from the project (titles, names, remarks) is always HTML-escaped.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import numbers
+import platform
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import QLineF, QPointF, QRectF, Qt
+from PySide6.QtGui import QColor, QFontMetricsF, QPen
+
+from .._version import __version__
+from ..analysis.method import fmt
+from ..analysis.results import RunResult, TrialResult, Verdict
+from ..analysis.settings import VARIANTS
+from ..analysis.units import SYMBOL
+from .layout import Block, Context, DrawBlock, Frame, HtmlBlock, TableBlock
+from .plots import MAX_POINTS, PlotRenderer, RunPlotData, run_plot_data
+
+#: Significant digits of every number in the protocol's tables.
+DIGITS = 6
+#: Longer lists (excluded intervals) leave the table for a paragraph that may flow over pages.
+MAX_LISTED_IN_TABLE = 8
+
+PAPER = (
+    "V. A. Granovskii and M. D. Kudryavtsev, “Intercomparisons of Inertial Heading Sensors: Reference "
+    "Sensor with Zero Systematic Error”, Concern CSRI Elektropribor, St. Petersburg"
+)
+UNIT_NAMES = {"deg": "degrees", "arcmin": "arc minutes", "arcsec": "arc seconds", "mrad": "milliradians"}
+
+
+def esc(text: Any) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def num(v: float | int | None) -> str:
+    """A table number: fmt() at DIGITS significant digits; integers as they are."""
+    if v is None:
+        return "—"
+    if isinstance(v, numbers.Integral):  # counts: every digit (fmt would give 4.23e+06)
+        return str(int(v))
+    if isinstance(v, float) and not math.isfinite(v):
+        return "—"
+    return fmt(float(v), DIGITS)
+
+
+def unit_of(units: str) -> str:
+    return SYMBOL[units]
+
+
+def unit2_of(units: str) -> str:
+    return "mrad²" if units == "mrad" else f"{SYMBOL[units]}²"
+
+
+def verdict_html(v: Verdict) -> str:
+    return f'<span class="{v.value}">{v.label}</span>'
+
+
+VERDICT_COLORS = {Verdict.GOOD: "#116b2b", Verdict.UNDECIDED: "#8a5a00", Verdict.BAD: "#b00020"}
+
+
+def verdict_plain(v: Verdict) -> str:
+    """The verdict in its colour but regular weight (dense tables)."""
+    return f'<span style="color: {VERDICT_COLORS[v]};">{v.label}</span>'
+
+
+def strip_verdict(reason: str, v: Verdict) -> str:
+    """The analysis' reason without its leading "GOOD — " (the verdict is printed just before it)."""
+    for sep in (" — ", " - "):
+        if reason.startswith(v.label + sep):
+            return reason[len(v.label) + len(sep) :]
+    return reason
+
+
+def or_dash(text: str | None) -> str:
+    return esc(text) if text else "—"
+
+
+@dataclass(frozen=True)
+class ProtocolText:
+    """The protocol's own fields (see protocol.ProtocolInfo), resolved against the project."""
+
+    protocol_number: str
+    operator: str
+    organisation: str
+    remarks: str
+    trial_remarks: str
+    date_of_issue: str
+    checked_by: str
+    approved_by: str
+    generated_utc: str
+
+
+class Builder:
+    """Builds the blocks of one protocol for one device (measures depend on the device)."""
+
+    def __init__(
+        self,
+        ctx: Context,
+        trial: TrialResult,
+        project: Any,
+        text: ProtocolText,
+        renderer: PlotRenderer | None,
+    ) -> None:
+        self.ctx = ctx
+        self.trial = trial
+        self.project = project
+        self.meta = getattr(project, "meta", None)
+        self.text = text
+        self.renderer = renderer
+        self.s = trial.settings
+        self.u = unit_of(self.s.units)
+        self.u2 = unit2_of(self.s.units)
+        self.blocks: list[Block] = []
+        self.figures = 0
+        # The accented symbols in a face that places combining accents right (see layout.Fonts).
+        face = ctx.fonts.symbol
+
+        def sym(t: str) -> str:
+            return f"<span style=\"font-family: '{face}';\">{t}</span>"
+
+        self.D_X = sym("D&#x0303;") + "<sub>x</sub>"
+        self.X_BAR = sym("x&#x0304;")
+        self.SIGMA_HAT = sym("σ&#x0302;")
+        self.S_TS = self.SIGMA_HAT + "<sub>TS</sub>"
+        self.S_MAX = sym("σ") + "<sub>max</sub>"
+        self.S_REF_MAX = sym("σ") + "<sub>ref,max</sub>"
+        self.S_REF = sym("σ") + "<sub>ref</sub>"
+
+    # -- helpers -----------------------------------------------------------------------------------
+
+    def table_attrs(self) -> str:
+        c = self.ctx
+        return (
+            f'width="100%" cellspacing="0" cellpadding="{c.px(0.8)}" border="{c.px(0.12)}" '
+            'style="border-collapse: collapse; border-color: #9aa5b1; border-style: solid;"'
+        )
+
+    def rich(self, text: str) -> str:
+        """Escaped text from the analysis with its accented symbols set in the symbol face."""
+        out = esc(text)
+        for plain, html_sym in (
+            ("D\u0303x", self.D_X),
+            ("σ\u0302_TS", self.S_TS),
+            ("σ\u0302", self.SIGMA_HAT),
+            ("x\u0304", self.X_BAR),
+        ):
+            out = out.replace(plain, html_sym)
+        return out
+
+    def q(self, v: float | None) -> str:
+        """A value with its unit: 0.1° (no space before °, ′, ″), 0.1 mrad."""
+        return f"{num(v)}{'' if self.s.units != 'mrad' else ' '}{esc(self.u)}"
+
+    def q2(self, v: float | None) -> str:
+        return f"{num(v)}{'' if self.s.units != 'mrad' else ' '}{esc(self.u2)}"
+
+    def add(self, block: Block) -> None:
+        self.blocks.append(block)
+
+    def heading(self, level: int, text_html: str, *, new_page: bool = False) -> None:
+        self.add(
+            HtmlBlock(
+                f"<h{level}>{text_html}</h{level}>",
+                keep_with_next=True,
+                new_page=new_page,
+                space_after_mm=0.6,
+            )
+        )
+
+    def para(
+        self, text_html: str, cls: str = "", space_after_mm: float = 2.0, keep_with_next: bool = False
+    ) -> None:
+        attr = f' class="{cls}"' if cls else ""
+        self.add(
+            HtmlBlock(
+                f"<p{attr}>{text_html}</p>", space_after_mm=space_after_mm, keep_with_next=keep_with_next
+            )
+        )
+
+    def caption_html(self, text_html: str) -> str:
+        return f'<p style="margin-bottom: {self.ctx.px(0.6)};"><b>{text_html}</b></p>'
+
+    def kv_table(
+        self, pairs: Sequence[tuple[str, str]], *, caption: str = "", columns: int = 2, label_pct: int = 0
+    ) -> None:
+        """Label/value pairs, `columns` pairs per row (labels shaded)."""
+        lp = label_pct or (22 if columns == 1 else 17)
+        vp = (100 - columns * lp) // columns
+        cg = "<colgroup>" + "".join(f'<col width="{lp}%"/><col width="{vp}%"/>' for _ in range(columns))
+        cg += "</colgroup>"
+        rows = []
+        for i in range(0, len(pairs), columns):
+            chunk = list(pairs[i : i + columns])
+            while len(chunk) < columns:
+                chunk.append(("", ""))
+            cells = "".join(
+                f'<td width="{lp}%" bgcolor="#f1f4f8" class="label">{k}</td><td width="{vp}%">{v}</td>'
+                for k, v in chunk
+            )
+            rows.append(f"<tr>{cells}</tr>")
+        self.add(
+            TableBlock(
+                [],
+                rows,
+                table_attrs=self.table_attrs(),
+                caption=self.caption_html(caption) if caption else "",
+                min_rows=2,
+            )
+        )
+
+    def grid_table(
+        self,
+        header: Sequence[str],
+        rows: Sequence[Sequence[str]],
+        *,
+        caption: str = "",
+        widths: Sequence[int] | None = None,
+        align: str = "",
+        min_rows: int = 2,
+        space_after_mm: float = 2.5,
+    ) -> None:
+        """A table with a shaded header row, in the narrow face.
+
+        align: one letter per column (l, c, r; default l for the first column, r for the others).
+        """
+        names = {"l": "left", "c": "center", "r": "right"}
+
+        def cell(tag: str, i: int, content: str) -> str:
+            w = f' width="{widths[i]}%"' if widths else ""
+            a = align[i] if i < len(align) else ("l" if i == 0 else "r")
+            return f'<{tag}{w} align="{names[a]}">{content}</{tag}>'
+
+        head = "<tr>" + "".join(cell("th", i, h) for i, h in enumerate(header)) + "</tr>"
+        body = ["<tr>" + "".join(cell("td", i, c) for i, c in enumerate(r)) + "</tr>" for r in rows]
+        self.add(
+            TableBlock(
+                [head],
+                body,
+                table_attrs=self.table_attrs() + ' class="grid"',
+                caption=self.caption_html(caption) if caption else "",
+                min_rows=min_rows,
+                space_after_mm=space_after_mm,
+            )
+        )
+
+    def m(self, attr: str) -> str:
+        return or_dash(getattr(self.meta, attr, "") if self.meta is not None else "")
+
+    # -- sections ----------------------------------------------------------------------------------
+
+    def build(self) -> list[Block]:
+        self.title()
+        self.method()
+        for k, run in enumerate(self.trial.runs, start=1):
+            self.run_section(k, run)
+        # The conclusion last, on a page of its own with the signatures under it.
+        self.diagnostics()
+        self.warnings()
+        self.reproducibility()
+        self.trial_results()
+        self.signatures()
+        return self.blocks
+
+    def title(self) -> None:
+        t = self.text
+        number = esc(t.protocol_number) if t.protocol_number else "(not assigned)"
+        self.add(
+            HtmlBlock(
+                f"<h1>Test protocol No. {number}</h1>"
+                '<p class="small">Intercomparison of a tested heading sensor (TS) with a reference sensor '
+                "(RS) with zero systematic error; the decision whether the TS meets its norm.</p>",
+                space_after_mm=1.5,
+            )
+        )
+        self.heading(2, "1&nbsp;&nbsp;Trial")
+        meta = self.meta
+        lat = getattr(meta, "latitude", None) if meta is not None else None
+        if lat is None:
+            lat = self.s.latitude  # the one the X·sec φ norms use, when only the settings have it
+        dates = " – ".join(x for x in (getattr(meta, "date_start", ""), getattr(meta, "date_end", "")) if x)
+        if meta is not None and meta.date_start and meta.date_start == meta.date_end:
+            dates = meta.date_start
+        pairs = [
+            ("Trial", self.m("title")),
+            ("Ship / platform", self.m("ship")),
+            ("Dates", or_dash(dates)),
+            ("Place", self.m("place")),
+            ("Latitude φ", f"{fmt(lat, 6)}°" if lat is not None else "—"),
+            ("Runs", f"{len(self.trial.runs)}"),
+            ("Tested sensor (TS)", self.m("ts_type")),
+            ("TS serial No.", self.m("ts_serial")),
+            ("Reference sensor (RS)", self.m("rs_type")),
+            ("RS serial No.", self.m("rs_serial")),
+            ("Operator", or_dash(t.operator)),
+            ("Organisation", or_dash(t.organisation)),
+            ("Protocol No.", number),
+            ("Date of issue", or_dash(t.date_of_issue)),
+        ]
+        path = getattr(self.project, "path", None)
+        pairs.append(("Trial project", esc(Path(path).name) if path is not None else "— (not saved)"))
+        pairs.append(("Units", f"{esc(UNIT_NAMES.get(self.s.units, self.s.units))} ({esc(self.u)})"))
+        self.kv_table(pairs, columns=2, label_pct=16)
+        if t.trial_remarks:
+            self.para(f"<b>Trial remarks.</b> {esc(t.trial_remarks)}")
+        if t.remarks:
+            self.para(f"<b>Protocol remarks.</b> {esc(t.remarks)}")
+        self.verdict_box()
+
+    def verdict_box(self) -> None:
+        w = self.trial.worst
+        bg = {Verdict.GOOD: "#e3f3e7", Verdict.UNDECIDED: "#fbf0d9", Verdict.BAD: "#f9e0e3"}[w.verdict]
+        runs = ", ".join(f"{esc(r.name)}: {verdict_html(r.verdict)}" for r in self.trial.runs)
+        self.add(
+            HtmlBlock(
+                f'<table width="100%" cellspacing="0" cellpadding="{self.ctx.px(2.0)}" '
+                f'border="{self.ctx.px(0.25)}" '
+                f'style="border-collapse: collapse; border-color: #555555; border-style: solid;">'
+                f'<tr><td bgcolor="{bg}"><span style="font-size: {self.ctx.base_pt + 3}pt;">'
+                "<b>Overall verdict: "
+                f"{verdict_html(w.verdict)}</b></span><br/>"
+                f"{self.rich(strip_verdict(w.reason, w.verdict))}<br/>"
+                f'<span class="small">Runs: {runs}. Details in section 7.</span></td></tr></table>',
+                space_after_mm=3.0,
+                splittable=False,
+            )
+        )
+
+    def method(self) -> None:
+        s, e = self.s, self.s.effective()
+        r0 = self.trial.runs[0]
+        c6, cl = r0.criterion6, r0.confidence_limits
+        self.heading(2, "2&nbsp;&nbsp;Method and settings")
+        self.para(
+            f"Method of {esc(PAPER)}. For every sample the difference x<sub>i</sub> = φ<sub>i</sub> − "
+            f"φ<sub>ref,i</sub> of the TS and RS headings is formed; each run gives the mean {self.X_BAR} "
+            f"and the sample variance {self.D_X} (4). Criterion (5) compares {self.D_X} with {self.S_MAX}² + "
+            f"{self.S_REF_MAX}² (BAD above) and with {self.S_MAX}² + M²{self.S_REF_MAX}² (GOOD at or "
+            "below; in between is the dead zone). Criterion (6) counts the samples beyond the band (*) "
+            "c ± L* (n⁺) and beyond the band (**) c ± L** (n⁺⁺): BAD if n⁺ &gt; n(1 − P), GOOD if "
+            "n⁺⁺ ≤ n(1 − P). A run is BAD if either criterion says BAD, GOOD if both say GOOD, and "
+            "UNDECIDED otherwise; the trial's verdict is the worst run's (worst case). The confidence "
+            f"limits (7) of the TS total error, c ± K<sub>TS</sub>·{self.S_TS} with {self.S_TS} = "
+            f"√({self.D_X} − {self.S_REF}²), are reported and do not decide. The assumption checks "
+            "(section 4) are reported and never change a verdict."
+        )
+        if s.secant_norms:
+            norm_ts = (
+                f"X·sec φ with X = {self.q(s.norms.sigma_max)} and φ = {fmt(s.latitude, 6)}°: "
+                f"{self.q(e.sigma_max)} (sec φ = {num(e.secant)})"
+            )
+        else:
+            norm_ts = f"{self.q(e.sigma_max)} (not scaled with latitude)"
+        ref_note = f" (= {self.S_REF_MAX}, assumption (c))" if s.norms.sigma_ref is None else " (given)"
+        variant = f"{esc(s.variant)}: {esc(VARIANTS[s.variant])}"
+        centre = {
+            "A": "c = 0",
+            "B": f"c = pooled mean of all runs = {self.q(self.trial.pooled_mean)}",
+            "C": f"c = {self.X_BAR} of each run",
+        }[s.variant]
+        detrend = "none" if s.detrend == "none" else esc(s.detrend)
+        trim = f"first {fmt(s.trim_start, 6)} s of every run dropped" if s.trim_start > 0 else "none"
+        pairs = [
+            ("Variant", variant),
+            ("Centre c of the bands", centre),
+            ("Error models", f"TS {esc(s.ts_model)}, RS {esc(s.rs_model)}"),
+            ("Confidence probability P", num(s.p)),
+            ("Dead-zone coefficient M", num(s.m)),
+            (f"TS norm {self.S_MAX}", norm_ts),
+            (f"RS norm {self.S_REF_MAX}", self.q(e.sigma_ref_max)),
+            (f"RS {self.S_REF} used for {self.S_TS}", f"{self.q(e.sigma_ref)}{ref_note}"),
+            (
+                "Criterion (5): GOOD if",
+                f"{self.D_X} ≤ {self.S_MAX}² + M²·{self.S_REF_MAX}² = {self.q2(r0.criterion5.limit_good)}",
+            ),
+            (
+                "Criterion (5): BAD if",
+                f"{self.D_X} &gt; {self.S_MAX}² + {self.S_REF_MAX}² = {self.q2(r0.criterion5.limit_bad)}",
+            ),
+            (
+                "Band (*)",
+                f"K* = {num(c6.k_star)}, L* = K*·√({self.S_MAX}² + {self.S_REF_MAX}²) = "
+                f"{self.q(c6.limit_star)}",
+            ),
+            (
+                "Band (**)",
+                f"K** = {num(c6.k_star_star)}, L** = K**·√({self.S_MAX}² + M²·{self.S_REF_MAX}²) = "
+                f"{self.q(c6.limit_star_star)}",
+            ),
+            ("Confidence factor (7)", f"K<sub>TS</sub> = {num(cl.k)} (TS {esc(s.ts_model)} model at P)"),
+            ("Which criteria decide", "(5) and (6), combined per run; worst run for the trial"),
+            ("Stabilization trim", trim),
+            ("Drift removal", detrend),
+            ("Settings SHA-256", f'<span class="mono">{self.s.digest()}</span>'),
+        ]
+        self.kv_table(pairs, columns=1, label_pct=27)
+        skipped = [e.name for e in getattr(self.project, "runs", []) if not e.include]
+        if skipped:
+            self.para(
+                f"Runs of the project not included in this analysis: {esc(', '.join(skipped))}.", "small"
+            )
+
+    # -- one run -----------------------------------------------------------------------------------
+
+    def _files(self, run: RunResult) -> list[tuple[str, str, str]]:
+        """(shown path, sha256, details) of each input: the loader's record, else the project's."""
+        src = run.source or {}
+        files = [f for f in src.get("files") or [] if isinstance(f, dict)]
+        imports = {
+            str(f.get("path")): f
+            for f in ((src.get("import") or {}).get("files") or [])
+            if isinstance(f, dict)
+        }
+        if files:
+            return [
+                (
+                    self._shown_path(str(f.get("path", ""))),
+                    str(f.get("sha256", "")),
+                    _file_details(imports.get(str(f.get("path")))),
+                )
+                for f in files
+            ]
+        for entry in getattr(self.project, "runs", []):
+            if entry.name == run.name:
+                return [
+                    (self._shown_path(str(self.project.resolve(f))), h, "")
+                    for f, h in zip(entry.files, entry.sha256, strict=False)
+                ]
+        return []
+
+    def _shown_path(self, path: str) -> str:
+        """Relative to the project's folder when inside it: the folder is moved as a whole."""
+        folder = getattr(self.project, "folder", None) if getattr(self.project, "path", None) else None
+        if folder is not None and path:
+            try:
+                return Path(path).resolve().relative_to(Path(folder).resolve()).as_posix()
+            except ValueError:
+                pass
+        return path
+
+    def run_section(self, k: int, run: RunResult) -> None:
+        u, u2 = esc(self.u), esc(self.u2)
+        self.heading(2, f"3.{k}&nbsp;&nbsp;Run {esc(run.name)} — {verdict_html(run.verdict)}", new_page=True)
+        files = self._files(run)
+        if files:
+            rows = [
+                f'<tr><td width="5%" align="right">{i}</td><td width="95%"><b>{esc(Path(p).name)}</b>'
+                f"{'' if Path(p).name == p else f' <span class=small>({esc(p)})</span>'}"
+                f"{f' <span class=small>— {details}</span>' if details else ''}<br/>"
+                f'<span class="mono">SHA-256 {esc(h)}</span></td></tr>'
+                for i, (p, h, details) in enumerate(files, start=1)
+            ]
+            head = '<tr><th width="5%">No.</th><th width="95%">Input file and its SHA-256</th></tr>'
+            self.add(TableBlock([head], rows, table_attrs=self.table_attrs(), min_rows=1))
+        else:
+            self.para("Input files: not recorded (the run was not loaded from files).", "small")
+        pre = run.preprocessing
+        span = pre.t_end - pre.t_start
+        when = (
+            f"{fmt(pre.t_start, 6)} s to {fmt(pre.t_end, 6)} s from the run's first sample "
+            f"({_duration(span)})"
+        )
+        epoch0 = run.series.epoch0 if run.series is not None else None
+        if epoch0 is not None:
+            a = datetime.fromtimestamp(epoch0 + pre.t_start, tz=UTC)
+            b = datetime.fromtimestamp(epoch0 + pre.t_end, tz=UTC)
+            when += f"; {a:%Y-%m-%d %H:%M:%S} to {b:%Y-%m-%d %H:%M:%S} UTC"
+        samples = (
+            f"{pre.n_raw} read; {pre.n_trimmed} dropped by the trim, {pre.n_excluded} in excluded "
+            f"intervals, {pre.n_nonfinite} non-finite; <b>n = {run.n}</b> used"
+        )
+        # The analysis records one "excluded ..." step per interval (with its count): those go with the
+        # intervals; a long list leaves the table (a table row must fit on one page).
+        excl_steps = [_interval_step(x) for x in pre.steps if x.startswith("excluded ")]
+        steps = "; ".join(esc(x) for x in pre.steps if not x.startswith("excluded ")) or "none"
+        if not pre.excluded:
+            excl = "none"
+            long_excl = ""
+        else:
+            listed = excl_steps or [f"{fmt(a, 6)}–{fmt(b, 6)} s" for a, b in pre.excluded]
+            if len(listed) <= MAX_LISTED_IN_TABLE:
+                excl, long_excl = "; ".join(listed), ""
+            else:
+                excl = f"{len(pre.excluded)} intervals, {pre.n_excluded} samples (listed below)"
+                long_excl = (
+                    f'<p class="small"><b>Excluded intervals of run {esc(run.name)}</b> (time from '
+                    f"the run's first sample): " + "; ".join(listed) + ".</p>"
+                )
+        if pre.detrend == "none":
+            drift = "none"
+        else:
+            params = ", ".join(f"{esc(kk)} = {num(vv)}" for kk, vv in pre.detrend_params.items())
+            drift = f"{esc(pre.detrend)} removed (peak-to-peak {self.q(pre.detrend_removed_ptp)})" + (
+                f"; {params}" if params else ""
+            )
+        pairs = [
+            ("Time span used", when),
+            ("Samples", samples),
+            ("Excluded intervals", excl),
+            ("Drift removal", drift),
+            ("Preprocessing steps", steps),
+            ("Alignment", self._alignment(run)),
+        ]
+        imp = self._import_summary(run)
+        if imp:
+            pairs.append(("Import", imp))
+        self.kv_table(pairs, columns=1, caption="Data and preprocessing", label_pct=20)
+        if long_excl:
+            self.add(HtmlBlock(long_excl))
+
+        c5, c6, cl = run.criterion5, run.criterion6, run.confidence_limits
+        self.grid_table(
+            ["n", f"{self.X_BAR} ({u})", f"{self.D_X} ({u2})", f"√{self.D_X} ({u})", f"{self.S_TS} ({u})"],
+            [[str(run.n), num(run.mean), num(run.variance), num(run.std), num(run.sigma_ts)]],
+            caption="Moments (4)",
+            widths=[20, 20, 20, 20, 20],
+            align="ccccc",
+            space_after_mm=1.8,
+        )
+        self.grid_table(
+            [
+                f"{self.D_X} ({u2})",
+                f"GOOD limit {self.S_MAX}² + M²{self.S_REF_MAX}² ({u2})",
+                f"BAD limit {self.S_MAX}² + {self.S_REF_MAX}² ({u2})",
+                "Verdict (5)",
+            ],
+            [[num(c5.variance), num(c5.limit_good), num(c5.limit_bad), verdict_html(c5.verdict)]],
+            caption="Criterion (5): variance",
+            widths=[20, 30, 30, 20],
+            align="cccc",
+            space_after_mm=1.8,
+        )
+        self.grid_table(
+            [
+                f"c ({u})",
+                "K*",
+                f"L* ({u})",
+                "n⁺",
+                "K**",
+                f"L** ({u})",
+                "n⁺⁺",
+                "allowed n(1&nbsp;−&nbsp;P)",
+                "Verdict (6)",
+            ],
+            [
+                [
+                    num(c6.center),
+                    num(c6.k_star),
+                    num(c6.limit_star),
+                    str(c6.n_plus),
+                    num(c6.k_star_star),
+                    num(c6.limit_star_star),
+                    str(c6.n_plus_plus),
+                    num(c6.allowed),
+                    verdict_html(c6.verdict),
+                ]
+            ],
+            caption="Criterion (6): counts beyond the bands (*) and (**)",
+            widths=[12, 10, 11, 9, 10, 11, 9, 14, 14],
+            align="ccccccccc",
+            space_after_mm=1.8,
+        )
+        self.grid_table(
+            [
+                f"c ({u})",
+                "K<sub>TS</sub>",
+                f"{self.S_TS} ({u})",
+                f"lower c − K<sub>TS</sub>{self.S_TS} ({u})",
+                f"upper c + K<sub>TS</sub>{self.S_TS} ({u})",
+            ],
+            [[num(cl.center), num(cl.k), num(cl.sigma_ts), num(cl.low), num(cl.up)]],
+            caption="Confidence limits (7) of the TS total error (reported, not deciding)",
+            widths=[18, 14, 18, 25, 25],
+            align="ccccc",
+            space_after_mm=1.8,
+        )
+        self.para(
+            f"<b>Verdict of run {esc(run.name)}: {verdict_html(run.verdict)}.</b> "
+            f"{self.rich(strip_verdict(run.reason, run.verdict))}",
+            space_after_mm=2.5,
+        )
+        self.plots(run)
+        for w in run.warnings:
+            self.para(f"<b>Warning:</b> {self.rich(w)}", "small", space_after_mm=1.0)
+
+    def _alignment(self, run: RunResult) -> str:
+        al = (run.source or {}).get("alignment")
+        if not isinstance(al, dict) or al.get("lag_s") is None:
+            return "no TS–RS time offset estimated (the samples are taken as synchronous, assumption (b))"
+        if al.get("lag_observable") is False:
+            note = f" ({esc(al['lag_note'])})" if al.get("lag_note") else ""
+            text = f"the TS–RS time offset is not observable in this run{note}"
+        else:
+            lag = float(al["lag_s"])
+            applied = "applied (TS shifted by it)" if al.get("lag_applied") else "not applied (reported only)"
+            text = f"estimated TS–RS time offset {num(lag)} s, {applied}"
+            # The loader estimates the offset on the headings, in degrees, whatever the result unit.
+            if al.get("std_at_lag") is not None and al.get("std_at_zero") is not None:
+                text += (
+                    f"; std of x {num(float(al['std_at_lag']))}° at that offset, "
+                    f"{num(float(al['std_at_zero']))}° at zero"
+                )
+        epochs = al.get("epochs")
+        if epochs in ("ts", "rs"):
+            other = "RS" if epochs == "ts" else "TS"
+            text += f"; common epochs: the {str(epochs).upper()}'s ({other} interpolated where needed)"
+        return text
+
+    def _import_summary(self, run: RunResult) -> str:
+        rep = (run.source or {}).get("import")
+        if not isinstance(rep, dict):
+            return ""
+        parts = []
+        if "lines_read" in rep and not rep.get("files"):  # else listed with each file above
+            parts.append(f"{esc(rep['lines_read'])} lines read, {esc(rep.get('lines_used', '—'))} used")
+        rejected = rep.get("rejected") or {}
+        if isinstance(rejected, dict) and rejected:
+            parts.append(
+                "dropped: "
+                + ", ".join(
+                    f"{esc(v.get('count') if isinstance(v, dict) else v)} {esc(kind)}"
+                    for kind, v in rejected.items()
+                )
+            )
+        gaps = rep.get("gaps") or []
+        if gaps:
+            parts.append(f"{len(gaps)} gap(s) in the time stamps")
+        for w in rep.get("warnings") or []:
+            parts.append(f"warning: {self.rich(w)}")
+        return "; ".join(parts)
+
+    def plots(self, run: RunResult) -> None:
+        data = run_plot_data(run, self.s)
+        if data is None or self.renderer is None:
+            self.para("Plots: not available (the result carries no sample series).", "small")
+            return
+        self.figures += 1
+        fig = self.figures
+        renderer = self.renderer
+
+        def draw(ctx: Context, rect: QRectF, d: RunPlotData = data) -> None:
+            gap = ctx.mm(3.0)
+            w_left = (rect.width() - gap) * 0.62
+            left = QRectF(rect.left(), rect.top(), w_left, rect.height())
+            right = QRectF(rect.left() + w_left + gap, rect.top(), rect.width() - w_left - gap, rect.height())
+            renderer.render_series(ctx.painter, left, d)
+            renderer.render_histogram(ctx.painter, right, d)
+
+        decim = (
+            f"drawn as the minimum and maximum of {MAX_POINTS // 2} time bins"
+            if data.n > MAX_POINTS
+            else "every sample drawn"
+        )
+        k = data.hist.outside
+        outside = f"; {k} sample{' lies' if k == 1 else 's lie'} outside the plotted range" if k else ""
+        caption = (
+            f'<p class="caption"><b>Figure {fig}.</b> Left: x = TS − RS of run {esc(run.name)} after '
+            f"preprocessing (n = {run.n}, {decim}); centre line c = {self.q(data.center)} (black), band (*) "
+            f"c ± L* = ±{self.q(data.limit_star)} (vermillion, dashed), band (**) c ± L** = "
+            f"±{self.q(data.limit_star_star)} (purple, dash-dotted). Right: histogram of x "
+            f"(density{outside}) "
+            f"with the model density about {self.X_BAR} (solid: TS {esc(self.s.ts_model)} with "
+            f"{self.S_TS}, RS "
+            f"{esc(self.s.rs_model)} with {self.S_REF}) and the density at the norms about c (dashed: "
+            f"{self.S_MAX}, {self.S_REF_MAX}).</p>"
+        )
+        self.add(DrawBlock(64.0, draw, keep_with_next=True, space_after_mm=1.0))
+        self.add(HtmlBlock(caption, space_after_mm=2.5))
+
+    # -- the trial ---------------------------------------------------------------------------------
+
+    def trial_results(self) -> None:
+        u, u2 = esc(self.u), esc(self.u2)
+        self.heading(2, "7&nbsp;&nbsp;Results over the trial (worst case)", new_page=True)
+        rows = [
+            [
+                esc(r.name),
+                str(r.n),
+                num(r.mean),
+                num(r.variance),
+                num(r.sigma_ts),
+                str(r.criterion6.n_plus),
+                str(r.criterion6.n_plus_plus),
+                num(r.criterion6.allowed),
+                verdict_plain(r.criterion5.verdict),
+                verdict_plain(r.criterion6.verdict),
+                verdict_html(r.verdict),
+            ]
+            for r in self.trial.runs
+        ]
+        self.grid_table(
+            [
+                "Run",
+                "n",
+                f"{self.X_BAR} ({u})",
+                f"{self.D_X} ({u2})",
+                f"{self.S_TS} ({u})",
+                "n⁺",
+                "n⁺⁺",
+                "allowed",
+                "(5)",
+                "(6)",
+                "Verdict",
+            ],
+            # No column widths: Qt sizes the columns by their content, which fits 11 columns on A4.
+            rows,
+            caption="All runs",
+            widths=None,
+            align="lrrrrrrrccc",
+            min_rows=3,
+        )
+        w = self.trial.worst
+        pairs = [
+            (f"Largest {self.D_X}", f"{self.q2(w.variance)} (run {esc(w.variance_run)})"),
+            (f"Largest {self.S_TS}", f"{self.q(w.sigma_ts)} (run {esc(w.sigma_ts_run)})"),
+            ("Confidence limits (7) over the trial", f"[{self.q(w.low)}, {self.q(w.up)}]"),
+            (
+                "Worst verdict",
+                f"{verdict_html(w.verdict)} (run{'s' if len(w.verdict_runs) > 1 else ''} "
+                f"{esc(', '.join(w.verdict_runs))})",
+            ),
+        ]
+        if self.s.variant == "B":
+            pairs.append(("Pooled mean (centre c, variant B)", self.q(self.trial.pooled_mean)))
+        self.kv_table(pairs, columns=1, caption="Worst case", label_pct=30)
+        self.verdict_box()
+
+    def diagnostics(self) -> None:
+        self.heading(2, "4&nbsp;&nbsp;Assumption checks (diagnostics)")
+        self.para(
+            "Reported for information; they never change a verdict. With millions of samples every "
+            "normality test rejects real data, so the reading rests on skewness and excess kurtosis "
+            "(0 for a normal, −1.2 for a uniform distribution).",
+            "small",
+            keep_with_next=True,  # an introduction, never left alone at the foot of a page
+        )
+        rows = []
+        for r in self.trial.runs:
+            d = r.diagnostics
+            if d is None:
+                rows.append([esc(r.name), "not computed", "—", "—", "—"])
+                continue
+            x = d.distributions[0] if d.distributions else None
+            shape = (
+                (
+                    f"skewness {fmt(x.skewness, 3)}, excess kurtosis {fmt(x.excess_kurtosis, 3)}: "
+                    f"{esc(x.reading)}"
+                )
+                if x is not None
+                else "—"
+            )
+            st = esc(d.stationarity.reading) if d.stationarity is not None else "too few samples"
+            rows.append([esc(r.name), shape, st, fmt(d.lag1_autocorrelation, 3), str(round(d.effective_n))])
+        self.grid_table(
+            ["Run", "Differences x", "Stationarity", "ρ<sub>1</sub>", "n<sub>eff</sub>"],
+            rows,
+            widths=[10, 38, 34, 9, 9],
+            align="lllrr",
+            min_rows=2,
+        )
+
+    def warnings(self) -> None:
+        self.heading(2, "5&nbsp;&nbsp;Warnings")
+        items = list(self.trial.warnings)
+        for r in self.trial.runs:
+            rep = (r.source or {}).get("import")
+            if isinstance(rep, dict):
+                items += [f"run {r.name} (import): {w}" for w in rep.get("warnings") or []]
+        if not items:
+            self.para("None.")
+            return
+        for i, w in enumerate(items, start=1):
+            self.para(f"{i}. {self.rich(w)}", space_after_mm=1.0)
+
+    def reproducibility(self) -> None:
+        self.heading(2, "6&nbsp;&nbsp;Software and reproducibility")
+        sw = self.trial.software or {}
+        name, version = sw.get("name", "heading-gui"), sw.get("version", __version__)
+        libs = _library_versions()
+        project_path = getattr(self.project, "path", None)
+        pname = Path(project_path).name if project_path else "TRIAL.hgtrial"
+        pairs = [
+            (
+                "Software",
+                f"{esc(name)} {esc(version)}"
+                + (
+                    f" (protocol written by heading-gui {esc(__version__)})" if version != __version__ else ""
+                ),
+            ),
+            ("Libraries", esc(libs)),
+            ("Settings SHA-256", f'<span class="mono">{self.s.digest()}</span>'),
+            ("Trial project", esc(str(project_path)) if project_path else "— (not saved as a project)"),
+            ("Reproduce with", f'<span class="mono">heading-gui analyze {esc(pname)}</span>'),
+            ("Generated", esc(self.text.generated_utc)),
+        ]
+        self.kv_table(pairs, columns=1, label_pct=20)
+
+    def signatures(self) -> None:
+        self.heading(2, "8&nbsp;&nbsp;Signatures")
+        t = self.text
+        number = esc(t.protocol_number) if t.protocol_number else "(not assigned)"
+        n = len(self.trial.runs)
+        self.add(
+            HtmlBlock(
+                f"<p>Test protocol No. {number}: {n} run{'s' if n != 1 else ''} analysed; overall "
+                f"verdict {verdict_html(self.trial.verdict)}.</p>",
+                keep_with_next=True,
+                space_after_mm=1.0,
+            )
+        )
+        roles = [("Performed by", t.operator), ("Checked by", t.checked_by), ("Approved by", t.approved_by)]
+
+        def draw(ctx: Context, rect: QRectF) -> None:
+            p = ctx.painter
+            p.save()
+            row_h = rect.height() / len(roles)
+            f_label, f_name, f_small = ctx.font(ctx.base_pt, bold=True), ctx.font(ctx.base_pt), ctx.font(6.5)
+            fm_small = QFontMetricsF(f_small, ctx.device)
+            line = QPen(QColor("#000000"))
+            line.setWidthF(ctx.mm(0.2))
+            x_sig, x_date = rect.left() + rect.width() * 0.36, rect.left() + rect.width() * 0.74
+            for i, (role, name) in enumerate(roles):
+                top = rect.top() + i * row_h
+                base = top + row_h * 0.62
+                p.setPen(QColor("#000000"))
+                p.setFont(f_label)
+                p.drawText(QPointF(rect.left(), base - ctx.pt(ctx.base_pt * 1.25)), role)
+                p.setFont(f_name)
+                p.drawText(
+                    QRectF(
+                        rect.left(),
+                        base - ctx.pt(ctx.base_pt * 1.1),
+                        x_sig - rect.left() - ctx.mm(4),
+                        ctx.pt(ctx.base_pt * 1.5),
+                    ),
+                    Qt.TextFlag.TextSingleLine,
+                    name or "",
+                )
+                p.setPen(line)
+                p.drawLine(QLineF(rect.left(), base + ctx.mm(1.0), x_sig - ctx.mm(6), base + ctx.mm(1.0)))
+                p.drawLine(QLineF(x_sig, base, x_date - ctx.mm(6), base))
+                p.drawLine(QLineF(x_date, base, rect.right(), base))
+                p.setPen(QColor("#404040"))
+                p.setFont(f_small)
+                y_small = base + ctx.mm(1.0) + fm_small.ascent() + ctx.mm(0.6)
+                p.drawText(QPointF(rect.left(), y_small), "name")
+                p.drawText(QPointF(x_sig, y_small), "signature")
+                p.drawText(QPointF(x_date, y_small), "date")
+            p.restore()
+
+        self.add(DrawBlock(39.0, draw))
+
+    def frame(self) -> Frame:
+        t = self.text
+        number = t.protocol_number or "(not assigned)"
+        title = getattr(self.meta, "title", "") if self.meta is not None else ""
+        sw = self.trial.software or {}
+        return Frame(
+            header_left=f"Test protocol No. {number}",
+            header_sub=title or "Heading sensor intercomparison",
+            header_right_sub=f"Issued {t.date_of_issue}" if t.date_of_issue else "",
+            footer_left=(
+                f"{sw.get('name', 'heading-gui')} {sw.get('version', __version__)} · settings SHA-256 "
+                f"{self.s.digest()[:16]}… · overall verdict {self.trial.verdict.label}"
+            ),
+            footer_right=f"Protocol No. {number}",
+        )
+
+
+def _interval_step(step: str) -> str:
+    """ "excluded 21 samples in 100–110 s" as "100–110 s (21 samples)"."""
+    m = re.fullmatch(r"excluded (\d+) samples in (.+) s", step)
+    return f"{esc(m.group(2))} s ({m.group(1)} samples)" if m else esc(step)
+
+
+def _file_details(imp: dict[str, Any] | None) -> str:
+    """Format, lines and size of one input, from the loader's import report."""
+    if not imp:
+        return ""
+    parts = []
+    if imp.get("format"):
+        parts.append(esc(imp["format"]))
+    if imp.get("lines_read") is not None:
+        parts.append(f"{esc(imp['lines_read'])} lines read, {esc(imp.get('lines_used', '—'))} used")
+    if imp.get("size_bytes") is not None:
+        parts.append(f"{esc(imp['size_bytes'])} bytes")
+    return ", ".join(parts)
+
+
+def _duration(seconds: float) -> str:
+    if seconds >= 3600:
+        h = int(seconds // 3600)
+        return f"{h} h {round((seconds - 3600 * h) / 60):02d} min"
+    if seconds >= 60:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds:.1f} s"
+
+
+def _library_versions() -> str:
+    import numpy
+    import pyqtgraph
+    import scipy
+    from PySide6 import __version__ as pyside_version
+    from PySide6.QtCore import qVersion
+
+    return (
+        f"Python {platform.python_version()}, Qt {qVersion()}, PySide6 {pyside_version}, "
+        f"numpy {numpy.__version__}, scipy {scipy.__version__}, pyqtgraph {pyqtgraph.__version__}"
+    )

@@ -1,0 +1,322 @@
+"""The test protocol: one QPainter routine for the PDF file and the printer.
+
+    render_protocol(device, trial, project, info)       paint on a QPdfWriter or a QPrinter
+    write_protocol_pdf(path, trial, project, info)       the PDF file, written atomically
+    print_protocol(printer, trial, project, info)        for File → Print… (QPrintPreviewDialog)
+    make_print_preview(parent, trial, project, info)     that dialog, wired to print_protocol
+    write_protocol_cli(args)                             `heading-gui report`
+
+The protocol is what is signed and filed, so the file is written to memory, then to a temporary file
+in the target's folder, then renamed over the target: a failure never leaves half a protocol, and
+the trial's own files (its inputs, its project) are never overwritten.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from dataclasses import asdict, dataclass, fields
+from datetime import UTC, date, datetime
+from pathlib import Path
+from typing import Any
+
+from .._version import __version__
+
+PAGE_SIZES = ("A4", "Letter")
+#: Page margins (left, top, right, bottom) in millimetres.
+MARGINS_MM = (18.0, 12.0, 15.0, 12.0)
+PDF_RESOLUTION = 1200
+
+_APP: Any = None  # the QApplication created here for headless use; kept alive for the process
+
+
+class ReportError(Exception):
+    """The protocol cannot be written; the message says which file and why."""
+
+
+@dataclass(frozen=True)
+class ProtocolInfo:
+    """What the protocol says beyond the trial: entered in the export dialog (and remembered).
+
+    Empty fields fall back to the project: operator and organisation to its metadata, the date of
+    issue to today.
+    """
+
+    protocol_number: str = ""
+    operator: str = ""
+    remarks: str = ""
+    date_of_issue: str = ""
+    checked_by: str = ""
+    approved_by: str = ""
+    organisation: str = ""
+
+    def to_dict(self) -> dict[str, str]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ProtocolInfo:
+        """Tolerant of unknown or missing keys: it reads values the window remembered earlier."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: str(v) for k, v in (d or {}).items() if k in names and v is not None})
+
+
+def ensure_app() -> Any:
+    """The running QApplication, or a new one (offscreen on a Linux box without a display)."""
+    global _APP
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance()
+    if app is None:
+        if sys.platform.startswith("linux") and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        ):
+            os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+        app = QApplication([sys.argv[0] if sys.argv and sys.argv[0] else "heading-gui"])
+        _APP = app
+    elif not isinstance(app, QApplication):
+        # pyqtgraph's plot items are widgets; a bare QGuiApplication cannot host them.
+        raise ReportError("the protocol's plots need a QApplication, but a QGuiApplication is running")
+    return app
+
+
+def _resolve_text(project: Any, info: ProtocolInfo | None) -> Any:
+    from .content import ProtocolText
+
+    info = info or ProtocolInfo()
+    meta = getattr(project, "meta", None)
+    return ProtocolText(
+        protocol_number=info.protocol_number.strip(),
+        operator=info.operator.strip() or (getattr(meta, "operator", "") or ""),
+        organisation=info.organisation.strip() or (getattr(meta, "organisation", "") or ""),
+        remarks=info.remarks.strip(),
+        trial_remarks=(getattr(meta, "remarks", "") or "").strip(),
+        date_of_issue=info.date_of_issue.strip() or date.today().isoformat(),
+        checked_by=info.checked_by.strip(),
+        approved_by=info.approved_by.strip(),
+        generated_utc=datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
+    )
+
+
+def render_protocol(device: Any, trial: Any, project: Any = None, info: ProtocolInfo | None = None) -> int:
+    """Paint the whole protocol on a paged device (QPdfWriter or QPrinter); return the page count.
+
+    The device's page layout (size, margins) is used as it is: the body is its paint rectangle.
+    """
+    from PySide6.QtCore import QThread
+    from PySide6.QtGui import QPainter
+
+    from .content import Builder
+    from .layout import Context, Fonts, paginate, paint_pages
+    from .plots import PlotRenderer
+
+    if not getattr(trial, "runs", None):
+        raise ReportError("the trial has no analysed runs: nothing to report")
+    app = ensure_app()
+    if QThread.currentThread() != app.thread():
+        # The plots are pyqtgraph widgets, which Qt allows only in the GUI thread.
+        raise ReportError("the protocol must be rendered in the GUI thread")
+    painter = QPainter()
+    if not painter.begin(device):
+        raise ReportError("cannot paint on the output device (is the printer or the file available?)")
+    renderer = None
+    try:
+        ctx = Context(device, painter, Fonts.choose())
+        if ctx.body_h < ctx.mm(100) or ctx.body_w < ctx.mm(100):
+            raise ReportError("the printable area is too small for the protocol (at least 100 mm × 100 mm)")
+        renderer = PlotRenderer(ctx.dpi, ctx.fonts.sans)
+        builder = Builder(ctx, trial, project, _resolve_text(project, info), renderer)
+        blocks = builder.build()
+        pages = paginate(ctx, blocks)  # pass 1: measure and place; the page count is then known
+        paint_pages(ctx, pages, builder.frame())  # pass 2: paint, with "Page X of Y"
+        return len(pages)
+    finally:
+        painter.end()
+        if renderer is not None:
+            renderer.close()
+
+
+def _page_layout(page_size: str) -> Any:
+    from PySide6.QtCore import QMarginsF
+    from PySide6.QtGui import QPageLayout, QPageSize
+
+    ids = {"A4": QPageSize.PageSizeId.A4, "LETTER": QPageSize.PageSizeId.Letter}
+    key = str(page_size).strip().upper()
+    if key not in ids:
+        raise ReportError(f"unknown page size {page_size!r}: choose {' or '.join(PAGE_SIZES)}")
+    left, top, right, bottom = MARGINS_MM
+    return QPageLayout(
+        QPageSize(ids[key]),
+        QPageLayout.Orientation.Portrait,
+        QMarginsF(left, top, right, bottom),
+        QPageLayout.Unit.Millimeter,
+    )
+
+
+def setup_printer(printer: Any, page_size: str = "A4") -> None:
+    """Give a QPrinter the protocol's page size and margins (before opening the preview dialog)."""
+    printer.setPageLayout(_page_layout(page_size))
+
+
+def print_protocol(printer: Any, trial: Any, project: Any = None, info: ProtocolInfo | None = None) -> int:
+    """For QPrintPreviewDialog.paintRequested: the same routine as the PDF, on the user's printer."""
+    return render_protocol(printer, trial, project, info)
+
+
+def make_print_preview(
+    parent: Any, trial: Any, project: Any = None, info: ProtocolInfo | None = None, page_size: str = "A4"
+) -> Any:
+    """A QPrintPreviewDialog for File → Print…, painting through print_protocol (not yet shown).
+
+    Qt swallows exceptions raised in the paintRequested slot, so the last one is kept on the
+    dialog as ``protocol_error`` for the caller to show after exec().
+    """
+    from PySide6.QtPrintSupport import QPrinter, QPrintPreviewDialog
+
+    ensure_app()
+    printer = QPrinter(QPrinter.PrinterMode.HighResolution)
+    setup_printer(printer, page_size)
+    title = getattr(getattr(project, "meta", None), "title", "") or "heading sensor intercomparison"
+    printer.setDocName(f"Test protocol {(info.protocol_number if info else '') or ''} — {title}")
+    dialog = QPrintPreviewDialog(printer, parent)
+    dialog.setWindowTitle("Print the test protocol")
+    dialog.protocol_error = None
+    dialog._printer = printer  # the dialog does not own the printer; keep it alive with it
+
+    def paint(p: Any) -> None:
+        try:
+            print_protocol(p, trial, project, info)
+            dialog.protocol_error = None
+        except Exception as e:  # reported through the dialog, see the docstring
+            dialog.protocol_error = e
+
+    dialog.paintRequested.connect(paint)
+    return dialog
+
+
+def protocol_pdf_bytes(
+    trial: Any, project: Any = None, info: ProtocolInfo | None = None, page_size: str = "A4"
+) -> tuple[bytes, int]:
+    """The PDF in memory and its page count."""
+    from PySide6.QtCore import QBuffer, QIODevice
+    from PySide6.QtGui import QPagedPaintDevice, QPdfWriter
+
+    layout = _page_layout(page_size)
+    ensure_app()
+    buf = QBuffer()
+    buf.open(QIODevice.OpenModeFlag.WriteOnly)
+    writer = QPdfWriter(buf)
+    writer.setResolution(PDF_RESOLUTION)
+    writer.setPageLayout(layout)
+    writer.setPdfVersion(QPagedPaintDevice.PdfVersion.PdfVersion_1_6)
+    number = (info.protocol_number if info else "") or ""
+    title = getattr(getattr(project, "meta", None), "title", "") or "heading sensor intercomparison"
+    writer.setTitle(f"Test protocol {number} — {title}".replace("  ", " "))
+    writer.setCreator(f"heading-gui {__version__}")
+    pages = render_protocol(writer, trial, project, info)
+    del writer  # finishes the PDF into the buffer
+    buf.close()
+    return bytes(buf.data()), pages
+
+
+def input_paths(trial: Any, project: Any) -> list[Path]:
+    """Every file the trial was made from: the project file and each run's inputs."""
+    paths: list[Path] = []
+    if project is not None and getattr(project, "path", None) is not None:
+        paths.append(Path(project.path))
+        for entry in getattr(project, "runs", []):
+            paths += [Path(project.resolve(f)) for f in entry.files]
+    for run in getattr(trial, "runs", ()):
+        for f in (run.source or {}).get("files") or []:
+            if isinstance(f, dict) and f.get("path"):
+                paths.append(Path(str(f["path"])))
+    return paths
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.normcase(os.path.abspath(a)) == os.path.normcase(os.path.abspath(b))
+
+
+def check_target(path: str | os.PathLike[str], trial: Any = None, project: Any = None) -> Path:
+    """The target as a Path if a protocol may be written there; ReportError saying why not."""
+    target = Path(path)
+    if not str(path).strip():
+        raise ReportError("no output file given")
+    if target.is_dir():
+        raise ReportError(f"{target}: is a folder; give the name of the PDF file to write")
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.exists():
+        raise ReportError(f"{target}: the folder {folder} does not exist")
+    if not folder.is_dir():
+        raise ReportError(f"{target}: {folder} is not a folder")
+    for p in input_paths(trial, project):
+        if _same_file(target, p):
+            raise ReportError(
+                f"{target}: refusing to overwrite an input of the trial; choose another file name"
+            )
+    if target.exists() and not os.access(target, os.W_OK):
+        raise ReportError(f"{target}: the file exists and is read-only")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ReportError(f"{target}: no permission to write in {folder}")
+    return target
+
+
+def write_protocol_pdf(
+    path: str | os.PathLike[str],
+    trial: Any,
+    project: Any = None,
+    info: ProtocolInfo | None = None,
+    page_size: str = "A4",
+) -> Path:
+    """Write the protocol as a PDF, atomically (temporary file in the same folder, then os.replace)."""
+    from ..atomic import atomic_writer
+
+    target = check_target(path, trial, project)
+    data, _pages = protocol_pdf_bytes(trial, project, info, page_size)
+    if not data.startswith(b"%PDF"):
+        raise ReportError(f"{target}: the PDF could not be produced")
+    try:
+        with atomic_writer(target, "wb") as fh:
+            fh.write(data)
+    except OSError as e:
+        raise ReportError(f"{target}: cannot write: {e.strerror or e}") from None
+    return target
+
+
+def write_protocol_cli(args: argparse.Namespace) -> int:
+    """`heading-gui report PROJECT -o OUT.pdf [--protocol-number N] [--operator NAME] [--page-size SIZE]`.
+
+    A protocol that cannot be written is exit status 2 with one line on stderr; errors in the project
+    or its data (HeadingImportError, AnalysisError, SettingsError) are left to the CLI's handler.
+    """
+    try:
+        # Before Qt starts: a headless report never needs a display, even when DISPLAY is set but dead.
+        if sys.platform.startswith("linux"):
+            os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+        from ..analysis import analyze_trial
+        from ..io.project import load_project
+
+        project = load_project(args.project)
+        check_target(args.output, None, project)  # fail fast, before the data are read
+        if project.settings is None:
+            raise ReportError(
+                f"{args.project}: the project has no norms and settings; set them in the window first"
+            )
+        runs = [lr.run for lr in project.load_runs()]
+        if not runs:
+            raise ReportError(f"{args.project}: no runs are included in the trial")
+        trial = analyze_trial(runs, project.settings)
+        info = ProtocolInfo(protocol_number=args.protocol_number or "", operator=args.operator or "")
+        out = write_protocol_pdf(
+            args.output, trial, project, info, page_size=getattr(args, "page_size", "A4")
+        )
+    except ReportError as e:
+        print(f"heading-gui: error: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {out} (overall verdict {trial.verdict.label}, {len(trial.runs)} runs)")
+    return 0
