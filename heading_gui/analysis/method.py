@@ -273,14 +273,14 @@ def _run_reason(name: str, c5: Criterion5, c6: Criterion6, verdict: Verdict, uni
             )
         if c6.verdict is Verdict.UNDECIDED:
             parts.append(
-                f"lies in the dead zone of criterion (6): n+ = {c6.n_plus} <= {fmt(c6.allowed)} < "
+                f"lies in the dead zone of criterion (6): n+ = {c6.n_plus} ≤ {fmt(c6.allowed)} < "
                 f"n++ = {c6.n_plus_plus}"
             )
         return f"UNDECIDED — {who} " + "; and ".join(parts)
     dv, lg = fmt_apart(c5.variance, c5.limit_good)
     return (
-        f"GOOD — {who}: D̃x = {v2(dv)} <= {v2(lg)} (criterion (5)) and n++ = {c6.n_plus_plus} "
-        f"<= {fmt(c6.allowed)} (criterion (6))"
+        f"GOOD — {who}: D̃x = {v2(dv)} ≤ {v2(lg)} (criterion (5)) and n++ = {c6.n_plus_plus} "
+        f"≤ {fmt(c6.allowed)} (criterion (6))"
     )
 
 
