@@ -332,6 +332,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .analysis.method import AnalysisError
     from .analysis.settings import SettingsError
     from .io.model import HeadingImportError
+    from .report.protocol import ReportError
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parsers = build_parser()
@@ -346,7 +347,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler = {"analyze": cmd_analyze, "demo-data": cmd_demo_data, "report": cmd_report, "gui": cmd_gui}[name]
     try:
         return handler(args)
-    except (CliError, HeadingImportError, AnalysisError, SettingsError) as e:
+    except (CliError, HeadingImportError, AnalysisError, SettingsError, ReportError) as e:
         print(f"heading-gui: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as e:

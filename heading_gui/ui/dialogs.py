@@ -1,8 +1,10 @@
-"""Dialogs: the import dialog (preview and import report), trial metadata, errors, about.
+"""Dialogs: the import dialog (preview and import report), trial metadata, the protocol's fields,
+errors, about.
 
 Every modal question the window asks goes through a module-level function here (``show_error``,
-``ask_yes_no``, ``ask_unsaved``, ``get_open_paths``, ``get_save_path``, ``show_about``), so tests
-replace them with monkeypatch and nothing ever blocks a test run.
+``ask_yes_no``, ``ask_unsaved``, ``get_open_paths``, ``get_save_path``, ``show_about``,
+``ask_protocol_info``, ``exec_dialog``), so tests replace them with monkeypatch and nothing ever
+blocks a test run.
 """
 
 from __future__ import annotations
@@ -12,11 +14,12 @@ import math
 import platform
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from datetime import date
 from pathlib import Path
 from typing import Any
 
 from PySide6.QtCore import Qt, QTimer, Signal, Slot
-from PySide6.QtGui import QFont, QFontDatabase, QGuiApplication
+from PySide6.QtGui import QFont, QFontDatabase, QGuiApplication, QPalette
 from PySide6.QtWidgets import (
     QButtonGroup,
     QCheckBox,
@@ -43,6 +46,7 @@ from PySide6.QtWidgets import (
 
 from .._version import __version__
 from ..io.project import SUFFIX, TrialMeta
+from ..report.protocol import PAGE_SIZES, ProtocolInfo
 from .workers import Progress, TaskRunner
 
 AUTO = "(auto)"
@@ -988,6 +992,171 @@ def edit_metadata(parent: QWidget | None, meta: TrialMeta) -> TrialMeta | None:
     """Modal metadata editor; None when cancelled. Tests monkeypatch this function."""
     dlg = MetadataDialog(meta, parent)
     return dlg.meta() if dlg.exec() == QDialog.DialogCode.Accepted else None
+
+
+# --- the test protocol ----------------------------------------------------------------------------
+
+PROTOCOL_LABELS = {
+    "protocol_number": "Protocol No.",
+    "operator": "Performed by (operator)",
+    "organisation": "Organisation",
+    "checked_by": "Checked by",
+    "approved_by": "Approved by",
+    "date_of_issue": "Date of issue",
+    "remarks": "Remarks",
+}
+PROTOCOL_PLACEHOLDERS = {
+    "protocol_number": "e.g. HG-2024-017 (printed on every page)",
+    "operator": "who performed the trial (signature line)",
+    "organisation": "the testing organisation",
+    "checked_by": "name for the signature line (optional)",
+    "approved_by": "name for the signature line (optional)",
+    "remarks": "printed under the title block (optional)",
+}
+NOTE_STYLE = "background: #fff3cd; color: #6b4e00; padding: 4px; border-radius: 3px;"
+
+
+def parse_issue_date(text: str) -> str:
+    """An empty field (today's date is printed) or a date as YYYY-MM-DD; ValueError otherwise."""
+    t = text.strip()
+    if not t:
+        return ""
+    try:
+        return date.fromisoformat(t).isoformat()
+    except ValueError:
+        raise ValueError(f"the date of issue must be a date as YYYY-MM-DD, got {t!r}") from None
+
+
+class ProtocolDialog(QDialog):
+    """The protocol's own fields (number, operator, signatures, remarks) and the page size.
+
+    ``summary`` says which results the protocol will print (those on screen); ``note``, when given,
+    says why they are not those of the settings typed (shown as a warning).
+    """
+
+    def __init__(
+        self,
+        parent: QWidget | None,
+        info: ProtocolInfo,
+        page_size: str = "A4",
+        *,
+        title: str = "Export the test protocol",
+        ok_text: str = "Export PDF…",
+        summary: str = "",
+        note: str = "",
+    ) -> None:
+        super().__init__(parent)
+        self.setWindowTitle(title)
+        self.setMinimumWidth(560)
+        self.summary_label = QLabel(summary)
+        self.summary_label.setWordWrap(True)
+        self.summary_label.setTextFormat(Qt.TextFormat.PlainText)
+        self.summary_label.setVisible(bool(summary))
+        self.note_label = QLabel(note)
+        self.note_label.setWordWrap(True)
+        self.note_label.setTextFormat(Qt.TextFormat.PlainText)
+        self.note_label.setStyleSheet(NOTE_STYLE)
+        self.note_label.setVisible(bool(note))
+
+        self.edits: dict[str, QLineEdit | QPlainTextEdit] = {}
+        form = QFormLayout()
+        form.setFieldGrowthPolicy(QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
+        for name in PROTOCOL_LABELS:
+            value = getattr(info, name)
+            if name == "remarks":
+                w: QLineEdit | QPlainTextEdit = QPlainTextEdit(value)
+                w.setTabChangesFocus(True)
+                w.setFixedHeight(84)
+            else:
+                w = QLineEdit(value)
+            w.setPlaceholderText(PROTOCOL_PLACEHOLDERS.get(name, ""))
+            self.edits[name] = w
+            form.addRow(PROTOCOL_LABELS[name] + ":", w)
+        issue = self.edits["date_of_issue"]
+        issue.setPlaceholderText(f"YYYY-MM-DD; empty: the day of printing ({date.today().isoformat()})")
+        issue.textChanged.connect(self._check)
+        self.page_size = QComboBox()
+        self.page_size.addItems(list(PAGE_SIZES))
+        i = self.page_size.findText(page_size, Qt.MatchFlag.MatchFixedString)
+        self.page_size.setCurrentIndex(max(i, 0))
+        form.addRow("Page size:", self.page_size)
+
+        self.problem = QLabel("")
+        self.problem.setStyleSheet("color: #c62828")
+        self.problem.setWordWrap(True)
+        self.problem.setVisible(False)
+        self.buttons = QDialogButtonBox(
+            QDialogButtonBox.StandardButton.Ok | QDialogButtonBox.StandardButton.Cancel
+        )
+        self.ok_button = self.buttons.button(QDialogButtonBox.StandardButton.Ok)
+        self.ok_button.setText(ok_text)
+        self.buttons.accepted.connect(self.accept)
+        self.buttons.rejected.connect(self.reject)
+        hint = QLabel("The fields are remembered for the next protocol (the date of issue is not).")
+        hint.setWordWrap(True)
+        pal = hint.palette()
+        pal.setColor(QPalette.ColorRole.WindowText, pal.color(QPalette.ColorRole.PlaceholderText))
+        hint.setPalette(pal)
+        lay = QVBoxLayout(self)
+        lay.addWidget(self.summary_label)
+        lay.addWidget(self.note_label)
+        lay.addLayout(form)
+        lay.addWidget(hint)
+        lay.addWidget(self.problem)
+        lay.addWidget(self.buttons)
+        self._check()
+        self.edits["protocol_number"].setFocus()
+
+    @Slot()
+    def _check(self) -> None:
+        w = self.edits["date_of_issue"]
+        assert isinstance(w, QLineEdit)
+        try:
+            parse_issue_date(w.text())
+        except ValueError as e:
+            w.setStyleSheet(INVALID_STYLE)
+            w.setToolTip(str(e))
+            self.problem.setText(str(e))
+            self.problem.setVisible(True)
+            self.ok_button.setEnabled(False)
+            return
+        w.setStyleSheet("")
+        w.setToolTip("")
+        self.problem.setText("")
+        self.problem.setVisible(False)
+        self.ok_button.setEnabled(True)
+
+    def info(self) -> ProtocolInfo:
+        values: dict[str, str] = {}
+        for name, w in self.edits.items():
+            text = w.toPlainText() if isinstance(w, QPlainTextEdit) else w.text()
+            values[name] = parse_issue_date(text) if name == "date_of_issue" else text.strip()
+        return ProtocolInfo(**values)
+
+    def chosen_page_size(self) -> str:
+        return self.page_size.currentText()
+
+
+def ask_protocol_info(
+    parent: QWidget | None,
+    info: ProtocolInfo,
+    page_size: str = "A4",
+    *,
+    title: str = "Export the test protocol",
+    ok_text: str = "Export PDF…",
+    summary: str = "",
+    note: str = "",
+) -> tuple[ProtocolInfo, str] | None:
+    """Modal protocol dialog: (info, page size), or None when cancelled. Tests monkeypatch this."""
+    dlg = ProtocolDialog(parent, info, page_size, title=title, ok_text=ok_text, summary=summary, note=note)
+    if dlg.exec() != QDialog.DialogCode.Accepted:
+        return None
+    return dlg.info(), dlg.chosen_page_size()
+
+
+def exec_dialog(dialog: QDialog) -> int:
+    """Run a prepared modal dialog (the print preview). Tests monkeypatch this, so nothing blocks."""
+    return dialog.exec()
 
 
 def bold(font: QFont, size_delta: float = 0) -> QFont:

@@ -3,20 +3,22 @@
 The window holds the trial (an ``io.project.Project``), the imported runs and the last
 ``TrialResult``. Imports and analyses run in workers; every change of a setting, an excluded
 interval or the run list re-analyses at once (debounced), and the last valid result stays on
-screen while a value is invalid.
+screen while a value is invalid. File → Export protocol PDF… and Print… print that result, the one on
+screen (report.protocol does the layout; the window only asks for the protocol's fields).
 """
 
 from __future__ import annotations
 
 import copy
 import os
+import re
 import shutil
 import traceback
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QByteArray, Qt, QTimer, QUrl, Slot
+from PySide6.QtCore import QByteArray, QEventLoop, Qt, QTimer, QUrl, Slot
 from PySide6.QtGui import (
     QAction,
     QCloseEvent,
@@ -28,6 +30,7 @@ from PySide6.QtGui import (
 )
 from PySide6.QtWidgets import (
     QApplication,
+    QDialog,
     QDockWidget,
     QLabel,
     QMainWindow,
@@ -44,6 +47,8 @@ from ..analysis import AnalysisError, Norms, Settings, SettingsError, TrialResul
 from ..io.hashing import sha256_file
 from ..io.model import HeadingImportError
 from ..io.project import SUFFIX, Project, ProjectError, RunEntry, TrialMeta, load_project
+from ..report import protocol as report
+from ..report.protocol import ProtocolInfo, ReportError
 from ..resources import demo_dir, resources_dir
 from . import dialogs, state
 from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel
@@ -52,6 +57,14 @@ from .workers import AnalysisRunner, Progress, TaskRunner
 RUN_SUFFIXES = {".csv", ".txt", ".tsv", ".dat", ".log", ".nmea", ".nme", ".xlsx", ".xlsm"}
 AUTOSAVE_DELAY_MS = 300
 DEFAULT_SETTINGS = Settings(norms=Norms(sigma_max=0.1, sigma_ref_max=0.08), m=1.0, p=0.997)
+#: How long File → Export protocol / Print… wait for an import or analysis in progress.
+PROTOCOL_WAIT_MS = 120_000
+PDF_TIP = "Write the test protocol of the results shown as a PDF, ready to sign"
+PRINT_TIP = "Print the test protocol of the results shown (with a print preview)"
+NO_RESULT_TIP = (
+    "No results to report yet: open a trial or add runs; the protocol can be written later, "
+    "once the analysis has run"
+)
 
 
 def app_icon() -> QIcon:
@@ -110,6 +123,7 @@ class MainWindow(QMainWindow):
         self.is_demo = False
         self.import_dialog: dialogs.ImportDialog | None = None
         self._report_dialogs: list[QWidget] = []
+        self._protocol_busy = False
         self._project_generation = 0
         self._import_job: int | None = None
         self._import_pending: list[Any] = []
@@ -271,20 +285,16 @@ class MainWindow(QMainWindow):
         )
         self.act_pdf = self._action(
             "Export protocol &PDF…",
-            None,
+            self.export_protocol,
             "Ctrl+Shift+E",
-            None,
-            "The signed test protocol comes in a later version",
+            sp.SP_FileDialogContentsView,
+            NO_RESULT_TIP,
         )
         self.act_print = self._action(
-            "&Print…",
-            None,
-            QKeySequence.StandardKey.Print,
-            None,
-            "Printing the test protocol comes in a later version",
+            "&Print…", self.print_protocol, QKeySequence.StandardKey.Print, None, NO_RESULT_TIP
         )
         for a in (self.act_pdf, self.act_print):
-            a.setEnabled(False)
+            a.setEnabled(False)  # until there is a result: see _update_protocol_actions
         self.act_quit = self._action(
             "&Quit", self.close, QKeySequence.StandardKey.Quit, None, "Quit heading-gui"
         )
@@ -878,6 +888,7 @@ class MainWindow(QMainWindow):
             rows.append(info)
         self.runs_panel.set_rows(rows)
         self.act_csv.setEnabled(self.result is not None)
+        self._update_protocol_actions()
 
     @Slot(str, bool)
     def _on_include_changed(self, name: str, include: bool) -> None:
@@ -1039,6 +1050,7 @@ class MainWindow(QMainWindow):
         self.settings_panel.set_derived(result)
         self.runs_panel.set_verdicts({r.name: r.verdict for r in result.runs} if result else {})
         self.act_csv.setEnabled(result is not None)
+        self._update_protocol_actions()
         # The plots in their own event: redrawing a multi-million-sample run costs the GUI thread
         # about 0.1 s, and must not add to the table update in one long freeze.
         if not self._plots_pending:
@@ -1165,6 +1177,222 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(f"Wrote {out}", 5000)
         return Path(out)
 
+    # --- the test protocol ---------------------------------------------------------------------------
+
+    def _update_protocol_actions(self) -> None:
+        """The protocol prints the result on screen: without one, the actions say why they are off."""
+        have = self.results_panel.result is not None
+        for action, tip in ((self.act_pdf, PDF_TIP), (self.act_print, PRINT_TIP)):
+            action.setEnabled(have)
+            action.setToolTip(tip if have else NO_RESULT_TIP)
+            action.setStatusTip(tip if have else NO_RESULT_TIP)
+
+    def _work_pending(self) -> bool:
+        return self._import_job is not None or self.analysis.busy
+
+    def _wait_for_analysis(self, timeout_ms: int = PROTOCOL_WAIT_MS) -> bool:
+        """Let an import or analysis in progress finish (events run, user input does not), at most
+        timeout_ms; True when nothing is pending any more."""
+        if not self._work_pending():
+            return True
+        self.statusBar().showMessage("Waiting for the analysis to finish before writing the protocol…")
+        loop = QEventLoop()  # owned here: gone, with its timers, when this returns
+        poll = QTimer(loop)
+        poll.setInterval(25)
+        deadline = QTimer(loop)
+        deadline.setSingleShot(True)
+        deadline.setInterval(timeout_ms)
+
+        def check() -> None:
+            if not self._work_pending():
+                loop.quit()
+
+        poll.timeout.connect(check)
+        deadline.timeout.connect(loop.quit)
+        QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
+        try:
+            poll.start()
+            deadline.start()
+            loop.exec(QEventLoop.ProcessEventsFlag.ExcludeUserInputEvents)
+        finally:
+            poll.stop()
+            deadline.stop()
+            QApplication.restoreOverrideCursor()
+            self.statusBar().clearMessage()
+        return not self._work_pending()
+
+    def _protocol_note(self, finished: bool) -> tuple[str, bool]:
+        """Why the results on screen (which the protocol prints) may not be those of the trial as it
+        is now (empty when they are), and whether they are stale."""
+        notes = []
+        if not finished:
+            notes.append(
+                "The analysis is still running: the protocol shows the last completed results, "
+                "those on screen."
+            )
+        stale = self.results_panel.stale_label.text().strip().lstrip("⚠").strip()
+        if stale:
+            notes.append(f"Not for the values typed — {stale}")
+        is_stale = bool(notes)
+        if self.dirty and self.project.path is not None and not self.is_demo:
+            notes.append(
+                f"The trial has unsaved changes: save it so that {self.project.path.name}, named in "
+                "the protocol, holds them."
+            )
+        return "\n".join(f"⚠ {n}" for n in notes), is_stale
+
+    @staticmethod
+    def _protocol_summary(trial: TrialResult) -> str:
+        runs = ", ".join(f"{r.name} {r.verdict.label}" for r in trial.runs)
+        n = len(trial.runs)
+        return (
+            f"The protocol reports the results on screen — {n} run{'s' if n != 1 else ''}: {runs}; "
+            f"overall verdict {trial.verdict.label}."
+        )
+
+    def _protocol_defaults(self) -> ProtocolInfo:
+        """The fields remembered from the last protocol; the trial's metadata where they are empty."""
+        info = ProtocolInfo.from_dict(state.protocol_info())
+        meta = self.project.meta
+        return replace(
+            info,
+            operator=info.operator or meta.operator or "",
+            organisation=info.organisation or meta.organisation or "",
+        )
+
+    def _remember_protocol(self, info: ProtocolInfo, page_size: str) -> None:
+        d = info.to_dict()
+        meta = self.project.meta
+        for name in ("operator", "organisation"):
+            # Taken over from this trial's metadata: the next trial brings its own.
+            if d[name] and d[name] == (getattr(meta, name) or ""):
+                d[name] = ""
+        state.save_protocol_info(d)
+        state.save_protocol_page_size(page_size)
+
+    def _ask_protocol(self, title: str, ok_text: str) -> tuple[TrialResult, ProtocolInfo, str, bool] | None:
+        """The result to print (the one on screen, after any analysis in progress), the protocol's
+        fields and page size from the dialog, and whether that result is stale; None when cancelled."""
+        finished = self._wait_for_analysis()
+        trial = self.results_panel.result
+        if trial is None:
+            self._update_protocol_actions()
+            self.statusBar().showMessage("No protocol: there are no results to report", 8000)
+            return None
+        note, stale = self._protocol_note(finished)
+        answer = dialogs.ask_protocol_info(
+            self,
+            self._protocol_defaults(),
+            state.protocol_page_size(),
+            title=title,
+            ok_text=ok_text,
+            summary=self._protocol_summary(trial),
+            note=note,
+        )
+        if answer is None:
+            return None
+        info, page_size = answer
+        self._remember_protocol(info, page_size)
+        return trial, info, page_size, stale
+
+    def _protocol_target(self, info: ProtocolInfo) -> str:
+        folder = self.project.folder if self.project.path is not None and not self.is_demo else Path.home()
+        if info.protocol_number.strip():
+            name = f"protocol {info.protocol_number.strip()}"
+        else:
+            stem = self.project.meta.title or (self.project.path.stem if self.project.path else "trial")
+            name = f"{stem} protocol"
+        name = re.sub(r'[\\/:*?"<>|\x00-\x1f]+', "-", name).strip(" .-") or "protocol"
+        return str(folder / f"{name}.pdf")
+
+    def _results_changed(self, trial: TrialResult) -> bool:
+        if self.results_panel.result is trial:
+            return False
+        self.statusBar().showMessage(
+            "The results changed while the dialog was open: nothing written; try again", 10000
+        )
+        return True
+
+    @Slot()
+    def export_protocol(self, path: str | os.PathLike[str] | None = None) -> Path | None:
+        """File → Export protocol PDF…: the protocol of the result on screen, written on the GUI
+        thread (its plots are pyqtgraph items); a ReportError is shown, never raised."""
+        if self._protocol_busy:
+            return None
+        self._protocol_busy = True
+        try:
+            asked = self._ask_protocol("Export the test protocol", "Export PDF…")
+            if asked is None:
+                return None
+            trial, info, page_size, stale = asked
+            if path is None or isinstance(path, bool):  # triggered(bool) from the action
+                path = dialogs.get_save_path(
+                    self, "Export the test protocol as PDF", self._protocol_target(info), "PDF files (*.pdf)"
+                )
+                if not path:
+                    return None
+            target = Path(path)
+            if not target.suffix:
+                target = target.with_name(target.name + ".pdf")
+            if self._results_changed(trial):
+                return None
+            self.statusBar().showMessage(f"Writing the protocol {target.name}…")
+            QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
+            try:
+                out = report.write_protocol_pdf(target, trial, self.project, info, page_size)
+            except ReportError as e:
+                self.statusBar().clearMessage()
+                self._error("Cannot write the protocol", str(e))
+                return None
+            finally:
+                QApplication.restoreOverrideCursor()
+            pages = pdf_page_count(out)
+            count = f" ({pages} page{'s' if pages != 1 else ''})" if pages else ""
+            which = " — of the last valid results on screen, not of the values typed" if stale else ""
+            self.statusBar().showMessage(f"Protocol written: {out}{count}{which}", 15000)
+            return out
+        finally:
+            self._protocol_busy = False
+
+    @Slot()
+    def print_protocol(self) -> bool:
+        """File → Print…: the print preview of the same protocol (the same painting routine)."""
+        if self._protocol_busy:
+            return False
+        self._protocol_busy = True
+        try:
+            asked = self._ask_protocol("Print the test protocol", "Preview…")
+            if asked is None:
+                return False
+            trial, info, page_size, _stale = asked
+            if self._results_changed(trial):
+                return False
+            try:
+                dlg = report.make_print_preview(self, trial, self.project, info, page_size)
+            except ReportError as e:
+                self._error("Cannot print the protocol", str(e))
+                return False
+            try:
+                accepted = dialogs.exec_dialog(dlg) == QDialog.DialogCode.Accepted
+                error = getattr(dlg, "protocol_error", None)
+                where = dlg.printer().printerName()
+            finally:
+                dlg.deleteLater()
+            if error is not None:
+                if isinstance(error, ReportError):
+                    self._error("Cannot print the protocol", str(error))
+                else:
+                    details = "".join(traceback.format_exception(error))
+                    self._error("Cannot print the protocol", f"{type(error).__name__}: {error}", details)
+                return False
+            if accepted:
+                self.statusBar().showMessage(
+                    f"Protocol sent to the printer{f' {where}' if where else ''}", 10000
+                )
+            return True
+        finally:
+            self._protocol_busy = False
+
     @Slot()
     def _open_data_folder(self) -> None:
         QDesktopServices.openUrl(QUrl.fromLocalFile(str(state.data_dir())))
@@ -1208,6 +1436,16 @@ class MainWindow(QMainWindow):
         self._save_layout()
         state.clear_recovery()  # a clean end: nothing to recover next time
         event.accept()
+
+
+def pdf_page_count(path: str | os.PathLike[str]) -> int | None:
+    """The page count of a PDF Qt wrote (its page tree's /Count); None when it cannot be read."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return None
+    counts = [int(m) for m in re.findall(rb"/Type\s*/Pages\b[^>]*?/Count\s+(\d+)", data)]
+    return max(counts) if counts else None
 
 
 def _process_alive(pid: int) -> bool:

@@ -1,5 +1,5 @@
-"""Where the window keeps its state between sessions: QSettings (layout, recent files, last norms),
-the autosave/recovery file and the crash log in the user's data directory.
+"""Where the window keeps its state between sessions: QSettings (layout, recent files, last norms,
+the protocol's fields), the autosave/recovery file and the crash log in the user's data directory.
 
 Tests point every location to a temporary folder (``set_data_dir`` and ``QSettings.setPath``) so a
 test run never touches the real home.
@@ -18,6 +18,7 @@ from PySide6.QtCore import QSettings, QStandardPaths
 
 from ..atomic import write_text_atomic
 from ..io.project import Project, RunEntry, project_from_dict
+from ..report.protocol import PAGE_SIZES
 
 APP_NAME = "heading-gui"
 ORG_NAME = "heading-gui"
@@ -91,6 +92,46 @@ def last_settings() -> dict[str, Any] | None:
     except ValueError:
         return None
     return d if isinstance(d, dict) else None
+
+
+# --- the protocol's fields ------------------------------------------------------------------------
+
+#: Fields of ``report.protocol.ProtocolInfo`` that are not remembered: a date of issue is the day's.
+PROTOCOL_NOT_REMEMBERED = ("date_of_issue",)
+
+
+def save_protocol_info(info_dict: dict[str, Any]) -> None:
+    """Remember the export dialog's fields (``ProtocolInfo.to_dict()``) for the next protocol."""
+    keep = {
+        str(k): str(v)
+        for k, v in (info_dict or {}).items()
+        if k not in PROTOCOL_NOT_REMEMBERED and v is not None
+    }
+    qsettings().setValue("protocol/info", json.dumps(keep, ensure_ascii=False))
+
+
+def protocol_info() -> dict[str, str]:
+    """The fields remembered by ``save_protocol_info`` (for ``ProtocolInfo.from_dict``); {} if none."""
+    raw = qsettings().value("protocol/info", "")
+    if not raw:
+        return {}
+    try:
+        d = json.loads(str(raw))
+    except ValueError:
+        return {}
+    if not isinstance(d, dict):
+        return {}
+    return {str(k): str(v) for k, v in d.items() if k not in PROTOCOL_NOT_REMEMBERED and v is not None}
+
+
+def save_protocol_page_size(page_size: str) -> None:
+    qsettings().setValue("protocol/page_size", str(page_size))
+
+
+def protocol_page_size() -> str:
+    """The page size chosen last time, A4 when none (or an unknown one) was."""
+    value = str(qsettings().value("protocol/page_size", "A4") or "A4")
+    return next((p for p in PAGE_SIZES if p.lower() == value.strip().lower()), "A4")
 
 
 # --- autosave / recovery --------------------------------------------------------------------------
