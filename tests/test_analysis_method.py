@@ -319,3 +319,15 @@ def test_settings_roundtrip_and_digest():
     assert s.with_changes(sigma_max=0.2).digest() != s.digest()
     with pytest.raises(SettingsError, match="unknown"):
         Settings.from_dict({**d, "typo": 1})
+
+
+def test_wrap_edge_just_below_plus_180_stays_in_range():
+    from heading_gui.analysis.units import wrap180
+
+    edge = np.nextafter(180.0, 0.0)
+    # 180 + edge rounds to 360: the plain floor formula would give -180 - ε, outside the range.
+    assert wrap180(np.array([edge]))[0] == edge
+    got = heading_difference(np.array([edge + 100.0, 359.0]), np.array([100.0, 359.0 - edge]))
+    assert np.all(got >= -180.0) and np.all(got < 180.0)
+    x = wrap180(np.array([540.0, -540.0, 900.0 + 1e-9, np.nextafter(-180.0, -np.inf)]))
+    assert np.all(x >= -180.0) and np.all(x < 180.0)

@@ -57,6 +57,7 @@ class Prepared:
     mean: float
     variance: float
     rho1: float
+    deviations: np.ndarray | None = None  # x - mean, exactly, when criterion (6) may reuse it
 
 
 def fmt(v: float, digits: int = 4) -> str:
@@ -83,22 +84,55 @@ def allowed_count(n: int, p: float) -> Fraction:
     return n * (1 - Fraction(repr(float(p))))
 
 
-def mean_and_variance(x: np.ndarray) -> tuple[float, float]:
-    """x-bar and D~x by (4) with the n - 1 denominator.
+_SQ_BLOCK = 1 << 16  # squares are summed in cache-sized blocks: no second full-size temporary
+
+
+def _sum_of_squares(d: np.ndarray) -> float:
+    """Sum of d², pairwise within blocks and exact (fsum) across them."""
+    buf = np.empty(min(_SQ_BLOCK, d.size))
+    parts = []
+    for i in range(0, d.size, _SQ_BLOCK):
+        c = d[i : i + _SQ_BLOCK]
+        b = buf[: c.size]
+        np.square(c, out=b)
+        parts.append(float(b.sum()))
+    return math.fsum(parts)
+
+
+def _moments(x: np.ndarray, total: float | None = None) -> tuple[float, float, float, float, np.ndarray]:
+    """(x-bar, D~x, lag-1 autocorrelation, first-pass mean, deviations from the first-pass mean).
 
     Corrected two-pass algorithm (Chan, Golub & LeVeque 1983): the sum of squared deviations from
     the computed mean, minus the square of the deviations' sum over n, which removes the rounding
     error of the mean. Stays exact when the mean is large compared with the spread, where the
-    one-pass sum(x^2) - n·x-bar^2 loses every digit.
+    one-pass sum(x^2) - n·x-bar^2 loses every digit. The deviations are returned so criterion (6)
+    can reuse them about the run's own mean (variant C) instead of computing them again.
     """
     n = x.size
-    mean = float(np.mean(x))
-    d = x - mean
+    mean0 = (total if total is not None else float(np.sum(x))) / n
+    d = x - mean0
     comp = float(d.sum())
-    np.square(d, out=d)
-    ss = float(d.sum()) - comp * comp / n
-    mean += comp / n
-    return mean, max(ss, 0.0) / (n - 1)
+    ss_raw = _sum_of_squares(d)
+    lag_prod = float(np.dot(d[:-1], d[1:]))
+    ss = ss_raw - comp * comp / n
+    rho1 = lag_prod / ss_raw if ss_raw > 0 else 0.0
+    return mean0 + comp / n, max(ss, 0.0) / (n - 1), rho1, mean0, d
+
+
+def mean_and_variance(x: np.ndarray) -> tuple[float, float]:
+    """x-bar and D~x by (4) with the n - 1 denominator (see _moments)."""
+    mean, variance, *_ = _moments(x)
+    return mean, variance
+
+
+def _all_finite_sum(a: np.ndarray) -> float | None:
+    """The sum of a when every element is finite, else None (NaN and inf propagate into the sum).
+
+    One pass and no temporary, where np.isfinite(a).all() needs two; an overflow of a sum of
+    finite values only sends the caller to the exact (masked) path.
+    """
+    total = float(np.sum(a))
+    return total if math.isfinite(total) else None
 
 
 def prepare(run: Run, settings: Settings) -> Prepared:
@@ -108,8 +142,12 @@ def prepare(run: Run, settings: Settings) -> Prepared:
     if n_raw == 0:
         raise AnalysisError(run.name, "no samples")
     steps: list[str] = []
-    finite_t = np.isfinite(t)
-    t0 = float(np.min(t[finite_t])) if finite_t.any() else 0.0
+    t_finite = _all_finite_sum(t) is not None
+    finite_t = None if t_finite else np.isfinite(t)
+    if t_finite:
+        t0 = float(t.min())
+    else:
+        t0 = float(np.min(t, where=finite_t, initial=np.inf)) if finite_t.any() else 0.0
     keep: np.ndarray | None = None  # None: every sample kept (the fast path)
 
     n_trimmed = 0
@@ -131,21 +169,24 @@ def prepare(run: Run, settings: Settings) -> Prepared:
         steps.append(f"excluded {k} samples in {fmt(a)}–{fmt(b)} s")
 
     x = heading_difference(ts, rs)
-    finite = np.isfinite(x)
-    finite &= finite_t
-    all_finite = bool(finite.all())
+    total = _all_finite_sum(x) if t_finite else None
     n_nonfinite = 0
-    if not all_finite:
+    if total is None:
+        finite = np.isfinite(x)
+        if finite_t is not None:
+            finite &= finite_t
         if keep is not None:
             n_nonfinite = int(np.count_nonzero(keep & ~finite))
             keep &= finite
         else:
             n_nonfinite = int(n_raw - np.count_nonzero(finite))
             keep = finite
-        steps.append(f"dropped {n_nonfinite} non-finite samples")
+        if n_nonfinite:
+            steps.append(f"dropped {n_nonfinite} non-finite samples")
 
     if keep is not None:
         t, ts, rs, x = t[keep], ts[keep], rs[keep], x[keep]
+        total = None
     n = int(x.size)
     if n < MIN_SAMPLES:
         raise AnalysisError(
@@ -154,20 +195,20 @@ def prepare(run: Run, settings: Settings) -> Prepared:
         )
     if settings.per_degree != 1.0:
         x *= settings.per_degree
-    elapsed = t - t0
+        total = None
 
     drift_arr = None
     params: dict[str, float] = {}
     ptp = 0.0
     if settings.detrend != "none":
-        x, drift_arr, params = remove_drift(elapsed, x, settings.detrend)
+        x, drift_arr, params = remove_drift(t - t0, x, settings.detrend)
+        total = None
         if drift_arr is not None:
             ptp = float(np.ptp(drift_arr))
             steps.append(
                 f"removed a {settings.detrend} drift (peak-to-peak {with_unit(fmt(ptp), settings.units)})"
             )
-    mean, variance = mean_and_variance(x)
-    rho1 = diag.lag1_autocorrelation(x)
+    mean, variance, rho1, mean0, dev = _moments(x, total)
     pre = Preprocessing(
         n_raw=n_raw,
         n_trimmed=n_trimmed,
@@ -179,13 +220,16 @@ def prepare(run: Run, settings: Settings) -> Prepared:
         detrend=settings.detrend,
         detrend_params=params,
         detrend_removed_ptp=ptp,
-        t_start=float(elapsed[0]),
-        t_end=float(elapsed[-1]),
+        t_start=float(t[0] - t0),
+        t_end=float(t[-1] - t0),
         steps=tuple(steps) or ("none",),
     )
     epoch0 = run.t_epoch0 + t0 if run.t_epoch0 is not None else None
-    series = Series(t=elapsed, x=x, ts=ts, rs=rs, drift=drift_arr, epoch0=epoch0)
-    return Prepared(run, series, pre, n, mean, variance, rho1)
+    series = Series(t_source=t, t0=t0, x=x, ts=ts, rs=rs, drift=drift_arr, epoch0=epoch0)
+    # Deviations from the first-pass mean serve criterion (6) when they are exactly x - c (variant
+    # C, and the mean's correction vanished in rounding), which is the common case.
+    reusable = dev if (settings.variant == "C" and mean == mean0) else None
+    return Prepared(run, series, pre, n, mean, variance, rho1, reusable)
 
 
 def _criterion5(variance: float, settings: Settings) -> Criterion5:
@@ -221,13 +265,23 @@ def band_limits(settings: Settings) -> tuple[float, float, float, float]:
 
 
 def _criterion6(
-    x: np.ndarray, center: float, settings: Settings, bands: tuple[float, float, float, float]
+    x: np.ndarray,
+    center: float,
+    settings: Settings,
+    bands: tuple[float, float, float, float],
+    deviations: np.ndarray | None = None,
 ) -> Criterion6:
     k1, k2, l1, l2 = bands
-    dev = np.subtract(x, center) if center != 0.0 else x.copy()
+    if deviations is not None:
+        dev = deviations  # exactly x - center, and no longer needed: made absolute in place
+    else:
+        dev = np.subtract(x, center) if center != 0.0 else x.copy()
     np.abs(dev, out=dev)
-    n_plus = int(np.count_nonzero(dev > l1))
-    n_plus_plus = int(np.count_nonzero(dev > l2))
+    # The band (**) is inside the band (*) (L** <= L*): count beyond L** over all samples, then
+    # beyond L* among those few only.
+    beyond2 = dev > l2
+    n_plus_plus = int(np.count_nonzero(beyond2))
+    n_plus = int(np.count_nonzero(dev[beyond2] > l1)) if l1 >= l2 else int(np.count_nonzero(dev > l1))
     allowed = allowed_count(x.size, settings.p)
     if n_plus > allowed:
         v = Verdict.BAD
@@ -290,7 +344,8 @@ def evaluate(
     """Steps 4-7 for one prepared run about the given center c, plus the diagnostics of step 9."""
     e = settings.effective()
     c5 = _criterion5(prep.variance, settings)
-    c6 = _criterion6(prep.series.x, center, settings, band_limits(settings))
+    reuse = prep.deviations if center == prep.mean else None
+    c6 = _criterion6(prep.series.x, center, settings, band_limits(settings), reuse)
     verdict = Verdict.combine(c5.verdict, c6.verdict)
     sigma_ts = math.sqrt(max(prep.variance - e.sigma_ref**2, 0.0))
     k_ts = single_factor(settings.p, settings.ts_model)

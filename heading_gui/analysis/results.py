@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -124,12 +125,19 @@ class Diagnostics:
 class Series:
     """The preprocessed arrays behind a result, for plots (never serialised)."""
 
-    t: np.ndarray  # elapsed seconds from the run's first sample
+    t_source: np.ndarray  # the used samples' times in the run's own clock (seconds)
+    t0: float  # the run's first sample in that clock
     x: np.ndarray  # differences after preprocessing, in the result unit
     ts: np.ndarray  # headings (deg) of the used samples
     rs: np.ndarray
     drift: np.ndarray | None  # the removed drift at each used sample (result unit), if any
     epoch0: float | None = None  # POSIX time of elapsed 0, when the run's clock is absolute
+
+    @functools.cached_property
+    def t(self) -> np.ndarray:
+        """Elapsed seconds from the run's first sample (made when first asked for: the verdict
+        does not need it, the plots do)."""
+        return self.t_source - self.t0
 
 
 @dataclass(frozen=True)

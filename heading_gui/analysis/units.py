@@ -29,22 +29,28 @@ def check_unit(unit: str) -> str:
 def wrap180(x: np.ndarray | float) -> np.ndarray:
     """Wrap angles in degrees into [-180, 180).
 
-    floor() rather than np.mod: it is several times faster on large arrays and exact for the
-    differences of two headings, whose magnitude stays below 720.
+    x - 360·floor((x + 180)/360), then one correction step: for x just below 180 the sum x + 180
+    can round up to 360 and the formula alone would give -180 - ε.
     """
     x = np.asarray(x, dtype=np.float64)
-    return x - 360.0 * np.floor((x + 180.0) / 360.0)
+    with np.errstate(invalid="ignore"):  # inf gives NaN, as it should; the caller counts it
+        r = x - 360.0 * np.floor((x + 180.0) / 360.0)
+    r = np.where(r >= 180.0, r - 360.0, r)
+    return np.where(r < -180.0, r + 360.0, r)
 
 
 def heading_difference(ts: np.ndarray, rs: np.ndarray) -> np.ndarray:
-    """x_i = phi_i - phi_ref,i wrapped into [-180, 180): 359.9 vs 0.1 gives -0.2, never 359.8."""
+    """x_i = phi_i - phi_ref,i wrapped into [-180, 180): 359.9 vs 0.1 gives -0.2, never 359.8.
+
+    Only the differences outside [-180, 180) are wrapped (for headings in [0, 360) that is the
+    pairs on either side of north, a small minority): one full-size array and two comparisons,
+    instead of the floor formula's extra array and five passes over millions of samples.
+    """
     d = np.subtract(ts, rs, dtype=np.float64)
-    # In-place steps keep the peak memory at one extra array on multi-million-sample runs.
-    k = d + 180.0
-    k /= 360.0
-    np.floor(k, out=k)
-    k *= 360.0
-    d -= k
+    out = np.greater_equal(d, 180.0)
+    out |= np.less(d, -180.0)
+    if out.any():
+        d[out] = wrap180(d[out])
     return d
 
 
