@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .run import Run
+from .units import wrap360
 
 SQRT3 = math.sqrt(3.0)
 
@@ -96,7 +97,7 @@ def simulate_run(spec: RunSpec, t_epoch0: float | None = 1_714_550_400.0) -> Run
         k = rng.random(n) < spec.dropout_fraction
         ts[k] = np.nan
     source = {"simulated": {k: v for k, v in spec.__dict__.items() if k != "extra"}}
-    return Run(spec.name, t, np.mod(ts, 360.0), np.mod(rs, 360.0), t_epoch0=t_epoch0, source=source)
+    return Run(spec.name, t, wrap360(ts), wrap360(rs), t_epoch0=t_epoch0, source=source)
 
 
 #: The demo trial: a GOOD, an UNDECIDED and a BAD run under DEMO_SETTINGS (sigma_max 0.10°,

@@ -39,6 +39,12 @@ def wrap180(x: np.ndarray | float) -> np.ndarray:
     return np.where(r < -180.0, r + 360.0, r)
 
 
+def wrap360(x: np.ndarray | float) -> np.ndarray:
+    """Headings into [0, 360): np.mod alone gives 360.0 for tiny negative inputs, and -0.0."""
+    r = np.mod(np.asarray(x, dtype=np.float64), 360.0) + 0.0  # + 0.0 turns -0.0 into 0.0
+    return np.where(r >= 360.0, 0.0, r)
+
+
 def heading_difference(ts: np.ndarray, rs: np.ndarray) -> np.ndarray:
     """x_i = phi_i - phi_ref,i wrapped into [-180, 180): 359.9 vs 0.1 gives -0.2, never 359.8.
 

@@ -18,6 +18,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..analysis.units import unwrap_deg, wrap180, wrap360
 from .model import Channel
 
 __all__ = ["Aligned", "LagEstimate", "align", "estimate_lag", "interpolate_heading", "wrap180", "wrap360"]
@@ -30,30 +31,6 @@ _MAX_STD = 50_000  # epochs used for std_at_lag / std_at_zero
 _MIN_GRID_S = 0.1  # the rate correlation needs no finer grid: the golden-section search refines
 _LEVEL = 0.8  # the refined lag is the midpoint of the rate covariance's crossings of this level
 _RATE_SPAN_S = 0.5  # heading rates are differences over this span: the same low-pass on both sides
-
-
-def wrap180(x: np.ndarray | float) -> np.ndarray:
-    """Angle differences wrapped into [-180, 180)."""
-    return np.mod(np.asarray(x, dtype=np.float64) + 180.0, 360.0) - 180.0
-
-
-def wrap360(x: np.ndarray) -> np.ndarray:
-    """Angles into [0, 360): np.mod alone returns 360.0 for tiny negative inputs."""
-    r = np.mod(x, 360.0)
-    return np.where(r >= 360.0, 0.0, r)
-
-
-def _unwrap(h: np.ndarray) -> np.ndarray:
-    """Unwrap headings in degrees (np.unwrap with period=360, without its overhead)."""
-    if h.size < 2:
-        return h.astype(np.float64, copy=True)
-    d = np.diff(h)
-    d -= 360.0 * np.round(d / 360.0)
-    out = np.empty(h.size)
-    out[0] = h[0]
-    np.cumsum(d, out=out[1:])
-    out[1:] += h[0]
-    return out
 
 
 def _median_period(t: np.ndarray) -> float:
@@ -74,7 +51,7 @@ def interpolate_heading(
     valid. Invalid values are NaN.
     """
     t_new = np.asarray(t_new, dtype=np.float64)
-    u = _unwrap(heading) if unwrapped is None else unwrapped
+    u = unwrap_deg(heading) if unwrapped is None else unwrapped
     n = t.size
     reason = np.zeros(t_new.size, dtype=np.int8)
     if n == 0:
@@ -256,7 +233,7 @@ def estimate_lag(
     if max_gap is None:
         max_gap = 2.0 * max(p_ts, p_rs)
     # the spread of the differences is a diagnostic: 50 000 epochs pin it down to 0.3 %
-    unwrapped = (_unwrap(ts.heading), _unwrap(rs.heading))
+    unwrapped = (unwrap_deg(ts.heading), unwrap_deg(rs.heading))
     periods = (p_ts, p_rs)
     pair_std = _Pair(ts, rs, max_gap, _MAX_STD, periods, unwrapped) if ts.count > 1 and rs.count > 1 else None
     std0 = pair_std.std(0.0) if pair_std is not None else None

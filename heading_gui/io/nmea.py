@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
+from ..analysis.units import wrap360
 from .model import Channel, FileImport, HeadingImportError, RejectCounter
 
 __all__ = ["parse_nmea_bytes", "read_nmea"]
@@ -350,11 +351,6 @@ def _valid_date(y: np.ndarray, m: np.ndarray, d: np.ndarray) -> np.ndarray:
     mdays = np.array([31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31])[np.clip(m - 1, 0, 11)]
     mdays = mdays + ((m == 2) & leap)
     return (m >= 1) & (m <= 12) & (d >= 1) & (d <= mdays)
-
-
-def _wrap360(x: np.ndarray) -> np.ndarray:
-    r = np.mod(x, 360.0) + 0.0  # + 0.0 turns -0.0 into 0.0
-    return np.where(r >= 360.0, 0.0, r)  # np.mod gives 360.0 for tiny negative inputs
 
 
 def _full_year(y: np.ndarray) -> np.ndarray:
@@ -812,8 +808,8 @@ def _parse_heading(typ: str, f: _Fields, modes: str) -> tuple[np.ndarray, ...]:
                 mag += corr
             else:
                 has_var = given & ~bad
-        hdg = _wrap360(total)
-        alt = _wrap360(mag)
+        hdg = wrap360(total)
+        alt = wrap360(mag)
         ref[~has_var] = _REF_MAG
     elif typ == "PASHR":
         blk, lens, present = f.get(1)
