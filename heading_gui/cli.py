@@ -328,12 +328,18 @@ def cmd_gui(args: argparse.Namespace) -> int:
     return run_gui(files=args.files, demo=args.demo)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """The errors that mean bad input (exit status 2), imported only when one is being matched:
+    `heading-gui --version` and `--help` then answer without loading numpy and scipy."""
     from .analysis.method import AnalysisError
     from .analysis.settings import SettingsError
     from .io.model import HeadingImportError
     from .report.protocol import ReportError
 
+    return (CliError, HeadingImportError, AnalysisError, SettingsError, ReportError)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parsers = build_parser()
     if argv and argv[0] in SUBCOMMANDS:
@@ -347,7 +353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler = {"analyze": cmd_analyze, "demo-data": cmd_demo_data, "report": cmd_report, "gui": cmd_gui}[name]
     try:
         return handler(args)
-    except (CliError, HeadingImportError, AnalysisError, SettingsError, ReportError) as e:
+    except _user_errors() as e:
         print(f"heading-gui: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as e:

@@ -23,7 +23,7 @@ def configure_application(app: QCoreApplication) -> None:
     app.setOrganizationName(state.ORG_NAME)
     app.setApplicationVersion(__version__)
     if isinstance(app, QApplication):
-        app.setApplicationDisplayName("heading-gui")
+        app.setDesktopFileName("heading-gui")  # Wayland matches the window to the menu entry
         from .mainwindow import app_icon
 
         app.setWindowIcon(app_icon())
