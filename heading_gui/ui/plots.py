@@ -74,6 +74,7 @@ from __future__ import annotations
 
 import math
 import os
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -137,6 +138,38 @@ def _vline_label_opts(color: str, position: float, right: bool = True) -> dict[s
     # Labels of the upper limits to the right, of the lower ones to the left: away from the bulk.
     anchor = (0.0, 0.5) if right else (1.0, 0.5)
     return {"position": position, "color": color, "fill": _LABEL_FILL, "anchors": [anchor, anchor]}
+
+
+# Per-result arrays the difference plot needs beyond the result itself (sorted times, the samples
+# to mark, the data range): computed once, on the analysis worker thread when the window asks
+# (prepare_difference_data), so that selecting a run of millions of samples only draws.
+_PREPARED: dict[int, tuple[weakref.ref[RunResult], dict[str, Any]]] = {}  # dropped with the result
+
+
+def prepare_difference_data(r: RunResult) -> dict[str, Any] | None:
+    """Sorted (t, x), the indices of the samples beyond L** (split at L*) and the data range."""
+    hit = _PREPARED.get(id(r))
+    if hit is not None and hit[0]() is r:
+        return hit[1]
+    s = r.series
+    if s is None or s.t.size == 0:
+        return None
+    t, x = s.t, s.x
+    if not is_non_decreasing(t):
+        # clipToView bisects t; a stable sort keeps the drawing right for unsorted input.
+        order = np.argsort(t, kind="stable")
+        t, x = t[order], x[order]
+    c6 = r.criterion6
+    dev = np.subtract(x, c6.center)
+    np.abs(dev, out=dev)
+    l_outer, l_inner = max(c6.limit_star, c6.limit_star_star), min(c6.limit_star, c6.limit_star_star)
+    idx = np.flatnonzero(dev > l_inner)
+    outer = dev[idx] > l_outer
+    data = {"t": t, "x": x, "idx": idx, "outer": outer, "x_lo": float(x.min()), "x_hi": float(x.max())}
+    key = id(r)
+    _PREPARED[key] = (weakref.ref(r), data)
+    weakref.finalize(r, _PREPARED.pop, key, None)
+    return data
 
 
 def _trim_region() -> pg.LinearRegionItem:
@@ -516,11 +549,9 @@ class DifferencePlot(_PlotBase):
             self.plot_item.setYRange(c - 1.3 * max(l1, l2), c + 1.3 * max(l1, l2))
             return
 
-        t, x = s.t, s.x
-        if not is_non_decreasing(t):
-            # clipToView bisects t; a stable sort keeps the drawing right for unsorted input.
-            order = np.argsort(t, kind="stable")
-            t, x = t[order], x[order]
+        data = prepare_difference_data(r)
+        assert data is not None
+        t, x = data["t"], data["x"]
         self._t, self._x = t, x
         self._place_dead_zones(min(0.0, float(t[0])), float(t[-1]))
         self._epoch0 = s.epoch0
@@ -528,13 +559,11 @@ class DifferencePlot(_PlotBase):
         self.curve.setData(t, x, connect=gap_connect(t, pre.excluded), skipFiniteCheck=True)
 
         # Marks: the samples criterion (6) counts in n++ (|x − c| > L**), split at L*.
-        dev = np.subtract(x, c)
-        np.abs(dev, out=dev)
-        l_outer, l_inner = max(l1, l2), min(l1, l2)
-        idx = np.flatnonzero(dev > l_inner)
+        l_outer = max(l1, l2)
+        idx, outer_all = data["idx"], data["outer"]
         total = int(idx.size)
-        shown = even_subset(idx, self.max_highlight)
-        outer = dev[shown] > l_outer
+        pick = even_subset(np.arange(total), self.max_highlight)
+        shown, outer = idx[pick], outer_all[pick]
         i_star, i_only = shown[outer], shown[~outer]
         self._set_highlight(t[i_star], x[i_star], t[i_only], x[i_only], total)
 
@@ -545,7 +574,7 @@ class DifferencePlot(_PlotBase):
 
         # Initial view: the whole run from 0 (so the trimmed interval shows) and every sample,
         # but not more than 10 L* away from c, so that one gross error does not squash the bands.
-        x_lo, x_hi = float(x.min()), float(x.max())
+        x_lo, x_hi = data["x_lo"], data["x_hi"]
         span = 10.0 * l_outer
         y_lo = min(max(x_lo, c - span), c - 1.15 * l_outer)
         y_hi = max(min(x_hi, c + span), c + 1.15 * l_outer)

@@ -246,7 +246,13 @@ class AnalysisRunner(QObject):
         self._pending = None
 
         def work(progress: Progress) -> TrialResult:
-            return analyze_trial(req.runs, req.settings)
+            trial = analyze_trial(req.runs, req.settings)
+            from .plots import prepare_difference_data
+
+            for r in trial.runs:
+                # elapsed times and the marked samples are made on first use: here, off the GUI thread
+                prepare_difference_data(r)
+            return trial
 
         job_id, _ = self._tasks.submit(work)
         self._running = (job_id, req)
