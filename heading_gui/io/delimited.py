@@ -31,7 +31,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
-from heading_gui.io.model import Channel, FileImport, HeadingImportError, RejectCounter
+from heading_gui.io.model import Channel, FileImport, HeadingImportError, RejectCounter, open_input
 from heading_gui.io.textdecode import (
     BINARY_CONTROL_RATIO,
     TextEncoding,
@@ -1136,16 +1136,7 @@ def _normalize_delimiter(label: str, delimiter: str | None) -> str | None:
 
 def _open_buffer(label: str, path: Path) -> tuple[Any, int, Any]:
     """Open the file read-only: (bytes-like view of it, size, closer)."""
-    try:
-        f = open(path, "rb")  # kept open for the memory map's lifetime
-    except FileNotFoundError:
-        raise HeadingImportError(label, "file not found") from None
-    except IsADirectoryError:
-        raise HeadingImportError(label, "is a folder, not a file") from None
-    except PermissionError:
-        raise HeadingImportError(label, "permission denied") from None
-    except OSError as exc:
-        raise HeadingImportError(label, f"cannot open: {exc.strerror or exc}") from None
+    f = open_input(label, path)  # kept open for the memory map's lifetime
     try:
         size = os.fstat(f.fileno()).st_size
         if size > 0:

@@ -29,7 +29,7 @@ from heading_gui.io.delimited import (
     string_kind,
     time_from_strings,
 )
-from heading_gui.io.model import FileImport, HeadingImportError, RejectCounter
+from heading_gui.io.model import FileImport, HeadingImportError, RejectCounter, open_input
 
 __all__ = ["read_excel"]
 
@@ -38,16 +38,7 @@ _EPOCH = dt.datetime(1970, 1, 1)
 
 
 def _open_workbook(label: str, path: Path) -> Any:
-    try:
-        f = open(path, "rb")  # read-only, and closed by the caller through the workbook
-    except FileNotFoundError:
-        raise HeadingImportError(label, "file not found") from None
-    except IsADirectoryError:
-        raise HeadingImportError(label, "is a folder, not a file") from None
-    except PermissionError:
-        raise HeadingImportError(label, "permission denied") from None
-    except OSError as exc:
-        raise HeadingImportError(label, f"cannot open: {exc.strerror or exc}") from None
+    f = open_input(label, path)  # closed by the caller through the workbook
     try:
         magic = f.read(8)
         f.seek(0)

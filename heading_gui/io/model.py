@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from pathlib import Path
+from typing import Any, BinaryIO, Literal
 
 import numpy as np
 
@@ -22,6 +23,20 @@ class HeadingImportError(Exception):
         self.line = line
         where = f"{self.file}, line {line}" if line is not None else self.file
         super().__init__(f"{where}: {problem}")
+
+
+def open_input(label: str, path: str | Path) -> BinaryIO:
+    """Open an input file read-only, turning the OS's reasons into a typed import error."""
+    try:
+        return open(path, "rb")
+    except FileNotFoundError:
+        raise HeadingImportError(label, "file not found") from None
+    except IsADirectoryError:
+        raise HeadingImportError(label, "is a folder, not a file") from None
+    except PermissionError:
+        raise HeadingImportError(label, "permission denied") from None
+    except OSError as exc:
+        raise HeadingImportError(label, f"cannot open: {exc.strerror or exc}") from None
 
 
 @dataclass
