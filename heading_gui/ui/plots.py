@@ -146,30 +146,69 @@ def _vline_label_opts(color: str, position: float, right: bool = True) -> dict[s
 _PREPARED: dict[int, tuple[weakref.ref[RunResult], dict[str, Any]]] = {}  # dropped with the result
 
 
-def prepare_difference_data(r: RunResult) -> dict[str, Any] | None:
-    """Sorted (t, x), the indices of the samples beyond L** (split at L*) and the data range."""
-    hit = _PREPARED.get(id(r))
+def _prepared(r: RunResult) -> dict[str, Any]:
+    """The plot-data cache of one result (created on first use, freed with the result)."""
+    key = id(r)
+    hit = _PREPARED.get(key)
     if hit is not None and hit[0]() is r:
         return hit[1]
+    cache: dict[str, Any] = {}
+    _PREPARED[key] = (weakref.ref(r), cache)
+    weakref.finalize(r, _PREPARED.pop, key, None)
+    return cache
+
+
+def _sorted_series(r: RunResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     s = r.series
-    if s is None or s.t.size == 0:
-        return None
-    t, x = s.t, s.x
+    assert s is not None
+    t, x, ts, rs = s.t, s.x, s.ts, s.rs
     if not is_non_decreasing(t):
         # clipToView bisects t; a stable sort keeps the drawing right for unsorted input.
         order = np.argsort(t, kind="stable")
-        t, x = t[order], x[order]
-    c6 = r.criterion6
-    dev = np.subtract(x, c6.center)
-    np.abs(dev, out=dev)
-    l_outer, l_inner = max(c6.limit_star, c6.limit_star_star), min(c6.limit_star, c6.limit_star_star)
-    idx = np.flatnonzero(dev > l_inner)
-    outer = dev[idx] > l_outer
-    data = {"t": t, "x": x, "idx": idx, "outer": outer, "x_lo": float(x.min()), "x_hi": float(x.max())}
-    key = id(r)
-    _PREPARED[key] = (weakref.ref(r), data)
-    weakref.finalize(r, _PREPARED.pop, key, None)
-    return data
+        t, x, ts, rs = t[order], x[order], ts[order], rs[order]
+    return t, x, ts, rs
+
+
+def prepare_difference_data(r: RunResult) -> dict[str, Any] | None:
+    """Sorted (t, x), the indices of the samples beyond L** (split at L*) and the data range."""
+    if r.series is None or r.series.t.size == 0:
+        return None
+    cache = _prepared(r)
+    if "difference" not in cache:
+        t, x, _, _ = _sorted_series(r)
+        c6 = r.criterion6
+        dev = np.subtract(x, c6.center)
+        np.abs(dev, out=dev)
+        l_outer, l_inner = max(c6.limit_star, c6.limit_star_star), min(c6.limit_star, c6.limit_star_star)
+        idx = np.flatnonzero(dev > l_inner)
+        outer = dev[idx] > l_outer
+        cache["difference"] = {
+            "t": t,
+            "x": x,
+            "idx": idx,
+            "outer": outer,
+            "x_lo": float(x.min()),
+            "x_hi": float(x.max()),
+        }
+    return cache["difference"]
+
+
+def prepare_heading_data(r: RunResult) -> dict[str, Any] | None:
+    """Both headings with the wrap jumps (and excluded intervals) broken, ready to draw."""
+    if r.series is None or r.series.t.size == 0:
+        return None
+    cache = _prepared(r)
+    if "headings" not in cache:
+        t, _, ts, rs = _sorted_series(r)
+        excl = r.preprocessing.excluded
+        cache["headings"] = {"ts": break_wraps(t, ts, excl), "rs": break_wraps(t, rs, excl)}
+    return cache["headings"]
+
+
+def prepare_plot_data(r: RunResult) -> None:
+    """Everything the plots derive from a result, made ahead (the window calls it off the GUI thread)."""
+    prepare_difference_data(r)
+    prepare_heading_data(r)
 
 
 def _trim_region() -> pg.LinearRegionItem:
@@ -899,14 +938,11 @@ class HeadingsPlot(_PlotBase):
             self._clear_title("No run selected" if r is None else f"Run {r.name}: samples not loaded")
             return
         s = r.series
-        t = s.t
-        ts, rs = s.ts, s.rs
-        if not is_non_decreasing(t):
-            order = np.argsort(t, kind="stable")
-            t, ts, rs = t[order], ts[order], rs[order]
-        excl = r.preprocessing.excluded
-        self.ts_curve.setData(*break_wraps(t, ts, excl), connect="finite")
-        self.rs_curve.setData(*break_wraps(t, rs, excl), connect="finite")
+        data = prepare_heading_data(r)
+        assert data is not None
+        t = data["ts"][0]
+        self.ts_curve.setData(*data["ts"], connect="finite")
+        self.rs_curve.setData(*data["rs"], connect="finite")
         self._epoch0 = s.epoch0
         self.set_time_mode(self._time_mode)
         self.plot_item.setTitle(f"Run {r.name}: headings of the used samples", size="10pt")

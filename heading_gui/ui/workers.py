@@ -247,11 +247,11 @@ class AnalysisRunner(QObject):
 
         def work(progress: Progress) -> TrialResult:
             trial = analyze_trial(req.runs, req.settings)
-            from .plots import prepare_difference_data
+            from .plots import prepare_plot_data
 
             for r in trial.runs:
-                # elapsed times and the marked samples are made on first use: here, off the GUI thread
-                prepare_difference_data(r)
+                # what the plots derive from a result is made on first use: here, off the GUI thread
+                prepare_plot_data(r)
             return trial
 
         job_id, _ = self._tasks.submit(work)
