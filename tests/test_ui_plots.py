@@ -365,11 +365,12 @@ def test_histogram_with_a_uniform_model(shown, trial, settings):
 # --- Headings ------------------------------------------------------------------------------------
 
 
-def test_headings_have_no_wrap_strokes(shown, trial, settings):
+def test_headings_have_no_wrap_strokes(shown, trial, settings, qtbot):
     w = shown(HeadingsPlot())
     total_wraps = 0
     for r in trial.runs:
         w.set_result(r, settings)
+        qtbot.waitUntil(lambda: not w.rs_pending, timeout=5000)  # the RS curve follows one event later
         for curve, raw in ((w.ts_curve, r.series.ts), (w.rs_curve, r.series.rs)):
             t, y = curve.getOriginalDataset()
             assert np.all(np.diff(t) >= 0)  # clipToView needs a sorted x
@@ -484,7 +485,9 @@ def test_panel_tabs_lazy_refresh_and_forwarding(shown, trial, settings, qtbot):
     p.setCurrentIndex(1)
     assert p.histogram.hist_edges.size > 0
     p.refresh_all()
+    qtbot.waitUntil(lambda: not p.headings.rs_pending, timeout=5000)
     assert p.qq.model_quantiles.size > 0 and p.headings.ts_curve.getData()[0] is not None
+    assert p.headings.rs_curve.getData()[0] is not None
     assert p.overview.verdict_texts() == ["GOOD", "UNDECIDED", "BAD"]
     p.set_time_mode("clock")
     assert p.differences.time_mode == p.headings.time_mode == "clock"

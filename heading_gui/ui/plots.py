@@ -889,6 +889,8 @@ class HeadingsPlot(_PlotBase):
             pen=pen("trace2", 4, alpha=150), connect="finite", antialias=False, name="RS"
         )
         self.rs_curve.setZValue(-1)
+        self._rs_generation = 0
+        self.rs_pending = False  # True between set_result and the RS curve's (deferred) update
         for cv in (self.ts_curve, self.rs_curve):
             pi.addItem(cv)
             cv.setDownsampling(auto=True, method="peak")
@@ -931,6 +933,8 @@ class HeadingsPlot(_PlotBase):
                 self.plot_item.addItem(reg, ignoreBounds=True)
                 self.excluded_regions.append(reg)
         if r is None or r.series is None or r.series.t.size == 0:
+            self._rs_generation += 1
+            self.rs_pending = False
             self.ts_curve.clear()
             self.rs_curve.clear()
             self._epoch0 = None
@@ -942,7 +946,19 @@ class HeadingsPlot(_PlotBase):
         assert data is not None
         t = data["ts"][0]
         self.ts_curve.setData(*data["ts"], connect="finite")
-        self.rs_curve.setData(*data["rs"], connect="finite")
+        # The RS curve in the next turn of the event loop: each setData of a multi-million-sample
+        # series with NaN breaks costs pyqtgraph ~60 ms (bounds over the finite values), and two in
+        # one go would hold the GUI thread beyond 100 ms.
+        self._rs_generation += 1
+        gen = self._rs_generation
+        self.rs_pending = True
+
+        def set_rs() -> None:
+            if gen == self._rs_generation:
+                self.rs_curve.setData(*data["rs"], connect="finite")
+                self.rs_pending = False
+
+        QtCore.QTimer.singleShot(0, set_rs)
         self._epoch0 = s.epoch0
         self.set_time_mode(self._time_mode)
         self.plot_item.setTitle(f"Run {r.name}: headings of the used samples", size="10pt")
