@@ -31,7 +31,14 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
-from heading_gui.io.model import Channel, FileImport, HeadingImportError, RejectCounter, open_input
+from heading_gui.io.model import (
+    Channel,
+    FileImport,
+    HeadingImportError,
+    RejectCounter,
+    only_import_errors,
+    open_input,
+)
 from heading_gui.io.textdecode import (
     BINARY_CONTROL_RATIO,
     TextEncoding,
@@ -1255,16 +1262,8 @@ def read_delimited(
     """
     p = Path(path)
     label = p.name or str(p)
-    try:
+    with only_import_errors(label):
         return _read_delimited(p, label, time, columns, encoding, delimiter, decimal, skip_rows, min_headings)
-    except HeadingImportError:
-        raise
-    except MemoryError:
-        raise HeadingImportError(label, "not enough memory to read this file") from None
-    except Exception as exc:  # a reader may only raise HeadingImportError
-        raise HeadingImportError(
-            label, f"unexpected error while reading ({type(exc).__name__}: {exc})"
-        ) from exc
 
 
 def _read_delimited(

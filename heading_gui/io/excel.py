@@ -29,7 +29,7 @@ from heading_gui.io.delimited import (
     string_kind,
     time_from_strings,
 )
-from heading_gui.io.model import FileImport, HeadingImportError, RejectCounter, open_input
+from heading_gui.io.model import FileImport, HeadingImportError, RejectCounter, only_import_errors, open_input
 
 __all__ = ["read_excel"]
 
@@ -208,16 +208,8 @@ def read_excel(
     """
     p = Path(path)
     label = p.name or str(p)
-    try:
+    with only_import_errors(label):
         return _read_excel(p, label, sheet, time, columns, min_headings)
-    except HeadingImportError:
-        raise
-    except MemoryError:
-        raise HeadingImportError(label, "not enough memory to read this file") from None
-    except Exception as exc:  # a reader may only raise HeadingImportError
-        raise HeadingImportError(
-            label, f"unexpected error while reading ({type(exc).__name__}: {exc})"
-        ) from exc
 
 
 def _read_rows(label: str, wb: Any, ws: Any) -> list[tuple[Any, ...]]:

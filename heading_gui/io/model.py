@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, Literal
@@ -23,6 +25,21 @@ class HeadingImportError(Exception):
         self.line = line
         where = f"{self.file}, line {line}" if line is not None else self.file
         super().__init__(f"{where}: {problem}")
+
+
+@contextlib.contextmanager
+def only_import_errors(label: str) -> Iterator[None]:
+    """A reader may only raise HeadingImportError: anything else becomes one, naming the file."""
+    try:
+        yield
+    except HeadingImportError:
+        raise
+    except MemoryError:
+        raise HeadingImportError(label, "not enough memory to read this file") from None
+    except Exception as exc:
+        raise HeadingImportError(
+            label, f"unexpected error while reading ({type(exc).__name__}: {exc})"
+        ) from exc
 
 
 def open_input(label: str, path: str | Path) -> BinaryIO:
