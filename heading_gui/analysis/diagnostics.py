@@ -16,8 +16,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
+from .numerics import chi2_sf
 from .results import Diagnostics, DistributionCheck, Stationarity
 from .units import unwrap_deg, wrap180
 
@@ -67,7 +67,7 @@ def _k2_test(n: int, skew: float, kurt: float) -> tuple[float, float]:
     term2 = math.copysign(((1 - 2.0 / a) / abs(denom)) ** (1 / 3.0), denom) if denom != 0 else math.inf
     zk = (term1 - term2) / math.sqrt(2 / (9.0 * a))
     k2 = zs * zs + zk * zk
-    return k2, float(stats.chi2.sf(k2, 2))
+    return k2, float(chi2_sf(k2, 2))
 
 
 def reading(skew: float, kurt: float) -> str:

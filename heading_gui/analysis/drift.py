@@ -11,7 +11,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import optimize
+
+from .numerics import minimize_bounded
 
 _EXP_BINS = 4096  # the time constant is searched on bin means: as exact as the full fit, far faster
 
@@ -66,13 +67,8 @@ def _exp_drift(tau: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, dict[str, fl
     sse = [_exp_linear(tb, xb, math.exp(g), wb)[2] for g in grid]
     k = int(np.argmin(sse))
     a_lo, a_hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-    res = optimize.minimize_scalar(
-        lambda g: _exp_linear(tb, xb, math.exp(g), wb)[2],
-        bounds=(a_lo, a_hi),
-        method="bounded",
-        options={"xatol": 1e-6},
-    )
-    tc = math.exp(float(res.x))
+    g_best = minimize_bounded(lambda g: _exp_linear(tb, xb, math.exp(g), wb)[2], a_lo, a_hi, xatol=1e-6)
+    tc = math.exp(g_best)
     a, b, _ = _exp_linear(tau, x, tc)
     drift = b * np.exp(-tau / tc)
     return drift, {"a": a, "b": b, "tau_s": tc}

@@ -13,7 +13,9 @@ import math
 from typing import Literal
 
 import numpy as np
-from scipy import optimize, special, stats
+from scipy import special
+
+from .numerics import brentq, norm_pdf
 
 Model = Literal["normal", "uniform"]
 MODELS: tuple[str, ...] = ("normal", "uniform")
@@ -86,9 +88,7 @@ def composition_quantile(p: float, ts_model: str, sigma_ts: float, rs_model: str
     hi = a + s * (normal_quantile_two_sided(p) + 1.0)  # tail(hi) <= P(|N| > z) = target
     while _nu_tail(hi, s, a) > target:
         hi *= 2.0
-    return float(
-        optimize.brentq(lambda q: _nu_tail(q, s, a) - target, 0.0, hi, xtol=1e-15 * hi, rtol=8.9e-16)
-    )
+    return float(brentq(lambda q: _nu_tail(q, s, a) - target, 0.0, hi, xtol=1e-15 * hi, rtol=8.9e-16))
 
 
 def band_factor(p: float, ts_model: str, sigma_ts: float, rs_model: str, sigma_rs: float) -> float:
@@ -116,7 +116,7 @@ def composition_pdf(
     check_model(rs_model)
     models = {ts_model, rs_model}
     if models == {"normal"}:
-        return stats.norm.pdf(x, scale=math.hypot(sigma_ts, sigma_rs))
+        return norm_pdf(x, scale=math.hypot(sigma_ts, sigma_rs))
     if models == {"uniform"}:
         a, b = SQRT3 * sigma_ts, SQRT3 * sigma_rs
         a, b = max(a, b), min(a, b)
@@ -127,7 +127,7 @@ def composition_pdf(
         return np.clip(np.minimum(flank, 1.0 / (2.0 * a)), 0.0, None)
     s, a = (sigma_ts, SQRT3 * sigma_rs) if ts_model == "normal" else (sigma_rs, SQRT3 * sigma_ts)
     if a == 0:
-        return stats.norm.pdf(x, scale=s)
+        return norm_pdf(x, scale=s)
     if s == 0:
         return np.where(np.abs(x) <= a, 1.0 / (2.0 * a), 0.0)
     return (special.ndtr((x + a) / s) - special.ndtr((x - a) / s)) / (2.0 * a)

@@ -12,12 +12,12 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
-from scipy import stats
 
 from .._version import __version__
 from . import diagnostics as diag
 from .drift import remove_drift
 from .kfactor import band_factor, normal_quantile_two_sided, single_factor
+from .numerics import chi2_sf
 from .results import (
     ConfidenceLimits,
     Criterion5,
@@ -451,7 +451,7 @@ def _means_disagree(preps: Sequence[Prepared], p: float) -> str | None:
     wa, ma = np.array(w), np.array(m)
     mw = float((wa * ma).sum() / wa.sum())
     chi2 = float((wa * (ma - mw) ** 2).sum())
-    pval = float(stats.chi2.sf(chi2, len(preps) - 1))
+    pval = float(chi2_sf(chi2, len(preps) - 1))
     if pval < 1.0 - p:
         spread = ", ".join(f"{pr.run.name}: {fmt(pr.mean)}" for pr in preps)
         return (
