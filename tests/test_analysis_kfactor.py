@@ -132,3 +132,27 @@ def test_pdf_integrates_to_one_and_ppf_inverts():
     u = np.array([0.01, 0.3, 0.5, 0.9])
     q = composition_ppf(u, "normal", 1, "normal", 0)
     np.testing.assert_allclose(q, stats.norm.ppf(u), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("s_ts, s_rs", [(1.0, 1.0), (0.3, 2.0), (2.0, 0.05)])
+def test_normal_uniform_quantile_of_small_probabilities(s_ts, s_rs):
+    """For p < 1e-5 the quantile comes from the series of the central mass (1 - p would carry p
+    only to eps / p, and below p ~ 2e-16 Brent has no bracket): checked against the central mass
+    integrated by quadrature, and continuous with Brent's root at the switch."""
+    s, a = (s_ts, SQ3 * s_rs)
+    for p in (9.99e-6, 1e-7, 2.3e-7, 1e-12, 2.2e-16, 1e-20, 5e-300):
+        q = composition_quantile(p, "normal", s_ts, "uniform", s_rs)
+        assert q > 0
+        if q > 1e-200:
+
+            def density(x: float) -> float:
+                return float(composition_pdf(np.array([x]), "normal", s_ts, "uniform", s_rs)[0])
+
+            assert 2 * integrate.quad(density, 0, q)[0] == pytest.approx(p, rel=1e-13)
+    below = composition_quantile(np.nextafter(1e-5, 0), "normal", s_ts, "uniform", s_rs)
+    above = composition_quantile(1e-5, "normal", s_ts, "uniform", s_rs)
+    assert above == pytest.approx(below, rel=1e-9)  # Brent there: tail rounding eps / p ~ 1e-11
+    u = np.array([0.5, np.nextafter(0.5, 1.0), np.nextafter(0.5, 0.0), 0.5 + 1e-7])
+    ppf = composition_ppf(u, "normal", s_ts, "uniform", s_rs)
+    assert ppf[0] == 0.0 and np.all(np.sign(ppf[1:]) == np.sign(u[1:] - 0.5))
+    assert ppf[1] == pytest.approx(-ppf[2]) and abs(ppf[3]) < 1e-6 * (s + a)

@@ -85,6 +85,15 @@ def composition_quantile(p: float, ts_model: str, sigma_ts: float, rs_model: str
     if s == 0:
         return a * p
     target = 1.0 - p
+    if p < 1e-5:
+        # Small p (the Q-Q plot's middle): 1 - p carries p only to eps / p, and below p ~ 2e-16
+        # there is no sign change to bracket. The central mass has the series
+        # P(|X| < q) = 2 f(0) q + f''(0) q^3 / 3 + O(q^5), with f(0) = (Phi(a/s) - Phi(-a/s)) / 2a and
+        # f''(0) = -phi(a/s) / s^3: one correction step leaves a relative error of O((q/s)^4).
+        f0 = (float(special.ndtr(a / s)) - float(special.ndtr(-a / s))) / (2.0 * a)
+        c3 = math.exp(-0.5 * (a / s) ** 2) / math.sqrt(2.0 * math.pi) / s**3 / 3.0
+        q = p / (2.0 * f0)
+        return q + c3 * q**3 / (2.0 * f0)
     hi = a + s * (normal_quantile_two_sided(p) + 1.0)  # tail(hi) <= P(|N| > z) = target
     while _nu_tail(hi, s, a) > target:
         hi *= 2.0
