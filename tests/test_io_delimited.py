@@ -169,12 +169,44 @@ def test_iso_times_with_zones(tmp_path: Path) -> None:
     assert ch.t[0] == 1714564800.0
 
 
-def test_iso_times_pandas_fallback_for_bad_dates(tmp_path: Path) -> None:
+def test_iso_times_with_impossible_dates_drop_only_those_rows(tmp_path: Path) -> None:
     text = "time,ts,rs\n2024-05-01 12:00:00,1,2\n2024-13-45 12:00:01,1,2\n2024-05-01 12:00:02,1,2\n"
     text += "2024-05-01 12:00:03,1,2\n"
     fi = read_delimited(write(tmp_path, "bad_iso.csv", text))
     np.testing.assert_allclose(fi.channel("ts").t - epoch(2024, 5, 1, 12, 0, 0), [0.0, 2.0, 3.0])
     assert fi.rejected.lines["non-numeric value"] == [3]
+
+
+def test_impossible_dates_scattered_in_a_long_file_keep_every_other_time_exactly(tmp_path: Path) -> None:
+    """Arrow's cast fails as a whole on one impossible date; the fallback isolates the bad cells
+    (Python's ISO parser first, then bisection) and keeps Arrow's parse of all others."""
+    n = 50_000
+    t0 = dt.datetime(2024, 5, 1, 12, tzinfo=UTC)
+    bad = {7: "2024-02-30 12:00:00.5", 4_999: "2024-05-01 24:00:00", 31_337: "2024-05-01 12:61:00"}
+    lines = ["time,ts,rs"]
+    for i in range(n):
+        stamp = bad.get(i) or (t0 + dt.timedelta(milliseconds=100 * i)).strftime("%Y-%m-%d %H:%M:%S.%f")
+        lines.append(f"{stamp}+00:00,{i % 360},{(i + 1) % 360}")
+    fi = read_delimited(write(tmp_path, "long_bad.csv", "\n".join(lines) + "\n"))
+    keep = np.array([i for i in range(n) if i not in bad])
+    np.testing.assert_array_equal(fi.channel("ts").t, epoch(2024, 5, 1, 12, 0, 0) + 0.1 * keep)
+    assert sorted(fi.rejected.lines["non-numeric value"]) == sorted(i + 2 for i in bad)
+    assert fi.rejected.counts["non-numeric value"] == 3
+
+
+def test_bisection_of_arrow_only_failures() -> None:
+    """Cells Python's ISO parser accepts but Arrow rejects are found by halving alone."""
+    import pyarrow as pa
+
+    from heading_gui.io.delimited import _cast_ns
+
+    cells = [f"2024-05-01 12:00:{i % 60:02d}" for i in range(1000)]
+    for i in (0, 17, 500, 999):
+        cells[i] = "20240501T120000"  # ISO 8601 basic format: Python reads it, Arrow does not
+    ns, ok = _cast_ns(pa.array(cells, pa.large_string()), pa.timestamp("ns"))
+    assert np.flatnonzero(~ok).tolist() == [0, 17, 500, 999]
+    expect = [int(epoch(2024, 5, 1, 12, 0, i % 60)) * 1_000_000_000 for i in range(1000)]
+    np.testing.assert_array_equal(ns[ok], np.array(expect)[ok])
 
 
 def test_european_date_format(tmp_path: Path) -> None:

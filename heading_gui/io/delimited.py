@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import datetime as _dt
+import math
 import mmap
 import os
 import re
@@ -26,7 +27,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pacsv
@@ -506,9 +506,8 @@ def numbers_from_strings(arr: pa.Array | pa.ChunkedArray, decimal: str = ".") ->
     try:
         values = _to_numpy_f64(pc.cast(picked, pa.float64()))
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
-        # Our pattern accepted something Arrow's parser does not: let pandas decide per cell.
-        ser = pd.Series(picked.to_pylist(), dtype=object)
-        values = pd.to_numeric(ser, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
+        # Our pattern accepted something Arrow's parser does not (none known): decide per cell.
+        values = np.fromiter((_float_or_nan(v) for v in picked.to_pylist()), np.float64, len(picked))
     nonnum = np.isnan(values) & ~missing  # numbers (even inf) are never NaN here
     return ColumnValues(values, missing, nonnum if nonnum.any() else None, _text_getter(arr))
 
@@ -519,8 +518,58 @@ def _ns_to_seconds(ns: np.ndarray) -> np.ndarray:
     return whole.astype(np.float64) + (ns - whole * 1_000_000_000).astype(np.float64) * 1e-9
 
 
+def _float_or_nan(v: str | None) -> float:
+    if v is None:
+        return math.nan
+    try:
+        return float(v)
+    except ValueError:
+        return math.nan
+
+
+_ARROW_ERRORS = (pa.ArrowInvalid, pa.ArrowNotImplementedError, OverflowError)
+_BISECT_LEAF = 16
+
+
+def _iso_readable(v: str | None) -> bool:
+    if v is None:
+        return False
+    try:
+        _dt.datetime.fromisoformat(v)
+    except ValueError:
+        return False
+    return True
+
+
+def _cast_ns(s: pa.Array, typ: pa.DataType) -> tuple[np.ndarray, np.ndarray]:
+    """(int64 nanoseconds, readable mask) of the cells of ``s`` cast to timestamp ``typ``.
+
+    Arrow's cast fails as a whole on a single impossible date (Feb 30, 24:00:00): the failing
+    array is halved until the bad cells are isolated and those alone become unreadable, so every
+    other cell keeps Arrow's parse, to the nanosecond.
+    """
+    try:
+        return _cast_ns_whole(s, typ)
+    except _ARROW_ERRORS:
+        if len(s) <= _BISECT_LEAF:
+            vals = np.zeros(len(s), np.int64)
+            ok = np.zeros(len(s), bool)
+            for i in range(len(s)):
+                try:
+                    v = pc.cast(pc.cast(s.slice(i, 1), typ), pa.int64())[0].as_py()
+                except _ARROW_ERRORS:
+                    continue
+                if v is not None:
+                    vals[i], ok[i] = v, True
+            return vals, ok
+        half = len(s) // 2
+        (v1, o1), (v2, o2) = _cast_ns(s.slice(0, half), typ), _cast_ns(s.slice(half), typ)
+        return np.concatenate([v1, v2]), np.concatenate([o1, o2])
+
+
 def _datetime_seconds(s: pa.Array | pa.ChunkedArray) -> np.ndarray:
     """Epoch seconds (NaN where unreadable) of trimmed ISO-like date-time strings; naive = UTC."""
+    s = _flat(s)
     s = pc.replace_substring_regex(s, r"^(\d{2})\.(\d{2})\.(\d{4})", r"\3-\2-\1")
     s = pc.replace_substring_regex(s, r"^(\d{4})/(\d{2})/(\d{2})", r"\1-\2-\3")
     s = pc.replace_substring_regex(s, r"(:\d{2}),(\d+)", r"\1.\2")
@@ -529,26 +578,30 @@ def _datetime_seconds(s: pa.Array | pa.ChunkedArray) -> np.ndarray:
     s = pc.replace_substring_regex(s, r"^(\S+)\s+(\d)", r"\1 \2")
     zoned = _to_numpy_bool(pc.match_substring_regex(s, r"(?:Z|[+-]\d{2}(?::?\d{2})?)$"))
     valid = ~_to_numpy_bool(pc.is_null(s))
-    try:
-        out = np.full(len(s), np.nan)
-        for zone_mask, typ in ((zoned, pa.timestamp("ns", "UTC")), (~zoned, pa.timestamp("ns"))):
-            sel = zone_mask & valid
-            if not sel.any():
-                continue
-            part = pc.if_else(pa.array(sel), s, pa.scalar(None, s.type))
-            ts = pc.cast(part, typ)
-            ns = pc.cast(ts, pa.int64())
-            ns_np = ns.to_numpy(zero_copy_only=False) if isinstance(ns, pa.Array) else ns.to_numpy()
-            ns_np = np.asarray(ns_np, dtype=np.float64)  # NaN for the rows of the other group
-            good = sel & np.isfinite(ns_np)
-            out[good] = _ns_to_seconds(ns_np[good].astype(np.int64))
-        return out
-    except (pa.ArrowInvalid, pa.ArrowNotImplementedError, OverflowError):
-        # An impossible date somewhere (month 13...): pandas can skip single bad cells.
-        vals = s.to_pylist()
-        dt = pd.to_datetime(pd.Series(vals, dtype=object), format="ISO8601", utc=True, errors="coerce")
-        secs = (dt - pd.Timestamp("1970-01-01", tz="UTC")).dt.total_seconds()
-        return secs.to_numpy(dtype=np.float64, na_value=np.nan)
+    out = np.full(len(s), np.nan)
+    for zone_mask, typ in ((zoned, pa.timestamp("ns", "UTC")), (~zoned, pa.timestamp("ns"))):
+        idx = np.flatnonzero(zone_mask & valid)
+        if idx.size == 0:
+            continue
+        part = s.take(pa.array(idx))
+        try:
+            ns, ok = _cast_ns_whole(part, typ)
+        except _ARROW_ERRORS:
+            # Impossible dates somewhere (month 13...). Cells Python's ISO parser rejects too are
+            # set aside first, so that a column full of text costs one pass, not a bisection.
+            readable = np.fromiter((_iso_readable(v) for v in part.to_pylist()), bool, len(part))
+            idx, part = idx[readable], part.filter(pa.array(readable))
+            ns, ok = _cast_ns(part, typ)
+        out[idx[ok]] = _ns_to_seconds(ns[ok])
+    return out
+
+
+def _cast_ns_whole(s: pa.Array, typ: pa.DataType) -> tuple[np.ndarray, np.ndarray]:
+    """Like :func:`_cast_ns`, but raising on the first unreadable cell (the fast path)."""
+    ns = pc.cast(pc.cast(s, typ), pa.int64())
+    ok = ~_to_numpy_bool(pc.is_null(ns))
+    filled = pc.fill_null(ns, 0)
+    return np.asarray(filled.to_numpy(zero_copy_only=False), dtype=np.int64), ok
 
 
 def _tod_seconds(s: pa.Array | pa.ChunkedArray) -> np.ndarray:
