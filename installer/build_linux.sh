@@ -8,7 +8,7 @@
 #
 # Defaults: --out dist, --work build/pyinstaller (both ignored by git). The bundle is built with
 # the project's environment (`uv run`; set PYTHON=/path/to/python to use another one that has the
-# dev dependencies). Needs tar and gzip, and binutils (strip, objdump) for a stripped bundle.
+# dev dependencies). Needs tar and gzip, and binutils (strip, objdump, nm, objcopy, ld) for a trimmed bundle.
 # The bundle requires the glibc of the build machine (printed at the end): build on the oldest
 # distribution to support.
 set -euo pipefail
@@ -30,10 +30,10 @@ done
 for tool in tar gzip ldd; do
     command -v "$tool" >/dev/null || { echo "build_linux.sh: $tool is missing" >&2; exit 2; }
 done
-for tool in strip objdump; do
+for tool in strip objdump nm objcopy ld; do
     command -v "$tool" >/dev/null ||
-        echo "build_linux.sh: WARNING: $tool is missing (install binutils): the bundle is not stripped" \
-            "(~55 MB larger) and its glibc requirement is not reported" >&2
+        echo "build_linux.sh: WARNING: $tool is missing (install binutils): the bundle is not trimmed" \
+            "(~85 MB larger) and its glibc requirement may not be reported" >&2
 done
 
 if [ -n "${PYTHON:-}" ]; then

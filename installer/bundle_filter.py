@@ -14,9 +14,13 @@ rule below names what it drops. Three kinds of rules:
    Libraries nothing needed (Python extensions, Qt plugins, libpython, anything loaded with
    dlopen) are roots and are kept unless a rule above drops them.
 
-``SYSTEM_LIBS`` are taken from the user's system on purpose: libcups must match the system's
-CUPS service (printing), and bundling the build machine's copy would drag in its gnutls, krb5 and
-avahi too. Without libcups (a machine that cannot print) Qt's CUPS plugin is simply not loaded.
+``SYSTEM_LIBS`` are taken from the user's system on purpose, because they must match services or
+configuration of that system: libcups its CUPS service (printing; bundling the build machine's copy
+would drag in its gnutls, krb5 and avahi too; without libcups Qt's CUPS plugin is simply not
+loaded), fontconfig and FreeType the system's fonts.conf (an older bundled fontconfig cannot read
+a newer system's configuration and finds no fonts), libdbus its D-Bus daemon (bundling it dragged
+in the build machine's libsystemd, libgcrypt, liblz4, libzstd), libX11 the X server. Every
+desktop Linux has them; they are the libraries AppImage's exclude list leaves to the system too.
 
 Only the standard library is used: the spec imports this module inside PyInstaller's process.
 """
@@ -31,7 +35,7 @@ import shutil
 import struct
 import subprocess
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
 Entry = tuple[str, str, str]
@@ -60,7 +64,16 @@ QT_PLUGINS_KEPT: dict[str, frozenset[str] | None] = {
     "styles": None,  # the native Windows style
 }
 
-SYSTEM_LIBS = frozenset({"libcups.so.2"})
+SYSTEM_LIBS = frozenset(
+    {
+        "libcups.so.2",
+        "libfontconfig.so.1",
+        "libfreetype.so.6",
+        "libdbus-1.so.3",
+        "libX11.so.6",
+        "libX11-xcb.so.1",
+    }
+)
 
 _DROPPED_NAMES: list[tuple[re.Pattern[str], str]] = [
     (re.compile(r"(^|/)PySide6/(Qt/)?translations/"), "Qt translations (the app is not translated)"),
@@ -129,6 +142,9 @@ class ElfInfo:
     needed: list[str]
     has_symtab: bool  # a symbol table that strip can remove
     loads: list[tuple[int, int, int]]  # PT_LOAD (file offset, virtual address, alignment)
+    dynamic: tuple[int, int] | None = None  # PT_DYNAMIC (file offset, size)
+    dyn_fmt: str = "<qQ"
+    needed_by_offset: dict[int, str] = field(default_factory=dict)  # DT_NEEDED value -> name
 
     @property
     def loads_aligned(self) -> bool:
@@ -183,7 +199,7 @@ def _parse_elf(m: mmap.mmap, head: bytes) -> ElfInfo:
         struct.unpack_from(e + "I", m, shoff + k * shentsize + 4)[0] == 2  # SHT_SYMTAB
         for k in range(shnum if shoff else 0)
     )
-    info = ElfInfo([], has_symtab, [(off, va, al) for off, va, al, _ in loads])
+    info = ElfInfo([], has_symtab, [(off, va, al) for off, va, al, _ in loads], dynamic, dyn_fmt)
     if dynamic is None:
         return info
     size = struct.calcsize(dyn_fmt)
@@ -204,7 +220,9 @@ def _parse_elf(m: mmap.mmap, head: bytes) -> ElfInfo:
         return info
     for off in needed_offsets:
         start = base + off
-        info.needed.append(m[start : m.find(b"\0", start)].decode("utf-8", "replace"))
+        name = m[start : m.find(b"\0", start)].decode("utf-8", "replace")
+        info.needed.append(name)
+        info.needed_by_offset[off] = name
     return info
 
 
@@ -244,6 +262,116 @@ def strip_binaries(
         saved += os.path.getsize(src) - target.stat().st_size
         out.append((dest, str(target), typecode))
     return out, saved, refused
+
+
+# --- over-linking -----------------------------------------------------------------------------------
+
+# pyarrow's wheel links every extension module against every Arrow library (DT_NEEDED), although
+# lib, _csv, _compute and _fs use not one symbol of Parquet, Dataset, Acero or Substrait (18 MB).
+# Those libraries are dropped and the needless DT_NEEDED entries removed from copies of the
+# binaries - but only after checking symbol by symbol that nothing left refers to them.
+OVERLINKED = re.compile(r"(^|/)pyarrow/lib(parquet|arrow_dataset|arrow_acero|arrow_substrait)\.so\.\d+$")
+
+DT_NULL, DT_NEEDED = 0, 1
+
+
+def remove_needed(src: str | os.PathLike[str], out: str | os.PathLike[str], names: Iterable[str]) -> None:
+    """Copy the ELF file ``src`` to ``out`` without the DT_NEEDED entries naming ``names``.
+
+    The dynamic section keeps its size and layout: the remaining entries move up in their order
+    and the freed slots become DT_NULL, which ends the section for the loader.
+    """
+    drop = set(names)
+    data = bytearray(Path(src).read_bytes())
+    head = bytes(data[:64])
+    if head[:4] != b"\x7fELF":
+        raise ValueError(f"{src}: not an ELF file")
+    with open(src, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+        info = _parse_elf(m, head)
+    if info.dynamic is None:
+        raise ValueError(f"{src}: no dynamic section")
+    offset, size = info.dynamic
+    fmt = info.dyn_fmt
+    step = struct.calcsize(fmt)
+    entries = []
+    for k in range(size // step):
+        tag, val = struct.unpack_from(fmt, data, offset + k * step)
+        if tag == DT_NULL:
+            break
+        entries.append((tag, val))
+    if not drop <= set(info.needed):
+        raise ValueError(f"{src}: DT_NEEDED entries not found: {sorted(drop - set(info.needed))}")
+    kept = [(t, v) for t, v in entries if not (t == DT_NEEDED and info.needed_by_offset.get(v) in drop)]
+    kept += [(DT_NULL, 0)] * (size // step - len(kept))
+    for k, (tag, val) in enumerate(kept):
+        struct.pack_into(fmt, data, offset + k * step, tag, val)
+    tmp = Path(out).with_name(Path(out).name + ".tmp")
+    tmp.write_bytes(data)
+    os.chmod(tmp, os.stat(src).st_mode & 0o777)
+    os.replace(tmp, out)
+    if elf_needed(out) != [n for n in info.needed if n not in drop]:
+        raise ValueError(f"{out}: DT_NEEDED not rewritten as expected")
+
+
+def dynamic_symbols(path: str | os.PathLike[str], *, defined: bool, nm: str = "nm") -> set[str]:
+    """The dynamic symbols ``path`` defines (or leaves undefined), without version suffixes."""
+    flag = "--defined-only" if defined else "--undefined-only"
+    proc = subprocess.run(
+        [nm, "-D", flag, "--format=posix", str(path)], check=True, capture_output=True, text=True
+    )
+    return {line.split()[0].split("@")[0] for line in proc.stdout.splitlines() if line.strip()}
+
+
+def drop_overlinked(
+    binaries: list[Entry], cache_dir: str | os.PathLike[str], pattern: re.Pattern[str] = OVERLINKED
+) -> tuple[list[Entry], list[tuple[str, str]], int]:
+    """Linux: drop the libraries matching ``pattern`` that no other binary uses a symbol of.
+
+    Returns the new TOC (binaries that listed a dropped library replaced by rewritten copies under
+    ``cache_dir``), the (destination, reason) of what was dropped, and the bytes saved. A library
+    some kept binary really uses is kept, with its DT_NEEDED entries.
+    """
+    files = [(d, s, t) for d, s, t in binaries if t != "SYMLINK"]
+    candidates = {_name(d): (d, s) for d, s, _ in files if pattern.search(_posix(d))}
+    if not candidates:
+        return binaries, [], 0
+    provided = {lib: dynamic_symbols(src, defined=True) for lib, (_, src) in candidates.items()}
+    needs = {d: elf_needed(s) or [] for d, s, _ in files}
+    # A candidate used by a kept binary is kept, and so are its own needs among the candidates.
+    dropped = set(candidates)
+    changed = True
+    while changed:
+        changed = False
+        for dest, src, _ in files:
+            if _name(dest) in dropped or not set(needs[dest]) & dropped:
+                continue
+            undefined = dynamic_symbols(src, defined=False)
+            used = {lib for lib in set(needs[dest]) & dropped if undefined & provided[lib]}
+            if used:
+                dropped -= used
+                dropped -= {n for lib in used for n in needs[candidates[lib][0]]}
+                changed = True
+    cache = Path(cache_dir)
+    out: list[Entry] = []
+    saved = 0
+    for dest, src, typecode in binaries:
+        if typecode != "SYMLINK" and _name(dest) in dropped and pattern.search(_posix(dest)):
+            saved += os.path.getsize(src)
+            continue
+        if typecode == "SYMLINK" and PurePosixPath(symlink_target(dest, src)).name in dropped:
+            continue
+        gone = set(needs.get(dest, [])) & dropped
+        if typecode != "SYMLINK" and gone:
+            target = cache / _posix(dest)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            remove_needed(src, target, gone)
+            src = str(target)
+        out.append((dest, src, typecode))
+    reasons = [
+        (candidates[lib][0], "linked by pyarrow but never used (no symbol of it is referenced)")
+        for lib in sorted(dropped)
+    ]
+    return out, reasons, saved
 
 
 # --- trimming ---------------------------------------------------------------------------------------

@@ -16,7 +16,16 @@ from PyInstaller.utils.hooks import collect_submodules
 ROOT = Path(SPECPATH).resolve().parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "installer"))
-from bundle_filter import SYSTEM_LIBS, bundle_size, dedupe, missing_needed, strip_binaries, trim  # noqa: E402
+from bundle_filter import (  # noqa: E402
+    SYSTEM_LIBS,
+    bundle_size,
+    dedupe,
+    drop_overlinked,
+    missing_needed,
+    strip_binaries,
+    trim,
+)
+from icu_data import missing_tools, replace_icu_data  # noqa: E402
 
 from heading_gui._version import __version__  # noqa: E402
 
@@ -42,10 +51,17 @@ PYARROW_UNUSED = [
     "pyarrow.gandiva", "pyarrow.tests", "pyarrow.benchmark", "pyarrow.jvm", "pyarrow.interchange",
     "pyarrow._pyarrow_cpp_tests",
 ]
+# scipy: the app imports scipy.special only (heading_gui/analysis/numerics.py says why); pyqtgraph
+# names others inside functions the app never calls (affine slices, flowchart filters).
+SCIPY_UNUSED = [
+    "scipy.stats", "scipy.optimize", "scipy.linalg", "scipy.sparse", "scipy.spatial", "scipy.integrate",
+    "scipy.interpolate", "scipy.fft", "scipy.fftpack", "scipy.ndimage", "scipy.signal", "scipy.io",
+    "scipy.cluster", "scipy.odr", "scipy.datasets", "scipy.misc", "scipy.differentiate",
+]
 OTHER_UNUSED = [
-    "tkinter", "_tkinter", "matplotlib", "IPython", "pytest", "pytestqt", "hypothesis", "pypdf", "pynmea2",
+    "ssl", "_ssl", "readline", "tkinter", "_tkinter", "matplotlib", "IPython", "pytest", "pytestqt", "hypothesis", "pypdf", "pynmea2",
     "pyqtgraph.opengl", "pyqtgraph.examples", "pyqtgraph.jupyter", "OpenGL", "PyQt5", "PyQt6", "PySide2",
-    "pandas.tests", "numpy.tests", "scipy.tests", "sqlalchemy", "sqlite3", "PyInstaller",
+    "pandas", "numpy.tests", "scipy.tests", "sqlalchemy", "sqlite3", "PyInstaller",
 ]
 
 a = Analysis(
@@ -54,7 +70,7 @@ a = Analysis(
     datas=[(str(ROOT / "resources"), "resources")],
     # Every module of the app, also those imported lazily inside functions.
     hiddenimports=collect_submodules("heading_gui"),
-    excludes=QT_UNUSED + PYARROW_UNUSED + OTHER_UNUSED,
+    excludes=QT_UNUSED + PYARROW_UNUSED + SCIPY_UNUSED + OTHER_UNUSED,
     noarchive=False,
 )
 
@@ -73,6 +89,19 @@ def _unresolved(binaries):
 unresolved_before = _unresolved(a.binaries)
 size_before = bundle_size(a.binaries) + bundle_size(a.datas)
 a.binaries, a.datas, trimmed = trim(a.binaries, a.datas, linux=IS_LINUX)
+if IS_LINUX and shutil.which("nm"):
+    a.binaries, overlinked, _ = drop_overlinked(a.binaries, Path(workpath) / "relinked")
+    trimmed = sorted(trimmed + overlinked)
+elif IS_LINUX:
+    print("heading-gui spec: WARNING: no `nm` (binutils): pyarrow's unused libraries stay (18 MB)")
+if IS_LINUX:
+    # Qt's ICU data (32 MB) reduced to the root and English locales (installer/icu_data.py).
+    if missing_tools():
+        print(f"heading-gui spec: WARNING: {', '.join(missing_tools())} missing: ICU data not reduced (26 MB)")
+    else:
+        a.binaries, icu = replace_icu_data(a.binaries, Path(workpath) / "icu")
+        for line in icu:
+            print(f"heading-gui spec: {line}")
 size_after = bundle_size(a.binaries) + bundle_size(a.datas)
 report = Path(workpath) / "trimmed.txt"
 report.parent.mkdir(parents=True, exist_ok=True)

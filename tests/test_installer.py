@@ -26,11 +26,10 @@ from heading_gui import __version__
 ROOT = Path(__file__).resolve().parent.parent
 BUILD_TIMEOUT_S = 30 * 60  # a third of CI's 90 minutes
 RUN_TIMEOUT_S = 180
-# The issue asks for an unpacked bundle under 250 MB; with numpy, scipy, pandas, pyarrow and Qt it is
-# about 355 MB after every trim that keeps the bundle working (see installer/bundle_filter.py and
-# the note of the installer change). The budget guards against regressions meanwhile.
+# The issue asks for an unpacked bundle under 250 MB. It is ~240 MB after the trims in
+# installer/bundle_filter.py and installer/icu_data.py, with scipy.special the only part of scipy
+# the app imports (heading_gui/analysis/numerics.py).
 TARGET_MB = 250
-BUDGET_MB = 375
 
 pytestmark = [
     pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the Linux bundle builds on Linux only"),
@@ -221,16 +220,17 @@ def test_window_starts_offscreen_on_the_demo(bundle: Bundle) -> None:
     ), errors
 
 
-def test_unpacked_size_within_budget(bundle: Bundle) -> None:
+def test_unpacked_size_under_target(bundle: Bundle) -> None:
     """Guards the trimming: a dropped rule or a new heavy dependency shows here at once."""
     hint = "" if shutil.which("strip") else " (no binutils here: the bundle was not stripped)"
-    assert bundle.unpacked_bytes < BUDGET_MB * 1e6, f"{bundle.unpacked_bytes / 1e6:.0f} MB{hint}"
+    assert bundle.unpacked_bytes < TARGET_MB * 1e6, f"{bundle.unpacked_bytes / 1e6:.0f} MB{hint}"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=f"the issue's target of {TARGET_MB} MB is not reached: numpy/scipy (two OpenBLAS, 45 MB), pyarrow "
-    "(77 MB, libarrow alone 37 MB) and Qt's ICU (36 MB) are needed as they are; see the installer note",
-)
-def test_unpacked_size_under_target(bundle: Bundle) -> None:
-    assert bundle.unpacked_bytes < TARGET_MB * 1e6, f"{bundle.unpacked_bytes / 1e6:.0f} MB"
+def test_bundle_loads_no_unused_scipy_or_pandas(bundle: Bundle) -> None:
+    """What the spec leaves out is really absent, and the bundle still works without it."""
+    internal = bundle.folder / "_internal"
+    assert not (internal / "pandas").exists()
+    assert sorted(p.name for p in (internal / "scipy").iterdir() if p.is_dir()) == ["_lib", "special"]
+    assert not list((internal / "pyarrow").glob("libparquet*"))
+    icu = internal / "PySide6" / "Qt" / "lib" / "libicudata.so.73"
+    assert icu.stat().st_size < 8e6, "the ICU data library was not reduced"
