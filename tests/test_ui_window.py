@@ -627,3 +627,21 @@ def test_a_changed_input_file_is_reported_and_the_rest_analysed(qtbot, window, t
     row = next(r for r in w.runs_panel.rows() if r.name == "run2")
     assert "changed since" in row.status
     assert w.runs_panel.table.item(1, 5).text() == "⚠ error"
+
+
+def test_app_icon_uses_the_drawn_small_sizes_and_the_svg_for_the_rest(qapp) -> None:
+    from PySide6.QtCore import QSize
+    from PySide6.QtGui import QImage
+
+    from heading_gui.resources import resources_dir
+    from heading_gui.ui.mainwindow import app_icon
+
+    icon = app_icon()
+    sizes = {(s.width(), s.height()) for s in icon.availableSizes()}
+    assert {(16, 16), (32, 32), (48, 48), (256, 256)} <= sizes
+    for size in (16, 32):
+        got = icon.pixmap(QSize(size, size)).toImage().convertToFormat(QImage.Format.Format_ARGB32)
+        want = QImage(str(resources_dir() / "icons" / f"heading-gui-{size}.png"))
+        assert got == want.convertToFormat(QImage.Format.Format_ARGB32), f"{size} px is not the drawn PNG"
+    big = icon.pixmap(QSize(100, 100))
+    assert big.width() == 100 and not big.toImage().isNull()

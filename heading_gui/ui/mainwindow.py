@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QByteArray, QEventLoop, Qt, QTimer, QUrl, Slot
+from PySide6.QtCore import QByteArray, QEventLoop, QSize, Qt, QTimer, QUrl, Slot
 from PySide6.QtGui import (
     QAction,
     QCloseEvent,
@@ -68,8 +68,18 @@ NO_RESULT_TIP = (
 
 
 def app_icon() -> QIcon:
-    path = resources_dir() / "icons" / "heading-gui.svg"
-    return QIcon(str(path)) if path.is_file() else QIcon()
+    """The rendered PNGs (16 and 32 px drawn from the simplified SVG, crisp in title bars and task
+    bars), then the SVG for any other size - so the icon shows even without the SVG icon engine."""
+    icons = resources_dir() / "icons"
+    icon = QIcon()
+    for size in (16, 32, 48, 64, 128, 256):
+        png = icons / f"heading-gui-{size}.png"
+        if png.is_file():
+            icon.addFile(str(png), QSize(size, size))
+    svg = icons / "heading-gui.svg"
+    if svg.is_file():
+        icon.addFile(str(svg))
+    return icon
 
 
 @dataclass
