@@ -555,12 +555,8 @@ def _cast_ns(s: pa.Array, typ: pa.DataType) -> tuple[np.ndarray, np.ndarray]:
             vals = np.zeros(len(s), np.int64)
             ok = np.zeros(len(s), bool)
             for i in range(len(s)):
-                try:
-                    v = pc.cast(pc.cast(s.slice(i, 1), typ), pa.int64())[0].as_py()
-                except _ARROW_ERRORS:
-                    continue
-                if v is not None:
-                    vals[i], ok[i] = v, True
+                with contextlib.suppress(*_ARROW_ERRORS):
+                    (vals[i],), (ok[i],) = _cast_ns_whole(s.slice(i, 1), typ)
             return vals, ok
         half = len(s) // 2
         (v1, o1), (v2, o2) = _cast_ns(s.slice(0, half), typ), _cast_ns(s.slice(half), typ)
@@ -583,7 +579,7 @@ def _datetime_seconds(s: pa.Array | pa.ChunkedArray) -> np.ndarray:
         idx = np.flatnonzero(zone_mask & valid)
         if idx.size == 0:
             continue
-        part = s.take(pa.array(idx))
+        part = s if idx.size == len(s) else s.take(pa.array(idx))
         try:
             ns, ok = _cast_ns_whole(part, typ)
         except _ARROW_ERRORS:
