@@ -59,7 +59,8 @@ SCIPY_UNUSED = [
     "scipy.cluster", "scipy.odr", "scipy.datasets", "scipy.misc", "scipy.differentiate",
 ]
 OTHER_UNUSED = [
-    "ssl", "_ssl", "readline", "tkinter", "_tkinter", "matplotlib", "IPython", "pytest", "pytestqt", "hypothesis", "pypdf", "pynmea2",
+    "ssl", "_ssl", "readline", "tkinter", "_tkinter", "matplotlib", "IPython", "pytest", "pytestqt",
+    "hypothesis", "pypdf", "pynmea2",
     "pyqtgraph.opengl", "pyqtgraph.examples", "pyqtgraph.jupyter", "OpenGL", "PyQt5", "PyQt6", "PySide2",
     "pandas", "numpy.tests", "scipy.tests", "sqlalchemy", "sqlite3", "PyInstaller",
 ]
