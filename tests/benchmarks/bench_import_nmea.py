@@ -28,7 +28,7 @@ import numpy as np
 HOURS = 12.0
 RATE_HZ = 10.0
 BASELINE_LINES = 50_000
-ROUNDS = 3
+ROUNDS = 7  # best of 7 on each side: the shared machine's speed drifts by +-30 % within seconds
 TARGET_SPEEDUP = 20.0
 TARGET_MEMORY = 3.0
 
