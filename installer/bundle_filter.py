@@ -170,7 +170,7 @@ def elf_needed(path: str | os.PathLike[str]) -> list[str] | None:
     return None if info is None else info.needed
 
 
-def _parse_elf(m: mmap.mmap, head: bytes) -> ElfInfo:
+def _parse_elf(m: mmap.mmap | bytes | bytearray, head: bytes) -> ElfInfo:
     is64 = head[4] == 2
     e = "<" if head[5] == 1 else ">"
     if is64:
@@ -286,8 +286,7 @@ def remove_needed(src: str | os.PathLike[str], out: str | os.PathLike[str], name
     head = bytes(data[:64])
     if head[:4] != b"\x7fELF":
         raise ValueError(f"{src}: not an ELF file")
-    with open(src, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
-        info = _parse_elf(m, head)
+    info = _parse_elf(data, head)
     if info.dynamic is None:
         raise ValueError(f"{src}: no dynamic section")
     offset, size = info.dynamic
@@ -340,13 +339,15 @@ def drop_overlinked(
     # A candidate used by a kept binary is kept, and so are its own needs among the candidates.
     dropped = set(candidates)
     changed = True
+    undefined: dict[str, set[str]] = {}  # per binary, read once however often the loop passes
     while changed:
         changed = False
         for dest, src, _ in files:
             if _name(dest) in dropped or not set(needs[dest]) & dropped:
                 continue
-            undefined = dynamic_symbols(src, defined=False)
-            used = {lib for lib in set(needs[dest]) & dropped if undefined & provided[lib]}
+            if dest not in undefined:
+                undefined[dest] = dynamic_symbols(src, defined=False)
+            used = {lib for lib in set(needs[dest]) & dropped if undefined[dest] & provided[lib]}
             if used:
                 dropped -= used
                 dropped -= {n for lib in used for n in needs[candidates[lib][0]]}
