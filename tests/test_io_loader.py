@@ -222,7 +222,7 @@ def test_sha256_file_matches_hashlib(interleaved: Path) -> None:
 
 
 def test_missing_file_is_a_heading_import_error(tmp_path: Path) -> None:
-    with pytest.raises(HeadingImportError, match="no such file"):
+    with pytest.raises(HeadingImportError, match="file not found"):
         load_run([tmp_path / "nope.log"])
     with pytest.raises(HeadingImportError, match="no input file"):
         load_run([])

@@ -17,7 +17,6 @@ import contextlib
 import csv
 import datetime as _dt
 import math
-import mmap
 import os
 import re
 from collections import Counter
@@ -37,7 +36,7 @@ from heading_gui.io.model import (
     HeadingImportError,
     RejectCounter,
     only_import_errors,
-    open_input,
+    read_input,
 )
 from heading_gui.io.textdecode import (
     BINARY_CONTROL_RATIO,
@@ -1190,32 +1189,6 @@ def _normalize_delimiter(label: str, delimiter: str | None) -> str | None:
     return d
 
 
-def _open_buffer(label: str, path: Path) -> tuple[Any, int, Any]:
-    """Open the file read-only: (bytes-like view of it, size, closer)."""
-    f = open_input(label, path)  # kept open for the memory map's lifetime
-    try:
-        size = os.fstat(f.fileno()).st_size
-        if size > 0:
-            try:
-                mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
-            except (OSError, ValueError):
-                mm = None
-            if mm is not None:
-
-                def close_mm() -> None:
-                    with contextlib.suppress(BufferError):
-                        mm.close()  # fails while pyarrow still holds a view; GC then closes it
-                    f.close()
-
-                return mm, size, close_mm
-        data = f.read()  # special files or empty files: plain read
-        f.close()
-        return data, len(data), lambda: None
-    except OSError as exc:
-        f.close()
-        raise HeadingImportError(label, f"cannot read: {exc.strerror or exc}") from None
-
-
 def _find_long_line(data: Any, start: int, limit: int) -> tuple[int, int] | None:
     """(number of lines before, length) of the first line longer than ``limit`` bytes from ``start``."""
     arr = np.frombuffer(data, dtype=np.uint8)
@@ -1302,22 +1275,29 @@ def read_delimited(
     decimal: str | None = None,
     skip_rows: int | None = None,
     min_headings: int = 2,
+    data: bytes | None = None,
 ) -> FileImport:
     """Read a comma/semicolon/tab separated file into one Channel per heading column.
 
     Encoding, delimiter, decimal mark, header and column roles are detected unless given.
     ``min_headings`` (default 2: TS and RS) may be lowered when the other heading comes from
-    another file. Raises only HeadingImportError.
+    another file. ``data``: the file's bytes when the caller has read (and hashed) them already.
+    Raises only HeadingImportError.
     """
     p = Path(path)
     label = p.name or str(p)
     with only_import_errors(label):
-        return _read_delimited(p, label, time, columns, encoding, delimiter, decimal, skip_rows, min_headings)
+        if data is None:
+            data = read_input(label, p).data
+        return _read_delimited(
+            p, label, data, time, columns, encoding, delimiter, decimal, skip_rows, min_headings
+        )
 
 
 def _read_delimited(
     p: Path,
     label: str,
+    data: bytes,
     time: str | None,
     columns: list[str] | None,
     encoding: str | None,
@@ -1331,43 +1311,38 @@ def _read_delimited(
         raise HeadingImportError(label, f"unusable decimal mark {decimal!r}; use '.' or ','")
     if delim is not None and decimal == "," and delim == ",":
         raise HeadingImportError(label, "decimal comma needs a delimiter other than comma")
-    data, size, close = _open_buffer(label, p)
+    size = len(data)
+    if size == 0:
+        raise HeadingImportError(label, "empty file")
+    head_raw = bytes(data[:HEAD_BYTES])
+    complete = size <= HEAD_BYTES
     try:
-        if size == 0:
+        enc = detect_encoding(head_raw, complete=complete, given=encoding)
+    except LookupError:
+        raise HeadingImportError(label, f"unknown encoding {encoding!r}") from None
+    what = magic_kind(head_raw) if not enc.bom else None
+    if what is not None:
+        raise HeadingImportError(label, f"binary data, not a text file ({what})")
+    if enc.ascii_compatible:
+        if control_ratio(head_raw[enc.bom :]) > BINARY_CONTROL_RATIO:
+            raise HeadingImportError(label, "binary data, not a text file")
+        buf = data
+    else:
+        # UTF-16/32: transcode once to UTF-8 (in chunks) so lines can be split on bytes.
+        recoder = Utf8Recoder(memoryview(data)[enc.bom :], enc.codec)
+        buf = b"".join(iter(lambda: recoder.read(Utf8Recoder.CHUNK), b""))
+        del recoder
+        if not buf.strip():
             raise HeadingImportError(label, "empty file")
-        head_raw = bytes(data[:HEAD_BYTES])
-        complete = size <= HEAD_BYTES
-        try:
-            enc = detect_encoding(head_raw, complete=complete, given=encoding)
-        except LookupError:
-            raise HeadingImportError(label, f"unknown encoding {encoding!r}") from None
-        what = magic_kind(head_raw) if not enc.bom else None
-        if what is not None:
-            raise HeadingImportError(label, f"binary data, not a text file ({what})")
-        if enc.ascii_compatible:
-            if control_ratio(head_raw[enc.bom :]) > BINARY_CONTROL_RATIO:
-                raise HeadingImportError(label, "binary data, not a text file")
-            buf = data
-        else:
-            # UTF-16/32: transcode once to UTF-8 (in chunks) so lines can be split on bytes.
-            recoder = Utf8Recoder(memoryview(data)[enc.bom :], enc.codec)
-            buf = b"".join(iter(lambda: recoder.read(Utf8Recoder.CHUNK), b""))
-            del recoder
-            if not buf.strip():
-                raise HeadingImportError(label, "empty file")
-            if control_ratio(bytes(buf[:HEAD_BYTES])) > BINARY_CONTROL_RATIO:
-                raise HeadingImportError(label, "binary data, not a text file")
-        if not enc.ascii_compatible:
-            head, complete = bytes(buf[:HEAD_BYTES]), len(buf) <= HEAD_BYTES
-        else:
-            head = head_raw
-        sn = _sniff(label, head, complete, enc, delimiter=delim, decimal=decimal, skip_rows=skip_rows)
-        roles = choose_roles(
-            label, sn.names, sn.profiles, time=time, columns=columns, min_headings=min_headings
-        )
-        return _read_table(p, label, buf, sn, roles, min_headings)
-    finally:
-        close()
+        if control_ratio(bytes(buf[:HEAD_BYTES])) > BINARY_CONTROL_RATIO:
+            raise HeadingImportError(label, "binary data, not a text file")
+    if not enc.ascii_compatible:
+        head, complete = bytes(buf[:HEAD_BYTES]), len(buf) <= HEAD_BYTES
+    else:
+        head = head_raw
+    sn = _sniff(label, head, complete, enc, delimiter=delim, decimal=decimal, skip_rows=skip_rows)
+    roles = choose_roles(label, sn.names, sn.profiles, time=time, columns=columns, min_headings=min_headings)
+    return _read_table(p, label, buf, sn, roles, min_headings)
 
 
 def _read_table(p: Path, label: str, buf: Any, sn: _Sniff, roles: Roles, min_headings: int) -> FileImport:

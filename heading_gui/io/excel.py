@@ -29,7 +29,7 @@ from heading_gui.io.delimited import (
     string_kind,
     time_from_strings,
 )
-from heading_gui.io.model import FileImport, HeadingImportError, RejectCounter, only_import_errors, open_input
+from heading_gui.io.model import FileImport, HeadingImportError, RejectCounter, only_import_errors, read_input
 
 __all__ = ["read_excel"]
 
@@ -37,31 +37,22 @@ _PROFILE_ROWS = 1000
 _EPOCH = dt.datetime(1970, 1, 1)
 
 
-def _open_workbook(label: str, path: Path) -> Any:
-    f = open_input(label, path)  # closed by the caller through the workbook
-    try:
-        magic = f.read(8)
-        f.seek(0)
-    except OSError as exc:
-        f.close()
-        raise HeadingImportError(label, f"cannot read: {exc.strerror or exc}") from None
+def _open_workbook(label: str, data: bytes) -> Any:
+    magic = data[:8]
     if not magic:
-        f.close()
         raise HeadingImportError(label, "empty file")
     if magic.startswith(b"\xd0\xcf\x11\xe0"):
-        f.close()
         raise HeadingImportError(label, "old Excel .xls format is not supported; save the sheet as .xlsx")
     if not magic.startswith(b"PK"):
-        f.close()
         raise HeadingImportError(label, "not an Excel .xlsx file (no ZIP signature)")
+    import io
+
     import openpyxl  # imported here: only Excel users pay for it
 
     try:
-        wb = openpyxl.load_workbook(f, read_only=True, data_only=True)
+        return openpyxl.load_workbook(io.BytesIO(data), read_only=True, data_only=True)
     except Exception as exc:  # zipfile, XML and openpyxl errors of a damaged workbook
-        f.close()
         raise HeadingImportError(label, f"corrupt or unreadable .xlsx file ({type(exc).__name__})") from None
-    return wb, f
 
 
 def _pick_sheet(label: str, wb: Any, sheet: str | int | None) -> Any:
@@ -202,14 +193,18 @@ def read_excel(
     time: str | None = None,
     columns: list[str] | None = None,
     min_headings: int = 2,
+    data: bytes | None = None,
 ) -> FileImport:
     """Read one sheet of an .xlsx workbook (the first unless ``sheet`` names one, by name or 0-based
-    number) into one Channel per heading column. Raises only HeadingImportError.
+    number) into one Channel per heading column. ``data``: the file's bytes when the caller has
+    read (and hashed) them already. Raises only HeadingImportError.
     """
     p = Path(path)
     label = p.name or str(p)
     with only_import_errors(label):
-        return _read_excel(p, label, sheet, time, columns, min_headings)
+        if data is None:
+            data = read_input(label, p).data
+        return _read_excel(p, data, label, sheet, time, columns, min_headings)
 
 
 def _read_rows(label: str, wb: Any, ws: Any) -> list[tuple[Any, ...]]:
@@ -224,23 +219,21 @@ def _read_rows(label: str, wb: Any, ws: Any) -> list[tuple[Any, ...]]:
 
 def _read_excel(
     p: Path,
+    data: bytes,
     label: str,
     sheet: str | int | None,
     time: str | None,
     columns: list[str] | None,
     min_headings: int,
 ) -> FileImport:
-    wb, f = _open_workbook(label, p)
+    wb = _open_workbook(label, data)
     try:
         ws = _pick_sheet(label, wb, sheet)
         title = ws.title
         sheets = list(wb.sheetnames)
         rows = _read_rows(label, wb, ws)
     finally:
-        try:
-            wb.close()
-        finally:
-            f.close()
+        wb.close()
 
     # Row numbers are 1-based spreadsheet rows; trailing empty columns are not columns.
     nonblank = [(i + 1, r) for i, r in enumerate(rows) if any(not _is_blank(c) for c in r)]

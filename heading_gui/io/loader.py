@@ -8,10 +8,8 @@ returns the run with a JSON-able import report. Every problem is a ``HeadingImpo
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import re
-import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +21,7 @@ from heading_gui.analysis.run import Run
 
 from .align import Aligned, LagEstimate, align, estimate_lag
 from .hashing import sha256_file
-from .model import MAX_LINES_LISTED, Channel, FileImport, HeadingImportError
+from .model import MAX_LINES_LISTED, Channel, FileImport, HeadingImportError, read_input
 from .nmea import parse_nmea_bytes
 
 __all__ = ["LoadedRun", "describe_files", "load_run", "sha256_file", "sniff_format"]
@@ -83,40 +81,17 @@ def _import_one(
 ) -> tuple[FileImport, str, int]:
     """Import one file -> (FileImport, sha256, size in bytes)."""
     label = path.name or str(path)
-    if not path.exists():
-        raise HeadingImportError(label, "no such file")
-    if path.is_dir():
-        raise HeadingImportError(label, "is a folder, not a file")
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(_SNIFF_BYTES)
-    except OSError as exc:
-        raise HeadingImportError(label, f"cannot open the file: {exc.strerror or exc}") from exc
-    fmt = sniff_format(path, head)
+    # One read: the bytes hashed are the bytes parsed, so the SHA-256 reported (and printed in a
+    # protocol) is that of the data analysed even if the file is swapped while it is read.
+    src = read_input(label, path)
+    data = src.data
+    fmt = sniff_format(path, data[:_SNIFF_BYTES])
     if fmt == "nmea":
-        # read once: the same bytes are hashed and parsed
-        try:
-            with open(path, "rb") as fh:
-                data = fh.read()
-        except OSError as exc:
-            raise HeadingImportError(label, f"cannot read the file: {exc.strerror or exc}") from exc
-        size = len(data)
-        # hashlib releases the GIL on large buffers: hash on a second core while parsing
-        hasher = hashlib.sha256()
-        worker = threading.Thread(target=hasher.update, args=(data,), daemon=True)
-        worker.start()
-        try:
-            imp = parse_nmea_bytes(data, label, modes=modes)
-        finally:
-            worker.join()
-        del data
-        return imp, hasher.hexdigest(), size
-    digest = sha256_file(path)
-    size = path.stat().st_size
-    if fmt == "excel":
+        imp = parse_nmea_bytes(data, label, modes=modes)
+    elif fmt == "excel":
         from .excel import read_excel
 
-        imp = read_excel(path, sheet=sheet, time=time, columns=columns, min_headings=min_headings)
+        imp = read_excel(path, sheet=sheet, time=time, columns=columns, min_headings=min_headings, data=data)
     else:
         from .delimited import read_delimited
 
@@ -128,8 +103,9 @@ def _import_one(
             delimiter=delimiter,
             decimal=decimal,
             min_headings=min_headings,
+            data=data,
         )
-    return imp, digest, size
+    return imp, src.sha256, src.size
 
 
 def _import_all(

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import os
+import stat
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,6 +15,9 @@ from typing import Any, BinaryIO, Literal
 import numpy as np
 
 MAX_LINES_LISTED = 5  # "the first few line numbers" of each kind of rejected line
+#: The largest input file read (a 12-hour 100 Hz CSV is ~0.15 GB); larger ones are refused before
+#: any byte is read, as are FIFOs, devices and sockets, which could block or never end.
+MAX_INPUT_BYTES = 4 * 1024**3
 
 
 class HeadingImportError(Exception):
@@ -42,18 +49,102 @@ def only_import_errors(label: str) -> Iterator[None]:
         ) from exc
 
 
-def open_input(label: str, path: str | Path) -> BinaryIO:
-    """Open an input file read-only, turning the OS's reasons into a typed import error."""
+def _os_error(label: str, exc: OSError) -> HeadingImportError:
+    if isinstance(exc, FileNotFoundError):
+        return HeadingImportError(label, "file not found")
+    if isinstance(exc, IsADirectoryError):
+        return HeadingImportError(label, "is a folder, not a file")
+    if isinstance(exc, PermissionError):
+        return HeadingImportError(label, "permission denied")
+    return HeadingImportError(label, f"cannot open: {exc.strerror or exc}")
+
+
+def _special_kind(mode: int) -> str | None:
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a regular file"
+
+
+def open_input(label: str, path: str | Path, *, max_bytes: int = MAX_INPUT_BYTES) -> BinaryIO:
+    """Open an input file read-only; only regular files of at most ``max_bytes`` are accepted.
+
+    O_NONBLOCK keeps the open of a FIFO from waiting for a writer; the type is then checked on
+    the open descriptor (not the name), so a symlink to /dev/zero or a file swapped for a FIFO
+    after a check is refused before any read.
+    """
+    nonblock = getattr(os, "O_NONBLOCK", 0)  # POSIX only; Windows has no FIFOs to open
     try:
-        return open(path, "rb")
-    except FileNotFoundError:
-        raise HeadingImportError(label, "file not found") from None
-    except IsADirectoryError:
-        raise HeadingImportError(label, "is a folder, not a file") from None
-    except PermissionError:
-        raise HeadingImportError(label, "permission denied") from None
+        fd = os.open(path, os.O_RDONLY | nonblock | getattr(os, "O_BINARY", 0))
     except OSError as exc:
-        raise HeadingImportError(label, f"cannot open: {exc.strerror or exc}") from None
+        raise _os_error(label, exc) from None
+    try:
+        st = os.fstat(fd)
+        kind = _special_kind(st.st_mode)
+        if kind is not None:
+            raise HeadingImportError(label, f"is {kind}, not a regular file: refused")
+        if st.st_size > max_bytes:
+            raise HeadingImportError(
+                label,
+                f"is {st.st_size / 1024**3:.1f} GB, larger than the {max_bytes / 1024**3:g} GB "
+                "an input may have: refused",
+            )
+        if nonblock:
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+class InputBytes:
+    """The bytes of one input file, read once; its SHA-256 is of exactly these bytes.
+
+    The hash runs on another core while the caller parses the same buffer (hashlib releases the
+    GIL on large buffers), so the hash a protocol prints is always that of the data analysed.
+    """
+
+    def __init__(self, label: str, path: Path, data: bytes) -> None:
+        self.label = label
+        self.path = path
+        self.data = data
+        self._hasher = hashlib.sha256()
+        self._thread: threading.Thread | None = threading.Thread(
+            target=self._hasher.update, args=(data,), daemon=True
+        )
+        self._thread.start()
+
+    @property
+    def size(self) -> int:
+        return len(self.data)
+
+    @property
+    def sha256(self) -> str:
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        return self._hasher.hexdigest()
+
+
+def read_input(label: str, path: str | Path, *, max_bytes: int = MAX_INPUT_BYTES) -> InputBytes:
+    """Read one input file whole, once, read-only (see ``open_input``), and start hashing it."""
+    with open_input(label, path, max_bytes=max_bytes) as fh:
+        try:
+            data = fh.read(max_bytes + 1)
+        except MemoryError:
+            raise HeadingImportError(label, "not enough memory to read this file") from None
+        except OSError as exc:
+            raise HeadingImportError(label, f"cannot read: {exc.strerror or exc}") from None
+    if len(data) > max_bytes:  # grew while it was read
+        raise HeadingImportError(label, f"larger than the {max_bytes / 1024**3:g} GB an input may have")
+    return InputBytes(label, Path(path), data)
 
 
 @dataclass

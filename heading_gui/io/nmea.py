@@ -1635,10 +1635,7 @@ def read_nmea(path: str | Path, *, modes: str = "AE") -> FileImport:
     ``modes``: THS mode indicators accepted (A autonomous and E estimated by default; add M manual
     and/or S simulator to accept those; V, invalid, is never used).
     """
+    from .model import read_input
+
     label = Path(path).name or str(path)
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except OSError as exc:
-        raise HeadingImportError(label, f"cannot open the file: {exc.strerror or exc}") from exc
-    return parse_nmea_bytes(data, label, modes=modes)
+    return parse_nmea_bytes(read_input(label, path).data, label, modes=modes)

@@ -110,33 +110,51 @@ class Project:
         self.runs.append(entry)
         return entry
 
-    def verify(self, entry: RunEntry) -> None:
-        """Raise ProjectError when an input is missing or its SHA-256 changed since it was added."""
-        for stored, expected in zip(entry.files, entry.sha256, strict=True):
+    def _where(self) -> str:
+        return str(self.path) if self.path else "project"
+
+    def _check_present(self, entry: RunEntry) -> None:
+        for stored in entry.files:
             path = self.resolve(stored)
-            where = str(self.path) if self.path else "project"
             if not path.is_file():
                 raise ProjectError(
-                    where, f"run {entry.name!r}: input file {stored} not found (looked in {path})"
+                    self._where(), f"run {entry.name!r}: input file {stored} not found (looked in {path})"
                 )
-            actual = sha256_file(path)
-            if actual != expected:
+
+    def _check_hashes(self, entry: RunEntry, actual: list[str]) -> None:
+        for stored, expected, got in zip(entry.files, entry.sha256, actual, strict=True):
+            if got != expected:
                 raise ProjectError(
-                    where,
+                    self._where(),
                     f"run {entry.name!r}: input file {stored} has changed since it was added to the trial "
-                    f"(SHA-256 {actual[:16]}… instead of {expected[:16]}…); "
+                    f"(SHA-256 {got[:16]}… instead of {expected[:16]}…); "
                     "re-add it if the change is intended",
                 )
 
+    def verify(self, entry: RunEntry) -> None:
+        """Raise ProjectError when an input is missing or its SHA-256 changed since it was added.
+
+        For a check only: ``load_run`` does not call it, as the file could change between this
+        read and the import's; it compares the hash of the very bytes it imported instead.
+        """
+        self._check_present(entry)
+        self._check_hashes(entry, [sha256_file(self.resolve(f)) for f in entry.files])
+
     def load_run(self, entry: RunEntry, **overrides: Any) -> Any:
-        """Import one run (hash-checked), with the project's excluded intervals applied."""
+        """Import one run, with the project's excluded intervals applied.
+
+        The SHA-256 checked against the project's is that of the bytes the loader parsed (each
+        input is read once), so an input swapped during the import is refused, never analysed
+        under the old file's hash.
+        """
         from dataclasses import replace
 
-        self.verify(entry)
         from .loader import load_run
 
+        self._check_present(entry)
         opts = {**entry.options, **{k: v for k, v in overrides.items() if v is not None}}
         loaded = load_run([self.resolve(f) for f in entry.files], name=entry.name, **opts)
+        self._check_hashes(entry, [f["sha256"] for f in loaded.run.source["files"]])
         run = replace(loaded.run, excluded=tuple(tuple(x) for x in entry.excluded))
         return replace(loaded, run=run)
 

@@ -1,0 +1,212 @@
+"""Hostile input and races: special files, oversized files, an input swapped while it is imported.
+
+Each test is bounded in time (the special files would hang a reader that waits on them), so CI
+keeps them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heading_gui.io import loader as loader_mod
+from heading_gui.io import model
+from heading_gui.io.loader import load_run
+from heading_gui.io.model import HeadingImportError
+from heading_gui.io.project import Project, ProjectError, RunEntry
+
+posix_only = pytest.mark.skipif(sys.platform == "win32", reason="FIFOs and /dev are POSIX")
+
+
+def _csv(offset: float, n: int = 400) -> bytes:
+    """A two-sensor CSV whose differences are exactly ``offset`` degrees."""
+    rows = ["t,gyro,ref"]
+    for i in range(n):
+        ref = (10.0 + 0.01 * i) % 360.0
+        rows.append(f"{i * 0.1:.1f},{(ref + offset) % 360.0:.6f},{ref:.6f}")
+    return ("\n".join(rows) + "\n").encode()
+
+
+def _nmea(offset: float, n: int = 400) -> bytes:
+    lines = []
+    for i in range(n):
+        stamp = f"2024-05-01T12:{i // 600:02d}:{(i % 600) / 10:04.1f}Z"
+        for talker, hdg in (("HE", 20.0 + offset), ("IN", 20.0)):
+            body = f"{talker}HDT,{hdg:.3f},T"
+            cs = 0
+            for ch in body.encode():
+                cs ^= ch
+            lines.append(f"{stamp} ${body}*{cs:02X}")
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _elapsed_under(limit: float):
+    class _Timer:
+        def __enter__(self):
+            self.t0 = time.perf_counter()
+            return self
+
+        def __exit__(self, *exc):
+            self.dt = time.perf_counter() - self.t0
+            assert self.dt < limit, f"took {self.dt:.2f} s (limit {limit} s)"
+            return False
+
+    return _Timer()
+
+
+# -- special and oversized files ---------------------------------------------------------------
+
+
+@posix_only
+def test_fifo_is_refused_without_blocking(tmp_path: Path) -> None:
+    fifo = tmp_path / "run.csv"
+    os.mkfifo(fifo)
+    with _elapsed_under(2.0), pytest.raises(HeadingImportError, match=r"run\.csv: is a FIFO"):
+        load_run([fifo])
+
+
+@posix_only
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom"])
+def test_symlink_to_a_device_is_refused(tmp_path: Path, device: str) -> None:
+    if not os.path.exists(device):
+        pytest.skip(f"{device} missing")
+    link = tmp_path / "gyro.log"
+    link.symlink_to(device)
+    with _elapsed_under(2.0), pytest.raises(HeadingImportError, match=r"gyro\.log: is a device"):
+        load_run([link])
+
+
+def test_symlink_to_a_regular_file_is_followed(tmp_path: Path) -> None:
+    real = tmp_path / "real.csv"
+    real.write_bytes(_csv(0.25))
+    link = tmp_path / "link.csv"
+    try:
+        link.symlink_to(real)
+    except OSError:
+        pytest.skip("no symlinks here")
+    loaded = load_run([link])
+    assert loaded.run.source["files"][0]["sha256"] == hashlib.sha256(real.read_bytes()).hexdigest()
+
+
+def test_sparse_huge_file_is_refused_before_any_read(tmp_path: Path) -> None:
+    big = tmp_path / "huge.csv"
+    with open(big, "wb") as fh:
+        fh.truncate(1 << 40)  # 1 TB, sparse: nothing is on disk
+    with _elapsed_under(2.0), pytest.raises(HeadingImportError, match=r"huge\.csv: is 1024\.0 GB"):
+        load_run([big])
+    # The project's hash check goes through the same guard.
+    p = Project(path=tmp_path / "t.hgtrial")
+    p.runs.append(RunEntry("big", ["huge.csv"], ["0" * 64]))
+    with _elapsed_under(2.0), pytest.raises(HeadingImportError, match="GB"):
+        p.load_run(p.runs[0])
+
+
+def test_limit_is_configurable_and_exact(tmp_path: Path) -> None:
+    f = tmp_path / "a.csv"
+    f.write_bytes(b"x" * 100)
+    assert model.read_input("a.csv", f, max_bytes=100).size == 100
+    with pytest.raises(HeadingImportError, match="larger than"):
+        model.read_input("a.csv", f, max_bytes=99)
+
+
+def test_folder_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(HeadingImportError, match="folder"):
+        load_run([tmp_path])
+
+
+# -- the hash is of the bytes analysed ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("make", [_csv, _nmea], ids=["csv", "nmea"])
+def test_swap_after_read_keeps_old_data_and_old_hash(tmp_path: Path, monkeypatch, make) -> None:
+    """The file is replaced between the read and the parse (the hook is the format sniffer, which
+    runs after the one read): the run is the old data with the old file's hash."""
+    name = "run.csv" if make is _csv else "run.log"
+    path = tmp_path / name
+    old, new = make(0.25), make(-0.75)
+    path.write_bytes(old)
+    project = Project(path=tmp_path / "t.hgtrial")
+    entry = project.add_run("r", [path])
+    assert entry.sha256 == [hashlib.sha256(old).hexdigest()]
+
+    real_sniff = loader_mod.sniff_format
+
+    def swapping_sniff(p, head=None):
+        tmp = tmp_path / "swap.tmp"
+        tmp.write_bytes(new)
+        os.replace(tmp, path)
+        return real_sniff(p, head)
+
+    monkeypatch.setattr(loader_mod, "sniff_format", swapping_sniff)
+    loaded = project.load_run(entry)
+    x = (loaded.run.ts - loaded.run.rs + 180.0) % 360.0 - 180.0
+    np.testing.assert_allclose(x, 0.25, atol=1e-9)
+    assert loaded.run.source["files"][0]["sha256"] == hashlib.sha256(old).hexdigest()
+    assert path.read_bytes() == new  # the swap did happen
+
+
+def test_swap_before_read_is_refused(tmp_path: Path, monkeypatch) -> None:
+    path = tmp_path / "run.csv"
+    path.write_bytes(_csv(0.25))
+    project = Project(path=tmp_path / "t.hgtrial")
+    entry = project.add_run("r", [path])
+    real_check = Project._check_present
+
+    def check_then_swap(self, e):
+        real_check(self, e)
+        path.write_bytes(_csv(-0.75))
+
+    monkeypatch.setattr(Project, "_check_present", check_then_swap)
+    with pytest.raises(ProjectError, match=r"run\.csv has changed"):
+        project.load_run(entry)
+
+
+@pytest.mark.parametrize("make", [_csv, _nmea], ids=["csv", "nmea"])
+def test_swap_race_never_gives_new_data_with_old_hash(tmp_path: Path, make) -> None:
+    """A thread swaps the file back and forth as fast as it can while the project imports it, 100
+    times: every import is either refused or the old data under the old hash."""
+    name = "run.csv" if make is _csv else "run.log"
+    path = tmp_path / name
+    old, new = make(0.25, 200), make(-0.75, 200)
+    path.write_bytes(old)
+    project = Project(path=tmp_path / "t.hgtrial")
+    entry = project.add_run("r", [path])
+    old_hash = hashlib.sha256(old).hexdigest()
+    stop = threading.Event()
+
+    def swapper() -> None:
+        a, b = tmp_path / "a.tmp", tmp_path / "b.tmp"
+        flip = False
+        while not stop.is_set():
+            src = a if flip else b
+            src.write_bytes(old if flip else new)
+            os.replace(src, path)
+            flip = not flip
+
+    thread = threading.Thread(target=swapper, daemon=True)
+    thread.start()
+    outcomes = {"old": 0, "refused": 0}
+    t0 = time.perf_counter()
+    try:
+        for _ in range(100):
+            try:
+                loaded = project.load_run(entry)
+            except (ProjectError, HeadingImportError):
+                outcomes["refused"] += 1
+                continue
+            x = (loaded.run.ts - loaded.run.rs + 180.0) % 360.0 - 180.0
+            assert loaded.run.source["files"][0]["sha256"] == old_hash
+            np.testing.assert_allclose(x, 0.25, atol=1e-9)
+            outcomes["old"] += 1
+    finally:
+        stop.set()
+        thread.join()
+    assert sum(outcomes.values()) == 100
+    assert time.perf_counter() - t0 < 60
