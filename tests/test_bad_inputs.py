@@ -1,9 +1,8 @@
 """Malformed inputs: the committed corpus (tests/data/bad/) and fuzzed bytes and mutations.
 
-Each corpus file goes through the top-level loader when it exists (heading_gui.io.loader.load_run),
-else straight to the delimited or Excel reader; NMEA files need the loader and are skipped without
-it. Whatever happens, only HeadingImportError may escape, its message names the file, and the file
-is left exactly as it was.
+Each corpus file goes through the top-level loader (heading_gui.io.loader.load_run); the fuzzers
+call the delimited and Excel readers directly. Whatever happens, only HeadingImportError may
+escape, its message names the file, and the file is left exactly as it was.
 """
 
 from __future__ import annotations
@@ -22,43 +21,22 @@ from hypothesis import strategies as st
 
 from heading_gui.io.delimited import read_delimited
 from heading_gui.io.excel import read_excel
-from heading_gui.io.model import FileImport, HeadingImportError
+from heading_gui.io.loader import LoadedRun, load_run
+from heading_gui.io.model import HeadingImportError
 
 BAD = Path(__file__).parent / "data" / "bad"
 EXPECTED: dict[str, dict[str, Any]] = json.loads((BAD / "EXPECTED.json").read_text(encoding="utf-8"))
 
-try:  # the loader is written in parallel; until it lands, use the readers directly
-    from heading_gui.io.loader import load_run
-except ImportError:
-    load_run = None
+
+def _load(path: Path) -> LoadedRun:
+    return load_run([path])
 
 
-def _load(path: Path) -> Any:
-    if load_run is not None:
-        return load_run([path])
-    if path.suffix.lower() in (".xlsx", ".xls", ".xlsm"):
-        return read_excel(path)
-    if path.suffix.lower() in (".nmea", ".log", ".nme"):
-        pytest.skip("NMEA files need heading_gui.io.loader")
-    return read_delimited(path)
-
-
-def _rejected_total(result: Any) -> int | None:
-    """Rejected rows in a FileImport or a LoadedRun (whatever shape its report has)."""
-    if isinstance(result, FileImport):
-        return result.rejected.total()
-    report = getattr(result, "report", None)
-    if callable(report):
-        report = report()
-    if isinstance(report, dict):
-        rej = report.get("rejected")
-        if isinstance(rej, dict):
-            return sum(int(v["count"]) if isinstance(v, dict) else int(v) for v in rej.values())
-    for attr in ("imports", "files", "file_imports"):
-        items = getattr(result, attr, None)
-        if isinstance(items, list | tuple) and items and all(isinstance(i, FileImport) for i in items):
-            return sum(i.rejected.total() for i in items)
-    return None
+def _rejected_total(result: LoadedRun) -> int:
+    """Rejected lines in the loader's report, which must agree with the readers' own counts."""
+    total = sum(int(v["count"]) for v in result.report["rejected"].values())
+    assert total == sum(i.rejected.total() for i in result.imports), result.report["rejected"]
+    return total
 
 
 def _fingerprint(path: Path) -> tuple[str, int]:
@@ -90,8 +68,7 @@ def test_corpus_file(name: str) -> None:
     else:
         assert expect["outcome"] == "ok", f"{name}: loaded, but expected an error with {expect['contains']!r}"
         total = _rejected_total(result)
-        if total is not None:
-            assert total >= expect["dropped_at_least"], f"{name}: only {total} rows rejected"
+        assert total >= expect["dropped_at_least"], f"{name}: only {total} rows rejected"
     finally:
         assert _fingerprint(path) == before, f"{name} was modified"
 

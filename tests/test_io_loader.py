@@ -181,7 +181,6 @@ def test_too_few_aligned_samples(tmp_path: Path) -> None:
 
 
 def test_csv_through_the_delimited_reader(tmp_path: Path) -> None:
-    pytest.importorskip("heading_gui.io.delimited")
     t = np.arange(0, 60, 0.5)
     p = tmp_path / "trial.csv"
     with open(p, "w", encoding="utf-8") as fh:

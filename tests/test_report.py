@@ -26,7 +26,7 @@ from heading_gui.analysis import analyze_trial
 from heading_gui.analysis.method import fmt
 from heading_gui.analysis.results import Verdict
 from heading_gui.analysis.settings import Settings
-from heading_gui.analysis.simulate import DEMO_SETTINGS, RunSpec, demo_runs, simulate_run
+from heading_gui.analysis.simulate import DEMO_SETTINGS, RunSpec, simulate_run
 from heading_gui.io.project import Project, TrialMeta, load_project
 from heading_gui.report.content import DIGITS
 from heading_gui.report.protocol import (
@@ -45,15 +45,6 @@ INFO = ProtocolInfo(
     checked_by="B. Checker",
     remarks="Protocol written by the test suite.",
 )
-
-try:
-    import heading_gui.io.loader  # noqa: F401
-
-    HAVE_LOADER = True
-except ImportError:  # the CSV loader is being finished in parallel; build the runs from the simulator
-    HAVE_LOADER = False
-
-needs_loader = pytest.mark.skipif(not HAVE_LOADER, reason="heading_gui.io.loader is not available yet")
 
 
 # -- helpers -----------------------------------------------------------------------------------------
@@ -81,17 +72,8 @@ def within_printed_precision(parsed: float, value: float, digits: int = DIGITS) 
 
 
 def demo_trial_runs(project: Project) -> list[Any]:
-    """The demo runs: through the loader when it exists, else simulated with the project's hashes."""
-    if HAVE_LOADER:
-        return [lr.run for lr in project.load_runs()]
-    runs = []
-    for run, entry in zip(demo_runs(), project.runs, strict=True):
-        files = [
-            {"path": str(project.resolve(f)), "sha256": h}
-            for f, h in zip(entry.files, entry.sha256, strict=True)
-        ]
-        runs.append(replace(run, source={"files": files}))
-    return runs
+    """The demo runs, read from the demo trial's CSV files through the loader."""
+    return [lr.run for lr in project.load_runs()]
 
 
 def render_pngs(pdf: Path, stem: str) -> None:
@@ -600,24 +582,8 @@ def test_unwritable_targets(qapp: Any, tmp_path: Path) -> None:
 # -- the command line ------------------------------------------------------------------------------------
 
 
-@pytest.fixture()
-def cli_runs(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Without the loader, let the project's runs come from the simulator (same data as the CSV files)."""
-    if HAVE_LOADER:
-        return
-
-    class Loaded:
-        def __init__(self, run: Any) -> None:
-            self.run = run
-
-    def load_runs(self: Project, **overrides: Any) -> list[Any]:
-        return [Loaded(r) for r in demo_trial_runs(self)]
-
-    monkeypatch.setattr(Project, "load_runs", load_runs)
-
-
 def test_cli_report_in_process(
-    qapp: Any, demo_copy: Path, tmp_path: Path, cli_runs: None, capsys: pytest.CaptureFixture[str]
+    qapp: Any, demo_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from heading_gui.cli import main
 
@@ -648,7 +614,7 @@ def test_cli_report_in_process(
 
 
 def test_cli_errors_in_process(
-    qapp: Any, demo_copy: Path, tmp_path: Path, cli_runs: None, capsys: pytest.CaptureFixture[str]
+    qapp: Any, demo_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from heading_gui.cli import main
 
@@ -689,7 +655,6 @@ def test_cli_subprocess_unwritable_target(demo_copy: Path, tmp_path: Path) -> No
     assert "does not exist" in proc.stderr and "Traceback" not in proc.stderr
 
 
-@needs_loader
 def test_cli_subprocess_writes_a_pdf(demo_copy: Path, tmp_path: Path) -> None:
     out = tmp_path / "sub.pdf"
     proc = _cli(str(demo_copy), "-o", str(out), "--protocol-number", "SUB-1", cwd=tmp_path)
