@@ -10,6 +10,7 @@ import bisect
 import functools
 import random
 import re
+import warnings
 from dataclasses import dataclass, field
 from datetime import UTC, date, datetime, timedelta
 from datetime import time as dt_time
@@ -899,3 +900,45 @@ def test_app_is_more_lenient_than_pynmea2() -> None:
     body = "PASHR,120000,10.0,T,+0.1,-0.2,0.0,0.1,0.1,0.1,1,0"
     assert type(pynmea2.parse(f"${body}*{cs(body)}", check=True)) is not ASHRATT
     assert _app_headings(body) == {"PASHR": [10.0]}
+
+
+# Defects found by the comparison (fixed in heading_gui/io/nmea.py) ----------------------------
+
+
+def test_pashr_with_an_empty_time_field_does_not_sink_the_file() -> None:
+    # The template path takes the regular lines; the odd one went alone through the general
+    # path, where an empty time field left a zero-width block and blk[:, 0] raised: the whole
+    # file was refused as "cannot read as NMEA 0183: index 0 is out of bounds".
+    rest = "T,+0.1,-0.2,0.0,0.1,0.1,0.1,1,0"
+    bodies = [f"PASHR,{120000 + i // 10}.{i % 10}00,{10 + i * 0.01:06.2f},{rest}" for i in range(300)]
+    bodies[150] = f"PASHR,,011.50,{rest}"
+    lines = logged(bodies)
+    imp = parse_nmea_bytes(("\n".join(lines) + "\n").encode(), "pashr.log")
+    assert imp.details["template_lines"] >= 299
+    ch = imp.channel("PASHR")
+    assert ch.count == 300 and ch.heading[150] == 11.5  # with its logger time (the README's rule)
+    assert ch.t[150] == (T0 + timedelta(seconds=15)).timestamp()
+    # pynmea2 leaves such a line unrecognised (a bare ASH), so the reference does not count it
+    assert len(pynmea2_reference(lines, logger=True)["PASHR"].heading) == 299
+
+
+def test_only_other_messages_under_heading_addresses() -> None:
+    # $PSXN,20 / $PASHR,LTN / $PSAT,GBS carry no heading; the message was "no usable heading:
+    #  heading sentences, all dropped ()"
+    lines = logged(["PSXN,20,0,0,0,0", "PASHR,LTN,12", "PSAT,GBS,1,2,3", "GPVTG,0.0,T,,M,0.0,N,0.0,K,A"])
+    with pytest.raises(HeadingImportError) as err:
+        parse_nmea_bytes(("\n".join(lines) + "\n").encode(), "other.log")
+    assert str(err.value) == (
+        "other.log: no heading sentences found (sentences seen: GPVTG 1, PASHR 1, PSAT 1, PSXN 1)"
+    )
+
+
+def test_unreadable_long_field_gives_no_numpy_warning() -> None:
+    # 15 digits followed by stray bytes: the digits' integer overflowed int64 and numpy warned
+    # "invalid value encountered in cast" on the user's console
+    lines = logged(["HEHDT,123456789012345xxxxxxxx,T", "HEHDT,10.0,T"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        imp = parse_nmea_bytes(("\n".join(lines) + "\n").encode(), "long.log")
+    assert imp.channel("HEHDT").heading.tolist() == [10.0]
+    assert imp.rejected.counts == {"unreadable heading field": 1}

@@ -306,7 +306,9 @@ def _parse_decimal(field: np.ndarray, lens: np.ndarray) -> _Dec:
     status = np.where(
         ~nonempty, 1, np.where((nbad > 0) | (ndot > 1) | (ndig == 0) | (ndig > 15), 2, 0)
     ).astype(np.int8)
-    return _Dec(value, mant_f.astype(np.int64), nfrac, p - hassign, neg, status)
+    # an unreadable field's digits (more than 15, or shifted by stray characters) may not fit an int64
+    mant = np.where(status == 0, mant_f, 0.0).astype(np.int64)
+    return _Dec(value, mant, nfrac, p - hassign, neg, status)
 
 
 def _fixed_dec(mant: np.ndarray, nfrac: int, nint: int, neg: bool) -> _Dec:
@@ -813,8 +815,10 @@ def _parse_heading(typ: str, f: _Fields, modes: str) -> tuple[np.ndarray, ...]:
         ref[~has_var] = _REF_MAG
     elif typ == "PASHR":
         blk, lens, present = f.get(1)
-        # Ashtech's $PASHR,ATT / POS / ... share the address but are other messages
-        alpha = present & (lens > 0) & (((blk[:, 0] | 32) >= ord("a")) & ((blk[:, 0] | 32) <= ord("z")))
+        # Ashtech's $PASHR,ATT / POS / ... share the address but are other messages. The block has
+        # no column at all when the time field is empty in every row of it.
+        lead = (blk[:, 0] if blk.shape[1] else np.zeros(n, dtype=np.uint8)) | 32
+        alpha = present & (lens > 0) & (lead >= ord("a")) & (lead <= ord("z"))
         hdg, code = _heading_field(f, 2)
         own_t, ok_t = _tod_us(f.dec(1))
         own = np.where(ok_t, own_t, _NONE)
@@ -1278,7 +1282,8 @@ class _Parser:
             "without_checksum": n_missing,
         }
         head = self._concat_head()
-        if head is None or head.line.size == 0:
+        # $PSXN,20, $PASHR,POS, $PSAT,GBS ... share an address with a heading sentence but carry none
+        if head is None or head.line.size == 0 or bool(np.all(head.code == _IGNORE)):
             listed = ", ".join(f"{k} {v}" for k, v in seen.items())
             raise HeadingImportError(self.file, f"no heading sentences found (sentences seen: {listed})")
 
