@@ -1,16 +1,18 @@
 """Malformed inputs: the committed corpus (tests/data/bad/) and fuzzed bytes and mutations.
 
 Each corpus file goes through the top-level loader (heading_gui.io.loader.load_run); the fuzzers
-call the delimited and Excel readers directly. Whatever happens, only HeadingImportError may
+call the delimited, Excel and NMEA readers directly. Whatever happens, only HeadingImportError may
 escape, its message names the file, and the file is left exactly as it was.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import json
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -23,6 +25,7 @@ from heading_gui.io.delimited import read_delimited
 from heading_gui.io.excel import read_excel
 from heading_gui.io.loader import LoadedRun, load_run
 from heading_gui.io.model import HeadingImportError
+from heading_gui.io.nmea import parse_nmea_bytes
 
 BAD = Path(__file__).parent / "data" / "bad"
 EXPECTED: dict[str, dict[str, Any]] = json.loads((BAD / "EXPECTED.json").read_text(encoding="utf-8"))
@@ -186,3 +189,38 @@ def test_mutated_xlsx_bytes(data: bytes) -> None:
 @given(mutated(SHEET_XML))
 def test_mutated_xlsx_sheet_xml(xml: bytes) -> None:
     _check_reader(read_excel, _xlsx_with_mutated_sheet(xml), ".xlsx")
+
+
+def _nmea(body: str, i: int) -> str:
+    checksum = functools.reduce(lambda acc, ch: acc ^ ord(ch), body, 0)
+    return f"2024-05-01T12:00:{i // 10:02d}.{i % 10}00Z ${body}*{checksum:02X}\r\n"
+
+
+# 70 lines of each shape (64 make a template): the fast path takes them, so a mutation sends the
+# odd lines through the general one next to it. Every heading sentence type, with the fields they use.
+VALID_NMEA = "".join(
+    _nmea(body, i)
+    for i in range(70)
+    for body in (
+        f"HEHDT,{(100 + i * 0.5) % 360:06.2f},T",
+        f"GNTHS,{(100.3 + i * 0.5) % 360:06.2f},A",
+        f"SDHDG,{(90 + i * 0.1) % 360:05.1f},1.5,W,0.6,E",
+        f"PASHR,1200{i // 10:02d}.{i % 10}00,{(100 + i * 0.5) % 360:06.2f},T,+0.1,-0.2,0.0,0.1,0.1,0.1,1,0",
+        f"PSXN,23,0.05,-0.20,{(100 + i * 0.5) % 360:.2f},0.01",
+        f"PSAT,HPR,1200{i // 10:02d}.{i % 10}0,{(100 + i * 0.5) % 360:.2f},-1.20,0.50,N",
+    )
+).encode()
+
+
+@FUZZ
+@given(mutated(VALID_NMEA))
+def test_mutated_nmea(data: bytes) -> None:
+    for generic in (False, True):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a numpy warning on a bad field is a bug too
+            try:
+                parse_nmea_bytes(data, "fuzz.log", _force_generic=generic)
+            except HeadingImportError as exc:
+                assert str(exc).startswith("fuzz.log: ")
+                # the reader's catch-all turns numpy errors into this message: still a bug
+                assert "cannot read as NMEA 0183" not in str(exc), str(exc)
