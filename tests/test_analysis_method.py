@@ -8,7 +8,7 @@ import pytest
 from scipy import stats
 
 from heading_gui.analysis import Norms, Run, Settings, SettingsError, Verdict, analyze_run, analyze_trial
-from heading_gui.analysis.method import AnalysisError, band_limits, mean_and_variance
+from heading_gui.analysis.method import AnalysisError, band_limits, prepare
 from heading_gui.analysis.units import heading_difference
 
 
@@ -88,13 +88,24 @@ def test_sigma_ts_and_confidence_limits_by_hand():
     assert r.confidence_limits.k == pytest.approx(math.sqrt(3) * 0.95, rel=1e-15)
 
 
-def test_large_offset_variance_where_the_one_pass_formula_fails():
-    rng = np.random.default_rng(7)
-    x = 1e8 + rng.normal(0, 1e-3, 100_000)
+def _prepared_moments(x, **kw):
+    """(x, x-bar, D~x) as the analysis computes them in step 3, for the differences x it used."""
+    prep = prepare(run_from_x(x, **kw), settings(1.0, 1.0))
+    return prep.series.x, prep.mean, prep.variance
+
+
+def _exact_mean_and_variance(x):
     exact_mean = sum(Fraction(v) for v in x) / len(x)
-    exact = sum((Fraction(v) - exact_mean) ** 2 for v in x) / (len(x) - 1)
-    mean, var = mean_and_variance(x.copy())
+    return exact_mean, sum((Fraction(v) - exact_mean) ** 2 for v in x) / (len(x) - 1)
+
+
+def test_large_offset_variance_where_the_one_pass_formula_fails():
+    # differences just short of the 180° wrap with a spread of 1e-9°: offset / spread ~ 2e11
+    rng = np.random.default_rng(7)
+    x, mean, var = _prepared_moments(179.9 + rng.normal(0, 1e-9, 100_000), rs0=0.0)
+    exact_mean, exact = _exact_mean_and_variance(x)
     one_pass = (np.sum(x * x) - x.size * np.mean(x) ** 2) / (x.size - 1)
+    assert exact == pytest.approx(1e-18, rel=0.05)
     assert var == pytest.approx(float(exact), rel=1e-9)
     assert mean == pytest.approx(float(exact_mean), rel=1e-15)
     assert abs(one_pass - float(exact)) > 1e3 * float(exact)  # garbage: the reason for two passes
@@ -102,10 +113,8 @@ def test_large_offset_variance_where_the_one_pass_formula_fails():
 
 def test_variance_matches_exact_rational_arithmetic_to_the_last_digits():
     rng = np.random.default_rng(3)
-    x = 179.0 + rng.normal(0, 0.01, 2000)
-    exact_mean = sum(Fraction(v) for v in x) / len(x)
-    exact = sum((Fraction(v) - exact_mean) ** 2 for v in x) / (len(x) - 1)
-    _, var = mean_and_variance(x.copy())
+    x, _, var = _prepared_moments(179.0 + rng.normal(0, 0.01, 2000), rs0=0.0)
+    _, exact = _exact_mean_and_variance(x)
     assert var == pytest.approx(float(exact), rel=1e-13)
 
 

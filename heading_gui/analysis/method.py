@@ -119,12 +119,6 @@ def _moments(x: np.ndarray, total: float | None = None) -> tuple[float, float, f
     return mean0 + comp / n, max(ss, 0.0) / (n - 1), rho1, mean0, d
 
 
-def mean_and_variance(x: np.ndarray) -> tuple[float, float]:
-    """x-bar and D~x by (4) with the n - 1 denominator (see _moments)."""
-    mean, variance, *_ = _moments(x)
-    return mean, variance
-
-
 def _all_finite_sum(a: np.ndarray) -> float | None:
     """The sum of a when every element is finite, else None (NaN and inf propagate into the sum).
 
