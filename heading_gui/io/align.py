@@ -26,9 +26,8 @@ __all__ = ["Aligned", "LagEstimate", "align", "estimate_lag", "interpolate_headi
 Epochs = Literal["slower", "ts", "rs"]
 _TIE = 0.01  # sample periods within 1 % count as the same rate
 _MAX_LAG_GRID = 1 << 17  # points of the uniform grid used for the cross-correlation
-_MAX_REFINE = 10_000  # epochs used in the golden-section refinement
 _MAX_STD = 50_000  # epochs used for std_at_lag / std_at_zero
-_MIN_GRID_S = 0.1  # the rate correlation needs no finer grid: the golden-section search refines
+_MIN_GRID_S = 0.1  # the rate correlation needs no finer grid: _refine_lag refines
 _LEVEL = 0.8  # the refined lag is the midpoint of the rate covariance's crossings of this level
 _RATE_SPAN_S = 0.5  # heading rates are differences over this span: the same low-pass on both sides
 
@@ -226,8 +225,9 @@ def estimate_lag(
     The rates are first differences of the unwrapped headings on a common uniform grid (at the
     faster rate, coarsened for very long records), correlated by FFT within ±``max_lag`` (default
     the smaller of 10 s and 5 % of the common span); the peak is refined by parabolic interpolation
-    and then by a golden-section search minimising the variance of the wrapped differences. Without
-    turns (rates no more than noise) the lag is reported as not observable.
+    and then, on a grid at the faster sample period, to the midpoint of the rate covariance's
+    crossings of 80 % of its peak (see _refine_lag). Without turns (rates no more than noise) the
+    lag is reported as not observable.
     """
     p_ts, p_rs = _median_period(ts.t), _median_period(rs.t)
     if max_gap is None:
@@ -399,22 +399,3 @@ def _xcorr(a: np.ndarray, b: np.ndarray, k_max: int) -> np.ndarray:
     for i, k in enumerate(range(-k_max, k_max + 1)):
         out[i] = np.dot(a[k:], b[: n - k]) if k >= 0 else np.dot(a[: n + k], b[-k:])
     return out
-
-
-def _golden(f: Any, lo: float, hi: float, tol: float, max_iter: int = 40) -> float:
-    """Minimum of a unimodal function on [lo, hi] by golden-section search."""
-    g = (np.sqrt(5.0) - 1.0) / 2.0
-    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
-    f1, f2 = f(x1), f(x2)
-    for _ in range(max_iter):
-        if hi - lo <= tol:
-            break
-        if f1 <= f2:
-            hi, x2, f2 = x2, x1, f1
-            x1 = hi - g * (hi - lo)
-            f1 = f(x1)
-        else:
-            lo, x1, f1 = x1, x2, f2
-            x2 = lo + g * (hi - lo)
-            f2 = f(x2)
-    return 0.5 * (lo + hi)
