@@ -1,7 +1,9 @@
 """Validation by simulation, the demo trial, the diagnostics and the no-Qt rule."""
 
+import math
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -63,18 +65,38 @@ def test_demo_trial_shows_good_undecided_bad():
     assert tr.verdict is Verdict.BAD
 
 
-def test_normality_test_equals_scipy_and_readings():
+def test_moments_and_readings_of_the_normality_check():
     rng = np.random.default_rng(0)
     for sample in (rng.normal(0, 1, 50_000), rng.uniform(-1, 1, 50_000), rng.standard_t(4, 50_000)):
         c = check_distribution("x", sample)
-        ref = stats.normaltest(sample)
-        assert c.statistic == pytest.approx(ref.statistic, rel=1e-9)
-        assert c.p_value == pytest.approx(ref.pvalue, rel=1e-6, abs=1e-300)
+        # the effect sizes are the diagnostics' own two-pass moments; the test is scipy's
         assert c.skewness == pytest.approx(stats.skew(sample), rel=1e-9, abs=1e-12)
         assert c.excess_kurtosis == pytest.approx(stats.kurtosis(sample), rel=1e-9)
+        assert (c.statistic, c.p_value) == tuple(stats.normaltest(sample))
+    # a uniform's excess kurtosis is -1.2 (by hand: E[u^4] / E[u^2]^2 - 3 = (1/5) / (1/9) - 3)
+    assert check_distribution("u", rng.uniform(-1, 1, 400_000)).excess_kurtosis == pytest.approx(
+        -1.2, abs=0.02
+    )
     assert check_distribution("n", rng.normal(0, 1, 100_000)).reading == "close to normal"
     assert check_distribution("u", rng.uniform(-1, 1, 100_000)).reading.startswith("closer to uniform")
     assert "heavier tails" in check_distribution("t", rng.standard_t(3, 100_000)).reading
+
+
+def test_normality_check_of_short_and_constant_series():
+    few = check_distribution("x", np.arange(7.0))
+    assert few.reading == "not enough data" and math.isnan(few.skewness) and math.isnan(few.statistic)
+    # 8 to 19 samples: moments, but no K² (the kurtosis test needs n >= 20)
+    short = check_distribution("x", np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 8.0]))
+    # by hand: mean 1, m2 = 7, m3 = (7 * -1 + 7^3) / 8 = 42, skewness 42 / 7^1.5
+    assert short.skewness == pytest.approx(42 / 7**1.5, rel=1e-14)
+    assert math.isnan(short.statistic) and math.isnan(short.p_value)
+    assert not math.isnan(check_distribution("x", np.arange(20.0)).statistic)
+    # a sensor that never moved: skewness and kurtosis are 0/0, and no warning from scipy
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        const = check_distribution("x", np.full(1000, 0.3))
+    assert const.reading == "no spread: all values equal"
+    assert math.isnan(const.skewness) and math.isnan(const.statistic)
 
 
 def test_stationarity_flags_a_change_of_spread():

@@ -17,57 +17,33 @@ import math
 
 import numpy as np
 
-from .numerics import chi2_sf
 from .results import Diagnostics, DistributionCheck, Stationarity
 from .units import unwrap_deg, wrap180
 
 MOVING_AVERAGE_WINDOW = 11
 SEGMENTS = 10
+K2_TEST = "D'Agostino-Pearson K²"  # scipy.stats.normaltest
+_FLAT = 16 * float(np.finfo(float).eps)
 
 
-def _moments(x: np.ndarray) -> tuple[float, float, float]:
-    """(variance, skewness, excess kurtosis), population moments, in two passes over x."""
+def _shape(x: np.ndarray) -> tuple[float, float] | None:
+    """(skewness, excess kurtosis) from population moments, in two passes over x; None when
+    x has no spread beyond the rounding of its mean (the ratios would be 0/0 or rounding noise).
+
+    Computed here rather than by scipy.stats.skew and scipy.stats.kurtosis, which take six times
+    as long on a 4 M-sample run, each going over the deviations again."""
     n = x.size
-    d = x - x.mean()
+    mean = float(x.mean())
+    d = x - mean
+    # scipy.stats warns of catastrophic cancellation below 10 eps |mean|; 16 leaves a margin for
+    # the rounding of its own mean
+    if max(-float(d.min()), float(d.max())) <= _FLAT * abs(mean):
+        return None
     d2 = d * d
     m2 = float(d2.sum()) / n
     m3 = float(np.dot(d2, d)) / n
     m4 = float(np.dot(d2, d2)) / n
-    if m2 <= 0:
-        return 0.0, 0.0, 0.0
-    return m2, m3 / m2**1.5, m4 / (m2 * m2) - 3.0
-
-
-def _k2_test(n: int, skew: float, kurt: float) -> tuple[float, float]:
-    """D'Agostino-Pearson K^2 from the moments (same transforms as scipy.stats.normaltest)."""
-    if n < 20:
-        return math.nan, math.nan
-    # skewtest
-    y = skew * math.sqrt(((n + 1) * (n + 3)) / (6.0 * (n - 2)))
-    beta2 = 3.0 * (n * n + 27 * n - 70) * (n + 1) * (n + 3) / ((n - 2.0) * (n + 5) * (n + 7) * (n + 9))
-    w2 = -1 + math.sqrt(2 * (beta2 - 1))
-    delta = 1 / math.sqrt(0.5 * math.log(w2))
-    alpha = math.sqrt(2.0 / (w2 - 1))
-    y = y if y != 0 else 1e-300
-    zs = delta * math.log(y / alpha + math.sqrt((y / alpha) ** 2 + 1))
-    # kurtosistest (b2 is the non-excess kurtosis)
-    b2 = kurt + 3.0
-    e = 3.0 * (n - 1) / (n + 1)
-    varb2 = 24.0 * n * (n - 2) * (n - 3) / ((n + 1) * (n + 1.0) * (n + 3) * (n + 5))
-    xk = (b2 - e) / math.sqrt(varb2)
-    sqrtbeta1 = (
-        6.0
-        * (n * n - 5 * n + 2)
-        / ((n + 7) * (n + 9))
-        * math.sqrt((6.0 * (n + 3) * (n + 5)) / (n * (n - 2) * (n - 3)))
-    )
-    a = 6.0 + 8.0 / sqrtbeta1 * (2.0 / sqrtbeta1 + math.sqrt(1 + 4.0 / (sqrtbeta1**2)))
-    term1 = 1 - 2 / (9.0 * a)
-    denom = 1 + xk * math.sqrt(2 / (a - 4.0))
-    term2 = math.copysign(((1 - 2.0 / a) / abs(denom)) ** (1 / 3.0), denom) if denom != 0 else math.inf
-    zk = (term1 - term2) / math.sqrt(2 / (9.0 * a))
-    k2 = zs * zs + zk * zk
-    return k2, float(chi2_sf(k2, 2))
+    return m3 / m2**1.5, m4 / (m2 * m2) - 3.0
 
 
 def reading(skew: float, kurt: float) -> str:
@@ -93,13 +69,18 @@ def reading(skew: float, kurt: float) -> str:
 
 def check_distribution(name: str, x: np.ndarray) -> DistributionCheck:
     n = int(x.size)
-    if n < 8:
-        return DistributionCheck(
-            name, n, math.nan, math.nan, "D'Agostino-Pearson K²", math.nan, math.nan, "not enough data"
-        )
-    _, skew, kurt = _moments(x)
-    k2, p = _k2_test(n, skew, kurt)
-    return DistributionCheck(name, n, skew, kurt, "D'Agostino-Pearson K²", k2, p, reading(skew, kurt))
+    shape = _shape(x) if n >= 8 else None
+    if shape is None:
+        text = "not enough data" if n < 8 else "no spread: all values equal"
+        return DistributionCheck(name, n, math.nan, math.nan, K2_TEST, math.nan, math.nan, text)
+    skew, kurt = shape
+    k2 = p = math.nan
+    if n >= 20:  # the kurtosis test's normal approximation needs n >= 20 (scipy warns below)
+        from scipy import stats  # about a second to import: here, in the analysis worker
+
+        res = stats.normaltest(x)
+        k2, p = float(res.statistic), float(res.pvalue)
+    return DistributionCheck(name, n, skew, kurt, K2_TEST, k2, p, reading(skew, kurt))
 
 
 def symmetric_first_differences(heading: np.ndarray, unwrapped: np.ndarray | None = None) -> np.ndarray:

@@ -12,8 +12,6 @@ import math
 
 import numpy as np
 
-from .numerics import minimize_bounded
-
 _EXP_BINS = 4096  # the time constant is searched on bin means: as exact as the full fit, far faster
 
 
@@ -52,6 +50,9 @@ def _exp_drift(tau: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, dict[str, fl
     span = float(tau[-1] - tau[0])
     if tau.size < 4 or span <= 0:
         return np.zeros_like(x), {"a": float(x.mean()), "b": 0.0, "tau_s": math.inf}
+    # imported here, in the analysis worker, not when the window starts (about a second)
+    from scipy.optimize import minimize_scalar
+
     # Bin means (weighted by counts) for the 1-D search over log(tau).
     nb = min(_EXP_BINS, tau.size)
     edges = np.linspace(tau[0], tau[-1], nb + 1)
@@ -67,7 +68,13 @@ def _exp_drift(tau: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, dict[str, fl
     sse = [_exp_linear(tb, xb, math.exp(g), wb)[2] for g in grid]
     k = int(np.argmin(sse))
     a_lo, a_hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-    g_best = minimize_bounded(lambda g: _exp_linear(tb, xb, math.exp(g), wb)[2], a_lo, a_hi, xatol=1e-6)
+    res = minimize_scalar(
+        lambda g: _exp_linear(tb, xb, math.exp(g), wb)[2],
+        bounds=(a_lo, a_hi),
+        method="bounded",
+        options={"xatol": 1e-6},
+    )
+    g_best = float(res.x)
     tc = math.exp(g_best)
     a, b, _ = _exp_linear(tau, x, tc)
     drift = b * np.exp(-tau / tc)

@@ -15,11 +15,15 @@ from typing import Literal
 import numpy as np
 from scipy import special
 
-from .numerics import brentq, norm_pdf
-
 Model = Literal["normal", "uniform"]
 MODELS: tuple[str, ...] = ("normal", "uniform")
 SQRT3 = math.sqrt(3.0)
+
+
+def _normal_pdf(x: np.ndarray, s: float) -> np.ndarray:
+    """Density of N(0, s^2) at x (the formula, as _nu_tail writes it: no scipy.stats import for the
+    plots, which call composition_pdf on the GUI thread)."""
+    return np.exp(-0.5 * (x / s) ** 2) / (s * math.sqrt(2.0 * math.pi))
 
 
 def check_model(model: str) -> str:
@@ -94,9 +98,14 @@ def composition_quantile(p: float, ts_model: str, sigma_ts: float, rs_model: str
         c3 = math.exp(-0.5 * (a / s) ** 2) / math.sqrt(2.0 * math.pi) / s**3 / 3.0
         q = p / (2.0 * f0)
         return q + c3 * q**3 / (2.0 * f0)
+    # scipy.optimize costs about a second to import: loaded here, in the analysis worker, where the
+    # first N*U band factor needs it, not when the window starts.
+    from scipy.optimize import brentq
+
     hi = a + s * (normal_quantile_two_sided(p) + 1.0)  # tail(hi) <= P(|N| > z) = target
     while _nu_tail(hi, s, a) > target:
         hi *= 2.0
+    # rtol: scipy's smallest allowed (4 eps = 8.88e-16), rounded up
     return float(brentq(lambda q: _nu_tail(q, s, a) - target, 0.0, hi, xtol=1e-15 * hi, rtol=8.9e-16))
 
 
@@ -125,7 +134,7 @@ def composition_pdf(
     check_model(rs_model)
     models = {ts_model, rs_model}
     if models == {"normal"}:
-        return norm_pdf(x, scale=math.hypot(sigma_ts, sigma_rs))
+        return _normal_pdf(x, math.hypot(sigma_ts, sigma_rs))
     if models == {"uniform"}:
         a, b = SQRT3 * sigma_ts, SQRT3 * sigma_rs
         a, b = max(a, b), min(a, b)
@@ -136,7 +145,7 @@ def composition_pdf(
         return np.clip(np.minimum(flank, 1.0 / (2.0 * a)), 0.0, None)
     s, a = (sigma_ts, SQRT3 * sigma_rs) if ts_model == "normal" else (sigma_rs, SQRT3 * sigma_ts)
     if a == 0:
-        return norm_pdf(x, scale=s)
+        return _normal_pdf(x, s)
     if s == 0:
         return np.where(np.abs(x) <= a, 1.0 / (2.0 * a), 0.0)
     return (special.ndtr((x + a) / s) - special.ndtr((x - a) / s)) / (2.0 * a)
@@ -147,6 +156,9 @@ def composition_ppf(
 ) -> np.ndarray:
     """Quantiles of xi - xi_ref (symmetric): used for Q-Q plots against the chosen models."""
     u = np.asarray(u, dtype=np.float64)
+    if ts_model == rs_model == "normal":
+        # N(0, sigma_ts^2 + sigma_rs^2): the normal quantile function, whole array at once
+        return special.ndtri(u) * math.hypot(sigma_ts, sigma_rs)
     out = np.empty_like(u)
     for i, ui in enumerate(u.ravel()):
         # Two-sided probability 2|u - 1/2| maps the one-sided quantile onto composition_quantile.

@@ -17,7 +17,6 @@ from .._version import __version__
 from . import diagnostics as diag
 from .drift import remove_drift
 from .kfactor import band_factor, normal_quantile_two_sided, single_factor
-from .numerics import chi2_sf
 from .results import (
     ConfidenceLimits,
     Criterion5,
@@ -435,6 +434,8 @@ def _means_disagree(preps: Sequence[Prepared], p: float) -> str | None:
     """Variant B assumes one bias for all runs: a chi-square test of equal means (AR(1)-corrected)."""
     if len(preps) < 2:
         return None
+    from scipy import stats  # about a second to import: here, in the analysis worker
+
     w, m = [], []
     for pr in preps:
         se2 = pr.variance / diag.effective_n(pr.n, pr.rho1)
@@ -445,7 +446,7 @@ def _means_disagree(preps: Sequence[Prepared], p: float) -> str | None:
     wa, ma = np.array(w), np.array(m)
     mw = float((wa * ma).sum() / wa.sum())
     chi2 = float((wa * (ma - mw) ** 2).sum())
-    pval = float(chi2_sf(chi2, len(preps) - 1))
+    pval = float(stats.chi2.sf(chi2, len(preps) - 1))
     if pval < 1.0 - p:
         spread = ", ".join(f"{pr.run.name}: {fmt(pr.mean)}" for pr in preps)
         return (

@@ -3,10 +3,10 @@
 Every number drawn comes from the result objects of :mod:`heading_gui.analysis`: the center c and
 the limits L*, L** from ``RunResult.criterion6``, σ̂_TS and the confidence limits from the
 ``RunResult``, the densities from :func:`~heading_gui.analysis.kfactor.composition_pdf`, the Q-Q
-reference quantiles from :func:`~heading_gui.analysis.kfactor.composition_ppf` (the normal's,
-:func:`~heading_gui.analysis.numerics.norm_ppf`, when both models are normal). What is computed
-here is display only: histogram bins, decimation, which out-of-band samples to mark
-(|x − c| > L**, the same test the count criterion makes, so the marks agree with n++ exactly).
+reference quantiles from :func:`~heading_gui.analysis.kfactor.composition_ppf` (which gives the
+normal's when both models are normal). What is computed here is display only: histogram bins,
+decimation, which out-of-band samples to mark (|x − c| > L**, the same test the count criterion
+makes, so the marks agree with n++ exactly).
 
 pyqtgraph configuration
     Importing this module sets ``pg.setConfigOptions(antialias=False, background='w',
@@ -84,7 +84,6 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Signal
 
 from ..analysis.kfactor import composition_pdf, composition_ppf
-from ..analysis.numerics import norm_pdf, norm_ppf
 from ..analysis.results import RunResult, TrialResult, Verdict
 from ..analysis.settings import Settings
 from .plots_common import (
@@ -843,7 +842,7 @@ class HistogramPlot(_PlotBase):
             f"σ_ref = {fmt_value(sig_ref, unit)}"
         )
         if std > 0:
-            normal = norm_pdf(grid, loc=mean, scale=std)
+            normal = composition_pdf(grid - mean, "normal", std, "normal", 0.0)
             self.normal_curve.setData(grid, normal)
             y_max = max(y_max, float(np.max(normal)))
         else:
@@ -1024,7 +1023,7 @@ class QQPlot(_PlotBase):
         if math.hypot(sig_ts, sig_ref) == 0:
             model_q = np.zeros(m)
         elif ts_m == rs_m == "normal":
-            model_q = norm_ppf(u, scale=math.hypot(sig_ts, sig_ref))
+            model_q = composition_ppf(u, ts_m, sig_ts, rs_m, sig_ref)
         else:
             # composition_ppf is a root search per point; the model is symmetric, so solve the
             # upper half only and mirror it.
