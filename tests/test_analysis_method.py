@@ -187,6 +187,25 @@ def test_centers_of_variants_a_b_c_and_pooled_mean():
     )
 
 
+@pytest.mark.parametrize(("delta", "warned"), [(0.06, True), (0.04, False)])
+def test_variant_b_chi_square_of_the_run_means_by_hand(delta, warned):
+    # Three runs of +-1 alternating about means 0, +delta, -delta (n = 1000 each): D~x = 1000/999,
+    # rho1 < 0 so n_eff = n, and every weight 1 / (D~x / n) = 999. chi2 = 999 (0 + 2 delta^2) on
+    # 2 degrees of freedom, whose survival function is exp(-chi2 / 2).
+    alt = np.tile([1.0, -1.0], 500)
+    runs = [run_from_x(m + alt, name) for m, name in ((0.0, "a"), (delta, "b"), (-delta, "c"))]
+    tr = analyze_trial(runs, settings(1.0, 1.0, variant="B", p=0.95))
+    chi2 = 999 * 2 * delta**2
+    p = math.exp(-chi2 / 2)
+    assert (p < 0.05) is warned
+    msgs = [w for w in tr.warnings if "variant B" in w]
+    if warned:
+        assert len(msgs) == 1
+        assert f"χ² = {chi2:.4g} on 2 degrees of freedom, p = {p:.2g})" in msgs[0]
+    else:
+        assert msgs == []
+
+
 def test_step6_combination_and_worst_case():
     good = run_from_x(np.tile([-0.05, 0.05], 500), "good")
     bad = run_from_x(np.tile([-0.3, 0.3], 500), "bad")

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
+from scipy import special
 
 from .._version import __version__
 from . import diagnostics as diag
@@ -434,8 +435,6 @@ def _means_disagree(preps: Sequence[Prepared], p: float) -> str | None:
     """Variant B assumes one bias for all runs: a chi-square test of equal means (AR(1)-corrected)."""
     if len(preps) < 2:
         return None
-    from scipy import stats  # about a second to import: here, in the analysis worker
-
     w, m = [], []
     for pr in preps:
         se2 = pr.variance / diag.effective_n(pr.n, pr.rho1)
@@ -446,7 +445,9 @@ def _means_disagree(preps: Sequence[Prepared], p: float) -> str | None:
     wa, ma = np.array(w), np.array(m)
     mw = float((wa * ma).sum() / wa.sum())
     chi2 = float((wa * (ma - mw) ** 2).sum())
-    pval = float(stats.chi2.sf(chi2, len(preps) - 1))
+    # the chi-square survival function, as scipy.special's kernel (what scipy.stats.chi2.sf calls):
+    # scipy.stats would cost a second's import to a run without diagnostics
+    pval = float(special.chdtrc(len(preps) - 1, chi2))
     if pval < 1.0 - p:
         spread = ", ".join(f"{pr.run.name}: {fmt(pr.mean)}" for pr in preps)
         return (
