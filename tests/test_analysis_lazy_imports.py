@@ -26,8 +26,8 @@ print(heavy())
 
 from heading_gui.analysis import Settings, analyze_trial
 from heading_gui.analysis.simulate import DEMO_SETTINGS, demo_runs
-# N*U band factors (brentq), the exponential drift (minimize_scalar), variant B's chi-square test
-# and the normality tests (scipy.stats)
+# N*U band factors (brentq), the exponential drift (minimize_scalar) and the normality tests
+# (scipy.stats)
 analyze_trial(demo_runs(0.5), Settings.from_dict(dict(DEMO_SETTINGS, rs_model="uniform", variant="B",
                                                       detrend="exp")))
 print(heavy())
