@@ -12,12 +12,12 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
+from scipy import special
 
 from .._version import __version__
 from . import diagnostics as diag
 from .drift import remove_drift
 from .kfactor import band_factor, normal_quantile_two_sided, single_factor
-from .numerics import chi2_sf
 from .results import (
     ConfidenceLimits,
     Criterion5,
@@ -117,12 +117,6 @@ def _moments(x: np.ndarray, total: float | None = None) -> tuple[float, float, f
     ss = ss_raw - comp * comp / n
     rho1 = lag_prod / ss_raw if ss_raw > 0 else 0.0
     return mean0 + comp / n, max(ss, 0.0) / (n - 1), rho1, mean0, d
-
-
-def mean_and_variance(x: np.ndarray) -> tuple[float, float]:
-    """x-bar and D~x by (4) with the n - 1 denominator (see _moments)."""
-    mean, variance, *_ = _moments(x)
-    return mean, variance
 
 
 def _all_finite_sum(a: np.ndarray) -> float | None:
@@ -451,7 +445,9 @@ def _means_disagree(preps: Sequence[Prepared], p: float) -> str | None:
     wa, ma = np.array(w), np.array(m)
     mw = float((wa * ma).sum() / wa.sum())
     chi2 = float((wa * (ma - mw) ** 2).sum())
-    pval = float(chi2_sf(chi2, len(preps) - 1))
+    # the chi-square survival function, as scipy.special's kernel (what scipy.stats.chi2.sf calls):
+    # scipy.stats would cost a second's import to a run without diagnostics
+    pval = float(special.chdtrc(len(preps) - 1, chi2))
     if pval < 1.0 - p:
         spread = ", ".join(f"{pr.run.name}: {fmt(pr.mean)}" for pr in preps)
         return (
