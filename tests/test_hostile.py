@@ -210,3 +210,110 @@ def test_swap_race_never_gives_new_data_with_old_hash(tmp_path: Path, make) -> N
         thread.join()
     assert sum(outcomes.values()) == 100
     assert time.perf_counter() - t0 < 60
+
+
+# -- writes --------------------------------------------------------------------------------------
+
+
+def _hidden_temps(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".tmp"))
+
+
+def test_failed_write_keeps_the_old_file_and_no_temp(tmp_path: Path, monkeypatch) -> None:
+    from heading_gui import atomic
+
+    target = tmp_path / "out.json"
+    target.write_text("old\n")
+
+    def broken_fsync(fd: int) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(atomic.os, "fsync", broken_fsync)
+    with pytest.raises(OSError, match="No space"):
+        atomic.write_text_atomic(target, "new\n")
+    assert target.read_text() == "old\n"
+    assert _hidden_temps(tmp_path) == []
+
+
+def test_cli_never_reports_success_for_a_failed_write(tmp_path: Path, monkeypatch, capsys) -> None:
+    from heading_gui import atomic, cli
+    from heading_gui.io.demo import write_demo_trial
+
+    write_demo_trial(tmp_path / "demo")
+    out = tmp_path / "protocol.pdf"
+    out.write_bytes(b"old protocol")
+    real_replace = os.replace
+
+    def failing_replace(src, dst):
+        if str(dst) == str(out):
+            raise OSError(28, "No space left on device", str(dst))
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", failing_replace)
+    code = cli.main(["report", str(tmp_path / "demo" / "demo.hgtrial"), "-o", str(out)])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert "wrote" not in captured.out
+    assert "No space left" in captured.err and "protocol.pdf" in captured.err
+    assert out.read_bytes() == b"old protocol"
+    assert _hidden_temps(tmp_path) == []
+
+
+@posix_only
+@pytest.mark.parametrize("writer", ["json", "demo-data", "report", "project"])
+def test_every_writer_refuses_a_read_only_target(tmp_path: Path, capsys, writer: str) -> None:
+    """0444 is refused even for root, for whom access() always says writable."""
+    from heading_gui import cli
+    from heading_gui.io.demo import write_demo_trial
+    from heading_gui.io.project import load_project
+
+    write_demo_trial(tmp_path / "demo")
+    project = tmp_path / "demo" / "demo.hgtrial"
+    target = {
+        "json": tmp_path / "out.json",
+        "demo-data": tmp_path / "demo2" / "run1.csv",
+        "report": tmp_path / "out.pdf",
+        "project": tmp_path / "copy.hgtrial",
+    }[writer]
+    target.parent.mkdir(exist_ok=True)
+    target.write_bytes(b"keep me")
+    target.chmod(0o444)
+    if writer == "project":
+        with pytest.raises(PermissionError, match="read-only"):
+            load_project(project).save(target)
+    else:
+        argv = {
+            "json": ["analyze", str(project), "--json", str(target)],
+            "demo-data": ["demo-data", str(target.parent)],
+            "report": ["report", str(project), "-o", str(target)],
+        }[writer]
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err
+        assert "read-only" in err and target.name in err
+    assert target.read_bytes() == b"keep me"
+
+
+def test_leftover_of_a_killed_save_is_removed(tmp_path: Path) -> None:
+    """A save killed between writing its temp file and the rename leaves .NAME.PID.XXXX.tmp;
+    the next open of the project (or write of the same file) removes it once that PID is gone."""
+    import subprocess
+
+    from heading_gui.io.demo import write_demo_trial
+    from heading_gui.io.project import load_project
+
+    write_demo_trial(tmp_path)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True)
+    pid = int(dead.stdout)
+    leftover = tmp_path / f".demo.hgtrial.{pid}.k2j4.tmp"
+    leftover.write_text("{half a project")
+    other = tmp_path / f".other.hgtrial.{pid}.k2j4.tmp"
+    other.write_text("{")
+    mine = tmp_path / f".demo.hgtrial.{os.getpid()}.live.tmp"  # a write in progress: kept
+    mine.write_text("{")
+    load_project(tmp_path / "demo.hgtrial")
+    assert not leftover.exists()
+    assert other.exists() and mine.exists()
+    from heading_gui.atomic import write_text_atomic
+
+    write_text_atomic(tmp_path / "other.hgtrial", "{}\n")
+    assert not other.exists()

@@ -17,7 +17,7 @@ from typing import Any
 
 from .._version import __version__
 from ..analysis.settings import Settings, SettingsError
-from ..atomic import write_text_atomic
+from ..atomic import remove_stale_temps, write_text_atomic
 from .hashing import sha256_file
 from .model import HeadingImportError
 
@@ -297,6 +297,7 @@ def project_from_dict(data: Any, path: Path) -> Project:
 
 def load_project(path: str | Path) -> Project:
     p = Path(path)
+    remove_stale_temps(p.parent, p.name)  # of a save of this project killed before its rename
     try:
         with open(p, "rb") as fh:
             raw = fh.read(MAX_PROJECT_BYTES + 1)

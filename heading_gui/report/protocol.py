@@ -259,8 +259,12 @@ def check_target(path: str | os.PathLike[str], trial: Any = None, project: Any =
             raise ReportError(
                 f"{target}: refusing to overwrite an input of the trial; choose another file name"
             )
-    if target.exists() and not os.access(target, os.W_OK):
-        raise ReportError(f"{target}: the file exists and is read-only")
+    from ..atomic import TargetError, check_writable
+
+    try:
+        check_writable(target)
+    except TargetError as e:
+        raise ReportError(f"{target}: {e.strerror}") from None
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ReportError(f"{target}: no permission to write in {folder}")
     return target
