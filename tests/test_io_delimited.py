@@ -249,18 +249,18 @@ def test_360_is_zero(tmp_path: Path) -> None:
 
 def test_out_of_range_counted_with_physical_lines(tmp_path: Path) -> None:
     # Line 1 preamble, line 2 blank, header on line 3; blank line 6 between data rows.
-    text = "trial 7\n\nt,ts,rs\n0,10,11\n1,400,12\n\n2,-5,13\n3,14,360.5\n4,15,16\n5,16,17\n"
+    text = "trial 7\n\nt,ts,rs\n0,10,11\n1,400,12\n\n2,-185,13\n3,14,360.5\n4,15,16\n5,16,17\n"
     fi = read_delimited(write(tmp_path, "range.csv", text))
-    assert fi.rejected.counts == {"heading outside [0, 360)": 3}
-    assert fi.rejected.lines["heading outside [0, 360)"] == [5, 7, 8]
-    assert fi.warnings == ["3 rows dropped: heading outside [0, 360) in 'ts', 'rs' (lines 5, 7, 8)"]
+    assert fi.rejected.counts == {"heading outside [-180, 360]": 3}
+    assert fi.rejected.lines["heading outside [-180, 360]"] == [5, 7, 8]
+    assert fi.warnings == ["3 rows dropped: heading outside [-180, 360] in 'ts', 'rs' (lines 5, 7, 8)"]
     np.testing.assert_array_equal(fi.channel("ts").t, [0, 3, 4, 5])
     np.testing.assert_array_equal(fi.channel("rs").t, [0, 1, 2, 4, 5])
     assert fi.lines_read == 6 and fi.lines_used == 6
     assert fi.details["blank_lines"] == 1
     assert fi.details["rejected_by_column"] == {
-        "ts": {"heading outside [0, 360)": 2},
-        "rs": {"heading outside [0, 360)": 1},
+        "ts": {"heading outside [-180, 360]": 2},
+        "rs": {"heading outside [-180, 360]": 1},
     }
 
 
@@ -284,12 +284,12 @@ def test_missing_nonnumeric_and_nonfinite(tmp_path: Path) -> None:
         "missing value": 2,  # line 3 (ts empty) and line 6 (time nan)
         "non-numeric value": 1,
         "non-finite time": 1,
-        "heading outside [0, 360)": 1,
+        "heading outside [-180, 360]": 1,
     }
     assert fi.rejected.lines["missing value"] == [3, 6]
     assert fi.rejected.lines["non-numeric value"] == [4]
     assert fi.rejected.lines["non-finite time"] == [5]
-    assert fi.rejected.lines["heading outside [0, 360)"] == [7]
+    assert fi.rejected.lines["heading outside [-180, 360]"] == [7]
     np.testing.assert_array_equal(fi.channel("ts").t, [0, 5, 6, 7])
     np.testing.assert_array_equal(fi.channel("rs").t, [0, 1, 2, 6, 7])
     assert fi.details["parser"] == "careful"

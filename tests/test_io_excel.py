@@ -116,7 +116,7 @@ def test_row_numbers_are_spreadsheet_rows(tmp_path: Path) -> None:
     assert fi.rejected.lines == {
         "non-numeric value": [5],
         "missing value": [10],
-        "heading outside [0, 360)": [7],
+        "heading outside [-180, 360]": [7],
         "duplicated time (dropped)": [9],
     }
     assert any("rows" in w or "row" in w for w in fi.warnings)

@@ -3,7 +3,10 @@
 Only the non-constant part of the fit is subtracted, so that the mean of the corrected series still
 estimates the TS bias a: for a polynomial in the time since the first used sample the bias is the
 drift model's value at that sample (the paper: the expected value "at start" is the systematic
-error); for the exponential it is the asymptote a, the steady state after the thermal transient.
+error); for the exponential a + b·exp(-t/tau) it is the model's value at the last used sample, the
+steady state the run actually reached. Not the asymptote a: with a time constant beyond the run the
+asymptote is an extrapolation far outside the data (a linear drift from 0.2° to 0.3° fits with an
+asymptote of 1.26°), and it would become the centre of variant C and of the limits (7).
 """
 
 from __future__ import annotations
@@ -77,8 +80,9 @@ def _exp_drift(tau: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, dict[str, fl
     g_best = float(res.x)
     tc = math.exp(g_best)
     a, b, _ = _exp_linear(tau, x, tc)
-    drift = b * np.exp(-tau / tc)
-    return drift, {"a": a, "b": b, "tau_s": tc}
+    # Subtract only what changes after the last sample's value: the mean keeps the bias observed there.
+    drift = b * (np.exp(-tau / tc) - math.exp(-tau[-1] / tc))
+    return drift, {"a": a, "b": b, "tau_s": tc, "bias_at_s": float(tau[-1])}
 
 
 def remove_drift(

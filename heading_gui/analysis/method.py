@@ -34,6 +34,10 @@ from .settings import Settings
 from .units import heading_difference, with_unit
 
 MIN_SAMPLES = 3
+#: Fewer samples than this still get a verdict (the paper sets no minimum) but a warning says it is
+#: too little data to rest a verdict on; as does a pairing that used under 10 % of a sensor's samples.
+MIN_VERDICT_SAMPLES = 30
+MIN_PAIRED_FRACTION = 0.10
 SOFTWARE = {"name": "heading-gui", "version": __version__}
 
 
@@ -332,6 +336,38 @@ def _run_reason(name: str, c5: Criterion5, c6: Criterion6, verdict: Verdict, uni
     )
 
 
+def _quality_warnings(prep: Prepared) -> list[str]:
+    """Too little data, a pairing that lost most of a sensor, an exponential drift fitted beyond the
+    run: a verdict is still given, as the paper would, but never without saying so."""
+    out = []
+    if prep.n < MIN_VERDICT_SAMPLES:
+        out.append(
+            f"only {prep.n} samples were used, fewer than {MIN_VERDICT_SAMPLES}: too few for the verdict "
+            "to rest on; check the run's files and channels."
+        )
+    report = (prep.run.source or {}).get("import") or {}
+    counts = {c.get("name"): c.get("count") for c in report.get("channels") or [] if isinstance(c, dict)}
+    for role in ("ts", "rs"):
+        name = (report.get(role) or {}).get("channel")
+        total = counts.get(name)
+        if isinstance(total, int) and total > 0 and prep.run.n_raw < MIN_PAIRED_FRACTION * total:
+            out.append(
+                f"the pairing used only {prep.run.n_raw} of the {total} samples of the "
+                f"{role.upper()} ({name}, {100 * prep.run.n_raw / total:.1f} %): check the channels "
+                "and their time stamps."
+            )
+    pre = prep.preprocessing
+    tau = pre.detrend_params.get("tau_s") if pre.detrend == "exp" else None
+    span = pre.t_end - pre.t_start
+    if tau is not None and span > 0 and not tau <= span / 3:
+        out.append(
+            f"the exponential drift's time constant τ̂ = {fmt(tau)} s is not well inside the run "
+            f"({fmt(span)} s): the transient did not settle within the data; the bias is taken at the "
+            "last sample, not at the fitted asymptote, and a polynomial drift may describe the data better."
+        )
+    return out
+
+
 def evaluate(
     prep: Prepared, settings: Settings, center: float, with_diagnostics: bool | None = None
 ) -> RunResult:
@@ -344,7 +380,7 @@ def evaluate(
     sigma_ts = math.sqrt(max(prep.variance - e.sigma_ref**2, 0.0))
     k_ts = single_factor(settings.p, settings.ts_model)
     cl = ConfidenceLimits(k_ts, center, sigma_ts, center - k_ts * sigma_ts, center + k_ts * sigma_ts)
-    warnings: list[str] = []
+    warnings: list[str] = _quality_warnings(prep)
     if prep.variance < e.sigma_ref**2:
         warnings.append(
             f"D̃x = {fmt(prep.variance)} is below σ_ref² = {fmt(e.sigma_ref**2)}: "

@@ -30,6 +30,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
+from heading_gui.analysis.units import wrap360
 from heading_gui.io.model import (
     Channel,
     FileImport,
@@ -232,7 +233,7 @@ class ColumnProfile:
     def in_heading_range(self) -> bool:
         vals = np.asarray(self.numbers, dtype=np.float64)
         vals = vals[np.isfinite(vals)]
-        return vals.size > 0 and float(np.mean((vals >= 0) & (vals <= 360))) >= 0.9
+        return vals.size > 0 and float(np.mean((vals >= HEADING_MIN) & (vals <= 360))) >= 0.9
 
     def increasing(self) -> bool:
         """Non-decreasing for at least 95 % of the steps, and actually moving."""
@@ -409,7 +410,7 @@ def choose_roles(
         raise HeadingImportError(
             file,
             f"no heading column found (columns: {listing}); headings are numeric columns "
-            "with values in [0, 360]",
+            "with values in [-180, 360]",
         )
     if len(heads) < min_headings:
         raise HeadingImportError(file, f"only one heading column ({heads[0]!r}); need the TS and the RS")
@@ -692,7 +693,9 @@ def seconds_time(cv: ColumnValues) -> TimeValues:
 
 K_NONNUM = "non-numeric value"
 K_MISSING = "missing value"
-K_RANGE = "heading outside [0, 360)"
+#: Headings are accepted in [-180, 360]: both the 0-360° and the ±180° conventions (then wrapped).
+HEADING_MIN = -180.0
+K_RANGE = "heading outside [-180, 360]"
 K_UNSORTED = "time not increasing (sorted)"
 K_DUP = "duplicated time (dropped)"
 K_NONFINITE = "non-finite time"
@@ -776,7 +779,16 @@ def assemble(
         if v.size == 0:
             return True
         lo, hi = float(v.min()), float(v.max())  # NaN propagates and fails both tests
-        return lo >= 0.0 and hi <= 360.0
+        return lo >= HEADING_MIN and hi <= 360.0
+
+    signed: list[str] = []
+
+    def to_0_360(name: str, h: np.ndarray) -> np.ndarray:
+        """Headings of the ±180° convention (INS yaw) are the same angles: wrapped, never dropped."""
+        if h.size and float(h.min()) < 0.0:
+            signed.append(name)
+            return wrap360(h)
+        return np.where(h == 360.0, 0.0, h) if h.size and float(h.max()) == 360.0 else h
 
     # Common case first, with a few whole-array reductions: clean, strictly increasing data.
     fast = (
@@ -794,10 +806,7 @@ def assemble(
         t_shared.flags.writeable = False
         channels = []
         for n in names:
-            h = hv[n]
-            if h.max() == 360.0:
-                h = np.where(h == 360.0, 0.0, h)
-            channels.append(Channel(n, t_shared, h, time.kind))
+            channels.append(Channel(n, t_shared, to_0_360(n, hv[n]), time.kind))
         lines_used = n_rows
     else:
         tmiss = time.missing_mask()
@@ -828,7 +837,7 @@ def assemble(
             miss = hmiss[n] & valid_t
             non = hnon[n] & valid_t & ~miss
             with np.errstate(invalid="ignore"):
-                inrange = (v >= 0.0) & (v <= 360.0)
+                inrange = (v >= HEADING_MIN) & (v <= 360.0)
             out = valid_t & ~miss & ~non & ~inrange
             ok_h[n] = valid_t & inrange
             kind_masks[K_MISSING] |= miss
@@ -880,14 +889,18 @@ def assemble(
         for n in names:
             sel = idx[ok_h[n][idx]]
             used[sel] = True
-            h = hv[n][sel]
-            h[h == 360.0] = 0.0  # fancy indexing made a copy: safe to change
+            h = to_0_360(n, hv[n][sel])
             tc = t[sel]
             tc.flags.writeable = False
             channels.append(Channel(n, tc, h, time.kind))
         lines_used = int(np.count_nonzero(used))
     lines_read = n_rows - blank_rows + extra_rows_read
     details["blank_lines"] = blank_rows
+    if signed:
+        details["signed_headings"] = {
+            "columns": signed,
+            "note": "headings below 0° (the ±180° convention) read as the same angles in [0, 360)",
+        }
     details["rejected_by_column"] = {
         c: {k: v for k, v in d.items() if v} for c, d in by_column.items() if any(d.values())
     }

@@ -165,10 +165,10 @@ def make_bad() -> None:
         error("fewer than 3 valid rows"),
     )
     t = list(lines)
-    for i in (2, 4):
+    for i in (2, 4):  # -12.5 is a heading of the ±180° convention (kept as 347.5); -212.5 is none
         f = t[i].split(",")
-        t[i] = f"{f[0]},-12.500,{f[2]}"
-    write("negative_headings.csv", "\n".join(t) + "\n", ok(2))
+        t[i] = f"{f[0]},{'-12.500' if i == 2 else '-212.500'},{f[2]}"
+    write("negative_headings.csv", "\n".join(t) + "\n", ok(1))
     t = ["t;ts;rs", *rows(20, sep=";", dec=",")]
     t[4] = t[4].replace(",", ".")
     t[9] = t[9].replace(",", ".")
