@@ -8,7 +8,7 @@
 #
 # Defaults: --out dist, --work build/pyinstaller (both ignored by git). The bundle is built with
 # the project's environment (`uv run`; set PYTHON=/path/to/python to use another one that has the
-# dev dependencies). Needs tar and gzip, and binutils (strip, objdump, nm, objcopy, ld) for a trimmed bundle.
+# dev dependencies). Needs tar, gzip, ldd and objdump (binutils; PyInstaller needs it on Linux).
 # The bundle requires the glibc of the build machine (printed at the end): build on the oldest
 # distribution to support.
 set -euo pipefail
@@ -27,13 +27,8 @@ while [ $# -gt 0 ]; do
     esac
 done
 [ "$(uname -s)" = Linux ] || { echo "build_linux.sh: builds on Linux only" >&2; exit 2; }
-for tool in tar gzip ldd; do
-    command -v "$tool" >/dev/null || { echo "build_linux.sh: $tool is missing" >&2; exit 2; }
-done
-for tool in strip objdump nm objcopy ld; do
-    command -v "$tool" >/dev/null ||
-        echo "build_linux.sh: WARNING: $tool is missing (install binutils): the bundle is not trimmed" \
-            "(~85 MB larger) and its glibc requirement may not be reported" >&2
+for tool in tar gzip ldd objdump; do
+    command -v "$tool" >/dev/null || { echo "build_linux.sh: $tool is missing (objdump: binutils)" >&2; exit 2; }
 done
 
 if [ -n "${PYTHON:-}" ]; then
@@ -64,11 +59,8 @@ bundle=$out/heading-gui
 cp installer/heading-gui.desktop installer/heading-gui-mime.xml installer/install-desktop-entry.sh "$bundle/"
 chmod 755 "$bundle/install-desktop-entry.sh"
 cp resources/icons/heading-gui.png "$bundle/heading-gui.png"
-glibc=unknown
-if command -v objdump >/dev/null; then
-    glibc=$(find "$bundle" -type f \( -name '*.so*' -o -name heading-gui \) -exec objdump -T {} + 2>/dev/null |
-        grep -o 'GLIBC_[0-9.]*' | sort -uV | tail -1 | sed 's/GLIBC_//')
-fi
+glibc=$(find "$bundle" -type f \( -name '*.so*' -o -name heading-gui \) -exec objdump -T {} + 2>/dev/null |
+    grep -o 'GLIBC_[0-9.]*' | sort -uV | tail -1 | sed 's/GLIBC_//') || glibc=unknown
 sed -e "s/@VERSION@/$version/g" -e "s/@ARCH@/$arch/g" -e "s/@GLIBC@/$glibc/g" \
     installer/README-linux.txt >"$bundle/README.txt"
 

@@ -4,9 +4,9 @@
 #
 # installer/build_linux.sh wraps this and packs the .tar.gz; installer/heading-gui.iss makes the
 # Windows installer from the folder. The version comes from heading_gui/_version.py only.
-# What is left out of the bundle, and why, is in installer/bundle_filter.py; the build prints it to
-# <workpath>/trimmed.txt.
-import shutil
+# Modules are left out with PyInstaller's excludes, files with the rules of installer/bundle_filter.py
+# (Qt plugins, translations...); the build prints what went to <workpath>/trimmed.txt. No binary is
+# edited (no strip: PyInstaller's breaks the libraries auditwheel patched in numpy.libs/scipy.libs).
 import sys
 from pathlib import Path
 
@@ -16,16 +16,7 @@ from PyInstaller.utils.hooks import collect_submodules
 ROOT = Path(SPECPATH).resolve().parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "installer"))
-from bundle_filter import (  # noqa: E402
-    SYSTEM_LIBS,
-    bundle_size,
-    dedupe,
-    drop_overlinked,
-    missing_needed,
-    strip_binaries,
-    trim,
-)
-from icu_data import missing_tools, replace_icu_data  # noqa: E402
+from bundle_filter import SYSTEM_LIBS, bundle_size, missing_needed, trim  # noqa: E402
 
 from heading_gui._version import __version__  # noqa: E402
 
@@ -51,18 +42,25 @@ PYARROW_UNUSED = [
     "pyarrow.gandiva", "pyarrow.tests", "pyarrow.benchmark", "pyarrow.jvm", "pyarrow.interchange",
     "pyarrow._pyarrow_cpp_tests",
 ]
-# scipy: the app imports scipy.special only (heading_gui/analysis/numerics.py says why); pyqtgraph
-# names others inside functions the app never calls (affine slices, flowchart filters).
+# scipy: the app uses scipy.special, scipy.stats and scipy.optimize, which import linalg, sparse,
+# integrate, interpolate, fft, spatial, ndimage and constants (all kept). No code of those names
+# the subpackages below (only their docstrings do); pyqtgraph does, in functions the app never
+# calls (affine slices, flowchart filters).
 SCIPY_UNUSED = [
-    "scipy.stats", "scipy.optimize", "scipy.linalg", "scipy.sparse", "scipy.spatial", "scipy.integrate",
-    "scipy.interpolate", "scipy.fft", "scipy.fftpack", "scipy.ndimage", "scipy.signal", "scipy.io",
-    "scipy.cluster", "scipy.odr", "scipy.datasets", "scipy.misc", "scipy.differentiate",
+    "scipy.signal", "scipy.io", "scipy.cluster", "scipy.odr", "scipy.datasets", "scipy.misc",
+    "scipy.fftpack", "scipy.differentiate",
 ]
 OTHER_UNUSED = [
     "ssl", "_ssl", "readline", "tkinter", "_tkinter", "matplotlib", "IPython", "pytest", "pytestqt",
-    "hypothesis", "pypdf", "pynmea2",
+    "hypothesis", "pypdf", "pynmea2", "odf", "xlwt",
     "pyqtgraph.opengl", "pyqtgraph.examples", "pyqtgraph.jupyter", "OpenGL", "PyQt5", "PyQt6", "PySide2",
-    "pandas", "numpy.tests", "scipy.tests", "sqlalchemy", "sqlite3", "PyInstaller",
+    "numpy.tests", "scipy.tests", "pandas.tests", "sqlalchemy", "sqlite3", "PyInstaller",
+]
+# Imported lazily or by name (pandas asks importlib for its Excel engine and for tzdata), so not
+# necessarily seen by the analysis: named here so that the bundle can read what the app can.
+RUNTIME_IMPORTS = [
+    "scipy.special", "scipy.stats", "scipy.optimize", "pandas", "python_calamine", "openpyxl",
+    "dateutil", "tzdata",
 ]
 
 a = Analysis(
@@ -70,7 +68,7 @@ a = Analysis(
     pathex=[str(ROOT)],
     datas=[(str(ROOT / "resources"), "resources")],
     # Every module of the app, also those imported lazily inside functions.
-    hiddenimports=collect_submodules("heading_gui"),
+    hiddenimports=collect_submodules("heading_gui") + RUNTIME_IMPORTS,
     excludes=QT_UNUSED + PYARROW_UNUSED + SCIPY_UNUSED + OTHER_UNUSED,
     noarchive=False,
 )
@@ -90,45 +88,18 @@ def _unresolved(binaries):
 unresolved_before = _unresolved(a.binaries)
 size_before = bundle_size(a.binaries) + bundle_size(a.datas)
 a.binaries, a.datas, trimmed = trim(a.binaries, a.datas, linux=IS_LINUX)
-if IS_LINUX and shutil.which("nm"):
-    a.binaries, overlinked, _ = drop_overlinked(a.binaries, Path(workpath) / "relinked")
-    trimmed = sorted(trimmed + overlinked)
-elif IS_LINUX:
-    print("heading-gui spec: WARNING: no `nm` (binutils): pyarrow's unused libraries stay (18 MB)")
-if IS_LINUX:
-    # Qt's ICU data (32 MB) reduced to the root and English locales (installer/icu_data.py).
-    if missing_tools():
-        print(f"heading-gui spec: WARNING: {', '.join(missing_tools())} missing: ICU data not reduced (26 MB)")
-    else:
-        a.binaries, icu = replace_icu_data(a.binaries, Path(workpath) / "icu")
-        for line in icu:
-            print(f"heading-gui spec: {line}")
 size_after = bundle_size(a.binaries) + bundle_size(a.datas)
 report = Path(workpath) / "trimmed.txt"
 report.parent.mkdir(parents=True, exist_ok=True)
 report.write_text(
     f"left out {len(trimmed)} files, {(size_before - size_after) / 2**20:.1f} MiB "
-    f"({size_before / 2**20:.1f} -> {size_after / 2**20:.1f} MiB, before stripping)\n"
+    f"({size_before / 2**20:.1f} -> {size_after / 2**20:.1f} MiB)\n"
     + "".join(f"{reason}: {dest}\n" for dest, reason in trimmed),
     encoding="utf-8",
 )
 print(
     f"heading-gui spec: left out {len(trimmed)} files, {(size_before - size_after) / 2**20:.1f} MiB: {report}"
 )
-if IS_LINUX:
-    # One copy of the identical libgfortran/libquadmath that numpy.libs and scipy.libs both vendor;
-    # symbol tables stripped (the pyenv libpython: 22 -> 6 MB, pyarrow: -19 MB), auditwheel's
-    # patched libraries left alone (see bundle_filter.strip_binaries).
-    a.binaries, deduped = dedupe(a.binaries)
-    if shutil.which("strip"):
-        a.binaries, stripped, not_stripped = strip_binaries(a.binaries, Path(workpath) / "stripped")
-    else:
-        stripped, not_stripped = 0, []
-        print("heading-gui spec: WARNING: no `strip` (binutils): not stripped, the bundle is ~55 MB larger")
-    print(
-        f"heading-gui spec: {deduped / 2**20:.1f} MiB of duplicates linked, {stripped / 2**20:.1f} MiB of "
-        f"symbols stripped" + (f"; left unstripped (alignment): {not_stripped}" if not_stripped else "")
-    )
 unresolved_after = _unresolved(a.binaries)
 if unresolved_after - unresolved_before:
     raise SystemExit(
@@ -192,5 +163,5 @@ if IS_WIN:
     # A windowed .exe has no console: `heading-gui-cli report ...` is the same program for a terminal.
     executables.append(_exe("heading-gui-cli", console=True))
 
-# strip=False: the spec strips what is safe to strip itself (PyInstaller's strip breaks numpy's OpenBLAS).
+# strip=False: PyInstaller's strip breaks the libraries auditwheel patched (numpy's OpenBLAS).
 coll = COLLECT(*executables, a.binaries, a.datas, strip=False, upx=False, name="heading-gui")

@@ -1,6 +1,5 @@
-"""installer/bundle_filter.py's ELF editing, on the real pyarrow wheel of the environment: the
-DT_NEEDED entries it removes, the libraries it refuses to drop, and a pyarrow that still reads CSV
-without Parquet, Dataset, Acero and Substrait."""
+"""installer/bundle_filter.py: the rules that leave files out of the bundle, on hand-made TOCs with
+dependency graphs given by hand, and on the real PySide6 wheel of the environment."""
 
 from __future__ import annotations
 
@@ -17,114 +16,168 @@ sys.path.insert(0, str(ROOT / "installer"))
 
 import bundle_filter as bf  # noqa: E402
 
-pytestmark = [
-    pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ELF files: Linux only"),
-    pytest.mark.skipif(shutil.which("nm") is None, reason="needs binutils (nm)"),
-]
-
-pyarrow = pytest.importorskip("pyarrow")
-PA = Path(pyarrow.__file__).parent
-SO = next(p.name for p in PA.glob("libarrow.so.*") if p.name.count(".") == 2)[len("libarrow") :]
-OVERLINKED = [f"lib{n}{SO}" for n in ("parquet", "arrow_dataset", "arrow_acero", "arrow_substrait")]
+QT = "PySide6/Qt"
 
 
-# What the bundle holds of pyarrow (the spec excludes Parquet, Dataset, Flight... modules).
-BUNDLED_MODULES = ("lib.", "_csv.", "_compute.", "_fs.", "_json.")
+def _graph(edges: dict[str, list[str]]):
+    """A needs() for TOC entries whose src is the library's own name."""
+    return lambda src: edges.get(Path(src).name, [])
 
 
-def _toc(folder: Path, prefix: str = "pyarrow") -> list[bf.Entry]:
-    libs = ("libarrow", "libparquet")
-    return [
-        (f"{prefix}/{p.name}", str(p), "BINARY")
-        for p in sorted(folder.iterdir())
-        if p.is_file()
-        and (p.name.startswith(BUNDLED_MODULES) or (p.name.startswith(libs) and p.name.endswith(SO)))
-        and "flight" not in p.name
-        and "encryption" not in p.name
-        and bf.elf_info(p)
+def _toc(*names: str) -> list[bf.Entry]:
+    return [(name, Path(name).name, "BINARY") for name in names]
+
+
+@pytest.mark.parametrize(
+    ("dest", "reason"),
+    [
+        (f"{QT}/plugins/platforms/libqxcb.so", None),
+        (f"{QT}/plugins/platforms/libqoffscreen.so", None),
+        (f"{QT}/plugins/platforms/libqeglfs.so", "Qt plugin the app does not use"),
+        (f"{QT}/plugins/platformthemes/libqgtk3.so", "Qt plugin the app does not use"),
+        (f"{QT}/plugins/platformthemes/libqxdgdesktopportal.so", None),
+        (f"{QT}/plugins/sqldrivers/libqsqlite.so", "Qt plugin the app does not use"),
+        (f"{QT}/plugins/printsupport/libcupsprintersupport.so", None),
+        ("PySide6\\plugins\\platforms\\qwindows.dll", None),
+        ("PySide6\\plugins\\imageformats\\qjpeg.dll", "Qt plugin the app does not use"),
+        (f"{QT}/translations/qtbase_de.qm", "Qt translations (the app is not translated)"),
+        ("libfontconfig.so.1", "taken from the user's system"),
+        ("pyarrow/libarrow_flight.so.2600", "Arrow Flight (network RPC)"),
+        ("pyarrow/include/arrow/api.h", "pyarrow C++/Cython headers, sources, tests"),
+        ("pyarrow/libarrow.so.2600.1.0", "duplicate of the library under its SONAME"),
+        ("pyarrow/libarrow.so.2600", None),
+        ("opengl32sw.dll", "software OpenGL (the app draws without OpenGL)"),
+        ("scipy/stats/_stats.cpython-311-x86_64-linux-gnu.so", None),
+        ("pandas/_libs/lib.cpython-311-x86_64-linux-gnu.so", None),
+    ],
+)
+def test_drop_reason(dest: str, reason: str | None) -> None:
+    assert bf.drop_reason(dest) == reason
+
+
+def test_a_dropped_plugin_takes_the_libraries_only_it_needs() -> None:
+    """qgtk3 goes by name; GTK and cairo only it needs go with it, glib which a kept plugin needs
+    too stays, and so does a library nothing needs (a root: loaded with dlopen)."""
+    toc = _toc(
+        f"{QT}/plugins/platformthemes/libqgtk3.so",
+        f"{QT}/plugins/platformthemes/libqxdgdesktopportal.so",
+        "libgtk-3.so.0",
+        "libcairo.so.2",
+        "libglib-2.0.so.0",
+        "libdlopened.so.1",
+    )
+    edges = {
+        "libqgtk3.so": ["libgtk-3.so.0", "libglib-2.0.so.0"],
+        "libgtk-3.so.0": ["libcairo.so.2", "libglib-2.0.so.0"],
+        "libqxdgdesktopportal.so": ["libglib-2.0.so.0"],
+    }
+    binaries, datas, trimmed = bf.trim(toc, [], linux=True, needs=_graph(edges))
+    assert dict(trimmed) == {
+        f"{QT}/plugins/platformthemes/libqgtk3.so": "Qt plugin the app does not use",
+        "libgtk-3.so.0": "only needed by binaries left out",
+        "libcairo.so.2": "only needed by binaries left out",
+    }
+    assert [d for d, _, _ in binaries] == [
+        f"{QT}/plugins/platformthemes/libqxdgdesktopportal.so",
+        "libglib-2.0.so.0",
+        "libdlopened.so.1",
     ]
+    assert datas == []
+    # Not on Windows: there the name rules only.
+    binaries, _, trimmed = bf.trim(toc, [], linux=False, needs=_graph(edges))
+    assert [d for d, _ in trimmed] == [f"{QT}/plugins/platformthemes/libqgtk3.so"]
 
 
-def test_remove_needed_rewrites_only_the_dynamic_section(tmp_path: Path) -> None:
-    src = next(PA.glob("_csv.*.so"))
-    before = bf.elf_info(src)
-    assert before is not None and f"libparquet{SO}" in before.needed
-    out = tmp_path / src.name
-    bf.remove_needed(src, out, [f"libparquet{SO}", f"libarrow_acero{SO}"])
-    after = bf.elf_info(out)
-    assert after is not None
-    assert after.needed == [n for n in before.needed if n not in (f"libparquet{SO}", f"libarrow_acero{SO}")]
-    a, b = src.read_bytes(), out.read_bytes()
-    assert len(a) == len(b)
-    offset, size = before.dynamic
-    changed = [i for i in range(len(a)) if a[i] != b[i]] if len(a) < 50_000_000 else []
-    assert changed and offset <= min(changed) and max(changed) < offset + size
-    with pytest.raises(ValueError, match="not found"):
-        bf.remove_needed(src, tmp_path / "x.so", ["libnot-there.so.1"])
-
-
-def test_drop_overlinked_drops_the_four_libraries_nothing_uses(tmp_path: Path) -> None:
-    toc = _toc(PA)
-    new, dropped, saved = bf.drop_overlinked(toc, tmp_path / "cache")
-    assert sorted(Path(d).name for d, _ in dropped) == sorted(OVERLINKED)
-    assert saved == sum((PA / n).stat().st_size for n in OVERLINKED)
-    names = {Path(d).name for d, _, _ in new}
-    assert not names & set(OVERLINKED)
-    for dest, src, _ in new:
-        needed = bf.elf_needed(src) or []
-        assert not set(needed) & set(OVERLINKED), dest
-        if Path(dest).name.startswith(("lib.", "_csv.", f"libarrow_python{SO}")):
-            assert Path(src).is_relative_to(tmp_path)  # rewritten copies, the wheel untouched
-    assert f"libparquet{SO}" in (bf.elf_needed(next(PA.glob("lib.*.so"))) or [])
-
-
-def test_a_library_really_used_is_kept(tmp_path: Path) -> None:
-    """libarrow_dataset uses Parquet's symbols: when only Parquet is a candidate it stays; and so
-    does everything when the wheel's own Parquet module is bundled too."""
-    import re
-
-    pattern = re.compile(rf"(^|/)pyarrow/libparquet{re.escape(SO)}$")
-    toc = _toc(PA)
-    new, dropped, saved = bf.drop_overlinked(toc, tmp_path / "cache", pattern)
-    assert dropped == [] and saved == 0
-    assert {Path(d).name for d, _, _ in new} == {Path(d).name for d, _, _ in toc}
-    with_parquet = [*toc, ("pyarrow/_parquet.so", str(next(PA.glob("_parquet.*.so"))), "BINARY")]
-    _, dropped, _ = bf.drop_overlinked(with_parquet, tmp_path / "cache2")
-    assert f"libparquet{SO}" not in {Path(d).name for d, _ in dropped}
-
-
-def test_pyarrow_without_the_dropped_libraries_reads_csv(tmp_path: Path) -> None:
-    """The real check: a copy of pyarrow with the four libraries deleted and the DT_NEEDED entries
-    removed imports in a fresh interpreter and parses a CSV with pyarrow.csv and pyarrow.compute."""
-    pkg = tmp_path / "site" / "pyarrow"
-    shutil.copytree(PA, pkg, ignore=shutil.ignore_patterns("tests", "include", "src", "*.pxd", "*.pyx"))
-    new, dropped, _ = bf.drop_overlinked(_toc(pkg), tmp_path / "cache")
-    assert len(dropped) == len(OVERLINKED)
-    for name in OVERLINKED:
-        (pkg / name).unlink()
-        for twin in pkg.glob(name.split(".so")[0] + ".so*"):
-            twin.unlink()
-    for dest, src, _ in new:
-        if Path(src).is_relative_to(tmp_path / "cache"):
-            os.replace(src, pkg / Path(dest).name)
-    code = (
-        "import sys; sys.path.insert(0, sys.argv[1]); import pyarrow, pyarrow.csv as c, "
-        "pyarrow.compute as pc, io; "
-        "assert pyarrow.__file__.startswith(sys.argv[1]), pyarrow.__file__; "
-        "t = c.read_csv(io.BytesIO(b'time,ts\\n0,1.5\\n1,359.25\\n')); "
-        "print(pc.sum(t['ts']).as_py(), pc.utf8_upper(pyarrow.array(['a'])).to_pylist())"
+def test_what_a_system_library_needs_is_not_bundled_for_it() -> None:
+    """libcups comes from the user's system: gnutls, which only libcups needs, is left out; libz,
+    which a kept module needs too, stays."""
+    toc = _toc(
+        f"{QT}/plugins/printsupport/libcupsprintersupport.so",
+        "libcups.so.2",
+        "libgnutls.so.30",
+        "libz.so.1",
+        "zlib.cpython-311-x86_64-linux-gnu.so",
     )
-    proc = subprocess.run(
-        [sys.executable, "-c", code, str(pkg.parent)], capture_output=True, text=True, timeout=120
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == ["360.75", "['A']"]
-    maps_check = (
-        "import sys; sys.path.insert(0, sys.argv[1]); import pyarrow.csv; "
-        "print(sum('libparquet' in l for l in open('/proc/self/maps')))"
-    )
-    proc = subprocess.run(
-        [sys.executable, "-c", maps_check, str(pkg.parent)], capture_output=True, text=True, timeout=120
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "0"
+    edges = {
+        "libcupsprintersupport.so": ["libcups.so.2"],
+        "libcups.so.2": ["libgnutls.so.30", "libz.so.1"],
+        "zlib.cpython-311-x86_64-linux-gnu.so": ["libz.so.1"],
+    }
+    binaries, _, trimmed = bf.trim(toc, [], linux=True, needs=_graph(edges))
+    assert dict(trimmed) == {
+        "libcups.so.2": "taken from the user's system",
+        "libgnutls.so.30": "only needed by binaries left out",
+    }
+    assert {d for d, _, _ in binaries} == {toc[0][0], "libz.so.1", toc[4][0]}
+
+
+def test_a_link_goes_with_its_target() -> None:
+    toc = [
+        *_toc("libgtk-3.so.0", f"{QT}/plugins/platformthemes/libqgtk3.so", "libkept.so.1"),
+        ("libgtk-3.so", "libgtk-3.so.0", "SYMLINK"),
+        ("libkept.so", "libkept.so.1", "SYMLINK"),
+    ]
+    edges = {"libqgtk3.so": ["libgtk-3.so.0"]}
+    binaries, _, _ = bf.trim(toc, [], linux=True, needs=_graph(edges))
+    assert [d for d, _, _ in binaries] == ["libkept.so.1", "libkept.so"]
+
+
+def test_missing_needed() -> None:
+    toc = _toc("a.so", "libb.so.1")
+    edges = {"a.so": ["libb.so.1", "libc.so.6", "libgone.so.1"], "libb.so.1": ["libgone.so.1"]}
+    missing = bf.missing_needed(toc, left_to_system=lambda n: n == "libc.so.6", needs=_graph(edges))
+    assert missing == {("a.so", "libgone.so.1"), ("libb.so.1", "libgone.so.1")}
+
+
+# --- the real wheel -------------------------------------------------------------------------------
+
+linux_only = pytest.mark.skipif(
+    not sys.platform.startswith("linux") or shutil.which("objdump") is None,
+    reason="ELF binaries: Linux, with objdump (binutils)",
+)
+PYSIDE = Path(pytest.importorskip("PySide6").__file__).parent
+
+
+@linux_only
+def test_needed_libraries_are_the_direct_ones() -> None:
+    """objdump's DT_NEEDED of the CUPS print plugin: libcups, but not what libcups needs, which
+    ldd (all the libraries loaded) lists too."""
+    plugin = next((PYSIDE / "Qt" / "plugins" / "printsupport").glob("libcupsprintersupport*.so"))
+    needed = bf.needed_libraries(str(plugin))
+    assert {"libcups.so.2", "libQt6PrintSupport.so.6", "libQt6Core.so.6"} <= needed
+    ldd = subprocess.run(["ldd", str(plugin)], capture_output=True, text=True, check=True).stdout
+    loaded = {line.split()[0] for line in ldd.splitlines() if "=>" in line}
+    assert needed <= loaded
+    libcups = next((line.split("=>")[1].split()[0] for line in ldd.splitlines() if "libcups" in line), None)
+    if libcups and libcups != "not":  # the machine has CUPS: what it needs is not the plugin's
+        assert bf.needed_libraries(libcups) - needed
+    assert bf.needed_libraries(str(ROOT / "README.md")) == frozenset()
+
+
+@linux_only
+def test_the_real_qt_plugins_and_libraries() -> None:
+    """The wheel's plugins and Qt libraries as PyInstaller's TOC lists them (the Qt libraries ldd
+    finds for the plugins and the modules the app imports): the plugins outside the allow-list go,
+    with the Qt libraries only they need (Network: the TLS and network-information plugins, Qml:
+    the qmltooling ones), and the libraries the window uses stay."""
+    qt = PYSIDE / "Qt"
+    modules = [PYSIDE / f"Qt{m}.abi3.so" for m in ("Core", "Gui", "Widgets", "OpenGL", "Svg", "PrintSupport")]
+    roots = [*qt.glob("plugins/*/*.so"), *modules]
+    libs: set[Path] = set()
+    for chunk in (roots[i : i + 50] for i in range(0, len(roots), 50)):
+        out = subprocess.run(["ldd", *map(str, chunk)], capture_output=True, text=True).stdout
+        found = {Path(os.path.normpath(w)) for w in out.split() if w.startswith("/")}
+        libs |= {p for p in found if p.parent == qt / "lib"}
+    toc = [(f"PySide6/{p.relative_to(PYSIDE).as_posix()}", str(p), "BINARY") for p in [*roots, *sorted(libs)]]
+    binaries, _, trimmed = bf.trim(toc, [], linux=True)
+    kept = {Path(d).name for d, _, _ in binaries}
+    gone = dict(trimmed)
+    assert {"libqxcb.so", "libqoffscreen.so", "libqsvg.so", "libcupsprintersupport.so"} <= kept
+    assert {"libQt6Core.so.6", "libQt6Gui.so.6", "libQt6Widgets.so.6", "libQt6XcbQpa.so.6"} <= kept
+    assert gone["PySide6/Qt/plugins/platformthemes/libqgtk3.so"] == "Qt plugin the app does not use"
+    assert gone["PySide6/Qt/lib/libQt6Network.so.6"] == "only needed by binaries left out"
+    assert {Path(d).parts[3] for d in gone if "/plugins/" in d} >= {
+        "tls",
+        "sqldrivers",
+        "egldeviceintegrations",
+    }
