@@ -64,6 +64,11 @@ def num(v: float) -> str:
     return fmt(float(v), DIGITS)
 
 
+def count(n: int) -> str:
+    """A count as the protocol prints it, read back by squash(): thousands apart ("27 000")."""
+    return f"{n:,}".replace(",", " ")
+
+
 def squash(text: str) -> str:
     """pypdf separates words by tabs and cells by spaces or newlines; compare on single spaces."""
     return re.sub(r"\s+", " ", text)
@@ -203,11 +208,12 @@ def test_run_tables_equal_the_results(demo: dict[str, Any]) -> None:
         text = run_section(demo, r.name)
         c5, c6, cl = r.criterion5, r.criterion6, r.confidence_limits
         # Each table's value row, in the order of its columns.
-        moments = f"{r.n} {num(r.mean)} {num(r.variance)} {num(r.std)} {num(r.sigma_ts)}"
+        moments = f"{count(r.n)} {num(r.mean)} {num(r.variance)} {num(r.std)} {num(r.sigma_ts)}"
         crit5 = f"{num(c5.variance)} {num(c5.limit_good)} {num(c5.limit_bad)} {c5.verdict.label}"
         crit6 = (
-            f"{num(c6.center)} {num(c6.k_star)} {num(c6.limit_star)} {c6.n_plus} {num(c6.k_star_star)} "
-            f"{num(c6.limit_star_star)} {c6.n_plus_plus} {num(c6.allowed)} {c6.verdict.label}"
+            f"{num(c6.center)} {num(c6.k_star)} {num(c6.limit_star)} {count(c6.n_plus)} "
+            f"{num(c6.k_star_star)} {num(c6.limit_star_star)} {count(c6.n_plus_plus)} {num(c6.allowed)} "
+            f"{c6.verdict.label}"
         )
         conf = f"{num(cl.center)} {num(cl.k)} {num(cl.sigma_ts)} {num(cl.low)} {num(cl.up)}"
         for row in (moments, crit5, crit6, conf):
@@ -221,13 +227,15 @@ def test_numbers_parse_back_to_the_results(demo: dict[str, Any]) -> None:
     page = next(t for t in demo["texts"] if "7 Results over the trial" in t)
     for r in trial.runs:
         m = re.search(
-            rf"\b{re.escape(r.name)} (\d+) (\S+) (\S+) (\S+) (\d+) (\d+) (\S+) (GOOD|UNDECIDED|BAD) "
+            rf"\b{re.escape(r.name)} (\d{{1,3}}(?: \d{{3}})*) (\S+) (\S+) (\S+) (\d+(?: \d{{3}})*) "
+            r"(\d+(?: \d{3})*) (\S+) (GOOD|UNDECIDED|BAD) "
             r"(GOOD|UNDECIDED|BAD) (GOOD|UNDECIDED|BAD)",
             page,
         )
         assert m, f"row of {r.name} not found"
         n, mean, var, sig, n_plus, n_pp, allowed, v5, v6, v = m.groups()
-        assert int(n) == r.n and int(n_plus) == r.criterion6.n_plus and int(n_pp) == r.criterion6.n_plus_plus
+        n, n_plus, n_pp = (int(v.replace(" ", "")) for v in (n, n_plus, n_pp))
+        assert n == r.n and n_plus == r.criterion6.n_plus and n_pp == r.criterion6.n_plus_plus
         for parsed, value in (
             (mean, r.mean),
             (var, r.variance),
@@ -466,7 +474,7 @@ def test_other_settings_units_exclusions(qapp: Any, tmp_path: Path) -> None:
     assert f"X·sec φ with X = {num(3.0)}′ and φ = 60°: {num(e.sigma_max)}′ (sec φ = {num(e.secant)})" in text
     assert "Centre c of the bands c = 0" in text
     r = trial.runs[0]
-    assert f"{r.n} {num(r.mean)} {num(r.variance)} {num(r.std)} {num(r.sigma_ts)}" in text
+    assert f"{count(r.n)} {num(r.mean)} {num(r.variance)} {num(r.std)} {num(r.sigma_ts)}" in text
     assert "x = TS − RS (′)" in text and "density (1/′)" in text
     assert "20 intervals" in text and "Excluded intervals of run legA" in text
     for k in (0, 19):
@@ -506,7 +514,7 @@ def test_print_protocol_uses_the_same_layout(qapp: Any, tmp_path: Path) -> None:
     printed = page_texts(tmp_path / "printed.pdf")
     assert pages == len(printed) == len(page_texts(pdf))
     r = trial.runs[0]
-    assert f"{r.n} {num(r.mean)} {num(r.variance)}" in " ".join(printed)
+    assert f"{count(r.n)} {num(r.mean)} {num(r.variance)}" in " ".join(printed)
 
 
 def test_print_preview_dialog_paints_the_protocol(qapp: Any) -> None:

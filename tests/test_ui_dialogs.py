@@ -116,7 +116,7 @@ def test_report_html_lists_what_the_import_did():
     text = dialogs.report_html(report, alignment)
     for part in (
         "run.nmea",
-        "1 200 lines read, 1 190 used",
+        "1\u202f200 lines read, 1\u202f190 used",  # the one thousands separator, U+202F
         "7 × bad checksum",
         "lines 3, 9",
         "HEHDT",

@@ -128,7 +128,7 @@ def test_marks_are_capped_with_a_tooltip(shown, trial, settings):
     assert w.highlight_capped and w.highlight_drawn == 50
     assert w.highlight_total == r.criterion6.n_plus_plus
     tip = w.plot_widget.toolTip()
-    assert "only 50" in tip and str(r.criterion6.n_plus_plus) in tip.replace("\u2009", "")
+    assert "only 50" in tip and str(r.criterion6.n_plus_plus) in tip.replace("\u202f", "")
     # The subset still only holds samples beyond (**).
     ts_star, _ = w.beyond_star.getData()
     ts_only, _ = w.beyond_star_star_only.getData()

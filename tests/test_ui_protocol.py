@@ -32,6 +32,11 @@ WAIT_MS = 30_000
 # -- helpers -----------------------------------------------------------------------------------------
 
 
+def count(n: int) -> str:
+    """A count as the protocol prints it, in the extracted text: thousands apart ("27 000")."""
+    return f"{n:,}".replace(",", " ")
+
+
 def num(v: float) -> str:
     """The protocol's number format (report.content): fmt() at DIGITS significant digits."""
     return fmt(float(v), DIGITS)
@@ -143,9 +148,9 @@ def assert_pdf_shows(text: str, trial) -> None:
         assert f"Verdict of run {r.name}: {r.verdict.label}." in text
         # The "All runs" table of section 7: n, x̄, D̃x, σ̂_TS, n+, n++, allowed, (5), (6), verdict.
         row = (
-            f"{r.name} {r.n} {num(r.mean)} {num(r.variance)} {num(r.sigma_ts)} {r.criterion6.n_plus} "
-            f"{r.criterion6.n_plus_plus} {num(r.criterion6.allowed)} {r.criterion5.verdict.label} "
-            f"{r.criterion6.verdict.label} {r.verdict.label}"
+            f"{r.name} {count(r.n)} {num(r.mean)} {num(r.variance)} {num(r.sigma_ts)} "
+            f"{count(r.criterion6.n_plus)} {count(r.criterion6.n_plus_plus)} {num(r.criterion6.allowed)} "
+            f"{r.criterion5.verdict.label} {r.criterion6.verdict.label} {r.verdict.label}"
         )
         assert row in text, row
     w = trial.worst

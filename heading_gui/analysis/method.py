@@ -31,7 +31,7 @@ from .results import (
 )
 from .run import Run
 from .settings import Settings
-from .units import heading_difference, with_unit
+from .units import fmt_count, group_digits, heading_difference, with_unit
 
 MIN_SAMPLES = 3
 SOFTWARE = {"name": "heading-gui", "version": __version__}
@@ -154,7 +154,10 @@ def prepare(run: Run, settings: Settings) -> Prepared:
     if settings.trim_start > 0:
         keep = t >= t0 + settings.trim_start
         n_trimmed = int(n_raw - np.count_nonzero(keep))
-        steps.append(f"dropped {n_trimmed} samples of the first {fmt(settings.trim_start)} s (stabilization)")
+        steps.append(
+            f"dropped {group_digits(n_trimmed)} samples of the first {fmt(settings.trim_start)} s "
+            "(stabilization)"
+        )
 
     n_excluded = 0
     for a, b in run.excluded:
@@ -166,7 +169,7 @@ def prepare(run: Run, settings: Settings) -> Prepared:
             keep = ~inside
         k = int(np.count_nonzero(inside))
         n_excluded += k
-        steps.append(f"excluded {k} samples in {fmt(a)}–{fmt(b)} s")
+        steps.append(f"excluded {group_digits(k)} samples in {fmt(a)}–{fmt(b)} s")
 
     x = heading_difference(ts, rs)
     total = _all_finite_sum(x) if t_finite else None
@@ -182,7 +185,7 @@ def prepare(run: Run, settings: Settings) -> Prepared:
             n_nonfinite = int(n_raw - np.count_nonzero(finite))
             keep = finite
         if n_nonfinite:
-            steps.append(f"dropped {n_nonfinite} non-finite samples")
+            steps.append(f"dropped {group_digits(n_nonfinite)} non-finite samples")
 
     if keep is not None:
         t, ts, rs, x = t[keep], ts[keep], rs[keep], x[keep]
@@ -191,7 +194,8 @@ def prepare(run: Run, settings: Settings) -> Prepared:
     if n < MIN_SAMPLES:
         raise AnalysisError(
             run.name,
-            f"only {n} samples left after preprocessing (of {n_raw}); at least {MIN_SAMPLES} are needed",
+            f"only {n} samples left after preprocessing (of {group_digits(n_raw)}); at least {MIN_SAMPLES} "
+            "are needed",
         )
     if settings.per_degree != 1.0:
         x *= settings.per_degree
@@ -313,8 +317,8 @@ def _run_reason(name: str, c5: Criterion5, c6: Criterion6, verdict: Verdict, uni
             parts.append(f"D̃x = {v2(dv)} exceeds σ_max² + σ_ref,max² = {v2(lb)} (criterion (5))")
         if c6.verdict is Verdict.BAD:
             parts.append(
-                f"n+ = {c6.n_plus} samples lie beyond the band (*) ±{v1(fmt(c6.limit_star))}, "
-                f"more than the allowed {fmt(c6.allowed)} (criterion (6))"
+                f"n+ = {group_digits(c6.n_plus)} samples lie beyond the band (*) ±{v1(fmt(c6.limit_star))}, "
+                f"more than the allowed {fmt_count(c6.allowed)} (criterion (6))"
             )
         return f"BAD — {who}: " + "; ".join(parts)
     if verdict is Verdict.UNDECIDED:
@@ -327,14 +331,14 @@ def _run_reason(name: str, c5: Criterion5, c6: Criterion6, verdict: Verdict, uni
             )
         if c6.verdict is Verdict.UNDECIDED:
             parts.append(
-                f"lies in the dead zone of criterion (6): n+ = {c6.n_plus} ≤ {fmt(c6.allowed)} < "
-                f"n++ = {c6.n_plus_plus}"
+                f"lies in the dead zone of criterion (6): n+ = {group_digits(c6.n_plus)} ≤ "
+                f"{fmt_count(c6.allowed)} < n++ = {group_digits(c6.n_plus_plus)}"
             )
         return f"UNDECIDED — {who} " + "; and ".join(parts)
     dv, lg = fmt_apart(c5.variance, c5.limit_good)
     return (
-        f"GOOD — {who}: D̃x = {v2(dv)} ≤ {v2(lg)} (criterion (5)) and n++ = {c6.n_plus_plus} "
-        f"≤ {fmt(c6.allowed)} (criterion (6))"
+        f"GOOD — {who}: D̃x = {v2(dv)} ≤ {v2(lg)} (criterion (5)) and n++ = "
+        f"{group_digits(c6.n_plus_plus)} ≤ {fmt_count(c6.allowed)} (criterion (6))"
     )
 
 

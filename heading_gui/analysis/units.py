@@ -90,3 +90,48 @@ def with_unit(text: str, unit: str, power: int = 1) -> str:
 def unit_label(unit: str, power: int = 1) -> str:
     """The unit as a column-header suffix, e.g. '°²' or 'mrad²'."""
     return SYMBOL[unit] + ("²" if power == 2 else "")
+
+
+#: The one thousands separator of every number the application writes for people (window, plots,
+#: protocol, command line): U+202F NARROW NO-BREAK SPACE, the thin space SI recommends, which
+#: never breaks a number across lines. Files for programs (CSV, TSV, JSON, xlsx) carry no separator.
+THOUSANDS_SEP = "\u202f"
+
+
+def group_digits(n: int) -> str:
+    """An integer with thousands separators: 4320000 -> '4 320 000' (minus as U+2212)."""
+    text = f"{int(n):,}".replace(",", THOUSANDS_SEP)
+    return text.replace("-", "\u2212")
+
+
+def fmt_count(v: float) -> str:
+    """A count: grouped digits. A fractional count (an allowance n·(1 − P)) gets 4 significant
+    digits, at least one decimal, and more (up to 6) if it would otherwise look whole: 80.96, never
+    '81.0', which a count of 81 would seem to equal; 0.08, never '0.1'."""
+    v = float(v)
+    if not math.isfinite(v):
+        return "—"
+    if v.is_integer():
+        return group_digits(int(v))
+    decimals = max(1, 4 - len(str(int(abs(v)))))
+    while decimals < 6 and round(v, decimals).is_integer():
+        decimals += 1
+    text = f"{v:,.{decimals}f}".rstrip("0")
+    text += "0" if text.endswith(".") else ""
+    return text.replace(",", THOUSANDS_SEP).replace("-", "\u2212")
+
+
+def format_number(v: float | None, digits: int = 4) -> str:
+    """A result number for people: `digits` significant digits, U+2212 minus, ∞ and — for the rest.
+
+    The one format of the results table (window and command line) and of the window's other
+    numbers; counts go through group_digits / fmt_count instead.
+    """
+    if v is None:
+        return "—"
+    v = float(v)
+    if not math.isfinite(v):
+        return "∞" if v > 0 else ("−∞" if v < 0 else "—")
+    if v == 0:
+        return "0"
+    return f"{v:.{digits}g}".replace("-", "\u2212")

@@ -25,7 +25,7 @@ from .._version import __version__
 from ..analysis.method import fmt
 from ..analysis.results import RunResult, TrialResult, Verdict
 from ..analysis.settings import VARIANTS
-from ..analysis.units import SYMBOL
+from ..analysis.units import SYMBOL, group_digits
 from .layout import Block, Context, DrawBlock, Frame, HtmlBlock, TableBlock
 from .plots import MAX_POINTS, PlotRenderer, RunPlotData, run_plot_data
 
@@ -49,8 +49,8 @@ def num(v: float | int | None) -> str:
     """A table number: fmt() at DIGITS significant digits; integers as they are."""
     if v is None:
         return "—"
-    if isinstance(v, numbers.Integral):  # counts: every digit (fmt would give 4.23e+06)
-        return str(int(v))
+    if isinstance(v, numbers.Integral):  # counts: every digit (fmt would give 4.23e+06), grouped
+        return group_digits(int(v))
     if isinstance(v, float) and not math.isfinite(v):
         return "—"
     return fmt(float(v), DIGITS)
@@ -478,8 +478,8 @@ class Builder:
             b = datetime.fromtimestamp(epoch0 + pre.t_end, tz=UTC)
             when += f"; {a:%Y-%m-%d %H:%M:%S} to {b:%Y-%m-%d %H:%M:%S} UTC"
         samples = (
-            f"{pre.n_raw} read; {pre.n_trimmed} dropped by the trim, {pre.n_excluded} in excluded "
-            f"intervals, {pre.n_nonfinite} non-finite; <b>n = {run.n}</b> used"
+            f"{num(pre.n_raw)} read; {num(pre.n_trimmed)} dropped by the trim, {num(pre.n_excluded)} in "
+            f"excluded intervals, {num(pre.n_nonfinite)} non-finite; <b>n = {num(run.n)}</b> used"
         )
         # The analysis records one "excluded ..." step per interval (with its count): those go with the
         # intervals; a long list leaves the table (a table row must fit on one page).
@@ -493,7 +493,7 @@ class Builder:
             if len(listed) <= MAX_LISTED_IN_TABLE:
                 excl, long_excl = "; ".join(listed), ""
             else:
-                excl = f"{len(pre.excluded)} intervals, {pre.n_excluded} samples (listed below)"
+                excl = f"{len(pre.excluded)} intervals, {num(pre.n_excluded)} samples (listed below)"
                 long_excl = (
                     f'<p class="small"><b>Excluded intervals of run {esc(run.name)}</b> (time from '
                     f"the run's first sample): " + "; ".join(listed) + ".</p>"
@@ -523,7 +523,7 @@ class Builder:
         c5, c6, cl = run.criterion5, run.criterion6, run.confidence_limits
         self.grid_table(
             ["n", f"{self.X_BAR} ({u})", f"{self.D_X} ({u2})", f"√{self.D_X} ({u})", f"{self.S_TS} ({u})"],
-            [[str(run.n), num(run.mean), num(run.variance), num(run.std), num(run.sigma_ts)]],
+            [[num(run.n), num(run.mean), num(run.variance), num(run.std), num(run.sigma_ts)]],
             caption="Moments (4)",
             widths=[20, 20, 20, 20, 20],
             align="ccccc",
@@ -559,10 +559,10 @@ class Builder:
                     num(c6.center),
                     num(c6.k_star),
                     num(c6.limit_star),
-                    str(c6.n_plus),
+                    num(c6.n_plus),
                     num(c6.k_star_star),
                     num(c6.limit_star_star),
-                    str(c6.n_plus_plus),
+                    num(c6.n_plus_plus),
                     num(c6.allowed),
                     verdict_html(c6.verdict),
                 ]
@@ -624,13 +624,13 @@ class Builder:
             return ""
         parts = []
         if "lines_read" in rep and not rep.get("files"):  # else listed with each file above
-            parts.append(f"{esc(rep['lines_read'])} lines read, {esc(rep.get('lines_used', '—'))} used")
+            parts.append(f"{_count(rep['lines_read'])} lines read, {_count(rep.get('lines_used', '—'))} used")
         rejected = rep.get("rejected") or {}
         if isinstance(rejected, dict) and rejected:
             parts.append(
                 "dropped: "
                 + ", ".join(
-                    f"{esc(v.get('count') if isinstance(v, dict) else v)} {esc(kind)}"
+                    f"{_count(v.get('count') if isinstance(v, dict) else v)} {esc(kind)}"
                     for kind, v in rejected.items()
                 )
             )
@@ -659,16 +659,16 @@ class Builder:
             renderer.render_histogram(ctx.painter, right, d)
 
         decim = (
-            f"drawn as the minimum and maximum of {MAX_POINTS // 2} time bins"
+            f"drawn as the minimum and maximum of {num(MAX_POINTS // 2)} time bins"
             if data.n > MAX_POINTS
             else "every sample drawn"
         )
         k = data.hist.outside
-        outside = f"; {k} sample{' lies' if k == 1 else 's lie'} outside the plotted range" if k else ""
+        outside = f"; {num(k)} sample{' lies' if k == 1 else 's lie'} outside the plotted range" if k else ""
         caption = (
             f'<p class="caption"><b>Figure {fig}.</b> Left: x = TS − RS of run {esc(run.name)} after '
-            f"preprocessing (n = {run.n}, {decim}); centre line c = {self.q(data.center)} (black), band (*) "
-            f"c ± L* = ±{self.q(data.limit_star)} (vermillion, dashed), band (**) c ± L** = "
+            f"preprocessing (n = {num(run.n)}, {decim}); centre line c = {self.q(data.center)} (black), "
+            f"band (*) c ± L* = ±{self.q(data.limit_star)} (vermillion, dashed), band (**) c ± L** = "
             f"±{self.q(data.limit_star_star)} (purple, dash-dotted). Right: histogram of x "
             f"(density{outside}) "
             f"with the model density about {self.X_BAR} (solid: TS {esc(self.s.ts_model)} with "
@@ -687,12 +687,12 @@ class Builder:
         rows = [
             [
                 esc(r.name),
-                str(r.n),
+                num(r.n),
                 num(r.mean),
                 num(r.variance),
                 num(r.sigma_ts),
-                str(r.criterion6.n_plus),
-                str(r.criterion6.n_plus_plus),
+                num(r.criterion6.n_plus),
+                num(r.criterion6.n_plus_plus),
                 num(r.criterion6.allowed),
                 verdict_plain(r.criterion5.verdict),
                 verdict_plain(r.criterion6.verdict),
@@ -881,8 +881,13 @@ class Builder:
 
 def _interval_step(step: str) -> str:
     """ "excluded 21 samples in 100–110 s" as "100–110 s (21 samples)"."""
-    m = re.fullmatch(r"excluded (\d+) samples in (.+) s", step)
+    m = re.fullmatch(r"excluded ([\d\u202f]+) samples in (.+) s", step)
     return f"{esc(m.group(2))} s ({m.group(1)} samples)" if m else esc(step)
+
+
+def _count(v: Any) -> str:
+    """A count from an import report (a JSON value): grouped digits if it is an integer."""
+    return group_digits(v) if isinstance(v, int) and not isinstance(v, bool) else esc(v)
 
 
 def _file_details(imp: dict[str, Any] | None) -> str:
@@ -893,9 +898,9 @@ def _file_details(imp: dict[str, Any] | None) -> str:
     if imp.get("format"):
         parts.append(esc(imp["format"]))
     if imp.get("lines_read") is not None:
-        parts.append(f"{esc(imp['lines_read'])} lines read, {esc(imp.get('lines_used', '—'))} used")
+        parts.append(f"{_count(imp['lines_read'])} lines read, {_count(imp.get('lines_used', '—'))} used")
     if imp.get("size_bytes") is not None:
-        parts.append(f"{esc(imp['size_bytes'])} bytes")
+        parts.append(f"{_count(imp['size_bytes'])} bytes")
     return ", ".join(parts)
 
 

@@ -34,7 +34,7 @@ from PySide6.QtGui import (
 )
 
 #: Characters the protocol prints; a font family is chosen that has all of them.
-REQUIRED_GLYPHS = "σφ≤≥°²√±−·×\u0302\u0303\u0304′″"
+REQUIRED_GLYPHS = "σφ≤≥°²√±−·×\u0302\u0303\u0304′″\u202f"  # U+202F: the thousands separator
 SANS_CANDIDATES = ("DejaVu Sans", "Noto Sans", "Liberation Sans", "Segoe UI", "Arial", "Helvetica")
 NARROW_CANDIDATES = ("DejaVu Sans Condensed", "Liberation Sans Narrow", "Arial Narrow", "Noto Sans Condensed")
 SYMBOL_CANDIDATES = (

@@ -45,6 +45,7 @@ from PySide6.QtWidgets import (
 )
 
 from .._version import __version__
+from ..analysis.units import group_digits
 from ..io.project import SUFFIX, TrialMeta
 from ..report.protocol import PAGE_SIZES, ProtocolInfo
 from .workers import Progress, TaskRunner
@@ -198,7 +199,7 @@ def _fmt(v: Any, digits: int = 4) -> str:
     if isinstance(v, bool) or v is None:
         return "—" if v is None else ("yes" if v else "no")
     if isinstance(v, int):
-        return f"{v:,}".replace(",", " ")
+        return group_digits(v)
     if isinstance(v, float):
         if not math.isfinite(v):
             return str(v)

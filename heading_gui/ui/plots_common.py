@@ -19,6 +19,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtGui
 
+from ..analysis import units
 from ..analysis.results import Verdict
 from ..analysis.units import SYMBOL
 
@@ -127,10 +128,8 @@ def fmt_value(v: float, unit: str = "", digits: int = 4) -> str:
 
 
 def fmt_count(n: float) -> str:
-    """Counts with thin thousands separators ("4 320 000"), fractional allowances with one decimal."""
-    if float(n).is_integer():
-        return f"{int(n):,}".replace(",", "\u2009")
-    return f"{n:,.1f}".replace(",", "\u2009")
+    """Counts as everywhere else: the application's one thousands separator ("4 320 000")."""
+    return units.fmt_count(n)
 
 
 # --- time ---------------------------------------------------------------------------------------
