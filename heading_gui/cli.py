@@ -78,6 +78,11 @@ def build_parser() -> dict[str, argparse.ArgumentParser]:
     _add_input_options(analyze)
     _add_settings_options(analyze)
     analyze.add_argument("--json", metavar="PATH|-", help="write the results as JSON ('-' for stdout)")
+    analyze.add_argument(
+        "--table",
+        metavar="PATH",
+        help="write the results table as .csv or .xlsx (by the suffix), with the norms and settings used",
+    )
 
     demo = argparse.ArgumentParser(prog="heading-gui demo-data", description="Write the demo trial.")
     demo.add_argument("outdir", help="folder to write the demo runs into")
@@ -197,14 +202,21 @@ def format_import_report(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _width(text: str) -> int:
+    """Terminal columns of a cell: combining marks (the bar of x̄, the tilde of D̃x) take none."""
+    import unicodedata
+
+    return sum(1 for ch in text if not unicodedata.combining(ch))
+
+
 def format_table(result: Any) -> str:
     from .analysis.method import fmt
-    from .analysis.units import unit_label, with_unit
+    from .analysis.table import KEYS, TEXTS, table_cells
+    from .analysis.units import with_unit
 
     def wu(text: str) -> str:
         return with_unit(text, result.settings.units)
 
-    u1, u2 = unit_label(result.settings.units), unit_label(result.settings.units, 2)
     s = result.settings
     e = s.effective()
     out = [
@@ -214,65 +226,17 @@ def format_table(result: Any) -> str:
         + f", σ_ref,max = {wu(fmt(e.sigma_ref_max, 6))}, σ_ref = {wu(fmt(e.sigma_ref, 6))}",
         "",
     ]
-    head = (
-        "run",
-        "n",
-        f"x̄ [{u1}]",
-        f"D̃x [{u2}]",
-        f"σ̂_TS [{u1}]",
-        "n+",
-        "n++",
-        "allowed",
-        "K*",
-        "K**",
-        "(5)",
-        "(6)",
-        "verdict",
-        f"conf. limits [{u1}]",
-    )
-    rows = [head]
-    for r in result.runs:
-        c5, c6, cl = r.criterion5, r.criterion6, r.confidence_limits
-        rows.append(
-            (
-                r.name,
-                str(r.n),
-                fmt(r.mean, 5),
-                fmt(r.variance, 5),
-                fmt(r.sigma_ts, 5),
-                str(c6.n_plus),
-                str(c6.n_plus_plus),
-                fmt(c6.allowed, 5),
-                f"{c6.k_star:.4f}",
-                f"{c6.k_star_star:.4f}",
-                c5.verdict.value,
-                c6.verdict.value,
-                r.verdict.label,
-                f"[{fmt(cl.low, 5)}, {fmt(cl.up, 5)}]",
-            )
-        )
-    w = result.worst
-    rows.append(
-        (
-            "worst",
-            "",
-            "",
-            fmt(w.variance, 5),
-            fmt(w.sigma_ts, 5),
-            "",
-            "",
-            "",
-            "",
-            "",
-            "",
-            "",
-            w.verdict.label,
-            f"[{fmt(w.low, 5)}, {fmt(w.up, 5)}]",
-        )
-    )
-    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
+    # The table: the frame's cells, formatted as the window shows them (text left, numbers right).
+    frame = result.to_frame()
+    rows = [list(frame.columns), *table_cells(frame)]
+    widths = [max(_width(row[i]) for row in rows) for i in range(len(KEYS))]
     for row in rows:
-        out.append("  ".join(c.ljust(widths[i]) for i, c in enumerate(row)).rstrip())
+        cells = []
+        for i, c in enumerate(row):
+            pad = " " * (widths[i] - _width(c))
+            cells.append(c + pad if KEYS[i] in TEXTS else pad + c)
+        out.append("  ".join(cells).rstrip())
+    w = result.worst
     out += [
         "",
         f"bands: L* = ±{wu(fmt(result.runs[0].criterion6.limit_star, 6))}, "
@@ -291,9 +255,20 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from .analysis import analyze_trial
     from .atomic import write_text_atomic
 
+    if args.table:
+        from .analysis.table import table_format
+
+        try:
+            table_format(args.table)  # a wrong suffix is said before the analysis, not after
+        except ValueError as e:
+            raise CliError(f"--table {e}") from None
     runs, base = _load_runs(args)
     settings = settings_from_args(args, base)
     result = analyze_trial(runs, settings)
+    if args.table:
+        from .analysis.table import write_table
+
+        write_table(result.to_frame(), args.table)
     if args.json:
         text = json.dumps(result.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
         if args.json == "-":

@@ -235,3 +235,107 @@ def test_demo_data_writes_a_trial(tmp_path, capsys):
 
     for name in ("run1.csv", "run2.csv", "run3.csv"):
         assert (out / name).read_bytes() == (demo_dir() / name).read_bytes()
+
+
+# --- --table ------------------------------------------------------------------------------------
+
+TABLE_ARGS = ["--sigma-max", "0.1", "--sigma-ref-max", "0.08", "--m", "0.7", "--trim-start", "900"]
+
+
+def _flat(d, prefix=""):
+    for k, v in d.items():
+        if isinstance(v, dict):
+            yield from _flat(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
+def _table_equals_json(table, d, rel=0.0):
+    """The table's rows against the JSON of the same analyze call (rel: the xlsx's 16 digits)."""
+
+    def same(a, b):
+        return a == (b if rel == 0 else pytest.approx(b, rel=rel, abs=0))
+
+    assert table["Run"].tolist() == [r["name"] for r in d["runs"]] + ["worst case"]
+    for (_, row), r in zip(table.iterrows(), d["runs"], strict=False):
+        c6, cl = r["criterion6"], r["confidence_limits"]
+        assert row["n"] == r["n"] and row["n+"] == c6["n_plus"] and row["n++"] == c6["n_plus_plus"]
+        for col, value in (
+            ("x̄ [°]", r["mean"]),
+            ("D̃x [°²]", r["variance"]),
+            ("σ̂_TS [°]", r["sigma_ts"]),
+            ("allowed", c6["allowed"]),
+            ("K*", c6["k_star"]),
+            ("K**", c6["k_star_star"]),
+            ("low (7) [°]", cl["low"]),
+            ("up (7) [°]", cl["up"]),
+        ):
+            assert same(row[col], value), (r["name"], col, row[col], value)
+        assert (row["(5)"], row["(6)"], row["Verdict"]) == (
+            r["criterion5"]["verdict"],
+            c6["verdict"],
+            r["verdict"],
+        )
+    w = table.iloc[-1]
+    assert same(w["D̃x [°²]"], d["worst"]["variance"]) and same(w["σ̂_TS [°]"], d["worst"]["sigma_ts"])
+    assert same(w["low (7) [°]"], d["worst"]["confidence_limits"]["low"]) and w["Verdict"] == "bad"
+
+
+def _items_equal_json(items, d, rel=0.0):
+    """The norms and settings recorded with the table are those of the JSON."""
+    settings = dict(_flat(d["settings"]))
+    for key, value in settings.items():
+        got = items[f"settings.{key}"]
+        if value is None:
+            assert got is None or got == "" or got != got, key  # an empty cell
+        elif isinstance(value, bool):
+            assert str(got) == str(value), key
+        elif isinstance(value, float):
+            assert float(got) == pytest.approx(value, rel=rel, abs=0), key
+        else:
+            assert str(got) == str(value), key
+    assert items["settings_sha256"] == d["settings_sha256"]
+    assert items["software.version"] == d["software"]["version"]
+
+
+def test_analyze_table_xlsx_has_the_runs_the_worst_case_and_the_norms(demo, tmp_path, capsys):
+    import pandas as pd
+
+    files = [str(demo / f"run{i}.csv") for i in (1, 2, 3)]
+    out, js = tmp_path / "out.xlsx", tmp_path / "r.json"
+    assert main(["analyze", *files, *TABLE_ARGS, "--table", str(out), "--json", str(js)]) == 0
+    assert "worst case" in capsys.readouterr().out  # the text table is still printed
+    d = json.loads(js.read_text())
+    sheets = pd.read_excel(out, sheet_name=None, engine="openpyxl")
+    assert list(sheets) == ["Results", "Norms and settings"]
+    _table_equals_json(sheets["Results"], d, rel=1e-15)  # openpyxl writes 16 significant digits
+    meta = sheets["Norms and settings"]
+    items = {k: (None if v != v else v) for k, v in zip(meta["Item"], meta["Value"], strict=True)}
+    _items_equal_json(items, d, rel=1e-15)
+    shas = set(meta.loc[meta["Item"] == "input.sha256", "Value"])
+    assert shas == {r["sha256"] for r in d["runs"]}
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp file left
+
+
+def test_analyze_table_csv_is_the_same_table_with_the_settings_in_a_header_block(demo, tmp_path, capsys):
+    import csv
+
+    import pandas as pd
+
+    files = [str(demo / f"run{i}.csv") for i in (1, 2, 3)]
+    out = tmp_path / "out.csv"
+    assert main(["analyze", *files, *TABLE_ARGS, "--table", str(out), "--json", "-"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    _table_equals_json(pd.read_csv(out, comment="#"), d)  # every digit
+    block = [r for r in csv.reader(out.read_text(encoding="utf-8-sig").splitlines()) if r[0].startswith("#")]
+    items = {r[0][2:]: (r[1] or None) for r in block[2:]}
+    _items_equal_json(items, d)
+
+
+def test_analyze_table_wrong_suffix_is_exit_2_before_the_analysis(demo, tmp_path, capsys):
+    out = tmp_path / "out.ods"
+    code = main(["analyze", str(demo / "run1.csv"), *TABLE_ARGS, "--table", str(out)])
+    assert code == 2
+    captured = capsys.readouterr()
+    assert "out.ods" in captured.err and ".csv or .xlsx" in captured.err and captured.out == ""
+    assert not out.exists()

@@ -115,7 +115,12 @@ def cell(w, row: int, col: int) -> str:
 
 
 def as_float(text: str) -> float:
-    return float(text.replace("\u2212", "-"))
+    return float(text.replace("\u2212", "-").replace("\u202f", ""))
+
+
+def as_int(text: str) -> int:
+    """A count on screen: thousands apart by U+202F, the application's one separator."""
+    return int(text.replace("\u202f", ""))
 
 
 def type_into(qtbot, edit: QLineEdit, text: str) -> None:
@@ -130,12 +135,12 @@ def assert_table_matches(w, expected) -> None:
     assert w.results_panel.table.rowCount() == len(expected.runs) + 1
     for i, r in enumerate(expected.runs):
         assert cell(w, i, 0) == r.name
-        assert int(cell(w, i, 1).replace("\u202f", "")) == r.n
+        assert as_int(cell(w, i, 1)) == r.n
         assert as_float(cell(w, i, 2)) == pytest.approx(r.mean, rel=1e-3, abs=1e-12)
         assert as_float(cell(w, i, 3)) == pytest.approx(r.variance, rel=1e-3)
         assert as_float(cell(w, i, 4)) == pytest.approx(r.sigma_ts, rel=1e-3, abs=1e-12)
-        assert int(cell(w, i, 5)) == r.criterion6.n_plus
-        assert int(cell(w, i, 6)) == r.criterion6.n_plus_plus
+        assert as_int(cell(w, i, 5)) == r.criterion6.n_plus
+        assert as_int(cell(w, i, 6)) == r.criterion6.n_plus_plus
         assert as_float(cell(w, i, 7)) == pytest.approx(r.criterion6.allowed, rel=1e-3)
         assert as_float(cell(w, i, 8)) == pytest.approx(r.criterion6.k_star, rel=1e-3)
         assert as_float(cell(w, i, 9)) == pytest.approx(r.criterion6.k_star_star, rel=1e-3)
@@ -537,20 +542,83 @@ def test_copy_table_and_export_csv(qtbot, demo, tmp_path):
     head = lines[0].split("\t")
     assert head[3] == "D̃x [°²]"
     expected = analyze_trial(trial_runs(w), demo_settings())
-    run2 = lines[2].split("\t")
-    assert run2[0] == "run2" and float(run2[2]) == pytest.approx(expected.run("run2").mean, rel=1e-3)
+    # Every digit of the result (the frame's), ASCII minus signs, no thousands separators.
+    for line, exp in zip(lines[1:4], expected.runs, strict=True):
+        cells = line.split("\t")
+        assert cells[0] == exp.name and int(cells[1]) == exp.n
+        assert float(cells[2]) == exp.mean and float(cells[3]) == exp.variance
+        assert int(cells[6]) == exp.criterion6.n_plus_plus and cells[12] == exp.verdict.value
+        assert float(cells[13]) == exp.confidence_limits.low
+    worst = lines[4].split("\t")
+    assert worst[0] == "worst case" and float(worst[14]) == expected.worst.up and worst[1] == ""
     out = w.export_csv(tmp_path / "results.csv")
     assert out == tmp_path / "results.csv"
-    rows = list(csv.DictReader(open(out, encoding="utf-8")))
-    assert [r["run"] for r in rows] == ["run1", "run2", "run3", "worst"]
+    raw = out.read_text(encoding="utf-8-sig")
+    # The norms and settings used, in '#' lines above the table.
+    block = [row for row in csv.reader(raw.splitlines()) if row and row[0].startswith("#")]
+    meta = {row[0][2:]: row[1] for row in block[2:]}  # after the title and the "# item,value,..." line
+    assert float(meta["settings.norms.sigma_max"]) == 0.1 and float(meta["settings.m"]) == 0.7
+    assert meta["settings_sha256"] == expected.settings.digest()
+    rows = list(csv.DictReader(line for line in raw.splitlines() if not line.startswith("#")))
+    assert [r["Run"] for r in rows] == ["run1", "run2", "run3", "worst case"]
     for r, exp in zip(rows, expected.runs, strict=False):
-        assert float(r["variance_deg2"]) == exp.variance  # full precision in the file
-        assert int(r["n_plus_plus"]) == exp.criterion6.n_plus_plus
-        assert r["verdict"] == exp.verdict.value
-    assert float(rows[3]["limit_up_deg"]) == expected.worst.up
+        assert float(r["D̃x [°²]"]) == exp.variance  # full precision in the file
+        assert int(r["n++"]) == exp.criterion6.n_plus_plus
+        assert r["Verdict"] == exp.verdict.value
+    assert float(rows[3]["up (7) [°]"]) == expected.worst.up
     assert not list(tmp_path.glob(".results.csv.*"))  # no temp file left behind
     png = w.save_png(tmp_path / "plot.png")
     assert png is not None and png.stat().st_size > 1000
+
+
+def test_copied_table_is_the_frame_and_the_screen_is_the_command_line_table(qtbot, demo):
+    import io
+
+    import pandas as pd
+
+    from heading_gui.cli import format_table
+
+    w = demo
+    w.act_copy.trigger()
+    frame = w.result.to_frame()
+    pasted = pd.read_csv(io.StringIO(QGuiApplication.clipboard().text()), sep="\t")
+    assert list(pasted.columns) == list(frame.columns)
+    pd.testing.assert_frame_equal(pasted, frame, check_dtype=False)
+    # The window's cells are the command line's, string for string, row by row.
+    shown = [[cell(w, i, j) for j in range(15)] for i in range(w.results_panel.table.rowCount())]
+    heads = [w.results_panel.table.horizontalHeaderItem(j).text() for j in range(15)]
+    lines = format_table(w.result).split("\n")
+    start = next(i for i, line in enumerate(lines) if line.startswith("Run "))
+    for line, row in zip(lines[start:], [heads, *shown], strict=False):
+        at = 0
+        for text in row:
+            found = line.find(text, at)
+            assert found >= 0, (text, line)
+            at = found + len(text)
+    assert shown[3][0] == "worst case" and shown[0][1] == "27\u202f000"  # 27 000: U+202F apart
+    assert len(lines) > start + len(shown)
+
+
+def test_export_excel_from_the_menu(qtbot, demo, tmp_path, calls):
+    import pandas as pd
+
+    w = demo
+    assert w.act_xlsx in w.menuBar().actions()[0].menu().actions() and w.act_xlsx.isEnabled()
+    calls.save_path = str(tmp_path / "trial results")  # typed without the suffix
+    w.act_xlsx.trigger()
+    out = tmp_path / "trial results.xlsx"
+    sheets = pd.read_excel(out, sheet_name=None, engine="openpyxl")
+    assert list(sheets) == ["Results", "Norms and settings"]
+    expected = analyze_trial(trial_runs(w), demo_settings())
+    table = sheets["Results"]
+    assert table["Run"].tolist() == ["run1", "run2", "run3", "worst case"]
+    # openpyxl writes numbers with 16 significant digits (the CSV and the JSON: every digit).
+    sigma = [r.sigma_ts for r in expected.runs] + [expected.worst.sigma_ts]
+    assert table["σ̂_TS [°]"].tolist() == pytest.approx(sigma, rel=1e-15, abs=0)
+    meta = sheets["Norms and settings"]
+    items = dict(zip(meta["Item"], meta["Value"], strict=True))
+    assert items["settings.norms.sigma_ref_max"] == 0.08 and items["settings.variant"] == "C"
+    assert not calls.errors and not list(tmp_path.glob(".*.tmp"))
 
 
 def test_protocol_actions_disabled_with_a_reason(window):

@@ -8,9 +8,12 @@ import enum
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 class Verdict(enum.StrEnum):
@@ -25,6 +28,12 @@ class Verdict(enum.StrEnum):
     @property
     def label(self) -> str:
         return self.value.upper()
+
+    @property
+    def badge(self) -> str:
+        """'✓ GOOD', '? UNDECIDED', '✗ BAD': a mark as well as the word (and the window's colour), so
+        the verdict reads in black and white and for colour-blind readers."""
+        return {"good": "✓", "undecided": "?", "bad": "✗"}[self.value] + " " + self.label
 
     @staticmethod
     def worst(verdicts: list[Verdict] | tuple[Verdict, ...]) -> Verdict:
@@ -205,6 +214,21 @@ class TrialResult:
             if r.name == name:
                 return r
         raise KeyError(name)
+
+    def to_frame(self, units: str | None = None) -> pd.DataFrame:
+        """The results table: one row per run, then the worst case (its "Run" cell "worst case").
+
+        Columns, in this order: Run, n, x̄, D̃x, σ̂_TS, n+, n++, allowed, K*, K**, the verdicts of
+        (5) and (6), the run's Verdict ("good", "undecided", "bad"), the limits (7) low and up;
+        angle columns carry their unit in the name ("x̄ [°]", "D̃x [°²]"). Every value at full
+        precision, in `units` (default: the result's own). ``attrs`` holds what the table was made
+        with: units, norms (as the criteria used them), limit_star/limit_star_star, pooled_mean,
+        verdict, settings (as in the JSON), settings_sha256, software, and the inputs (run, path,
+        sha256). Imports pandas on first use.
+        """
+        from .table import trial_frame
+
+        return trial_frame(self, units)
 
     def to_dict(self) -> dict[str, Any]:
         worst = _plain(self.worst)

@@ -225,6 +225,7 @@ class MainWindow(QMainWindow):
         sp.view_range_provider = self._zoomed_range
         res.save_png_requested.connect(self.save_png)
         res.export_csv_requested.connect(self.export_csv)
+        res.export_xlsx_requested.connect(self.export_xlsx)
         res.run_activated.connect(rp.select)
 
     def _action(
@@ -288,7 +289,18 @@ class MainWindow(QMainWindow):
             "Ship, sensors and serial numbers, operator, place and latitude",
         )
         self.act_csv = self._action(
-            "&Export results CSV…", self.export_csv, "Ctrl+E", None, "Save the results table as CSV"
+            "&Export results CSV…",
+            self.export_csv,
+            "Ctrl+E",
+            None,
+            "Save the results table as CSV, with the norms and settings used",
+        )
+        self.act_xlsx = self._action(
+            "Export results E&xcel…",
+            self.export_xlsx,
+            None,
+            None,
+            "Save the results table as an Excel workbook; a second sheet holds the norms and settings",
         )
         self.act_png = self._action(
             "Save plot &PNG…", self.save_png, "Ctrl+Shift+P", None, "Save the plot on screen as a PNG picture"
@@ -364,7 +376,7 @@ class MainWindow(QMainWindow):
         for a in (self.act_add, self.act_meta):
             m.addAction(a)
         m.addSeparator()
-        for a in (self.act_csv, self.act_png, self.act_pdf, self.act_print):
+        for a in (self.act_csv, self.act_xlsx, self.act_png, self.act_pdf, self.act_print):
             m.addAction(a)
         m.addSeparator()
         m.addAction(self.act_quit)
@@ -897,7 +909,8 @@ class MainWindow(QMainWindow):
                     info.verdict = None
             rows.append(info)
         self.runs_panel.set_rows(rows)
-        self.act_csv.setEnabled(self.result is not None)
+        for a in (self.act_csv, self.act_xlsx):
+            a.setEnabled(self.result is not None)
         self._update_protocol_actions()
 
     @Slot(str, bool)
@@ -1059,7 +1072,8 @@ class MainWindow(QMainWindow):
             self.results_panel.set_stale(None)
         self.settings_panel.set_derived(result)
         self.runs_panel.set_verdicts({r.name: r.verdict for r in result.runs} if result else {})
-        self.act_csv.setEnabled(result is not None)
+        for a in (self.act_csv, self.act_xlsx):
+            a.setEnabled(result is not None)
         self._update_protocol_actions()
         # The plots in their own event: redrawing a multi-million-sample run costs the GUI thread
         # about 0.1 s, and must not add to the table update in one long freeze.
@@ -1145,6 +1159,16 @@ class MainWindow(QMainWindow):
 
     @Slot()
     def export_csv(self, path: str | os.PathLike[str] | None = None) -> Path | None:
+        return self._export_table(path, "CSV", "CSV files (*.csv)", ".csv")
+
+    @Slot()
+    def export_xlsx(self, path: str | os.PathLike[str] | None = None) -> Path | None:
+        return self._export_table(path, "Excel workbook", "Excel workbooks (*.xlsx)", ".xlsx")
+
+    def _export_table(
+        self, path: str | os.PathLike[str] | None, what: str, file_filter: str, suffix: str
+    ) -> Path | None:
+        """The results table (the result's frame, with the norms and settings) to a file."""
         if self.result is None:
             return None
         if path is None or isinstance(path, bool):
@@ -1154,14 +1178,17 @@ class MainWindow(QMainWindow):
                 else Path.home() / "trial"
             )
             path = dialogs.get_save_path(
-                self, "Export the results as CSV", f"{base}-results.csv", "CSV files (*.csv)"
+                self, f"Export the results as {what}", f"{base}-results{suffix}", file_filter
             )
             if not path:
                 return None
+            if Path(path).suffix.lower() != suffix:
+                path = f"{path}{suffix}"  # the format is the menu's, whatever name was typed
         try:
-            out = self.results_panel.write_csv(path)
-        except OSError as e:
-            self._error("Cannot write the CSV file", f"{path}: {e.strerror or e}", traceback.format_exc())
+            out = self.results_panel.write_table(path)
+        except (OSError, ValueError) as e:
+            msg = f"{path}: {e.strerror or e}" if isinstance(e, OSError) else str(e)
+            self._error(f"Cannot write the {what} file", msg, traceback.format_exc())
             return None
         self.statusBar().showMessage(f"Wrote {out}", 5000)
         return out

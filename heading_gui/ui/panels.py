@@ -1,14 +1,14 @@
 """The three docked panels: runs, settings (norms and method), results.
 
 No statistics here: the settings panel builds a ``Settings`` (its validation names the bad field)
-and the results panel formats the numbers of the ``TrialResult`` it is given.
+and the results panel shows the ``TrialResult``'s frame (``to_frame()``), cell by cell as
+``analysis.table.table_cells`` formats it for the command line too; Copy and the exports write
+that same frame.
 """
 
 from __future__ import annotations
 
-import csv
 import html
-import io
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -47,8 +47,7 @@ from PySide6.QtWidgets import (
 
 from ..analysis import Norms, Run, Settings, SettingsError, TrialResult, Verdict
 from ..analysis.settings import DETRENDS, VARIANTS
-from ..analysis.units import PER_DEGREE, SYMBOL
-from ..atomic import write_text_atomic
+from ..analysis.units import PER_DEGREE, SYMBOL, format_number, group_digits
 from .dialogs import INVALID_STYLE, parse_latitude, parse_number
 
 # Verdict colours: the Okabe-Ito colours of the plots (colour-blind safe), a light tint for table
@@ -56,8 +55,6 @@ from .dialogs import INVALID_STYLE, parse_latitude, parse_number
 VERDICT_COLOR = {Verdict.GOOD: "#009E73", Verdict.UNDECIDED: "#E69F00", Verdict.BAD: "#D55E00"}
 VERDICT_TINT = {Verdict.GOOD: "#bfe9dc", Verdict.UNDECIDED: "#fbe3b0", Verdict.BAD: "#f5cdb0"}
 VERDICT_TEXT = {Verdict.GOOD: "#ffffff", Verdict.UNDECIDED: "#000000", Verdict.BAD: "#ffffff"}
-# A mark as well as the colour, so the badge reads in black and white and for colour-blind readers.
-VERDICT_MARK = {Verdict.GOOD: "✓", Verdict.UNDECIDED: "?", Verdict.BAD: "✗"}
 
 UNIT_NAMES = {
     "deg": "degrees (°)",
@@ -76,29 +73,12 @@ P_PRESETS = ("0.95", "0.99", "0.997")
 
 
 def badge(v: Verdict) -> str:
-    return f"{VERDICT_MARK[v]} {v.label}"
+    return v.badge
 
 
-def num(v: float | None, digits: int = 4) -> str:
-    """A result number for the screen: `digits` significant digits, no exponent for usual sizes."""
-    if v is None:
-        return "—"
-    v = float(v)
-    if not math.isfinite(v):
-        return "∞" if v > 0 else ("−∞" if v < 0 else "—")
-    if v == 0:
-        return "0"
-    s = f"{v:.{digits}g}"
-    return s.replace("-", "−")
-
-
-def group(n: int) -> str:
-    """4 320 000: thin (narrow no-break) spaces as thousands separators, as SI writes them."""
-    return f"{int(n):,}".replace(",", "\u202f")
-
-
-def count(v: float) -> str:
-    return f"{int(v)}" if float(v).is_integer() else f"{v:.1f}"
+# The one number format of the analysis (also the command line's table) and its thousands separator.
+num = format_number
+group = group_digits
 
 
 def unit_sym(unit: str) -> str:
@@ -855,11 +835,13 @@ class ResultsPanel(QWidget):
 
     save_png_requested = Signal()
     export_csv_requested = Signal()
+    export_xlsx_requested = Signal()
     run_activated = Signal(str)
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.result: TrialResult | None = None
+        self.frame: Any = None  # result.to_frame(), what the table shows and the exports write
         self._diagnostics_first: str | None = None
         self.verdict_label = QLabel("—")
         self.verdict_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
@@ -893,11 +875,18 @@ class ResultsPanel(QWidget):
         self.csv_button = QPushButton(
             st.standardIcon(QStyle.StandardPixmap.SP_DialogSaveButton), "Export CSV…"
         )
-        self.csv_button.setToolTip("Save the results table as a CSV file")
+        self.csv_button.setToolTip("Save the results table as a CSV file (with the norms and settings used)")
+        self.xlsx_button = QPushButton(
+            st.standardIcon(QStyle.StandardPixmap.SP_DialogSaveButton), "Export Excel…"
+        )
+        self.xlsx_button.setToolTip(
+            "Save the results table as an Excel workbook (.xlsx; a second sheet holds the norms and settings)"
+        )
         self.png_button = QPushButton(st.standardIcon(QStyle.StandardPixmap.SP_DesktopIcon), "Save plot PNG…")
         self.png_button.setToolTip("Save the plot on screen as a PNG picture")
         self.copy_button.clicked.connect(self.copy_table)
         self.csv_button.clicked.connect(self.export_csv_requested)
+        self.xlsx_button.clicked.connect(self.export_xlsx_requested)
         self.png_button.clicked.connect(self.save_png_requested)
 
         self.table = QTableWidget(0, 0)
@@ -919,10 +908,11 @@ class ResultsPanel(QWidget):
         text.addWidget(self.reason_label, 1)
         text.addWidget(self.stale_label)
         head.addLayout(text, 1)
-        btns = QVBoxLayout()
-        for b in (self.copy_button, self.csv_button, self.png_button):
-            btns.addWidget(b)
-        btns.addStretch(1)
+        # Two by two: a fourth button in the column would make the head taller than the verdict box.
+        btns = QGridLayout()
+        for i, b in enumerate((self.copy_button, self.png_button, self.csv_button, self.xlsx_button)):
+            btns.addWidget(b, i % 2, i // 2)
+        btns.setRowStretch(2, 1)
         head.addLayout(btns)
         # Table above the diagnostics: the table needs the full width for its 15 columns.
         self.split = QSplitter(Qt.Orientation.Vertical)
@@ -938,26 +928,12 @@ class ResultsPanel(QWidget):
         self._set_headers("deg")
         self.set_result(None)
 
-    # columns: (header, tooltip); units filled in from the result
-    def headers(self, unit: str) -> list[str]:
-        u, u2 = unit_sym(unit), unit_sq(unit)
-        return [
-            "Run",
-            "n",
-            f"x̄ [{u}]",
-            f"D̃x [{u2}]",
-            f"σ̂_TS [{u}]",
-            "n+",
-            "n++",
-            "allowed",
-            "K*",
-            "K**",
-            "(5)",
-            "(6)",
-            "Verdict",
-            f"low (7) [{u}]",
-            f"up (7) [{u}]",
-        ]
+    # The columns are the result frame's (heading_gui.analysis.table), headers included.
+    @staticmethod
+    def headers(unit: str) -> list[str]:
+        from ..analysis.table import headers
+
+        return headers(unit)
 
     TOOLTIPS = (
         "Run name",
@@ -976,6 +952,8 @@ class ResultsPanel(QWidget):
         "Lower confidence limit (7) of the TS total error",
         "Upper confidence limit (7) of the TS total error",
     )
+
+    VERDICT_KEYS = ("criterion5", "criterion6", "verdict")
 
     def _set_headers(self, unit: str) -> None:
         heads = self.headers(unit)
@@ -996,16 +974,19 @@ class ResultsPanel(QWidget):
                 "No result yet: add runs (drop files onto the window) to see the verdicts."
             )
             self.diagnostics.setHtml("")
-            for b in (self.copy_button, self.csv_button):
+            self.frame = None
+            for b in (self.copy_button, self.csv_button, self.xlsx_button):
                 b.setEnabled(False)
             return
-        for b in (self.copy_button, self.csv_button):
+        from ..analysis.table import KEYS, table_cells
+
+        for b in (self.copy_button, self.csv_button, self.xlsx_button):
             b.setEnabled(True)
+        self.frame = frame = result.to_frame()
         self._set_headers(result.settings.units)
-        rows = self.rows(result)
-        verdicts = [r.verdict for r in result.runs] + [result.worst.verdict]
-        c5s = [r.criterion5.verdict for r in result.runs] + [None]
-        c6s = [r.criterion6.verdict for r in result.runs] + [None]
+        rows = table_cells(frame)
+        # The verdict columns' values ("good", ...; missing in the worst row) choose the tints.
+        verdict_cols = {j: frame.iloc[:, j].tolist() for j, k in enumerate(KEYS) if k in self.VERDICT_KEYS}
         self.table.setRowCount(len(rows))
         bold = QFont(self.table.font())
         bold.setBold(True)
@@ -1014,10 +995,11 @@ class ResultsPanel(QWidget):
             for j, text in enumerate(row):
                 it = QTableWidgetItem(text)
                 align = Qt.AlignmentFlag.AlignLeft if j == 0 else Qt.AlignmentFlag.AlignRight
-                if j in (10, 11, 12):
+                if j in verdict_cols:
                     align = Qt.AlignmentFlag.AlignCenter
                 it.setTextAlignment(align | Qt.AlignmentFlag.AlignVCenter)
-                v = {10: c5s[i], 11: c6s[i], 12: verdicts[i]}.get(j)
+                value = verdict_cols[j][i] if j in verdict_cols else None
+                v = Verdict(value) if isinstance(value, str) else None
                 if v is not None:
                     it.setBackground(QColor(VERDICT_TINT[v]))
                     it.setForeground(QColor("#000000"))
@@ -1071,152 +1053,31 @@ class ResultsPanel(QWidget):
         self.stale_label.setText(message or "")
         self.stale_label.setVisible(bool(message))
 
-    @staticmethod
-    def rows(result: TrialResult) -> list[list[str]]:
-        """The table's cells as shown: the result's numbers, formatted."""
-        out = []
-        for r in result.runs:
-            c5, c6, cl = r.criterion5, r.criterion6, r.confidence_limits
-            out.append(
-                [
-                    r.name,
-                    group(r.n),
-                    num(r.mean),
-                    num(r.variance),
-                    num(r.sigma_ts),
-                    str(c6.n_plus),
-                    str(c6.n_plus_plus),
-                    count(c6.allowed),
-                    num(c6.k_star),
-                    num(c6.k_star_star),
-                    c5.verdict.value,
-                    c6.verdict.value,
-                    badge(r.verdict),
-                    num(cl.low),
-                    num(cl.up),
-                ]
-            )
-        w = result.worst
-        out.append(
-            [
-                "worst case",
-                "",
-                "",
-                num(w.variance),
-                num(w.sigma_ts),
-                "",
-                "",
-                "",
-                "",
-                "",
-                "",
-                "",
-                badge(w.verdict),
-                num(w.low),
-                num(w.up),
-            ]
-        )
-        return out
+    def rows(self) -> list[list[str]]:
+        """The table's cells as shown: the result frame's, formatted as on the command line."""
+        from ..analysis.table import table_cells
+
+        return [] if self.frame is None else table_cells(self.frame)
 
     def table_text(self) -> str:
-        """Tab-separated, header included: pastes into a spreadsheet as cells."""
-        if self.result is None:
-            return ""
-        lines = ["\t".join(self.headers(self.result.settings.units))]
-        # ASCII minus signs: spreadsheets do not read "−0.05" (U+2212) as a number.
-        lines += [
-            "\t".join(cell.replace("\u2212", "-").replace("\u202f", "") for cell in row)
-            for row in self.rows(self.result)
-        ]
-        return "\n".join(lines) + "\n"
+        """The result frame tab-separated, header included, every digit: pastes into a spreadsheet
+        as cells (no thousands separators, ASCII minus signs)."""
+        from ..analysis.table import tsv_text
+
+        return "" if self.frame is None else tsv_text(self.frame)
 
     @Slot()
     def copy_table(self) -> None:
         QGuiApplication.clipboard().setText(self.table_text())
 
-    def csv_text(self) -> str:
-        """Full-precision numbers (repr) for the CSV, so nothing is lost to the screen rounding."""
-        result = self.result
-        if result is None:
-            return ""
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        unit = result.settings.units
-        w.writerow(
-            [
-                "run",
-                "n",
-                f"mean_{unit}",
-                f"variance_{unit}2",
-                f"sigma_ts_{unit}",
-                "n_plus",
-                "n_plus_plus",
-                "allowed",
-                "k_star",
-                "k_star_star",
-                "criterion5",
-                "criterion6",
-                "verdict",
-                f"limit_low_{unit}",
-                f"limit_up_{unit}",
-                f"limit_star_{unit}",
-                f"limit_star_star_{unit}",
-                f"center_{unit}",
-            ]
-        )
-        for r in result.runs:
-            c5, c6, cl = r.criterion5, r.criterion6, r.confidence_limits
-            w.writerow(
-                [
-                    r.name,
-                    r.n,
-                    repr(r.mean),
-                    repr(r.variance),
-                    repr(r.sigma_ts),
-                    c6.n_plus,
-                    c6.n_plus_plus,
-                    repr(c6.allowed),
-                    repr(c6.k_star),
-                    repr(c6.k_star_star),
-                    c5.verdict.value,
-                    c6.verdict.value,
-                    r.verdict.value,
-                    repr(cl.low),
-                    repr(cl.up),
-                    repr(c6.limit_star),
-                    repr(c6.limit_star_star),
-                    repr(c6.center),
-                ]
-            )
-        wc = result.worst
-        w.writerow(
-            [
-                "worst",
-                "",
-                "",
-                repr(wc.variance),
-                repr(wc.sigma_ts),
-                "",
-                "",
-                "",
-                "",
-                "",
-                "",
-                "",
-                wc.verdict.value,
-                repr(wc.low),
-                repr(wc.up),
-                "",
-                "",
-                "",
-            ]
-        )
-        return buf.getvalue()
+    def write_table(self, path: str | Path) -> Path:
+        """The result frame as .csv or .xlsx (by the suffix), with the norms and settings used;
+        written atomically (temp file + rename)."""
+        from ..analysis.table import write_table
 
-    def write_csv(self, path: str | Path) -> Path:
-        target = Path(path)
-        write_text_atomic(target, self.csv_text())  # temp file + os.replace
-        return target
+        if self.frame is None:
+            raise ValueError("no result to export")
+        return write_table(self.frame, path)
 
     @staticmethod
     def diagnostics_html(result: TrialResult, first: str | None = None) -> str:

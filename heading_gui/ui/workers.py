@@ -247,6 +247,10 @@ class AnalysisRunner(QObject):
 
         def work(progress: Progress) -> TrialResult:
             trial = analyze_trial(req.runs, req.settings)
+            # The results table shows the result's pandas frame: pandas' first import (about 1 s)
+            # happens here, off the GUI thread, not in the table's first update.
+            import pandas  # noqa: F401
+
             from .plots import prepare_plot_data
 
             for r in trial.runs:
