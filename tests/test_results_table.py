@@ -178,7 +178,8 @@ def test_the_one_thousands_separator_and_number_format():
 
 
 def test_csv_reads_back_with_pandas_and_records_the_settings(demo_result, tmp_path):
-    res = replace(demo_result, runs=(replace(demo_result.runs[0], name='run #1, "a"'), *demo_result.runs[1:]))
+    named = replace(demo_result.runs[0], name='# run 1, "a"')  # '#' opens the line: still data
+    res = replace(demo_result, runs=(named, *demo_result.runs[1:]))
     frame = res.to_frame()
     out = tbl.write_table(frame, tmp_path / "t.csv")
     raw = out.read_bytes()

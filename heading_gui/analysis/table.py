@@ -257,7 +257,7 @@ def metadata_rows(frame: pd.DataFrame) -> list[tuple[str, Any, str, str]]:
         ("verdict", a["verdict"], "", "the trial's verdict (the worst run's)"),
     ]
     for f in a.get("inputs", []):
-        rows.append(("input.sha256", f.get("sha256"), "", f"run {f.get('run')}: {f.get('path')}"))
+        rows.append(("input.sha256", f.get("sha256"), "", f"{f.get('run')}: {f.get('path')}"))
     return rows
 
 
