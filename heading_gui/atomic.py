@@ -118,3 +118,8 @@ def atomic_writer(
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
     with atomic_writer(path, "w") as fh:
         fh.write(text)
+
+
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> None:
+    with atomic_writer(path, "wb") as fh:
+        fh.write(data)
