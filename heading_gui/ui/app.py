@@ -3,7 +3,10 @@ exception hook and the main window."""
 
 from __future__ import annotations
 
+import contextlib
+import importlib
 import sys
+import threading
 import traceback
 from types import TracebackType
 from typing import Any
@@ -80,6 +83,24 @@ def install_excepthook() -> Any:
     return previous
 
 
+#: Imported on another core once the window is built: each takes about a second, and the first
+#: analysis (scipy.stats for the normality checks, scipy.optimize for drift fits) and the first
+#: results table (pandas) would otherwise wait for them after the window is shown.
+WARM_UP_MODULES = ("scipy.stats", "scipy.optimize", "pandas")
+
+
+def _warm_up() -> None:
+    for name in WARM_UP_MODULES:
+        with contextlib.suppress(Exception):  # a broken install is reported where the module is used
+            importlib.import_module(name)
+
+
+def start_warm_up() -> threading.Thread:
+    thread = threading.Thread(target=_warm_up, name="heading-gui warm-up", daemon=True)
+    thread.start()
+    return thread
+
+
 def run_gui(files: list[str] | None = None, demo: bool = False) -> int:
     """Entry point of `heading-gui [FILE...] [--demo]`; returns the exit status."""
     app = QApplication.instance()
@@ -90,6 +111,12 @@ def run_gui(files: list[str] | None = None, demo: bool = False) -> int:
     from .mainwindow import open_main_window
 
     holder: dict[str, Any] = {}
+
+    def build() -> None:
+        holder["window"] = open_main_window(list(files or []), demo)
+        # After the window, not before: on two cores the imports would hold the GIL against it.
+        holder["warm_up"] = start_warm_up()
+
     # Build the window once the event loop runs, so that the first paint is not delayed by imports.
-    QTimer.singleShot(0, lambda: holder.setdefault("window", open_main_window(list(files or []), demo)))
+    QTimer.singleShot(0, build)
     return int(app.exec())
