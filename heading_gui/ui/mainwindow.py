@@ -51,6 +51,7 @@ from ..report import protocol as report
 from ..report.protocol import ProtocolInfo, ReportError
 from ..resources import demo_dir, resources_dir
 from . import dialogs, state
+from .guards import install_wheel_guard
 from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel
 from .workers import AnalysisRunner, Progress, TaskRunner
 
@@ -122,6 +123,7 @@ def _summary(loaded: Any) -> tuple[float | None, int, float | None]:
 class MainWindow(QMainWindow):
     def __init__(self, *, restore_layout: bool = True) -> None:
         super().__init__()
+        install_wheel_guard()  # the wheel never edits an unfocused field, in any window or dialog
         self.setWindowIcon(app_icon())
         self.setAcceptDrops(True)
         self.setDockNestingEnabled(True)

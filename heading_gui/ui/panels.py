@@ -49,6 +49,7 @@ from ..analysis import Norms, Run, Settings, SettingsError, TrialResult, Verdict
 from ..analysis.settings import DETRENDS, VARIANTS
 from ..analysis.units import PER_DEGREE, SYMBOL, format_number, group_digits
 from .dialogs import INVALID_STYLE, parse_latitude, parse_number
+from .guards import prefer_click_focus
 
 # Verdict colours: the Okabe-Ito colours of the plots (colour-blind safe), a light tint for table
 # cells so the black word stays readable, the full colour for the large overall label.
@@ -539,6 +540,7 @@ class SettingsPanel(QWidget):
         scroll.setWidgetResizable(True)
         scroll.setFrameShape(QFrame.Shape.NoFrame)
         scroll.setWidget(inner)
+        prefer_click_focus(inner)
         scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
