@@ -133,8 +133,9 @@ def settings_from_args(args: argparse.Namespace, base: Any = None) -> Any:
     return Settings(norms=norms, **given)
 
 
-def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any]:
-    """The runs to analyse, and the project's settings if a project was given."""
+def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str, str]]]:
+    """The runs to analyse, the project's settings if a project was given, and the project's runs the
+    user left out ({"name", "reason"}: the verdict does not cover them, and the JSON says so)."""
     from .io.loader import load_run
 
     inputs = [Path(p) for p in args.inputs]
@@ -158,7 +159,8 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any]:
         base_settings = project.settings
         overrides = {k: v for k, v in opts.items() if v not in (None, False)}
         runs = [lr.run for lr in project.load_runs(**overrides)]
-        return runs, base_settings
+        left_out = [{"name": e.name, "reason": e.left_out_reason} for e in project.runs if not e.include]
+        return runs, base_settings, left_out
     groups = [[p] for p in inputs] + [[Path(f) for f in group] for group in args.run]
     if not groups:
         raise CliError("no run files given")
@@ -173,7 +175,7 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any]:
         from dataclasses import replace
 
         runs = [replace(r, name=f"{i + 1}:{r.name}") for i, r in enumerate(runs)]
-    return runs, base_settings
+    return runs, base_settings, []
 
 
 def format_import_report(report: dict[str, Any]) -> str:
@@ -291,11 +293,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from .analysis import analyze_trial
     from .atomic import write_text_atomic
 
-    runs, base = _load_runs(args)
+    runs, base, left_out = _load_runs(args)
     settings = settings_from_args(args, base)
     result = analyze_trial(runs, settings)
+    if left_out:
+        names = ", ".join(f"{d['name']} ({d['reason'] or 'no reason recorded'})" for d in left_out)
+        print(f"left out by the user (not in the verdict): {names}", file=sys.stderr)
     if args.json:
-        text = json.dumps(result.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
+        blob = {**result.to_dict(), "left_out": left_out}
+        text = json.dumps(blob, indent=2, ensure_ascii=False, allow_nan=False)
         if args.json == "-":
             sys.stdout.write(text + "\n")
         else:

@@ -663,3 +663,96 @@ def test_cli_subprocess_writes_a_pdf(demo_copy: Path, tmp_path: Path) -> None:
     assert "Test protocol No. SUB-1" in texts[0]
     assert all(f"Page {i} of {len(texts)}" in t for i, t in enumerate(texts, start=1))
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+# -- runs left out, runs that cannot be used (issue 15) -----------------------------------------------
+
+
+def _left_out_copy(demo_copy: Path, reason: str) -> Path:
+    project = load_project(demo_copy)
+    project.runs[1].include = False
+    project.runs[1].left_out_reason = reason
+    project.save()
+    return demo_copy
+
+
+def test_runs_left_out_are_on_page_1_with_their_reason(qapp: Any, demo_copy: Path, tmp_path: Path) -> None:
+    project = load_project(_left_out_copy(demo_copy, "RS lost its fix <for 20 min>"))
+    runs = [lr.run for lr in project.load_runs()]
+    assert [r.name for r in runs] == ["run1", "run3"]
+    trial = analyze_trial(runs, project.settings)
+    out = write_protocol_pdf(tmp_path / "left-out.pdf", trial, project, INFO)
+    render_pngs(out, "left-out")
+    texts = page_texts(out)
+    assert f"Overall verdict: {trial.verdict.label}" in texts[0]
+    assert "The trial's verdict covers 2 of 3 runs." in texts[0]
+    # Escaped, never markup: the reason comes from the project file.
+    assert "Left out by the user: run2 (reason: RS lost its fix <for 20 min>)." in texts[0]
+    assert "Runs 2 of 3 (1 left out by the user" in texts[0]
+    assert all("overall verdict BAD (2 of 3 runs)" in t for t in texts)  # every page's footer
+    assert "2 of 3 runs analysed (1 left out by the user: run2)" in texts[-1]
+    assert "Runs of the project not included" not in " ".join(texts)
+
+
+def test_all_runs_covered_says_nothing_more(demo: dict[str, Any]) -> None:
+    assert "covers" not in demo["texts"][0] and "Left out by the user" not in demo["all"]
+    assert "Runs 3 " in demo["texts"][0]
+
+
+def test_a_result_without_an_included_run_is_refused(qapp: Any, demo_copy: Path, tmp_path: Path) -> None:
+    """The window's old defect: run2 could not be loaded, the result held run1 and run3 only, and the
+    protocol printed the verdict of two runs as the trial's without a word."""
+    project = load_project(demo_copy)
+    runs = [project.load_run(e).run for e in project.runs if e.name != "run2"]
+    trial = analyze_trial(runs, project.settings)
+    with pytest.raises(ReportError, match=r"the trial includes run2, but the results do not") as info:
+        write_protocol_pdf(tmp_path / "p.pdf", trial, project, INFO)
+    assert "re-link" in str(info.value) and "leave the run out" in str(info.value)
+    assert not (tmp_path / "p.pdf").exists()
+    # The other way round: results that still hold a run the trial now leaves out.
+    full = analyze_trial([lr.run for lr in project.load_runs()], project.settings)
+    project.runs[1].include = False
+    with pytest.raises(ReportError, match=r"the results include run2, which the trial leaves out"):
+        write_protocol_pdf(tmp_path / "p.pdf", full, project, INFO)
+
+
+def test_cli_report_lists_runs_left_out_and_refuses_unusable_ones(
+    qapp: Any, demo_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from heading_gui.cli import main
+
+    # An included run whose input changed: refused, naming the run (the protocol is never partial).
+    with open(demo_copy.parent / "run2.csv", "a", encoding="utf-8") as fh:
+        fh.write("3600.00,10.00000,10.00000\n")
+    rc = main(["report", str(demo_copy), "-o", str(tmp_path / "p.pdf")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "run2" in err and "changed since it was added" in err
+    assert not (tmp_path / "p.pdf").exists()
+    # Left out with a reason: written, and said on stdout and on page 1.
+    _left_out_copy(demo_copy, "input edited after the trial")
+    rc = main(["report", str(demo_copy), "-o", str(tmp_path / "p.pdf")])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "2 of 3 runs" in out and "left out by the user: run2 (reason: input edited after the trial)" in out
+    assert (
+        "Left out by the user: run2 (reason: input edited after the trial)."
+        in page_texts(tmp_path / "p.pdf")[0]
+    )
+
+
+def test_cli_analyze_json_lists_runs_left_out(demo_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from heading_gui.cli import main
+
+    rc = main(["analyze", str(demo_copy), "--json", "-"])
+    blob = json.loads(capsys.readouterr().out)
+    assert rc == 0 and blob["left_out"] == [] and len(blob["runs"]) == 3
+    _left_out_copy(demo_copy, "not part of the acceptance")
+    rc = main(["analyze", str(demo_copy), "--json", "-"])
+    captured = capsys.readouterr()
+    blob = json.loads(captured.out)
+    assert rc == 0
+    assert blob["left_out"] == [{"name": "run2", "reason": "not part of the acceptance"}]
+    assert [r["name"] for r in blob["runs"]] == ["run1", "run3"]
+    assert "left out by the user (not in the verdict): run2 (not part of the acceptance)" in captured.err

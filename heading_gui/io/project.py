@@ -68,6 +68,7 @@ class RunEntry:
     options: dict[str, Any] = field(default_factory=dict)
     excluded: list[tuple[float, float]] = field(default_factory=list)
     include: bool = True
+    left_out_reason: str = ""  # why the user left the run out (printed in the protocol)
 
 
 @dataclass
@@ -175,6 +176,7 @@ class Project:
                     "options": dict(e.options),
                     "excluded": [list(x) for x in e.excluded],
                     "include": e.include,
+                    "left_out_reason": e.left_out_reason,
                 }
                 for e in self.runs
             ],
@@ -252,7 +254,7 @@ def project_from_dict(data: Any, path: Path) -> Project:
     for i, r in enumerate(runs_d, start=1):
         where = f"runs[{i}]"
         _expect(path, r, dict, where)
-        bad = set(r) - {"name", "files", "sha256", "options", "excluded", "include"}
+        bad = set(r) - {"name", "files", "sha256", "options", "excluded", "include", "left_out_reason"}
         if bad:
             raise _fail(path, f"{where}: unknown keys: {', '.join(sorted(bad))}")
         name = _expect(path, r.get("name"), str, f"{where}.name")
@@ -291,7 +293,10 @@ def project_from_dict(data: Any, path: Path) -> Project:
                 )
             excluded.append((float(iv[0]), float(iv[1])))
         include = _expect(path, r.get("include", True), bool, f"{where}.include")
-        runs.append(RunEntry(name, list(files), list(hashes), dict(options), excluded, include))
+        reason = _expect(path, r.get("left_out_reason", ""), str, f"{where}.left_out_reason")
+        if len(reason) > 500:
+            raise _fail(path, f"{where}.left_out_reason is longer than 500 characters")
+        runs.append(RunEntry(name, list(files), list(hashes), dict(options), excluded, include, reason))
     return Project(meta=meta, runs=runs, settings=settings, path=path)
 
 

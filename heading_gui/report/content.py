@@ -28,6 +28,7 @@ from ..analysis.settings import VARIANTS
 from ..analysis.units import SYMBOL
 from .layout import Block, Context, DrawBlock, Frame, HtmlBlock, TableBlock
 from .plots import MAX_POINTS, PlotRenderer, RunPlotData, run_plot_data
+from .protocol import NO_REASON, run_coverage
 
 #: Significant digits of every number in the protocol's tables.
 DIGITS = 6
@@ -121,6 +122,8 @@ class Builder:
         self.text = text
         self.renderer = renderer
         self.s = trial.settings
+        # Raises ReportError when the result lacks a run the project includes (see run_coverage).
+        self.coverage = run_coverage(trial, project)
         self.u = unit_of(self.s.units)
         self.u2 = unit2_of(self.s.units)
         self.blocks: list[Block] = []
@@ -299,7 +302,7 @@ class Builder:
             ("Dates", or_dash(dates)),
             ("Place", self.m("place")),
             ("Latitude φ", f"{fmt(lat, 6)}°" if lat is not None else "—"),
-            ("Runs", f"{len(self.trial.runs)}"),
+            ("Runs", self._runs_count()),
             ("Tested sensor (TS)", self.m("ts_type")),
             ("TS serial No.", self.m("ts_serial")),
             ("Reference sensor (RS)", self.m("rs_type")),
@@ -319,10 +322,34 @@ class Builder:
             self.para(f"<b>Protocol remarks.</b> {esc(t.remarks)}")
         self.verdict_box()
 
+    def _runs_count(self) -> str:
+        c = self.coverage
+        if not c.partial:
+            return f"{len(self.trial.runs)}"
+        return f"<b>{c.analysed} of {c.total}</b> ({len(c.left_out)} left out by the user, see the verdict)"
+
+    def coverage_html(self) -> str:
+        """Page 1, by the verdict: the worst case is over fewer runs than the trial has (else "")."""
+        c = self.coverage
+        if not c.partial:
+            return ""
+        items = ", ".join(
+            f"<b>{esc(name)}</b> ({f'reason: {esc(reason)}' if reason else esc(NO_REASON)})"
+            for name, reason in c.left_out
+        )
+        text = f"<b>The trial's verdict covers {c.analysed} of {c.total} runs.</b>"
+        if items:
+            text += f" Left out by the user: {items}."
+        return text
+
     def verdict_box(self) -> None:
         w = self.trial.worst
         bg = {Verdict.GOOD: "#e3f3e7", Verdict.UNDECIDED: "#fbf0d9", Verdict.BAD: "#f9e0e3"}[w.verdict]
         runs = ", ".join(f"{esc(r.name)}: {verdict_html(r.verdict)}" for r in self.trial.runs)
+        covers = self.coverage_html()
+        covers = (
+            f'<br/><span style="color: #7a2e00;">{covers}</span>' if covers else ""
+        )  # dark orange: read as a caution in print, still black enough on a monochrome printer
         self.add(
             HtmlBlock(
                 f'<table width="100%" cellspacing="0" cellpadding="{self.ctx.px(2.0)}" '
@@ -332,7 +359,7 @@ class Builder:
                 "<b>Overall verdict: "
                 f"{verdict_html(w.verdict)}</b></span><br/>"
                 f"{self.rich(strip_verdict(w.reason, w.verdict))}<br/>"
-                f'<span class="small">Runs: {runs}. Details in section 7.</span></td></tr></table>',
+                f'<span class="small">Runs: {runs}. Details in section 7.</span>{covers}</td></tr></table>',
                 space_after_mm=3.0,
                 splittable=False,
             )
@@ -406,11 +433,6 @@ class Builder:
             ("Settings SHA-256", f'<span class="mono">{self.s.digest()}</span>'),
         ]
         self.kv_table(pairs, columns=1, label_pct=27)
-        skipped = [e.name for e in getattr(self.project, "runs", []) if not e.include]
-        if skipped:
-            self.para(
-                f"Runs of the project not included in this analysis: {esc(', '.join(skipped))}.", "small"
-            )
 
     # -- one run -----------------------------------------------------------------------------------
 
@@ -812,9 +834,14 @@ class Builder:
         t = self.text
         number = esc(t.protocol_number) if t.protocol_number else "(not assigned)"
         n = len(self.trial.runs)
+        c = self.coverage
+        analysed = f"{n} of {c.total} runs" if c.partial else f"{n} run{'s' if n != 1 else ''}"
+        left = ""
+        if c.left_out:
+            left = f" ({len(c.left_out)} left out by the user: {esc(', '.join(k for k, _ in c.left_out))})"
         self.add(
             HtmlBlock(
-                f"<p>Test protocol No. {number}: {n} run{'s' if n != 1 else ''} analysed; overall "
+                f"<p>Test protocol No. {number}: {analysed} analysed{left}; overall "
                 f"verdict {verdict_html(self.trial.verdict)}.</p>",
                 keep_with_next=True,
                 space_after_mm=1.0,
@@ -874,6 +901,11 @@ class Builder:
             footer_left=(
                 f"{sw.get('name', 'heading-gui')} {sw.get('version', __version__)} · settings SHA-256 "
                 f"{self.s.digest()[:16]}… · overall verdict {self.trial.verdict.label}"
+                + (
+                    f" ({self.coverage.analysed} of {self.coverage.total} runs)"
+                    if self.coverage.partial
+                    else ""
+                )
             ),
             footer_right=f"Protocol No. {number}",
         )

@@ -5,6 +5,11 @@
     print_protocol(printer, trial, project, info)        for File → Print… (QPrintPreviewDialog)
     make_print_preview(parent, trial, project, info)     that dialog, wired to print_protocol
     write_protocol_cli(args)                             `heading-gui report`
+    run_coverage(trial, project)                         the runs the verdict covers, those left out
+
+The verdict is the worst run's, so a run that drops out of it can turn BAD into GOOD: a protocol is
+only written when every run the project includes is in the result, and the runs the user left out
+are listed on page 1 with the reason given (see ``run_coverage``).
 
 The protocol is what is signed and filed, so the file is written to memory, then to a temporary file
 in the target's folder, then renamed over the target: a failure never leaves half a protocol, and
@@ -61,6 +66,59 @@ class ProtocolInfo:
         return cls(**{k: str(v) for k, v in (d or {}).items() if k in names and v is not None})
 
 
+@dataclass(frozen=True)
+class Coverage:
+    """Which of the project's runs the trial's verdict covers."""
+
+    analysed: int  # runs in the result
+    total: int  # runs of the project (with any analysed run the project does not list)
+    left_out: tuple[tuple[str, str], ...] = ()  # (name, reason) of each run the user left out
+
+    @property
+    def partial(self) -> bool:
+        return self.analysed < self.total
+
+
+NO_REASON = "no reason recorded"
+
+
+def left_out_text(left_out: Any) -> str:
+    """ "run2 (reason: …), run4 (no reason recorded)" for the runs left out by the user."""
+    return ", ".join(f"{name} ({f'reason: {reason}' if reason else NO_REASON})" for name, reason in left_out)
+
+
+def run_coverage(trial: Any, project: Any) -> Coverage:
+    """The runs of the result against the project's: ReportError when they disagree.
+
+    A run the project includes but the result lacks (its input could not be used: changed,
+    missing, unreadable) must never vanish from the verdict without a word; nor may the result
+    hold a run the project leaves out (results from before the run was left out). A project
+    without runs (metadata only) checks nothing.
+    """
+    analysed = [r.name for r in getattr(trial, "runs", ())]
+    entries = list(getattr(project, "runs", None) or [])
+    if not entries:
+        return Coverage(len(analysed), len(analysed))
+    names = set(analysed)
+    missing = [e.name for e in entries if e.include and e.name not in names]
+    if missing:
+        runs = ", ".join(missing)
+        raise ReportError(
+            f"the trial includes {runs}, but the results do not (the input could not be used): "
+            "re-link the input file or leave the run out of the trial with a reason, then write the "
+            "protocol again"
+        )
+    stale = [e.name for e in entries if not e.include and e.name in names]
+    if stale:
+        raise ReportError(
+            f"the results include {', '.join(stale)}, which the trial leaves out: let the analysis "
+            "finish (or correct the settings), then write the protocol again"
+        )
+    left_out = tuple((e.name, (e.left_out_reason or "").strip()) for e in entries if not e.include)
+    total = len({e.name for e in entries} | names)
+    return Coverage(len(analysed), total, left_out)
+
+
 def ensure_app() -> Any:
     """The running QApplication, or a new one (offscreen on a Linux box without a display)."""
     global _APP
@@ -112,6 +170,7 @@ def render_protocol(device: Any, trial: Any, project: Any = None, info: Protocol
 
     if not getattr(trial, "runs", None):
         raise ReportError("the trial has no analysed runs: nothing to report")
+    run_coverage(trial, project)  # before anything is painted
     app = ensure_app()
     if QThread.currentThread() != app.thread():
         # The plots are pyqtgraph widgets, which Qt allows only in the GUI thread.
@@ -318,5 +377,9 @@ def write_protocol_cli(args: argparse.Namespace) -> int:
     except ReportError as e:
         print(f"heading-gui: error: {e}", file=sys.stderr)
         return 2
-    print(f"wrote {out} (overall verdict {trial.verdict.label}, {len(trial.runs)} runs)")
+    cov = run_coverage(trial, project)
+    runs = f"{cov.analysed} of {cov.total} runs" if cov.partial else f"{len(trial.runs)} runs"
+    print(f"wrote {out} (overall verdict {trial.verdict.label}, {runs})")
+    if cov.left_out:
+        print(f"left out by the user: {left_out_text(cov.left_out)}")
     return 0
