@@ -84,6 +84,13 @@ def patched(monkeypatch, gui_home) -> Patched:
     monkeypatch.setattr(dialogs, "exec_dialog", exec_dialog)
     monkeypatch.setattr(dialogs, "ask_unsaved", lambda parent, name: "discard")
     monkeypatch.setattr(dialogs, "ask_yes_no", lambda *a: False)
+
+    def unexpected(*args, **kw):
+        raise AssertionError(f"an unexpected question: {args[1:]}")
+
+    for name in ("ask_unusable", "confirm_changed_input", "ask_save_conflict", "ask_open_locked"):
+        monkeypatch.setattr(dialogs, name, unexpected)
+    monkeypatch.setattr(dialogs, "ask_leave_out_reason", lambda parent, run, default, problem="": default)
     return p
 
 

@@ -33,6 +33,8 @@ class Calls:
         self.yes_no: list[str] = []
         self.yes_no_answer = False
         self.save_path = ""
+        self.reasons: list[tuple[str, str]] = []
+        self.reason_answer: str | None = "not needed here"
 
 
 @pytest.fixture
@@ -56,6 +58,18 @@ def calls(monkeypatch, gui_home) -> Calls:
     monkeypatch.setattr(dialogs, "get_save_path", lambda *a, **k: c.save_path)
     monkeypatch.setattr(dialogs, "get_open_paths", lambda *a, **k: [])
     monkeypatch.setattr(dialogs, "show_about", lambda parent: None)
+
+    def ask_leave_out_reason(parent, run, default, problem=""):
+        c.reasons.append((run, default))
+        return c.reason_answer
+
+    def unexpected(*args, **kw):
+        raise AssertionError(f"an unexpected question: {args[1:]}")
+
+    monkeypatch.setattr(dialogs, "ask_leave_out_reason", ask_leave_out_reason)
+    for name in ("ask_unusable", "confirm_changed_input", "ask_save_conflict", "ask_open_locked"):
+        monkeypatch.setattr(dialogs, name, unexpected)
+    monkeypatch.setattr(dialogs, "get_open_path", lambda *a, **k: "")
     return c
 
 
@@ -356,11 +370,10 @@ def test_autosave_and_recovery_after_a_crash(qtbot, calls, gui_home):
     wait_result(qtbot, w1)
     type_into(qtbot, w1.settings_panel.m, "0.8")
     set_excluded(w1, "run1", 2000, 2100)
-    qtbot.waitUntil(lambda: state.recovery_path().is_file(), timeout=WAIT_MS)
+    rec1 = state.recovery_path(w1.window_id)
+    qtbot.waitUntil(lambda: rec1.is_file(), timeout=WAIT_MS)
     qtbot.waitUntil(
-        lambda: (
-            json.loads(state.recovery_path().read_text(encoding="utf-8"))["project"]["settings"]["m"] == 0.8
-        ),
+        lambda: json.loads(rec1.read_text(encoding="utf-8"))["project"]["settings"]["m"] == 0.8,
         timeout=WAIT_MS,
     )
     wait_result(qtbot, w1, lambda r: r.settings.m == 0.8)
@@ -369,11 +382,14 @@ def test_autosave_and_recovery_after_a_crash(qtbot, calls, gui_home):
     w1.hide()
     w1.deleteLater()
     qtbot.wait(50)
-    assert state.recovery_path().is_file()
+    assert rec1.is_file()
 
     calls.yes_no_answer = True
-    w2 = make_window(qtbot)
+    w2 = MainWindow()  # not handed to qtbot: it "crashes" below too
+    w2.show()
     assert w2.offer_recovery()
+    # Adopted: now in w2's own recovery file, the crashed window's is gone.
+    assert not rec1.exists() and state.recovery_path(w2.window_id).is_file()
     assert len(calls.yes_no) == 1 and "did not close properly" in calls.yes_no[0]
     wait_result(qtbot, w2)
     assert w2.settings_panel.settings().m == 0.8
@@ -384,12 +400,18 @@ def test_autosave_and_recovery_after_a_crash(qtbot, calls, gui_home):
     expected = analyze_trial(trial_runs(w2), demo_settings(m=0.8))
     assert_table_matches(w2, expected)
 
-    # Declining forgets the recovery file.
-    w2.autosave()
-    calls.yes_no_answer = False
+    # A running window's recovery file is no crash: never offered (w2 is alive).
     w3 = make_window(qtbot)
+    assert not w3.offer_recovery() and len(calls.yes_no) == 1
+    # Declining forgets the recovery file of a window that crashed.
+    rec2 = state.recovery_path(w2.window_id)
+    w2.hide()
+    w2.deleteLater()
+    qtbot.wait(50)
+    calls.yes_no_answer = False
     assert not w3.offer_recovery()
-    assert not state.recovery_path().exists()
+    assert len(calls.yes_no) == 2
+    assert not rec2.exists()
 
 
 def test_invalid_value_is_marked_and_last_result_stays(qtbot, demo):
@@ -445,10 +467,11 @@ def test_closing_with_unsaved_changes_asks(qtbot, demo, calls):
     w.close()
     assert calls.unsaved == ["demo trial"]
     assert w.isVisible()
+    qtbot.waitUntil(lambda: state.recovery_path(w.window_id).is_file(), timeout=WAIT_MS)
     calls.unsaved_answer = "discard"
     w.close()
     assert not w.isVisible()
-    assert not state.recovery_path().exists()  # a clean end leaves nothing to recover
+    assert not state.recovery_path(w.window_id).exists()  # a clean end leaves nothing to recover
 
 
 def test_trim_dragged_on_the_plot(qtbot, demo):
@@ -504,10 +527,12 @@ def test_secant_norms_use_the_trial_latitude(qtbot, demo):
     assert sp.latitude.property("invalid") is True
 
 
-def test_runs_panel_include_rename_reorder_remove(qtbot, demo):
+def test_runs_panel_include_rename_reorder_remove(qtbot, demo, calls):
     w = demo
     rp = w.runs_panel
     rp.table.item(2, 0).setCheckState(Qt.CheckState.Unchecked)  # run3 not used
+    assert calls.reasons == [("run3", "not part of this evaluation")]  # leaving out asks why
+    assert w.project.runs[2].left_out_reason == "not needed here"
     wait_result(qtbot, w, lambda r: len(r.runs) == 2)
     assert_table_matches(w, analyze_trial(trial_runs(w), demo_settings()))
     rp.table.item(2, 0).setCheckState(Qt.CheckState.Checked)
@@ -623,10 +648,12 @@ def test_a_changed_input_file_is_reported_and_the_rest_analysed(qtbot, window, t
     wait_result(qtbot, w)
     assert len(calls.errors) == 1
     assert "run2" in calls.errors[0][1] and "changed since it was added" in calls.errors[0][1]
+    assert "Locate input file" in calls.errors[0][1]  # and the way out
     assert [r.name for r in w.result.runs] == ["run1", "run3"]
     row = next(r for r in w.runs_panel.rows() if r.name == "run2")
-    assert "changed since" in row.status
-    assert w.runs_panel.table.item(1, 5).text() == "⚠ error"
+    assert "changed since" in row.status and row.unusable
+    assert w.runs_panel.table.item(1, 5).text() == "⚠ unusable"
+    assert w.runs_panel.problem_box.isVisible() and "run2" in w.runs_panel.problem_label.text()
 
 
 def test_app_icon_uses_the_drawn_small_sizes_and_the_svg_for_the_rest(qapp) -> None:

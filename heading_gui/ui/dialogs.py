@@ -2,9 +2,10 @@
 errors, about.
 
 Every modal question the window asks goes through a module-level function here (``show_error``,
-``ask_yes_no``, ``ask_unsaved``, ``get_open_paths``, ``get_save_path``, ``show_about``,
-``ask_protocol_info``, ``exec_dialog``), so tests replace them with monkeypatch and nothing ever
-blocks a test run.
+``ask_yes_no``, ``ask_unsaved``, ``get_open_paths``, ``get_open_path``, ``get_save_path``,
+``show_about``, ``ask_protocol_info``, ``exec_dialog``, ``ask_unusable``, ``confirm_changed_input``,
+``ask_leave_out_reason``, ``ask_save_conflict``, ``ask_open_locked``), so tests replace them with
+monkeypatch and nothing ever blocks a test run.
 """
 
 from __future__ import annotations
@@ -159,6 +160,170 @@ def get_open_paths(
 def get_save_path(parent: QWidget | None, caption: str, suggested: str, filters: str) -> str:
     path, _ = QFileDialog.getSaveFileName(parent, caption, suggested, filters)
     return path
+
+
+def get_open_path(parent: QWidget | None, caption: str, suggested: str, filters: str) -> str:
+    """One existing file ("" when cancelled); suggested may name a file that no longer exists."""
+    path, _ = QFileDialog.getOpenFileName(parent, caption, suggested, filters)
+    return path
+
+
+def _choose(
+    parent: QWidget | None,
+    icon: QMessageBox.Icon,
+    title: str,
+    text: str,
+    informative: str,
+    buttons: Sequence[tuple[str, str, QMessageBox.ButtonRole]],
+    default: str,
+) -> str:
+    """A message box whose buttons answer with the given keys; closing it answers "cancel"."""
+    box = QMessageBox(parent)
+    box.setIcon(icon)
+    box.setWindowTitle(title)
+    box.setText(text)
+    box.setInformativeText(informative)
+    keys = {}
+    for key, label, role in buttons:
+        b = box.addButton(label, role)
+        keys[b] = key
+        if key == default:
+            box.setDefaultButton(b)
+    box.exec()
+    return keys.get(box.clickedButton(), "cancel")
+
+
+def ask_unusable(parent: QWidget | None, title: str, text: str, informative: str, run: str) -> str:
+    """The protocol is refused while a run cannot be used: "locate", "leave_out" or "cancel"."""
+    R = QMessageBox.ButtonRole
+    return _choose(
+        parent,
+        QMessageBox.Icon.Warning,
+        title,
+        text,
+        informative,
+        [
+            ("locate", f"Locate the input of {run}…", R.ActionRole),
+            ("leave_out", f"Leave {run} out…", R.ActionRole),
+            ("cancel", "Close", R.RejectRole),
+        ],
+        "cancel",
+    )
+
+
+def confirm_changed_input(parent: QWidget | None, run: str, text: str) -> bool:
+    """Re-linking a run to a file with other contents: True only on an explicit "Use the changed file"."""
+    R = QMessageBox.ButtonRole
+    answer = _choose(
+        parent,
+        QMessageBox.Icon.Warning,
+        f"Use a changed input for {run}?",
+        text,
+        "The trial then records the new file's SHA-256, and the analysis and the protocol use its "
+        "contents. Choose this only if the change is intended.",
+        [("use", "Use the changed file", R.AcceptRole), ("cancel", "Cancel", R.RejectRole)],
+        "cancel",
+    )
+    return answer == "use"
+
+
+def ask_save_conflict(parent: QWidget | None, name: str, what: str) -> str:
+    """The project file changed on disk since it was opened or saved: "overwrite", "save_as",
+    "reload" or "cancel"."""
+    R = QMessageBox.ButtonRole
+    return _choose(
+        parent,
+        QMessageBox.Icon.Warning,
+        "The trial changed on disk",
+        f"{name} {what} since this window opened or last saved it (another window or program?).",
+        "Overwrite it with this window's trial (the other changes are lost), save this trial under "
+        "another name, or reload the file from disk (this window's unsaved changes are lost)?",
+        [
+            ("save_as", "Save As…", R.AcceptRole),
+            ("reload", "Reload from disk", R.DestructiveRole),
+            ("overwrite", "Overwrite", R.DestructiveRole),
+            ("cancel", "Cancel", R.RejectRole),
+        ],
+        "save_as",
+    )
+
+
+def ask_open_locked(parent: QWidget | None, name: str, where: str) -> str:
+    """The project is open in another window: "read_only", "anyway" or "cancel"."""
+    R = QMessageBox.ButtonRole
+    return _choose(
+        parent,
+        QMessageBox.Icon.Warning,
+        "The trial is open elsewhere",
+        f"{name} is open in another heading-gui window {where}.",
+        "Open it read-only here (Save then asks for another name), or open it anyway (saving warns "
+        "when the other window saved in between)? If that heading-gui is no longer running, e.g. "
+        "after a crash of that computer, open it anyway.",
+        [
+            ("read_only", "Open read-only", R.AcceptRole),
+            ("anyway", "Open anyway", R.DestructiveRole),
+            ("cancel", "Cancel", R.RejectRole),
+        ],
+        "read_only",
+    )
+
+
+#: The longest reason for leaving a run out that a project holds (heading_gui.io.project checks it).
+MAX_REASON = 500
+
+
+class LeaveOutDialog(QDialog):
+    """Why a run is left out of the trial: required, printed in the protocol next to the verdict."""
+
+    def __init__(self, parent: QWidget | None, run: str, default: str, problem: str = "") -> None:
+        super().__init__(parent)
+        self.setWindowTitle(f"Leave {run} out of the trial")
+        self.setMinimumWidth(520)
+        intro = QLabel(
+            f"<b>{html.escape(run)}</b> will not count in the trial's verdict (the worst run's). "
+            "The protocol lists it on page 1 as left out by the user, with this reason:"
+        )
+        intro.setWordWrap(True)
+        self.problem_label = QLabel(html.escape(problem))
+        self.problem_label.setWordWrap(True)
+        self.problem_label.setStyleSheet(NOTE_STYLE)
+        self.problem_label.setVisible(bool(problem))
+        self.reason = QLineEdit(default)
+        self.reason.setMaxLength(MAX_REASON)
+        self.reason.setPlaceholderText("required, e.g. “RS lost its fix during the run”")
+        self.reason.selectAll()
+        self.buttons = QDialogButtonBox(
+            QDialogButtonBox.StandardButton.Ok | QDialogButtonBox.StandardButton.Cancel
+        )
+        self.ok_button = self.buttons.button(QDialogButtonBox.StandardButton.Ok)
+        self.ok_button.setText("Leave out")
+        self.buttons.accepted.connect(self.accept)
+        self.buttons.rejected.connect(self.reject)
+        self.reason.textChanged.connect(self._check)
+        lay = QVBoxLayout(self)
+        lay.addWidget(intro)
+        lay.addWidget(self.problem_label)
+        lay.addWidget(self.reason)
+        lay.addWidget(self.buttons)
+        self._check()
+
+    @Slot()
+    def _check(self) -> None:
+        ok = bool(self.reason.text().strip())
+        self.ok_button.setEnabled(ok)
+        self.reason.setStyleSheet("" if ok else INVALID_STYLE)
+        self.reason.setToolTip("" if ok else "a reason is required: the protocol prints it")
+
+    def value(self) -> str:
+        return " ".join(self.reason.text().split())[:MAX_REASON]
+
+
+def ask_leave_out_reason(parent: QWidget | None, run: str, default: str, problem: str = "") -> str | None:
+    """The reason (non-empty) for leaving a run out, or None when cancelled. Tests monkeypatch this."""
+    dlg = LeaveOutDialog(parent, run, default, problem)
+    if dlg.exec() != QDialog.DialogCode.Accepted or not dlg.value():
+        return None
+    return dlg.value()
 
 
 def about_text() -> str:

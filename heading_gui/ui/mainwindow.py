@@ -5,6 +5,15 @@ The window holds the trial (an ``io.project.Project``), the imported runs and th
 interval or the run list re-analyses at once (debounced), and the last valid result stays on
 screen while a value is invalid. File → Export protocol PDF… and Print… print that result, the one on
 screen (report.protocol does the layout; the window only asks for the protocol's fields).
+
+Nothing leaves the verdict unannounced: a run whose input cannot be used (changed, missing,
+unreadable) stays in the trial, marked, and the protocol is refused until the user re-links it
+(Locate input file…) or leaves it out with a reason, which the protocol then prints on page 1.
+
+Two windows on one trial: the window holds a lock beside the project file (a second window is told
+and may open it read-only or anyway), remembers the file's identity (mtime, size, SHA-256) when it
+opens or saves it and asks before overwriting a file changed on disk since; each window autosaves
+into a recovery file of its own, at most AUTOSAVE_MAX_DELAY_MS after the first unsaved change.
 """
 
 from __future__ import annotations
@@ -13,6 +22,7 @@ import copy
 import os
 import re
 import shutil
+import time
 import traceback
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -48,14 +58,19 @@ from ..io.hashing import sha256_file
 from ..io.model import HeadingImportError
 from ..io.project import SUFFIX, Project, ProjectError, RunEntry, TrialMeta, load_project
 from ..report import protocol as report
-from ..report.protocol import ProtocolInfo, ReportError
+from ..report.protocol import ProtocolInfo, ReportError, left_out_text, run_coverage
 from ..resources import demo_dir, resources_dir
 from . import dialogs, state
-from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel
+from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel, short_problem
 from .workers import AnalysisRunner, Progress, TaskRunner
 
 RUN_SUFFIXES = {".csv", ".txt", ".tsv", ".dat", ".log", ".nmea", ".nme", ".xlsx", ".xlsm"}
 AUTOSAVE_DELAY_MS = 300
+#: However fast the edits come, the recovery file is written at most this long after the first
+#: unsaved one (the 300 ms delay restarts with each edit, but never beyond this).
+AUTOSAVE_MAX_DELAY_MS = 2000
+#: Prefilled in "Leave out of the trial…" for a run whose data are fine (the user confirms or types).
+DEFAULT_LEAVE_OUT_REASON = "not part of this evaluation"
 DEFAULT_SETTINGS = Settings(norms=Norms(sigma_max=0.1, sigma_ref_max=0.08), m=1.0, p=0.997)
 #: How long File → Export protocol / Print… wait for an import or analysis in progress.
 PROTOCOL_WAIT_MS = 120_000
@@ -97,6 +112,19 @@ class Outcome:
     duration_s: float | None = None
     samples: int | None = None
     rate_hz: float | None = None
+    relink: bool = False  # Locate input file…: new files for an existing entry
+
+
+def _short_problem(status: str) -> str:
+    """A run's import error as the prefilled reason for leaving it out."""
+    s = status.lower()
+    if "changed since it was added" in s:
+        return "its input file changed after it was added to the trial"
+    if "not found" in s or "no such file" in s:
+        return "its input file is missing"
+    if "cancelled" in s:
+        return "its import was cancelled"
+    return "its input file cannot be read"
 
 
 def _hashes(loaded: Any, files: list[Path]) -> list[str]:
@@ -140,6 +168,15 @@ class MainWindow(QMainWindow):
         self._shown_run: str | None = None
         self._plots_pending = False
         self.last_error: str | None = None
+        # Concurrent edits: this window's recovery file, the project's lock and its identity on disk.
+        self.window_id = state.new_window_id()
+        wid = self.window_id
+        self.destroyed.connect(lambda *_a, wid=wid: state.release_window(wid))
+        self._lock: Any = None  # QLockFile held for self.project.path
+        self._lock_path: Path | None = None
+        self.read_only = False  # opened while another window has it: Save asks for another name
+        self._identity: state.FileIdentity | None = None
+        self._first_unsaved: float | None = None  # time.monotonic() of the first edit not autosaved
 
         self.tasks = TaskRunner(self)
         self.tasks.done.connect(self._on_import_done)
@@ -218,6 +255,8 @@ class MainWindow(QMainWindow):
         rp.move_requested.connect(self.move_run)
         rp.add_requested.connect(self.add_runs_dialog)
         rp.report_requested.connect(self.show_import_report)
+        rp.locate_requested.connect(self.locate_input)
+        rp.leave_out_requested.connect(self.leave_out_run)
         sp.settings_changed.connect(self._on_settings_changed)
         sp.settings_invalid.connect(self._on_settings_invalid)
         sp.latitude_changed.connect(self._on_latitude_changed)
@@ -471,7 +510,7 @@ class MainWindow(QMainWindow):
 
     def trial_name(self) -> str:
         if self.project.path is not None and not self.is_demo:
-            return self.project.path.name
+            return self.project.path.name + (" (read-only)" if self.read_only else "")
         if self.is_demo:
             return "demo trial"
         return self.project.meta.title or "untitled trial"
@@ -489,7 +528,10 @@ class MainWindow(QMainWindow):
             self._show_progress(False)
         self.project = project
         self.loaded = {}
-        self.run_info = {id(e): RunRow(e.name, e.include, status="loading…") for e in project.runs}
+        self.run_info = {
+            id(e): RunRow(e.name, e.include, status="loading…", left_out_reason=e.left_out_reason)
+            for e in project.runs
+        }
         self.result = None
         self._shown_run = None
         settings = project.settings or self._initial_settings()
@@ -508,22 +550,34 @@ class MainWindow(QMainWindow):
             self.plot_panel.set_result(None, None)
         self._refresh_runs()
         self.dirty = dirty
+        self._first_unsaved = None
+        self._autosave_timer.stop()
         self._update_title()
         if dirty:
-            self._autosave_timer.start()
+            self._schedule_autosave()
 
     def _mark_dirty(self) -> None:
         self.dirty = True
         self._update_title()
-        self._autosave_timer.start()
+        self._schedule_autosave()
+
+    def _schedule_autosave(self) -> None:
+        """Debounced, with a ceiling: each edit restarts the short delay, but the recovery file is
+        written at most AUTOSAVE_MAX_DELAY_MS after the first edit it does not hold yet."""
+        now = time.monotonic()
+        if self._first_unsaved is None:
+            self._first_unsaved = now
+        left_ms = AUTOSAVE_MAX_DELAY_MS - (now - self._first_unsaved) * 1000.0
+        self._autosave_timer.start(int(max(0.0, min(AUTOSAVE_DELAY_MS, left_ms))))
 
     @Slot()
     def autosave(self) -> None:
-        """Write the recovery file (the trial as it is, saved or not) after each change."""
+        """Write this window's recovery file (the trial as it is, saved or not) after changes."""
+        self._first_unsaved = None
         if not self.dirty:
             return
         try:
-            state.write_recovery(self.project)
+            state.write_recovery(self.project, self.window_id, self._identity)
         except (OSError, ValueError) as e:
             self.statusBar().showMessage(f"Autosave failed: {e}", 5000)
 
@@ -542,8 +596,9 @@ class MainWindow(QMainWindow):
             return False
         self.is_demo = False
         settings = self.settings_panel.settings() or self._initial_settings()
+        self._adopt_file(None, None, None, read_only=False)
         self._set_project(Project(meta=TrialMeta(), settings=settings), dirty=False)
-        state.clear_recovery()
+        state.clear_recovery(self.window_id)
         return True
 
     @Slot()
@@ -579,21 +634,84 @@ class MainWindow(QMainWindow):
                 out.append(p)
         return out
 
-    def open_project(self, path: str | os.PathLike[str], *, demo: bool = False) -> bool:
-        if not self._maybe_save():
+    def open_project(
+        self, path: str | os.PathLike[str], *, demo: bool = False, ask_unsaved: bool = True
+    ) -> bool:
+        if ask_unsaved and not self._maybe_save():
             return False
+        lock, read_only = None, False
+        if not demo:  # the demo is a copy, never saved in place
+            got = self._lock_for(Path(path))
+            if got is None:
+                return False
+            lock, read_only = got
+        # The identity before the read: a change after it is then seen at Save (never missed).
+        identity = state.file_identity(path) if not demo else None
         try:
             project = load_project(path)
         except (ProjectError, HeadingImportError, OSError) as e:
+            if lock is not None and lock is not self._lock:
+                lock.unlock()
             self._error("Cannot open the trial", str(e), traceback.format_exc())
             return False
         self.is_demo = demo
+        self._adopt_file(project.path, lock, identity, read_only=read_only)
         self._set_project(project, dirty=False)
         if not demo:
             state.add_recent_file(project.path or path)
-        state.clear_recovery()
+        state.clear_recovery(self.window_id)
         self._load_entries(list(project.runs))
         return True
+
+    # --- the project file: lock and identity --------------------------------------------------------
+
+    def _same_path(self, a: Path | None, b: Path | None) -> bool:
+        if a is None or b is None:
+            return False
+        try:
+            return os.path.normcase(str(Path(a).resolve())) == os.path.normcase(str(Path(b).resolve()))
+        except OSError:
+            return False
+
+    def _lock_for(self, path: Path) -> tuple[Any, bool] | None:
+        """(lock or None, read-only) for opening path; None when the user cancels. A project open in
+        another window is said so, with who holds it; the user opens it read-only or anyway."""
+        if self._lock is not None and self._same_path(path, self._lock_path):
+            return self._lock, False  # this window has it already (reopen, reload)
+        lock, holder = state.lock_project(path)
+        if lock is not None or holder is None:
+            return lock, False
+        answer = dialogs.ask_open_locked(self, Path(path).name, holder.describe())
+        if answer == "cancel":
+            return None
+        return None, answer == "read_only"
+
+    def _adopt_file(
+        self, path: Path | None, lock: Any, identity: state.FileIdentity | None, *, read_only: bool
+    ) -> None:
+        """This window's project file is now path: hold its lock (release the previous one)."""
+        if self._lock is not None and self._lock is not lock:
+            self._lock.unlock()
+        self._lock = lock
+        self._lock_path = Path(path).resolve() if (lock is not None and path is not None) else None
+        self._identity = identity
+        self.read_only = read_only
+
+    def _release_lock(self) -> None:
+        if self._lock is not None:
+            self._lock.unlock()
+        self._lock, self._lock_path = None, None
+
+    def _changed_on_disk(self, path: Path) -> str:
+        """How the project file differs from what this window read or wrote ("" if it does not)."""
+        if self._identity is None or not self._same_path(path, self.project.path):
+            return ""
+        now = state.file_identity(path)
+        if now is None:
+            return "was deleted or moved"
+        if self._identity.same_content(now):
+            return ""
+        return "was changed on disk"
 
     @Slot()
     def open_demo(self) -> bool:
@@ -612,7 +730,7 @@ class MainWindow(QMainWindow):
 
     @Slot()
     def save(self) -> bool:
-        if self.project.path is None or self.is_demo:
+        if self.project.path is None or self.is_demo or self.read_only:
             return self.save_as()
         return self._save_to(self.project.path)
 
@@ -630,42 +748,94 @@ class MainWindow(QMainWindow):
         return self._save_to(Path(path))
 
     def _save_to(self, path: Path) -> bool:
+        target = path if path.suffix.lower() == SUFFIX else path.with_suffix(SUFFIX)
+        same = not self.is_demo and self._same_path(target, self.project.path)
+        if same and self.read_only:
+            self._error(
+                "Cannot save the trial",
+                f"{target.name} is open read-only here (another window has it open): save under another name",
+            )
+            return False
+        if same:
+            what = self._changed_on_disk(target)
+            if what:
+                answer = dialogs.ask_save_conflict(self, target.name, what)
+                if answer == "save_as":
+                    return self.save_as()
+                if answer == "reload":
+                    return self.reload_from_disk()
+                if answer != "overwrite":
+                    return False
+        held = self._lock is not None and self._same_path(target, self._lock_path)
+        lock = self._lock if held else None
+        if lock is None:
+            # Take the file's lock first. Another file that another window has open is not
+            # overwritten; this window's own file, opened "anyway", is (the user chose so).
+            lock, holder = state.lock_project(target)
+            if lock is None and holder is not None and not same:
+                self._error(
+                    "Cannot save the trial",
+                    f"{target.name} is open in another heading-gui window {holder.describe()}: "
+                    "save under another name, or close it there first",
+                )
+                return False
         self.project.settings = self.settings_panel.settings() or self.project.settings
         try:
-            saved = self.project.save(path)
+            saved = self.project.save(target)
         except (OSError, ValueError) as e:
-            self._error("Cannot save the trial", f"{path}: {e}", traceback.format_exc())
+            if lock is not None and lock is not self._lock:
+                lock.unlock()
+            self._error("Cannot save the trial", f"{target}: {e}", traceback.format_exc())
             return False
+        # Read back at once: a write by another program from now on is a conflict at the next Save.
+        self._adopt_file(saved, lock, state.file_identity(saved), read_only=False)
         self.is_demo = False
         self.dirty = False
-        state.clear_recovery()
+        self._first_unsaved = None
+        self._autosave_timer.stop()
+        state.clear_recovery(self.window_id)
         state.add_recent_file(saved)
         self._update_title()
         self.statusBar().showMessage(f"Saved {saved}", 5000)
         return True
 
+    @Slot()
+    def reload_from_disk(self) -> bool:
+        """Open the project file again as it is on disk; this window's unsaved changes are dropped."""
+        path = self.project.path
+        if path is None or self.is_demo:
+            return False
+        return self.open_project(path, ask_unsaved=False)
+
     def offer_recovery(self) -> bool:
-        """After a crash: offer the autosaved trial of the session that did not end cleanly."""
-        found = state.read_recovery()
-        if found is None:
-            return False
-        project, blob = found
-        pid = blob.get("pid")
-        if isinstance(pid, int) and pid != os.getpid() and _process_alive(pid):
-            return False  # another heading-gui is running: its autosave is not a crash
-        where = str(project.path) if project.path else "a trial that was never saved"
-        text = (
-            "heading-gui did not close properly last time. "
-            f"Recover the trial with {len(project.runs)} run(s) "
-            f"from {where}, as autosaved at {blob.get('written', '?')}?"
-        )
-        if not dialogs.ask_yes_no(self, "Recover the trial?", text):
-            state.clear_recovery()
-            return False
-        self.is_demo = False
-        self._set_project(project, dirty=True)
-        self._load_entries(list(project.runs))
-        return True
+        """After a crash: offer the autosaved trials of windows that did not end cleanly (only those
+        whose process is gone: another running window's recovery file is no crash). Declined ones
+        are deleted; one accepted becomes this window's, and any others wait for the next start."""
+        for rec in state.orphaned_recoveries():
+            project, blob = rec.project, rec.blob
+            where = str(project.path) if project.path else "a trial that was never saved"
+            text = (
+                "heading-gui did not close properly last time. "
+                f"Recover the trial with {len(project.runs)} run(s) "
+                f"from {where}, as autosaved at {blob.get('written', '?')}?"
+            )
+            if not dialogs.ask_yes_no(self, "Recover the trial?", text):
+                state.discard_recovery(rec.path)
+                continue
+            lock, read_only = None, False
+            if project.path is not None:
+                got = self._lock_for(project.path)
+                if got is None:
+                    return False  # the recovery file stays, for later
+                lock, read_only = got
+            self.is_demo = False
+            self._adopt_file(project.path, lock, rec.identity, read_only=read_only)
+            self._set_project(project, dirty=True)
+            self.autosave()  # now in this window's own recovery file, before the old one goes
+            state.discard_recovery(rec.path)
+            self._load_entries(list(project.runs))
+            return True
+        return False
 
     @Slot()
     def edit_metadata(self) -> None:
@@ -828,6 +998,10 @@ class MainWindow(QMainWindow):
         errors = []
         added = False
         for o in outcomes:
+            if o.relink:
+                if o.entry is not None and any(o.entry is e for e in self.project.runs):
+                    self._finish_relink(o)
+                continue
             if o.entry is None and o.error is None:  # a new run
                 name = self._unique_name(o.name)
                 entry = self.project.add_run(
@@ -852,7 +1026,8 @@ class MainWindow(QMainWindow):
                 else:
                     row.status = o.error
                 self.run_info[id(o.entry)] = row
-            if o.error is not None:
+            if o.error is not None and (o.entry is None or o.entry.include):
+                # (a run the user left out is marked in the table; its data are not needed)
                 errors.append((o.name, o.error, o.details))
         # Entries the cancelled job never reached stay "not loaded".
         for e in self.project.runs:
@@ -867,6 +1042,12 @@ class MainWindow(QMainWindow):
                 self.runs_panel.select(names[-1].name)
         if errors:
             msg = "\n".join(f"{name}: {err}" for name, err, _ in errors)
+            if any(o.entry is not None and o.error is not None for o in outcomes):
+                msg += (
+                    "\n\nThese runs stay in the trial, marked ⚠ in the Runs panel; they are not in the "
+                    "verdict, so the protocol cannot be written until each is re-linked (right-click → "
+                    "Locate input file…) or left out of the trial with a reason."
+                )
             self._error("Some runs could not be imported", msg, "\n\n".join(d for *_, d in errors))
         self._request_analysis()
 
@@ -889,7 +1070,7 @@ class MainWindow(QMainWindow):
         rows = []
         for e in self.project.runs:
             info = self.run_info.get(id(e)) or RunRow(e.name, e.include, status="not imported")
-            info.name, info.include = e.name, e.include
+            info.name, info.include, info.left_out_reason = e.name, e.include, e.left_out_reason
             if self.result is not None and e.include:
                 try:
                     info.verdict = self.result.run(e.name).verdict
@@ -902,12 +1083,152 @@ class MainWindow(QMainWindow):
 
     @Slot(str, bool)
     def _on_include_changed(self, name: str, include: bool) -> None:
+        """The Use box: unticking leaves the run out, which needs a reason (the protocol prints it);
+        ticking brings it back (and imports it again if its data could not be used)."""
         e = self.entry(name)
-        if e is not None and e.include != include:
-            e.include = include
-            self._mark_dirty()
+        if e is None or e.include == include:
+            return
+        if not include:
+            if not self.leave_out_run(name):
+                self._refresh_runs()  # cancelled: the box is ticked again
+            return
+        e.include, e.left_out_reason = True, ""
+        self._mark_dirty()
+        if id(e) not in self.loaded:
+            row = self.run_info.get(id(e))
+            if row is not None:
+                row.status = "loading…"
+            self._load_entries([e])
+        self._refresh_runs()
+        self._request_analysis()
+
+    def unusable_runs(self) -> list[tuple[RunEntry, str]]:
+        """The runs in the trial without data to analyse (input changed, missing, unreadable, import
+        cancelled), with why: they would be missing from the verdict."""
+        out = []
+        for e in self.project.runs:
+            if e.include and id(e) not in self.loaded:
+                row = self.run_info.get(id(e))
+                out.append((e, (row.status if row is not None else "") or "not imported"))
+        return out
+
+    @Slot(str)
+    def leave_out_run(self, name: str, reason: str | None = None) -> bool:
+        """Leave a run out of the trial's verdict, with a reason (asked when not given; required)."""
+        e = self.entry(name)
+        if e is None:
+            return False
+        row = self.run_info.get(id(e))
+        problem = row.problem if (row is not None and id(e) not in self.loaded) else ""
+        if reason is None:
+            default = _short_problem(problem) if problem else DEFAULT_LEAVE_OUT_REASON
+            reason = dialogs.ask_leave_out_reason(
+                self, name, default, f"Cannot be used: {problem}" if problem else ""
+            )
+        reason = " ".join((reason or "").split())[: dialogs.MAX_REASON]
+        if not reason:
+            return False
+        if not e.include and e.left_out_reason == reason:
+            return True
+        e.include, e.left_out_reason = False, reason
+        self._mark_dirty()
+        self._refresh_runs()
+        self._request_analysis()
+        self.statusBar().showMessage(f"{name} left out of the trial: {reason}", 8000)
+        return True
+
+    @Slot(str)
+    def locate_input(self, name: str, paths: list[str | os.PathLike[str]] | None = None) -> bool:
+        """Locate input file…: new paths for the run's inputs, imported in a worker; the same
+        contents (SHA-256) are re-linked silently, changed ones only after the user confirms."""
+        e = self.entry(name)
+        if e is None:
+            return False
+        if paths is None:
+            chosen: list[Path] = []
+            for i, stored in enumerate(e.files):
+                old = self.project.resolve(stored)
+                which = f" (file {i + 1} of {len(e.files)})" if len(e.files) > 1 else ""
+                folder = old if old.parent.is_dir() else self.project.folder / old.name
+                got = dialogs.get_open_path(
+                    self,
+                    f"Locate the input of {name}{which}: {old.name}",
+                    str(folder),
+                    dialogs.RUN_FILE_FILTER,
+                )
+                if not got:
+                    return False
+                chosen.append(Path(got))
+        else:
+            chosen = [Path(p) for p in paths]
+        if len(chosen) != len(e.files):
+            self._error(
+                "Cannot re-link the run", f"{name} has {len(e.files)} input file(s), not {len(chosen)}"
+            )
+            return False
+        options = dict(e.options)
+
+        def work(progress: Progress) -> list[Outcome]:
+            progress.report(0, 1, f"importing {name}…")
+            o = Outcome(e, name, files=chosen, options=options, relink=True)
+            try:
+                from ..io.loader import load_run
+
+                o.loaded = load_run(list(chosen), name=name, **options)
+                o.sha256 = [f["sha256"] for f in o.loaded.run.source["files"]]
+                o.duration_s, o.samples, o.rate_hz = _summary(o.loaded)
+            except (HeadingImportError, OSError, ValueError) as exc:
+                o.error, o.details = str(exc), traceback.format_exc()
+            return [o]
+
+        row = self.run_info.get(id(e))
+        if row is not None and id(e) not in self.loaded:
+            row.status = "loading…"
             self._refresh_runs()
-            self._request_analysis()
+        self._start_import(work, f"Re-linking {name}")
+        return True
+
+    def _finish_relink(self, o: Outcome) -> None:
+        e = o.entry
+        assert e is not None
+        row = self.run_info.get(id(e)) or RunRow(e.name, e.include)
+        self.run_info[id(e)] = row
+        if o.error is not None or o.loaded is None or o.sha256 is None:
+            if id(e) not in self.loaded:
+                row.status = row.status if row.status != "loading…" else "not imported"
+            self._refresh_runs()
+            self._error(f"Cannot use that file for {e.name}", o.error or "no data", o.details)
+            return
+        files = [str(f) for f in o.files or []]
+        changed = [
+            (f, old, new) for f, old, new in zip(files, e.sha256, o.sha256, strict=False) if old != new
+        ]
+        if changed:
+            text = "\n".join(
+                f"{Path(f).name}: SHA-256 {new[:16]}…, the trial recorded {old[:16]}…"
+                for f, old, new in changed
+            )
+            if not dialogs.confirm_changed_input(
+                self, e.name, f"The file you chose is not the one added to {e.name}:\n{text}"
+            ):
+                if id(e) not in self.loaded and row.status == "loading…":
+                    row.status = "not re-linked: the file chosen has other contents"
+                self._refresh_runs()
+                self.statusBar().showMessage(f"{e.name}: not re-linked", 8000)
+                return
+        new_files = [self.project.relative(f) for f in files]
+        modified = new_files != e.files or list(o.sha256) != e.sha256
+        e.files, e.sha256 = new_files, list(o.sha256)
+        loaded = o.loaded
+        if loaded.run.name != e.name:
+            loaded = replace(loaded, run=replace(loaded.run, name=e.name))
+        self.loaded[id(e)] = loaded
+        row.duration_s, row.samples, row.rate_hz, row.status = o.duration_s, o.samples, o.rate_hz, ""
+        if modified:
+            self._mark_dirty()
+        self._refresh_runs()
+        what = "with its changed contents (new SHA-256 recorded)" if changed else "(same contents)"
+        self.statusBar().showMessage(f"{e.name} re-linked to {', '.join(files)} {what}", 10000)
 
     @Slot(str, str)
     def rename_run(self, old: str, new: str) -> bool:
@@ -1190,12 +1511,45 @@ class MainWindow(QMainWindow):
     # --- the test protocol ---------------------------------------------------------------------------
 
     def _update_protocol_actions(self) -> None:
-        """The protocol prints the result on screen: without one, the actions say why they are off."""
+        """The protocol prints the result on screen: without one, the actions say why they are off;
+        with a run that cannot be used they stay on, and say that they will refuse (and why)."""
         have = self.results_panel.result is not None
+        bad = [e.name for e, _ in self.unusable_runs()]
         for action, tip in ((self.act_pdf, PDF_TIP), (self.act_print, PRINT_TIP)):
+            if have and bad:
+                tip = (
+                    f"⚠ {', '.join(bad)} cannot be used: re-link the input file or leave the run out "
+                    "of the trial before writing the protocol"
+                )
             action.setEnabled(have)
             action.setToolTip(tip if have else NO_RESULT_TIP)
             action.setStatusTip(tip if have else NO_RESULT_TIP)
+        self._update_coverage_notice()
+
+    def _update_coverage_notice(self) -> None:
+        """The results dock's title says when the verdict on screen is over fewer runs than the
+        trial has, and why (the big verdict label alone would not)."""
+        runs = self.project.runs
+        bad = [e.name for e, _ in self.unusable_runs()]
+        left = [e.name for e in runs if not e.include]
+        title = "Results"
+        if runs and (bad or left):
+            n = len(runs) - len(bad) - len(left)
+            parts = []
+            if bad:
+                parts.append(f"{', '.join(bad)} cannot be used")
+            if left:
+                parts.append(f"{', '.join(left)} left out by the user")
+            title = f"Results — ⚠ the verdict covers {n} of {len(runs)} runs ({'; '.join(parts)})"
+        self.results_dock.setWindowTitle(title)
+        box = self.runs_panel.problem_box
+        shown = box.isVisibleTo(self.runs_panel)
+        if shown and not getattr(self, "_problem_box_shown", False):
+            # Make room for the notice, so that it does not hide the runs it is about.
+            self.resizeDocks(
+                [self.runs_dock], [self.runs_dock.height() + box.sizeHint().height()], Qt.Orientation.Vertical
+            )
+        self._problem_box_shown = shown
 
     def _work_pending(self) -> bool:
         return self._import_job is not None or self.analysis.busy
@@ -1251,14 +1605,49 @@ class MainWindow(QMainWindow):
             )
         return "\n".join(f"⚠ {n}" for n in notes), is_stale
 
-    @staticmethod
-    def _protocol_summary(trial: TrialResult) -> str:
+    def _protocol_summary(self, trial: TrialResult) -> str:
         runs = ", ".join(f"{r.name} {r.verdict.label}" for r in trial.runs)
         n = len(trial.runs)
-        return (
+        text = (
             f"The protocol reports the results on screen — {n} run{'s' if n != 1 else ''}: {runs}; "
             f"overall verdict {trial.verdict.label}."
         )
+        try:
+            cov = run_coverage(trial, self.project)
+        except ReportError:
+            return text
+        if cov.partial:
+            text += f" The verdict covers {cov.analysed} of {cov.total} runs"
+            text += f"; left out by the user: {left_out_text(cov.left_out)}." if cov.left_out else "."
+        return text
+
+    def _refuse_unusable(self, title: str) -> bool:
+        """True (and the user told, with the two ways out) while a run in the trial cannot be used:
+        its verdict would be missing from the worst case."""
+        bad = self.unusable_runs()
+        if not bad:
+            return False
+        names = ", ".join(e.name for e, _ in bad)
+        one = len(bad) == 1
+        lines = "\n".join(f"• {e.name}: {short_problem(why, e.name)}" for e, why in bad)
+        text = (
+            f"{names} {'is' if one else 'are'} in the trial but cannot be used, so the protocol would "
+            f"report a verdict without {'it' if one else 'them'}. No protocol was written.\n\n{lines}"
+        )
+        informative = (
+            "Either re-link the run to its input file (Locate input file…; a file with other contents "
+            "only after you confirm), or leave it out of the trial with a reason (Leave out of the "
+            "trial…): the protocol then lists it on page 1 as left out by the user, with the reason. "
+            "Both are in the run's right-click menu in the Runs panel."
+        )
+        first = bad[0][0].name
+        answer = dialogs.ask_unusable(self, title, text, informative, first)
+        self.last_error = text
+        if answer == "locate":
+            self.locate_input(first)
+        elif answer == "leave_out":
+            self.leave_out_run(first)
+        return True
 
     def _protocol_defaults(self) -> ProtocolInfo:
         """The fields remembered from the last protocol; the trial's metadata where they are empty."""
@@ -1284,10 +1673,17 @@ class MainWindow(QMainWindow):
         """The result to print (the one on screen, after any analysis in progress), the protocol's
         fields and page size from the dialog, and whether that result is stale; None when cancelled."""
         finished = self._wait_for_analysis()
+        if self._refuse_unusable(title):
+            return None
         trial = self.results_panel.result
         if trial is None:
             self._update_protocol_actions()
             self.statusBar().showMessage("No protocol: there are no results to report", 8000)
+            return None
+        try:
+            run_coverage(trial, self.project)  # said now, not after the user filled in the dialog
+        except ReportError as e:
+            self._error(title, f"No protocol: {e}.")
             return None
         note, stale = self._protocol_note(finished)
         answer = dialogs.ask_protocol_info(
@@ -1444,7 +1840,9 @@ class MainWindow(QMainWindow):
         if self._import_job is not None:
             self.tasks.cancel(self._import_job)
         self._save_layout()
-        state.clear_recovery()  # a clean end: nothing to recover next time
+        state.clear_recovery(self.window_id)  # a clean end: nothing to recover (only this window's)
+        self._release_lock()
+        state.release_window(self.window_id)
         event.accept()
 
 
@@ -1456,20 +1854,6 @@ def pdf_page_count(path: str | os.PathLike[str]) -> int | None:
         return None
     counts = [int(m) for m in re.findall(rb"/Type\s*/Pages\b[^>]*?/Count\s+(\d+)", data)]
     return max(counts) if counts else None
-
-
-def _process_alive(pid: int) -> bool:
-    if os.name != "posix":
-        return False  # no cheap check: better to offer a recovery once too often than never
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    except OSError:
-        return False
-    return True
 
 
 def open_main_window(files: list[str] | None = None, demo: bool = False) -> MainWindow:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from PySide6.QtCore import QSignalBlocker, Qt, Signal, Slot
+from PySide6.QtCore import QPoint, QSignalBlocker, Qt, Signal, Slot
 from PySide6.QtGui import QColor, QFont, QGuiApplication, QPalette
 from PySide6.QtWidgets import (
     QAbstractItemView,
@@ -31,6 +31,7 @@ from PySide6.QtWidgets import (
     QHeaderView,
     QLabel,
     QLineEdit,
+    QMenu,
     QPushButton,
     QRadioButton,
     QScrollArea,
@@ -146,6 +147,33 @@ class RunRow:
     rate_hz: float | None = None
     status: str = ""  # "" when loaded; "loading…"; or an error message
     verdict: Verdict | None = None
+    left_out_reason: str = ""
+
+    @property
+    def problem(self) -> str:
+        """Why the run's data cannot be used ("" when they can, or are still loading)."""
+        return "" if self.status == "loading…" else self.status
+
+    @property
+    def unusable(self) -> bool:
+        """In the trial but without data: it would drop out of the verdict (the protocol is refused)."""
+        return self.include and bool(self.problem)
+
+
+UNUSABLE_STYLE = "background: #fdecea; color: #7f1d1d; border-radius: 3px;"
+
+
+def short_problem(status: str, name: str) -> str:
+    """The import error without the project's path and run name in front, nor the hash details
+    (all in the tooltip): "input file run2.csv has changed since it was added to the trial"."""
+    text = status
+    for marker in (f"run {name!r}: ", f'run "{name}": '):
+        if marker in text:
+            text = text.split(marker, 1)[1]
+            break
+    for cut in (" (SHA-256", "; re-add", " (looked in"):
+        text = text.split(cut, 1)[0]
+    return text.strip() or status
 
 
 def fmt_duration(seconds: float | None) -> str:
@@ -167,6 +195,8 @@ class RunsPanel(QWidget):
     move_requested = Signal(str, int)
     add_requested = Signal()
     report_requested = Signal(str)
+    locate_requested = Signal(str)
+    leave_out_requested = Signal(str)
 
     COLUMNS = ("Use", "Run", "Duration", "Samples", "Rate [Hz]", "Verdict")
 
@@ -191,6 +221,36 @@ class RunsPanel(QWidget):
         self.table.itemChanged.connect(self._item_changed)
         self.table.itemSelectionChanged.connect(self._selection_changed)
         self.table.cellDoubleClicked.connect(self._double_clicked)
+        self.table.setContextMenuPolicy(Qt.ContextMenuPolicy.CustomContextMenu)
+        self.table.customContextMenuRequested.connect(self._context_menu)
+        # Above the table: a run that cannot be used is never only a tooltip.
+        self.problem_label = QLabel("")
+        self.problem_label.setWordWrap(True)
+        self.problem_label.setTextFormat(Qt.TextFormat.RichText)
+        self.locate_button = QPushButton("Locate input file…")
+        self.locate_button.setToolTip(
+            "Choose the run's input file again (moved, renamed or changed): the same contents are "
+            "re-linked at once, changed contents only after you confirm"
+        )
+        self.leave_out_button = QPushButton("Leave out of the trial…")
+        self.leave_out_button.setToolTip(
+            "Leave the run out of the trial's verdict, with a reason the protocol prints"
+        )
+        self.locate_button.clicked.connect(lambda: self._problem_action(self.locate_requested))
+        self.leave_out_button.clicked.connect(lambda: self._problem_action(self.leave_out_requested))
+        self.problem_box = QFrame()
+        self.problem_box.setObjectName("unusable_runs")
+        self.problem_box.setStyleSheet(f"QFrame#unusable_runs {{ {UNUSABLE_STYLE} }}")
+        # Text and the two ways out side by side: the box must not squeeze the table it is about.
+        pb = QHBoxLayout(self.problem_box)
+        pb.setContentsMargins(6, 3, 4, 3)
+        pb.addWidget(self.problem_label, 1)
+        pr = QVBoxLayout()
+        pr.setSpacing(2)
+        pr.addWidget(self.locate_button)
+        pr.addWidget(self.leave_out_button)
+        pb.addLayout(pr)
+        self.problem_box.setVisible(False)
         self.empty_hint = QLabel(
             "No runs yet. Drop run files or folders onto the window, or use <b>Add runs…</b> "
             "(CSV / text, Excel, NMEA 0183 logs)."
@@ -226,6 +286,7 @@ class RunsPanel(QWidget):
             buttons.addWidget(b)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(4, 4, 4, 4)
+        lay.addWidget(self.problem_box)
         lay.addWidget(self.table, 1)
         lay.addWidget(self.empty_hint)
         lay.addLayout(buttons)
@@ -245,10 +306,24 @@ class RunsPanel(QWidget):
                 )
                 use.setCheckState(Qt.CheckState.Checked if r.include else Qt.CheckState.Unchecked)
                 use.setData(Qt.ItemDataRole.UserRole, r.name)
-                use.setToolTip("Include this run in the analysis")
+                use.setToolTip(
+                    "Include this run in the analysis"
+                    if r.include
+                    else f"Left out by the user: {r.left_out_reason or 'no reason recorded'}. "
+                    "Tick to include it again."
+                )
                 name = QTableWidgetItem(r.name)
                 name.setData(Qt.ItemDataRole.UserRole, r.name)
                 name.setToolTip("Double-click to rename")
+                if r.unusable:
+                    name.setIcon(self.style().standardIcon(QStyle.StandardPixmap.SP_MessageBoxWarning))
+                    name.setForeground(QColor("#b71c1c"))
+                    name.setToolTip(
+                        f"⚠ Cannot be used: {r.problem}\nRight-click: Locate input file… or Leave out of "
+                        "the trial…"
+                    )
+                elif not r.include:
+                    name.setForeground(QColor("#777777"))
                 self.table.setItem(i, 0, use)
                 self.table.setItem(i, 1, name)
                 self.table.setItem(i, 2, self._ro(fmt_duration(r.duration_s)))
@@ -259,6 +334,7 @@ class RunsPanel(QWidget):
                 selected = rows[0].name
             self._select(selected)
         self.empty_hint.setVisible(not rows)
+        self._show_problems()
         self._update_buttons()
         new = self.selected_name()
         if new != before:
@@ -281,15 +357,82 @@ class RunsPanel(QWidget):
         it.setTextAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
         return it
 
+    def unusable(self) -> list[RunRow]:
+        return [r for r in self._rows if r.unusable]
+
+    def _show_problems(self) -> None:
+        bad = self.unusable()
+        self.problem_box.setVisible(bool(bad))
+        if not bad:
+            return
+        names = ", ".join(f"<b>{html.escape(r.name)}</b>" for r in bad)
+        one = len(bad) == 1
+        why = f": {html.escape(short_problem(bad[0].problem, bad[0].name))}" if one else ""
+        self.problem_label.setText(
+            f"⚠ {names} cannot be used{why}. No protocol until "
+            f"{'it is' if one else 'each is'} re-linked or left out with a reason."
+        )
+        self.problem_label.setToolTip("\n".join(f"{r.name}: {r.problem}" for r in bad))
+        target = self._problem_target()
+        which = f" {target}" if target and not one else ""
+        self.locate_button.setText(f"Locate input file…{which}")
+        self.leave_out_button.setText(f"Leave out{which}…")
+
+    def _problem_target(self) -> str | None:
+        """The selected run if it cannot be used, else the first that cannot."""
+        bad = self.unusable()
+        sel = self.selected_name()
+        if any(r.name == sel for r in bad):
+            return sel
+        return bad[0].name if bad else None
+
+    def _problem_action(self, signal: Any) -> None:
+        name = self._problem_target()
+        if name is not None:
+            signal.emit(name)
+
+    @Slot(QPoint)
+    def _context_menu(self, pos: QPoint) -> None:
+        item = self.table.itemAt(pos)
+        if item is None:
+            return
+        name = self.table.item(item.row(), 1).data(Qt.ItemDataRole.UserRole)
+        row = next((r for r in self._rows if r.name == name), None)
+        if row is None:
+            return
+        self.select(name)
+        menu = QMenu(self)
+        menu.addAction("Locate input file…", lambda: self.locate_requested.emit(name))
+        if row.include:
+            menu.addAction("Leave out of the trial…", lambda: self.leave_out_requested.emit(name))
+        else:
+            menu.addAction("Include in the trial", lambda: self.include_changed.emit(name, True))
+        menu.addSeparator()
+        menu.addAction("Import report", lambda: self.report_requested.emit(name))
+        menu.addAction("Remove from the trial", lambda: self.remove_requested.emit([name]))
+        menu.popup(self.table.viewport().mapToGlobal(pos))
+        self.context_menu = menu  # kept for tests (and alive while shown)
+
     def _verdict_item(self, r: RunRow) -> QTableWidgetItem:
-        if r.status:
-            it = self._ro("⚠ error" if r.status != "loading…" else "loading…")
-            it.setToolTip(r.status)
-            if r.status != "loading…":
-                it.setForeground(QColor("#c62828"))
+        if r.unusable:
+            it = self._ro("⚠ unusable")
+            it.setToolTip(
+                f"Cannot be used: {r.problem}\nThe protocol is refused until the run is re-linked "
+                "(Locate input file…) or left out of the trial with a reason."
+            )
+            it.setForeground(QColor("#c62828"))
+            f = QFont(it.font())
+            f.setBold(True)
+            it.setFont(f)
+        elif r.status == "loading…" and r.include:
+            it = self._ro("loading…")
         elif not r.include:
-            it = self._ro("not used")
+            it = self._ro("left out")
             it.setForeground(QColor("#777777"))
+            tip = f"Left out by the user: {r.left_out_reason or 'no reason recorded'}"
+            if r.problem:
+                tip += f"\n(its input cannot be used either: {r.problem})"
+            it.setToolTip(tip)
         elif r.verdict is None:
             it = self._ro("…")
         else:
@@ -324,6 +467,7 @@ class RunsPanel(QWidget):
     @Slot()
     def _selection_changed(self) -> None:
         self._update_buttons()
+        self._show_problems()  # the buttons act on the selected run when it is one that cannot be used
         self.selection_changed.emit(self.selected_name() or "")
 
     def _update_buttons(self) -> None:

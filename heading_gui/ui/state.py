@@ -1,5 +1,6 @@
 """Where the window keeps its state between sessions: QSettings (layout, recent files, last norms,
-the protocol's fields), the autosave/recovery file and the crash log in the user's data directory.
+the protocol's fields), the autosave/recovery files (one per window), the crash log in the user's
+data directory, and the project file's lock and identity (who has it open, whether it changed).
 
 Tests point every location to a temporary folder (``set_data_dir`` and ``QSettings.setPath``) so a
 test run never touches the real home.
@@ -8,21 +9,24 @@ test run never touches the real home.
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
 import os
-from dataclasses import replace
+import socket
+import uuid
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QSettings, QStandardPaths
+from PySide6.QtCore import QLockFile, QSettings, QStandardPaths, QSysInfo
 
 from ..atomic import write_text_atomic
-from ..io.project import Project, RunEntry, project_from_dict
+from ..io.hashing import sha256_file
+from ..io.project import Project, project_from_dict
 from ..report.protocol import PAGE_SIZES
 
 APP_NAME = "heading-gui"
 ORG_NAME = "heading-gui"
-RECOVERY_NAME = "recovery.json"
 CRASH_LOG_NAME = "crash.log"
 RECOVERY_VERSION = 1
 MAX_RECENT = 8
@@ -135,31 +139,72 @@ def protocol_page_size() -> str:
 
 
 # --- autosave / recovery --------------------------------------------------------------------------
+#
+# One recovery file per window (recovery-<window id>.json, the owner's PID and host inside), so that
+# a second window's save or clean exit never deletes the recovery of a first one that was killed. On
+# start only the files whose owner is gone are offered.
+
+RECOVERY_PREFIX = "recovery-"
+LEGACY_RECOVERY = "recovery.json"  # the single file of earlier versions: offered once, like the others
+
+_live_windows: set[str] = set()  # the windows of this process (their recoveries are not crashes)
+_default_window: str | None = None
 
 
-def recovery_path() -> Path:
-    return data_dir() / RECOVERY_NAME
+def new_window_id() -> str:
+    """A fresh window id, registered as alive in this process until ``release_window``."""
+    wid = uuid.uuid4().hex
+    _live_windows.add(wid)
+    return wid
 
 
-def write_recovery(project: Project) -> Path:
-    """Write the trial as it is now, input paths made absolute so the recovery file can live anywhere."""
+def release_window(window_id: str) -> None:
+    _live_windows.discard(window_id)
+
+
+def _default_id() -> str:
+    """The id used when none is given (tools and tests that write one recovery file)."""
+    global _default_window
+    if _default_window is None:
+        _default_window = new_window_id()
+    return _default_window
+
+
+def recovery_path(window_id: str | None = None) -> Path:
+    wid = window_id or _default_id()
+    return data_dir() / f"{RECOVERY_PREFIX}{wid}.json"
+
+
+def write_recovery(
+    project: Project, window_id: str | None = None, identity: FileIdentity | None = None
+) -> Path:
+    """Write the trial as it is now, input paths made absolute so the recovery file can live anywhere.
+
+    identity: the project file as it was when the window opened or last saved it, so that a
+    recovered trial still notices at Save a change made to the file on disk since.
+    """
     runs = [replace(e, files=[str(project.resolve(f).resolve()) for f in e.files]) for e in project.runs]
     snapshot = Project(meta=project.meta, runs=runs, settings=project.settings, path=None)
+    wid = window_id or _default_id()
     blob = {
         "recovery_version": RECOVERY_VERSION,
         "written": _dt.datetime.now().isoformat(timespec="seconds"),
         "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "window": wid,
         "project_path": str(project.path) if project.path is not None else None,
+        "project_file": identity.to_dict() if identity is not None else None,
         "project": snapshot.to_dict(),
     }
-    path = recovery_path()
+    path = recovery_path(wid)
     write_text_atomic(path, json.dumps(blob, indent=1, ensure_ascii=False, allow_nan=False) + "\n")
     return path
 
 
-def read_recovery() -> tuple[Project, dict[str, Any]] | None:
-    """The trial of a session that did not end cleanly, or None. A broken file is moved aside."""
-    path = recovery_path()
+def read_recovery(path: str | os.PathLike[str] | None = None) -> tuple[Project, dict[str, Any]] | None:
+    """The trial in a recovery file (by default this process's default one), or None. A broken file
+    is moved aside."""
+    path = Path(path) if path is not None else recovery_path()
     if not path.is_file():
         return None
     try:
@@ -172,18 +217,58 @@ def read_recovery() -> tuple[Project, dict[str, Any]] | None:
     project.path = Path(original) if original else None
     if project.path is not None:
         # Store the inputs relative to the original project again, as a normal save would.
-        project.runs = [
-            RunEntry(
-                e.name, [project.relative(f) for f in e.files], e.sha256, e.options, e.excluded, e.include
-            )
-            for e in project.runs
-        ]
+        project.runs = [replace(e, files=[project.relative(f) for f in e.files]) for e in project.runs]
     return project, blob
 
 
-def clear_recovery() -> None:
+def recovery_owner_alive(blob: dict[str, Any]) -> bool:
+    """Whether the window that wrote a recovery file still runs (its trial is then no crash)."""
+    pid = blob.get("pid")
+    if not isinstance(pid, int) or isinstance(pid, bool):
+        return False
+    if pid == os.getpid():
+        return blob.get("window") in _live_windows
+    host = blob.get("host")
+    if isinstance(host, str) and host and host != socket.gethostname():
+        return False  # a data folder shared with another computer: its PIDs mean nothing here
+    return process_alive(pid)
+
+
+@dataclass
+class Recovery:
+    path: Path
+    project: Project
+    blob: dict[str, Any]
+
+    @property
+    def identity(self) -> FileIdentity | None:
+        return FileIdentity.from_dict(self.blob.get("project_file"))
+
+
+def orphaned_recoveries() -> list[Recovery]:
+    """The recovery files of windows that are gone (crashed or killed), newest first."""
+    folder = data_dir()
+    paths = [*sorted(folder.glob(f"{RECOVERY_PREFIX}*.json")), folder / LEGACY_RECOVERY]
+    found = []
+    for path in paths:
+        if path.name.endswith(".broken.json") or not path.is_file():
+            continue
+        got = read_recovery(path)
+        if got is None or recovery_owner_alive(got[1]):
+            continue
+        found.append(Recovery(path, *got))
+    found.sort(key=lambda r: str(r.blob.get("written", "")), reverse=True)
+    return found
+
+
+def clear_recovery(window_id: str | None = None) -> None:
+    """Delete this window's recovery file (never another window's)."""
+    discard_recovery(recovery_path(window_id))
+
+
+def discard_recovery(path: str | os.PathLike[str]) -> None:
     try:
-        recovery_path().unlink()
+        Path(path).unlink()
     except FileNotFoundError:
         pass
 
@@ -193,6 +278,133 @@ def _move_aside(path: Path) -> None:
         os.replace(path, path.with_suffix(".broken.json"))
     except OSError:
         pass
+
+
+def process_alive(pid: int) -> bool:
+    """Whether a process with this PID runs on this computer (errs towards alive when unsure)."""
+    if pid <= 0:
+        return False
+    if os.name == "nt":
+        return _windows_process_alive(pid)
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def _windows_process_alive(pid: int) -> bool:
+    import ctypes
+
+    kernel32 = ctypes.WinDLL("kernel32", use_last_error=True)  # type: ignore[attr-defined]
+    process_query_limited_information, still_active = 0x1000, 259
+    handle = kernel32.OpenProcess(process_query_limited_information, False, pid)
+    if not handle:
+        return ctypes.get_last_error() == 5  # access denied: it exists
+    try:
+        code = ctypes.c_ulong()
+        if not kernel32.GetExitCodeProcess(handle, ctypes.byref(code)):
+            return True
+        return code.value == still_active
+    finally:
+        kernel32.CloseHandle(handle)
+
+
+# --- the project file on disk: its identity, and who has it open -----------------------------------
+
+
+@dataclass(frozen=True)
+class FileIdentity:
+    """The project file as the window last read or wrote it; a change on disk since is a conflict."""
+
+    mtime_ns: int
+    size: int
+    sha256: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"mtime_ns": self.mtime_ns, "size": self.size, "sha256": self.sha256}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> FileIdentity | None:
+        try:
+            return cls(int(d["mtime_ns"]), int(d["size"]), str(d["sha256"]))
+        except (TypeError, KeyError, ValueError):
+            return None
+
+    def same_content(self, other: FileIdentity | None) -> bool:
+        """The time stamps may change without the contents (a copy, a touch): the hash decides."""
+        return other is not None and other.size == self.size and other.sha256 == self.sha256
+
+
+def file_identity(path: str | os.PathLike[str]) -> FileIdentity | None:
+    """mtime, size and SHA-256 of a file; None when it is missing or unreadable."""
+    try:
+        st = os.stat(path)
+        return FileIdentity(st.st_mtime_ns, st.st_size, sha256_file(path))
+    except OSError:
+        return None
+
+
+@dataclass(frozen=True)
+class LockHolder:
+    pid: int
+    host: str
+
+    def describe(self) -> str:
+        here = self.host == QSysInfo.machineHostName() or not self.host
+        where = "on this computer" if here else f"on the computer {self.host}"
+        return f"{where} (process {self.pid})" if self.pid > 0 else where
+
+
+def lock_path(project_path: str | os.PathLike[str]) -> Path:
+    """The lock beside the project (seen by other computers on a shared folder too)."""
+    p = Path(project_path).resolve()
+    return p.with_name(f".{p.name}.lock")
+
+
+def _fallback_lock_path(project_path: str | os.PathLike[str]) -> Path:
+    """In the data folder, for a project in a folder this user cannot write to."""
+    key = hashlib.sha256(os.path.normcase(str(Path(project_path).resolve())).encode("utf-8")).hexdigest()
+    folder = data_dir() / "locks"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder / f"{key[:32]}.lock"
+
+
+def _holder(lock: QLockFile) -> LockHolder:
+    info = lock.getLockInfo()  # PySide6: (pid, host, application); older bindings prefix a bool
+    if isinstance(info, tuple) and len(info) == 4:
+        info = info[1:] if info[0] else (0, "", "")
+    try:
+        pid, host = int(info[0]), str(info[1])
+    except (TypeError, ValueError, IndexError):
+        pid, host = 0, ""
+    return LockHolder(pid, host)
+
+
+def lock_project(project_path: str | os.PathLike[str]) -> tuple[QLockFile | None, LockHolder | None]:
+    """Take the project's lock: (lock, None), or (None, who holds it) when another window has it open.
+
+    A lock left by a process that died (same computer) is stale and taken over (QLockFile checks
+    the PID); a lock from another computer is never broken: the user is told and decides.
+    """
+    for path in (lock_path(project_path), None):
+        if path is None:
+            try:
+                path = _fallback_lock_path(project_path)
+            except OSError:
+                return None, None  # no place for a lock at all: open without one
+        lock = QLockFile(str(path))
+        lock.setStaleLockTime(0)  # only a dead owner makes a lock stale, never its age
+        if lock.tryLock(0):
+            return lock, None
+        held = lock.error() == QLockFile.LockError.LockFailedError
+        if held or Path(str(path)).exists():  # held, or a lock this user cannot even remove
+            return None, _holder(lock)
+    return None, None
 
 
 # --- crash log ------------------------------------------------------------------------------------
