@@ -16,6 +16,7 @@ import numpy as np
 from .._version import __version__
 from . import diagnostics as diag
 from .drift import remove_drift
+from .exclusions import exclusion_mask
 from .kfactor import band_factor, normal_quantile_two_sided, single_factor
 from .numerics import chi2_sf
 from .results import (
@@ -157,16 +158,13 @@ def prepare(run: Run, settings: Settings) -> Prepared:
         steps.append(f"dropped {n_trimmed} samples of the first {fmt(settings.trim_start)} s (stabilization)")
 
     n_excluded = 0
-    for a, b in run.excluded:
-        inside = (t >= t0 + a) & (t <= t0 + b)
-        if keep is not None:
-            inside &= keep
-            keep &= ~inside
-        else:
-            keep = ~inside
-        k = int(np.count_nonzero(inside))
-        n_excluded += k
-        steps.append(f"excluded {k} samples in {fmt(a)}–{fmt(b)} s")
+    if run.excluded:
+        kept_from = t0 + settings.trim_start if settings.trim_start > 0 else None
+        inside, counts = exclusion_mask(t, t0, run.excluded, kept_from)
+        keep = ~inside if keep is None else keep & ~inside
+        for (a, b), k in zip(run.excluded, counts, strict=True):
+            n_excluded += k
+            steps.append(f"excluded {k} samples in {fmt(a)}–{fmt(b)} s")
 
     x = heading_difference(ts, rs)
     total = _all_finite_sum(x) if t_finite else None
