@@ -20,6 +20,17 @@ class CliError(Exception):
     """Bad input: printed as one clear line on stderr, exit status 2."""
 
 
+#: As the project file's one-line fields (io.project.MAX_LINE_CHARS; not imported: --help stays light).
+MAX_LINE_CHARS = 200
+
+
+def _line_text(text: str) -> str:
+    """A one-line protocol field: the project's length limit, so the protocol's layout stays quick."""
+    if len(text) > MAX_LINE_CHARS:
+        raise argparse.ArgumentTypeError(f"{len(text)} characters; at most {MAX_LINE_CHARS} are allowed")
+    return text
+
+
 def _add_settings_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("norms and settings (in --units)")
     g.add_argument("--sigma-max", type=float, help="TS norm σ_max")
@@ -85,8 +96,8 @@ def build_parser() -> dict[str, argparse.ArgumentParser]:
     report = argparse.ArgumentParser(prog="heading-gui report", description="Write the test protocol (PDF).")
     report.add_argument("project", help="trial project (.hgtrial)")
     report.add_argument("-o", "--output", required=True, help="PDF file to write")
-    report.add_argument("--protocol-number")
-    report.add_argument("--operator")
+    report.add_argument("--protocol-number", type=_line_text)
+    report.add_argument("--operator", type=_line_text)
     report.add_argument("--page-size", choices=("A4", "Letter"), default="A4")
 
     gui = argparse.ArgumentParser(
@@ -118,24 +129,33 @@ SETTING_OPTIONS = {
 
 
 def settings_from_args(args: argparse.Namespace, base: Any = None) -> Any:
-    """Settings from the options, over a project's settings (base) when there is one."""
-    from .analysis.settings import Norms, Settings
+    """Settings from the options, over a project's settings (base) when there is one.
+
+    The ranges are Settings' own (the window and the project file share them); an error names the
+    option to fix: `--sigma-max 1e300` and `--p 0.9999999999999999` are one line on stderr.
+    """
+    from .analysis.settings import Norms, Settings, SettingsError
 
     given = {k: getattr(args, a) for a, k in SETTING_OPTIONS.items() if getattr(args, a) is not None}
     if args.no_diagnostics:
         given["diagnostics"] = False
-    if base is not None:
-        return base.with_changes(**given)
     missing = [o for o in ("sigma_max", "sigma_ref_max") if o not in given]
-    if missing:
+    if base is None and missing:
         raise CliError("missing norm(s): " + ", ".join("--" + m.replace("_", "-") for m in missing))
-    norms = Norms(given.pop("sigma_max"), given.pop("sigma_ref_max"), given.pop("sigma_ref", None))
-    return Settings(norms=norms, **given)
+    try:
+        if base is not None:
+            return base.with_changes(**given)
+        norms = Norms(given.pop("sigma_max"), given.pop("sigma_ref_max"), given.pop("sigma_ref", None))
+        return Settings(norms=norms, **given)
+    except SettingsError as e:
+        option = "--" + e.field.replace("_", "-") if e.field in SETTING_OPTIONS else e.field
+        raise CliError(f"{option}: {e.problem}") from None
 
 
 def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any]:
     """The runs to analyse, and the project's settings if a project was given."""
     from .io.loader import load_run
+    from .io.model import HeadingImportError
 
     inputs = [Path(p) for p in args.inputs]
     projects = [p for p in inputs if p.suffix.lower() == ".hgtrial"]
@@ -152,12 +172,31 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any]:
     if projects:
         if len(projects) > 1 or len(inputs) > 1 or args.run:
             raise CliError("give either one trial project or run files, not both")
-        from .io.project import load_project
+        from .io.project import ProjectError, load_project
 
         project = load_project(projects[0])
         base_settings = project.settings
+        where = projects[0]
+        if base_settings is None and (args.sigma_max is None or args.sigma_ref_max is None):
+            raise CliError(
+                f"{where}: the project has no settings (norms): give --sigma-max and --sigma-ref-max"
+            )
         overrides = {k: v for k, v in opts.items() if v not in (None, False)}
-        runs = [lr.run for lr in project.load_runs(**overrides)]
+        for i, entry in enumerate(project.runs, start=1):
+            if not entry.include:
+                continue
+            run_where = f"{where}: runs[{i}] ({entry.name})"
+            try:
+                runs.append(project.load_run(entry, **overrides).run)
+            except ProjectError:
+                raise
+            except HeadingImportError as e:
+                # The data file's own message, with the project and the run it was imported for.
+                raise CliError(f"{run_where}: {e}") from None
+            except OSError as e:
+                raise CliError(f"{run_where}: {e.filename or ''}: {e.strerror or e}") from None
+        if not runs:
+            raise CliError(f"{where}: runs: no run is included in the trial")
         return runs, base_settings
     groups = [[p] for p in inputs] + [[Path(f) for f in group] for group in args.run]
     if not groups:
@@ -289,11 +328,18 @@ def format_table(result: Any) -> str:
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     from .analysis import analyze_trial
+    from .analysis.method import AnalysisError
     from .atomic import write_text_atomic
 
     runs, base = _load_runs(args)
     settings = settings_from_args(args, base)
-    result = analyze_trial(runs, settings)
+    try:
+        result = analyze_trial(runs, settings)
+    except AnalysisError as e:
+        projects = [p for p in args.inputs if Path(p).suffix.lower() == ".hgtrial"]
+        if not projects:
+            raise
+        raise CliError(f"{projects[0]}: {e}") from None
     if args.json:
         text = json.dumps(result.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
         if args.json == "-":

@@ -167,8 +167,8 @@ def test_project_input_with_overrides(demo, capsys):
     ("args", "message"),
     [
         (["analyze", "nonexistent.csv", "--sigma-max", "1", "--sigma-ref-max", "1"], "nonexistent.csv"),
-        (["analyze", "{f}", "--sigma-max", "0", "--sigma-ref-max", "1"], "sigma_max"),
-        (["analyze", "{f}", "--sigma-max", "-1", "--sigma-ref-max", "1"], "sigma_max"),
+        (["analyze", "{f}", "--sigma-max", "0", "--sigma-ref-max", "1"], "--sigma-max:"),
+        (["analyze", "{f}", "--sigma-max", "-1", "--sigma-ref-max", "1"], "--sigma-max:"),
         (
             ["analyze", "{f}", "--sigma-max", "1", "--sigma-ref-max", "1", "--m", "1.5"],
             "M must lie in (0, 1]",

@@ -63,7 +63,7 @@ def test_changed_input_is_reported_never_used(demo):
         (lambda d: d["meta"].update(latitude=123), "latitude"),
         (lambda d: d["meta"].update(shipp="x"), "unknown keys: shipp"),
         (lambda d: d["runs"][0]["options"].update(bogus=1), "options: unknown keys"),
-        (lambda d: d.update(runs={}), "runs must be list"),
+        (lambda d: d.update(runs={}), "runs must be a list"),
     ],
 )
 def test_invalid_projects_say_what_is_wrong(demo, mutate, message):

@@ -5,11 +5,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
-from .kfactor import check_model, check_probability
-from .units import PER_DEGREE, check_unit
+import numpy as np
+
+from .kfactor import MODELS
+from .units import PER_DEGREE
 
 Variant = Literal["A", "B", "C"]
 Detrend = Literal["none", "poly1", "poly2", "poly3", "exp"]
@@ -20,6 +23,23 @@ VARIANTS: dict[str, str] = {
     "C": "bias may change from run to run: deviations about each run's own mean (a in [a_low, a_up])",
 }
 MAX_LATITUDE = 85.0  # sec(phi) explodes towards the pole; no gyrocompass norm is given beyond this
+#: Every standard deviation (the norms and the known sigma_ref) lies in [SIGMA_MIN, SIGMA_LIMIT)
+#: in the settings' unit: far beyond any heading sensor either way, far from the squares'
+#: overflow (1e154) and underflow, where the criteria's limits and K's solver break down.
+SIGMA_MIN = 1e-6
+SIGMA_LIMIT = 1e6
+#: sigma_max / sigma_ref_max lies in [1/NORM_RATIO_LIMIT, NORM_RATIO_LIMIT], and M >= M_MIN: the
+#: N*U band factor's closed-form tail cancels as the uniform's width goes to zero against the
+#: normal's (or the reverse), and fails beyond a ratio of about 1e12 (band ** uses M·sigma_ref_max).
+#: Within these limits the ratio stays within 1e-9 .. 1.2e7 (with sec 85°), where K is accurate.
+NORM_RATIO_LIMIT = 1e6
+M_MIN = 1e-3
+#: The largest confidence probability. K(P) takes the two-sided normal quantile at (1 + P)/2, and
+#: 0.5 + 0.5·P carries 1 - P only to the float spacing near 1 (1.1e-16): K's relative error is
+#: about 1e-16 / (1 - P), 3e-9 at this limit, 2e-6 at 1 - 1e-12, and K is infinite at
+#: 1 - 1.1e-16 (where the N*U solver fails). 1 - 1e-9 keeps every composition's K finite and
+#: accurate to 8 digits.
+P_MAX = 1.0 - 1e-9
 
 
 class SettingsError(ValueError):
@@ -31,13 +51,66 @@ class SettingsError(ValueError):
         super().__init__(f"{field_name}: {problem}")
 
 
-def _positive(name: str, value: float) -> float:
+def describe(value: Any) -> str:
+    """A value as an error message shows it: short, whatever its size or depth."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, int) and value.bit_length() > 64:
+        # str() of an int beyond 4300 digits raises; the bit length gives the size at no cost.
+        return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return repr(value) if len(value) <= 40 else f"{value[:37]!r}… ({len(value)} characters)"
+    kind = {dict: "an object", list: "a list", tuple: "a list"}.get(type(value))
+    if kind is not None:
+        return f"{kind} of {len(value)} items"
+    return f"a {type(value).__name__}"
+
+
+def describe_keys(keys: Any) -> str:
+    """Unknown keys for a message: a few, each cut short (a project may hold a megabyte-long key)."""
+    names = sorted(str(k) for k in keys)
+    shown = [k if len(k) <= 40 else k[:37] + "…" for k in names[:5]]
+    return ", ".join(shown) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+
+
+def _number(name: str, value: Any) -> float:
+    """A finite float from a JSON or Python number; never from a bool or a string."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise SettingsError(name, f"must be a number, got {describe(value)}")
     try:
         v = float(value)
-    except (TypeError, ValueError):
-        raise SettingsError(name, f"must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise SettingsError(name, f"must be a finite number > 0, got {value}")
+    except OverflowError:
+        raise SettingsError(name, f"must be a number of ordinary size, got {describe(value)}") from None
+    if not math.isfinite(v):
+        raise SettingsError(name, f"must be a finite number, got {v}")
+    return v
+
+
+def _flag(name: str, value: Any) -> bool:
+    """true or false; a string ("false") or a number is never read as a boolean."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise SettingsError(name, f"must be true or false, got {describe(value)}")
+
+
+def _choice(name: str, value: Any, allowed: tuple[str, ...] | list[str], *, upper: bool = False) -> str:
+    v = value.upper() if upper and isinstance(value, str) else value
+    if not isinstance(v, str) or v not in allowed:
+        raise SettingsError(name, f"must be one of {', '.join(allowed)}, got {describe(value)}")
+    return v
+
+
+def _sigma(name: str, value: Any) -> float:
+    v = _number(name, value)
+    if not SIGMA_MIN <= v < SIGMA_LIMIT:
+        raise SettingsError(
+            name,
+            f"must be a standard deviation >= {SIGMA_MIN:g} and < {SIGMA_LIMIT:g} (in the unit), got {v:g}",
+        )
     return v
 
 
@@ -54,10 +127,17 @@ class Norms:
     sigma_ref: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "sigma_max", _positive("sigma_max", self.sigma_max))
-        object.__setattr__(self, "sigma_ref_max", _positive("sigma_ref_max", self.sigma_ref_max))
+        object.__setattr__(self, "sigma_max", _sigma("sigma_max", self.sigma_max))
+        object.__setattr__(self, "sigma_ref_max", _sigma("sigma_ref_max", self.sigma_ref_max))
         if self.sigma_ref is not None:
-            object.__setattr__(self, "sigma_ref", _positive("sigma_ref", self.sigma_ref))
+            object.__setattr__(self, "sigma_ref", _sigma("sigma_ref", self.sigma_ref))
+        ratio = self.sigma_max / self.sigma_ref_max
+        if not 1.0 / NORM_RATIO_LIMIT <= ratio <= NORM_RATIO_LIMIT:
+            raise SettingsError(
+                "sigma_ref_max",
+                f"σ_max / σ_ref,max = {ratio:.3g}: the two norms must lie within a factor "
+                f"{NORM_RATIO_LIMIT:g} of each other",
+            )
 
 
 @dataclass(frozen=True)
@@ -87,42 +167,45 @@ class Settings:
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
+        # The one place where the ranges are enforced: the window, the CLI and the project file
+        # all build a Settings, so none of them can let a bool pass as a number, a string as a
+        # bool, or a number that overflows the criteria.
         if not isinstance(self.norms, Norms):
             raise SettingsError("norms", "must be a Norms instance")
-        m = _positive("m", self.m)
-        if m > 1.0:
-            raise SettingsError("m", f"the dead-zone coefficient M must lie in (0, 1], got {self.m}")
-        object.__setattr__(self, "m", m)
-        try:
-            object.__setattr__(self, "p", check_probability(self.p))
-        except (TypeError, ValueError):
+        m = _number("m", self.m)
+        if not 0 < m <= 1.0:
+            raise SettingsError("m", f"the dead-zone coefficient M must lie in (0, 1], got {m:g}")
+        if m < M_MIN:
             raise SettingsError(
-                "p", f"the confidence probability P must lie in (0, 1), got {self.p}"
-            ) from None
+                "m", f"the dead-zone coefficient M must lie in (0, 1] and be at least {M_MIN:g}, got {m:g}"
+            )
+        object.__setattr__(self, "m", m)
+        p = _number("p", self.p)
+        if not 0 < p < 1:
+            raise SettingsError("p", f"the confidence probability P must lie in (0, 1), got {p!r}")
+        if p > P_MAX:
+            raise SettingsError(
+                "p",
+                f"the confidence probability P must lie in (0, 1) and be at most {P_MAX!r} (1 − 1e-9): "
+                f"closer to 1 the band factor K(P) is not computable in double precision; got {p!r}",
+            )
+        object.__setattr__(self, "p", p)
         for name in ("ts_model", "rs_model"):
-            try:
-                check_model(getattr(self, name))
-            except ValueError as e:
-                raise SettingsError(name, str(e)) from None
-        variant = str(self.variant).upper()
-        if variant not in VARIANTS:
-            raise SettingsError("variant", f"must be A, B or C, got {self.variant!r}")
-        object.__setattr__(self, "variant", variant)
-        try:
-            check_unit(self.units)
-        except ValueError as e:
-            raise SettingsError("units", str(e)) from None
-        trim = float(self.trim_start)
-        if not math.isfinite(trim) or trim < 0:
-            raise SettingsError("trim_start", f"must be a number of seconds >= 0, got {self.trim_start}")
+            _choice(name, getattr(self, name), MODELS)
+        object.__setattr__(self, "variant", _choice("variant", self.variant, tuple(VARIANTS), upper=True))
+        _choice("units", self.units, tuple(PER_DEGREE))
+        trim = _number("trim_start", self.trim_start)
+        if trim < 0:
+            raise SettingsError("trim_start", f"must be a number of seconds >= 0, got {trim:g}")
         object.__setattr__(self, "trim_start", trim)
-        if self.detrend not in DETRENDS:
-            raise SettingsError("detrend", f"must be one of {', '.join(DETRENDS)}, got {self.detrend!r}")
+        _choice("detrend", self.detrend, DETRENDS)
         if self.latitude is not None:
-            lat = float(self.latitude)
-            if not math.isfinite(lat) or abs(lat) > 90:
-                raise SettingsError("latitude", f"must lie in [-90, 90] degrees, got {self.latitude}")
+            lat = _number("latitude", self.latitude)
+            if abs(lat) > 90:
+                raise SettingsError("latitude", f"must lie in [-90, 90] degrees, got {lat:g}")
             object.__setattr__(self, "latitude", lat)
+        object.__setattr__(self, "secant_norms", _flag("secant_norms", self.secant_norms))
+        object.__setattr__(self, "diagnostics", _flag("diagnostics", self.diagnostics))
         if self.secant_norms:
             if self.latitude is None:
                 raise SettingsError("latitude", "norms given as X·sec(phi) need the trial's latitude")
@@ -171,15 +254,19 @@ class Settings:
             raise SettingsError("norms", "missing or not an object with sigma_max and sigma_ref_max")
         unknown = set(norms) - {"sigma_max", "sigma_ref_max", "sigma_ref"}
         if unknown:
-            raise SettingsError("norms", f"unknown keys: {', '.join(sorted(unknown))}")
+            raise SettingsError("norms", f"unknown keys: {describe_keys(unknown)}")
         for key in ("sigma_max", "sigma_ref_max"):
             if key not in norms:
                 raise SettingsError(f"norms.{key}", "missing")
         allowed = {f for f in cls.__dataclass_fields__ if f not in ("norms", "extra")}
         unknown = set(d) - allowed
         if unknown:
-            raise SettingsError("settings", f"unknown keys: {', '.join(sorted(unknown))}")
-        return cls(norms=Norms(**norms), **d)
+            raise SettingsError("settings", f"unknown keys: {describe_keys(unknown)}")
+        try:
+            n = Norms(**norms)
+        except SettingsError as e:
+            raise SettingsError(f"norms.{e.field}", e.problem) from None
+        return cls(norms=n, **d)
 
     def digest(self) -> str:
         """SHA-256 of the canonical JSON of the settings: printed on the protocol for reproduction."""

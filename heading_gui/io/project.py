@@ -8,6 +8,7 @@ never silently used.
 
 from __future__ import annotations
 
+import codecs
 import json
 import math
 import os
@@ -16,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .._version import __version__
-from ..analysis.settings import Settings, SettingsError
+from ..analysis.settings import Settings, SettingsError, describe, describe_keys
 from ..atomic import write_text_atomic
 from .hashing import sha256_file
 from .model import HeadingImportError
@@ -37,6 +38,20 @@ IMPORT_OPTIONS = (
     "align_lag",
 )
 MAX_PROJECT_BYTES = 50 * 1024 * 1024
+#: Text limits (characters): one-line fields (title, ship, sensors, serial numbers, operator,
+#: organisation, dates, place, run names, column names), the remarks, and a stored file path.
+#: The window's fields have the same maximum lengths; the protocol lays these texts out.
+MAX_LINE_CHARS = 200
+MAX_REMARKS_CHARS = 10_000
+MAX_PATH_CHARS = 4096
+#: Count limits: runs in a trial, files in a run, excluded intervals in a run, Excel sheet number.
+MAX_RUNS = 1000
+MAX_FILES_PER_RUN = 1000
+MAX_EXCLUDED = 10_000
+MAX_SHEET = 65_535
+EPOCHS = ("slower", "ts", "rs")
+#: Delimiter names the delimited reader takes besides a single character.
+DELIMITER_NAMES = ("tab", "\\t", "comma", "semicolon", "semi")
 
 
 class ProjectError(HeadingImportError):
@@ -188,11 +203,22 @@ class Project:
         if target.suffix.lower() != SUFFIX:
             target = target.with_suffix(SUFFIX)
         new_folder = target.resolve().parent
+        files = [list(e.files) for e in self.runs]
         if self.path is None or new_folder != self.folder.resolve():
-            for e in self.runs:
-                e.files = [self.relative(self.resolve(f), new_folder) for f in e.files]
-        text = json.dumps(self.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
+            files = [[self.relative(self.resolve(f), new_folder) for f in e.files] for e in self.runs]
+        data = self.to_dict()
+        for run_d, run_files in zip(data["runs"], files, strict=True):
+            run_d["files"] = run_files
+        try:
+            # What load_project would refuse is never written: a saved trial always opens again.
+            project_from_dict(json.loads(json.dumps(data)), target)
+        except ProjectError as e:
+            raise ValueError(f"the trial cannot be saved as it is: {e.problem}") from None
+        text = json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False)
         write_text_atomic(target, text + "\n")
+        # Only once written: a failed save leaves the trial as it was, paths included.
+        for e, run_files in zip(self.runs, files, strict=True):
+            e.files = run_files
         self.path = target
         return target
 
@@ -201,97 +227,202 @@ def _fail(path: Path, problem: str) -> ProjectError:
     return ProjectError(str(path), problem)
 
 
+_KIND_NAMES = {dict: "an object", list: "a list", str: "a string", bool: "true or false", int: "an integer"}
+
+
 def _expect(path: Path, value: Any, kind: type | tuple[type, ...], where: str) -> Any:
     if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
-        name = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
-        raise _fail(path, f"{where} must be {name}, got {type(value).__name__}")
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        name = " or ".join(_KIND_NAMES.get(k, k.__name__) for k in kinds)
+        raise _fail(path, f"{where} must be {name}, got {describe(value)}")
     return value
 
 
+def _text(path: Path, value: Any, where: str, limit: int = MAX_LINE_CHARS) -> str:
+    _expect(path, value, str, where)
+    if len(value) > limit:
+        raise _fail(path, f"{where} is {len(value)} characters long; at most {limit} are allowed")
+    return value
+
+
+def _number(path: Path, value: Any, where: str) -> float:
+    """A finite float; bools, strings, integers too large for a float and NaN are refused."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _fail(path, f"{where} must be a number, got {describe(value)}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise _fail(path, f"{where} must be a number of ordinary size, got {describe(value)}") from None
+    if not math.isfinite(v):
+        raise _fail(path, f"{where} must be a finite number, got {v}")
+    return v
+
+
+def _unknown(path: Path, d: dict[str, Any], known: Any, where: str) -> None:
+    bad = set(d) - set(known)
+    if bad:
+        raise _fail(path, f"{where}: unknown keys: {describe_keys(bad)}")
+
+
+def _check_options(path: Path, options: dict[str, Any], where: str) -> dict[str, Any]:
+    """The import options of a run, checked as the loader will use them (null: automatic)."""
+    _unknown(path, options, IMPORT_OPTIONS, f"{where}")
+    out: dict[str, Any] = {}
+    for key, v in options.items():
+        w = f"{where}.{key}"
+        if key in ("ts", "rs", "time"):
+            if v is not None and not _text(path, v, w).strip():
+                raise _fail(path, f"{w} must name a column or channel, or be null (automatic)")
+        elif key == "sheet":
+            if isinstance(v, int) and not isinstance(v, bool):
+                if not 0 <= v <= MAX_SHEET:
+                    raise _fail(path, f"{w} must be a sheet number from 0 to {MAX_SHEET}, got {describe(v)}")
+            elif v is not None:
+                if not isinstance(v, str):
+                    raise _fail(path, f"{w} must be a sheet name, a sheet number or null, got {describe(v)}")
+                _text(path, v, w)
+        elif key == "encoding":
+            if v is not None:
+                _text(path, v, w, 64)
+                try:
+                    known = codecs.lookup(v).name != "undefined"
+                except (LookupError, ValueError):  # ValueError: a NUL in the name
+                    known = False
+                try:
+                    b"\n\n\n\n".decode(v)  # LookupError for codecs that are not text encodings (rot13)
+                except LookupError:
+                    known = False
+                except ValueError:
+                    pass  # a text encoding, if not of these bytes
+                if not known:
+                    raise _fail(path, f"{w}: unknown text encoding {describe(v)}")
+        elif key == "delimiter":
+            # As delimited.read_delimited takes it: one character (not a quote or a line end) or a name.
+            if v is not None and not (
+                isinstance(v, str)
+                and (v.strip().lower() in DELIMITER_NAMES or (len(v) == 1 and v not in '\r\n"'))
+            ):
+                raise _fail(
+                    path, f"{w} must be one character (comma, semicolon, tab, ...) or null, got {describe(v)}"
+                )
+        elif key == "decimal":
+            if v is not None and v not in (".", ","):
+                raise _fail(path, f'{w} must be "." or "," or null, got {describe(v)}')
+        elif key == "modes":
+            if not (isinstance(v, str) and 0 < len(v) <= 8 and all(c in "AEMS" for c in v.upper())):
+                raise _fail(path, f'{w} must be THS mode letters from "AEMS" (e.g. "AE"), got {describe(v)}')
+        elif key == "epochs":
+            if v not in EPOCHS:
+                raise _fail(path, f"{w} must be one of {', '.join(EPOCHS)}, got {describe(v)}")
+        elif key == "max_gap":
+            if v is not None and _number(path, v, w) <= 0:
+                raise _fail(path, f"{w} must be a number of seconds > 0 or null (automatic), got {v!r}")
+        elif key == "align_lag":
+            _expect(path, v, bool, w)
+        out[key] = v
+    return out
+
+
+def _check_interval(path: Path, iv: Any, where: str) -> tuple[float, float]:
+    if not isinstance(iv, list) or len(iv) != 2:
+        raise _fail(path, f"{where} must be an interval [start, end] in seconds, got {describe(iv)}")
+    a, b = _number(path, iv[0], f"{where}[0]"), _number(path, iv[1], f"{where}[1]")
+    if not a < b:
+        raise _fail(path, f"{where}: [{a:g}, {b:g}] is not an interval [start, end] with start < end")
+    return a, b
+
+
+def _check_file(path: Path, f: Any, where: str) -> str:
+    _text(path, f, where, MAX_PATH_CHARS)
+    if not f or "\0" in f:
+        raise _fail(path, f"{where} is not a usable file path ({describe(f)})")
+    return f
+
+
 def project_from_dict(data: Any, path: Path) -> Project:
+    """Validate a parsed project completely before anything uses it.
+
+    Every type is checked (a bool is never a number, a string never a bool), every number is
+    finite and in its documented range, texts and lists have length limits, unknown keys are
+    errors: a ProjectError names the file and the field, never a traceback.
+    """
     _expect(path, data, dict, "the project")
     version = data.get("format_version")
     if version is None:
         raise _fail(path, 'no "format_version": not a heading-gui trial project')
     if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-        raise _fail(path, f"format_version must be a positive integer, got {version!r}")
+        raise _fail(path, f"format_version must be a positive integer, got {describe(version)}")
     if version > FORMAT_VERSION:
         raise _fail(
             path,
-            f"format_version {version} is newer than this heading-gui ({__version__}) reads "
+            f"format_version {describe(version)} is newer than this heading-gui ({__version__}) reads "
             f"({FORMAT_VERSION}); update heading-gui",
         )
-    unknown = set(data) - {"format_version", "software", "meta", "settings", "runs"}
-    if unknown:
-        raise _fail(path, f"unknown keys: {', '.join(sorted(unknown))}")
+    _unknown(path, data, ("format_version", "software", "meta", "settings", "runs"), "the project")
+    software = data.get("software")
+    if software is not None:
+        _expect(path, software, dict, "software")
+        _unknown(path, software, ("name", "version"), "software")
+        for k, v in software.items():
+            _text(path, v, f"software.{k}")
     meta_d = _expect(path, data.get("meta", {}), dict, "meta")
-    meta_fields = {f.name for f in fields(TrialMeta)}
-    bad = set(meta_d) - meta_fields
-    if bad:
-        raise _fail(path, f"meta: unknown keys: {', '.join(sorted(bad))}")
+    _unknown(path, meta_d, [f.name for f in fields(TrialMeta)], "meta")
     for k, v in meta_d.items():
         if k == "latitude":
-            if v is not None and (
-                not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or abs(v) > 90
-            ):
+            if v is not None and abs(_number(path, v, "meta.latitude")) > 90:
                 raise _fail(path, f"meta.latitude must be a number in [-90, 90], got {v!r}")
         else:
-            _expect(path, v, str, f"meta.{k}")
+            _text(path, v, f"meta.{k}", MAX_REMARKS_CHARS if k == "remarks" else MAX_LINE_CHARS)
     meta = TrialMeta(**meta_d)
+    if meta.latitude is not None:
+        meta.latitude = float(meta.latitude)
     settings = None
     if data.get("settings") is not None:
         try:
             settings = Settings.from_dict(data["settings"])
         except SettingsError as e:
-            raise _fail(path, f"settings.{e.field}: {e.problem}") from None
-        except TypeError as e:
-            raise _fail(path, f"settings: {e}") from None
+            name = "settings" if e.field == "settings" else f"settings.{e.field}"
+            raise _fail(path, f"{name}: {e.problem}") from None
     runs_d = _expect(path, data.get("runs", []), list, "runs")
+    if len(runs_d) > MAX_RUNS:
+        raise _fail(path, f"runs: {len(runs_d)} runs; at most {MAX_RUNS} are allowed")
     runs: list[RunEntry] = []
     names: set[str] = set()
     for i, r in enumerate(runs_d, start=1):
         where = f"runs[{i}]"
         _expect(path, r, dict, where)
-        bad = set(r) - {"name", "files", "sha256", "options", "excluded", "include"}
-        if bad:
-            raise _fail(path, f"{where}: unknown keys: {', '.join(sorted(bad))}")
-        name = _expect(path, r.get("name"), str, f"{where}.name")
+        _unknown(path, r, ("name", "files", "sha256", "options", "excluded", "include"), where)
+        name = _text(path, r.get("name"), f"{where}.name")
         if not name.strip():
             raise _fail(path, f"{where}.name is empty")
         if name in names:
-            raise _fail(path, f"{where}: two runs are named {name!r}")
+            raise _fail(path, f"{where}: two runs are named {describe(name)}")
         names.add(name)
         files = _expect(path, r.get("files"), list, f"{where}.files")
         if not files:
             raise _fail(path, f"{where} ({name}) has no input files")
-        for f in files:
-            _expect(path, f, str, f"{where}.files[]")
+        if len(files) > MAX_FILES_PER_RUN:
+            raise _fail(path, f"{where}.files: {len(files)} files; at most {MAX_FILES_PER_RUN} per run")
+        for k, f in enumerate(files, start=1):
+            _check_file(path, f, f"{where}.files[{k}]")
         hashes = _expect(path, r.get("sha256", []), list, f"{where}.sha256")
         if len(hashes) != len(files):
             raise _fail(path, f"{where} ({name}): {len(files)} files but {len(hashes)} SHA-256 values")
-        for h in hashes:
+        for k, h in enumerate(hashes, start=1):
             if not (isinstance(h, str) and len(h) == 64 and all(c in "0123456789abcdef" for c in h)):
-                raise _fail(path, f"{where} ({name}): {h!r} is not a SHA-256 hex digest")
-        options = _expect(path, r.get("options", {}), dict, f"{where}.options")
-        bad = set(options) - set(IMPORT_OPTIONS)
-        if bad:
-            raise _fail(path, f"{where}.options: unknown keys: {', '.join(sorted(bad))}")
-        excluded = []
-        for iv in _expect(path, r.get("excluded", []), list, f"{where}.excluded"):
-            if (
-                not isinstance(iv, list)
-                or len(iv) != 2
-                or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in iv
-                )
-                or not iv[0] < iv[1]
-            ):
-                raise _fail(
-                    path, f"{where}.excluded: {iv!r} is not an interval [start, end] with start < end"
-                )
-            excluded.append((float(iv[0]), float(iv[1])))
+                raise _fail(path, f"{where}.sha256[{k}]: {describe(h)} is not a SHA-256 hex digest")
+        options = _check_options(
+            path, _expect(path, r.get("options", {}), dict, f"{where}.options"), f"{where}.options"
+        )
+        excluded_d = _expect(path, r.get("excluded", []), list, f"{where}.excluded")
+        if len(excluded_d) > MAX_EXCLUDED:
+            raise _fail(
+                path,
+                f"{where}.excluded: {len(excluded_d)} intervals; at most {MAX_EXCLUDED} per run are allowed",
+            )
+        excluded = [_check_interval(path, iv, f"{where}.excluded[{k}]") for k, iv in enumerate(excluded_d, 1)]
         include = _expect(path, r.get("include", True), bool, f"{where}.include")
-        runs.append(RunEntry(name, list(files), list(hashes), dict(options), excluded, include))
+        runs.append(RunEntry(name, list(files), list(hashes), options, excluded, include))
     return Project(meta=meta, runs=runs, settings=settings, path=path)
 
 
@@ -314,4 +445,6 @@ def load_project(path: str | Path) -> Project:
         raise ProjectError(str(p), f"not valid JSON: {e.msg} (column {e.colno})", line=e.lineno) from None
     except RecursionError:
         raise _fail(p, "JSON nested too deeply") from None
+    except ValueError as e:  # an integer of more than 4300 digits (Python's int-from-text limit)
+        raise _fail(p, f"not a usable JSON number: {str(e).split(';')[0]}") from None
     return project_from_dict(data, p.resolve())

@@ -45,7 +45,7 @@ from PySide6.QtWidgets import (
 )
 
 from .._version import __version__
-from ..io.project import SUFFIX, TrialMeta
+from ..io.project import MAX_LINE_CHARS, MAX_REMARKS_CHARS, SUFFIX, TrialMeta
 from ..report.protocol import PAGE_SIZES, ProtocolInfo
 from .workers import Progress, TaskRunner
 
@@ -507,6 +507,7 @@ class ImportDialog(QDialog):
         self.per_file.toggled.connect(self._grouping_changed)
 
         self.name_edit = QLineEdit(name or self._unique(self.paths[0].stem))
+        self.name_edit.setMaxLength(MAX_LINE_CHARS)
         self.name_edit.setToolTip("The run's name in the trial, the results and the protocol")
         self.name_edit.textChanged.connect(self._validate_name)
 
@@ -617,6 +618,7 @@ class ImportDialog(QDialog):
     def _combo(self, value: Any, tip: str, items: Sequence[str] = ()) -> QComboBox:
         c = QComboBox()
         c.setEditable(True)
+        c.lineEdit().setMaxLength(MAX_LINE_CHARS)
         c.addItem(AUTO)
         c.addItems(list(items))
         if value not in (None, ""):
@@ -925,6 +927,22 @@ def parse_latitude(text: str) -> float | None:
     return v
 
 
+def limit_plain_text(edit: QPlainTextEdit, limit: int) -> None:
+    """QPlainTextEdit has no maximum length: cut what is typed or pasted beyond ``limit``."""
+
+    def cut() -> None:
+        if edit.document().characterCount() - 1 > limit:
+            cursor = edit.textCursor()
+            pos = min(cursor.position(), limit)
+            edit.setPlainText(edit.toPlainText()[:limit])
+            cursor = edit.textCursor()
+            cursor.setPosition(pos)
+            edit.setTextCursor(cursor)
+
+    edit.textChanged.connect(cut)
+    cut()
+
+
 class MetadataDialog(QDialog):
     """Ship, sensors and serial numbers, operator, dates, place, latitude: saved in the project."""
 
@@ -939,10 +957,12 @@ class MetadataDialog(QDialog):
             if f.name == "remarks":
                 w: QLineEdit | QPlainTextEdit = QPlainTextEdit(value or "")
                 w.setFixedHeight(80)
+                limit_plain_text(w, MAX_REMARKS_CHARS)
             else:
                 w = QLineEdit(
                     "" if value is None else (f"{value:g}" if isinstance(value, float) else str(value))
                 )
+                w.setMaxLength(MAX_LINE_CHARS)  # the project file's limit: a longer title is refused
             if f.name == "latitude":
                 w.setPlaceholderText("e.g. 59.9 (needed for norms given as X·sec φ)")
                 w.textChanged.connect(self._check)
@@ -1067,8 +1087,10 @@ class ProtocolDialog(QDialog):
                 w: QLineEdit | QPlainTextEdit = QPlainTextEdit(value)
                 w.setTabChangesFocus(True)
                 w.setFixedHeight(84)
+                limit_plain_text(w, MAX_REMARKS_CHARS)
             else:
                 w = QLineEdit(value)
+                w.setMaxLength(MAX_LINE_CHARS)
             w.setPlaceholderText(PROTOCOL_PLACEHOLDERS.get(name, ""))
             self.edits[name] = w
             form.addRow(PROTOCOL_LABELS[name] + ":", w)
