@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ._version import __version__
+from .messages import one_line
 
 EXIT_BAD_INPUT = 2
 SUBCOMMANDS = ("analyze", "demo-data", "report")
@@ -400,11 +401,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return handler(args)
     except _user_errors() as e:
-        print(f"heading-gui: error: {e}", file=sys.stderr)
+        print(f"heading-gui: error: {one_line(str(e))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as e:
         where = f"{e.filename}: " if getattr(e, "filename", None) else ""
-        print(f"heading-gui: error: {where}{e.strerror or e}", file=sys.stderr)
+        print(f"heading-gui: error: {one_line(f'{where}{e.strerror or e}')}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130

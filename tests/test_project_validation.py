@@ -36,6 +36,7 @@ from heading_gui.io.project import (
     ProjectError,
     load_project,
 )
+from heading_gui.messages import one_line
 
 DEEP = "__DEEP__"  # placeholders replaced in the JSON text by what json.dumps cannot write
 HUGE_INT = "__HUGE_INT__"
@@ -171,6 +172,7 @@ MORE_CASES = [
     ("software_version_int", setter(lambda d: d["software"], "version", 1), "software.version"),
     ("software_unknown_key", setter(lambda d: d["software"], "os", "x"), "software: unknown keys: os"),
     ("top_unknown_key", lambda d: d.update(extra=1), "unknown keys: extra"),
+    ("key_with_line_break", lambda d: d.update({"\n": True}), "unknown keys: \\n"),
     ("format_version_true", lambda d: d.update(format_version=True), "format_version"),
     ("format_version_float", lambda d: d.update(format_version=1.0), "format_version"),
     # runs
@@ -308,9 +310,11 @@ def test_values_at_the_documented_limits_are_accepted(demo, demo_dict):
     assert code == 0, err
     assert time.perf_counter() - t0 < 30
     res = json.loads(out)
-    run2 = res["runs"][1]
-    # 10 000 intervals of 0.1 s at 10 Hz: 1 or 2 samples each, none counted twice.
-    assert run2["preprocessing"]["n_excluded"] == pytest.approx(15_000, rel=0.35)
+    # 10 000 intervals of 0.1 s at 10 Hz: counted as every sample tested against every interval.
+    t = p.load_run(p.runs[1]).run.t
+    t0 = float(t.min())
+    _, counts = _exclude_one_by_one(t, t0, p.runs[1].excluded, t0 + 900)
+    assert res["runs"][1]["preprocessing"]["n_excluded"] == sum(counts) > MAX_EXCLUDED
     path.unlink()
 
 
@@ -420,6 +424,16 @@ def test_a_data_error_names_the_project_and_the_run(demo, demo_dict):
     path.write_text(json.dumps(d))
     code, _, err = run_cli(["analyze", str(path)])
     assert code == 2 and str(path) in err and "samples left" in err
+
+
+def test_names_with_line_breaks_stay_on_one_line(demo, demo_dict):
+    d = copy.deepcopy(demo_dict)
+    d["runs"][0]["files"] = ["no\nsuch\r.csv"]
+    d["runs"][1]["name"] = "two\nlines"
+    path = demo / "breaks.hgtrial"
+    path.write_text(json.dumps(d))
+    code, _, err = run_cli(["analyze", str(path)])
+    assert code == 2 and err.count("\n") == 1 and "no\\nsuch\\r.csv not found" in err, err
 
 
 def test_save_never_writes_what_load_refuses(demo, tmp_path):
@@ -631,7 +645,9 @@ def test_random_mutations_give_a_clear_error_or_a_valid_result(mutation_folder, 
         TRIED["exit2"] += 1
         assert out == "" and err.startswith("heading-gui: error: ") and err.count("\n") == 1, err
         assert str(path) in err, err
-        assert any(n in err for n in names | {"format_version", "nested too deeply", "JSON"}), (names, err)
+        words = names | {"format_version", "nested too deeply", "JSON"}
+        # A name is shown as is, or escaped (unknown keys are shown as repr() shows them).
+        assert any(one_line(n) in err or repr(n)[1:-1] in err for n in words), (names, err)
         return
     assert code == 0, (code, err)
     TRIED["exit0"] += 1

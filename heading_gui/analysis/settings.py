@@ -73,7 +73,7 @@ def describe(value: Any) -> str:
 def describe_keys(keys: Any) -> str:
     """Unknown keys for a message: a few, each cut short (a project may hold a megabyte-long key)."""
     names = sorted(str(k) for k in keys)
-    shown = [k if len(k) <= 40 else k[:37] + "…" for k in names[:5]]
+    shown = [repr(k)[1:-1] if len(k) <= 40 else repr(k[:37])[1:-1] + "…" for k in names[:5]]
     return ", ".join(shown) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
 
 

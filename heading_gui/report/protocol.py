@@ -316,7 +316,9 @@ def write_protocol_cli(args: argparse.Namespace) -> int:
             args.output, trial, project, info, page_size=getattr(args, "page_size", "A4")
         )
     except ReportError as e:
-        print(f"heading-gui: error: {e}", file=sys.stderr)
+        from ..messages import one_line
+
+        print(f"heading-gui: error: {one_line(str(e))}", file=sys.stderr)
         return 2
     print(f"wrote {out} (overall verdict {trial.verdict.label}, {len(trial.runs)} runs)")
     return 0
