@@ -379,7 +379,9 @@ def write_protocol_cli(args: argparse.Namespace) -> int:
             args.output, trial, project, info, page_size=getattr(args, "page_size", "A4")
         )
     except ReportError as e:
-        print(f"heading-gui: error: {e}", file=sys.stderr)
+        from ..messages import one_line
+
+        print(f"heading-gui: error: {one_line(str(e))}", file=sys.stderr)
         return 2
     cov = run_coverage(trial, project)
     runs = f"{cov.analysed} of {cov.total} runs" if cov.partial else f"{len(trial.runs)} runs"
