@@ -149,15 +149,18 @@ def test_corrupt_and_wrong_files(tmp_path: Path) -> None:
     raw = good.read_bytes()
     cut = tmp_path / "cut.xlsx"
     cut.write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(HeadingImportError, match=r"cut\.xlsx: corrupt or unreadable \.xlsx file"):
+    with pytest.raises(HeadingImportError, match=r"cut\.xlsx: corrupt or unreadable workbook"):
         read_excel(cut)
     text = tmp_path / "text.xlsx"
     text.write_text("t,ts,rs\n0,1,2\n")
-    with pytest.raises(HeadingImportError, match=r"not an Excel \.xlsx file"):
+    with pytest.raises(HeadingImportError, match=r"not an Excel or OpenDocument workbook .*no ZIP or OLE2"):
         read_excel(text)
     old = tmp_path / "old.xls"
     old.write_bytes(b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1" + bytes(100))
-    with pytest.raises(HeadingImportError, match=r"old Excel \.xls format"):
+    with pytest.raises(HeadingImportError, match=r"old\.xls: corrupt or unreadable \.xls file"):
+        read_excel(old)
+    old.write_bytes(b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1" + bytes(2000))
+    with pytest.raises(HeadingImportError, match=r"old\.xls: corrupt or unreadable \.xls file"):
         read_excel(old)
     with pytest.raises(HeadingImportError, match="file not found"):
         read_excel(tmp_path / "missing.xlsx")
@@ -183,3 +186,160 @@ def test_date_and_time_cells_combine(tmp_path: Path) -> None:
 def test_good_sample() -> None:
     fi = read_excel(Path(__file__).parent / "data" / "good" / "basic.xlsx")
     assert [c.count for c in fi.channels] == [50, 50] and fi.rejected.total() == 0
+
+
+# ----------------------------------------------------------------------------------------------
+# The same sheet as .xlsx, .xls (xlwt) and .ods (odfpy): the same import
+# ----------------------------------------------------------------------------------------------
+
+T0 = dt.datetime(2024, 5, 1, 12, 0, 0)
+
+
+def _table(with_dates: bool) -> list[list[object]]:
+    """Header on row 3 (two empty rows above), a blank row, bad cells: every branch of the reader."""
+    rows: list[list[object]] = [[None], [None], ["UTC" if with_dates else "t", "gyro", "gnss", "note"]]
+    for i in range(40):
+        t: object = T0 + dt.timedelta(milliseconds=250 * i) if with_dates else i * 0.25
+        rows.append([t, (100 + 0.5 * i) % 360, (100.25 + 0.5 * i) % 360, "ok" if i % 7 else None])
+    rows[10][1] = "broken"  # row 11: text in a heading
+    rows[12][2] = 400.0  # row 13: out of range
+    rows[20] = [None, None, None, None]  # row 21: a blank row
+    rows[30][2] = None  # row 31: missing
+    return rows
+
+
+def _write_xlsx(path: Path, rows: list[list[object]]) -> None:
+    wb = openpyxl.Workbook()
+    ws = wb.active
+    ws.title = "Run"
+    for r, row in enumerate(rows):
+        for c, v in enumerate(row):
+            if v is not None:
+                ws.cell(row=r + 1, column=c + 1, value=v)
+    wb.save(path)
+
+
+def _write_xls(path: Path, rows: list[list[object]]) -> None:
+    import xlwt
+
+    wb = xlwt.Workbook()
+    ws = wb.add_sheet("Run")
+    stamp = xlwt.easyxf(num_format_str="YYYY-MM-DD hh:mm:ss.000")
+    for r, row in enumerate(rows):
+        for c, v in enumerate(row):
+            if isinstance(v, dt.datetime):  # as a serial number: xlwt drops the fraction of a second
+                ws.write(r, c, (v - dt.datetime(1899, 12, 30)).total_seconds() / 86400.0, stamp)
+            elif v is not None:
+                ws.write(r, c, v)
+    wb.save(str(path))
+
+
+def _write_ods(path: Path, rows: list[list[object]]) -> None:
+    from odf.opendocument import OpenDocumentSpreadsheet
+    from odf.table import Table, TableCell, TableRow
+    from odf.text import P
+
+    doc = OpenDocumentSpreadsheet()
+    table = Table(name="Run")
+    doc.spreadsheet.addElement(table)
+    for row in rows:
+        tr = TableRow()
+        table.addElement(tr)
+        for v in row:
+            if v is None:
+                cell = TableCell()
+            elif isinstance(v, dt.datetime):
+                cell = TableCell(valuetype="date", datevalue=v.isoformat())
+                cell.addElement(P(text=v.isoformat()))
+            elif isinstance(v, int | float):
+                cell = TableCell(valuetype="float", value=repr(float(v)))
+                cell.addElement(P(text=str(v)))
+            else:
+                cell = TableCell(valuetype="string")
+                cell.addElement(P(text=str(v)))
+            tr.addElement(cell)
+    doc.save(str(path))
+
+
+@pytest.mark.parametrize("with_dates", [False, True], ids=["seconds", "datetimes"])
+def test_xls_and_ods_import_like_xlsx(tmp_path: Path, with_dates: bool) -> None:
+    rows = _table(with_dates)
+    paths = {}
+    for ext, write in ((".xlsx", _write_xlsx), (".xls", _write_xls), (".ods", _write_ods)):
+        paths[ext] = tmp_path / f"run{ext}"
+        write(paths[ext], rows)
+    got = {ext: read_excel(p) for ext, p in paths.items()}
+    # The expected values, from the table itself.
+    good = [i for i in range(40) if i + 3 not in (20,)]
+    t_of = {
+        i: (T0 + dt.timedelta(milliseconds=250 * i)).replace(tzinfo=dt.UTC).timestamp()
+        if with_dates
+        else i * 0.25
+        for i in range(40)
+    }
+    gyro_rows = [i for i in good if i + 3 != 10]
+    gnss_rows = [i for i in good if i + 3 not in (12, 30)]
+    for ext, fi in got.items():
+        assert fi.details["workbook"] == ext[1:]
+        assert fi.details["header_row"] == 3, ext
+        assert fi.details["time_kind"] == ("epoch" if with_dates else "relative"), ext
+        assert fi.details["roles"] == {
+            "UTC" if with_dates else "t": "time",
+            "gyro": "heading",
+            "gnss": "heading",
+            "note": "ignored",
+        }, ext
+        assert fi.rejected.lines == {
+            "non-numeric value": [11],
+            "heading outside [0, 360)": [13],
+            "missing value": [31],
+        }, ext
+        gyro, gnss = fi.channel("gyro"), fi.channel("gnss")
+        np.testing.assert_allclose(gyro.t, [t_of[i] for i in gyro_rows], rtol=0, atol=1e-6)
+        np.testing.assert_array_equal(gyro.heading, [(100 + 0.5 * i) % 360 for i in gyro_rows])
+        np.testing.assert_allclose(gnss.t, [t_of[i] for i in gnss_rows], rtol=0, atol=1e-6)
+        np.testing.assert_array_equal(gnss.heading, [(100.25 + 0.5 * i) % 360 for i in gnss_rows])
+        assert fi.lines_read == 39 and fi.lines_used == 39
+    ref = got[".xlsx"]
+    for ext in (".xls", ".ods"):
+        for a, b in zip(ref.channels, got[ext].channels, strict=True):
+            assert a.name == b.name
+            np.testing.assert_array_equal(a.t, b.t)
+            np.testing.assert_array_equal(a.heading, b.heading)
+        assert got[ext].warnings == ref.warnings
+
+
+def test_loader_routes_xls_and_ods(tmp_path: Path) -> None:
+    from heading_gui.io.loader import load_run, sniff_format
+
+    rows = _table(False)
+    _write_xls(tmp_path / "a.xls", rows)
+    _write_ods(tmp_path / "a.ods", rows)
+    assert sniff_format(tmp_path / "a.xls") == "excel"
+    assert sniff_format(tmp_path / "renamed.dat", (tmp_path / "a.xls").read_bytes()[:64]) == "excel"
+    assert sniff_format(tmp_path / "a.ods") == "excel"
+    for name in ("a.xls", "a.ods"):
+        loaded = load_run([tmp_path / name])
+        assert loaded.imports[0].format == "excel"
+        assert [c.count for c in loaded.imports[0].channels] == [38, 37]  # 39 rows, 1 and 2 bad
+    # A tab-separated text file saved as .xls (some loggers do) is read as text.
+    (tmp_path / "text.xls").write_text("t\tgyro\tgnss\n0\t1\t2\n1\t2\t3\n2\t3\t4\n")
+    assert sniff_format(tmp_path / "text.xls") == "delimited"
+    assert load_run([tmp_path / "text.xls"]).imports[0].format == "delimited"
+
+
+def test_excel_cell_types_from_calamine(tmp_path: Path) -> None:
+    """Durations count as seconds in a seconds column; booleans and dates there are not numbers."""
+    rows = [
+        ["t", "ts", "rs"],
+        [dt.timedelta(seconds=1.5), 10, 11],
+        [dt.timedelta(seconds=2.5), True, 12],
+        [dt.timedelta(seconds=3.5), 12, dt.datetime(2024, 1, 1)],
+        [dt.timedelta(seconds=4.5), 13, 14],
+        [dt.timedelta(seconds=5.5), "15.25", " 16 "],
+    ]
+    fi = read_excel(save(tmp_path, {"S": rows}))
+    np.testing.assert_array_equal(fi.channel("ts").t, [1.5, 3.5, 4.5, 5.5])
+    np.testing.assert_array_equal(fi.channel("ts").heading, [10, 12, 13, 15.25])
+    np.testing.assert_array_equal(fi.channel("rs").heading, [11, 12, 14, 16])
+    assert fi.rejected.lines == {"non-numeric value": [3, 4]}

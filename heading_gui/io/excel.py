@@ -1,12 +1,19 @@
-"""Excel (.xlsx) reader: one sheet of a workbook, with the same column logic as delimited text.
+"""Excel and OpenDocument workbooks (.xlsx, .xlsm, .xlsb, .xls, .ods): one sheet, with the same
+column logic as delimited text.
 
-Cells are read with openpyxl (read-only, values only), so line numbers are the spreadsheet's row
-numbers; column roles, checks and channel assembly are the ones in ``delimited.py``.
+Cells are read with python-calamine itself, not through ``pandas.read_excel(engine="calamine")``:
+``to_python(skip_empty_area=False)`` gives every cell at its own row and column counted from A1, so
+row numbers in messages are the spreadsheet's, and each cell keeps the type calamine gives it from
+the cell and its number format (float or int, str, bool, datetime, date, time, timedelta). pandas
+would add a DataFrame we only take apart again, turn integral floats into ints and text such as
+'NA' into NaN before our own checks see it. Column roles, checks and channel assembly are the ones
+in ``delimited.py``. Every bound (zip bombs, cell ranges) is checked first, by ``excel_limits``.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import io
 import os
 from pathlib import Path
 from typing import Any
@@ -22,60 +29,102 @@ from heading_gui.io.delimited import (
     choose_roles,
     date_and_time_from_strings,
     guess_roles,
-    parse_number,
+    numbers_from_strings,
     profile_cells,
     role_map,
     seconds_time,
     string_kind,
     time_from_strings,
 )
+from heading_gui.io.excel_limits import OLE_MAGIC, ZIP_MAGIC, checked_xls, checked_zip
 from heading_gui.io.model import FileImport, HeadingImportError, RejectCounter, only_import_errors, read_input
 
 __all__ = ["read_excel"]
 
 _PROFILE_ROWS = 1000
-_EPOCH = dt.datetime(1970, 1, 1)
+_SUFFIX = {"xlsx": ".xlsx", "xlsb": ".xlsb", "ods": ".ods", "xls": ".xls"}
+_type = np.frompyfunc(type, 1, 1)
+_NONE = type(None)
 
 
-def _open_workbook(label: str, data: bytes) -> Any:
-    magic = data[:8]
-    if not magic:
+def _of(kinds: np.ndarray, *types: type) -> np.ndarray:
+    """Where the cell types in ``kinds`` (from ``_type``) are exactly one of ``types``."""
+    out = np.zeros(kinds.shape, dtype=bool)
+    for t in types:
+        out |= np.asarray(kinds == t, dtype=bool)
+    return out
+
+
+def _open_workbook(label: str, data: bytes) -> tuple[Any, str]:
+    """(calamine workbook, kind) of checked bytes: 'xlsx' (also .xlsm), 'xlsb', 'ods' or 'xls'."""
+    if not data:
         raise HeadingImportError(label, "empty file")
-    if magic.startswith(b"\xd0\xcf\x11\xe0"):
-        raise HeadingImportError(label, "old Excel .xls format is not supported; save the sheet as .xlsx")
-    if not magic.startswith(b"PK"):
-        raise HeadingImportError(label, "not an Excel .xlsx file (no ZIP signature)")
-    import io
-
-    import openpyxl  # imported here: only Excel users pay for it
+    if data.startswith(ZIP_MAGIC):
+        kind, safe = checked_zip(label, data)
+    elif data.startswith(OLE_MAGIC):
+        checked_xls(label, data)
+        kind, safe = "xls", data
+    else:
+        raise HeadingImportError(
+            label,
+            "not an Excel or OpenDocument workbook (.xlsx, .xlsm, .xlsb, .xls, .ods): "
+            "no ZIP or OLE2 signature",
+        )
+    from python_calamine import CalamineWorkbook  # imported here: only Excel users pay for it
 
     try:
-        return openpyxl.load_workbook(io.BytesIO(data), read_only=True, data_only=True)
-    except Exception as exc:  # zipfile, XML and openpyxl errors of a damaged workbook
-        raise HeadingImportError(label, f"corrupt or unreadable .xlsx file ({type(exc).__name__})") from None
+        return CalamineWorkbook.from_filelike(io.BytesIO(safe)), kind
+    except Exception as exc:  # calamine's errors of a damaged workbook
+        raise HeadingImportError(label, f"corrupt or unreadable {_SUFFIX[kind]} file ({_why(exc)})") from None
 
 
-def _pick_sheet(label: str, wb: Any, sheet: str | int | None) -> Any:
-    names = list(wb.sheetnames)
+def _why(exc: Exception) -> str:
+    text = str(exc).strip().splitlines()
+    first = text[0] if text else ""
+    return f"{type(exc).__name__}: {first[:120]}" if first else type(exc).__name__
+
+
+def _pick_sheet(label: str, names: list[str], sheet: str | int | None) -> int:
     listing = ", ".join(repr(n) for n in names) or "none"
     if not names:
         raise HeadingImportError(label, "the workbook has no sheets")
     if sheet is None:
-        return wb[names[0]]
+        return 0
     if isinstance(sheet, int) and not isinstance(sheet, bool):
         if 0 <= sheet < len(names):
-            return wb[names[sheet]]
+            return sheet
         raise HeadingImportError(label, f"no sheet number {sheet} (sheets, from 0: {listing})")
     if sheet in names:
-        return wb[sheet]
-    low = {n.lower(): n for n in names}
+        return names.index(sheet)
+    low = [n.lower() for n in names]
     if str(sheet).lower() in low:
-        return wb[low[str(sheet).lower()]]
+        return low.index(str(sheet).lower())
     raise HeadingImportError(label, f"no sheet named {sheet!r} (sheets: {listing})")
 
 
-def _is_blank(cell: Any) -> bool:
-    return cell is None or (isinstance(cell, str) and not cell.strip())
+def _grid(label: str, wb: Any, index: int, title: str, kind: str) -> np.ndarray:
+    """The sheet's cells from A1 as a 2-D object array (None where empty)."""
+    try:
+        rows = wb.get_sheet_by_index(index).to_python(skip_empty_area=False)
+    except Exception as exc:  # damaged sheet data surfaces only while reading it
+        raise HeadingImportError(
+            label, f"corrupt or unreadable sheet {title!r} in the {_SUFFIX[kind]} file ({_why(exc)})"
+        ) from None
+    width = max((len(r) for r in rows), default=0)
+    if any(len(r) != width for r in rows):  # calamine's ranges are rectangular; never trust it
+        rows = [list(r) + [""] * (width - len(r)) for r in rows]
+    grid = np.empty((len(rows), width), dtype=object)
+    if rows and width:
+        grid[:] = rows
+    del rows
+    kinds = _type(grid) if grid.size else grid
+    blank = _of(kinds, str)
+    if blank.any():
+        idx = np.flatnonzero(blank)
+        flat = grid.ravel()
+        blank.ravel()[idx] = [not s.strip() for s in flat[idx]]
+    grid[blank] = None
+    return grid
 
 
 def _cell_value_like(cell: Any) -> bool:
@@ -86,74 +135,70 @@ def _cell_value_like(cell: Any) -> bool:
     return isinstance(cell, int | float | dt.datetime | dt.date | dt.time | dt.timedelta)
 
 
-def _epoch_seconds(cell: dt.datetime | dt.date) -> float:
-    if isinstance(cell, dt.datetime):
-        if cell.tzinfo is not None:
-            return cell.timestamp()
-        return (cell - _EPOCH).total_seconds()  # naive = UTC
-    return (dt.datetime(cell.year, cell.month, cell.day) - _EPOCH).total_seconds()
-
-
-def _numbers_from_cells(cells: list[Any]) -> ColumnValues:
+def _numbers_from_cells(cells: np.ndarray) -> ColumnValues:
+    """Numbers from one column of cells (object array): numbers as they are, durations in seconds,
+    text parsed like a text file's; booleans, dates and times are not numbers."""
     n = len(cells)
     values = np.full(n, np.nan)
-    missing = np.zeros(n, dtype=bool)
+    kinds = _type(cells) if n else cells
+    missing = _of(kinds, _NONE)
     nonnum = np.zeros(n, dtype=bool)
-    for i, c in enumerate(cells):
-        if c is None:
-            missing[i] = True
-        elif isinstance(c, bool):
-            nonnum[i] = True
-        elif isinstance(c, int | float):
-            if isinstance(c, float) and np.isnan(c):
-                missing[i] = True
-            else:
-                values[i] = float(c)
-        elif isinstance(c, str):
-            s = c.strip()
-            if string_kind(s, ".") == "empty":
-                missing[i] = True
-            else:
-                v = parse_number(s, ".")
-                if v is None:
-                    nonnum[i] = True
-                else:
-                    values[i] = v
-        else:
-            nonnum[i] = True
+    num = _of(kinds, float, int)
+    if num.any():
+        try:
+            values[num] = cells[num].astype(np.float64)
+        except OverflowError:  # an integer beyond float range: unusable as a number
+            values[num] = [float(c) if abs(c) < 1e308 else np.nan for c in cells[num]]
+        missing |= num & np.isnan(values)
+    dur = _of(kinds, dt.timedelta)
+    if dur.any():
+        values[dur] = [c.total_seconds() for c in cells[dur]]
+    text = _of(kinds, str)
+    if text.any():
+        cv = numbers_from_strings(pa.array(list(cells[text]), type=pa.string()), ".")
+        values[text] = cv.values
+        missing[text] = cv.missing_mask()
+        nonnum[text] = cv.nonnum_mask()
+    nonnum |= ~(missing | num | dur | text)
     return ColumnValues(values, missing, nonnum if nonnum.any() else None, lambda r: str(cells[int(r)]))
 
 
-def _time_from_cells(cells: list[Any], fmt: str) -> TimeValues:
+def _epoch_seconds(cells: np.ndarray) -> np.ndarray:
+    """POSIX seconds of naive (UTC) datetime or date cells, to the microsecond."""
+    us = np.asarray(list(cells), dtype="datetime64[us]").astype(np.int64)
+    whole = np.floor_divide(us, 1_000_000)
+    return whole.astype(np.float64) + (us - whole * 1_000_000).astype(np.float64) * 1e-6
+
+
+def _time_from_cells(cells: np.ndarray, fmt: str) -> TimeValues:
     """Seconds from Excel cells: date-time cells give epoch, time cells and numbers relative seconds."""
     if fmt == "seconds":
         return seconds_time(_numbers_from_cells(cells))
     n = len(cells)
     values = np.full(n, np.nan)
-    missing = np.zeros(n, dtype=bool)
-    nonnum = np.zeros(n, dtype=bool)
-    text_rows: list[int] = []
-    texts: list[str] = []
-    for i, c in enumerate(cells):
-        if c is None:
-            missing[i] = True
-        elif fmt == "datetime" and isinstance(c, dt.datetime | dt.date):
-            values[i] = _epoch_seconds(c)
-        elif fmt == "tod" and isinstance(c, dt.time):
-            values[i] = c.hour * 3600.0 + c.minute * 60.0 + c.second + c.microsecond * 1e-6
-        elif fmt == "tod" and isinstance(c, dt.timedelta):
-            values[i] = c.total_seconds()
-        elif isinstance(c, str):
-            text_rows.append(i)
-            texts.append(c)
-        else:
-            nonnum[i] = True
-    if texts:  # date-time text in cells: the same parser as text files
-        parsed = time_from_strings(pa.array(texts, type=pa.string()), fmt, rollover=False)  # type: ignore[arg-type]
-        rows = np.asarray(text_rows)
-        values[rows] = parsed.values
-        missing[rows] = parsed.missing_mask()
-        nonnum[rows] = parsed.nonnum_mask()
+    kinds = _type(cells) if n else cells
+    missing = _of(kinds, _NONE)
+    if fmt == "datetime":
+        ok = _of(kinds, dt.datetime, dt.date)
+        if ok.any():
+            values[ok] = _epoch_seconds(cells[ok])
+    else:
+        ok = _of(kinds, dt.time)
+        if ok.any():
+            values[ok] = [
+                c.hour * 3600.0 + c.minute * 60.0 + c.second + c.microsecond * 1e-6 for c in cells[ok]
+            ]
+        dur = _of(kinds, dt.timedelta)
+        if dur.any():
+            values[dur] = [c.total_seconds() for c in cells[dur]]
+        ok |= dur
+    nonnum = ~(missing | ok)
+    text = _of(kinds, str)
+    if text.any():  # date-time text in cells: the same parser as text files
+        parsed = time_from_strings(pa.array(list(cells[text]), type=pa.string()), fmt, rollover=False)  # type: ignore[arg-type]
+        values[text] = parsed.values
+        missing[text] = parsed.missing_mask()
+        nonnum[text] = parsed.nonnum_mask()
     kind = "epoch" if fmt == "datetime" else "relative"
     label = "Excel date-time (UTC)" if fmt == "datetime" else "time of day (hh:mm:ss)"
     tv = TimeValues(
@@ -178,7 +223,7 @@ def _as_text(cell: Any, part: str) -> str | None:
     return str(cell)
 
 
-def _date_and_time_from_cells(dates: list[Any], times: list[Any]) -> TimeValues:
+def _date_and_time_from_cells(dates: np.ndarray, times: np.ndarray) -> TimeValues:
     d = pa.array([_as_text(c, "date") for c in dates], type=pa.string())
     t = pa.array([_as_text(c, "time") for c in times], type=pa.string())
     tv = date_and_time_from_strings(d, t)
@@ -195,9 +240,10 @@ def read_excel(
     min_headings: int = 2,
     data: bytes | None = None,
 ) -> FileImport:
-    """Read one sheet of an .xlsx workbook (the first unless ``sheet`` names one, by name or 0-based
-    number) into one Channel per heading column. ``data``: the file's bytes when the caller has
-    read (and hashed) them already. Raises only HeadingImportError.
+    """Read one sheet of a workbook (.xlsx, .xlsm, .xlsb, .xls or .ods; the first sheet unless
+    ``sheet`` names one, by name or 0-based number) into one Channel per heading column. ``data``:
+    the file's bytes when the caller has read (and hashed) them already; they are parsed from
+    memory, the file is not opened again. Raises only HeadingImportError.
     """
     p = Path(path)
     label = p.name or str(p)
@@ -205,16 +251,6 @@ def read_excel(
         if data is None:
             data = read_input(label, p).data
         return _read_excel(p, data, label, sheet, time, columns, min_headings)
-
-
-def _read_rows(label: str, wb: Any, ws: Any) -> list[tuple[Any, ...]]:
-    try:
-        ws.reset_dimensions()  # stored dimensions may be wrong; read every cell there is
-        return [tuple(r) for r in ws.iter_rows(min_row=1, values_only=True)]
-    except Exception as exc:  # damaged sheet XML surfaces only while iterating
-        raise HeadingImportError(
-            label, f"corrupt or unreadable sheet {ws.title!r} ({type(exc).__name__})"
-        ) from None
 
 
 def _read_excel(
@@ -226,28 +262,26 @@ def _read_excel(
     columns: list[str] | None,
     min_headings: int,
 ) -> FileImport:
-    wb = _open_workbook(label, data)
+    wb, kind = _open_workbook(label, data)
     try:
-        ws = _pick_sheet(label, wb, sheet)
-        title = ws.title
-        sheets = list(wb.sheetnames)
-        rows = _read_rows(label, wb, ws)
+        sheets = list(wb.sheet_names)
+        index = _pick_sheet(label, sheets, sheet)
+        title = sheets[index]
+        grid = _grid(label, wb, index, title, kind)
     finally:
         wb.close()
 
     # Row numbers are 1-based spreadsheet rows; trailing empty columns are not columns.
-    nonblank = [(i + 1, r) for i, r in enumerate(rows) if any(not _is_blank(c) for c in r)]
-    if not nonblank:
+    filled = grid != None  # noqa: E711 (element-wise)
+    nonblank = np.flatnonzero(filled.any(axis=1)) if grid.size else np.zeros(0, dtype=np.int64)
+    if nonblank.size == 0:
         raise HeadingImportError(label, f"sheet {title!r} is empty")
-    width = max(max((j + 1 for j, c in enumerate(r) if not _is_blank(c)), default=0) for _, r in nonblank)
+    width = int(np.flatnonzero(filled.any(axis=0))[-1]) + 1
+    grid = grid[nonblank, :width]
+    row_no = nonblank.astype(np.int64) + 1
 
-    def cells_of(r: tuple[Any, ...]) -> list[Any]:
-        out = [None if _is_blank(c) else c for c in r[:width]]
-        return out + [None] * (width - len(out))
-
-    first_no, first_row = nonblank[0]
-    first = cells_of(first_row)
-    sample = [cells_of(r) for _, r in nonblank[1:51]]
+    first = list(grid[0])
+    sample = [list(r) for r in grid[1:51]]
     ref = max((sum(_cell_value_like(c) for c in r) for r in sample), default=0)
     vl_first = sum(_cell_value_like(c) for c in first)
     has_text = any(isinstance(c, str) and not _cell_value_like(c) for c in first)
@@ -262,20 +296,20 @@ def _read_excel(
             while name in names:
                 name, k = f"{base}_{k}", k + 1
             names.append(name)
-        data = nonblank[1:]
-        header_row: int | None = first_no
+        body = grid[1:]
+        row_numbers = row_no[1:]
+        header_row: int | None = int(row_no[0])
     else:
         names = [f"col{j + 1}" for j in range(width)]
-        data = nonblank
+        body = grid
+        row_numbers = row_no
         header_row = None
-    if not data:
+    if body.shape[0] == 0:
         raise HeadingImportError(label, "header only, no data rows")
 
-    row_numbers = np.asarray([no for no, _ in data], dtype=np.int64)
-    table = [cells_of(r) for _, r in data]
-    cols = {n: [row[j] for row in table] for j, n in enumerate(names)}
+    cols = {n: body[:, j] for j, n in enumerate(names)}
     lines = row_numbers[:_PROFILE_ROWS].tolist()
-    profiles = {n: profile_cells(n, cols[n][:_PROFILE_ROWS], lines, ".") for n in names}
+    profiles = {n: profile_cells(n, list(cols[n][:_PROFILE_ROWS]), lines, ".") for n in names}
     roles = choose_roles(label, names, profiles, time=time, columns=columns, min_headings=min_headings)
 
     if roles.date:
@@ -289,6 +323,7 @@ def _read_excel(
 
     ts_guess, rs_guess = guess_roles(roles.headings)
     details: dict[str, Any] = {
+        "workbook": _SUFFIX[kind].lstrip("."),
         "sheet": title,
         "sheets": sheets,
         "header_row": header_row,
@@ -309,7 +344,7 @@ def _read_excel(
         file=str(p),
         label=label,
         fmt="excel",
-        n_rows=len(table),
+        n_rows=int(body.shape[0]),
         line_of=line_of,
         time_name=roles.time,
         time=tv,

@@ -29,7 +29,8 @@ __all__ = ["LoadedRun", "describe_files", "load_run", "sha256_file", "sniff_form
 Format = Literal["nmea", "excel", "delimited"]
 _SNIFF_BYTES = 1 << 16
 _SENTENCE_RE = re.compile(rb"^[^$!]{0,40}[$!][A-Za-z0-9]{2,8}[,*]")
-_EXCEL_SUFFIXES = (".xlsx", ".xlsm")
+_EXCEL_SUFFIXES = (".xlsx", ".xlsm", ".xlsb", ".ods")
+_EXCEL_MAGIC = (b"PK\x03\x04", b"\xd0\xcf\x11\xe0")  # ZIP (.xlsx, .xlsm, .xlsb, .ods), OLE2 (.xls)
 _GNSS_TALKERS = ("GP", "GN", "GA", "GL", "GB", "GQ", "GI")
 _LOW_TALKERS = ("HE", "HN", "HC", "SD", "II", "TI", "HS", "AG", "AP")
 
@@ -45,12 +46,16 @@ class LoadedRun:
 
 
 def sniff_format(path: str | Path, head: bytes | None = None) -> Format:
-    """'excel' for .xlsx/.xlsm (or a zip), 'nmea' when most lines of the first 64 KiB are sentences."""
+    """'excel' for workbooks (.xlsx, .xlsm, .xlsb, .xls, .ods, or any ZIP or OLE2 file), 'nmea' when
+    most lines of the first 64 KiB are sentences, else 'delimited'. A '.xls' that is text (loggers
+    write tab-separated text under that name) is read as text."""
     p = Path(path)
     if head is None:
         with open(p, "rb") as fh:
             head = fh.read(_SNIFF_BYTES)
-    if p.suffix.lower() in _EXCEL_SUFFIXES or head[:4] == b"PK\x03\x04":
+    if p.suffix.lower() in _EXCEL_SUFFIXES or head[:4] in _EXCEL_MAGIC:
+        return "excel"
+    if p.suffix.lower() == ".xls" and not head:
         return "excel"
     sample = head[:_SNIFF_BYTES]
     if sample[:2] in (b"\xff\xfe", b"\xfe\xff"):

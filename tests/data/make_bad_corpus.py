@@ -242,7 +242,12 @@ def make_bad() -> None:
         flipped[i] ^= 0xFF
     write("corrupt_flipped.xlsx", bytes(flipped), error("corrupt"))
     write("not_a_zip.xlsx", good, error("not an Excel"))
-    write("old_format.xls", b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1" + bytes(512), error(["old Excel", "xls"]))
+    # An OLE2 header and nothing else: read as .xls (since calamine), and refused as damaged.
+    write(
+        "old_format.xls",
+        b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1" + bytes(512),
+        error("corrupt or unreadable .xls file"),
+    )
     write("xlsx_header_only.xlsx", xlsx_bytes({"Run": [["t", "ts", "rs"]]}), error("header only"))
     t2 = [list(r) for r in table]
     t2[4][1] = "n/a?"
