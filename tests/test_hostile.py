@@ -210,3 +210,412 @@ def test_swap_race_never_gives_new_data_with_old_hash(tmp_path: Path, make) -> N
         thread.join()
     assert sum(outcomes.values()) == 100
     assert time.perf_counter() - t0 < 60
+
+
+# -- Excel bombs -------------------------------------------------------------------------------
+# Each bomb is made here, small on disk, and imported in a fresh interpreter so that its peak memory
+# (ru_maxrss) is its own: refused in < 2 s with < 300 MB more than the interpreter had before.
+# calamine aborts the whole process when a sheet's range cannot be allocated, so a bound that
+# failed would show here as a dead child, never as a hung or crashed test run.
+
+import io  # noqa: E402
+import json  # noqa: E402
+import struct  # noqa: E402
+import subprocess  # noqa: E402
+import zipfile  # noqa: E402
+import zlib  # noqa: E402
+
+_BOMB_CHILD = r"""
+import json, resource, sys, time
+import numpy, pyarrow, python_calamine  # noqa: F401  (in the baseline: every import costs memory)
+from heading_gui.io.excel import read_excel
+from heading_gui.io.model import HeadingImportError
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+t0 = time.perf_counter()
+try:
+    fi = read_excel(sys.argv[1])
+    out = {"ok": True, "channels": {c.name: c.heading.tolist() for c in fi.channels}}
+except HeadingImportError as exc:
+    out = {"ok": False, "message": str(exc)}
+out["seconds"] = time.perf_counter() - t0
+scale = 1024 if sys.platform != "darwin" else 1024 * 1024
+out["rss_growth_mb"] = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / scale
+print(json.dumps(out))
+"""
+
+_TIME_LIMIT_S = 2.0
+_RSS_LIMIT_MB = 300.0
+
+
+def _import_in_child(path: Path) -> dict:
+    proc = subprocess.run(
+        [sys.executable, "-c", _BOMB_CHILD, str(path)], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, f"the import process died ({proc.returncode}): {proc.stderr[-2000:]}"
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["seconds"] < _TIME_LIMIT_S, out
+    assert out["rss_growth_mb"] < _RSS_LIMIT_MB, out
+    return out
+
+
+def _refused(path: Path, *words: str) -> str:
+    out = _import_in_child(path)
+    assert not out["ok"], f"{path.name} was imported: {out}"
+    message = out["message"]
+    assert message.startswith(path.name + ": "), message
+    for w in words:
+        assert w in message, message
+    return message
+
+
+def _workbook_members(rows: int = 20) -> dict[str, bytes]:
+    import openpyxl
+
+    wb = openpyxl.Workbook()
+    ws = wb.active
+    ws.title = "Run"
+    ws.append(["t", "ts", "rs"])
+    for i in range(rows):
+        ws.append([i * 0.5, 100.0 + i, 100.5 + i])
+    buf = io.BytesIO()
+    wb.save(buf)
+    z = zipfile.ZipFile(buf)
+    return {name: z.read(name) for name in z.namelist()}
+
+
+def _deflated(data: bytes) -> bytes:
+    c = zlib.compressobj(9, zlib.DEFLATED, -15)
+    return c.compress(data) + c.flush()
+
+
+def _repeated_deflate(block: bytes, times: int) -> bytes:
+    """A raw deflate stream of ``block`` repeated ``times`` times, made from one compressed copy: after
+    a full flush the compressor starts afresh, so every copy of the block compresses the same."""
+    c = zlib.compressobj(9, zlib.DEFLATED, -15)
+    unit = c.compress(block) + c.flush(zlib.Z_FULL_FLUSH)
+    return unit * times + c.flush(zlib.Z_FINISH)
+
+
+def _zip(members: list[tuple[str, bytes, int, int, int]]) -> bytes:
+    """A ZIP archive written field by field, so sizes can be anything: (name, payload as stored,
+    method (0 stored, 8 deflated), CRC-32, uncompressed size as declared)."""
+    out = io.BytesIO()
+    central = []
+    for name, payload, method, crc, size in members:
+        raw = name.encode()
+        offset = out.tell()
+        out.write(
+            struct.pack(
+                "<IHHHHHIIIHH", 0x04034B50, 20, 0, method, 0, 0x21, crc, len(payload), size, len(raw), 0
+            )
+        )
+        out.write(raw + payload)
+        central.append(
+            struct.pack(
+                "<IHHHHHHIIIHHHHHII",
+                0x02014B50,
+                20,
+                20,
+                0,
+                method,
+                0,
+                0x21,
+                crc,
+                len(payload),
+                size,
+                len(raw),
+                0,
+                0,
+                0,
+                0,
+                0,
+                offset,
+            )
+            + raw
+        )
+    start = out.tell()
+    for entry in central:
+        out.write(entry)
+    n = len(central)
+    out.write(struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, n, n, out.tell() - start, start, 0))
+    return out.getvalue()
+
+
+def _members_zip(
+    members: dict[str, bytes], replace: dict[str, tuple[bytes, int, int]] | None = None
+) -> bytes:
+    """The workbook's members deflated, some replaced by (raw deflate stream, CRC, declared size)."""
+    rows = []
+    for name, data in members.items():
+        if replace and name in replace:
+            payload, crc, size = replace[name]
+            rows.append((name, payload, 8, crc, size))
+        else:
+            rows.append((name, _deflated(data), 8, zlib.crc32(data), len(data)))
+    for name, (payload, crc, size) in (replace or {}).items():
+        if name not in members:
+            rows.append((name, payload, 8, crc, size))
+    return _zip(rows)
+
+
+_BLOCK = b'<row><c t="n"><v>1</v></c><c t="s"><v>0</v></c></row>' * 20_000  # ~1 MB of sheet XML
+_BOMB_TIMES = 3_600  # ~3.9 GB once inflated: just below what a 32-bit size field holds
+
+
+def test_the_bomb_maker_makes_valid_deflate() -> None:
+    stream = _repeated_deflate(_BLOCK, 3)
+    assert zlib.decompress(stream, -15) == _BLOCK * 3
+
+
+def test_sheet_xml_bomb_is_refused(tmp_path: Path) -> None:
+    members = _workbook_members()
+    size = len(_BLOCK) * _BOMB_TIMES
+    bomb = _members_zip(
+        members, {"xl/worksheets/sheet1.xml": (_repeated_deflate(_BLOCK, _BOMB_TIMES), 0, size)}
+    )
+    assert len(bomb) < 20e6 and size > 3.5e9
+    path = tmp_path / "sheet_bomb.xlsx"
+    path.write_bytes(bomb)
+    _refused(path, "zip bomb", "unpacks to 3,8")
+
+
+def test_shared_strings_bomb_is_refused(tmp_path: Path) -> None:
+    block = b"<si><t>" + b"a" * 1_000_000 + b"</t></si>"
+    size = len(block) * _BOMB_TIMES
+    path = tmp_path / "strings_bomb.xlsx"
+    path.write_bytes(
+        _members_zip(
+            _workbook_members(), {"xl/sharedStrings.xml": (_repeated_deflate(block, _BOMB_TIMES), 0, size)}
+        )
+    )
+    _refused(path, "zip bomb")
+
+
+def test_high_ratio_below_the_absolute_cap_is_refused(tmp_path: Path) -> None:
+    """150 MB from ~0.2 MB: under the 1 GiB cap, but 100 times its size above 100 MB."""
+    times = 150
+    size = len(_BLOCK) * times
+    path = tmp_path / "ratio.xlsx"
+    path.write_bytes(
+        _members_zip(
+            _workbook_members(), {"xl/worksheets/sheet1.xml": (_repeated_deflate(_BLOCK, times), 0, size)}
+        )
+    )
+    _refused(path, "zip bomb", "times its size")
+
+
+def test_forged_small_sizes_are_refused(tmp_path: Path) -> None:
+    """The directory says 10 kB, the member inflates to 3.9 GB: reading stops at 10 kB (CRC error)."""
+    path = tmp_path / "forged.xlsx"
+    forged = (_repeated_deflate(_BLOCK, _BOMB_TIMES), 0x1234, 10_000)
+    path.write_bytes(_members_zip(_workbook_members(), {"xl/worksheets/sheet1.xml": forged}))
+    _refused(path, "corrupt")
+
+
+def test_forged_sizes_with_a_matching_crc_are_cut_at_the_declared_size(tmp_path: Path) -> None:
+    """The CRC of the first 10 kB matches: the member is cut there, calamine never sees the rest."""
+    path = tmp_path / "forged_crc.xlsx"
+    stream = _repeated_deflate(_BLOCK, _BOMB_TIMES)
+    head = zlib.decompressobj(-15).decompress(stream, 10_000)
+    path.write_bytes(
+        _members_zip(_workbook_members(), {"xl/worksheets/sheet1.xml": (stream, zlib.crc32(head), 10_000)})
+    )
+    _refused(path, "corrupt")
+
+
+def test_too_many_members_are_refused(tmp_path: Path) -> None:
+    members = _workbook_members()
+    rows = [(n, _deflated(d), 8, zlib.crc32(d), len(d)) for n, d in members.items()]
+    empty = _deflated(b"")
+    rows += [(f"xl/media/pad{i}.bin", empty, 8, 0, 0) for i in range(20_000)]
+    path = tmp_path / "members.xlsx"
+    path.write_bytes(_zip(rows))
+    _refused(path, f"{len(rows):,} members (at most 10,000)")
+
+
+def test_nested_zip_bomb_is_left_packed(tmp_path: Path) -> None:
+    """A zip bomb stored inside the workbook is one more member: copied, never opened; the sheet reads."""
+    inner = _zip([("bomb.xml", _repeated_deflate(_BLOCK, _BOMB_TIMES), 8, 0, len(_BLOCK) * _BOMB_TIMES)])
+    members = _workbook_members()
+    members["xl/embeddings/oleObject1.bin"] = inner
+    path = tmp_path / "nested.xlsx"
+    path.write_bytes(_members_zip(members))
+    out = _import_in_child(path)
+    assert out["ok"], out
+    assert out["channels"]["ts"] == [100.0 + i for i in range(20)]
+
+
+def test_duplicate_member_names_are_refused(tmp_path: Path) -> None:
+    members = _workbook_members()
+    rows = [(n, _deflated(d), 8, zlib.crc32(d), len(d)) for n, d in members.items()]
+    sheet = b'<worksheet xmlns="http://schemas.openxmlformats.org/spreadsheetml/2006/main"><sheetData/></worksheet>'
+    rows.append(("xl/worksheets/sheet1.xml", _deflated(sheet), 8, zlib.crc32(sheet), len(sheet)))
+    path = tmp_path / "twice.xlsx"
+    path.write_bytes(_zip(rows))
+    _refused(path, "names a member twice")
+
+
+def _sheet_xml(body: str) -> bytes:
+    return (
+        '<?xml version="1.0" encoding="UTF-8"?>'
+        '<worksheet xmlns="http://schemas.openxmlformats.org/spreadsheetml/2006/main"><sheetData>'
+        + body
+        + "</sheetData></worksheet>"
+    ).encode()
+
+
+def _rows_xml(n: int, refs: bool = True) -> str:
+    out = []
+    for i in range(1, n + 1):
+        vals = (f"{(i - 1) * 0.5}", f"{99.0 + i}", f"{99.5 + i}")
+        if refs:
+            cells = "".join(f'<c r="{c}{i + 1}"><v>{v}</v></c>' for c, v in zip("ABC", vals, strict=True))
+            out.append(f'<row r="{i + 1}">{cells}</row>')
+        else:
+            out.append("<row>" + "".join(f"<c><v>{v}</v></c>" for v in vals) + "</row>")
+    header = '<row r="1">' + "".join(
+        f'<c r="{c}1" t="inlineStr"><is><t>{n}</t></is></c>'
+        for c, n in zip("ABC", ("t", "ts", "rs"), strict=True)
+    )
+    header += "</row>"
+    if not refs:
+        header = (
+            header.replace(' r="1"', "").replace(' r="A1"', "").replace(' r="B1"', "").replace(' r="C1"', "")
+        )
+    return header + "".join(out)
+
+
+@pytest.mark.parametrize(
+    ("extra", "rows", "cols"),
+    [
+        ('<row r="1048576"><c r="XFD1048576"><v>1</v></c></row>', "1,048,576", "16,384"),  # Excel's last cell
+        ('<row r="30"><c r="ZZZZ30"><v>1</v></c></row>', "30", "475,254"),  # past Excel's 16,384 columns
+        ('<row r="99999999"><c r="A99999999"><v>1</v></c></row>', "99,999,999", "3"),
+    ],
+)
+def test_far_away_cell_is_refused(tmp_path: Path, extra: str, rows: str, cols: str) -> None:
+    """One cell far away makes the reader allocate every cell up to it (32 bytes each): refused."""
+    members = _workbook_members()
+    members["xl/worksheets/sheet1.xml"] = _sheet_xml(_rows_xml(20) + extra)
+    path = tmp_path / "far.xlsx"
+    path.write_bytes(_members_zip(members))
+    _refused(path, f"span {rows} rows x {cols} columns")
+
+
+def test_cells_without_references_are_counted_like_the_reader_does(tmp_path: Path) -> None:
+    """Cells and rows without r="..." take the next position: one far row, then 2,000 cells on it."""
+    members = _workbook_members()
+    far = '<row r="20000">' + "<c><v>1</v></c>" * 2_000 + "</row>"
+    members["xl/worksheets/sheet1.xml"] = _sheet_xml(_rows_xml(20) + far)
+    path = tmp_path / "noref.xlsx"
+    path.write_bytes(_members_zip(members))
+    _refused(path, "span 20,000 rows x 2,000 columns")
+    # The same sheet without that row, and without any reference at all, reads as it should.
+    members["xl/worksheets/sheet1.xml"] = _sheet_xml(_rows_xml(20, refs=False))
+    path.write_bytes(_members_zip(members))
+    out = _import_in_child(path)
+    assert out["ok"], out
+    assert out["channels"]["rs"] == [100.5 + i for i in range(20)]
+
+
+def test_xls_far_away_cell_is_refused(tmp_path: Path) -> None:
+    """An .xls (not compressed) whose one cell sits at row 65536, column 65536: 4.3 G cells."""
+    import xlwt
+
+    wb = xlwt.Workbook()
+    ws = wb.add_sheet("Run")
+    for c, name in enumerate(("t", "ts", "rs")):
+        ws.write(0, c, name)
+    for r in range(1, 21):
+        for c, v in enumerate((r * 0.5, 100.0 + r, 100.5 + r)):
+            ws.write(r, c, v)
+    ws.write(200, 200, 1.5)
+    buf = io.BytesIO()
+    wb.save(buf)
+    data = bytearray(buf.getvalue())
+    cells = [
+        data.find(struct.pack("<HHHH", rtype, size, 200, 200)) for rtype, size in ((0x027E, 10), (0x0203, 14))
+    ]
+    at = max(cells)
+    assert at > 0, "the far cell's record was not found"
+    struct.pack_into("<HH", data, at + 4, 0xFFFF, 0xFFFF)
+    path = tmp_path / "far.xls"
+    path.write_bytes(bytes(data))
+    _refused(path, "span 65,536 rows x 65,536 columns")
+    struct.pack_into("<HH", data, at + 4, 200, 200)  # the cell where xlwt put it: read
+    path.write_bytes(bytes(data))
+    out = _import_in_child(path)
+    assert out["ok"], out
+
+
+def _ods(extra_rows: str) -> bytes:
+    from odf.opendocument import OpenDocumentSpreadsheet
+    from odf.table import Table, TableCell, TableRow
+    from odf.text import P
+
+    doc = OpenDocumentSpreadsheet()
+    table = Table(name="Run")
+    doc.spreadsheet.addElement(table)
+    for r, row in enumerate([["t", "ts", "rs"], *[[i * 0.5, 100.0 + i, 100.5 + i] for i in range(20)]]):
+        tr = TableRow()
+        table.addElement(tr)
+        for v in row:
+            cell = TableCell(valuetype="string") if r == 0 else TableCell(valuetype="float", value=v)
+            cell.addElement(P(text=str(v)))
+            tr.addElement(cell)
+    buf = io.BytesIO()
+    doc.write(buf)
+    z = zipfile.ZipFile(buf)
+    members = {n: z.read(n) for n in z.namelist()}
+    members["content.xml"] = members["content.xml"].replace(
+        b"</table:table>", extra_rows.encode() + b"</table:table>"
+    )
+    rows = [
+        (n, d, 0, zlib.crc32(d), len(d)) if n == "mimetype" else (n, _deflated(d), 8, zlib.crc32(d), len(d))
+        for n, d in members.items()
+    ]
+    return _zip(rows)
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (
+            '<table:table-row table:number-rows-repeated="1000000"><table:table-cell '
+            'table:number-columns-repeated="1000" office:value-type="float" office:value="1"/>'
+            "</table:table-row>",
+            "span 1,000,021 rows x 1,000 columns",
+        ),
+        (
+            '<table:table-row table:number-rows-repeated="100000"><table:table-cell '
+            'table:number-columns-repeated="10" office:value-type="string"><text:p>'
+            + "x" * 1000
+            + "</text:p></table:table-cell></table:table-row>",
+            "million characters once repeated",
+        ),
+        (
+            '<table:table-row><table:table-cell office:value-type="string"><text:p>'
+            '<text:s text:c="900000000"/></text:p></table:table-cell></table:table-row>',
+            "million characters once repeated",
+        ),
+    ],
+    ids=["repeated-cells", "repeated-text", "repeated-spaces"],
+)
+def test_ods_repeat_bombs_are_refused(tmp_path: Path, extra: str, words: str) -> None:
+    path = tmp_path / "repeat.ods"
+    path.write_bytes(_ods(extra))
+    _refused(path, words)
+
+
+def test_ods_with_the_usual_empty_repeats_reads(tmp_path: Path) -> None:
+    """LibreOffice ends a sheet with a million repeated empty rows and columns: not cells."""
+    path = tmp_path / "libre.ods"
+    path.write_bytes(
+        _ods(
+            '<table:table-row table:number-rows-repeated="1048555"><table:table-cell '
+            'table:number-columns-repeated="1024"/></table:table-row>'
+        )
+    )
+    out = _import_in_child(path)
+    assert out["ok"], out
+    assert out["channels"]["ts"] == [100.0 + i for i in range(20)]

@@ -1026,13 +1026,15 @@ def _sniff_decimal(rows: list[list[str]]) -> str:
 
 def _unique_names(raw: list[str], n: int) -> list[str]:
     names: list[str] = []
+    taken: set[str] = set()  # a set: a 64 KB header line can name 30 000 columns
     for i in range(n):
         base = raw[i].strip().strip('"').strip() if i < len(raw) else ""
         base = base or f"col{i + 1}"
         name, k = base, 2
-        while name in names:
+        while name in taken:
             name, k = f"{base}_{k}", k + 1
         names.append(name)
+        taken.add(name)
     return names
 
 

@@ -117,12 +117,13 @@ def _grid(label: str, wb: Any, index: int, title: str, kind: str) -> np.ndarray:
     if rows and width:
         grid[:] = rows
     del rows
-    kinds = _type(grid) if grid.size else grid
-    blank = _of(kinds, str)
-    if blank.any():
-        idx = np.flatnonzero(blank)
-        flat = grid.ravel()
-        blank.ravel()[idx] = [not s.strip() for s in flat[idx]]
+    if not grid.size:
+        return grid
+    blank = np.asarray(grid == "", dtype=bool)  # calamine's empty cell, compared in C
+    text = _of(_type(grid), str) & ~blank
+    if text.any():  # whitespace-only text is empty too
+        idx = np.flatnonzero(text)
+        blank.ravel()[idx] = [not s.strip() for s in grid.ravel()[idx]]
     grid[blank] = None
     return grid
 
@@ -289,13 +290,15 @@ def _read_excel(
     is_header = has_text and (vl_first < ref or vl_first == 0)
     if is_header:
         names: list[str] = []
+        taken: set[str] = set()  # a set: a sheet may have thousands of columns
         for j, c in enumerate(first):
             base = str(c).strip() if c is not None else ""
             base = base or f"col{j + 1}"
             name, k = base, 2
-            while name in names:
+            while name in taken:
                 name, k = f"{base}_{k}", k + 1
             names.append(name)
+            taken.add(name)
         body = grid[1:]
         row_numbers = row_no[1:]
         header_row: int | None = int(row_no[0])

@@ -17,9 +17,9 @@ the bounds are ours and are checked first, on the bytes in memory:
 
 Limits (module constants, documented in the README): a workbook unpacks to at most 1 GiB; above
 100 MB it may be at most 100 times its packed size; at most 10 000 members; a sheet's cells may span
-at most 20 million cells (rows x columns): a 1 048 576-row sheet (Excel's maximum) of up to 19
-columns. A 12-hour run at 100 Hz (4.32 M rows) does not fit in one Excel sheet at all: such runs
-come as CSV or NMEA.
+at most 20 million cells (rows x columns) and 16 384 columns: a 1 048 576-row sheet (Excel's
+maximum) of up to 19 columns. A 12-hour run at 100 Hz (4.32 M rows) does not fit in one Excel sheet
+at all: such runs come as CSV or NMEA.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ RATIO_FLOOR_BYTES = 100_000_000  # below this, any ratio (small workbooks compre
 MAX_RATIO = 100
 MAX_MEMBERS = 10_000
 MAX_CELLS = 20_000_000
+MAX_COLS = 16_384  # Excel's and LibreOffice's last column (XFD)
 MAX_XLS_BYTES = 1 << 30
 MAX_TEXT_CHARS = 256_000_000  # text of all the cells handed to Python (or expanded in .ods)
 _CHUNK = 4 << 20
@@ -75,11 +76,12 @@ class Extent:
 
 
 def _check_extent(label: str, where: str, ext: Extent) -> None:
-    if ext.cells > MAX_CELLS:
+    if ext.cells > MAX_CELLS or ext.cols > MAX_COLS:
         raise HeadingImportError(
             label,
             f"{where}: its cells span {ext.rows:,} rows x {ext.cols:,} columns "
-            f"({ext.cells / 1e6:,.0f} million cells); at most {MAX_CELLS / 1e6:.0f} million are read",
+            f"({ext.cells / 1e6:,.1f} million cells); at most {MAX_CELLS / 1e6:.0f} million cells "
+            f"and {MAX_COLS:,} columns are read",
         )
 
 
@@ -369,7 +371,7 @@ def checked_zip(label: str, data: bytes) -> tuple[Kind, bytes]:
             label,
             f"the workbook unpacks to {_mb(total)} from {_mb(len(data))} "
             f"({total / max(1, len(data)):,.0f} times its size): refused as a possible zip bomb "
-            f"(at most {_mb(MAX_UNPACKED_BYTES)}, and at most {MAX_RATIO} times the file above "
+            f"(at most {MAX_UNPACKED_BYTES / 2**30:g} GiB, and at most {MAX_RATIO} times the file above "
             f"{_mb(RATIO_FLOOR_BYTES)})",
         )
     out = io.BytesIO()
