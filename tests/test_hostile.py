@@ -619,3 +619,63 @@ def test_ods_with_the_usual_empty_repeats_reads(tmp_path: Path) -> None:
     out = _import_in_child(path)
     assert out["ok"], out
     assert out["channels"]["ts"] == [100.0 + i for i in range(20)]
+
+
+def _xlsb_far_cell(row: int, col: int, part: str = "worksheets/sheet1.bin") -> bytes:
+    """A minimal .xlsb (records written by hand: type and size as 7-bit varints) with cells A1:C3
+    and one number at (row, col), 0-based, in the sheet part ``part`` (relative to xl/)."""
+
+    def rec(rtype: int, payload: bytes = b"") -> bytes:
+        out = bytearray()
+        for v in (rtype, len(payload)):
+            while True:
+                b, v = v & 0x7F, v >> 7
+                out.append(b | (0x80 if v else 0))
+                if not v:
+                    break
+        return bytes(out) + payload
+
+    def wide(text: str) -> bytes:
+        return struct.pack("<I", len(text)) + text.encode("utf-16-le")
+
+    book = (
+        rec(131)
+        + rec(143)
+        + rec(156, struct.pack("<II", 0, 1) + wide("rId1") + wide("Run"))
+        + rec(144)
+        + rec(132)
+    )
+    sheet = rec(129) + rec(148, struct.pack("<IIII", 0, 1, 0, 2)) + rec(145)
+    for r, vals in ((0, (0.0, 1.0, 2.0)), (1, (1.0, 2.0, 3.0)), (2, (2.0, 3.0, 4.0)), (row, None)):
+        sheet += rec(0, struct.pack("<IIHBBBI", r, 0, 300, 0, 0, 0, 0))
+        for c, v in enumerate(vals) if vals else [(col, 9.0)]:
+            sheet += rec(5, struct.pack("<IId", c, 0, v))
+    sheet += rec(146) + rec(130)
+    rels = (
+        '<?xml version="1.0"?><Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">'
+        '<Relationship Id="rId1" Type="http://schemas.openxmlformats.org/officeDocument/2006/relationships/{0}"'
+        ' Target="{1}"/></Relationships>'
+    )
+    members = {
+        "[Content_Types].xml": b'<?xml version="1.0"?><Types xmlns="http://schemas.openxmlformats.org/package/'
+        b'2006/content-types"><Default Extension="bin" ContentType="application/vnd.ms-excel.sheet.binary.'
+        b'macroEnabled.main"/></Types>',
+        "_rels/.rels": rels.format("officeDocument", "xl/workbook.bin").encode(),
+        "xl/workbook.bin": book,
+        "xl/_rels/workbook.bin.rels": rels.format("worksheet", part).encode(),
+        "xl/" + part: sheet,
+    }
+    return _members_zip(members)
+
+
+def test_xlsb_far_away_cell_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "far.xlsb"
+    path.write_bytes(_xlsb_far_cell(1_048_575, 16_383))
+    _refused(path, "span 1,048,576 rows x 16,384 columns")
+    # A sheet part outside xl/worksheets/ is found through the workbook's relationships.
+    path.write_bytes(_xlsb_far_cell(1_048_575, 16_383, part="data/part7.bin"))
+    _refused(path, "xl/data/part7.bin", "span 1,048,576 rows x 16,384 columns")
+    path.write_bytes(_xlsb_far_cell(9, 2))  # the same workbook with a near cell reads
+    out = _import_in_child(path)
+    assert out["ok"], out
+    assert out["channels"]["col2"] == [1.0, 2.0, 3.0]

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import datetime as dt
+import io
+import struct
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -343,3 +346,108 @@ def test_excel_cell_types_from_calamine(tmp_path: Path) -> None:
     np.testing.assert_array_equal(fi.channel("ts").heading, [10, 12, 13, 15.25])
     np.testing.assert_array_equal(fi.channel("rs").heading, [11, 12, 14, 16])
     assert fi.rejected.lines == {"non-numeric value": [3, 4]}
+
+
+# ----------------------------------------------------------------------------------------------
+# .xlsb: no library here writes one, so the parts are written record by record (MS-XLSB: a record
+# is its type and size as 7-bit varints, then the payload), just enough for a reader to open.
+# ----------------------------------------------------------------------------------------------
+
+
+def _rec(rtype: int, payload: bytes = b"") -> bytes:
+    def varint(v: int) -> bytes:
+        out = bytearray()
+        while True:
+            b, v = v & 0x7F, v >> 7
+            out.append(b | (0x80 if v else 0))
+            if not v:
+                return bytes(out)
+
+    return varint(rtype) + varint(len(payload)) + payload
+
+
+def _wide(text: str) -> bytes:
+    return struct.pack("<I", len(text)) + text.encode("utf-16-le")
+
+
+_XLSB_TYPES = (
+    '<?xml version="1.0" encoding="UTF-8"?>'
+    '<Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types">'
+    '<Default Extension="bin" ContentType="application/vnd.ms-excel.sheet.binary.macroEnabled.main"/>'
+    '<Default Extension="rels" ContentType="application/vnd.openxmlformats-package.relationships+xml"/>'
+    '<Override PartName="/xl/worksheets/sheet1.bin" ContentType="application/vnd.ms-excel.worksheet"/>'
+    "</Types>"
+)
+_RELS = (
+    '<?xml version="1.0" encoding="UTF-8"?>'
+    '<Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">'
+    '<Relationship Id="rId1" Type="http://schemas.openxmlformats.org/officeDocument/2006/relationships/'
+    '{kind}" Target="{target}"/></Relationships>'
+)
+
+
+def xlsb_bytes(
+    rows: list[list[object]], extra: dict[str, bytes] | None = None, raw_sheet: bytes = b""
+) -> bytes:
+    """An .xlsb workbook of one sheet 'Run': numbers as BrtCellReal, text as BrtCellSt."""
+    book = _rec(131) + _rec(143) + _rec(156, struct.pack("<II", 0, 1) + _wide("rId1") + _wide("Run"))
+    book += _rec(144) + _rec(132)
+    sheet = _rec(129) + _rec(148, struct.pack("<IIII", 0, max(len(rows) - 1, 0), 0, 3)) + _rec(145)
+    for r, row in enumerate(rows):
+        sheet += _rec(0, struct.pack("<IIHBBBI", r, 0, 300, 0, 0, 0, 0))
+        for c, v in enumerate(row):
+            if isinstance(v, str):
+                sheet += _rec(6, struct.pack("<II", c, 0) + _wide(v))
+            elif v is not None:
+                sheet += _rec(5, struct.pack("<IId", c, 0, float(v)))
+    sheet += raw_sheet + _rec(146) + _rec(130)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("[Content_Types].xml", _XLSB_TYPES)
+        z.writestr("_rels/.rels", _RELS.format(kind="officeDocument", target="xl/workbook.bin"))
+        z.writestr("xl/workbook.bin", book)
+        z.writestr(
+            "xl/_rels/workbook.bin.rels", _RELS.format(kind="worksheet", target="worksheets/sheet1.bin")
+        )
+        z.writestr("xl/worksheets/sheet1.bin", sheet)
+        for name, data in (extra or {}).items():
+            z.writestr(name, data)
+    return buf.getvalue()
+
+
+def test_xlsb_imports_like_xlsx(tmp_path: Path) -> None:
+    rows = _table(False)
+    _write_xlsx(tmp_path / "run.xlsx", rows)
+    # Printer settings are a .bin part too, but no record stream: bytes that walked as records would
+    # give a cell in column 4 294 967 296 must not refuse the workbook.
+    printer = bytes([5, 16]) + b"\xff" * 16 + bytes(200)
+    (tmp_path / "run.xlsb").write_bytes(
+        xlsb_bytes(rows, {"xl/printerSettings/printerSettings1.bin": printer})
+    )
+    a, b = read_excel(tmp_path / "run.xlsx"), read_excel(tmp_path / "run.xlsb")
+    assert b.details["workbook"] == "xlsb" and b.details["header_row"] == 3
+    assert (
+        b.rejected.lines
+        == a.rejected.lines
+        == {
+            "non-numeric value": [11],
+            "heading outside [0, 360)": [13],
+            "missing value": [31],
+        }
+    )
+    for x, y in zip(a.channels, b.channels, strict=True):
+        assert x.name == y.name
+        np.testing.assert_array_equal(x.t, y.t)
+        np.testing.assert_array_equal(x.heading, y.heading)
+
+
+def test_xlsb_reader_panic_is_a_clear_error(tmp_path: Path) -> None:
+    """A shared-string cell with no shared strings makes calamine panic (a BaseException in Python):
+    a damaged file like any other."""
+    raw = _rec(7, struct.pack("<III", 1, 0, 0))  # BrtCellIsst, string 0 of a table that is not there
+    p = tmp_path / "panic.xlsb"
+    p.write_bytes(xlsb_bytes([["t", "ts", "rs"], [0, 1, 2]], raw_sheet=raw))
+    with pytest.raises(
+        HeadingImportError, match=r"panic\.xlsb: corrupt or unreadable sheet 'Run' in the \.xlsb file"
+    ):
+        read_excel(p)

@@ -74,11 +74,19 @@ def _open_workbook(label: str, data: bytes) -> tuple[Any, str]:
 
     try:
         return CalamineWorkbook.from_filelike(io.BytesIO(safe)), kind
-    except Exception as exc:  # calamine's errors of a damaged workbook
+    except BaseException as exc:  # calamine's errors of a damaged workbook, and its panics
+        _reraise_interrupts(exc)
         raise HeadingImportError(label, f"corrupt or unreadable {_SUFFIX[kind]} file ({_why(exc)})") from None
 
 
-def _why(exc: Exception) -> str:
+def _reraise_interrupts(exc: BaseException) -> None:
+    """A Rust panic in calamine arrives as pyo3's PanicException, a BaseException: it is a damaged
+    file like any other; only a real interrupt goes on up."""
+    if isinstance(exc, KeyboardInterrupt | SystemExit | GeneratorExit):
+        raise exc
+
+
+def _why(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     first = text[0] if text else ""
     return f"{type(exc).__name__}: {first[:120]}" if first else type(exc).__name__
@@ -106,7 +114,8 @@ def _grid(label: str, wb: Any, index: int, title: str, kind: str) -> np.ndarray:
     """The sheet's cells from A1 as a 2-D object array (None where empty)."""
     try:
         rows = wb.get_sheet_by_index(index).to_python(skip_empty_area=False)
-    except Exception as exc:  # damaged sheet data surfaces only while reading it
+    except BaseException as exc:  # damaged sheet data surfaces only while reading it
+        _reraise_interrupts(exc)
         raise HeadingImportError(
             label, f"corrupt or unreadable sheet {title!r} in the {_SUFFIX[kind]} file ({_why(exc)})"
         ) from None

@@ -25,6 +25,7 @@ at all: such runs come as CSV or NMEA.
 from __future__ import annotations
 
 import io
+import posixpath
 import re
 import struct
 import zipfile
@@ -286,7 +287,42 @@ def _chunks(src: zipfile.ZipFile, info: zipfile.ZipInfo) -> Iterator[bytes]:
             yield block
 
 
-def _scan_member(label: str, kind: Kind, name: str, chunks: Iterable[bytes]) -> bool:
+def _xlsb_sheet_parts(label: str, src: zipfile.ZipFile, names: set[str]) -> set[str]:
+    """The members of an .xlsb that may be sheets: those in the sheet folders and every target the
+    workbook's relationships name, resolved each way a reader might (other .bin parts, such as
+    printer settings, are not record streams: walked as records they would give false cells)."""
+    parts = {n for n in names if n.startswith(_XLSB_SHEET_DIRS) and n.lower().endswith(".bin")}
+    rels = "xl/_rels/workbook.bin.rels"
+    if rels not in names:
+        return parts
+    with src.open(rels) as fh:
+        raw = fh.read(_MAX_RELS_BYTES + 1)
+    if len(raw) > _MAX_RELS_BYTES:
+        raise HeadingImportError(label, f"corrupt workbook: {rels} is larger than {_mb(_MAX_RELS_BYTES)}")
+    targets: list[str] = []
+
+    def start(name: str, attrs: dict[str, str]) -> None:
+        if _local(name) == "Relationship" and "Target" in attrs:
+            targets.append(attrs["Target"])
+
+    try:
+        _expat({"StartElementHandler": start}).Parse(raw, True)
+    except (expat.ExpatError, ValueError) as exc:
+        raise HeadingImportError(label, f"corrupt or unreadable .xlsb file ({rels}: {exc})") from None
+    for t in targets:
+        t = t.replace("\\", "/")
+        for cand in (
+            t.lstrip("/"),
+            "xl/" + t,
+            posixpath.normpath("xl/" + t),
+            posixpath.normpath(t.lstrip("/")),
+        ):
+            if cand in names:
+                parts.add(cand)
+    return parts
+
+
+def _scan_member(label: str, kind: Kind, name: str, chunks: Iterable[bytes], sheets: set[str]) -> bool:
     """Feed one member to the scanner of its kind; False when the quick xlsx scan was not enough."""
     if kind == "xlsx":
         quick = _XlsxQuick()
@@ -319,7 +355,7 @@ def _scan_member(label: str, kind: Kind, name: str, chunks: Iterable[bytes]) -> 
                     f"cells are expanded; at most {MAX_TEXT_CHARS / 1e6:.0f} million are read",
                 )
         return True
-    if kind == "xlsb" and name.lower().endswith(".bin"):
+    if kind == "xlsb" and name in sheets:
         _check_extent(label, f"sheet data in {name}", xlsb_extent(b"".join(chunks)))
     return True
 
@@ -376,6 +412,7 @@ def checked_zip(label: str, data: bytes) -> tuple[Kind, bytes]:
         )
     out = io.BytesIO()
     try:
+        sheets = _xlsb_sheet_parts(label, src, set(names)) if kind == "xlsb" else set()
         with zipfile.ZipFile(out, "w", zipfile.ZIP_STORED, allowZip64=True) as dst:
             for info in infos:
                 copy = zipfile.ZipInfo(info.filename, date_time=info.date_time)
@@ -386,7 +423,7 @@ def checked_zip(label: str, data: bytes) -> tuple[Kind, bytes]:
 
                 with dst.open(copy, "w", force_zip64=info.file_size >= 1 << 31) as w:
                     blocks = _tee(src, info, w)
-                    exact = _scan_member(label, kind, info.filename, blocks)
+                    exact = _scan_member(label, kind, info.filename, blocks, sheets)
                     for _ in blocks:  # members not scanned are copied all the same
                         pass
                 if not exact:
@@ -406,6 +443,8 @@ def checked_zip(label: str, data: bytes) -> tuple[Kind, bytes]:
 # BrtCellRString, BrtCellRkList... (1..13 and the shared-formula cells 0x3E..0x3F are not cells).
 _XLSB_CELLS = frozenset(range(1, 14))
 _XLSB_ROW = 0  # BrtRowHdr: row (u32) first
+_XLSB_SHEET_DIRS = ("xl/worksheets/", "xl/chartsheets/", "xl/macrosheets/", "xl/dialogsheets/")
+_MAX_RELS_BYTES = 10_000_000
 
 
 def _varint(data: bytes, pos: int, max_bytes: int) -> tuple[int, int]:
