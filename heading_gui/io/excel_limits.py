@@ -29,6 +29,7 @@ import posixpath
 import re
 import struct
 import zipfile
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import IO, Literal
@@ -428,7 +429,15 @@ def checked_zip(label: str, data: bytes) -> tuple[Kind, bytes]:
                         pass
                 if not exact:
                     _exact_xlsx(label, info.filename, _chunks(src, info))
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, NotImplementedError, ValueError) as exc:
+    except (
+        zipfile.BadZipFile,
+        zipfile.LargeZipFile,
+        EOFError,
+        NotImplementedError,
+        ValueError,
+        zlib.error,
+    ) as exc:
+        # zlib.error: a damaged deflate stream
         raise HeadingImportError(label, f"corrupt or unreadable workbook ({exc})") from None
     except RuntimeError as exc:  # encrypted members
         raise HeadingImportError(label, f"unreadable workbook ({exc})") from None
