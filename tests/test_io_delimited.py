@@ -178,8 +178,8 @@ def test_iso_times_with_impossible_dates_drop_only_those_rows(tmp_path: Path) ->
 
 
 def test_impossible_dates_scattered_in_a_long_file_keep_every_other_time_exactly(tmp_path: Path) -> None:
-    """Arrow's cast fails as a whole on one impossible date; the fallback isolates the bad cells
-    (Python's ISO parser first, then bisection) and keeps Arrow's parse of all others."""
+    """Arrow's cast fails as a whole on one impossible date; pandas then reads the column cell by
+    cell, and every other cell keeps its time exactly."""
     n = 50_000
     t0 = dt.datetime(2024, 5, 1, 12, tzinfo=UTC)
     bad = {7: "2024-02-30 12:00:00.5", 4_999: "2024-05-01 24:00:00", 31_337: "2024-05-01 12:61:00"}
@@ -194,19 +194,49 @@ def test_impossible_dates_scattered_in_a_long_file_keep_every_other_time_exactly
     assert fi.rejected.counts["non-numeric value"] == 3
 
 
-def test_bisection_of_arrow_only_failures() -> None:
-    """Cells Python's ISO parser accepts but Arrow rejects are found by halving alone."""
+def test_one_impossible_date_in_a_million_rows_keeps_arrows_own_parse(tmp_path: Path) -> None:
+    """Nanosecond time stamps, one 30 February among 1 M rows: every other time is the one Arrow
+    gives for that cell alone (the fast path's parse), to the nanosecond; the bad line is named."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    from heading_gui.io.delimited import _ns_to_seconds
+
+    n = 1_000_000
+    rng = np.random.default_rng(5)
+    ns = np.datetime64("2024-05-01T12:00:00", "ns").astype(np.int64) + np.cumsum(
+        rng.integers(1_001, 20_000_000, n)  # > 240 ns: distinct as float64 seconds
+    )
+    stamps = np.datetime_as_string(ns.astype("datetime64[ns]"), unit="ns")
+    bad_row = 654_321
+    stamps[bad_row] = "2024-02-30T12:00:00.000000001"
+    heading = np.round(rng.uniform(0, 360, n), 3)
+    body = "\n".join(f"{s}Z,{h},{h}" for s, h in zip(stamps.tolist(), heading.tolist(), strict=True))
+    fi = read_delimited(write(tmp_path, "million.csv", "utc,ts,rs\n" + body + "\n"))
+    good = np.delete(stamps, bad_row)
+    arrow_ns = pc.cast(pc.cast(pa.array(good), pa.timestamp("ns")), pa.int64()).to_numpy()
+    np.testing.assert_array_equal(arrow_ns, np.delete(ns, bad_row))  # the file holds what we meant
+    ch = fi.channel("ts")
+    assert fi.rejected.as_dict() == {"non-numeric value": {"count": 1, "first_lines": [bad_row + 2]}}
+    np.testing.assert_array_equal(ch.t, _ns_to_seconds(arrow_ns))
+    np.testing.assert_array_equal(ch.heading, np.delete(heading, bad_row) % 360.0)  # 360 reads as 0
+
+
+def test_cells_only_pandas_reads_are_read() -> None:
+    """ISO 8601 basic format: Arrow's cast refuses it, the cell-by-cell fallback reads it; a column
+    with an impossible date and those cells keeps every readable one."""
     import pyarrow as pa
 
-    from heading_gui.io.delimited import _cast_ns
+    from heading_gui.io.delimited import time_from_strings
 
-    cells = [f"2024-05-01 12:00:{i % 60:02d}" for i in range(1000)]
-    for i in (0, 17, 500, 999):
-        cells[i] = "20240501T120000"  # ISO 8601 basic format: Python reads it, Arrow does not
-    ns, ok = _cast_ns(pa.array(cells, pa.large_string()), pa.timestamp("ns"))
-    assert np.flatnonzero(~ok).tolist() == [0, 17, 500, 999]
-    expect = [int(epoch(2024, 5, 1, 12, 0, i % 60)) * 1_000_000_000 for i in range(1000)]
-    np.testing.assert_array_equal(ns[ok], np.array(expect)[ok])
+    cells = [f"2024-05-01 12:00:{i:02d}" for i in range(10)]
+    cells[3] = "20240501T120003"
+    cells[6] = "2024-05-01 25:00:00"
+    tv = time_from_strings(pa.array(cells), "datetime")
+    expect = [epoch(2024, 5, 1, 12, 0, i) for i in range(10)]
+    expect[6] = np.nan
+    np.testing.assert_array_equal(tv.values, expect)
+    assert np.flatnonzero(tv.nonnum_mask()).tolist() == [6]
 
 
 def test_european_date_format(tmp_path: Path) -> None:
@@ -545,13 +575,71 @@ def test_detect_encoding(raw: bytes, complete: bool, codec: str) -> None:
     assert detect_encoding(raw, complete=complete).codec == codec
 
 
-def test_recoder_stream_gives_valid_utf8() -> None:
-    from heading_gui.io.textdecode import Utf8Recoder
+def test_cp1251_data_decoded_by_arrow(tmp_path: Path) -> None:
+    """Cyrillic in every row (no row is ASCII): pyarrow decodes CP1251 itself, on the fast path."""
+    rows = [f"{i // 2},{5 * (i % 2)};{10 + i},25;{11 + i},5;курс ок" for i in range(200)]
+    raw = ("время;гирокомпас;эталон;примечание\n" + "\n".join(rows) + "\n").encode("cp1251")
+    fi = read_delimited(write(tmp_path, "ru.csv", raw))
+    assert fi.details["encoding"] == "cp1251" and fi.details["parser"] == "fast"
+    assert fi.details["columns"] == ["время", "гирокомпас", "эталон", "примечание"]
+    np.testing.assert_array_equal(fi.channel("гирокомпас").heading, [10.25 + i for i in range(200)])
+    np.testing.assert_array_equal(fi.channel("эталон").t, [i * 0.5 for i in range(200)])
 
-    src = ("é" * 3000 + "\n").encode("latin-1") + b"\xff"
-    out = Utf8Recoder(memoryview(src), "utf-8")
-    data = b"".join(iter(lambda: out.read(1000), b""))
-    assert data.decode("utf-8") == "\ufffd" * 3000 + "\n" + "\ufffd"
+
+def test_bytes_the_encoding_lacks_are_replaced(tmp_path: Path) -> None:
+    """0x98 is no CP1251 character and pyarrow decodes strictly: the file is decoded once more with
+    the byte replaced; the values stay, the bad text cell is named with its line."""
+    rows = [f"{i};{10 + i};{11 + i};ок" for i in range(20)]
+    rows[4] = "4;\x98;15;ок"
+    raw = ("время;гирокомпас;эталон;примечание\n" + "\n".join(rows) + "\n").encode("latin-1", "ignore")
+    raw = "время;гирокомпас;эталон;примечание\n".encode("cp1251") + "\n".join(rows).encode("cp1251", "ignore")
+    raw = raw.replace(b"4;;15", b"4;\x98;15") + b"\n"
+    fi = read_delimited(write(tmp_path, "ru98.csv", raw))
+    assert fi.details["encoding"] == "cp1251"
+    assert fi.rejected.lines == {"non-numeric value": [6]}
+    assert "'\ufffd'" in fi.warnings[0]
+    np.testing.assert_array_equal(fi.channel("эталон").heading, [11 + i for i in range(20)])
+
+
+def test_invalid_utf8_in_the_data(tmp_path: Path) -> None:
+    """Invalid UTF-8 past the sample (so the file is taken as UTF-8): replaced, the rest read."""
+    n = 5_000
+    rows = [f"{i},{i % 360},{(i + 1) % 360},ок".encode() for i in range(n)]
+    rows[4_000] = b"4000,1\xfe0,1,\xff"  # line 4002
+    fi = read_delimited(write(tmp_path, "bad8.csv", b"t,ts,rs,note\n" + b"\n".join(rows) + b"\n"))
+    assert fi.details["encoding"] == "utf-8"
+    assert fi.rejected.lines == {"non-numeric value": [4_002]}
+    assert "'1\ufffd0'" in fi.warnings[0]
+    rs = [(i + 1) % 360 for i in range(n)]
+    rs[4_000] = 1
+    np.testing.assert_array_equal(fi.channel("rs").heading, rs)
+
+
+@pytest.mark.parametrize("codec", ["utf-16-le", "utf-16-be", "utf-32"])
+def test_utf16_and_32_read_by_arrow_keep_line_numbers(tmp_path: Path, codec: str) -> None:
+    """A preamble, a Cyrillic header, a bad cell on line 9 and a cut last line: the offsets found on
+    the decoded sample are those of the file pyarrow decodes."""
+    rows = [f"{i * 0.25},{100 + i},{101 + i},курс" for i in range(30)]
+    rows[5] = "1.25,x,106,курс"
+    text = "Судно: Тест\n\nвремя,гиро,эталон,примечание\n" + "\n".join(rows) + "\n7.5,1"
+    raw = text.encode(codec)
+    if codec != "utf-32":
+        raw = ("\ufeff" + text).encode(codec)
+    fi = read_delimited(write(tmp_path, "u16.csv", raw))
+    assert fi.details["encoding"].startswith(codec[:6])
+    assert fi.details["header_row"] == 3 and fi.details["columns"][:3] == ["время", "гиро", "эталон"]
+    assert fi.rejected.lines == {"non-numeric value": [9], "truncated last line": [34]}
+    np.testing.assert_array_equal(fi.channel("эталон").heading, [101 + i for i in range(30)])
+    np.testing.assert_array_equal(fi.channel("гиро").t, [i * 0.25 for i in range(30) if i != 5])
+
+
+def test_utf16_lone_surrogate_is_replaced(tmp_path: Path) -> None:
+    body = "".join(f"{i},{10 + i},{11 + i},note\n" for i in range(20)).encode("utf-16-le")
+    at = body.find("3,13,14,note".encode("utf-16-le")) + len("3,13,14,".encode("utf-16-le"))
+    body = body[:at] + b"\x00\xd8" + body[at + 2 :]  # a high surrogate with no low one
+    fi = read_delimited(write(tmp_path, "sur.csv", b"\xff\xfe" + "t,ts,rs,c\n".encode("utf-16-le") + body))
+    assert fi.rejected.total() == 0
+    np.testing.assert_array_equal(fi.channel("rs").heading, [11 + i for i in range(20)])
 
 
 @pytest.mark.parametrize(

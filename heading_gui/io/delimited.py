@@ -13,10 +13,9 @@ find and count the bad values with their line numbers.
 
 from __future__ import annotations
 
-import contextlib
+import codecs
 import csv
 import datetime as _dt
-import math
 import os
 import re
 from collections import Counter
@@ -41,7 +40,6 @@ from heading_gui.io.model import (
 from heading_gui.io.textdecode import (
     BINARY_CONTROL_RATIO,
     TextEncoding,
-    Utf8Recoder,
     control_ratio,
     detect_encoding,
     magic_kind,
@@ -505,8 +503,12 @@ def numbers_from_strings(arr: pa.Array | pa.ChunkedArray, decimal: str = ".") ->
     try:
         values = _to_numpy_f64(pc.cast(picked, pa.float64()))
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
-        # Our pattern accepted something Arrow's parser does not (none known): decide per cell.
-        values = np.fromiter((_float_or_nan(v) for v in picked.to_pylist()), np.float64, len(picked))
+        # Our pattern accepted something Arrow's parser does not (none known): pandas decides per cell.
+        import pandas as pd
+
+        values = pd.to_numeric(
+            pd.Series(picked.to_numpy(zero_copy_only=False), dtype=object), errors="coerce"
+        ).to_numpy(dtype=np.float64, na_value=np.nan)
     nonnum = np.isnan(values) & ~missing  # numbers (even inf) are never NaN here
     return ColumnValues(values, missing, nonnum if nonnum.any() else None, _text_getter(arr))
 
@@ -517,49 +519,7 @@ def _ns_to_seconds(ns: np.ndarray) -> np.ndarray:
     return whole.astype(np.float64) + (ns - whole * 1_000_000_000).astype(np.float64) * 1e-9
 
 
-def _float_or_nan(v: str | None) -> float:
-    if v is None:
-        return math.nan
-    try:
-        return float(v)
-    except ValueError:
-        return math.nan
-
-
 _ARROW_ERRORS = (pa.ArrowInvalid, pa.ArrowNotImplementedError, OverflowError)
-_BISECT_LEAF = 16
-
-
-def _iso_readable(v: str | None) -> bool:
-    if v is None:
-        return False
-    try:
-        _dt.datetime.fromisoformat(v)
-    except ValueError:
-        return False
-    return True
-
-
-def _cast_ns(s: pa.Array, typ: pa.DataType) -> tuple[np.ndarray, np.ndarray]:
-    """(int64 nanoseconds, readable mask) of the cells of ``s`` cast to timestamp ``typ``.
-
-    Arrow's cast fails as a whole on a single impossible date (Feb 30, 24:00:00): the failing
-    array is halved until the bad cells are isolated and those alone become unreadable, so every
-    other cell keeps Arrow's parse, to the nanosecond.
-    """
-    try:
-        return _cast_ns_whole(s, typ)
-    except _ARROW_ERRORS:
-        if len(s) <= _BISECT_LEAF:
-            vals = np.zeros(len(s), np.int64)
-            ok = np.zeros(len(s), bool)
-            for i in range(len(s)):
-                with contextlib.suppress(*_ARROW_ERRORS):
-                    (vals[i],), (ok[i],) = _cast_ns_whole(s.slice(i, 1), typ)
-            return vals, ok
-        half = len(s) // 2
-        (v1, o1), (v2, o2) = _cast_ns(s.slice(0, half), typ), _cast_ns(s.slice(half), typ)
-        return np.concatenate([v1, v2]), np.concatenate([o1, o2])
 
 
 def _datetime_seconds(s: pa.Array | pa.ChunkedArray) -> np.ndarray:
@@ -574,25 +534,40 @@ def _datetime_seconds(s: pa.Array | pa.ChunkedArray) -> np.ndarray:
     zoned = _to_numpy_bool(pc.match_substring_regex(s, r"(?:Z|[+-]\d{2}(?::?\d{2})?)$"))
     valid = ~_to_numpy_bool(pc.is_null(s))
     out = np.full(len(s), np.nan)
-    for zone_mask, typ in ((zoned, pa.timestamp("ns", "UTC")), (~zoned, pa.timestamp("ns"))):
-        idx = np.flatnonzero(zone_mask & valid)
-        if idx.size == 0:
-            continue
-        part = s if idx.size == len(s) else s.take(pa.array(idx))
-        try:
+    try:
+        for zone_mask, typ in ((zoned, pa.timestamp("ns", "UTC")), (~zoned, pa.timestamp("ns"))):
+            idx = np.flatnonzero(zone_mask & valid)
+            if idx.size == 0:
+                continue
+            part = s if idx.size == len(s) else s.take(pa.array(idx))
             ns, ok = _cast_ns_whole(part, typ)
-        except _ARROW_ERRORS:
-            # Impossible dates somewhere (month 13...). Cells Python's ISO parser rejects too are
-            # set aside first, so that a column full of text costs one pass, not a bisection.
-            readable = np.fromiter((_iso_readable(v) for v in part.to_pylist()), bool, len(part))
-            idx, part = idx[readable], part.filter(pa.array(readable))
-            ns, ok = _cast_ns(part, typ)
-        out[idx[ok]] = _ns_to_seconds(ns[ok])
+            out[idx[ok]] = _ns_to_seconds(ns[ok])
+    except _ARROW_ERRORS:
+        # Arrow's cast fails as a whole on a single impossible date (Feb 30, 24:00:00): pandas
+        # parses the column cell by cell instead, the impossible ones becoming NaT.
+        return _datetime_seconds_coerced(s)
+    return out
+
+
+def _datetime_seconds_coerced(s: pa.Array) -> np.ndarray:
+    import pandas as pd  # imported here: only files with impossible dates pay for it
+
+    parsed = pd.to_datetime(
+        pd.Series(s.to_numpy(zero_copy_only=False), dtype=object),
+        errors="coerce",
+        utc=True,  # naive cells are UTC, zoned ones are converted
+        format="ISO8601",
+    )
+    ns = parsed.dt.as_unit("ns").dt.tz_convert(None).to_numpy(dtype="datetime64[ns]").view(np.int64)
+    ok = ~np.isnat(ns.view("datetime64[ns]"))
+    out = np.full(len(s), np.nan)
+    out[ok] = _ns_to_seconds(ns[ok])
     return out
 
 
 def _cast_ns_whole(s: pa.Array, typ: pa.DataType) -> tuple[np.ndarray, np.ndarray]:
-    """Like :func:`_cast_ns`, but raising on the first unreadable cell (the fast path)."""
+    """(int64 nanoseconds, readable mask) of the cells cast to timestamp ``typ``; raises on the
+    first cell Arrow cannot read."""
     ns = pc.cast(pc.cast(s, typ), pa.int64())
     ok = ~_to_numpy_bool(pc.is_null(ns))
     filled = pc.fill_null(ns, 0)
@@ -1220,6 +1195,7 @@ def _arrow_read(
     sn: _Sniff,
     include: list[str],
     types: dict[str, pa.DataType],
+    encoding: str,
     *,
     threads: bool,
 ) -> tuple[pa.Table, list[_Invalid]]:
@@ -1232,7 +1208,7 @@ def _arrow_read(
     table = pacsv.read_csv(
         source,
         read_options=pacsv.ReadOptions(
-            column_names=sn.names, use_threads=threads, block_size=BLOCK_BYTES, encoding="utf8"
+            column_names=sn.names, use_threads=threads, block_size=BLOCK_BYTES, encoding=encoding
         ),
         parse_options=pacsv.ParseOptions(
             delimiter=sn.delimiter,
@@ -1328,52 +1304,94 @@ def _read_delimited(
     if enc.ascii_compatible:
         if control_ratio(head_raw[enc.bom :]) > BINARY_CONTROL_RATIO:
             raise HeadingImportError(label, "binary data, not a text file")
-        buf = data
-    else:
-        # UTF-16/32: transcode once to UTF-8 (in chunks) so lines can be split on bytes.
-        recoder = Utf8Recoder(memoryview(data)[enc.bom :], enc.codec)
-        buf = b"".join(iter(lambda: recoder.read(Utf8Recoder.CHUNK), b""))
-        del recoder
-        if not buf.strip():
-            raise HeadingImportError(label, "empty file")
-        if control_ratio(bytes(buf[:HEAD_BYTES])) > BINARY_CONTROL_RATIO:
-            raise HeadingImportError(label, "binary data, not a text file")
-    if not enc.ascii_compatible:
-        head, complete = bytes(buf[:HEAD_BYTES]), len(buf) <= HEAD_BYTES
-    else:
         head = head_raw
+    else:
+        # UTF-16/32: the sample is decoded here (lines are split on UTF-8 bytes); the file itself is
+        # decoded by pyarrow while it parses (ReadOptions.encoding).
+        raw_head = bytes(data[enc.bom : enc.bom + 2 * HEAD_BYTES])
+        complete = len(data) - enc.bom <= 2 * HEAD_BYTES
+        decoder = codecs.getincrementaldecoder(enc.codec)(errors="replace")
+        head = decoder.decode(raw_head, final=complete).encode("utf-8")
+        if complete and not head.strip():
+            raise HeadingImportError(label, "empty file")
+        if control_ratio(head[:HEAD_BYTES]) > BINARY_CONTROL_RATIO:
+            raise HeadingImportError(label, "binary data, not a text file")
     sn = _sniff(label, head, complete, enc, delimiter=delim, decimal=decimal, skip_rows=skip_rows)
     roles = choose_roles(label, sn.names, sn.profiles, time=time, columns=columns, min_headings=min_headings)
-    return _read_table(p, label, buf, sn, roles, min_headings)
+    return _read_table(p, label, _text_source(data, head, sn), sn, roles, min_headings)
 
 
-def _read_table(p: Path, label: str, buf: Any, sn: _Sniff, roles: Roles, min_headings: int) -> FileImport:
+@dataclass
+class _Text:
+    """What pyarrow reads: ``buf[start:]`` in ``encoding`` (pyarrow decodes it to UTF-8 itself)."""
+
+    buf: Any
+    start: int
+    encoding: str  # a Python codec name; "utf8": read as it is
+
+
+def _utf8_valid(view: memoryview) -> bool:
+    """Whether the bytes are valid UTF-8 (Arrow's validator, one pass in C++, no copy)."""
+    if len(view) == 0:
+        return True
+    arr = pa.LargeStringArray.from_buffers(
+        1, pa.py_buffer(np.array([0, len(view)], dtype=np.int64)), pa.py_buffer(view)
+    )
+    try:
+        arr.validate(full=True)
+    except pa.ArrowInvalid:
+        return False
+    return True
+
+
+def _text_source(data: bytes, head: bytes, sn: _Sniff) -> _Text:
+    enc = sn.enc
+    if enc.ascii_compatible:
+        view = memoryview(data)[sn.data_offset :]
+        if _is_ascii(view):
+            return _Text(data, sn.data_offset, "utf8")
+        if enc.codec == "utf-8":
+            # pyarrow reads UTF-8 unchecked, and its handler of bad rows fails on invalid bytes
+            return _Text(data, sn.data_offset, "utf8") if _utf8_valid(view) else _replaced(data, sn)
+        return _Text(data, sn.data_offset, enc.codec)
+    prefix = head[: sn.data_offset]
+    if b"\xef\xbf\xbd" in prefix:  # a replaced character: its length in the file is unknown
+        return _replaced(data, sn)
+    return _Text(data, enc.bom + len(prefix.decode("utf-8").encode(enc.codec)), enc.codec)
+
+
+def _replaced(data: bytes, sn: _Sniff) -> _Text:
+    """The fallback when the text does not decode strictly: decoded here once, bad bytes replaced,
+    and given to pyarrow as UTF-8 (the sample's offsets are those of this UTF-8 text)."""
+    enc = sn.enc
+    if enc.ascii_compatible:
+        view = memoryview(data)[sn.data_offset :]
+        return _Text(bytes(view).decode(enc.codec, errors="replace").encode("utf-8"), 0, "utf8")
+    text = bytes(memoryview(data)[enc.bom :]).decode(enc.codec, errors="replace").encode("utf-8")
+    return _Text(text, sn.data_offset, "utf8")
+
+
+def _read_table(p: Path, label: str, src: _Text, sn: _Sniff, roles: Roles, min_headings: int) -> FileImport:
     include = [roles.time, *roles.headings] + ([roles.date] if roles.date else [])
     fast_types: dict[str, pa.DataType] = {h: pa.float64() for h in roles.headings}
     fast_types[roles.time] = pa.float64() if roles.time_format == "seconds" else pa.string()
     if roles.date:
         fast_types[roles.date] = pa.string()
-    view = memoryview(buf)[sn.data_offset :]
-    # pyarrow decodes the text of bad rows as UTF-8 for the row handler and cannot be told otherwise:
-    # bytes that are not ASCII (any encoding) go through a stream that recodes them to valid UTF-8.
-    raw_ok = _is_ascii(view)
-    codec = sn.enc.codec if sn.enc.ascii_compatible else "utf-8"
+    view = memoryview(src.buf)[src.start :]
 
     def source() -> Any:
-        if raw_ok:
-            return pa.BufferReader(pa.py_buffer(view))
-        return pa.PythonFile(Utf8Recoder(view, codec), mode="r")
+        return pa.BufferReader(pa.py_buffer(view))
 
     parser = "fast"
     table: pa.Table | None = None
     invalid: list[_Invalid] = []
     try:
         try:
-            table, invalid = _arrow_read(source(), sn, include, fast_types, threads=True)
+            table, invalid = _arrow_read(source(), sn, include, fast_types, src.encoding, threads=True)
             if invalid:
                 # Threaded parsing does not know the row numbers of bad rows: read again, serially.
                 parser = "fast (serial)"
-                table, invalid = _arrow_read(source(), sn, include, fast_types, threads=False)
+                table, invalid = _arrow_read(source(), sn, include, fast_types, src.encoding, threads=False)
         except pa.ArrowException as exc:
             if _is_long_line_error(exc):
                 raise
@@ -1381,10 +1399,17 @@ def _read_table(p: Path, label: str, buf: Any, sn: _Sniff, roles: Roles, min_hea
         if table is None:
             parser = "careful"
             str_types = {c: pa.string() for c in include}
-            table, invalid = _arrow_read(source(), sn, include, str_types, threads=False)
+            table, invalid = _arrow_read(source(), sn, include, str_types, src.encoding, threads=False)
+    except UnicodeError:
+        # pyarrow decodes strictly: bytes the encoding does not define (CP1251 has one), a lone
+        # UTF-16 surrogate... Decoded once more here, with those bytes replaced.
+        if src.encoding == "utf8":
+            raise
+        return _read_table(p, label, _replaced(src.buf, sn), sn, roles, min_headings)
     except pa.ArrowException as exc:
         if _is_long_line_error(exc):
-            found = _find_long_line(buf, sn.data_offset, BLOCK_BYTES // 4)
+            long_src = src if src.encoding == "utf8" else _replaced(src.buf, sn)
+            found = _find_long_line(long_src.buf, long_src.start, BLOCK_BYTES // 4)
             if found is not None:
                 before, length = found
                 raise HeadingImportError(
@@ -1394,13 +1419,33 @@ def _read_table(p: Path, label: str, buf: Any, sn: _Sniff, roles: Roles, min_hea
                 ) from None
             raise HeadingImportError(label, "a line is too long; not a delimited text file?") from None
         raise HeadingImportError(label, f"cannot read as delimited text: {_clip(str(exc), 200)}") from None
-    return _build(p, label, buf, sn, roles, table, invalid, parser, min_headings)
+    return _build(p, label, src, sn, roles, table, invalid, parser, min_headings)
+
+
+def _unterminated_tail(src: _Text, enc: TextEncoding) -> str:
+    """The text of the last line when the file does not end with a line break, else ''."""
+    buf = src.buf
+    if src.encoding == "utf8" or enc.ascii_compatible:
+        if len(buf) and buf[len(buf) - 1 : len(buf)] in (b"\n", b"\r"):
+            return ""
+        cut = max(buf.rfind(b"\n"), buf.rfind(b"\r")) + 1
+        codec = "utf-8" if src.encoding == "utf8" else enc.codec
+        return bytes(buf[cut:]).decode(codec, errors="replace").strip()
+    # UTF-16/32 read by pyarrow: decode the end of the file (whole code units) to find the last line.
+    unit = len("\n".encode(enc.codec))
+    body = len(buf) - src.start
+    take = min(body, 1 << 16) // unit * unit
+    tail = bytes(buf[len(buf) - take :]).decode(enc.codec, errors="replace")
+    if not tail or tail[-1] in "\n\r":
+        return ""
+    cut = max(tail.rfind("\n"), tail.rfind("\r")) + 1
+    return tail[cut:].strip()
 
 
 def _build(
     p: Path,
     label: str,
-    buf: Any,
+    src: _Text,
     sn: _Sniff,
     roles: Roles,
     table: pa.Table,
@@ -1420,13 +1465,8 @@ def _build(
         return base + rows + 1 + np.searchsorted(gap_rows, rows, side="right")
 
     # The last line without a line break and with too few fields was cut off while writing.
-    ends_nl = len(buf) > 0 and buf[len(buf) - 1 : len(buf)] in (b"\n", b"\r")
     last_num = max((iv.number for iv in invalid if iv.number is not None), default=None)
-    tail_text = ""
-    if not ends_nl:
-        cut = max(buf.rfind(b"\n"), buf.rfind(b"\r")) + 1
-        tail_codec = sn.enc.codec if sn.enc.ascii_compatible else "utf-8"
-        tail_text = bytes(buf[cut:]).decode(tail_codec, errors="replace").strip()
+    tail_text = _unterminated_tail(src, sn.enc)
     extra = 0
     tail_is_invalid = False
     for iv in invalid:

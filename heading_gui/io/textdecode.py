@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import codecs
-import io
 import re
 from dataclasses import dataclass
-from typing import Any
 
 # Magic numbers of formats people drop onto the window by mistake: named in the error message.
 _MAGIC: list[tuple[bytes, str]] = [
@@ -163,47 +161,3 @@ def detect_encoding(head: bytes, *, complete: bool, given: str | None = None) ->
     if _cyrillic_looking(head):
         return TextEncoding("cp1251", "cp1251")
     return TextEncoding("latin-1", "latin-1")
-
-
-class Utf8Recoder(io.RawIOBase):
-    """A read-only stream giving ``source`` (bytes-like, in ``codec``) as UTF-8, bad bytes replaced.
-
-    Lets pyarrow read files in any encoding without decoding the whole file into memory at once.
-    """
-
-    CHUNK = 1 << 20
-
-    def __init__(self, source: memoryview, codec: str) -> None:
-        super().__init__()
-        self._src = source
-        self._pos = 0
-        self._decoder = codecs.getincrementaldecoder(codec)(errors="replace")
-        self._pending = b""
-
-    def readable(self) -> bool:
-        return True
-
-    def _fill(self, want: int) -> None:
-        parts = [self._pending]
-        have = len(self._pending)
-        while have < want and self._pos < len(self._src):
-            chunk = bytes(self._src[self._pos : self._pos + self.CHUNK])
-            self._pos += len(chunk)
-            out = self._decoder.decode(chunk, final=self._pos >= len(self._src)).encode("utf-8")
-            parts.append(out)
-            have += len(out)
-        self._pending = b"".join(parts)
-
-    def read(self, size: int | None = -1) -> bytes:
-        if size is None or size < 0:
-            self._fill(1 << 62)
-            out, self._pending = self._pending, b""
-            return out
-        self._fill(size)
-        out, self._pending = self._pending[:size], self._pending[size:]
-        return out
-
-    def readinto(self, buffer: Any) -> int:  # type: ignore[override]
-        data = self.read(len(buffer))
-        buffer[: len(data)] = data
-        return len(data)

@@ -1,8 +1,11 @@
 """Import speed: read_delimited against pyarrow.csv.read_csv alone, on a 4.32 M-row CSV.
 
-Run:  uv run python tests/benchmarks/bench_import.py [--rows N] [--keep DIR]
+Run:  uv run python tests/benchmarks/bench_import.py [--rows N] [--keep DIR] [--encodings] [--excel]
 The requirement: importing into channels takes at most 1.5 x the time of pyarrow's read_csv on the
-same file (best of 3 each, same run, warm page cache). Exits 1 on FAIL. An NMEA section, if
+same file (best of 3 each, same run, warm page cache). Exits 1 on FAIL. ``--encodings`` adds the same
+file in CP1251 and UTF-16 with Cyrillic text in every row (so no row is plain ASCII), each against
+read_csv told the encoding; ``--excel`` times a 100 000-row .xlsx through read_excel (calamine)
+against the openpyxl reading it replaced (informative, no limit). An NMEA section, if
 tests/benchmarks/bench_import_nmea.py exists, runs after it through its bench_nmea().
 """
 
@@ -37,6 +40,88 @@ def make_csv(path: Path, rows: int = ROWS, seed: int = 1) -> None:
     with open(path, "wb") as f:
         f.write(b"t,ts,rs\n")
         pacsv.write_csv(table, f, pacsv.WriteOptions(include_header=False, batch_size=65536))
+
+
+def make_encoded(src: Path, path: Path, codec: str) -> None:
+    """``src`` with a Cyrillic 'note' column on every row, saved in ``codec``."""
+    text = src.read_text("ascii").splitlines()
+    lines = [text[0] + ",примечание"] + [ln + ",курс ок" for ln in text[1:]]
+    path.write_bytes(("\n".join(lines) + "\n").encode(codec))
+
+
+def _ratio(path: Path, arrow_opts: pacsv.ReadOptions | None, rows: int, label: str) -> bool:
+    from heading_gui.io.delimited import read_delimited
+
+    pacsv.read_csv(path, read_options=arrow_opts)  # warm the page cache for both contenders
+    t_arrow = t_ours = float("inf")
+    fi = None
+    for _ in range(REPEATS):  # alternated, so a change of machine load hits both alike
+        t, table = best_of(lambda: pacsv.read_csv(path, read_options=arrow_opts), 1)
+        del table
+        t_arrow = min(t_arrow, t)
+        t, fi = best_of(lambda: read_delimited(path), 1)
+        t_ours = min(t_ours, t)
+    counts = [c.count for c in fi.channels]
+    assert counts == [rows, rows], counts
+    ratio = t_ours / t_arrow
+    ok = ratio <= LIMIT
+    print(f"[{label}] pyarrow.csv.read_csv : {t_arrow:.3f} s")
+    print(
+        f"[{label}] read_delimited       : {t_ours:.3f} s  (parser: {fi.details['parser']}, "
+        f"encoding {fi.details['encoding']})"
+    )
+    print(f"[{label}] ratio                : {ratio:.2f}  (limit {LIMIT})  {'PASS' if ok else 'FAIL'}")
+    return ok
+
+
+def bench_encodings(rows: int, keep: Path | None = None) -> bool:
+    ok = True
+    with tempfile.TemporaryDirectory(prefix="heading_bench_") as tmp:
+        folder = keep or Path(tmp)
+        src = folder / "bench_src.csv"
+        if not src.exists():
+            make_csv(src, rows)
+        for codec, arrow_codec in (("cp1251", "cp1251"), ("utf-16", "utf-16")):
+            path = folder / f"bench_{codec}.csv"
+            if not path.exists():
+                make_encoded(src, path, codec)
+            ok &= _ratio(path, pacsv.ReadOptions(encoding=arrow_codec), rows, codec)
+    return ok
+
+
+def bench_excel(rows: int = 100_000) -> None:
+    """read_excel (calamine) against openpyxl read-only iteration, on the same workbook."""
+    import io
+
+    import openpyxl
+
+    from heading_gui.io.excel import read_excel
+
+    with tempfile.TemporaryDirectory(prefix="heading_bench_") as tmp:
+        path = Path(tmp) / "bench.xlsx"
+        wb = openpyxl.Workbook(write_only=True)
+        ws = wb.create_sheet("Run")
+        ws.append(["t", "ts", "rs"])
+        rng = np.random.default_rng(2)
+        base = np.cumsum(rng.normal(0.0, 0.05, rows)) % 360.0
+        for i in range(rows):
+            ws.append([i / 100.0, round(float(base[i] + 0.3) % 360.0, 6), round(float(base[i]), 6)])
+        wb.save(path)
+        data = path.read_bytes()
+
+        def old() -> int:  # what excel.py did before calamine: openpyxl, read-only, values only
+            book = openpyxl.load_workbook(io.BytesIO(data), read_only=True, data_only=True)
+            sheet = book[book.sheetnames[0]]
+            sheet.reset_dimensions()
+            n = len([tuple(r) for r in sheet.iter_rows(min_row=1, values_only=True)])
+            book.close()
+            return n
+
+        t_old, n = best_of(old)
+        t_new, fi = best_of(lambda: read_excel(path, data=data))
+        assert n == rows + 1 and [c.count for c in fi.channels] == [rows, rows]
+        print(f"[xlsx {rows:,} rows] openpyxl cells only : {t_old:.3f} s")
+        print(f"[xlsx {rows:,} rows] read_excel (calamine): {t_new:.3f} s  (x{t_old / t_new:.1f} faster)")
 
 
 def best_of(fn: Callable[[], Any], repeats: int = REPEATS) -> tuple[float, Any]:
@@ -99,9 +184,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, default=ROWS)
     ap.add_argument("--keep", type=Path, default=None, help="folder to keep (and reuse) the generated file")
+    ap.add_argument("--encodings", action="store_true", help="also CP1251 and UTF-16 files")
+    ap.add_argument("--excel", action="store_true", help="also a 100 000-row .xlsx, calamine vs openpyxl")
     args = ap.parse_args(argv)
     print("== delimited text ==")
     ok = bench_csv(args.rows, args.keep)
+    if args.encodings:
+        print("== encodings ==")
+        ok &= bench_encodings(args.rows, args.keep)
+    if args.excel:
+        print("== Excel ==")
+        bench_excel()
     bench_nmea = _nmea_section()
     if bench_nmea is not None:
         print("== NMEA ==")
