@@ -42,6 +42,20 @@ def _rejected_total(result: LoadedRun) -> int:
     return total
 
 
+def _check_decoded(name: str, result: LoadedRun, want: dict[str, Any]) -> None:
+    """A clean file decodes to exactly what was encoded: names, times and headings, value by value."""
+    (imp,) = result.imports
+    assert imp.rejected.total() == 0, f"{name}: {imp.rejected.as_dict()}"
+    assert imp.details["encoding"] == want["encoding"], name
+    assert imp.details["columns"] == want["columns"], name
+    assert [c.name for c in imp.channels] == want["columns"][1:], name
+    for ch in imp.channels:
+        assert ch.t.tolist() == want["t"], f"{name}: times of {ch.name}"
+        assert ch.heading.tolist() == want["headings"][ch.name], f"{name}: headings of {ch.name}"
+    assert result.report["ts"]["channel"] == want["columns"][1], name
+    assert result.report["rs"]["channel"] == want["columns"][2], name
+
+
 def _fingerprint(path: Path) -> tuple[str, int]:
     return hashlib.sha256(path.read_bytes()).hexdigest(), path.stat().st_mtime_ns
 
@@ -72,6 +86,8 @@ def test_corpus_file(name: str) -> None:
         assert expect["outcome"] == "ok", f"{name}: loaded, but expected an error with {expect['contains']!r}"
         total = _rejected_total(result)
         assert total >= expect["dropped_at_least"], f"{name}: only {total} rows rejected"
+        if "decoded" in expect:
+            _check_decoded(name, result, expect["decoded"])
     finally:
         assert _fingerprint(path) == before, f"{name} was modified"
 
