@@ -11,6 +11,7 @@ import functools
 import hashlib
 import io
 import json
+import re
 import tempfile
 import warnings
 import zipfile
@@ -237,6 +238,7 @@ def test_mutated_nmea(data: bytes) -> None:
             try:
                 parse_nmea_bytes(data, "fuzz.log", _force_generic=generic)
             except HeadingImportError as exc:
-                assert str(exc).startswith("fuzz.log: ")
+                # the file, and the line where there is one
+                assert re.match(r"fuzz\.log(, line \d+)?: ", str(exc)), str(exc)
                 # the reader's catch-all turns numpy errors into this message: still a bug
                 assert "cannot read as NMEA 0183" not in str(exc), str(exc)

@@ -294,7 +294,7 @@ def test_xls_and_ods_import_like_xlsx(tmp_path: Path, with_dates: bool) -> None:
         }, ext
         assert fi.rejected.lines == {
             "non-numeric value": [11],
-            "heading outside [0, 360)": [13],
+            "heading outside [-180, 360]": [13],
             "missing value": [31],
         }, ext
         gyro, gnss = fi.channel("gyro"), fi.channel("gnss")
@@ -431,7 +431,7 @@ def test_xlsb_imports_like_xlsx(tmp_path: Path) -> None:
         == a.rejected.lines
         == {
             "non-numeric value": [11],
-            "heading outside [0, 360)": [13],
+            "heading outside [-180, 360]": [13],
             "missing value": [31],
         }
     )
