@@ -13,7 +13,7 @@ from typing import Any
 from ._version import __version__
 
 EXIT_BAD_INPUT = 2
-SUBCOMMANDS = ("analyze", "demo-data", "report")
+SUBCOMMANDS = ("analyze", "demo-data", "report", "plan")
 
 
 class CliError(Exception):
@@ -38,6 +38,12 @@ def _add_settings_options(p: argparse.ArgumentParser) -> None:
         "--secant-norms", action="store_true", default=None, help="σ_max is X in a norm X·sec(latitude)"
     )
     g.add_argument("--no-diagnostics", action="store_true", help="skip the assumption checks (step 9)")
+    g.add_argument("--no-risk", action="store_true", help="skip the decision risk of each verdict")
+    g.add_argument(
+        "--decision-rule",
+        choices=("paper", "risk-guarded"),
+        help="paper (default): the paper's verdicts; risk-guarded: GOOD/BAD only when their risk ≤ 1 − P",
+    )
 
 
 def _add_input_options(p: argparse.ArgumentParser) -> None:
@@ -97,7 +103,47 @@ def build_parser() -> dict[str, argparse.ArgumentParser]:
     gui.add_argument("--version", action="version", version=f"heading-gui {__version__}")
     gui.add_argument("--demo", action="store_true", help="open the built-in demo trial")
     gui.add_argument("files", nargs="*", help="a trial project (.hgtrial) or run files to open")
-    return {"analyze": analyze, "demo-data": demo, "report": report, "gui": gui}
+    return {"analyze": analyze, "demo-data": demo, "report": report, "plan": _plan_parser(), "gui": gui}
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line on stderr, exit status 2."""
+
+    def error(self, message: str) -> Any:
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _plan_parser() -> argparse.ArgumentParser:
+    p = _OneLineParser(
+        prog="heading-gui plan",
+        description="The shortest run for which criterion (5) judges a TS at ratio-good·σ_max GOOD and one "
+        "at ratio-bad·σ_max BAD, each with probability ≥ 1 − risk.",
+    )
+    p.add_argument("--sigma-max", type=float, required=True, help="TS norm σ_max")
+    p.add_argument("--sigma-ref-max", type=float, required=True, help="RS norm σ_ref,max")
+    p.add_argument("--sigma-ref", type=float, help="known σ_ref of the RS (default: σ_ref,max)")
+    p.add_argument("--m", type=float, default=1.0, help="dead-zone coefficient M (default 1.0)")
+    p.add_argument("--p", type=float, default=0.997, help="confidence probability P (default 0.997)")
+    p.add_argument("--units", choices=("deg", "arcmin", "arcsec", "mrad"), default="deg")
+    p.add_argument("--rate", type=float, required=True, metavar="HZ", help="sample rate of the planned runs")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument(
+        "--correlation-time", type=float, metavar="SECONDS", help="AR(1) error time constant τ (0: white)"
+    )
+    src.add_argument(
+        "--from",
+        dest="from_path",
+        metavar="RUN_FILE/TRIAL",
+        help="measure the autocorrelation of a run file, or of a trial project's most correlated run",
+    )
+    p.add_argument("--ratio-good", type=float, default=0.8, help="σ_TS/σ_max to be judged GOOD (default 0.8)")
+    p.add_argument("--ratio-bad", type=float, default=1.2, help="σ_TS/σ_max to be judged BAD (default 1.2)")
+    p.add_argument(
+        "--risk", type=float, default=0.05, help="allowed probability of missing each (default 0.05)"
+    )
+    p.add_argument("--json", metavar="PATH|-", help="write the plan as JSON ('-' for stdout)")
+    return p
 
 
 SETTING_OPTIONS = {
@@ -124,6 +170,10 @@ def settings_from_args(args: argparse.Namespace, base: Any = None) -> Any:
     given = {k: getattr(args, a) for a, k in SETTING_OPTIONS.items() if getattr(args, a) is not None}
     if args.no_diagnostics:
         given["diagnostics"] = False
+    if getattr(args, "no_risk", False):
+        given["risk"] = False
+    if getattr(args, "decision_rule", None):
+        given["decision_rule"] = args.decision_rule
     if base is not None:
         return base.with_changes(**given)
     missing = [o for o in ("sigma_max", "sigma_ref_max") if o not in given]
@@ -282,6 +332,11 @@ def format_table(result: Any) -> str:
     for r in result.runs:
         if r.diagnostics is not None:
             out.append(f"diagnostics {r.name}: {r.diagnostics.summary}")
+    for r in result.runs:
+        if r.risk is not None:
+            out.append(f"risk {r.name}: {r.risk.sentence}")
+    if s.decision_rule != "paper":
+        out.append(f"decision rule: {s.decision_rule}")
     for msg in result.warnings:
         out.append(f"warning: {msg}")
     return "\n".join(out)
@@ -304,6 +359,72 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     else:
         print(format_table(result))
     return 0
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """`heading-gui plan`: the trial planner (analysis.risk.plan_trial), summary and optional JSON."""
+    from .analysis.risk import plan_trial
+    from .analysis.settings import Norms, Settings
+    from .atomic import write_text_atomic
+
+    settings = Settings(
+        Norms(args.sigma_max, args.sigma_ref_max, args.sigma_ref),
+        m=args.m,
+        p=args.p,
+        units=args.units,
+        diagnostics=False,
+        risk=False,
+    )
+    try:
+        measured = _measured_correlation(args, settings)
+        plan = plan_trial(
+            settings,
+            args.rate,
+            correlation_time_s=args.correlation_time,
+            measured=measured,
+            ratio_good=args.ratio_good,
+            ratio_bad=args.ratio_bad,
+            risk=args.risk,
+        )
+    except ValueError as e:
+        if isinstance(e, _user_errors()):
+            raise
+        raise CliError(str(e)) from None
+    text = json.dumps(plan.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
+    if args.json == "-":
+        sys.stdout.write(text + "\n")
+        return 0
+    if args.json:
+        write_text_atomic(args.json, text + "\n")
+    print(("Reachable. " if plan.reachable else "Not reachable: ") + plan.reason)
+    return 0
+
+
+def _measured_correlation(args: argparse.Namespace, settings: Any) -> Any:
+    """The autocorrelation of --from: a run file, or a trial's most correlated run (None without)."""
+    from .analysis.risk import measure_correlation
+
+    measured = None
+    if args.from_path is not None:
+        path = Path(args.from_path)
+        if path.suffix.lower() == ".hgtrial":
+            from .io.project import load_project
+
+            project = load_project(path)
+            base = project.settings.with_changes(
+                sigma_max=args.sigma_max, sigma_ref_max=args.sigma_ref_max, sigma_ref=args.sigma_ref
+            )
+            runs = [lr.run for lr in project.load_runs()]
+            if not runs:
+                raise CliError(f"{path}: the trial has no runs")
+            # the run whose errors are the most correlated in time: the longest plan
+            found = [measure_correlation(r, base) for r in runs]
+            measured = max(found, key=lambda m: m.variance_time_s)
+        else:
+            from .io.loader import load_run
+
+            measured = measure_correlation(load_run([path]).run, settings)
+    return measured
 
 
 def cmd_demo_data(args: argparse.Namespace) -> int:
@@ -350,7 +471,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parsers[name].parse_args(rest)
     except SystemExit as e:  # argparse: usage errors are exit status 2 already
         return int(e.code or 0)
-    handler = {"analyze": cmd_analyze, "demo-data": cmd_demo_data, "report": cmd_report, "gui": cmd_gui}[name]
+    handler = {
+        "analyze": cmd_analyze,
+        "demo-data": cmd_demo_data,
+        "report": cmd_report,
+        "plan": cmd_plan,
+        "gui": cmd_gui,
+    }[name]
     try:
         return handler(args)
     except _user_errors() as e:

@@ -61,8 +61,11 @@ def test_simulated_run_has_the_specified_statistics():
 
 def test_demo_trial_shows_good_undecided_bad():
     tr = analyze_trial(demo_runs(), Settings.from_dict(DEMO_SETTINGS))
-    assert [r.verdict for r in tr.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD]
+    # run4: GOOD by the paper, but its correlated errors leave D̃x few degrees of freedom
+    assert [r.verdict for r in tr.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD, Verdict.GOOD]
     assert tr.verdict is Verdict.BAD
+    assert not any("risk" in w for r in tr.runs[:3] for w in r.warnings)
+    assert any("uncertain" in w for w in tr.runs[3].warnings)
 
 
 def test_moments_and_readings_of_the_normality_check():

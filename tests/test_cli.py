@@ -156,7 +156,7 @@ def test_project_input_with_overrides(demo, capsys):
     code = main(["analyze", str(demo / "demo.hgtrial"), "--json", "-"])
     assert code == 0
     d = json.loads(capsys.readouterr().out)
-    assert [r["verdict"] for r in d["runs"]] == ["good", "undecided", "bad"]
+    assert [r["verdict"] for r in d["runs"]] == ["good", "undecided", "bad", "good"]
     code = main(["analyze", str(demo / "demo.hgtrial"), "--m", "1.0", "--json", "-"])
     d1 = json.loads(capsys.readouterr().out)
     assert d1["settings"]["m"] == 1.0 and d1["settings"]["trim_start"] == 900.0
@@ -228,10 +228,10 @@ def test_demo_data_writes_a_trial(tmp_path, capsys):
     out = tmp_path / "d"
     assert main(["demo-data", str(out)]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["README.txt", "demo.hgtrial", "run1.csv", "run2.csv", "run3.csv"]
+    assert names == ["README.txt", "demo.hgtrial", "run1.csv", "run2.csv", "run3.csv", "run4.csv"]
     assert "GOOD" in (out / "README.txt").read_text()
     # Same data as the committed demo trial in resources/ (the simulator is reproducible by seed).
     from heading_gui.resources import demo_dir
 
-    for name in ("run1.csv", "run2.csv", "run3.csv"):
+    for name in ("run1.csv", "run2.csv", "run3.csv", "run4.csv"):
         assert (out / name).read_bytes() == (demo_dir() / name).read_bytes()

@@ -18,7 +18,7 @@ def demo(tmp_path):
 
 def test_demo_project_round_trip(demo, tmp_path):
     p = load_project(demo / "demo.hgtrial")
-    assert [r.name for r in p.runs] == ["run1", "run2", "run3"]
+    assert [r.name for r in p.runs] == ["run1", "run2", "run3", "run4"]
     assert p.runs[0].files == ["run1.csv"]
     assert p.settings.m == 0.7 and p.settings.trim_start == 900.0
     assert p.meta.latitude == 59.9

@@ -149,14 +149,19 @@ def lag1_autocorrelation(x: np.ndarray) -> float:
     return float(np.dot(d[:-1], d[1:]) / den) if den > 0 else 0.0
 
 
-def effective_n(n: int, rho1: float) -> float:
-    """Sample size of independent draws with the same variance of the mean, AR(1) approximation."""
+def effective_n_mean(n: int, rho1: float) -> float:
+    """Sample size of independent draws with the same variance of the *mean*, AR(1) approximation
+    n(1 - ρ)/(1 + ρ): for the tests of a mean (variants A and B). A variance has its own, about
+    twice as large, effective degrees of freedom: risk.effective_dof."""
     r = min(max(rho1, 0.0), 0.999999)
     return max(1.0, n * (1.0 - r) / (1.0 + r))
 
 
-def diagnose(x: np.ndarray, ts: np.ndarray, rs: np.ndarray, rho1: float | None = None) -> Diagnostics:
-    """All checks of step 9 for one run: x in the result unit, headings in degrees."""
+def diagnose(
+    x: np.ndarray, ts: np.ndarray, rs: np.ndarray, rho1: float | None = None, nu_eff: float | None = None
+) -> Diagnostics:
+    """All checks of step 9 for one run: x in the result unit, headings in degrees. The effective
+    sample size reported is ν_eff of D̃x (risk.effective_dof), computed here unless given."""
     checks = [check_distribution("differences x", x)]
     if ts.size > MOVING_AVERAGE_WINDOW:
         for label, h in (("TS", ts), ("RS", rs)):
@@ -175,7 +180,11 @@ def diagnose(x: np.ndarray, ts: np.ndarray, rs: np.ndarray, rho1: float | None =
         checks = [checks[0], checks[1], checks[3], checks[2], checks[4]]
     st = stationarity(x)
     rho = lag1_autocorrelation(x) if rho1 is None else rho1
-    n_eff = effective_n(x.size, rho)
+    if nu_eff is None:
+        from .risk import effective_dof  # risk imports results, as this module does
+
+        nu_eff = effective_dof(x).nu
+    n_eff = nu_eff
     summary = f"Differences x: {checks[0].reading}."
     if st is not None:
         summary += f" Run {st.reading}."

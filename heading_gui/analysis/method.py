@@ -16,6 +16,7 @@ from scipy import special
 
 from .._version import __version__
 from . import diagnostics as diag
+from . import risk as risk_mod
 from .drift import remove_drift
 from .kfactor import band_factor, normal_quantile_two_sided, single_factor
 from .results import (
@@ -339,8 +340,17 @@ def evaluate(
     e = settings.effective()
     c5 = _criterion5(prep.variance, settings)
     reuse = prep.deviations if center == prep.mean else None
-    c6 = _criterion6(prep.series.x, center, settings, band_limits(settings), reuse)
-    verdict = Verdict.combine(c5.verdict, c6.verdict)
+    bands = band_limits(settings)
+    c6 = _criterion6(prep.series.x, center, settings, bands, reuse)
+    paper = Verdict.combine(c5.verdict, c6.verdict)
+    do_diag = settings.diagnostics if with_diagnostics is None else with_diagnostics
+    guarded = settings.decision_rule == "risk-guarded"
+    need_risk = settings.risk or guarded
+    # ν_eff of D̃x serves the risk, the risk-guarded rule and the diagnostics: computed once
+    dof = risk_mod.effective_dof(prep.series.x, prep.mean) if (need_risk or do_diag) else None
+    verdict, reason = paper, _run_reason(prep.run.name, c5, c6, paper, settings.units)
+    if guarded and paper is not Verdict.UNDECIDED:
+        verdict, reason = _risk_guarded(prep, settings, paper, reason, dof)
     sigma_ts = math.sqrt(max(prep.variance - e.sigma_ref**2, 0.0))
     k_ts = single_factor(settings.p, settings.ts_model)
     cl = ConfidenceLimits(k_ts, center, sigma_ts, center - k_ts * sigma_ts, center + k_ts * sigma_ts)
@@ -351,7 +361,7 @@ def evaluate(
             "the known σ_ref of the RS is "
             "larger than the scatter of the differences, so σ̂_TS is set to 0; check σ_ref."
         )
-    n_eff = diag.effective_n(prep.n, prep.rho1)
+    n_eff = diag.effective_n_mean(prep.n, prep.rho1)  # variant A tests a mean
     if settings.variant == "A":
         z = normal_quantile_two_sided(settings.p)
         se = math.sqrt(prep.variance / n_eff) if prep.variance > 0 else 0.0
@@ -360,8 +370,24 @@ def evaluate(
                 f"variant A assumes no bias, but x̄ = {fmt(prep.mean)} is not consistent with zero "
                 f"(|x̄| > {fmt(z)}·σ/√n_eff = {fmt(z * se)}, n_eff = {fmt(n_eff)}); consider variant B or C."
             )
-    do_diag = settings.diagnostics if with_diagnostics is None else with_diagnostics
-    dg = diag.diagnose(prep.series.x, prep.series.ts, prep.series.rs, prep.rho1) if do_diag else None
+    risk = None
+    if need_risk:
+        risk = risk_mod.assess(
+            prep.series.x,
+            prep.variance,
+            settings,
+            verdict=verdict,
+            bands=(bands[2], bands[3]),
+            centered=settings.variant != "A",
+            dof=dof,
+            paper_verdict=paper,
+        )
+        warnings.extend(risk.warnings)
+    dg = (
+        diag.diagnose(prep.series.x, prep.series.ts, prep.series.rs, prep.rho1, dof.nu if dof else None)
+        if do_diag
+        else None
+    )
     return RunResult(
         name=prep.run.name,
         unit=settings.units,
@@ -374,12 +400,38 @@ def evaluate(
         criterion6=c6,
         confidence_limits=cl,
         verdict=verdict,
-        reason=_run_reason(prep.run.name, c5, c6, verdict, settings.units),
+        reason=reason,
         preprocessing=prep.preprocessing,
         diagnostics=dg,
         warnings=tuple(warnings),
         source=dict(prep.run.source),
         series=prep.series,
+        risk=risk,
+        decision_rule=settings.decision_rule,
+        paper_verdict=paper,
+    )
+
+
+def _risk_guarded(
+    prep: Prepared, settings: Settings, paper: Verdict, reason: str, dof: risk_mod.EffectiveDof
+) -> tuple[Verdict, str]:
+    """Item 3 of issue 11: GOOD only if P(D_x > GOOD limit) <= 1 - P, BAD only if
+    P(D_x <= BAD limit) <= 1 - P; otherwise UNDECIDED, with the reason saying which."""
+    p_above, p_below = risk_mod.conformance(prep.variance, dof.nu, settings)
+    lim = 1.0 - settings.p
+    risk, what = (
+        (p_above, "D_x exceeds the GOOD limit σ_max² + M²σ_ref,max²")
+        if paper is Verdict.GOOD
+        else (p_below, "D_x is within the BAD limit σ_max² + σ_ref,max²")
+    )
+    if risk <= lim:
+        return paper, reason
+    who = run_label(prep.run.name)
+    said = reason.split(": ", 1)[1] if ": " in reason else reason
+    return Verdict.UNDECIDED, (
+        f"UNDECIDED — {who} (risk-guarded decision rule): the paper's criteria say {paper.label} "
+        f"({said}), but the probability that {what} is {risk_mod.percent(risk)}, above 1 − P = "
+        f"{risk_mod.percent(lim)} (ν_eff = {fmt(dof.nu)})"
     )
 
 
@@ -408,6 +460,8 @@ def _worst(results: Sequence[RunResult], unit: str) -> WorstCase:
     low = min(r.confidence_limits.low for r in results)
     up = max(r.confidence_limits.up for r in results)
     first = next(r for r in results if r.verdict is verdict)
+    with_risk = [r for r in results if r.verdict is verdict and r.risk is not None]
+    risk_run = max(with_risk, key=lambda r: r.variance) if with_risk else None
     if len(results) == 1:
         reason = first.reason
     elif verdict is Verdict.GOOD:
@@ -428,6 +482,8 @@ def _worst(results: Sequence[RunResult], unit: str) -> WorstCase:
         low=low,
         up=up,
         reason=reason,
+        risk=risk_run.risk if risk_run is not None else None,
+        risk_run=risk_run.name if risk_run is not None else None,
     )
 
 
@@ -437,7 +493,7 @@ def _means_disagree(preps: Sequence[Prepared], p: float) -> str | None:
         return None
     w, m = [], []
     for pr in preps:
-        se2 = pr.variance / diag.effective_n(pr.n, pr.rho1)
+        se2 = pr.variance / diag.effective_n_mean(pr.n, pr.rho1)
         if se2 <= 0:
             return None
         w.append(1.0 / se2)

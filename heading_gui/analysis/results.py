@@ -116,7 +116,7 @@ class Diagnostics:
     distributions: tuple[DistributionCheck, ...]
     stationarity: Stationarity | None
     lag1_autocorrelation: float
-    effective_n: float
+    effective_n: float  # ν_eff of D̃x (Bartlett, risk.effective_dof): the sample size for a variance
     moving_average_window: int
     summary: str
 
@@ -159,9 +159,13 @@ class RunResult:
     warnings: tuple[str, ...]
     source: dict[str, Any] = field(default_factory=dict, compare=False)
     series: Series | None = field(default=None, compare=False, repr=False)
+    risk: Any = None  # RiskResult (risk.py) when settings.risk, else None
+    decision_rule: str = "paper"
+    paper_verdict: Verdict | None = None  # the paper's verdict (differs only under risk-guarded)
 
     def to_dict(self) -> dict[str, Any]:
-        d = _plain(self, skip={"series", "source"})
+        d = _plain(self, skip={"series", "source", "risk"})
+        d["risk"] = self.risk.to_dict() if self.risk is not None else None
         src = self.source or {}
         files = src.get("files") or []
         d["file"] = files[0]["path"] if files else src.get("file")
@@ -185,6 +189,8 @@ class WorstCase:
     low: float
     up: float
     reason: str
+    risk: Any = None  # RiskResult of risk_run: the run with the trial's verdict and the largest D̃x
+    risk_run: str | None = None
 
 
 @dataclass(frozen=True)
@@ -207,7 +213,8 @@ class TrialResult:
         raise KeyError(name)
 
     def to_dict(self) -> dict[str, Any]:
-        worst = _plain(self.worst)
+        worst = _plain(self.worst, skip={"risk"})
+        worst["risk"] = self.worst.risk.to_dict() if self.worst.risk is not None else None
         worst["confidence_limits"] = {"low": self.worst.low, "up": self.worst.up}
         return {
             "software": dict(self.software),

@@ -19,6 +19,10 @@ VARIANTS: dict[str, str] = {
     "B": "constant bias over the whole trial: deviations about the pooled mean of all runs (a = const)",
     "C": "bias may change from run to run: deviations about each run's own mean (a in [a_low, a_up])",
 }
+DECISION_RULES: dict[str, str] = {
+    "paper": "the paper's criteria (5) and (6) alone",
+    "risk-guarded": "GOOD or BAD only when the verdict's risk is at most 1 − P, else UNDECIDED",
+}
 MAX_LATITUDE = 85.0  # sec(phi) explodes towards the pole; no gyrocompass norm is given beyond this
 
 
@@ -85,6 +89,8 @@ class Settings:
     secant_norms: bool = False  # sigma_max is X and the TS norm is X·sec(latitude)
     diagnostics: bool = True
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
+    risk: bool = True  # the decision risk of each verdict (risk.py): reported, never changes it
+    decision_rule: str = "paper"  # or "risk-guarded" (ISO/IEC 17025 7.8.6: the rule is stated)
 
     def __post_init__(self) -> None:
         if not isinstance(self.norms, Norms):
@@ -131,6 +137,12 @@ class Settings:
                     "latitude",
                     f"sec(phi) norms are not defined beyond ±{MAX_LATITUDE:g}°, got {self.latitude}",
                 )
+        if self.decision_rule not in DECISION_RULES:
+            raise SettingsError(
+                "decision_rule", f"must be one of {', '.join(DECISION_RULES)}, got {self.decision_rule!r}"
+            )
+        if not isinstance(self.risk, bool):
+            raise SettingsError("risk", f"must be true or false, got {self.risk!r}")
 
     @property
     def per_degree(self) -> float:

@@ -2,8 +2,11 @@
 
 The true heading has straight legs joined by turns, with a yaw oscillation on top, and starts near
 north so that it crosses 0°/360°. Each sensor adds its own random error (normal, or uniform
-U(-sqrt(3) sigma, sqrt(3) sigma)); the TS adds a bias per run, a thermal-stabilization transient
-at the start and a slow drift, and can lag the true heading. Outliers and dropouts are optional.
+U(-sqrt(3) sigma, sqrt(3) sigma)), white or correlated in time: AR(1) with a time constant tau
+(rho = exp(-dt/tau) between samples, the marginal law unchanged), and the TS can add a Schuler
+oscillation (period 84.4 min, random phase). The TS adds a bias per run, a thermal-stabilization
+transient at the start and a slow drift, and can lag the true heading. Outliers and dropouts are
+optional.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from .run import Run
 from .units import wrap360
 
 SQRT3 = math.sqrt(3.0)
+SCHULER_PERIOD_S = 84.4 * 60.0
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,9 @@ class RunSpec:
     seed: int = 0
     notes: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    tau_ts_s: float = 0.0  # AR(1) time constant of the TS random error (0: white)
+    tau_rs_s: float = 0.0  # AR(1) time constant of the RS random error (0: white)
+    schuler_amp: float = 0.0  # amplitude (degrees) of a Schuler oscillation of the TS error (adds amp²/2)
 
 
 def true_heading(
@@ -68,10 +75,26 @@ def true_heading(
     return base + yaw_amp * np.sin(2 * math.pi * t / yaw_period_s + phase)
 
 
-def _errors(rng: np.random.Generator, model: str, sigma: float, n: int) -> np.ndarray:
+def _errors(
+    rng: np.random.Generator, model: str, sigma: float, n: int, tau_s: float = 0.0, rate_hz: float = 1.0
+) -> np.ndarray:
+    if tau_s <= 0:
+        if model == "uniform":
+            return rng.uniform(-SQRT3 * sigma, SQRT3 * sigma, n)
+        return rng.normal(0.0, sigma, n)
+    # Stationary AR(1) from the first sample: z_0 ~ N(0, 1), z_i = rho z_(i-1) + sqrt(1 - rho^2) w_i.
+    from scipy.signal import lfilter  # scipy.signal loads scipy.stats: only when simulating
+
+    rho = math.exp(-1.0 / (rate_hz * tau_s))
+    w = rng.standard_normal(n)
+    w[1:] *= math.sqrt(-math.expm1(-2.0 / (rate_hz * tau_s)))
+    z = lfilter([1.0], [1.0, -rho], w)
     if model == "uniform":
-        return rng.uniform(-SQRT3 * sigma, SQRT3 * sigma, n)
-    return rng.normal(0.0, sigma, n)
+        # the normal's probability integral transform: uniform marginal, still correlated
+        from scipy import special
+
+        return SQRT3 * sigma * (2.0 * special.ndtr(z) - 1.0)
+    return sigma * z
 
 
 def simulate_run(spec: RunSpec, t_epoch0: float | None = 1_714_550_400.0) -> Run:
@@ -83,8 +106,8 @@ def simulate_run(spec: RunSpec, t_epoch0: float | None = 1_714_550_400.0) -> Run
     fine_h = true_heading(fine_t - fine_t[0], rng, spec.start_heading, spec.yaw_amp, spec.yaw_period_s)
     truth = np.interp(t, fine_t, fine_h)
     truth_lagged = np.interp(t - spec.lag_s, fine_t, fine_h) if spec.lag_s else truth
-    e_ts = _errors(rng, spec.ts_model, spec.sigma_ts, n)
-    e_rs = _errors(rng, spec.rs_model, spec.sigma_rs, n)
+    e_ts = _errors(rng, spec.ts_model, spec.sigma_ts, n, spec.tau_ts_s, spec.rate_hz)
+    e_rs = _errors(rng, spec.rs_model, spec.sigma_rs, n, spec.tau_rs_s, spec.rate_hz)
     systematic = (
         spec.bias + spec.transient_amp * np.exp(-t / spec.transient_tau_s) + spec.drift_per_h * t / 3600.0
     )
@@ -96,12 +119,17 @@ def simulate_run(spec: RunSpec, t_epoch0: float | None = 1_714_550_400.0) -> Run
     if spec.dropout_fraction > 0:
         k = rng.random(n) < spec.dropout_fraction
         ts[k] = np.nan
+    if spec.schuler_amp:
+        # drawn last, so runs without the oscillation keep their random stream (and the demo files)
+        phase = float(rng.uniform(0.0, 2.0 * math.pi))
+        ts += spec.schuler_amp * np.sin(2.0 * math.pi * t / SCHULER_PERIOD_S + phase)
     source = {"simulated": {k: v for k, v in spec.__dict__.items() if k != "extra"}}
     return Run(spec.name, t, wrap360(ts), wrap360(rs), t_epoch0=t_epoch0, source=source)
 
 
 #: The demo trial: a GOOD, an UNDECIDED and a BAD run under DEMO_SETTINGS (sigma_max 0.10°,
-#: sigma_ref,max 0.08°, M = 0.7, P = 0.997, variant C, 900 s trim).
+#: sigma_ref,max 0.08°, M = 0.7, P = 0.997, variant C, 900 s trim), and a GOOD one whose
+#: correlated errors leave D̃x few effective degrees of freedom (the verdict's risk is high).
 DEMO_SPECS: tuple[RunSpec, ...] = (
     RunSpec(
         "run1",
@@ -135,6 +163,22 @@ DEMO_SPECS: tuple[RunSpec, ...] = (
         seed=303,
         start_heading=340.0,
         notes="TS out of its norm (σ = 0.130°, bias +0.30°, a few outliers): expected BAD",
+    ),
+    RunSpec(
+        "run4",
+        sigma_ts=0.075,
+        sigma_rs=0.080,
+        bias=-0.10,
+        transient_amp=0.5,
+        tau_ts_s=900.0,
+        schuler_amp=0.04,
+        seed=402,
+        start_heading=12.0,
+        notes=(
+            "TS within its norm but with strongly correlated errors (AR(1), τ = 900 s, and a 0.04° "
+            "Schuler oscillation): GOOD by the paper, yet with so few effective degrees of freedom "
+            "that the risk warning shows"
+        ),
     ),
 )
 

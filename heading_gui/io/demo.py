@@ -25,7 +25,10 @@ DEMO_META = TrialMeta(
     date_end="2024-05-01",
     place="Baltic Sea (simulated)",
     latitude=59.9,
-    remarks="Simulated data: three runs chosen to show a GOOD, an UNDECIDED and a BAD verdict.",
+    remarks=(
+        "Simulated data: runs chosen to show a GOOD, an UNDECIDED and a BAD verdict, and a GOOD "
+        "verdict whose risk is high because the errors are strongly correlated in time."
+    ),
 )
 
 README = """heading-gui demo trial

@@ -1,0 +1,843 @@
+"""How sure a verdict is: effective degrees of freedom of D̃x, conformance probabilities, the
+operating characteristic, and the trial planner (issue 11).
+
+The paper says of criterion (5) that it "ignores the possible random error of total estimated
+variance (4), and thus has a deterministic nature". This module puts a number on that error. For a
+stationary Gaussian series with autocorrelation ρ_k, ν·D̃x/D_x is close to χ²_ν with Bartlett's
+effective degrees of freedom
+
+    ν = (n − 1) / (1 + 2·Σ_{k=1..K} ρ̂_k²),
+
+ρ̂_k from an FFT autocorrelation of x about its mean and K chosen from the data: the initial
+positive sequence of the noise-corrected ρ̂_k² over dyadic blocks of lags (_cutoff). White noise
+gives ν ≈ n − 1; an
+AR(1) error gives ν ≈ n·(1 − ρ²)/(1 + ρ²), which at ρ = 0.999 is n/1000.
+
+Everything here is reported; the paper's verdicts are never changed (the optional risk-guarded
+decision rule lives in method.py and is off by default). The χ² functions are scipy.special's
+kernels (the ones scipy.stats.chi2 calls), so no second-long scipy.stats import for a run without
+diagnostics.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import struct
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+from scipy import special
+
+from .kfactor import SQRT3, _nu_tail
+from .results import Verdict
+from .units import with_unit
+
+#: The operating characteristic's grid of true σ_TS / σ_max (31 points, 1.0 among them).
+OC_RATIOS: tuple[float, ...] = tuple(round(0.5 + 0.05 * i, 10) for i in range(31))
+#: Monte Carlo of criteria (5)+(6): at least this many replicas ...
+MIN_REPLICAS = 400
+MAX_REPLICAS = 2000
+#: ... of at most this many samples; a longer run is simulated on a shorter series spanning the
+#: same number of correlation times (so the same ν), which keeps a run's Monte Carlo near 0.5 s.
+SIM_LENGTH = 1 << 13
+_SIM_BUDGET = MIN_REPLICAS * SIM_LENGTH  # samples × replicas
+_FIRST_LAGS = 2048  # lags of the first autocorrelation pass; grown eightfold until K is found
+_MAX_PLAN_SAMPLES = 10**13  # the planner gives up beyond this (years of data at 100 Hz)
+
+
+# --- χ² helpers (scipy.special kernels: the same functions scipy.stats.chi2 evaluates) ---------
+
+
+def chi2_cdf(x: float, nu: float) -> float:
+    return float(special.chdtr(nu, x))
+
+
+def chi2_sf(x: float, nu: float) -> float:
+    return float(special.chdtrc(nu, x))
+
+
+def chi2_ppf(q: float, nu: float) -> float:
+    """The q-quantile χ²_{ν;q}."""
+    return float(special.chdtri(nu, 1.0 - q))
+
+
+# --- effective degrees of freedom -----------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class EffectiveDof:
+    """Bartlett's ν of D̃x with the autocorrelation it came from."""
+
+    n: int
+    nu: float
+    lags: int  # the cutoff K of the sum
+    converged: bool  # False: the blocks never fell to noise and the sum ran to lag n − 1
+    rho: np.ndarray  # ρ̂_0 .. ρ̂_K
+
+    @property
+    def inflation(self) -> float:
+        """1 + 2·Σρ̂_k²: how many correlated samples make one independent one, for a variance."""
+        return (self.n - 1) / self.nu
+
+
+def _lag_products(x: np.ndarray, mean: float, max_lag: int) -> np.ndarray:
+    """c_k = Σ_i d_i·d_(i+k), d = x − mean, for k = 0..max_lag, by blocks.
+
+    Each block of B samples is correlated with itself and the next max_lag samples through one
+    FFT of a fast length >= B + max_lag; the products are summed over blocks before the single
+    inverse transform. Small transforms stay in cache: on 4.32 M samples with max_lag = 2048 this
+    takes a quarter of one full-length zero-padded FFT pair, and the result is the same sums
+    (to rounding, ~1e-16 relative)."""
+    import scipy.fft as sfft
+
+    n = x.size
+    block = max(8 * max_lag, 1 << 14)
+    nfft = sfft.next_fast_len(block + max_lag, real=True)
+    nb = -(-n // block)
+    pad = np.zeros(nb * block + max_lag)
+    np.subtract(x, mean, out=pad[:n])
+    acc = np.zeros(nfft // 2 + 1, dtype=np.complex128)
+    per_chunk = max(1, (1 << 20) // nfft)
+    step = pad.strides[0]
+    for j0 in range(0, nb, per_chunk):
+        j1 = min(nb, j0 + per_chunk)
+        a = pad[j0 * block : j1 * block].reshape(j1 - j0, block)
+        e = np.lib.stride_tricks.as_strided(
+            pad[j0 * block :], shape=(j1 - j0, block + max_lag), strides=(block * step, step), writeable=False
+        )
+        fa = sfft.rfft(a, nfft, axis=1)
+        fe = sfft.rfft(e, nfft, axis=1)
+        np.conjugate(fa, out=fa)
+        fa *= fe
+        acc += fa.sum(axis=0)
+    return sfft.irfft(acc, nfft)[: max_lag + 1]
+
+
+def _cutoff(rho: np.ndarray, n: int) -> int | None:
+    """The data-driven cutoff K of Σρ̂_k², or None when the lags given do not reach it.
+
+    An initial positive sequence (Geyer 1992) over dyadic blocks of lags [2^j, 2^(j+1)): each
+    block's Σ(ρ̂_k² − v_k), with v_k = (1 + 2·Σ_(i<k) ρ̂_i²)/n the value ρ̂_k² takes on average
+    when the true ρ_k is 0 (Bartlett's variance of ρ̂_k), stays positive while the correlation
+    stands out of the estimation noise. K is the end of the first block that is not positive (that
+    block's terms, noise mostly, are kept: a slightly smaller, safer ν). Blocks of growing length
+    average over the zero crossings of an oscillating autocorrelation (Schuler), where single terms
+    would stop the sum too early; a weak slow component under white noise (a fast RS against a
+    slowly wandering TS) is kept, where a window relative to the running sum (Sokal) stops early."""
+    r2 = rho[1:] ** 2
+    running = 1.0 + 2.0 * np.concatenate(([0.0], np.cumsum(r2[:-1])))
+    excess = r2 - running / n
+    lo = 1
+    while lo <= r2.size:
+        hi = 2 * lo - 1  # lags lo .. 2·lo − 1
+        if hi > r2.size:
+            return None
+        if float(excess[lo - 1 : hi].sum()) <= 0.0:
+            return hi
+        lo *= 2
+    return None
+
+
+def effective_dof(x: np.ndarray, mean: float | None = None) -> EffectiveDof:
+    """ν = (n − 1)/(1 + 2·Σ_{k=1..K} ρ̂_k²) with the data-driven cutoff K of _cutoff."""
+    x = np.asarray(x, dtype=np.float64)
+    n = int(x.size)
+    if n < 2:
+        return EffectiveDof(n, max(n - 1, 0), 0, True, np.ones(1))
+    m = float(np.mean(x)) if mean is None else float(mean)
+    max_lag = min(_FIRST_LAGS, n - 1)
+    while True:
+        c = _lag_products(x, m, max_lag)
+        if not c[0] > 0:  # no spread: nothing to correlate
+            return EffectiveDof(n, float(n - 1), 0, True, np.ones(1))
+        rho = c / c[0]
+        lag = _cutoff(rho, n)
+        if lag is None and max_lag >= n - 1:
+            lag, converged = max_lag, False
+        elif lag is None:
+            max_lag = min(8 * max_lag, n - 1)
+            continue
+        else:
+            converged = True
+        rho = _unbiased(rho[: lag + 1], n)
+        total = 1.0 + 2.0 * float(np.sum(rho[1:] ** 2))
+        return EffectiveDof(n, (n - 1) / total, lag, converged, rho)
+
+
+def _unbiased(rho: np.ndarray, n: int) -> np.ndarray:
+    """ρ̂_k about the sample mean, corrected for that mean's own error.
+
+    The deviations from x̄ lack the mean's error, whose variance is D·τ/n with τ = 1 + 2·Σρ_k (the
+    mean-type integrated time): E[ρ̂_k] ≈ (ρ_k − τ/n)/(1 − τ/n). With a few tens of effective
+    degrees of freedom that bias alone would raise ν by a quarter and make the reported risk
+    overconfident. With b = τ/n and τ from the corrected ρ_k (k = 1..K), ρ_k = ρ̂_k(1 − b) + b
+    makes b = (1 + 2S)/(n − 2(K − S)), S = Σρ̂_k: solved exactly (b at most 1/2)."""
+    k = rho.size - 1
+    s = float(np.sum(rho[1:]))
+    den = n - 2.0 * (k - s)
+    b = (1.0 + 2.0 * s) / den if den > 0 else 0.5
+    b = min(max(b, 0.0), 0.5)
+    out = rho * (1.0 - b) + b
+    out[0] = 1.0
+    return np.clip(out, -1.0, 1.0)
+
+
+def nu_eff(x: np.ndarray) -> float:
+    return effective_dof(x).nu
+
+
+# --- result objects -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OCCurves:
+    """P(GOOD), P(UNDECIDED), P(BAD) at each ratio σ_TS/σ_max of the grid."""
+
+    p_good: tuple[float, ...]
+    p_undecided: tuple[float, ...]
+    p_bad: tuple[float, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"p_good": list(self.p_good), "p_undecided": list(self.p_undecided), "p_bad": list(self.p_bad)}
+
+
+@dataclass(frozen=True)
+class CombinedOC(OCCurves):
+    """Criteria (5)+(6) together, by Monte Carlo with the run's autocorrelation."""
+
+    replicas: int = 0
+    series_length: int = 0  # samples per simulated series (the run's n, or fewer: see note)
+    nu_simulated: float = math.nan  # ν of the simulated series before its spread was matched to ν
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**super().to_dict(), "replicas": self.replicas}
+
+
+@dataclass(frozen=True)
+class OperatingCharacteristic:
+    sigma_ratio: tuple[float, ...]
+    criterion5: OCCurves  # closed form, χ²_ν
+    combined: CombinedOC
+    estimate_ratio: float  # the run's σ̂_TS / σ_max, to mark on the plot
+    note: str = ""  # how the Monte Carlo was done when it used a shorter series, else ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "sigma_ratio": list(self.sigma_ratio),
+            "criterion5": self.criterion5.to_dict(),
+            "combined": self.combined.to_dict(),
+        }
+
+
+@dataclass(frozen=True)
+class Count6Risk:
+    """Criterion (6) for a TS exactly at σ_max, under the run's autocorrelation (Monte Carlo)."""
+
+    n_plus_expected: float
+    n_plus_plus_expected: float
+    n_plus_plus_sd: float
+    p_exceed_allowed: float  # P(n++ > n·(1 − P)): the chance (6) withholds GOOD at σ = σ_max
+    n_plus_sd: float = math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "n_plus_expected": self.n_plus_expected,
+            "n_plus_plus_expected": self.n_plus_plus_expected,
+            "n_plus_plus_sd": self.n_plus_plus_sd,
+            "p_exceed_allowed": self.p_exceed_allowed,
+        }
+
+
+@dataclass(frozen=True)
+class RiskResult:
+    """The decision risk of one run's verdict (issue 11). Every number the window and the
+    protocol show is here; they compute nothing."""
+
+    nu_eff: float
+    acf_lags: int
+    variance_ci: tuple[float, float]  # two-sided χ²_ν interval of D_x at P
+    sigma_ts_upper: float  # one-sided upper bound of σ_TS at P
+    p_above_good_limit: float  # P(D_x > σ_max² + M²σ_ref,max² | D̃x): the GOOD verdict's risk
+    p_below_bad_limit: float  # P(D_x ≤ σ_max² + σ_ref,max² | D̃x): the BAD verdict's risk
+    verdict_risk: float | None  # the first for GOOD (consumer's), the second for BAD (producer's)
+    count6: Count6Risk
+    oc: OperatingCharacteristic
+    warnings: tuple[str, ...]
+    sentence: str  # one plain-language sentence for under the verdict
+    acf_converged: bool = True
+    limit_good: float = math.nan
+    limit_bad: float = math.nan
+    p: float = math.nan
+    rho: tuple[float, ...] = field(default=(), repr=False)  # ρ̂_0..ρ̂_K, for an autocorrelation plot
+
+    def to_dict(self) -> dict[str, Any]:
+        def num(v: float | None) -> float | None:
+            return None if v is None or not math.isfinite(v) else float(v)
+
+        return {
+            "nu_eff": num(self.nu_eff),
+            "acf_lags": self.acf_lags,
+            "variance_ci": [num(self.variance_ci[0]), num(self.variance_ci[1])],
+            "sigma_ts_upper": num(self.sigma_ts_upper),
+            "p_above_good_limit": num(self.p_above_good_limit),
+            "p_below_bad_limit": num(self.p_below_bad_limit),
+            "verdict_risk": num(self.verdict_risk),
+            "count6": {k: num(v) for k, v in self.count6.to_dict().items()},
+            "oc": self.oc.to_dict(),
+        }
+
+
+# --- closed forms -----------------------------------------------------------------------------------
+
+
+def limits(settings: Any) -> tuple[float, float]:
+    """(GOOD limit σ_max² + M²σ_ref,max², BAD limit σ_max² + σ_ref,max²), as criterion (5)."""
+    e = settings.effective()
+    return e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2, e.sigma_max**2 + e.sigma_ref_max**2
+
+
+def conformance(variance: float, nu: float, settings: Any) -> tuple[float, float]:
+    """(p_above_good_limit, p_below_bad_limit) under the Jeffreys prior on D_x: the posterior of
+    ν·D̃x/D_x is χ²_ν, so P(D_x > G) = F_ν(ν·D̃x/G) and P(D_x ≤ T) = 1 − F_ν(ν·D̃x/T)."""
+    good, bad = limits(settings)
+    return chi2_cdf(nu * variance / good, nu), chi2_sf(nu * variance / bad, nu)
+
+
+def variance_interval(variance: float, nu: float, p: float) -> tuple[float, float]:
+    """Two-sided χ²_ν confidence interval of D_x at P."""
+    return nu * variance / chi2_ppf((1 + p) / 2, nu), nu * variance / chi2_ppf((1 - p) / 2, nu)
+
+
+def sigma_ts_upper(variance: float, nu: float, p: float, sigma_ref: float) -> float:
+    """√max(ν·D̃x/χ²_{ν;1−P} − σ_ref², 0): the one-sided upper confidence bound of σ_TS at P."""
+    return math.sqrt(max(nu * variance / chi2_ppf(1 - p, nu) - sigma_ref**2, 0.0))
+
+
+def true_variance(ratio: float, settings: Any) -> float:
+    """D_x of a TS whose σ is ratio·σ_max, against the RS's known σ_ref (3)."""
+    e = settings.effective()
+    return (ratio * e.sigma_max) ** 2 + e.sigma_ref**2
+
+
+def oc_criterion5(nu: float, settings: Any, ratios: tuple[float, ...] = OC_RATIOS) -> OCCurves:
+    """Criterion (5) alone in closed form: P(GOOD) = F_ν(ν·G/D_x(r)), P(BAD) = 1 − F_ν(ν·T/D_x(r))."""
+    good, bad = limits(settings)
+    pg, pu, pb = [], [], []
+    for r in ratios:
+        d = true_variance(r, settings)
+        g = chi2_cdf(nu * good / d, nu)
+        b = chi2_sf(nu * bad / d, nu)
+        pg.append(g)
+        pb.append(b)
+        pu.append(max(0.0, 1.0 - g - b))
+    return OCCurves(tuple(pg), tuple(pu), tuple(pb))
+
+
+# --- Monte Carlo of criteria (5)+(6) under the run's autocorrelation ------------------------------
+
+
+def _tail(q: float, ts_model: str, s_ts: float, rs_model: str, s_rs: float) -> float:
+    """P(|ξ − ξ_ref| > q) for the composition of the two models (kfactor's laws, as a tail)."""
+    if ts_model == rs_model == "normal":
+        return float(2.0 * special.ndtr(-q / math.hypot(s_ts, s_rs)))
+    if ts_model == rs_model == "uniform":
+        a, b = SQRT3 * s_ts, SQRT3 * s_rs
+        a, b = max(a, b), min(a, b)
+        if q >= a + b:
+            return 0.0
+        if q <= a - b:
+            return 1.0 - q / a
+        return (a + b - q) ** 2 / (4.0 * a * b)
+    s, a = (s_ts, SQRT3 * s_rs) if ts_model == "normal" else (s_rs, SQRT3 * s_ts)
+    return max(0.0, min(1.0, _nu_tail(q, s, a)))
+
+
+def _gauss_threshold(q: float, d: float, settings: Any, ratio: float) -> float:
+    """The threshold on a unit Gaussian with the same exceedance probability as |x| > q for the
+    models' composition at σ_TS = ratio·σ_max (a Gaussian copula: exact for two normal models)."""
+    if settings.ts_model == settings.rs_model == "normal":
+        return q / math.sqrt(d)
+    e = settings.effective()
+    t = _tail(q, settings.ts_model, ratio * e.sigma_max, settings.rs_model, e.sigma_ref)
+    if t <= 0.0:
+        return math.inf
+    return float(special.ndtri(1.0 - t / 2.0))
+
+
+def _seed(n: int, variance: float, nu: float) -> int:
+    """A seed from the run's own data: the same run gives the same Monte Carlo, every time."""
+    blob = struct.pack("<qdd", n, variance, nu)
+    return int.from_bytes(hashlib.sha256(blob).digest()[:8], "little")
+
+
+def _circulant_amplitudes(rho: np.ndarray, length: int) -> tuple[np.ndarray, int, np.ndarray]:
+    """Square-root spectrum of a circulant embedding of ρ_0..ρ_K for series of `length` samples
+    (negative eigenvalues, from the truncation, clipped), its size, and the embedded ACF realised."""
+    import scipy.fft as sfft
+
+    k = rho.size - 1
+    size = sfft.next_fast_len(length + k, real=True)
+    c = np.zeros(size)
+    c[: k + 1] = rho
+    if k:
+        c[size - k :] = rho[1:][::-1]
+    lam = np.clip(sfft.rfft(c).real, 0.0, None)
+    realised = sfft.irfft(lam, size)[:length]
+    amp = np.sqrt(lam * size / 2.0)
+    amp[0] = math.sqrt(lam[0] * size)
+    if size % 2 == 0:
+        amp[-1] = math.sqrt(lam[-1] * size)
+    return amp, size, realised / realised[0] if realised[0] > 0 else realised
+
+
+def _allowed(n: int, p: float) -> float:
+    return float(n * (1 - Fraction(repr(float(p)))))
+
+
+def simulate_oc(
+    dof: EffectiveDof,
+    settings: Any,
+    bands: tuple[float, float],
+    *,
+    centered: bool,
+    seed: int,
+    ratios: tuple[float, ...] = OC_RATIOS,
+    criterion5: OCCurves | None = None,
+) -> tuple[CombinedOC, Count6Risk, str]:
+    """Criteria (5)+(6) on Gaussian series with the run's autocorrelation.
+
+    Unit-variance replicas y are synthesised by circulant embedding (FFT) of ρ̂_0..ρ̂_K; every
+    ratio r uses the same replicas scaled to D_x(r), so the curves are smooth in r. A run longer
+    than SIM_LENGTH is simulated on SIM_LENGTH samples whose autocorrelation is the run's sampled
+    every n/SIM_LENGTH lags: the same run duration in correlation times, so the same ν as long as
+    the correlation spans several of the run's samples. What remains of a difference (ν_sim ≠ ν)
+    is removed by scaling each replica's deviation of D̃x/D_x from 1 (and, on a shorter series, of
+    each count from its mean) by √(ν_sim/ν). The combined curves are the closed-form criterion (5)
+    plus the Monte Carlo share of replicas whose verdict criterion (6) changes (a control variate:
+    where (6) never changes a verdict, the combined curve is the closed form exactly).
+    """
+    n, nu = dof.n, dof.nu
+    length = min(n, SIM_LENGTH)
+    replicas = int(min(MAX_REPLICAS, max(MIN_REPLICAS, _SIM_BUDGET // max(length, 1))))
+    step = (n - 1) / (length - 1) if length > 1 else 1.0
+    if length == n:
+        rho = dof.rho[: max(1, min(dof.lags, length - 1)) + 1]
+    else:
+        kmax = min(int(dof.lags / step), length - 1)
+        rho = np.interp(np.arange(kmax + 1) * step, np.arange(dof.rho.size), dof.rho)
+    amp, size, realised = _circulant_amplitudes(np.asarray(rho, dtype=np.float64), length)
+    kk = np.arange(1, rho.size)
+    nu_sim = (length - 1) / (1.0 + 2.0 * float(np.sum(((1.0 - kk / length) * realised[1 : rho.size]) ** 2)))
+    shrink = math.sqrt(nu_sim / nu) if nu > 0 else 1.0
+
+    good, bad = limits(settings)
+    l_star, l_star_star = bands
+    d_r = np.array([true_variance(r, settings) for r in ratios])
+    t1 = np.array([_gauss_threshold(l_star, d, settings, r) for r, d in zip(ratios, d_r, strict=True)])
+    t2 = np.array([_gauss_threshold(l_star_star, d, settings, r) for r, d in zip(ratios, d_r, strict=True)])
+    thresholds = np.concatenate([t1, t2])
+    order = np.argsort(thresholds, kind="stable")
+    sorted_t = thresholds[order].astype(np.float32)
+    n_t = thresholds.size
+
+    rng = np.random.default_rng(seed)
+    s2 = np.empty(replicas)
+    above = np.empty((replicas, n_t))
+    per_chunk = max(1, (1 << 21) // size)
+    half = amp.size
+    amp32 = amp.astype(np.float32)
+    import scipy.fft as sfft
+
+    for r0 in range(0, replicas, per_chunk):
+        r1 = min(replicas, r0 + per_chunk)
+        m = r1 - r0
+        z = np.empty((m, half), dtype=np.complex64)
+        z.real = rng.standard_normal((m, half), dtype=np.float32)
+        z.imag = rng.standard_normal((m, half), dtype=np.float32)
+        z.imag[:, 0] = 0.0
+        if size % 2 == 0:
+            z.imag[:, -1] = 0.0
+        z *= amp32
+        y = sfft.irfft(z, size, axis=1)[:, :length]
+        dev = y - y.mean(axis=1, keepdims=True)
+        # float32 sums are pairwise: D̃x/D_x to ~1e-6, far below its sampling spread
+        s2[r0:r1] = np.square(dev).sum(axis=1) / (length - 1)
+        a = np.abs(dev if centered else y, out=dev)
+        rows, cols = np.nonzero(a > sorted_t[0])
+        idx = np.searchsorted(sorted_t, a[rows, cols])
+        hist = np.bincount(rows * (n_t + 1) + idx, minlength=m * (n_t + 1)).reshape(m, n_t + 1)
+        # #{a > t_j} = Σ_{i > j} hist[i] (searchsorted 'left': i = #{t < a})
+        tail = np.cumsum(hist[:, ::-1], axis=1)[:, ::-1]
+        counts_sorted = tail[:, 1:]
+        counts = np.empty((m, n_t))
+        counts[:, order] = counts_sorted
+        above[r0:r1] = counts
+
+    s2 = 1.0 + (s2 - 1.0) * shrink
+    if length < n:
+        above = above.mean(axis=0) + (above - above.mean(axis=0)) * shrink
+    n_plus, n_pp = above[:, : len(ratios)], above[:, len(ratios) :]
+    allowed = _allowed(length, settings.p)
+
+    est = s2[:, None] * d_r[None, :]
+    g5, b5 = est <= good, est > bad
+    g6, b6 = n_pp <= allowed, n_plus > allowed
+    base = criterion5 if criterion5 is not None else oc_criterion5(nu, settings, ratios)
+    pg, pu, pb = [], [], []
+    for i in range(len(ratios)):
+        g = base.p_good[i] - float(np.mean(g5[:, i] & ~g6[:, i]))
+        b = base.p_bad[i] + float(np.mean(~b5[:, i] & b6[:, i]))
+        g, b = min(max(g, 0.0), 1.0), min(max(b, 0.0), 1.0)
+        if g + b > 1.0:
+            g, b = g / (g + b), b / (g + b)
+        pg.append(g)
+        pb.append(b)
+        pu.append(max(0.0, 1.0 - g - b))
+    combined = CombinedOC(tuple(pg), tuple(pu), tuple(pb), replicas, length, nu_sim, seed)
+
+    i1 = min(range(len(ratios)), key=lambda i: abs(ratios[i] - 1.0))
+    scale = n / length
+    count6 = Count6Risk(
+        n_plus_expected=float(n_plus[:, i1].mean()) * scale,
+        n_plus_plus_expected=float(n_pp[:, i1].mean()) * scale,
+        n_plus_plus_sd=float(n_pp[:, i1].std(ddof=1)) * scale,
+        p_exceed_allowed=float(np.mean(n_pp[:, i1] > allowed)),
+        n_plus_sd=float(n_plus[:, i1].std(ddof=1)) * scale,
+    )
+    note = ""
+    if length < n:
+        note = (
+            f"criteria (5)+(6) simulated on {replicas} series of {length} samples (the run has {n}) with "
+            f"the run's autocorrelation over the same duration: ν = {_num(nu_sim)} (the run's "
+            f"ν_eff = {_num(nu)}), spreads matched to the run's ν; counts scaled by n/{length}"
+        )
+    return combined, count6, note
+
+
+# --- one run ------------------------------------------------------------------------------------------
+
+
+def _num(v: float) -> str:
+    if not math.isfinite(v):
+        return str(v)
+    if abs(v) >= 1000:
+        return f"{v:,.0f}".replace(",", " ")
+    return f"{v:.3g}"
+
+
+def percent(p: float) -> str:
+    """A probability in words: '12 %', '0.31 %', '< 0.01 %'."""
+    if p < 1e-4:
+        return "< 0.01 %"
+    if p > 1 - 1e-4:
+        return "> 99.99 %" if p < 1 else "100 %"
+    v = 100 * p
+    return f"{v:.2g} %" if v < 10 else f"{v:.0f} %"
+
+
+def assess(
+    x: np.ndarray,
+    variance: float,
+    settings: Any,
+    *,
+    verdict: Verdict,
+    bands: tuple[float, float],
+    centered: bool,
+    dof: EffectiveDof | None = None,
+    paper_verdict: Verdict | None = None,
+) -> RiskResult:
+    """The decision risk of one run (issue 11, item 2) from its preprocessed differences x.
+
+    verdict is the run's verdict as reported (after the decision rule); paper_verdict the paper's,
+    when the risk-guarded rule changed it. bands are (L*, L**); centered is False in variant A
+    (deviations about zero), True otherwise.
+    """
+    e = settings.effective()
+    dof = dof if dof is not None else effective_dof(x)
+    nu, n, p = dof.nu, dof.n, settings.p
+    good, bad = limits(settings)
+    p_above, p_below = conformance(variance, nu, settings)
+    ci = variance_interval(variance, nu, p)
+    upper = sigma_ts_upper(variance, nu, p, e.sigma_ref)
+    risk = {Verdict.GOOD: p_above, Verdict.BAD: p_below}.get(verdict)
+    c5 = oc_criterion5(nu, settings)
+    combined, count6, note = simulate_oc(
+        dof, settings, bands, centered=centered, seed=_seed(n, variance, nu), criterion5=c5
+    )
+    est = math.sqrt(max(variance - e.sigma_ref**2, 0.0)) / e.sigma_max
+    oc = OperatingCharacteristic(OC_RATIOS, c5, combined, est, note)
+
+    unit = settings.units
+    lim = 1.0 - p
+    warns: list[str] = []
+    if risk is not None and risk > lim:
+        side = (
+            "the TS's variance of the differences exceeds the GOOD limit σ_max² + M²σ_ref,max²"
+            if verdict is Verdict.GOOD
+            else "the variance of the differences is in fact within the BAD limit σ_max² + σ_ref,max²"
+        )
+        warns.append(
+            f"the {verdict.label} verdict is uncertain: the probability that {side} is {percent(risk)}, "
+            f"above 1 − P = {percent(lim)}; a longer run (heading-gui plan) would settle it, and the "
+            "risk-guarded decision rule would report UNDECIDED"
+        )
+    if nu < 30:
+        warns.append(
+            f"only ν_eff = {_num(nu)} effective degrees of freedom for D̃x from {n} correlated samples: "
+            "the variance estimate, and with it criterion (5), is uncertain"
+        )
+    if n * lim < 1:
+        warns.append(
+            f"n·(1 − P) = {_num(n * lim)} < 1: criterion (6) tolerates no sample beyond the band (**), "
+            "so a single one makes the run not GOOD"
+        )
+    if not dof.converged:
+        warns.append(
+            "the autocorrelation of the differences does not die out within the run (drift or a slow "
+            "oscillation?): ν_eff is rough and probably optimistic; consider removing a drift"
+        )
+
+    dof_words = f"ν_eff = {_num(nu)} effective degrees of freedom of D̃x from n = {n}"
+    bound = f"σ_TS ≤ {with_unit(_num_u(upper), unit)} at P = {p:g}"
+    if verdict is Verdict.GOOD:
+        sentence = (
+            f"GOOD with a {percent(p_above)} risk that the TS's variance actually exceeds the GOOD limit "
+            f"(consumer's risk; {dof_words}); {bound}."
+        )
+    elif verdict is Verdict.BAD:
+        sentence = (
+            f"BAD with a {percent(p_below)} risk that the variance is actually within the BAD limit "
+            f"(producer's risk; {dof_words}); {bound}."
+        )
+    else:
+        lead = "UNDECIDED"
+        if paper_verdict is not None and paper_verdict is not verdict:
+            pr = p_above if paper_verdict is Verdict.GOOD else p_below
+            lead = (
+                f"UNDECIDED under the risk-guarded rule: the paper's criteria say {paper_verdict.label}, "
+                f"but with a {percent(pr)} risk, above 1 − P = {percent(lim)}"
+            )
+        sentence = (
+            f"{lead}: the true variance is above the GOOD limit with probability {percent(p_above)}, "
+            f"within the BAD limit with {percent(p_below)}, in the dead zone between them with "
+            f"{percent(max(0.0, p_above + p_below - 1.0))} ({dof_words}); {bound}."
+        )
+    return RiskResult(
+        nu_eff=nu,
+        acf_lags=dof.lags,
+        variance_ci=ci,
+        sigma_ts_upper=upper,
+        p_above_good_limit=p_above,
+        p_below_bad_limit=p_below,
+        verdict_risk=risk,
+        count6=count6,
+        oc=oc,
+        warnings=tuple(warns),
+        sentence=sentence,
+        acf_converged=dof.converged,
+        limit_good=good,
+        limit_bad=bad,
+        p=p,
+        rho=tuple(float(v) for v in dof.rho[: min(dof.rho.size, 4097)]),
+    )
+
+
+def _num_u(v: float) -> str:
+    return f"{v:.4g}"
+
+
+# --- trial planner (item 4) -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MeasuredCorrelation:
+    """A loaded run's autocorrelation, as the planner uses it: its variance correlation time."""
+
+    name: str
+    rate_hz: float
+    n: int
+    nu: float
+
+    @property
+    def variance_time_s(self) -> float:
+        """(1 + 2·Σρ_k²)·Δt: the seconds of data worth one independent sample for a variance."""
+        return (self.n - 1) / self.nu / self.rate_hz
+
+
+@dataclass(frozen=True)
+class TrialPlan:
+    reachable: bool
+    duration_s: float | None
+    n: int | None
+    nu: float | None
+    p_good_at_ratio_good: float | None
+    p_bad_at_ratio_bad: float | None
+    reason: str
+    rate_hz: float = math.nan
+    inflation: float = math.nan  # 1 + 2·Σρ_k² at the planned rate
+    ratio_good: float = 0.8
+    ratio_bad: float = 1.2
+    risk: float = 0.05
+    oc: OCCurves | None = field(default=None, compare=False)  # criterion (5) of the planned run
+    sigma_ratio: tuple[float, ...] = OC_RATIOS
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "reachable": self.reachable,
+            "duration_s": self.duration_s,
+            "n": self.n,
+            "nu": self.nu,
+            "p_good_at_ratio_good": self.p_good_at_ratio_good,
+            "p_bad_at_ratio_bad": self.p_bad_at_ratio_bad,
+            "reason": self.reason,
+        }
+
+
+def ar1_inflation(rate_hz: float, correlation_time_s: float) -> float:
+    """1 + 2·Σρ^(2k) = (1 + ρ²)/(1 − ρ²) for AR(1) errors with ρ = exp(−Δt/τ)."""
+    if correlation_time_s <= 0:
+        return 1.0
+    rho2 = math.exp(-2.0 / (rate_hz * correlation_time_s))
+    return (1.0 + rho2) / -math.expm1(-2.0 / (rate_hz * correlation_time_s))
+
+
+def measure_correlation(run: Any, settings: Any) -> MeasuredCorrelation:
+    """Prepare a run as the analysis would and measure its ν and sample rate."""
+    from .method import prepare  # method imports this module
+
+    prep = prepare(run, settings)
+    dof = effective_dof(prep.series.x, prep.mean)
+    dt = np.diff(prep.series.t_source)
+    dt = dt[dt > 0]
+    if dt.size == 0:
+        raise ValueError(f"run {run.name!r}: no time steps to measure a sample rate from")
+    return MeasuredCorrelation(run.name, 1.0 / float(np.median(dt)), dof.n, dof.nu)
+
+
+def _first_n(ok: Any, lo: int) -> int | None:
+    """The smallest n >= lo with ok(n), for ok false then true (doubling, then bisection)."""
+    if ok(lo):
+        return lo
+    hi = lo
+    while not ok(hi):
+        if hi > _MAX_PLAN_SAMPLES:
+            return None
+        lo, hi = hi, hi * 2
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def plan_trial(
+    settings: Any,
+    rate_hz: float,
+    *,
+    correlation_time_s: float | None = None,
+    measured: MeasuredCorrelation | None = None,
+    ratio_good: float = 0.8,
+    ratio_bad: float = 1.2,
+    risk: float = 0.05,
+) -> TrialPlan:
+    """The shortest run for which criterion (5) judges a TS at ratio_good·σ_max GOOD and one at
+    ratio_bad·σ_max BAD, each with probability >= 1 − risk (closed form, ν(n) = (n − 1)/g with
+    g = 1 + 2·Σρ_k² of AR(1) errors with time constant τ, or of a loaded run at this rate)."""
+    for name, v in (("rate", rate_hz), ("ratio_good", ratio_good), ("ratio_bad", ratio_bad)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v}")
+    if not (0 < risk < 0.5):
+        raise ValueError(f"risk must lie in (0, 0.5), got {risk}")
+    if (correlation_time_s is None) == (measured is None):
+        raise ValueError("give either a correlation time or a measured run")
+    if correlation_time_s is not None:
+        if not (math.isfinite(correlation_time_s) and correlation_time_s >= 0):
+            raise ValueError(f"correlation time must be a number of seconds >= 0, got {correlation_time_s}")
+        g = ar1_inflation(rate_hz, correlation_time_s)
+        source = f"AR(1) errors with a correlation time of {_num(correlation_time_s)} s"
+    else:
+        g = max(1.0, measured.variance_time_s * rate_hz)
+        source = (
+            f"the autocorrelation of {measured.name} (one independent sample per "
+            f"{_num(measured.variance_time_s)} s for the variance)"
+        )
+    e = settings.effective()
+    good, bad = limits(settings)
+    d_good, d_bad = true_variance(ratio_good, settings), true_variance(ratio_bad, settings)
+    target = 1.0 - risk
+    common = dict(rate_hz=rate_hz, inflation=g, ratio_good=ratio_good, ratio_bad=ratio_bad, risk=risk)
+
+    def nu_of(n: int) -> float:
+        return (n - 1) / g
+
+    def p_good(n: int) -> float:
+        nu = nu_of(n)
+        return chi2_cdf(nu * good / d_good, nu)
+
+    def p_bad(n: int) -> float:
+        nu = nu_of(n)
+        return chi2_sf(nu * bad / d_bad, nu)
+
+    problems = []
+    if d_good >= good:
+        r_star = math.sqrt(max(good - e.sigma_ref**2, 0.0)) / e.sigma_max
+        m_star = math.sqrt(max(d_good - e.sigma_max**2, 0.0)) / e.sigma_ref_max
+        fix = f"a ratio_good below {r_star:.3g}"
+        if m_star < 1:
+            fix += f", or M above {m_star:.3g}"
+        problems.append(
+            f"GOOD is unreachable at ratio_good = {ratio_good:g}: a TS at {ratio_good:g}·σ_max has "
+            f"D_x = {d_good:.4g}, not below the GOOD limit σ_max² + M²σ_ref,max² = {good:.4g} (the dead "
+            f"zone), however long the run; {fix} would make it reachable"
+        )
+    if d_bad <= bad:
+        r_star = math.sqrt(max(bad - e.sigma_ref**2, 0.0)) / e.sigma_max
+        problems.append(
+            f"BAD is unreachable at ratio_bad = {ratio_bad:g}: a TS at {ratio_bad:g}·σ_max has "
+            f"D_x = {d_bad:.4g}, not above the BAD limit σ_max² + σ_ref,max² = {bad:.4g}; a ratio_bad "
+            f"above {r_star:.3g} would make it reachable"
+        )
+    if problems:
+        return TrialPlan(False, None, None, None, None, None, "; ".join(problems) + ".", **common)
+    # ν >= 1 before asking: χ²_ν with ν -> 0 piles up at 0 and P(GOOD) would tend to 1 there
+    lo = max(3, math.ceil(g) + 1)
+    n_good = _first_n(lambda n: p_good(n) >= target, lo)
+    n_bad = _first_n(lambda n: p_bad(n) >= target, lo)
+    if n_good is None or n_bad is None:
+        return TrialPlan(
+            False,
+            None,
+            None,
+            None,
+            None,
+            None,
+            f"no run of up to {_MAX_PLAN_SAMPLES:.0e} samples reaches a risk of {risk:g}: the ratios "
+            "are too close to the limits.",
+            **common,
+        )
+    n = max(n_good, n_bad)
+    nu = nu_of(n)
+    duration = n / rate_hz
+    binding = "GOOD at ratio_good" if n_good >= n_bad else "BAD at ratio_bad"
+    reason = (
+        f"A run of {_duration(duration)} ({n} samples at {rate_hz:g} Hz, ν_eff = {_num(nu)}) judges a TS at "
+        f"{ratio_good:g}·σ_max GOOD with probability {p_good(n):.3f} and one at {ratio_bad:g}·σ_max BAD "
+        f"with probability {p_bad(n):.3f} by criterion (5) (asked: ≥ {target:g} each; the {binding} "
+        f"sets the length), for {source}. Add the stabilization time that will be trimmed."
+    )
+    oc = oc_criterion5(nu, settings)
+    return TrialPlan(True, duration, n, nu, p_good(n), p_bad(n), reason, oc=oc, **common)
+
+
+def _duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.3g} s"
+    if s < 7200:
+        return f"{s / 60:.3g} min"
+    return f"{s / 3600:.3g} h"

@@ -1,0 +1,560 @@
+"""Decision risk (issue 11): ν_eff of D̃x, conformance probabilities, operating characteristic,
+criterion (6) under correlation, the risk-guarded rule, the planner and the correlated simulator.
+
+References are computed independently: AR(1) series filtered here, Bartlett's ν in closed form,
+χ² from scipy.stats, criteria by direct numpy on simulated series, the planner by a bisection."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import stats
+from scipy.signal import lfilter
+
+from heading_gui.analysis import Norms, Run, Settings, Verdict, analyze_run, analyze_trial
+from heading_gui.analysis import risk as R
+from heading_gui.analysis.method import band_limits, prepare
+from heading_gui.analysis.simulate import DEMO_SETTINGS, RunSpec, demo_runs, simulate_run
+from heading_gui.cli import main
+
+SIGMA_MAX, SIGMA_REF_MAX = 0.1, 0.08
+
+
+def ar1(n: int, rho: float, seed: int, sigma: float = 1.0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    w = rng.standard_normal(n)
+    w[1:] *= math.sqrt(1 - rho**2)
+    return sigma * lfilter([1.0], [1.0, -rho], w)
+
+
+def bartlett(n: int, rho: float) -> float:
+    return n * (1 - rho**2) / (1 + rho**2)
+
+
+def run_of(x: np.ndarray, name: str = "r", rate: float = 10.0) -> Run:
+    t = np.arange(x.size) / rate
+    return Run(name, t, np.mod(100.0 + x, 360.0), np.full(x.size, 100.0))
+
+
+@pytest.fixture(scope="module")
+def demo_trial():
+    return analyze_trial(demo_runs(), Settings.from_dict(DEMO_SETTINGS))
+
+
+# --- ν_eff -----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("rho", "n"), [(0.0, 36_000), (0.9, 36_000), (0.99, 36_000), (0.999, 360_000)])
+def test_nu_eff_of_ar1_is_bartletts_within_20_percent(rho, n):
+    got = [R.effective_dof(ar1(n, rho, seed)).nu for seed in range(5)]
+    assert np.median(got) == pytest.approx(bartlett(n, rho), rel=0.20)
+
+
+def test_nu_eff_of_white_noise_is_n_minus_1_within_1_percent():
+    for n, seed in ((1000, 1), (36_000, 2), (500_000, 3)):
+        x = np.random.default_rng(seed).normal(5.0, 0.3, n)
+        dof = R.effective_dof(x)
+        assert dof.nu == pytest.approx(n - 1, rel=0.01)
+        assert dof.converged and dof.lags < 64
+
+
+def test_lag_products_are_the_direct_sums_also_after_the_window_grows():
+    x = ar1(30_000, 0.9995, 7) + 3.0  # correlated far beyond the first 2048 lags
+    dof = R.effective_dof(x)
+    assert dof.lags > 2048
+    d = x - x.mean()
+    c = R._lag_products(x, float(x.mean()), dof.lags)
+    for k in (0, 1, 17, 2047, 2048, 3000, dof.lags):
+        assert c[k] == pytest.approx(float(np.dot(d[: d.size - k], d[k:])), rel=1e-9, abs=1e-9 * c[0])
+    # ρ is the sample ACF corrected for the mean's error: ρ = ρ̂(1 − b) + b, b = (1 + 2Σρ)/n
+    raw = c / c[0]
+    b = (1 + 2 * dof.rho[1:].sum()) / x.size
+    np.testing.assert_allclose(dof.rho[1:], raw[1 : dof.lags + 1] * (1 - b) + b, rtol=1e-12)
+    # and ν is exactly the documented sum up to the cutoff
+    total = 1 + 2 * sum(dof.rho[k] ** 2 for k in range(1, dof.lags + 1))
+    assert dof.nu == pytest.approx((x.size - 1) / total, rel=1e-12)
+
+
+def test_nu_eff_sees_a_slow_component_under_white_noise():
+    # a fast white RS against a slowly wandering TS: ρ_k = w·ρ^k with w = 0.2, ρ = 0.999
+    n, rho = 200_000, 0.999
+    w = 0.2
+    slow = ar1(n, rho, 3, math.sqrt(w))
+    x = slow + np.random.default_rng(4).normal(0, math.sqrt(1 - w), n)
+    expected = (n - 1) / (1 + 2 * w**2 * rho**2 / (1 - rho**2))
+    assert R.effective_dof(x).nu == pytest.approx(expected, rel=0.3)
+    # the mean-type n(1 − ρ1)/(1 + ρ1) would be ~ 1.5 times off; n − 1 ten times
+    assert R.effective_dof(x).nu < 0.3 * n
+
+
+def test_diagnostics_report_the_variance_nu_and_the_mean_type_n_is_named_as_such():
+    from heading_gui.analysis import diagnostics
+
+    assert not hasattr(diagnostics, "effective_n")
+    assert diagnostics.effective_n_mean(1000, 0.5) == pytest.approx(1000 / 3)
+    x = ar1(36_000, 0.99, 1, 0.1)
+    r = analyze_run(run_of(x), Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX)))
+    assert r.diagnostics.effective_n == pytest.approx(r.risk.nu_eff, rel=1e-12)
+
+
+# --- closed forms with the reported ν -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("m", [1.0, 0.7])
+def test_probabilities_ci_bound_and_oc_are_the_chi2_formulas_with_the_reported_nu(m):
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX, sigma_ref=0.07), m=m, p=0.95)
+    x = ar1(20_000, 0.98, 11, 0.115)
+    r = analyze_run(run_of(x), settings)
+    k = r.risk
+    nu, d = k.nu_eff, r.variance
+    good = SIGMA_MAX**2 + m**2 * SIGMA_REF_MAX**2
+    bad = SIGMA_MAX**2 + SIGMA_REF_MAX**2
+    chi2 = stats.chi2(nu)
+    assert k.p_above_good_limit == pytest.approx(chi2.cdf(nu * d / good), rel=1e-9)
+    assert k.p_below_bad_limit == pytest.approx(chi2.sf(nu * d / bad), rel=1e-9)
+    lo, hi = nu * d / chi2.ppf(0.975), nu * d / chi2.ppf(0.025)
+    assert k.variance_ci[0] == pytest.approx(lo, rel=1e-9)
+    assert k.variance_ci[1] == pytest.approx(hi, rel=1e-9)
+    assert k.sigma_ts_upper == pytest.approx(math.sqrt(nu * d / chi2.ppf(0.05) - 0.07**2), rel=1e-9)
+    assert len(k.oc.sigma_ratio) >= 31 and k.oc.sigma_ratio[0] == 0.5 and k.oc.sigma_ratio[-1] == 2.0
+    for i, ratio in enumerate(k.oc.sigma_ratio):
+        dx = (ratio * SIGMA_MAX) ** 2 + 0.07**2
+        assert k.oc.criterion5.p_good[i] == pytest.approx(chi2.cdf(nu * good / dx), rel=1e-9, abs=1e-300)
+        assert k.oc.criterion5.p_bad[i] == pytest.approx(chi2.sf(nu * bad / dx), rel=1e-9, abs=1e-300)
+        total = k.oc.criterion5.p_good[i] + k.oc.criterion5.p_undecided[i] + k.oc.criterion5.p_bad[i]
+        assert total == pytest.approx(1.0, abs=1e-12)
+    # verdict_risk is the consumer's risk for GOOD, the producer's for BAD, none for UNDECIDED
+    expected = {
+        Verdict.GOOD: k.p_above_good_limit,
+        Verdict.BAD: k.p_below_bad_limit,
+        Verdict.UNDECIDED: None,
+    }[r.verdict]
+    assert k.verdict_risk == expected
+
+
+def test_risk_json_has_exactly_the_issue_keys(demo_trial):
+    d = json.loads(json.dumps(demo_trial.to_dict(), allow_nan=False))
+    keys = {
+        "nu_eff",
+        "acf_lags",
+        "variance_ci",
+        "sigma_ts_upper",
+        "p_above_good_limit",
+        "p_below_bad_limit",
+        "verdict_risk",
+        "count6",
+        "oc",
+    }
+    for risk in [r["risk"] for r in d["runs"]] + [d["worst"]["risk"]]:
+        assert set(risk) == keys
+        assert set(risk["count6"]) == {
+            "n_plus_expected",
+            "n_plus_plus_expected",
+            "n_plus_plus_sd",
+            "p_exceed_allowed",
+        }
+        assert set(risk["oc"]) == {"sigma_ratio", "criterion5", "combined"}
+        assert set(risk["oc"]["criterion5"]) == {"p_good", "p_undecided", "p_bad"}
+        assert set(risk["oc"]["combined"]) == {"p_good", "p_undecided", "p_bad", "replicas"}
+        assert risk["oc"]["combined"]["replicas"] >= 400
+        assert len(risk["oc"]["sigma_ratio"]) == len(risk["oc"]["combined"]["p_good"]) >= 31
+        assert len(risk["variance_ci"]) == 2
+    # the worst case's risk is the run with the trial's verdict (BAD: run3)
+    assert demo_trial.worst.risk_run == "run3"
+    assert d["worst"]["risk"] == d["runs"][2]["risk"]
+    assert d["runs"][3]["decision_rule"] == "paper" and d["runs"][3]["paper_verdict"] == "good"
+
+
+# --- Monte Carlo: combined OC and criterion (6) ----------------------------------------------------
+
+
+def _direct_verdicts(rho: float, n: int, ratio: float, settings: Settings, reps: int, seed: int):
+    """P(GOOD), P(BAD) of (5)+(6) on AR(1) series, by plain numpy (no code from risk.py)."""
+    e = settings.effective()
+    _, _, l1, l2 = band_limits(settings)
+    good = e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2
+    bad = e.sigma_max**2 + e.sigma_ref_max**2
+    allowed = n * (1 - settings.p)
+    sd = math.sqrt((ratio * e.sigma_max) ** 2 + e.sigma_ref**2)
+    rng = np.random.default_rng(seed)
+    w = rng.standard_normal((reps, n))
+    w[:, 1:] *= math.sqrt(1 - rho**2)
+    x = sd * lfilter([1.0], [1.0, -rho], w, axis=1)
+    var = x.var(axis=1, ddof=1)
+    dev = np.abs(x - x.mean(axis=1, keepdims=True))
+    n_plus, n_pp = (dev > l1).sum(axis=1), (dev > l2).sum(axis=1)
+    is_bad = (var > bad) | (n_plus > allowed)
+    is_good = (var <= good) & (n_pp <= allowed) & ~is_bad
+    return float(is_good.mean()), float(is_bad.mean())
+
+
+def test_combined_oc_agrees_with_a_direct_simulation_of_both_criteria():
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, p=0.99)
+    # ρ = 0.95: the mean's error biases D̃x low by only 0.5 % (the closed form, as specified,
+    # ignores that bias; at ρ = 0.99 and n = 8000 it shifts the steep part by ~4 points)
+    rho, n = 0.95, 8000
+    x = ar1(n, rho, 5, math.sqrt(SIGMA_MAX**2 + SIGMA_REF_MAX**2))
+    r = analyze_run(run_of(x), settings)
+    oc = r.risk.oc
+    assert oc.combined.series_length == n and oc.note == ""
+    for ratio in (0.6, 0.75, 0.8, 0.85, 0.9, 1.0, 1.05, 1.1, 1.3):
+        i = oc.sigma_ratio.index(ratio)
+        p_good, p_bad = _direct_verdicts(rho, n, ratio, settings, 1500, 100 + i)
+        # about 3 standard errors of the two Monte Carlo estimates (400 and 1500 replicas)
+        assert oc.combined.p_good[i] == pytest.approx(p_good, abs=0.06), ratio
+        assert oc.combined.p_bad[i] == pytest.approx(p_bad, abs=0.06), ratio
+    # combining can only take GOODs away and add BADs
+    assert all(c <= g + 1e-12 for c, g in zip(oc.combined.p_good, oc.criterion5.p_good, strict=True))
+    assert all(c >= b - 1e-12 for c, b in zip(oc.combined.p_bad, oc.criterion5.p_bad, strict=True))
+
+
+def test_combined_oc_is_the_closed_form_where_criterion_6_cannot_bite():
+    # huge n(1 − P) = 36 000 and a strongly correlated run simulated on a shorter series
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0, p=0.9)
+    n, rho = 360_000, 0.999
+    dof = R.effective_dof(ar1(n, rho, 1))
+    _, _, l1, l2 = band_limits(settings)
+    c5 = R.oc_criterion5(dof.nu, settings)
+    combined, _, note = R.simulate_oc(dof, settings, (l1, l2), centered=True, seed=3, criterion5=c5)
+    assert combined.series_length == R.SIM_LENGTH and "the run has 360000" in note
+    assert combined.nu_simulated == pytest.approx(dof.nu, rel=0.1)  # same ν on the shorter series
+    bite = 0
+    for i, ratio in enumerate(R.OC_RATIOS):
+        diff = max(abs(combined.p_good[i] - c5.p_good[i]), abs(combined.p_bad[i] - c5.p_bad[i]))
+        if ratio <= 0.8 or ratio >= 1.25:  # (6) agrees with (5) on every replica there
+            assert diff <= 0.03, ratio
+        bite = max(bite, diff)
+    # near σ_max criterion (6) does bite: it is noisier than the variance, even so
+    assert 0.01 < bite < 0.15
+
+
+def test_count6_of_white_noise_is_binomial():
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, p=0.997)
+    n = 6000
+    x = np.random.default_rng(2).normal(0, 0.12, n)
+    r = analyze_run(run_of(x), settings)
+    c = r.risk.count6
+    d1 = SIGMA_MAX**2 + SIGMA_REF_MAX**2  # σ = σ_max exactly, σ_ref = σ_ref,max
+    _, _, l1, l2 = band_limits(settings)
+    p1, p2 = 2 * stats.norm.sf(l1 / math.sqrt(d1)), 2 * stats.norm.sf(l2 / math.sqrt(d1))
+    assert c.n_plus_expected == pytest.approx(n * p1, rel=0.05)
+    assert c.n_plus_plus_expected == pytest.approx(n * p2, rel=0.05)
+    assert c.n_plus_plus_sd == pytest.approx(math.sqrt(n * p2 * (1 - p2)), rel=0.15)
+    allowed = math.floor(n * 0.003 + 1e-9)
+    assert c.p_exceed_allowed == pytest.approx(stats.binom.sf(allowed, n, p2), abs=0.05)
+
+
+def test_count6_spread_grows_with_correlation():
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0, p=0.99)
+    white = analyze_run(run_of(np.random.default_rng(1).normal(0, 0.12, 8000)), settings).risk.count6
+    red = analyze_run(run_of(ar1(8000, 0.99, 1, 0.12)), settings).risk.count6
+    assert red.n_plus_expected == pytest.approx(white.n_plus_expected, rel=0.15)
+    assert red.n_plus_plus_sd > 3 * white.n_plus_plus_sd
+
+
+def test_monte_carlo_is_reproducible_and_bounded_on_a_long_run():
+    x = ar1(1_000_000, 0.995, 9, 0.12)
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, diagnostics=False)
+    a = analyze_run(run_of(x, rate=100.0), settings).risk
+    b = analyze_run(run_of(x, rate=100.0), settings).risk
+    assert a == b
+    assert a.oc.combined.series_length == R.SIM_LENGTH and a.oc.combined.replicas >= 400
+    assert "1000000" in a.oc.note
+
+
+# --- warnings and the sentence ---------------------------------------------------------------------
+
+
+def test_demo_run4_shows_the_risk_warnings(demo_trial):
+    r4 = demo_trial.run("run4")
+    assert r4.verdict is Verdict.GOOD and r4.risk.verdict_risk > 0.003 and r4.risk.nu_eff < 30
+    assert any("uncertain" in w and "1 − P" in w for w in r4.risk.warnings)
+    assert any("effective degrees of freedom" in w for w in r4.risk.warnings)
+    assert set(r4.risk.warnings) <= set(r4.warnings)
+    assert r4.risk.sentence.startswith("GOOD with a ") and "consumer's risk" in r4.risk.sentence
+    for name in ("run1", "run2", "run3"):
+        assert demo_trial.run(name).risk.warnings == ()
+    assert demo_trial.run("run3").risk.sentence.startswith("BAD with a < 0.01 % risk")
+
+
+def test_warning_when_criterion_6_tolerates_no_sample():
+    x = np.random.default_rng(3).normal(0, 0.05, 200)  # n(1 − P) = 0.6
+    r = analyze_run(run_of(x), Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX)))
+    assert any("n·(1 − P) = 0.6 < 1" in w for w in r.risk.warnings)
+
+
+# --- decision rule --------------------------------------------------------------------------------
+
+
+def test_paper_rule_is_the_default_and_changes_no_verdict(demo_trial):
+    assert Settings(Norms(1, 1)).decision_rule == "paper"
+    assert [r.verdict for r in demo_trial.runs] == [
+        Verdict.GOOD,
+        Verdict.UNDECIDED,
+        Verdict.BAD,
+        Verdict.GOOD,
+    ]
+    off = analyze_trial(demo_runs(), Settings.from_dict(dict(DEMO_SETTINGS, risk=False)))
+    for a, b in zip(demo_trial.runs, off.runs, strict=True):
+        assert (a.verdict, a.reason, a.criterion5, a.criterion6) == (
+            b.verdict,
+            b.reason,
+            b.criterion5,
+            b.criterion6,
+        )
+        assert b.risk is None
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.8, diagnostics=False)
+    for seed in range(12):
+        spec = RunSpec(
+            "s", duration_s=600, sigma_ts=0.06 + 0.006 * seed, tau_ts_s=20.0 * (seed % 3), seed=seed
+        )
+        run = simulate_run(spec)
+        on, plain = analyze_run(run, s), analyze_run(run, s.with_changes(risk=False))
+        assert (on.verdict, on.reason) == (plain.verdict, plain.reason)
+        assert on.paper_verdict is on.verdict
+
+
+def test_risk_guarded_rule_makes_risky_verdicts_undecided_and_says_why():
+    runs = demo_runs()
+    tr = analyze_trial(runs, Settings.from_dict(dict(DEMO_SETTINGS, decision_rule="risk-guarded")))
+    assert [r.verdict for r in tr.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD, Verdict.UNDECIDED]
+    r4 = tr.run("run4")
+    assert r4.paper_verdict is Verdict.GOOD and r4.decision_rule == "risk-guarded"
+    assert r4.reason.startswith(
+        "UNDECIDED — run4 (risk-guarded decision rule): the paper's criteria say GOOD"
+    )
+    assert R.percent(r4.risk.p_above_good_limit) in r4.reason
+    assert r4.risk.verdict_risk is None and "under the risk-guarded rule" in r4.risk.sentence
+    # a BAD with too few degrees of freedom: D̃x just above σ_max² + σ_ref,max²
+    bad = SIGMA_MAX**2 + SIGMA_REF_MAX**2
+    x = ar1(5000, 0.998, 4)
+    x = (x - x.mean()) / x.std(ddof=1) * math.sqrt(1.05 * bad)
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), p=0.95, diagnostics=False)
+    paper = analyze_run(run_of(x), s)
+    guarded = analyze_run(run_of(x), s.with_changes(decision_rule="risk-guarded"))
+    assert paper.verdict is Verdict.BAD and paper.risk.p_below_bad_limit > 0.05
+    assert guarded.verdict is Verdict.UNDECIDED and "within the BAD limit" in guarded.reason
+    with pytest.raises(ValueError, match="decision_rule"):
+        Settings(Norms(1, 1), decision_rule="lenient")
+
+
+# --- calibration ----------------------------------------------------------------------------------
+
+
+def test_reported_risk_is_calibrated_on_correlated_errors():
+    """Among GOOD verdicts with reported risk ≤ r, the share that is wrong (true D_x above the GOOD
+    limit) stays ≤ r + tolerance; ignoring the correlation (ν = n − 1) fails this badly.
+
+    AR(1) errors with ρ = 0.99 in both sensors, 1000 s at 10 Hz: ν ≈ 100. (With ν of a few tens
+    the estimate of ν is itself so uncertain that the reported risk comes out overconfident:
+    the warning below ν = 30 says so.)"""
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0, diagnostics=False, risk=False)
+    good = SIGMA_MAX**2 + SIGMA_REF_MAX**2
+    rng = np.random.default_rng(2024)
+    risk, naive, wrong = [], [], []
+    for seed in range(500):
+        ratio = float(rng.uniform(0.7, 1.25))
+        spec = RunSpec(
+            "c",
+            duration_s=1000.0,
+            rate_hz=10.0,
+            sigma_ts=ratio * SIGMA_MAX,
+            sigma_rs=SIGMA_REF_MAX,
+            tau_ts_s=10.0,
+            tau_rs_s=10.0,
+            yaw_amp=0.0,
+            seed=10_000 + seed,
+        )
+        prep = prepare(simulate_run(spec), settings)
+        if prep.variance > good:
+            continue  # not GOOD by criterion (5)
+        dof = R.effective_dof(prep.series.x, prep.mean)
+        risk.append(R.conformance(prep.variance, dof.nu, settings)[0])
+        naive.append(R.chi2_cdf((prep.n - 1) * prep.variance / good, prep.n - 1))
+        wrong.append(ratio > 1.0)
+    risk, naive, wrong = np.array(risk), np.array(naive), np.array(wrong)
+    assert wrong.size > 200
+    for r in (0.05, 0.1, 0.2, 0.3):
+        sel = risk <= r
+        assert sel.sum() >= 100
+        assert wrong[sel].mean() <= r + 0.03, (r, wrong[sel].mean(), sel.sum())
+    sel = naive <= 0.05
+    assert wrong[sel].mean() > 0.1  # the control: the white-noise ν is overconfident
+
+
+# --- planner --------------------------------------------------------------------------------------
+
+
+def _bisect_duration(settings, rate, tau, ratio_good, ratio_bad, risk):
+    e = settings.effective()
+    rho2 = math.exp(-2 / (rate * tau)) if tau > 0 else 0.0
+    g = (1 + rho2) / (1 - rho2)
+    good = e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2
+    bad = e.sigma_max**2 + e.sigma_ref_max**2
+
+    def ok(n):
+        nu = (n - 1) / g
+        dg = (ratio_good * e.sigma_max) ** 2 + e.sigma_ref**2
+        db = (ratio_bad * e.sigma_max) ** 2 + e.sigma_ref**2
+        return stats.chi2.cdf(nu * good / dg, nu) >= 1 - risk and stats.chi2.sf(nu * bad / db, nu) >= 1 - risk
+
+    lo, hi = g + 2, g + 2
+    while not ok(hi):
+        lo, hi = hi, hi * 1.5
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi / rate
+
+
+@pytest.mark.parametrize(
+    ("m", "tau", "rate", "ratio_good", "ratio_bad", "risk", "sigma_ref"),
+    [
+        (1.0, 60.0, 10.0, 0.8, 1.2, 0.05, None),
+        (0.7, 60.0, 10.0, 0.8, 1.2, 0.05, None),
+        (1.0, 0.0, 1.0, 0.8, 1.2, 0.05, None),
+        (0.9, 300.0, 100.0, 0.7, 1.3, 0.01, 0.05),
+        (1.0, 2.0, 1.0, 0.9, 1.1, 0.1, None),
+    ],
+)
+def test_plan_agrees_with_a_bisection_on_the_closed_form(
+    m, tau, rate, ratio_good, ratio_bad, risk, sigma_ref
+):
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX, sigma_ref), m=m)
+    plan = R.plan_trial(
+        s, rate, correlation_time_s=tau, ratio_good=ratio_good, ratio_bad=ratio_bad, risk=risk
+    )
+    assert plan.reachable
+    assert plan.duration_s == pytest.approx(
+        _bisect_duration(s, rate, tau, ratio_good, ratio_bad, risk), rel=0.02
+    )
+    assert plan.p_good_at_ratio_good >= 1 - risk and plan.p_bad_at_ratio_bad >= 1 - risk
+    assert set(plan.to_dict()) == {
+        "reachable",
+        "duration_s",
+        "n",
+        "nu",
+        "p_good_at_ratio_good",
+        "p_bad_at_ratio_bad",
+        "reason",
+    }
+    assert len(plan.oc.p_good) == len(plan.sigma_ratio)
+
+
+def test_plan_says_when_the_dead_zone_makes_good_unreachable_and_what_would():
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7)
+    # GOOD needs (r·0.1)² + 0.08² < 0.1² + 0.49·0.08²: r < 0.8207
+    r_star = math.sqrt(SIGMA_MAX**2 + 0.49 * SIGMA_REF_MAX**2 - SIGMA_REF_MAX**2) / SIGMA_MAX
+    bad = R.plan_trial(s, 10.0, correlation_time_s=5.0, ratio_good=0.83)
+    assert not bad.reachable and bad.duration_s is None
+    assert (
+        "GOOD is unreachable" in bad.reason
+        and f"below {r_star:.3g}" in bad.reason
+        and "M above" in bad.reason
+    )
+    assert R.plan_trial(s, 10.0, correlation_time_s=5.0, ratio_good=0.81).reachable
+    no_bad = R.plan_trial(s, 10.0, correlation_time_s=5.0, ratio_bad=1.0)
+    assert not no_bad.reachable and "BAD is unreachable" in no_bad.reason
+
+
+def test_plan_from_a_measured_run_matches_the_ar1_plan():
+    rate, tau = 10.0, 30.0
+    x = ar1(200_000, math.exp(-1 / (rate * tau)), 8, 0.12)
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0)
+    measured = R.measure_correlation(run_of(x, rate=rate), s)
+    assert measured.rate_hz == pytest.approx(rate)
+    a = R.plan_trial(s, rate, measured=measured)
+    b = R.plan_trial(s, rate, correlation_time_s=tau)
+    assert a.duration_s == pytest.approx(b.duration_s, rel=0.25)
+
+
+# --- CLI ------------------------------------------------------------------------------------------
+
+
+def test_cli_plan_json_and_summary(capsys, tmp_path):
+    args = [
+        "plan",
+        "--sigma-max",
+        "0.1",
+        "--sigma-ref-max",
+        "0.08",
+        "--rate",
+        "10",
+        "--correlation-time",
+        "60",
+    ]
+    assert main([*args, "--json", "-"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX))
+    assert d == R.plan_trial(s, 10.0, correlation_time_s=60.0).to_dict()
+    assert d["reachable"] is True and d["n"] == round(d["duration_s"] * 10)
+    out = tmp_path / "plan.json"
+    assert main([*args, "--json", str(out)]) == 0
+    assert "Reachable. A run of" in capsys.readouterr().out
+    assert json.loads(out.read_text()) == d
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--correlation-time", "-1"],
+        ["--correlation-time", "abc"],
+        [],
+        ["--correlation-time", "5", "--from", "x.csv"],
+        ["--correlation-time", "5", "--risk", "0.7"],
+        ["--from", "does-not-exist.csv"],
+    ],
+)
+def test_cli_plan_bad_input_is_one_line_and_exit_2(capsys, extra):
+    code = main(["plan", "--sigma-max", "0.1", "--sigma-ref-max", "0.08", "--rate", "10", *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "error" in err and "Traceback" not in err
+
+
+def test_cli_analyze_risk_options(capsys):
+    from heading_gui.resources import demo_dir
+
+    project = str(demo_dir() / "demo.hgtrial")
+    assert main(["analyze", project, "--json", "-", "--no-risk"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert all(r["risk"] is None for r in d["runs"]) and d["worst"]["risk"] is None
+    assert main(["analyze", project, "--json", "-", "--decision-rule", "risk-guarded"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["settings"]["decision_rule"] == "risk-guarded"
+    assert [r["verdict"] for r in d["runs"]] == ["good", "undecided", "bad", "undecided"]
+    assert main(["analyze", project]) == 0
+    table = capsys.readouterr().out
+    assert "risk run4: GOOD with a" in table
+
+
+# --- simulator ------------------------------------------------------------------------------------
+
+
+def test_simulator_ar1_errors_have_the_time_constant_and_the_marginal():
+    spec = RunSpec("a", duration_s=20_000, rate_hz=1.0, sigma_ts=0.1, sigma_rs=0.001, tau_ts_s=20.0, seed=3)
+    run = simulate_run(spec)
+    r = analyze_run(run, Settings(Norms(0.1, 0.001), diagnostics=False, risk=False))
+    x = r.series.x - r.mean
+    rho1 = float(np.dot(x[:-1], x[1:]) / np.dot(x, x))
+    assert rho1 == pytest.approx(math.exp(-1 / 20.0), abs=0.01)
+    assert r.sigma_ts == pytest.approx(0.1, rel=0.1)
+    uni = simulate_run(replace(spec, ts_model="uniform"))
+    xu = ((uni.ts - uni.rs + 180) % 360) - 180
+    assert np.abs(xu).max() <= math.sqrt(3) * 0.1 + 0.01  # still U(−√3σ, √3σ)
+
+
+def test_simulator_schuler_oscillation_adds_its_variance_at_84_4_minutes():
+    base = RunSpec("s", duration_s=6 * 5064.0, rate_hz=0.5, sigma_ts=0.01, sigma_rs=0.01, seed=5, yaw_amp=0.0)
+    plain, osc = simulate_run(base), simulate_run(replace(base, schuler_amp=0.2))
+    np.testing.assert_array_equal(plain.rs, osc.rs)
+    extra = ((osc.ts - plain.ts + 180) % 360) - 180
+    t = osc.t
+    # a sinusoid of period 84.4 min and some phase: least squares on sin/cos leaves nothing
+    a = np.column_stack([np.sin(2 * np.pi * t / 5064.0), np.cos(2 * np.pi * t / 5064.0)])
+    coef, *_ = np.linalg.lstsq(a, extra, rcond=None)
+    assert math.hypot(*coef) == pytest.approx(0.2, rel=1e-6)
+    assert np.abs(extra - a @ coef).max() < 1e-6
