@@ -17,7 +17,8 @@ SIGMA_MAX, SIGMA_REF_MAX = 0.1, 0.08
 
 
 def _fraction(verdict, sigma_ts, m, n_runs=200, ts_model="normal"):
-    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=m, ts_model=ts_model, diagnostics=False)
+    # the paper's verdicts in bulk: no diagnostics, no risk (its Monte Carlo), for speed
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=m, ts_model=ts_model, diagnostics=False, risk=False)
     hits = 0
     for seed in range(n_runs):
         spec = RunSpec(

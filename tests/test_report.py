@@ -239,8 +239,8 @@ def test_each_input_sha256_is_in_its_run_section(demo: dict[str, Any]) -> None:
 
 def test_verdicts(demo: dict[str, Any]) -> None:
     trial = demo["trial"]
-    # The demo is built to give one verdict of each kind.
-    assert [r.verdict for r in trial.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD]
+    # The demo is built to give one verdict of each kind (run4: a GOOD with a high risk).
+    assert [r.verdict for r in trial.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD, Verdict.GOOD]
     for r in trial.runs:
         assert f"Run {r.name} — {r.verdict.label}" in run_section(demo, r.name)
     text = demo["all"]
@@ -262,9 +262,10 @@ def test_software_version_and_settings_digest(demo: dict[str, Any]) -> None:
 def test_diagnostics_warnings_and_signatures(demo: dict[str, Any]) -> None:
     text = demo["all"]
     assert "4 Assumption checks (diagnostics)" in text and "5 Warnings" in text
+    flowed = re.sub(r"-\s+", "-", text)  # a table cell may break "normal-uniform" at its hyphen
     for r in demo["trial"].runs:
         assert r.diagnostics is not None
-        assert r.diagnostics.distributions[0].reading in text
+        assert r.diagnostics.distributions[0].reading in flowed
     for role in ("Performed by", "Checked by", "Approved by"):
         assert role in text
     assert "B. Checker" in demo["texts"][-1]

@@ -73,7 +73,7 @@ def _save(widget, name: str) -> Path:
 
 
 def test_trial_fixture_has_the_demo_verdicts(trial):
-    assert [r.verdict.label for r in trial.runs] == ["GOOD", "UNDECIDED", "BAD"]
+    assert [r.verdict.label for r in trial.runs] == ["GOOD", "UNDECIDED", "BAD", "GOOD"]
 
 
 @pytest.mark.parametrize("i", [0, 1, 2])
@@ -442,7 +442,7 @@ def test_overview_has_one_entry_per_run_with_verdict_labels(shown, trial, settin
     w.set_trial(trial)
     names = [r.name for r in trial.runs]
     assert w.run_names == names
-    assert w.verdict_texts() == [r.verdict.label for r in trial.runs] == ["GOOD", "UNDECIDED", "BAD"]
+    assert w.verdict_texts() == [r.verdict.label for r in trial.runs] == ["GOOD", "UNDECIDED", "BAD", "GOOD"]
     assert len(w.error_bars) == len(trial.runs)
     np.testing.assert_array_equal(w.bars.opts["height"], [r.sigma_ts for r in trial.runs])
     for eb, r in zip(w.error_bars, trial.runs, strict=True):
@@ -488,7 +488,7 @@ def test_panel_tabs_lazy_refresh_and_forwarding(shown, trial, settings, qtbot):
     qtbot.waitUntil(lambda: not p.headings.rs_pending, timeout=5000)
     assert p.qq.model_quantiles.size > 0 and p.headings.ts_curve.getData()[0] is not None
     assert p.headings.rs_curve.getData()[0] is not None
-    assert p.overview.verdict_texts() == ["GOOD", "UNDECIDED", "BAD"]
+    assert p.overview.verdict_texts() == ["GOOD", "UNDECIDED", "BAD", "GOOD"]
     p.set_time_mode("clock")
     assert p.differences.time_mode == p.headings.time_mode == "clock"
     with qtbot.waitSignal(p.trim_region_changed) as blocker:

@@ -309,7 +309,7 @@ def test_protocol_actions_follow_the_result(qtbot, patched):
     wait_result(qtbot, w)
     assert w.act_pdf.isEnabled() and "PDF" in w.act_pdf.toolTip()
     assert w.act_print.isEnabled() and "Print" in w.act_print.toolTip()
-    w.remove_runs(["run1", "run2", "run3"])
+    w.remove_runs(["run1", "run2", "run3", "run4"])
     qtbot.waitUntil(lambda: not w.busy, timeout=WAIT_MS)
     assert w.results_panel.result is None
     assert not w.act_pdf.isEnabled() and not w.act_print.isEnabled()

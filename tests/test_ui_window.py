@@ -206,10 +206,10 @@ def drop_files(w, paths: list[Path]) -> None:
 
 def test_demo_trial_shows_the_analysis(qtbot, demo, calls):
     w = demo
-    assert [e.name for e in w.project.runs] == ["run1", "run2", "run3"]
+    assert [e.name for e in w.project.runs] == ["run1", "run2", "run3", "run4"]
     assert w.project.path.parent != Path(__file__).parents[1] / "resources" / "demo"  # a copy, not resources/
     expected = analyze_trial(trial_runs(w), demo_settings())
-    assert [r.verdict for r in expected.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD]
+    assert [r.verdict for r in expected.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD, Verdict.GOOD]
     assert_table_matches(w, expected)
     heads = [w.results_panel.table.horizontalHeaderItem(i).text() for i in range(15)]
     assert "D̃x [°²]" in heads and "σ̂_TS [°]" in heads and "x̄ [°]" in heads
@@ -280,13 +280,13 @@ def test_drop_a_csv_adds_a_run(qtbot, demo, tmp_path, calls):
     assert "3 000 lines read" in report and "Gaps: none" in report and "lag" in report
     qtbot.waitUntil(lambda: dlg.ok_button.isEnabled(), timeout=WAIT_MS)
     qtbot.mouseClick(dlg.ok_button, Qt.MouseButton.LeftButton)
-    wait_result(qtbot, w, lambda r: len(r.runs) == 4)
+    wait_result(qtbot, w, lambda r: len(r.runs) == 5)
     assert [e.name for e in w.project.runs][-1] == "extra run"
     assert w.runs_panel.selected_name() == "extra run"
     from heading_gui.io.loader import load_run
 
     extra = load_run([path], name="extra run").run
-    expected = analyze_trial([*trial_runs(w), extra], demo_settings())  # the saved demo has the 3 runs
+    expected = analyze_trial([*trial_runs(w), extra], demo_settings())  # the saved demo has the 4 runs
     assert_table_matches(w, expected)
     row = next(r for r in w.runs_panel.rows() if r.name == "extra run")
     assert row.samples == 3000
@@ -314,7 +314,7 @@ def test_invalid_files_show_the_error_and_the_window_goes_on(qtbot, window, tmp_
     # Still usable: the demo opens and analyses.
     assert w.open_demo()
     wait_result(qtbot, w)
-    assert len(w.result.runs) == 3
+    assert len(w.result.runs) == 4
 
 
 def test_save_close_and_reopen(qtbot, demo, tmp_path, calls):
@@ -377,7 +377,7 @@ def test_autosave_and_recovery_after_a_crash(qtbot, calls, gui_home):
     assert len(calls.yes_no) == 1 and "did not close properly" in calls.yes_no[0]
     wait_result(qtbot, w2)
     assert w2.settings_panel.settings().m == 0.8
-    assert [e.name for e in w2.project.runs] == ["run1", "run2", "run3"]
+    assert [e.name for e in w2.project.runs] == ["run1", "run2", "run3", "run4"]
     assert w2.project.runs[0].excluded == [(2000.0, 2100.0)]
     assert w2.isWindowModified()  # recovered, not saved
     assert w2.results_panel.table_text() == shown
@@ -508,10 +508,10 @@ def test_runs_panel_include_rename_reorder_remove(qtbot, demo):
     w = demo
     rp = w.runs_panel
     rp.table.item(2, 0).setCheckState(Qt.CheckState.Unchecked)  # run3 not used
-    wait_result(qtbot, w, lambda r: len(r.runs) == 2)
+    wait_result(qtbot, w, lambda r: len(r.runs) == 3)
     assert_table_matches(w, analyze_trial(trial_runs(w), demo_settings()))
     rp.table.item(2, 0).setCheckState(Qt.CheckState.Checked)
-    wait_result(qtbot, w, lambda r: len(r.runs) == 3)
+    wait_result(qtbot, w, lambda r: len(r.runs) == 4)
     rp.table.item(1, 1).setText("leg B")  # rename run2 in place
     wait_result(qtbot, w, lambda r: r.runs[1].name == "leg B")
     assert w.project.runs[1].name == "leg B"
@@ -520,12 +520,12 @@ def test_runs_panel_include_rename_reorder_remove(qtbot, demo):
     assert w.project.runs[0].name == "run1"
     rp.select("run3")
     rp.up_button.click()
-    assert [e.name for e in w.project.runs] == ["run1", "run3", "leg B"]
-    wait_result(qtbot, w, lambda r: [x.name for x in r.runs] == ["run1", "run3", "leg B"])
+    assert [e.name for e in w.project.runs] == ["run1", "run3", "leg B", "run4"]
+    wait_result(qtbot, w, lambda r: [x.name for x in r.runs] == ["run1", "run3", "leg B", "run4"])
     rp.select("run1")
     rp.remove_button.click()
-    wait_result(qtbot, w, lambda r: len(r.runs) == 2)
-    assert [e.name for e in w.project.runs] == ["run3", "leg B"]
+    wait_result(qtbot, w, lambda r: len(r.runs) == 3)
+    assert [e.name for e in w.project.runs] == ["run3", "leg B", "run4"]
 
 
 def test_copy_table_and_export_csv(qtbot, demo, tmp_path):
@@ -533,7 +533,7 @@ def test_copy_table_and_export_csv(qtbot, demo, tmp_path):
     w.act_copy.trigger()
     text = QGuiApplication.clipboard().text()
     lines = text.strip("\n").split("\n")
-    assert len(lines) == 5
+    assert len(lines) == 6  # header, 4 runs, worst case
     head = lines[0].split("\t")
     assert head[3] == "D̃x [°²]"
     expected = analyze_trial(trial_runs(w), demo_settings())
@@ -542,12 +542,12 @@ def test_copy_table_and_export_csv(qtbot, demo, tmp_path):
     out = w.export_csv(tmp_path / "results.csv")
     assert out == tmp_path / "results.csv"
     rows = list(csv.DictReader(open(out, encoding="utf-8")))
-    assert [r["run"] for r in rows] == ["run1", "run2", "run3", "worst"]
+    assert [r["run"] for r in rows] == ["run1", "run2", "run3", "run4", "worst"]
     for r, exp in zip(rows, expected.runs, strict=False):
         assert float(r["variance_deg2"]) == exp.variance  # full precision in the file
         assert int(r["n_plus_plus"]) == exp.criterion6.n_plus_plus
         assert r["verdict"] == exp.verdict.value
-    assert float(rows[3]["limit_up_deg"]) == expected.worst.up
+    assert float(rows[4]["limit_up_deg"]) == expected.worst.up
     assert not list(tmp_path.glob(".results.csv.*"))  # no temp file left behind
     png = w.save_png(tmp_path / "plot.png")
     assert png is not None and png.stat().st_size > 1000
@@ -594,7 +594,7 @@ def test_demo_from_the_command_line(qtbot, calls):
     w = open_main_window([], demo=True)
     qtbot.addWidget(w)
     wait_result(qtbot, w)
-    assert w.is_demo and len(w.result.runs) == 3
+    assert w.is_demo and len(w.result.runs) == 4
 
 
 def test_screenshot_of_the_main_window(qtbot, demo):
@@ -623,7 +623,7 @@ def test_a_changed_input_file_is_reported_and_the_rest_analysed(qtbot, window, t
     wait_result(qtbot, w)
     assert len(calls.errors) == 1
     assert "run2" in calls.errors[0][1] and "changed since it was added" in calls.errors[0][1]
-    assert [r.name for r in w.result.runs] == ["run1", "run3"]
+    assert [r.name for r in w.result.runs] == ["run1", "run3", "run4"]
     row = next(r for r in w.runs_panel.rows() if r.name == "run2")
     assert "changed since" in row.status
     assert w.runs_panel.table.item(1, 5).text() == "⚠ error"
