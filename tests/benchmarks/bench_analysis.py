@@ -33,8 +33,9 @@ def main() -> int:
     run = simulate_run(RunSpec("big", duration_s=43_200, rate_hz=100, sigma_ts=0.07, sigma_rs=0.08, seed=1))
     n = run.t.size
     x = np.asarray(run.ts - run.rs)
-    verdict_settings = Settings(Norms(0.1, 0.08), m=0.7, diagnostics=False)
-    full_settings = Settings(Norms(0.1, 0.08), m=0.7, diagnostics=True)
+    # the paper's verdict alone (issue 2's targets); the decision risk has bench_risk.py
+    verdict_settings = Settings(Norms(0.1, 0.08), m=0.7, diagnostics=False, risk=False)
+    full_settings = Settings(Norms(0.1, 0.08), m=0.7, diagnostics=True, risk=False)
 
     t_var = best(lambda: np.var(x, ddof=1), 7)
     t_verdict = best(lambda: analyze_trial([run], verdict_settings), 5)
