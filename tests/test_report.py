@@ -688,24 +688,24 @@ def _left_out_copy(demo_copy: Path, reason: str) -> Path:
 def test_runs_left_out_are_on_page_1_with_their_reason(qapp: Any, demo_copy: Path, tmp_path: Path) -> None:
     project = load_project(_left_out_copy(demo_copy, "RS lost its fix <for 20 min>"))
     runs = [lr.run for lr in project.load_runs()]
-    assert [r.name for r in runs] == ["run1", "run3"]
+    assert [r.name for r in runs] == ["run1", "run3", "run4"]
     trial = analyze_trial(runs, project.settings)
     out = write_protocol_pdf(tmp_path / "left-out.pdf", trial, project, INFO)
     render_pngs(out, "left-out")
     texts = page_texts(out)
     assert f"Overall verdict: {trial.verdict.label}" in texts[0]
-    assert "The trial's verdict covers 2 of 3 runs." in texts[0]
+    assert "The trial's verdict covers 3 of 4 runs." in texts[0]
     # Escaped, never markup: the reason comes from the project file.
     assert "Left out by the user: run2 (reason: RS lost its fix <for 20 min>)." in texts[0]
-    assert "Runs 2 of 3 (1 left out by the user" in texts[0]
-    assert all("overall verdict BAD (2 of 3 runs)" in t for t in texts)  # every page's footer
-    assert "2 of 3 runs analysed (1 left out by the user: run2)" in texts[-1]
+    assert "Runs 3 of 4 (1 left out by the user" in texts[0]
+    assert all("overall verdict BAD (3 of 4 runs)" in t for t in texts)  # every page's footer
+    assert "3 of 4 runs analysed (1 left out by the user: run2)" in texts[-1]
     assert "Runs of the project not included" not in " ".join(texts)
 
 
 def test_all_runs_covered_says_nothing_more(demo: dict[str, Any]) -> None:
     assert "covers" not in demo["texts"][0] and "Left out by the user" not in demo["all"]
-    assert "Runs 3 " in demo["texts"][0]
+    assert "Runs 4 " in demo["texts"][0]
 
 
 def test_a_result_without_an_included_run_is_refused(qapp: Any, demo_copy: Path, tmp_path: Path) -> None:
@@ -742,7 +742,7 @@ def test_cli_report_lists_runs_left_out_and_refuses_unusable_ones(
     rc = main(["report", str(demo_copy), "-o", str(tmp_path / "p.pdf")])
     out = capsys.readouterr().out
     assert rc == 0
-    assert "2 of 3 runs" in out and "left out by the user: run2 (reason: input edited after the trial)" in out
+    assert "3 of 4 runs" in out and "left out by the user: run2 (reason: input edited after the trial)" in out
     assert (
         "Left out by the user: run2 (reason: input edited after the trial)."
         in page_texts(tmp_path / "p.pdf")[0]
@@ -756,12 +756,12 @@ def test_cli_analyze_json_lists_runs_left_out(demo_copy: Path, capsys: pytest.Ca
 
     rc = main(["analyze", str(demo_copy), "--json", "-"])
     blob = json.loads(capsys.readouterr().out)
-    assert rc == 0 and blob["left_out"] == [] and len(blob["runs"]) == 3
+    assert rc == 0 and blob["left_out"] == [] and len(blob["runs"]) == 4
     _left_out_copy(demo_copy, "not part of the acceptance")
     rc = main(["analyze", str(demo_copy), "--json", "-"])
     captured = capsys.readouterr()
     blob = json.loads(captured.out)
     assert rc == 0
     assert blob["left_out"] == [{"name": "run2", "reason": "not part of the acceptance"}]
-    assert [r["name"] for r in blob["runs"]] == ["run1", "run3"]
+    assert [r["name"] for r in blob["runs"]] == ["run1", "run3", "run4"]
     assert "left out by the user (not in the verdict): run2 (not part of the acceptance)" in captured.err

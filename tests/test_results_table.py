@@ -139,7 +139,7 @@ def test_attrs_record_the_norms_settings_software_and_inputs(demo_result):
     assert a["software"] == res.software and a["verdict"] == "bad"
     assert a["limit_star"] == res.runs[0].criterion6.limit_star
     files = {f["path"]: f["sha256"] for f in a["inputs"]}
-    assert sorted(Path(p).name for p in files) == ["run1.csv", "run2.csv", "run3.csv"]
+    assert sorted(Path(p).name for p in files) == ["run1.csv", "run2.csv", "run3.csv", "run4.csv"]
     for path, digest in files.items():
         assert digest == hashlib.sha256(Path(path).read_bytes()).hexdigest()
 

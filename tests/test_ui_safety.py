@@ -181,7 +181,7 @@ def test_changed_input_blocks_the_protocol_until_left_out_with_a_reason(qtbot, a
     w = make_window(qtbot)
     assert w.open_project(folder / "demo.hgtrial")
     idle(qtbot, w)
-    assert [r.name for r in w.result.runs] == ["run1", "run3"]
+    assert [r.name for r in w.result.runs] == ["run1", "run3", "run4"]
     row = {r.name: r for r in w.runs_panel.rows()}["run2"]
     assert row.unusable and "changed since it was added" in row.problem
     assert w.runs_panel.table.item(1, 5).text() == "⚠ unusable"
@@ -190,7 +190,7 @@ def test_changed_input_blocks_the_protocol_until_left_out_with_a_reason(qtbot, a
         "run2" in w.runs_panel.problem_label.text() and "cannot be used" in w.runs_panel.problem_label.text()
     )
     assert "run2" in w.act_pdf.toolTip()
-    assert "covers 2 of 3 runs (run2 cannot be used)" in w.results_dock.windowTitle()
+    assert "covers 3 of 4 runs (run2 cannot be used)" in w.results_dock.windowTitle()
 
     # File → Export protocol PDF… and Print… are refused, naming the run and the two ways out.
     answers.save_path = str(tmp_path / "refused.pdf")
@@ -217,19 +217,19 @@ def test_changed_input_blocks_the_protocol_until_left_out_with_a_reason(qtbot, a
     assert w.isWindowModified() and not w.runs_panel.problem_box.isVisibleTo(w.runs_panel)
     assert w.runs_panel.table.item(1, 5).text() == "left out"
     assert "RS log edited after the trial" in w.runs_panel.table.item(1, 5).toolTip()
-    assert "covers 2 of 3 runs (run2 left out by the user)" in w.results_dock.windowTitle()
+    assert "covers 3 of 4 runs (run2 left out by the user)" in w.results_dock.windowTitle()
 
     out = w.export_protocol(tmp_path / "protocol.pdf")
     assert out is not None and out.is_file(), answers.errors
-    assert "covers 2 of 3 runs" in answers.protocols[-1]["summary"]
+    assert "covers 3 of 4 runs" in answers.protocols[-1]["summary"]
     pages = pdf_pages(out)
-    expected = expected_trial(folder / "demo.hgtrial", ["run1", "run3"])
+    expected = expected_trial(folder / "demo.hgtrial", ["run1", "run3", "run4"])
     assert f"Overall verdict: {expected.verdict.label}" in pages[0]
-    assert "The trial's verdict covers 2 of 3 runs." in pages[0]
+    assert "The trial's verdict covers 3 of 4 runs." in pages[0]
     assert "Left out by the user: run2 (reason: RS log edited after the trial)." in pages[0]
-    assert "Runs 2 of 3 (1 left out by the user" in pages[0]
+    assert "Runs 3 of 4 (1 left out by the user" in pages[0]
     assert not any("Run run2 —" in p for p in pages)  # no section for a run not analysed
-    assert "2 of 3 runs analysed (1 left out by the user: run2)" in pages[-1]
+    assert "3 of 4 runs analysed (1 left out by the user: run2)" in pages[-1]
     render_page1(out, "protocol-left-out")
 
     # Saved with the reason; the project file says it, and a reload shows it again.
@@ -261,12 +261,14 @@ def test_relink_to_the_same_bytes_is_silent(qtbot, answers, tmp_path):
     assert w.export_protocol(tmp_path / "p.pdf") is None
     assert answers.open_path_asked and "run2" in answers.open_path_asked[0]
     idle(qtbot, w)
-    qtbot.waitUntil(lambda: w.result is not None and len(w.result.runs) == 3, timeout=WAIT_MS)
+    qtbot.waitUntil(lambda: w.result is not None and len(w.result.runs) == 4, timeout=WAIT_MS)
     assert not answers.confirm and not answers.errors  # same SHA-256: no question
     e = w.entry("run2")
     assert e.files == ["moved/run2.csv"] and e.sha256 == before
     assert not w.unusable_runs() and not w.runs_panel.problem_box.isVisibleTo(w.runs_panel)
-    expected = expected_trial(folder / "demo.hgtrial", ["run1", "run2", "run3"], {"run2": moved / "run2.csv"})
+    expected = expected_trial(
+        folder / "demo.hgtrial", ["run1", "run2", "run3", "run4"], {"run2": moved / "run2.csv"}
+    )
     assert [(r.name, r.verdict, r.n) for r in w.result.runs] == [
         (r.name, r.verdict, r.n) for r in expected.runs
     ]
@@ -290,12 +292,12 @@ def test_relink_to_a_changed_file_asks_first(qtbot, answers, tmp_path):
     idle(qtbot, w)
     assert len(answers.confirm) == 1 and "run2.csv" in answers.confirm[0] and new[:16] in answers.confirm[0]
     assert w.entry("run2").sha256 == old and w.unusable_runs()  # declined: still unusable
-    assert [r.name for r in w.result.runs] == ["run1", "run3"]
+    assert [r.name for r in w.result.runs] == ["run1", "run3", "run4"]
 
     answers.confirm_answer = True
     assert w.locate_input("run2", [folder / "run2.csv"])
     idle(qtbot, w)
-    qtbot.waitUntil(lambda: len(w.result.runs) == 3, timeout=WAIT_MS)
+    qtbot.waitUntil(lambda: len(w.result.runs) == 4, timeout=WAIT_MS)
     assert len(answers.confirm) == 2
     assert w.entry("run2").sha256 == [new] and not w.unusable_runs() and w.isWindowModified()
     expected = expected_trial(folder / "demo.hgtrial", ["run1", "run2", "run3"])
@@ -323,12 +325,12 @@ def test_unticking_use_asks_for_a_reason(qtbot, answers):
         not w.entry("run1").include and w.entry("run1").left_out_reason == "calibration run before the trial"
     )
     qtbot.waitUntil(
-        lambda: not w.busy and [r.name for r in w.result.runs] == ["run2", "run3"], timeout=WAIT_MS
+        lambda: not w.busy and [r.name for r in w.result.runs] == ["run2", "run3", "run4"], timeout=WAIT_MS
     )
     # Ticked again: back in, the reason gone.
     w.runs_panel.table.item(0, 0).setCheckState(Qt.CheckState.Checked)
     assert w.entry("run1").include and w.entry("run1").left_out_reason == ""
-    qtbot.waitUntil(lambda: not w.busy and len(w.result.runs) == 3, timeout=WAIT_MS)
+    qtbot.waitUntil(lambda: not w.busy and len(w.result.runs) == 4, timeout=WAIT_MS)
 
 
 def test_screenshot_with_an_unusable_run(qtbot, answers, tmp_path):

@@ -620,7 +620,7 @@ def test_copied_table_is_the_frame_and_the_screen_is_the_command_line_table(qtbo
             found = line.find(text, at)
             assert found >= 0, (text, line)
             at = found + len(text)
-    assert shown[3][0] == "worst case" and shown[0][1] == "27\u202f000"  # 27 000: U+202F apart
+    assert shown[4][0] == "worst case" and shown[0][1] == "27\u202f000"  # 27 000: U+202F apart
     assert len(lines) > start + len(shown)
 
 
@@ -636,7 +636,7 @@ def test_export_excel_from_the_menu(qtbot, demo, tmp_path, calls):
     assert list(sheets) == ["Results", "Norms and settings"]
     expected = analyze_trial(trial_runs(w), demo_settings())
     table = sheets["Results"]
-    assert table["Run"].tolist() == ["run1", "run2", "run3", "worst case"]
+    assert table["Run"].tolist() == ["run1", "run2", "run3", "run4", "worst case"]
     # openpyxl writes numbers with 16 significant digits (the CSV and the JSON: every digit).
     sigma = [r.sigma_ts for r in expected.runs] + [expected.worst.sigma_ts]
     assert table["σ̂_TS [°]"].tolist() == pytest.approx(sigma, rel=1e-15, abs=0)
