@@ -786,3 +786,15 @@ def test_xlsb_far_away_cell_is_refused(tmp_path: Path) -> None:
     out = _import_in_child(path)
     assert out["ok"], out
     assert out["channels"]["col2"] == [1.0, 2.0, 3.0]
+
+
+@posix_only
+def test_import_dialog_preview_refuses_a_fifo(tmp_path: Path) -> None:
+    """The preview reads the first bytes on its own: it must not wait on a FIFO either."""
+    from heading_gui.ui.dialogs import _read_head
+
+    fifo = tmp_path / "gyro.log"
+    os.mkfifo(fifo)
+    with _elapsed_under(2.0):
+        text = _read_head(fifo)
+    assert text == "(cannot read gyro.log: is a FIFO (named pipe), not a regular file: refused)"

@@ -54,10 +54,14 @@ from .workers import Progress, TaskRunner
 AUTO = "(auto)"
 PREVIEW_LINES = 30
 PREVIEW_BYTES = 64 * 1024
-RUN_FILE_FILTER = "Run files (*.csv *.txt *.tsv *.dat *.log *.nmea *.nme *.xlsx *.xlsm);;All files (*)"
+EXCEL_SUFFIXES = (".xlsx", ".xlsm", ".xlsb", ".xls", ".ods")
+RUN_FILE_FILTER = (
+    "Run files (*.csv *.txt *.tsv *.dat *.log *.nmea *.nme *.xlsx *.xlsm *.xlsb *.xls *.ods);;All files (*)"
+)
 PROJECT_FILTER = f"Trial projects (*{SUFFIX})"
 OPEN_FILTER = (
-    f"Trial projects and run files (*{SUFFIX} *.csv *.txt *.tsv *.dat *.log *.nmea *.nme *.xlsx *.xlsm);;"
+    f"Trial projects and run files (*{SUFFIX} *.csv *.txt *.tsv *.dat *.log *.nmea *.nme "
+    "*.xlsx *.xlsm *.xlsb *.xls *.ods);;"
     f"{PROJECT_FILTER};;{RUN_FILE_FILTER}"
 )
 INVALID_STYLE = "border: 2px solid #c62828; border-radius: 3px;"
@@ -570,12 +574,17 @@ class ImportChoice:
 
 def _read_head(path: Path) -> str:
     """The first lines of a file as text, for the preview; binary files are named, not shown."""
+    from ..io.model import HeadingImportError, open_input
+
     try:
-        with open(path, "rb") as fh:
+        # The import's own open: a FIFO or a device is refused, never waited on by the preview.
+        with open_input(path.name, path) as fh:
             head = fh.read(PREVIEW_BYTES)
+    except HeadingImportError as e:
+        return f"(cannot read {path.name}: {e.problem})"
     except OSError as e:
         return f"(cannot read {path.name}: {e.strerror or e})"
-    if path.suffix.lower() in (".xlsx", ".xlsm"):
+    if path.suffix.lower() in EXCEL_SUFFIXES:
         return f"({path.name} is an Excel workbook: no text preview; see the channels and the report)"
     try:
         from ..io.textdecode import binary_kind, detect_encoding

@@ -65,7 +65,7 @@ from .guards import install_wheel_guard
 from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel, short_problem
 from .workers import AnalysisRunner, Progress, TaskRunner
 
-RUN_SUFFIXES = {".csv", ".txt", ".tsv", ".dat", ".log", ".nmea", ".nme", ".xlsx", ".xlsm"}
+RUN_SUFFIXES = {".csv", ".txt", ".tsv", ".dat", ".log", ".nmea", ".nme", *dialogs.EXCEL_SUFFIXES}
 AUTOSAVE_DELAY_MS = 300
 #: However fast the edits come, the recovery file is written at most this long after the first
 #: unsaved one (the 300 ms delay restarts with each edit, but never beyond this).
