@@ -81,7 +81,7 @@ def describe_keys(keys: Any) -> str:
     return ", ".join(shown) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
 
 
-def _number(name: str, value: Any) -> float:
+def finite_number(name: str, value: Any) -> float:
     """A finite float from a JSON or Python number; never from a bool or a string."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise SettingsError(name, f"must be a number, got {describe(value)}")
@@ -109,7 +109,7 @@ def _choice(name: str, value: Any, allowed: tuple[str, ...] | list[str], *, uppe
 
 
 def _sigma(name: str, value: Any) -> float:
-    v = _number(name, value)
+    v = finite_number(name, value)
     if not SIGMA_MIN <= v < SIGMA_LIMIT:
         raise SettingsError(
             name,
@@ -178,7 +178,7 @@ class Settings:
         # bool, or a number that overflows the criteria.
         if not isinstance(self.norms, Norms):
             raise SettingsError("norms", "must be a Norms instance")
-        m = _number("m", self.m)
+        m = finite_number("m", self.m)
         if not 0 < m <= 1.0:
             raise SettingsError("m", f"the dead-zone coefficient M must lie in (0, 1], got {m:g}")
         if m < M_MIN:
@@ -186,7 +186,7 @@ class Settings:
                 "m", f"the dead-zone coefficient M must lie in (0, 1] and be at least {M_MIN:g}, got {m:g}"
             )
         object.__setattr__(self, "m", m)
-        p = _number("p", self.p)
+        p = finite_number("p", self.p)
         if not 0 < p < 1:
             raise SettingsError("p", f"the confidence probability P must lie in (0, 1), got {p!r}")
         if p > P_MAX:
@@ -200,13 +200,13 @@ class Settings:
             _choice(name, getattr(self, name), MODELS)
         object.__setattr__(self, "variant", _choice("variant", self.variant, tuple(VARIANTS), upper=True))
         _choice("units", self.units, tuple(PER_DEGREE))
-        trim = _number("trim_start", self.trim_start)
+        trim = finite_number("trim_start", self.trim_start)
         if trim < 0:
             raise SettingsError("trim_start", f"must be a number of seconds >= 0, got {trim:g}")
         object.__setattr__(self, "trim_start", trim)
         _choice("detrend", self.detrend, DETRENDS)
         if self.latitude is not None:
-            lat = _number("latitude", self.latitude)
+            lat = finite_number("latitude", self.latitude)
             if abs(lat) > 90:
                 raise SettingsError("latitude", f"must lie in [-90, 90] degrees, got {lat:g}")
             object.__setattr__(self, "latitude", lat)
@@ -220,12 +220,9 @@ class Settings:
                     "latitude",
                     f"sec(phi) norms are not defined beyond ±{MAX_LATITUDE:g}°, got {self.latitude}",
                 )
-        if self.decision_rule not in DECISION_RULES:
-            raise SettingsError(
-                "decision_rule", f"must be one of {', '.join(DECISION_RULES)}, got {self.decision_rule!r}"
-            )
+        _choice("decision_rule", self.decision_rule, tuple(DECISION_RULES))
         if not isinstance(self.risk, bool):
-            raise SettingsError("risk", f"must be true or false, got {self.risk!r}")
+            raise SettingsError("risk", f"must be true or false, got {describe(self.risk)}")
 
     @property
     def per_degree(self) -> float:

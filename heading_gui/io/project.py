@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import codecs
 import json
-import math
 import os
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from .._version import __version__
-from ..analysis.settings import Settings, SettingsError, describe, describe_keys
+from ..analysis.settings import Settings, SettingsError, describe, describe_keys, finite_number
 from ..atomic import remove_stale_temps, write_text_atomic
 from .hashing import sha256_file
 from .model import HeadingImportError
@@ -249,15 +248,10 @@ def _text(path: Path, value: Any, where: str, limit: int = MAX_LINE_CHARS) -> st
 
 def _number(path: Path, value: Any, where: str) -> float:
     """A finite float; bools, strings, integers too large for a float and NaN are refused."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise _fail(path, f"{where} must be a number, got {describe(value)}")
     try:
-        v = float(value)
-    except OverflowError:
-        raise _fail(path, f"{where} must be a number of ordinary size, got {describe(value)}") from None
-    if not math.isfinite(v):
-        raise _fail(path, f"{where} must be a finite number, got {v}")
-    return v
+        return finite_number(where, value)
+    except SettingsError as e:
+        raise _fail(path, f"{where} {e.problem}") from None
 
 
 def _unknown(path: Path, d: dict[str, Any], known: Any, where: str) -> None:
