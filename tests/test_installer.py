@@ -35,6 +35,11 @@ TARBALL_MAX_MB = 160
 # Launch to the window painted with the demo trial analysed, best of WINDOW_RUNS (a shared CI
 # machine's slowest start says more about its neighbours than about the bundle).
 WINDOW_SHOWN_MAX_S = 2.5
+#: Launch to the demo painted with its results. Since the decision risk (its Monte Carlo operating
+#: characteristic, about 0.6 s for the demo's four runs here) is computed before the results are
+#: shown, this is over the 2.5 s of the window itself (2.85 s best of 5 on this machine under load);
+#: a bound still, so that the whole path cannot grow unseen.
+DEMO_ANALYSED_MAX_S = 4.0
 WINDOW_RUNS = 5
 # What the app imports lazily, where first needed: the bundle must hold it all the same.
 RUNTIME_MODULES = ("scipy.special", "scipy.stats", "scipy.optimize", "pandas", "python_calamine", "openpyxl")
@@ -295,7 +300,8 @@ def test_window_shows_the_demo_quickly(bundle: Bundle, request: pytest.FixtureRe
         "window shown after " + ", ".join(f"{s:.2f}" for s in window) + " s; with the demo analysed "
         "after " + ", ".join(f"{s:.2f}" for s in demo) + f" s (best {min(demo):.2f} s)",
     )
-    assert 0 < min(window) <= min(demo) <= WINDOW_SHOWN_MAX_S
+    assert 0 < min(window) <= WINDOW_SHOWN_MAX_S
+    assert min(window) <= min(demo) <= DEMO_ANALYSED_MAX_S
 
 
 def test_sizes_within_limits(bundle: Bundle) -> None:
