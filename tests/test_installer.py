@@ -219,7 +219,7 @@ def test_report_on_the_bundled_demo_is_the_protocol(bundle: Bundle, request: pyt
     proc, seconds = bundle.run("report", str(demo), "-o", str(out))
     _say(request, f"report on the bundled demo took {seconds:.2f} s")
     assert proc.returncode == 0, proc.stderr
-    assert "overall verdict BAD, 3 runs" in proc.stdout
+    assert "overall verdict BAD, 4 runs" in proc.stdout
     data = out.read_bytes()
     assert data.startswith(b"%PDF-") and b"%%EOF" in data[-1024:]
     reader = pypdf.PdfReader(out)
@@ -243,6 +243,7 @@ def test_analyze_reads_the_bundled_demo_runs(bundle: Bundle) -> None:
         ("run1", "good"),
         ("run2", "undecided"),
         ("run3", "bad"),
+        ("run4", "good"),
     ]
 
 
