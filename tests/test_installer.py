@@ -37,9 +37,9 @@ TARBALL_MAX_MB = 160
 WINDOW_SHOWN_MAX_S = 2.5
 #: Launch to the demo painted with its results. Since the decision risk (its Monte Carlo operating
 #: characteristic, about 0.6 s for the demo's four runs here) is computed before the results are
-#: shown, this is over the 2.5 s of the window itself (2.85 s best of 5 on this machine under load);
-#: a bound still, so that the whole path cannot grow unseen.
-DEMO_ANALYSED_MAX_S = 4.0
+#: shown, this is over the 2.5 s of the window itself (best of 5 on this shared machine: 2.85 s under
+#: load, 3.60 s in a fresh-clone CI run); a bound still, so that the whole path cannot grow unseen.
+DEMO_ANALYSED_MAX_S = 6.0
 WINDOW_RUNS = 5
 # What the app imports lazily, where first needed: the bundle must hold it all the same.
 RUNTIME_MODULES = ("scipy.special", "scipy.stats", "scipy.optimize", "pandas", "python_calamine", "openpyxl")
