@@ -193,7 +193,9 @@ def test_export_prints_the_result_on_screen_and_follows_the_norms(qtbot, demo, p
     )
     assert asked["info"].organisation == "heading-gui demo" and asked["page_size"] == "A4"
     assert Path(patched.saves[-1]).name == "protocol T-1.pdf"
-    assert state.protocol_info()["protocol_number"] == "T-1"
+    # The number is this trial's (its metadata), not a preference that a next trial would inherit.
+    assert w.project.meta.protocol_number == "T-1" and "protocol_number" not in state.protocol_info()
+    assert state.protocol_info()["operator"] == "A. Tester"
 
     # New norms: the re-analysed result is the one printed, with the limits of the new norms.
     type_into(qtbot, w.settings_panel.sigma_max, "0.2")
@@ -209,7 +211,8 @@ def test_export_prints_the_result_on_screen_and_follows_the_norms(qtbot, demo, p
     assert "Test protocol No. T-2" in text2
     old_good, old_bad = limits(shown)
     assert f"= {num(old_bad)}°²" not in text2 and f"= {num(old_good)}°²" not in text2
-    # The fields typed last time come back in the dialog, the metadata's organisation is not stored.
+    # The fields typed last time in this trial come back in the dialog, the metadata's organisation
+    # is not stored.
     again = patched.asked[-1]["info"]
     assert (again.protocol_number, again.operator) == ("T-1", "A. Tester")
     assert state.protocol_info()["organisation"] == ""
@@ -373,7 +376,8 @@ def test_screenshot_of_the_export_dialog(qtbot, demo, patched, monkeypatch):
     w = demo
     w.runs_panel.select("run2")
     qtbot.waitUntil(lambda: w._shown_run == "run2", timeout=WAIT_MS)
-    state.save_protocol_info({"protocol_number": "HG-2024-017", "checked_by": "B. Checker"})
+    state.save_protocol_info({"checked_by": "B. Checker"})
+    w.project.meta.protocol_number = "HG-2024-017"  # this trial's number, as typed in its last protocol
     shots: list[Any] = []
 
     def ask_and_grab(parent, info, page_size="A4", **kw):

@@ -671,13 +671,17 @@ def test_unhandled_exception_dialog_and_log(qtbot, window, calls):
     wait_result(qtbot, window)
 
 
-def test_window_layout_and_norms_are_remembered(qtbot, calls):
+def test_window_layout_is_remembered_and_a_new_trial_starts_from_the_defaults(qtbot, calls):
+    from heading_gui.ui.mainwindow import DEFAULT_SETTINGS
+
     w = make_window(qtbot)
     type_into(qtbot, w.settings_panel.sigma_max, "0.25")
     w.results_dock.hide()
     w.close()
     w2 = make_window(qtbot)
-    assert w2.settings_panel.settings().norms.sigma_max == 0.25  # the last norms, for a new trial
+    # The last trial's norms are not taken over (norms for reuse are norm presets): the defaults.
+    assert w2.settings_panel.settings() == DEFAULT_SETTINGS
+    assert w2.settings_panel.settings().norms.sigma_max == 0.1
     assert not w2.results_dock.isVisible()
 
 

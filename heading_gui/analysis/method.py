@@ -44,11 +44,15 @@ SOFTWARE = {"name": "heading-gui", "version": __version__}
 
 
 class AnalysisError(ValueError):
-    """Data that cannot be analysed (for example too few samples left); names the run."""
+    """Data that cannot be analysed (for example too few samples left); names the run, and the
+    setting that caused it where one did (``field``: "trim_start" or "excluded", and ``cause``: how),
+    so that the window marks that field."""
 
-    def __init__(self, run: str, problem: str) -> None:
+    def __init__(self, run: str, problem: str, field: str | None = None, cause: str = "") -> None:
         self.run = run
         self.problem = problem
+        self.field = field
+        self.cause = cause
         super().__init__(f"run {run!r}: {problem}")
 
 
@@ -189,11 +193,27 @@ def prepare(run: Run, settings: Settings) -> Prepared:
         total = None
     n = int(x.size)
     if n < MIN_SAMPLES:
-        raise AnalysisError(
-            run.name,
+        problem = (
             f"only {n} samples left after preprocessing (of {group_digits(n_raw)}); at least {MIN_SAMPLES} "
-            "are needed",
+            "are needed"
         )
+        field, cause = None, ""
+        if n_trimmed and n_raw - n_trimmed < MIN_SAMPLES:
+            if finite_t is None:
+                t_end = float(run.t.max())
+            else:
+                t_end = float(np.max(run.t, where=finite_t, initial=-np.inf))
+            field = "trim_start"
+            cause = (
+                f"the stabilization trim of {fmt(settings.trim_start)} s drops {group_digits(n_trimmed)} "
+                f"of its {group_digits(n_raw)} samples (the run lasts {fmt(t_end - t0)} s)"
+            )
+        elif n_excluded and n_raw - n_trimmed - n_excluded < MIN_SAMPLES:
+            field = "excluded"
+            cause = (
+                f"its excluded intervals drop {group_digits(n_excluded)} of its {group_digits(n_raw)} samples"
+            )
+        raise AnalysisError(run.name, f"{problem}: {cause}" if cause else problem, field, cause)
     if settings.per_degree != 1.0:
         x *= settings.per_degree
         total = None

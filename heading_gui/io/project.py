@@ -72,6 +72,8 @@ class TrialMeta:
     place: str = ""
     latitude: float | None = None
     remarks: str = ""
+    #: The test protocol's number: this trial's, never taken over by the next one.
+    protocol_number: str = ""
 
 
 @dataclass

@@ -1078,6 +1078,7 @@ META_LABELS: dict[str, str] = {
     "place": "Place / sea area",
     "latitude": "Latitude φ [°, north +]",
     "remarks": "Remarks",
+    "protocol_number": "Test protocol No.",
 }
 
 
@@ -1289,7 +1290,10 @@ class ProtocolDialog(QDialog):
         self.ok_button.setText(ok_text)
         self.buttons.accepted.connect(self.accept)
         self.buttons.rejected.connect(self.reject)
-        hint = QLabel("The fields are remembered for the next protocol (the date of issue is not).")
+        hint = QLabel(
+            "The protocol number and the remarks belong to this trial (the number is saved with it); "
+            "the names are remembered for the next protocol; the date of issue is not."
+        )
         hint.setWordWrap(True)
         pal = hint.palette()
         pal.setColor(QPalette.ColorRole.WindowText, pal.color(QPalette.ColorRole.PlaceholderText))

@@ -62,7 +62,9 @@ from ..report.protocol import ProtocolInfo, ReportError, left_out_text, run_cove
 from ..resources import demo_dir, resources_dir
 from . import dialogs, state
 from .guards import install_wheel_guard
+from .history import HistoryMixin
 from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel, short_problem
+from .presets_ui import PresetMixin
 from .workers import AnalysisRunner, Progress, TaskRunner
 
 RUN_SUFFIXES = {".csv", ".txt", ".tsv", ".dat", ".log", ".nmea", ".nme", *dialogs.EXCEL_SUFFIXES}
@@ -148,7 +150,7 @@ def _summary(loaded: Any) -> tuple[float | None, int, float | None]:
     return duration, n, ((n - 1) / duration if duration > 0 else None)
 
 
-class MainWindow(QMainWindow):
+class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
     def __init__(self, *, restore_layout: bool = True) -> None:
         super().__init__()
         install_wheel_guard()  # the wheel never edits an unfocused field, in any window or dialog
@@ -170,6 +172,8 @@ class MainWindow(QMainWindow):
         self._shown_run: str | None = None
         self._plots_pending = False
         self.last_error: str | None = None
+        self._protocol_remarks = ""  # the protocol's remarks: this trial's, forgotten with it
+        self._analysis_message = ""  # the status bar's "Cannot analyse: …", shown until fixed
         # Concurrent edits: this window's recovery file, the project's lock and its identity on disk.
         self.window_id = state.new_window_id()
         wid = self.window_id
@@ -192,6 +196,7 @@ class MainWindow(QMainWindow):
         self._autosave_timer.setSingleShot(True)
         self._autosave_timer.setInterval(AUTOSAVE_DELAY_MS)
         self._autosave_timer.timeout.connect(self.autosave)
+        self._init_history()
 
         self._build_central()
         self._build_docks()
@@ -361,6 +366,7 @@ class MainWindow(QMainWindow):
         self.act_quit = self._action(
             "&Quit", self.close, QKeySequence.StandardKey.Quit, None, "Quit heading-gui"
         )
+        self.act_undo, self.act_redo = self._history_actions()
         self.act_copy = self._action(
             "&Copy results table",
             self.copy_table,
@@ -422,7 +428,12 @@ class MainWindow(QMainWindow):
         m.addSeparator()
         m.addAction(self.act_quit)
         e = mb.addMenu("&Edit")
+        e.addAction(self.act_undo)
+        e.addAction(self.act_redo)
+        e.addSeparator()
         e.addAction(self.act_copy)
+        self.edit_menu = e
+        self._build_preset_menus(e, m, self.act_open)
         v = mb.addMenu("&View")
         for d in (self.runs_dock, self.settings_dock, self.results_dock):
             v.addAction(d.toggleViewAction())
@@ -487,13 +498,9 @@ class MainWindow(QMainWindow):
             d.setFloating(False)
 
     def _initial_settings(self) -> Settings:
-        """The norms the user worked with last (QSettings), else the defaults."""
-        d = state.last_settings()
-        if d:
-            try:
-                return Settings.from_dict(d)
-            except (SettingsError, TypeError):
-                pass
+        """A new trial's settings: the documented defaults (README, "The settings"), never those of
+        the trial before (its trim would drop a short run's every sample); norms the user keeps
+        for reuse are norm presets (Edit → Norm presets)."""
         return DEFAULT_SETTINGS
 
     @Slot()
@@ -541,6 +548,7 @@ class MainWindow(QMainWindow):
             self._import_job = None
             self._show_progress(False)
         self.project = project
+        self._protocol_remarks = ""
         self.loaded = {}
         self.run_info = {
             id(e): RunRow(e.name, e.include, status="loading…", left_out_reason=e.left_out_reason)
@@ -559,10 +567,12 @@ class MainWindow(QMainWindow):
         self.results_panel.set_result(None)
         self.results_panel.set_stale(None)
         self.settings_panel.set_derived(None)
+        self._clear_analysis_problem()
         if hasattr(self.plot_panel, "set_trial"):
             self.plot_panel.set_trial(None)
             self.plot_panel.set_result(None, None)
         self._refresh_runs()
+        self._reset_history(dirty)
         self.dirty = dirty
         self._first_unsaved = None
         self._autosave_timer.stop()
@@ -571,9 +581,8 @@ class MainWindow(QMainWindow):
             self._schedule_autosave()
 
     def _mark_dirty(self) -> None:
-        self.dirty = True
-        self._update_title()
-        self._schedule_autosave()
+        """A change the undo stack does not hold: the trial stays modified until it is saved."""
+        self._mark_untracked()
 
     def _schedule_autosave(self) -> None:
         """Debounced, with a ceiling: each edit restarts the short delay, but the recovery file is
@@ -605,14 +614,24 @@ class MainWindow(QMainWindow):
         return answer == "discard"
 
     @Slot()
-    def new_trial(self) -> bool:
+    def new_trial(self, preset: str | None = None) -> bool:
+        """An empty trial with the default settings, or with a norm preset's norms on them."""
         if not self._maybe_save():
             return False
+        settings = self._initial_settings()
+        secant_pending = False
+        if isinstance(preset, str):
+            got = self._preset_settings(preset, settings)
+            if got is None:
+                return False
+            settings, secant_pending = got
         self.is_demo = False
-        settings = self.settings_panel.settings() or self._initial_settings()
         self._adopt_file(None, None, None, read_only=False)
         self._set_project(Project(meta=TrialMeta(), settings=settings), dirty=False)
         state.clear_recovery(self.window_id)
+        if secant_pending:
+            # A X·sec φ norm needs the trial's latitude: the panel asks for it at the field.
+            self.settings_panel.secant.setChecked(True)
         return True
 
     @Slot()
@@ -804,6 +823,7 @@ class MainWindow(QMainWindow):
         # Read back at once: a write by another program from now on is a conflict at the next Save.
         self._adopt_file(saved, lock, state.file_identity(saved), read_only=False)
         self.is_demo = False
+        self._history_saved()
         self.dirty = False
         self._first_unsaved = None
         self._autosave_timer.stop()
@@ -856,12 +876,18 @@ class MainWindow(QMainWindow):
         meta = dialogs.edit_metadata(self, copy.deepcopy(self.project.meta))
         if meta is None:
             return
-        changed = meta != self.project.meta
-        self.project.meta = meta
-        if changed:
+        before = copy.deepcopy(self.project.meta)
+        if meta == before:
+            return
+        # One command for the user: the metadata and the latitude the settings take from them.
+        self.undo_stack.beginMacro("edit trial metadata")
+        try:
+            self.project.meta = meta
+            self._push_meta(before, "trial metadata")
             self.settings_panel.set_latitude(meta.latitude)  # re-analyses when the latitude matters
-            self._mark_dirty()
-            self._update_title()
+        finally:
+            self.undo_stack.endMacro()
+        self._update_title()
 
     # --- runs ----------------------------------------------------------------------------------
 
@@ -1010,7 +1036,8 @@ class MainWindow(QMainWindow):
         if stale:
             return  # another trial was opened meanwhile
         errors = []
-        added = False
+        added: list[str] = []
+        before = self._runs_before()
         for o in outcomes:
             if o.relink:
                 if o.entry is not None and any(o.entry is e for e in self.project.runs):
@@ -1026,7 +1053,7 @@ class MainWindow(QMainWindow):
                     loaded = replace(loaded, run=replace(loaded.run, name=name))
                 self.loaded[id(entry)] = loaded
                 self.run_info[id(entry)] = RunRow(name, True, o.duration_s, o.samples, o.rate_hz)
-                added = True
+                added.append(name)
             elif o.entry is not None and any(o.entry is e for e in self.project.runs):
                 row = self.run_info.get(id(o.entry)) or RunRow(o.entry.name, o.entry.include)
                 if o.error is None:
@@ -1050,7 +1077,7 @@ class MainWindow(QMainWindow):
                 row.status = "not imported (cancelled)"
         self._refresh_runs()
         if added:
-            self._mark_dirty()
+            self._push_runs(before, f"add run '{added[0]}'" if len(added) == 1 else f"add {len(added)} runs")
             names = self.runs_panel.rows()
             if names:
                 self.runs_panel.select(names[-1].name)
@@ -1107,8 +1134,9 @@ class MainWindow(QMainWindow):
             if not self.leave_out_run(name):
                 self._refresh_runs()  # cancelled: the box is ticked again
             return
+        before = self._runs_before()
         e.include, e.left_out_reason = True, ""
-        self._mark_dirty()
+        self._push_runs(before, f"use run '{name}' again")
         if id(e) not in self.loaded:
             row = self.run_info.get(id(e))
             if row is not None:
@@ -1145,8 +1173,9 @@ class MainWindow(QMainWindow):
             return False
         if not e.include and e.left_out_reason == reason:
             return True
+        before = self._runs_before()
         e.include, e.left_out_reason = False, reason
-        self._mark_dirty()
+        self._push_runs(before, f"leave out run '{name}'")
         self._refresh_runs()
         self._request_analysis()
         self.statusBar().showMessage(f"{name} left out of the trial: {reason}", 8000)
@@ -1233,6 +1262,7 @@ class MainWindow(QMainWindow):
                 return
         new_files = [self.project.relative(f) for f in files]
         modified = new_files != e.files or list(o.sha256) != e.sha256
+        before = self._runs_before()
         e.files, e.sha256 = new_files, list(o.sha256)
         loaded = o.loaded
         if loaded.run.name != e.name:
@@ -1240,7 +1270,7 @@ class MainWindow(QMainWindow):
         self.loaded[id(e)] = loaded
         row.duration_s, row.samples, row.rate_hz, row.status = o.duration_s, o.samples, o.rate_hz, ""
         if modified:
-            self._mark_dirty()
+            self._push_runs(before, f"re-link run '{e.name}'")
         self._refresh_runs()
         what = "with its changed contents (new SHA-256 recorded)" if changed else "(same contents)"
         self.statusBar().showMessage(f"{e.name} re-linked to {', '.join(files)} {what}", 10000)
@@ -1255,13 +1285,14 @@ class MainWindow(QMainWindow):
             why = "a run needs a name" if not new else f"the trial already has a run named “{new}”"
             self.statusBar().showMessage(f"Cannot rename {old}: {why}", 8000)
             return False
+        before = self._runs_before()
         e.name = new
         lr = self.loaded.get(id(e))
         if lr is not None:
             self.loaded[id(e)] = replace(lr, run=replace(lr.run, name=new))
         if self._shown_run == old:
             self._shown_run = new
-        self._mark_dirty()
+        self._push_runs(before, f"rename run '{old}' → '{new}'")
         self._refresh_runs()
         self.runs_panel.select(new)
         self._request_analysis()
@@ -1269,6 +1300,7 @@ class MainWindow(QMainWindow):
 
     @Slot(list)
     def remove_runs(self, names: list[str]) -> None:
+        before = self._runs_before()
         keep = []
         for e in self.project.runs:
             if e.name in names:
@@ -1277,8 +1309,10 @@ class MainWindow(QMainWindow):
             else:
                 keep.append(e)
         if len(keep) != len(self.project.runs):
+            gone = [e.name for e in self.project.runs if all(e is not k for k in keep)]
             self.project.runs = keep
-            self._mark_dirty()
+            what = f"run '{gone[0]}'" if len(gone) == 1 else f"{len(gone)} runs"
+            self._push_runs(before, f"remove {what}")
             self._refresh_runs()
             self._request_analysis()
 
@@ -1291,8 +1325,9 @@ class MainWindow(QMainWindow):
         j = min(max(i + delta, 0), len(runs) - 1)
         if i == j:
             return
+        before = self._runs_before()
         runs.insert(j, runs.pop(i))
-        self._mark_dirty()
+        self._push_runs(before, f"move run '{name}' {'up' if j < i else 'down'}")
         self._refresh_runs()
         self.runs_panel.select(name)
         self._request_analysis()
@@ -1332,13 +1367,10 @@ class MainWindow(QMainWindow):
         self.results_panel.set_stale(None)
         if settings == self.project.settings and self.result is not None:
             return  # e.g. "0.10" typed over "0.1": nothing to re-analyse, nothing unsaved
+        before = self.project.settings
         self.project.settings = settings
-        try:
-            state.save_last_settings(settings.to_dict())
-        except (TypeError, ValueError):
-            pass
         self.results_panel.set_stale(None)
-        self._mark_dirty()
+        self._push_settings(before, settings)
         self._request_analysis()
 
     @Slot(object)
@@ -1350,17 +1382,17 @@ class MainWindow(QMainWindow):
 
     @Slot(object)
     def _on_latitude_changed(self, latitude: float | None) -> None:
-        if self.project.meta.latitude != latitude:
-            self.project.meta.latitude = latitude
-            self._mark_dirty()
+        # The settings change that follows records it (undo puts both back).
+        self.project.meta.latitude = latitude
 
     @Slot(str, list)
     def _on_excluded_changed(self, name: str, intervals: list[tuple[float, float]]) -> None:
         e = self.entry(name)
         if e is None:
             return
+        before = self._runs_before()
         e.excluded = [(float(a), float(b)) for a, b in intervals]
-        self._mark_dirty()
+        self._push_runs(before, f"excluded intervals of '{name}'")
         self._request_analysis()
 
     @Slot(float)
@@ -1390,6 +1422,7 @@ class MainWindow(QMainWindow):
     @Slot(object, object)
     def _on_result(self, result: TrialResult | None, _request: Any) -> None:
         self.result = result
+        self._clear_analysis_problem()
         self.results_panel.set_result(result)
         if self.settings_panel.error is None:
             self.results_panel.set_stale(None)
@@ -1430,9 +1463,23 @@ class MainWindow(QMainWindow):
             self.results_panel.set_stale(
                 f"⚠ Cannot analyse: {exc}. The results shown are the last valid ones."
             )
-            self.statusBar().showMessage(f"Cannot analyse: {exc}", 10000)
+            self._analysis_message = f"Cannot analyse: {exc}"
+            self.statusBar().showMessage(self._analysis_message)  # until the analysis succeeds again
+            field = getattr(exc, "field", None) if isinstance(exc, AnalysisError) else None
+            cause = getattr(exc, "cause", "") if isinstance(exc, AnalysisError) else ""
+            short = f"run '{exc.run}': {cause}" if cause else ""  # type: ignore[attr-defined]
+            self.settings_panel.set_analysis_problem(field, str(exc), short)
         else:
             self._error("The analysis failed", f"{type(exc).__name__}: {exc}", tb)
+
+    def _clear_analysis_problem(self) -> None:
+        """The settings can be analysed again (or there is nothing to analyse): the field's mark
+        and the status bar's message go."""
+        if self.settings_panel.analysis_problem is not None:
+            self.settings_panel.set_analysis_problem(None, None)
+        if self._analysis_message and self.statusBar().currentMessage() == self._analysis_message:
+            self.statusBar().clearMessage()
+        self._analysis_message = ""
 
     @Slot(bool)
     def _on_analysis_busy(self, busy: bool) -> None:
@@ -1679,11 +1726,14 @@ class MainWindow(QMainWindow):
         return True
 
     def _protocol_defaults(self) -> ProtocolInfo:
-        """The fields remembered from the last protocol; the trial's metadata where they are empty."""
+        """The names remembered from the last protocol, the trial's metadata where they are empty;
+        the number and the remarks are this trial's own (never another trial's)."""
         info = ProtocolInfo.from_dict(state.protocol_info())
         meta = self.project.meta
         return replace(
             info,
+            protocol_number=meta.protocol_number or "",
+            remarks=self._protocol_remarks,
             operator=info.operator or meta.operator or "",
             organisation=info.organisation or meta.organisation or "",
         )
@@ -1697,6 +1747,12 @@ class MainWindow(QMainWindow):
                 d[name] = ""
         state.save_protocol_info(d)
         state.save_protocol_page_size(page_size)
+        self._protocol_remarks = info.remarks
+        number = info.protocol_number.strip()
+        if number != meta.protocol_number:
+            before = copy.deepcopy(meta)
+            meta.protocol_number = number
+            self._push_meta(before, f"protocol number '{number}'" if number else "protocol number removed")
 
     def _ask_protocol(self, title: str, ok_text: str) -> tuple[TrialResult, ProtocolInfo, str, bool] | None:
         """The result to print (the one on screen, after any analysis in progress), the protocol's

@@ -511,6 +511,8 @@ class SettingsPanel(QWidget):
         self._unit = "deg"
         self._loading = False
         self.error: SettingsError | None = None
+        #: (field, reason, short reason) when the settings, though valid, leave a run without samples
+        self.analysis_problem: tuple[str | None, str, str] | None = None
         self.excluded_error: str | None = None
         self._excluded_run: str | None = None
         self.view_range_provider: Callable[[], tuple[float, float] | None] | None = None
@@ -710,8 +712,9 @@ class SettingsPanel(QWidget):
         self._update_unit_labels()
 
     # programmatic
-    def set_settings(self, settings: Settings, latitude: float | None) -> None:
-        """Show a Settings (a project was opened); emits nothing."""
+    def set_settings(self, settings: Settings, latitude: float | None, *, exact: bool = False) -> None:
+        """Show a Settings (a project was opened); emits nothing. exact: these very values are in
+        force (undo, redo, a preset), not what the fields' ten digits parse back to."""
         self._loading = True
         try:
             n = settings.norms
@@ -740,6 +743,8 @@ class SettingsPanel(QWidget):
         except SettingsError as e:
             self._last_valid = settings
             self._show_problem(e)
+        if exact:
+            self._last_valid = settings
 
     def settings(self) -> Settings | None:
         """The last valid settings (what the results on screen are computed with)."""
@@ -863,6 +868,33 @@ class SettingsPanel(QWidget):
             }.get(e.field, e.field)
             self.status.setText(f"✗ {label}: {e.problem}. The results shown are for the last valid settings.")
             self.status.setStyleSheet("color: #c62828; font-weight: bold;")
+        if e is None and self.analysis_problem is not None:
+            self._show_analysis_problem()
+
+    def set_analysis_problem(self, field: str | None, problem: str | None, short: str = "") -> None:
+        """Valid settings the data cannot be analysed with (a trim longer than a run): said at the
+        field (trim_start, excluded; the whole reason in its tooltip) and in the status line (the
+        short one) until the analysis succeeds again."""
+        self.analysis_problem = (field, problem, short or problem) if problem else None
+        self._show_problem(self.error)
+        if self.analysis_problem is None and self.excluded_error is None:
+            self._excluded_problem(None if self._excluded_run is not None else "")
+            if self._excluded_run is None:
+                self.excluded_status.setText("Select a run to edit its excluded intervals.")
+
+    def _show_analysis_problem(self) -> None:
+        assert self.analysis_problem is not None
+        field, problem, short = self.analysis_problem
+        target = self.field_widgets.get(field or "")
+        if target is not None:
+            _mark(target, problem, target.property("tip") or "")
+        labels = {"trim_start": "Stabilization trim", "excluded": "Excluded intervals"}
+        where = labels.get(field or "", "Data")
+        if field == "excluded" and self.excluded_error is None:
+            self.excluded_status.setText(f"✗ {short}; no result for these intervals.")
+            self.excluded_status.setStyleSheet("color: #c62828;")
+        self.status.setText(f"✗ {where}: {short}. No result for these settings.")
+        self.status.setStyleSheet("color: #c62828; font-weight: bold;")
 
     @Slot()
     def _units_changed(self) -> None:

@@ -1,6 +1,7 @@
-"""Where the window keeps its state between sessions: QSettings (layout, recent files, last norms,
-the protocol's fields), the autosave/recovery files (one per window), the crash log in the user's
-data directory, and the project file's lock and identity (who has it open, whether it changed).
+"""Where the window keeps its state between sessions: QSettings (layout, recent files, the
+protocol's names), the norm presets, the autosave/recovery files (one per window), the crash log in
+the user's data directory, and the project file's lock and identity (who has it open, whether it
+changed).
 
 Tests point every location to a temporary folder (``set_data_dir`` and ``QSettings.setPath``) so a
 test run never touches the real home.
@@ -80,28 +81,11 @@ def clear_recent_files() -> None:
     qsettings().setValue("recent_files", [])
 
 
-# --- last norms -----------------------------------------------------------------------------------
-
-
-def save_last_settings(settings_dict: dict[str, Any]) -> None:
-    qsettings().setValue("last_settings", json.dumps(settings_dict, allow_nan=False))
-
-
-def last_settings() -> dict[str, Any] | None:
-    raw = qsettings().value("last_settings", "")
-    if not raw:
-        return None
-    try:
-        d = json.loads(str(raw))
-    except ValueError:
-        return None
-    return d if isinstance(d, dict) else None
-
-
 # --- the protocol's fields ------------------------------------------------------------------------
 
-#: Fields of ``report.protocol.ProtocolInfo`` that are not remembered: a date of issue is the day's.
-PROTOCOL_NOT_REMEMBERED = ("date_of_issue",)
+#: Fields of ``report.protocol.ProtocolInfo`` that are not remembered: a date of issue is the day's,
+#: the number and the remarks are one trial's (the number is kept in its metadata).
+PROTOCOL_NOT_REMEMBERED = ("date_of_issue", "protocol_number", "remarks")
 
 
 def save_protocol_info(info_dict: dict[str, Any]) -> None:
