@@ -217,3 +217,17 @@ def test_screenshot_of_the_edit_menu(qtbot, demo):  # noqa: F811
     assert shot.save(str(Path(OUTPUT) / "edit_menu_undo.png"))
     assert any(a.text() == "Undo σ_max 0.1 → 0.13" for a in menu.actions())
     menu.close()
+
+
+def test_ctrl_z_in_a_field_without_typing_of_its_own_undoes_the_last_change(qtbot, demo):  # noqa: F811
+    w = demo
+    sp = w.settings_panel
+    type_into(qtbot, sp.sigma_max, "0.13")
+    wait_result(qtbot, w, lambda r: r.settings.norms.sigma_max == 0.13)
+    w.activateWindow()
+    sp.m.setFocus()  # nothing typed in M: Ctrl+Z there is Edit → Undo, not M's own (empty) undo
+    qtbot.keyClick(sp.m, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)
+    assert sp.sigma_max.text() == "0.1" and w.project.settings == demo_settings()
+    assert sp.m.text() == "0.7"
+    wait_result(qtbot, w, lambda r: r.settings == demo_settings())
+    assert not w.isWindowModified()

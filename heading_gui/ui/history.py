@@ -11,15 +11,42 @@ import copy
 from dataclasses import replace
 from typing import Any
 
-from PySide6.QtCore import Slot
-from PySide6.QtGui import QKeySequence, QUndoStack
-from PySide6.QtWidgets import QApplication
+from PySide6.QtCore import QEvent, QObject, Slot
+from PySide6.QtGui import QKeyEvent, QKeySequence, QUndoStack
+from PySide6.QtWidgets import QApplication, QComboBox, QLineEdit, QWidget
 
 from ..analysis import Settings
 from ..io.project import TrialMeta
 from . import state
 from .panels import RunRow
 from .undo import MetaCommand, RunsCommand, RunState, SettingsCommand, capture_runs, runs_differ
+
+UNDO_LIMIT = 500
+
+
+class UndoKeys(QObject):
+    """Ctrl+Z in a settings field that has nothing of its own to undo (the value came from the
+    trial, an undo or a preset) goes to Edit → Undo instead of being swallowed by the field; a
+    field with typing of its own undoes that first (and the window's command follows it)."""
+
+    def eventFilter(self, obj: QObject, event: QEvent) -> bool:
+        if event.type() != QEvent.Type.ShortcutOverride or not isinstance(obj, QLineEdit):
+            return False
+        assert isinstance(event, QKeyEvent)
+        if event.matches(QKeySequence.StandardKey.Undo) and not obj.isUndoAvailable():
+            return True  # not accepted: the window's shortcut fires
+        if event.matches(QKeySequence.StandardKey.Redo) and not obj.isRedoAvailable():
+            return True
+        return False
+
+
+def route_undo_keys(root: QWidget, owner: QObject) -> UndoKeys:
+    keys = UndoKeys(owner)
+    edits = list(root.findChildren(QLineEdit))
+    edits += [c.lineEdit() for c in root.findChildren(QComboBox) if c.isEditable() and c.lineEdit()]
+    for e in set(edits):
+        e.installEventFilter(keys)
+    return keys
 
 
 class HistoryMixin:
@@ -36,6 +63,8 @@ class HistoryMixin:
 
     def _init_history(self) -> None:
         self.undo_stack = QUndoStack(self)  # type: ignore[arg-type]
+        # A removed run's data stay with its command: a limit keeps a long session's memory bounded.
+        self.undo_stack.setUndoLimit(UNDO_LIMIT)
         self._untracked_dirty = False
         self._edit_session = 0
         self._applying = False  # an undo or redo is filling the fields: they push nothing
@@ -47,6 +76,7 @@ class HistoryMixin:
 
     def _history_actions(self) -> tuple[Any, Any]:
         """Edit → Undo / Redo: their text names the change ("Undo σ_max 0.1 → 0.13")."""
+        self._undo_keys = route_undo_keys(self.settings_panel, self)  # type: ignore[attr-defined,arg-type]
         undo = self.undo_stack.createUndoAction(self, "Undo")  # type: ignore[arg-type]
         undo.setShortcut(QKeySequence(QKeySequence.StandardKey.Undo))
         redo = self.undo_stack.createRedoAction(self, "Redo")  # type: ignore[arg-type]
