@@ -26,6 +26,7 @@ from test_ui_window import (  # the window's own test helpers (patched dialogs, 
 from heading_gui.analysis import Norms, Settings, analyze_trial
 from heading_gui.io import presets as io_presets
 from heading_gui.io.loader import load_run
+from heading_gui.io.project import load_project
 from heading_gui.report.protocol import ProtocolInfo
 from heading_gui.ui import dialogs, presets_ui, state
 
@@ -131,6 +132,10 @@ def test_the_protocol_number_belongs_to_the_trial(qtbot, demo, tmp_path, calls, 
     saved = tmp_path / "with number.hgtrial"
     assert w.save_as(saved)
     assert json.loads(saved.read_text(encoding="utf-8"))["meta"]["protocol_number"] == "T-1"
+    from heading_gui.report.protocol import _resolve_text
+
+    # A protocol written without a number (the command line's report) prints the trial's.
+    assert _resolve_text(load_project(saved), ProtocolInfo()).protocol_number == "T-1"
 
     w.act_new.trigger()
     add_run(qtbot, w, write_run_csv(tmp_path / "next.csv", n=TEN_MINUTES), 1)

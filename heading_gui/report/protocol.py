@@ -144,7 +144,8 @@ def _resolve_text(project: Any, info: ProtocolInfo | None) -> Any:
     info = info or ProtocolInfo()
     meta = getattr(project, "meta", None)
     return ProtocolText(
-        protocol_number=info.protocol_number.strip(),
+        # The trial's own number (its metadata) when none is given: the command line's report too.
+        protocol_number=info.protocol_number.strip() or (getattr(meta, "protocol_number", "") or ""),
         operator=info.operator.strip() or (getattr(meta, "operator", "") or ""),
         organisation=info.organisation.strip() or (getattr(meta, "organisation", "") or ""),
         remarks=info.remarks.strip(),

@@ -24,6 +24,7 @@ from PySide6.QtWidgets import (
 )
 
 from ..analysis import Settings, SettingsError
+from ..analysis.units import SYMBOL
 from ..io import presets as io_presets
 from ..io.presets import NormPreset, PresetError
 from . import dialogs, state
@@ -119,7 +120,8 @@ def describe_preset(p: NormPreset) -> str:
     sec = " (X·sec φ)" if v["secant_norms"] else ""
     return (
         f"σ_max {v['sigma_max']:.10g}{sec}, σ_ref,max {v['sigma_ref_max']:.10g}, known σ_ref {ref} "
-        f"[{v['units']}]; M {v['m']:.10g}, P {v['p']:.10g}; TS {v['ts_model']}, RS {v['rs_model']}; "
+        f"[{SYMBOL.get(v['units'], v['units'])}]; M {v['m']:.10g}, P {v['p']:.10g}; "
+        f"TS {v['ts_model']}, RS {v['rs_model']}; "
         f"variant {v['variant']}; decision rule {v['decision_rule']}"
     )
 
