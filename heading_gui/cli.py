@@ -488,8 +488,22 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     return (CliError, HeadingImportError, AnalysisError, SettingsError, ReportError)
 
 
+def _utf8_streams() -> None:
+    # A Windows console or pipe defaults to a code page without σ, ° or the thin space we print:
+    # a UnicodeEncodeError halfway through a verdict is worse than a UTF-8 byte stream.
+    for stream in (sys.stdout, sys.stderr):
+        encoding = getattr(stream, "encoding", None) or "ascii"
+        try:
+            "σ°±\u202f—".encode(encoding)
+        except (UnicodeEncodeError, LookupError):
+            reconfigure = getattr(stream, "reconfigure", None)
+            if reconfigure is not None:
+                reconfigure(encoding="utf-8", errors="replace")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    _utf8_streams()
     parsers = build_parser()
     if argv and argv[0] in SUBCOMMANDS:
         name, rest = argv[0], argv[1:]

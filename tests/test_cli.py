@@ -1,6 +1,7 @@
 """The command line: exactly the specified JSON, readable tables, exit status 2 on bad input."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -222,6 +223,20 @@ def test_subprocess_entry_point_and_no_traceback(tmp_path):
         [sys.executable, "-m", "heading_gui", "--version"], capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 0 and proc.stdout.strip() == f"heading-gui {__version__}"
+
+
+def test_output_on_a_stream_without_sigma_is_utf8_not_a_traceback(demo):
+    # What a Windows code page does to a pipe: "σ" cannot be encoded. The verdict must still print.
+    env = {**os.environ, "PYTHONIOENCODING": "ascii"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "heading_gui", "analyze", str(demo / "demo.hgtrial")],
+        capture_output=True,
+        env=env,
+        timeout=300,
+    )
+    out = proc.stdout.decode("utf-8")
+    assert proc.returncode == 0, proc.stderr.decode("utf-8", "replace")
+    assert "σ" in out and "Traceback" not in proc.stderr.decode("utf-8", "replace")
 
 
 def test_demo_data_writes_a_trial(tmp_path, capsys):
