@@ -303,7 +303,7 @@ def _width(text: str) -> int:
 
 def format_table(result: Any) -> str:
     from .analysis.method import fmt
-    from .analysis.table import KEYS, TEXTS, table_cells
+    from .analysis.table import TEXTS, frame_keys, table_cells
     from .analysis.units import with_unit
 
     def wu(text: str) -> str:
@@ -320,13 +320,14 @@ def format_table(result: Any) -> str:
     ]
     # The table: the frame's cells, formatted as the window shows them (text left, numbers right).
     frame = result.to_frame()
+    keys = frame_keys(frame)  # the paper's columns, then the decision risk's (when computed)
     rows = [list(frame.columns), *table_cells(frame)]
-    widths = [max(_width(row[i]) for row in rows) for i in range(len(KEYS))]
+    widths = [max(_width(row[i]) for row in rows) for i in range(len(keys))]
     for row in rows:
         cells = []
         for i, c in enumerate(row):
             pad = " " * (widths[i] - _width(c))
-            cells.append(c + pad if KEYS[i] in TEXTS else pad + c)
+            cells.append(c + pad if keys[i] in TEXTS else pad + c)
         out.append("  ".join(cells).rstrip())
     w = result.worst
     out += [

@@ -46,7 +46,7 @@ def hand_run() -> tuple[Run, Settings]:
 
 def test_frame_of_a_hand_made_run():
     run, s = hand_run()
-    frame = analyze_trial([run], s).to_frame()
+    frame = analyze_trial([run], s.with_changes(risk=False)).to_frame()  # the paper's columns only
     assert list(frame.columns) == [
         "Run",
         "n",
@@ -100,7 +100,18 @@ def test_frame_values_are_the_result_fields(demo_result):
     assert len(frame) == len(res.runs) + 1
     for (_, row), r in zip(frame.iterrows(), res.runs, strict=False):
         c5, c6, cl = r.criterion5, r.criterion6, r.confidence_limits
-        assert list(row) == [
+        rk = r.risk
+        risk_cells = [
+            rk.nu_eff,
+            rk.p_above_good_limit,
+            rk.p_below_bad_limit,
+            rk.verdict_risk,
+            rk.sigma_ts_upper,
+        ]
+        assert list(row)[15:] == pytest.approx(
+            [math.nan if v is None else v for v in risk_cells], rel=0, abs=0, nan_ok=True
+        )
+        assert list(row)[:15] == [
             r.name,
             r.n,
             r.mean,
@@ -121,7 +132,57 @@ def test_frame_values_are_the_result_fields(demo_result):
     wc = res.worst
     assert (w["D̃x [°²]"], w["σ̂_TS [°]"], w["Verdict"]) == (wc.variance, wc.sigma_ts, wc.verdict.value)
     assert (w["low (7) [°]"], w["up (7) [°]"]) == (wc.low, wc.up)
+    # The worst-case row's risk is the run's that carries the trial's verdict (WorstCase.risk_run).
+    assert w["ν_eff"] == wc.risk.nu_eff == res.run(wc.risk_run).risk.nu_eff
+    assert w["verdict risk"] == wc.risk.verdict_risk and frame.attrs["risk_run"] == wc.risk_run
     assert str(frame["n"].dtype) == "Int64"  # counts stay integers, with a missing worst-case cell
+
+
+def test_risk_columns_are_the_chi2_formulas_with_the_reported_nu():
+    """Issue 11: the risk columns follow the paper's, and their values are the χ² formulas (scipy's
+    chi2, not the analysis' kernels) with the ν_eff the result reports."""
+    run, s = hand_run()
+    res = analyze_trial([run], s)
+    frame = res.to_frame(units="arcmin")
+    assert list(frame.columns)[15:] == [
+        "ν_eff",
+        "P(D_x > G)",
+        "P(D_x ≤ T)",
+        "verdict risk",
+        "σ_TS upper bound [′]",
+    ]
+    assert frame.attrs["columns"] == [*tbl.KEYS, *tbl.RISK_KEYS]
+    row = frame.iloc[0]
+    nu = res.runs[0].risk.nu_eff
+    assert row["ν_eff"] == nu and 0 < nu <= 7
+    d = 3.84 / 7  # D̃x by hand (deg²), as above
+    good, bad = 0.3**2 + 0.5**2 * 0.4**2, 0.3**2 + 0.4**2
+    assert row["P(D_x > G)"] == pytest.approx(stats.chi2.cdf(nu * d / good, nu), rel=1e-9)
+    assert row["P(D_x ≤ T)"] == pytest.approx(stats.chi2.sf(nu * d / bad, nu), rel=1e-9)
+    assert row["verdict risk"] == row["P(D_x ≤ T)"]  # BAD: the producer's risk
+    upper = math.sqrt(max(nu * d / stats.chi2.ppf(1 - 0.99, nu) - 0.4**2, 0.0))
+    assert row["σ_TS upper bound [′]"] == pytest.approx(60 * upper, rel=1e-9)
+    assert frame.attrs["limit_good"] == pytest.approx(3600 * good, rel=1e-12)
+    assert frame.attrs["limit_bad"] == pytest.approx(3600 * bad, rel=1e-12)
+    cells = tbl.table_cells(frame)
+    assert cells[0][16:19] == [
+        tbl.format_cell("p_above_good_limit", row["P(D_x > G)"]),
+        tbl.format_cell("p_below_bad_limit", row["P(D_x ≤ T)"]),
+        tbl.format_cell("verdict_risk", row["verdict risk"]),
+    ]
+    assert cells[1][15] == cells[0][15]  # the worst case is this run
+    # the formats: percent for probabilities, grouped integers for a large ν
+    assert (
+        tbl.format_cell("verdict_risk", 0.0312) == "3.1 %"
+        and tbl.format_cell("verdict_risk", 1e-9) == "< 0.01 %"
+    )
+    assert (
+        tbl.format_cell("nu_eff", 26_998.4) == f"26{NNBSP}998" and tbl.format_cell("nu_eff", 8.2336) == "8.23"
+    )
+    assert tbl.format_cell("verdict_risk", math.nan) == ""  # UNDECIDED: no verdict to be wrong about
+    # Risk off: the paper's columns only, and the metadata says nothing of G and T.
+    off = analyze_trial([run], s.with_changes(risk=False)).to_frame()
+    assert list(off.columns) == tbl.headers("deg") and "limit_good" not in off.attrs
 
 
 def test_attrs_record_the_norms_settings_software_and_inputs(demo_result):

@@ -46,8 +46,20 @@ COLUMNS: tuple[tuple[str, str, int | None], ...] = (
     ("limit_up", "up (7)", 1),
 )
 KEYS: tuple[str, ...] = tuple(c[0] for c in COLUMNS)
+#: The decision risk of each verdict (issue 11), after the paper's columns so theirs keep their
+#: places; in the frame when the result carries the risk (settings.risk), absent otherwise. G is the
+#: GOOD limit σ_max² + M²σ_ref,max², T the BAD limit σ_max² + σ_ref,max² of criterion (5).
+RISK_COLUMNS: tuple[tuple[str, str, int | None], ...] = (
+    ("nu_eff", "ν_eff", None),
+    ("p_above_good_limit", "P(D_x > G)", None),
+    ("p_below_bad_limit", "P(D_x ≤ T)", None),
+    ("verdict_risk", "verdict risk", None),
+    ("sigma_ts_upper", "σ_TS upper bound", 1),
+)
+RISK_KEYS: tuple[str, ...] = tuple(c[0] for c in RISK_COLUMNS)
 COUNTS = frozenset({"n", "n_plus", "n_plus_plus"})
 TEXTS = frozenset({"run", "criterion5", "criterion6", "verdict"})
+PROBABILITIES = frozenset({"p_above_good_limit", "p_below_bad_limit", "verdict_risk"})
 WORST_ROW = "worst case"  # the "Run" cell of the last row
 
 SUFFIXES = (".csv", ".xlsx")
@@ -76,15 +88,43 @@ SETTING_NOTES = {
     "latitude": "trial latitude",
     "secant_norms": "σ_max given as X·sec(latitude)",
     "diagnostics": "assumption checks run",
+    "risk": "decision risk of each verdict reported (the risk columns)",
+    "decision_rule": "paper: the paper's criteria alone; risk-guarded: GOOD/BAD only with risk ≤ 1 − P",
 }
 _ANGLE_SETTINGS = {"norms.sigma_max", "norms.sigma_ref_max", "norms.sigma_ref"} | {
     f"effective_norms.{k}" for k in ("sigma_max", "sigma_ref_max", "sigma_ref")
 }
 
 
-def headers(units: str) -> list[str]:
+def columns(risk: bool = False) -> tuple[tuple[str, str, int | None], ...]:
+    """The table's columns: the paper's, then the decision risk's when `risk`."""
+    return COLUMNS + RISK_COLUMNS if risk else COLUMNS
+
+
+def frame_keys(frame: pd.DataFrame) -> tuple[str, ...]:
+    """The column keys of a results frame (KEYS, plus RISK_KEYS when it has the risk columns)."""
+    keys = tuple(frame.attrs.get("columns") or KEYS)
+    if len(frame.columns) != len(keys):
+        raise ValueError(f"not a results table: {len(frame.columns)} columns, expected {len(keys)}")
+    return keys
+
+
+def headers(units: str, risk: bool = False) -> list[str]:
     """The column names: 'x̄ [°]', 'D̃x [°²]', 'low (7) [mrad]' ..."""
-    return [f"{head} [{unit_label(units, power)}]" if power else head for _, head, power in COLUMNS]
+    return [f"{head} [{unit_label(units, power)}]" if power else head for _, head, power in columns(risk)]
+
+
+def _risk_cells(risk: Any, k: float) -> dict[str, Any]:
+    """The risk columns of one row, from its RiskResult (None: the cells stay empty)."""
+    if risk is None:
+        return {}
+    return {
+        "nu_eff": risk.nu_eff,
+        "p_above_good_limit": risk.p_above_good_limit,
+        "p_below_bad_limit": risk.p_below_bad_limit,
+        "verdict_risk": risk.verdict_risk,  # None for UNDECIDED: no verdict to be wrong about
+        "sigma_ts_upper": risk.sigma_ts_upper * k,
+    }
 
 
 def _inputs(result: TrialResult) -> list[dict[str, Any]]:
@@ -105,10 +145,13 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
     s = result.settings
     unit = check_unit(units or s.units)
     k = PER_DEGREE[unit] / PER_DEGREE[s.units]  # exactly 1.0 in the result's own unit
-    cols: dict[str, list[Any]] = {key: [] for key in KEYS}
+    with_risk = any(r.risk is not None for r in result.runs)
+    spec = columns(with_risk)
+    keys = tuple(c[0] for c in spec)
+    cols: dict[str, list[Any]] = {key: [] for key in keys}
 
     def add(**cells: Any) -> None:
-        for key in KEYS:
+        for key in keys:
             cols[key].append(cells.get(key))
 
     for r in result.runs:
@@ -129,6 +172,7 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
             verdict=r.verdict.value,
             limit_low=cl.low * k,
             limit_up=cl.up * k,
+            **_risk_cells(r.risk, k),
         )
     w = result.worst
     add(
@@ -138,9 +182,10 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
         verdict=w.verdict.value,
         limit_low=w.low * k,
         limit_up=w.up * k,
+        **_risk_cells(w.risk, k),  # the run that carries the trial's verdict (WorstCase.risk_run)
     )
     data = {}
-    for (key, _, _), head in zip(COLUMNS, headers(unit), strict=True):
+    for (key, _, _), head in zip(spec, headers(unit, with_risk), strict=True):
         if key in COUNTS:
             data[head] = pd.array(cols[key], dtype="Int64")
         elif key in TEXTS:
@@ -153,7 +198,7 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
     frame.attrs.update(
         {
             "units": unit,
-            "columns": list(KEYS),
+            "columns": list(keys),
             "norms": {
                 "sigma_max": e.sigma_max * k,
                 "sigma_ref_max": e.sigma_ref_max * k,
@@ -171,6 +216,10 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
             "inputs": _inputs(result),
         }
     )
+    if with_risk:
+        frame.attrs["risk_run"] = result.worst.risk_run  # whose risk the worst-case row shows
+        frame.attrs["limit_good"] = next(r.risk.limit_good for r in result.runs if r.risk) * k * k
+        frame.attrs["limit_bad"] = next(r.risk.limit_bad for r in result.runs if r.risk) * k * k
     return frame
 
 
@@ -199,15 +248,21 @@ def format_cell(key: str, value: Any) -> str:
         return Verdict(value).badge
     if key in TEXTS:
         return str(value)
+    if key in PROBABILITIES:
+        from .risk import percent
+
+        return percent(float(value))
+    if key == "nu_eff":
+        v = float(value)
+        return group_digits(round(v)) if abs(v) >= 1000 else format_number(v, 3)
     return format_number(float(value))
 
 
 def table_cells(frame: pd.DataFrame) -> list[list[str]]:
     """Every row of the frame, formatted by format_cell."""
-    if len(frame.columns) != len(KEYS):
-        raise ValueError(f"not a results table: {len(frame.columns)} columns, expected {len(KEYS)}")
+    keys = frame_keys(frame)
     return [
-        [format_cell(key, v) for key, v in zip(KEYS, row, strict=True)]
+        [format_cell(key, v) for key, v in zip(keys, row, strict=True)]
         for row in frame.itertuples(index=False, name=None)
     ]
 
@@ -256,6 +311,23 @@ def metadata_rows(frame: pd.DataFrame) -> list[tuple[str, Any, str, str]]:
         ("pooled_mean", a["pooled_mean"], t_sym, "mean of the differences over all runs"),
         ("verdict", a["verdict"], "", "the trial's verdict (the worst run's)"),
     ]
+    if "limit_good" in a:
+        t_sq = unit_label(a["units"], 2)
+        rows += [
+            (
+                "table.limit_good",
+                a["limit_good"],
+                t_sq,
+                "G = σ_max² + M²σ_ref,max², GOOD limit of (5), in P(D_x > G)",
+            ),
+            (
+                "table.limit_bad",
+                a["limit_bad"],
+                t_sq,
+                "T = σ_max² + σ_ref,max², BAD limit of (5), in P(D_x ≤ T)",
+            ),
+            ("table.risk_run", a.get("risk_run"), "", "the run whose risk the worst-case row shows"),
+        ]
     for f in a.get("inputs", []):
         rows.append(("input.sha256", f.get("sha256"), "", f"{f.get('run')}: {f.get('path')}"))
     return rows
