@@ -650,6 +650,21 @@ def _num_u(v: float) -> str:
     return f"{v:.4g}"
 
 
+def verdict_sentence(risk: RiskResult | None, decision_rule: str = "paper", run: str | None = None) -> str:
+    """The words under a verdict (the window's big verdict, the protocol): the verdict's risk, as
+    RiskResult.sentence says it, and the decision rule used (ISO/IEC 17025 7.8.6 asks for it to be
+    stated). `run` names whose risk it is (the worst case's WorstCase.risk_run); without a risk
+    (switched off) the sentence says so."""
+    from .settings import DECISION_RULES
+
+    rule = f"Decision rule: {decision_rule}"
+    if decision_rule in DECISION_RULES:
+        rule += f" ({DECISION_RULES[decision_rule]})"
+    if risk is None:
+        return f"Decision risk not computed (switched off in the settings). {rule}."
+    return f"{run + ': ' if run else ''}{risk.sentence} {rule}."
+
+
 # --- trial planner (item 4) -------------------------------------------------------------------------
 
 

@@ -1003,6 +1003,11 @@ class ResultsPanel(QWidget):
         rf = QFont(self.reason_label.font())
         rf.setPointSizeF(max(rf.pointSizeF(), 9) * 1.1)
         self.reason_label.setFont(rf)
+        # The verdict's risk and the decision rule (issue 11), from analysis.risk.verdict_sentence.
+        self.risk_label = QLabel("")
+        self.risk_label.setWordWrap(True)
+        self.risk_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.risk_label.setVisible(False)
         self.stale_label = QLabel("")
         self.stale_label.setWordWrap(True)
         self.stale_label.setStyleSheet(
@@ -1052,6 +1057,7 @@ class ResultsPanel(QWidget):
         head.addWidget(self.verdict_label)
         text = QVBoxLayout()
         text.addWidget(self.reason_label, 1)
+        text.addWidget(self.risk_label)
         text.addWidget(self.stale_label)
         head.addLayout(text, 1)
         # Two by two: a fourth button in the column would make the head taller than the verdict box.
@@ -1097,15 +1103,24 @@ class ResultsPanel(QWidget):
         "Verdict of the run: GOOD if both are GOOD, BAD if either is BAD",
         "Lower confidence limit (7) of the TS total error",
         "Upper confidence limit (7) of the TS total error",
+        # the decision risk's columns (analysis.table.RISK_COLUMNS), when the risk is on
+        "Effective degrees of freedom of D̃x (Bartlett, from the autocorrelation of the differences)",
+        "Probability that the true D_x exceeds the GOOD limit G = σ_max² + M²σ_ref,max² "
+        "(the risk of a GOOD verdict)",
+        "Probability that the true D_x is within the BAD limit T = σ_max² + σ_ref,max² "
+        "(the risk of a BAD verdict)",
+        "The verdict's risk: P(D_x > G) for GOOD (consumer's risk), P(D_x ≤ T) for BAD (producer's); "
+        "none for UNDECIDED",
+        "One-sided upper confidence bound of σ_TS at P",
     )
 
     VERDICT_KEYS = ("criterion5", "criterion6", "verdict")
 
-    def _set_headers(self, unit: str) -> None:
-        heads = self.headers(unit)
+    def _set_headers(self, unit: str, heads: list[str] | None = None) -> None:
+        heads = heads if heads is not None else self.headers(unit)
         self.table.setColumnCount(len(heads))
         self.table.setHorizontalHeaderLabels(heads)
-        for i, tip in enumerate(self.TOOLTIPS):
+        for i, tip in enumerate(self.TOOLTIPS[: len(heads)]):
             self.table.horizontalHeaderItem(i).setToolTip(tip)
 
     def set_result(self, result: TrialResult | None) -> None:
@@ -1120,6 +1135,7 @@ class ResultsPanel(QWidget):
                 "No result yet: add runs (drop files onto the window) to see the verdicts."
             )
             self.diagnostics.setHtml("")
+            self.risk_label.setVisible(False)
             self.frame = None
             for b in (self.copy_button, self.csv_button, self.xlsx_button):
                 b.setEnabled(False)
@@ -1129,7 +1145,7 @@ class ResultsPanel(QWidget):
         for b in (self.copy_button, self.csv_button, self.xlsx_button):
             b.setEnabled(True)
         self.frame = frame = result.to_frame()
-        self._set_headers(result.settings.units)
+        self._set_headers(result.settings.units, [str(c) for c in frame.columns])
         rows = table_cells(frame)
         # The verdict columns' values ("good", ...; missing in the worst row) choose the tints.
         verdict_cols = {j: frame.iloc[:, j].tolist() for j, k in enumerate(KEYS) if k in self.VERDICT_KEYS}
@@ -1164,6 +1180,7 @@ class ResultsPanel(QWidget):
             f"Overall verdict of the trial: the worst run ({', '.join(w.verdict_runs)})"
         )
         self.reason_label.setText(w.reason)
+        self._set_risk_text(result)
         self.diagnostics.setHtml(self.diagnostics_html(result, self._diagnostics_first))
         self._fit_table()
 
@@ -1183,9 +1200,18 @@ class ResultsPanel(QWidget):
             table_h = min(h, max(total - 60, total // 2))
             self.split.setSizes([table_h, max(total - table_h, 60)])
 
+    def _set_risk_text(self, result: TrialResult) -> None:
+        from ..analysis.risk import verdict_sentence
+
+        w, s = result.worst, result.settings
+        self.risk_label.setText(verdict_sentence(w.risk, s.decision_rule, w.risk_run))
+        self.risk_label.setVisible(True)
+
     @staticmethod
     def _worst_tip(result: TrialResult, col: int) -> str:
         w = result.worst
+        if col >= 15:
+            return f"decision risk of run {w.risk_run}: the run with the trial's verdict and the largest D̃x"
         return {
             3: f"largest D̃x: run {w.variance_run}",
             4: f"largest σ̂_TS: run {w.sigma_ts_run}",
