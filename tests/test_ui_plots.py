@@ -476,6 +476,7 @@ def test_panel_tabs_lazy_refresh_and_forwarding(shown, trial, settings, qtbot):
         "Headings",
         "Q-Q",
         "Overview",
+        "Decision risk",
     ]
     r = trial.runs[2]
     p.set_result(r, settings)

@@ -57,12 +57,25 @@ API (all widgets are QWidget subclasses; ``plot_widget`` is their ``pg.PlotWidge
     ``center_points``, ``sigma_max_line``, ``k_sigma_upper``/``k_sigma_lower`` (± K_TS·σ_max),
     ``legend`` (in its own layout column right of the view). With more than 8 runs the verdict
     labels turn vertical.
+``OCPlot``
+    The operating characteristic (issue 11): ``set_curves(ratios, criterion5, combined=None, *, nu,
+    marks, title, text)`` draws ``c5_curves`` (solid, closed form) and ``mc_curves`` (dashed with
+    markers, Monte Carlo) per Verdict; ``curve_data`` holds what is drawn ({"criterion5"|"combined":
+    {Verdict: (x, y)}}), ``marks`` the labelled vertical lines, ``norm_line`` σ_TS = σ_max,
+    ``legend`` (own column right of the view; the replica count in its text), ``readout`` the
+    sentence above.
+``DecisionRiskPlot(OCPlot)``
+    The "Decision risk" tab: ``set_result(run_result, settings)``, ``set_trial(trial)``; radio
+    buttons ``show_run`` / ``show_worst`` (the worst case is ``trial.worst.risk_run``); ``shown``
+    (the RunResult drawn), ``estimate_line`` (σ̂_TS/σ_max), ``upper_line`` (sigma_ts_upper/σ_max),
+    ``message`` (the plain text shown instead of the plot when the risk is off).
 ``PlotPanel(QTabWidget)``
-    Tabs "Differences", "Histogram", "Headings", "Q-Q", "Overview"; attributes ``differences``,
-    ``histogram``, ``headings``, ``qq``, ``overview``. ``set_result(run_result | None, settings)``
-    (the Differences tab and the current tab update at once; other hidden tabs when first shown —
-    ``refresh_all()`` forces them), ``set_trial(trial | None)``, ``set_time_mode(mode)``,
-    ``current_plot()``, ``save_png(path, width=None)`` (the current tab's plot).
+    Tabs "Differences", "Histogram", "Headings", "Q-Q", "Overview", "Decision risk"; attributes
+    ``differences``, ``histogram``, ``headings``, ``qq``, ``overview``, ``risk``.
+    ``set_result(run_result | None, settings)`` (the Differences, Decision risk and current tabs
+    update at once; other hidden tabs when first shown — ``refresh_all()`` forces them),
+    ``set_trial(trial | None)``, ``set_time_mode(mode)``, ``current_plot()``,
+    ``save_png(path, width=None)`` (the current tab's plot).
     Signal ``trim_region_changed(float)`` (forwarded from the Differences tab). Switching between
     the Differences and Headings tabs carries the visible time interval over.
 
@@ -72,6 +85,7 @@ loaded) still draws its band lines and says "samples not loaded".
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import weakref
@@ -112,9 +126,11 @@ from .plots_common import (
 __all__ = [
     "MAX_HIGHLIGHT_POINTS",
     "MAX_QQ_POINTS",
+    "DecisionRiskPlot",
     "DifferencePlot",
     "HeadingsPlot",
     "HistogramPlot",
+    "OCPlot",
     "OverviewPlot",
     "PlotPanel",
     "QQPlot",
@@ -1242,16 +1258,345 @@ class OverviewPlot(_PlotBase):
 
 
 # --------------------------------------------------------------------------------------------
+# Decision risk (issue 11): the operating characteristic
+# --------------------------------------------------------------------------------------------
+
+_OC_VERDICTS = (Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD)
+_OC_FIELDS = {Verdict.GOOD: "p_good", Verdict.UNDECIDED: "p_undecided", Verdict.BAD: "p_bad"}
+#: The closed form is drawn on a finer grid than the result's 31 points (computed by
+#: analysis.risk.oc_criterion5, the same function): with many degrees of freedom the curves are
+#: steps, which straight lines between 0.05-wide points would turn into slopes.
+FINE_RATIOS: tuple[float, ...] = tuple(round(0.5 + 0.005 * i, 10) for i in range(301))
+
+
+@dataclasses.dataclass(frozen=True)
+class OCMark:
+    """A vertical line on the operating characteristic: at `value` (a ratio σ_TS/σ_max), a short
+    `label` beside the line and a longer `legend` entry."""
+
+    value: float
+    label: str
+    legend: str
+    color: str = "#000000"
+    style: str = "solid"
+    height: float = 0.9  # of the label, as a fraction of the view's height
+
+
+class OCPlot(_PlotBase):
+    """The operating characteristic: P(GOOD), P(UNDECIDED), P(BAD) against the true σ_TS / σ_max.
+
+    Colour (and marker) is the verdict, the line style the method: solid for criterion (5) alone in
+    closed form, dashed with markers for criteria (5)+(6) by Monte Carlo. Every number drawn is a
+    risk.OCCurves / CombinedOC field; vertical (or horizontal) marks label points of interest. The
+    legend has its own column right of the view, so it never covers a curve.
+    """
+
+    X_RANGE = (0.45, 2.05)  # the OC grid 0.5 .. 2.0 and a margin
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent, with_readout=True)
+        self.readout.setWordWrap(True)
+        pi = self.plot_item
+        pi.setMouseEnabled(x=True, y=False)
+        self.c5_curves: dict[Verdict, pg.PlotDataItem] = {}
+        self.mc_curves: dict[Verdict, pg.PlotDataItem] = {}
+        for v in _OC_VERDICTS:
+            c5 = pg.PlotDataItem(pen=pen(VERDICT_COLORS[v], 2.5))
+            mc = pg.PlotDataItem(
+                pen=pen(VERDICT_COLORS[v], 1.5, "dash"),
+                symbol=VERDICT_SYMBOLS[v],
+                symbolSize=6,
+                symbolPen=pen(VERDICT_COLORS[v], 1),
+                symbolBrush=brush("#ffffff"),
+            )
+            pi.addItem(c5)
+            pi.addItem(mc)
+            self.c5_curves[v], self.mc_curves[v] = c5, mc
+        self.norm_line = pg.InfiniteLine(
+            pos=1.0,
+            angle=90,
+            pen=pen("#999999", 1),
+            label="σ_TS = σ_max",
+            labelOpts=_vline_label_opts("#555555", 0.04),
+        )
+        pi.addItem(self.norm_line, ignoreBounds=True)
+        self.marks: list[pg.InfiniteLine] = []
+        legend = pg.LegendItem(offset=None, brush=pg.mkBrush(255, 255, 255, 0), pen=pg.mkPen(None))
+        pi.layout.addItem(legend, 2, 3)
+        pi.layout.setColumnStretchFactor(3, 0)
+        pi.layout.setAlignment(legend, QtCore.Qt.AlignmentFlag.AlignTop)
+        legend.setSizePolicy(QtWidgets.QSizePolicy.Policy.Fixed, QtWidgets.QSizePolicy.Policy.Fixed)
+        self.legend = legend
+        pi.setLabel("bottom", "true σ_TS / σ_max")
+        pi.setLabel("left", "probability of the verdict")
+        pi.getAxis("left").setTicks([[(v / 10, f"{v / 10:g}") for v in range(0, 11, 2)]])
+        self.curve_data: dict[str, dict[Verdict, tuple[np.ndarray, np.ndarray]]] = {}
+        self.show_empty("No run selected")
+
+    # What the plot shows, by method and verdict (x, y) (for tests and a reader of the picture).
+    def _store(self) -> None:
+        self.curve_data = {
+            kind: {v: c.getData() for v, c in curves.items() if c.getData()[0] is not None}
+            for kind, curves in (("criterion5", self.c5_curves), ("combined", self.mc_curves))
+        }
+
+    def show_empty(self, text: str) -> None:
+        """No curves, no marks, no legend: only `text` as the title."""
+        for c in (*self.c5_curves.values(), *self.mc_curves.values()):
+            c.clear()
+        self._set_marks([])
+        self.norm_line.setVisible(False)
+        self.legend.clear()
+        self.readout.setText(" ")
+        self._clear_title(text)
+        self._store()
+
+    def _set_marks(self, marks: list[OCMark]) -> None:
+        """One labelled vertical line per mark; the marks of the last call are removed."""
+        for ln in self.marks:
+            self.plot_item.removeItem(ln)
+        self.marks = []
+        for m in marks:
+            ln = pg.InfiniteLine(
+                pos=m.value,
+                angle=90,
+                pen=pen(m.color, 2, m.style),
+                label=m.label,
+                labelOpts=_vline_label_opts(m.color, m.height),
+            )
+            ln.setZValue(10)
+            self.plot_item.addItem(ln, ignoreBounds=True)
+            self.marks.append(ln)
+
+    def set_curves(
+        self,
+        ratios: tuple[float, ...],
+        criterion5: Any,
+        combined: Any = None,
+        *,
+        criterion5_ratios: tuple[float, ...] | None = None,
+        nu: float | None = None,
+        marks: list[OCMark] | None = None,
+        title: str = "",
+        text: str = "",
+    ) -> None:
+        """Draw criterion5 (risk.OCCurves, at criterion5_ratios if given, else at ratios) and, if
+        given, combined (risk.CombinedOC, at ratios)."""
+        x = np.asarray(ratios, dtype=float)
+        x5 = np.asarray(criterion5_ratios if criterion5_ratios is not None else ratios, dtype=float)
+        self.legend.clear()
+        for v in _OC_VERDICTS:
+            self.c5_curves[v].setData(x5, np.asarray(getattr(criterion5, _OC_FIELDS[v]), dtype=float))
+            if combined is not None:
+                self.mc_curves[v].setData(x, np.asarray(getattr(combined, _OC_FIELDS[v]), dtype=float))
+            else:
+                self.mc_curves[v].clear()
+            self.legend.addItem(
+                pg.ScatterPlotItem(
+                    symbol=VERDICT_SYMBOLS[v], size=10, brush=brush(VERDICT_COLORS[v]), pen=pen("#000")
+                ),
+                f"P({v.label})",
+            )
+        nu_text = f", ν = {_nu_text(nu)}" if nu is not None else ""
+        self.legend.addItem(
+            _legend_proxy_line(pen("#000000", 2.5)), f"criterion (5), closed form (χ²{nu_text})"
+        )
+        if combined is not None:
+            proxy = pg.PlotDataItem(
+                pen=pen("#000000", 1.5, "dash"), symbol="o", symbolSize=6, symbolBrush=brush("#ffffff")
+            )
+            self.legend.addItem(
+                proxy, f"criteria (5)+(6), Monte Carlo ({fmt_count(combined.replicas)} replicas)"
+            )
+        marks = list(marks or [])
+        self._set_marks(marks)
+        for m in marks:
+            self.legend.addItem(_legend_proxy_line(pen(m.color, 2, m.style)), m.legend)
+        self.norm_line.setVisible(True)
+        # Its natural size, at the top of its column: the layout would spread its rows over the
+        # view's height, and squeeze its width (cutting the text) in a narrow plot.
+        self.legend.setMaximumHeight(16_777_215)
+        self.legend.setMinimumWidth(0)
+        self.legend.updateSize()
+        box = self.legend.boundingRect()
+        self.legend.setMaximumHeight(box.height())
+        self.legend.setMinimumWidth(box.width())
+        # Lay out now rather than in a later event: a picture taken at once (Save plot PNG, a
+        # test) would otherwise show the new legend at the layout's corner, over the curves.
+        self.plot_item.layout.activate()
+        self.plot_item.setTitle(title, size="10pt")
+        self.readout.setText(text or " ")
+        self._place(marks)
+        self._store()
+
+    def _place(self, marks: list[OCMark]) -> None:
+        """The view: the OC grid, widened to show the marks (up to 4·σ_max); each mark's label on
+        the side of its line that faces the middle of the view, so it is never cut off."""
+        shown = [min(m.value, 4.0) * 1.06 for m in marks if math.isfinite(m.value)]
+        hi = max([self.X_RANGE[1], *shown])
+        self.plot_item.setRange(xRange=(self.X_RANGE[0], hi), yRange=(-0.02, 1.04), padding=0.0)
+        mid = 0.5 * (self.X_RANGE[0] + hi)
+        for ln, m in zip(self.marks, marks, strict=True):
+            anchor = (0.0, 0.5) if m.value < mid else (1.0, 0.5)
+            ln.label.anchors = [anchor, anchor]
+            ln.label.updatePosition()
+
+
+def _nu_text(nu: float) -> str:
+    return fmt_count(round(nu)) if nu >= 1000 else f"{nu:.3g}"
+
+
+class DecisionRiskPlot(OCPlot):
+    """The "Decision risk" tab: the operating characteristic of the selected run or of the worst
+    case (RiskResult.oc), with the run's own estimate σ̂_TS/σ_max and its upper confidence bound
+    sigma_ts_upper/σ_max marked, and the risk sentence above. Says so when the risk is off."""
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        self._trial: TrialResult | None = None
+        self.chooser = QtWidgets.QWidget()
+        row = QtWidgets.QHBoxLayout(self.chooser)
+        row.setContentsMargins(4, 0, 4, 0)
+        row.addWidget(QtWidgets.QLabel("Show:"))
+        self.show_run = QtWidgets.QRadioButton("selected run")
+        self.show_worst = QtWidgets.QRadioButton("worst case")
+        self.show_run.setChecked(True)
+        group = QtWidgets.QButtonGroup(self)
+        for b in (self.show_run, self.show_worst):
+            group.addButton(b)
+            row.addWidget(b)
+            b.toggled.connect(self._redraw)
+        row.addStretch(1)
+        lay = self.layout()
+        assert isinstance(lay, QtWidgets.QVBoxLayout)
+        lay.insertWidget(0, self.chooser)
+        self.message = QtWidgets.QLabel("")
+        self.message.setWordWrap(True)
+        self.message.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
+        self.message.setStyleSheet("color: #444; font-size: 12pt; padding: 24px;")
+        self.message.setVisible(False)
+        lay.addWidget(self.message, 1)
+        self.shown: RunResult | None = None  # whose curves are drawn
+        self.shown_risk: Any = None
+
+    @property
+    def estimate_line(self) -> pg.InfiniteLine | None:
+        return self.marks[0] if self.marks else None
+
+    @property
+    def upper_line(self) -> pg.InfiniteLine | None:
+        return self.marks[1] if len(self.marks) > 1 else None
+
+    def set_result(self, run_result: RunResult | None, settings: Settings | None) -> None:
+        self._result, self._settings = run_result, settings
+        self._redraw()
+
+    def set_trial(self, trial: TrialResult | None) -> None:
+        self._trial = trial
+        self._redraw()
+
+    def grab_plot(self) -> QtGui.QPixmap:
+        return self.message.grab() if self.message.isVisible() else super().grab_plot()
+
+    def _say(self, text: str | None) -> None:
+        """A plain message instead of the plot (None: the plot)."""
+        self.message.setText(text or "")
+        self.message.setVisible(text is not None)
+        self.plot_widget.setVisible(text is None)
+        self.readout.setVisible(text is None)
+        self.chooser.setVisible(text is None)
+
+    def _redraw(self, *_: Any) -> None:
+        trial, run = self._trial, self._result
+        settings = self._settings or (trial.settings if trial is not None else None)
+        worst_run = None
+        if trial is not None and trial.worst.risk_run is not None:
+            try:
+                worst_run = trial.run(trial.worst.risk_run)
+            except KeyError:
+                worst_run = None
+        self.show_run.setText(f"selected run ({run.name})" if run is not None else "selected run (none)")
+        self.show_worst.setText(
+            f"worst case ({worst_run.name}: the trial's {trial.verdict.label})"
+            if worst_run is not None and trial is not None
+            else "worst case"
+        )
+        r = worst_run if (self.show_worst.isChecked() or run is None) else run
+        self.shown, self.shown_risk = r, None
+        if settings is not None and not settings.risk and (r is None or r.risk is None):
+            self.show_empty("Decision risk switched off")
+            self._say(
+                "The decision risk is switched off in this trial's settings (risk: off; on the "
+                "command line --no-risk), so there is no operating characteristic to show.\n"
+                "Switch it on to see how sure each verdict is."
+            )
+            return
+        if r is None:
+            self._say(None)
+            self.show_empty("No run selected" if trial is None else "Select a run (or show the worst case)")
+            return
+        if r.risk is None:
+            self.show_empty(f"Run {r.name}: no decision risk")
+            self._say(f"Run {r.name} has no decision risk computed (it was analysed with the risk off).")
+            return
+        self._say(None)
+        risk = self.shown_risk = r.risk
+        oc = risk.oc
+        settings = settings or trial.settings  # type: ignore[union-attr]
+        e = settings.effective()
+        upper = risk.sigma_ts_upper / e.sigma_max
+        # (pyqtgraph's text drops the combining hat of σ̂: "estimated" in words, as elsewhere)
+        marks = [
+            OCMark(
+                oc.estimate_ratio,
+                f"estimate {oc.estimate_ratio:.3g}",
+                f"this run: estimated σ_TS/σ_max = {oc.estimate_ratio:.3g}",
+                height=0.93,
+            ),
+            OCMark(
+                upper,
+                f"upper bound {upper:.3g}",
+                f"its upper confidence bound at P = {settings.p:g}: {upper:.3g}",
+                OKABE_ITO["blue"],
+                "dash",
+                0.83,
+            ),
+        ]
+        beyond = [m for m in marks if m.value > 4.0]
+        text = f"{r.name}: {risk.sentence}"
+        if oc.note:
+            text += f" ({oc.note}.)"
+        if beyond:
+            text += " The marks beyond 4·σ_max are off the plot."
+        from ..analysis.risk import oc_criterion5
+
+        self.set_curves(
+            oc.sigma_ratio,
+            oc_criterion5(risk.nu_eff, settings, FINE_RATIOS),
+            oc.combined,
+            criterion5_ratios=FINE_RATIOS,
+            nu=risk.nu_eff,
+            marks=marks,
+            title=(
+                f"Run {r.name} ({r.verdict.label}): operating characteristic for n = {fmt_count(r.n)}, "
+                f"ν_eff = {_nu_text(risk.nu_eff)}, P = {settings.p:g}, M = {settings.m:g}"
+            ),
+            text=text,
+        )
+
+
+# --------------------------------------------------------------------------------------------
 # Panel
 # --------------------------------------------------------------------------------------------
 
 
 class PlotPanel(QtWidgets.QTabWidget):
-    """The five plots as tabs. Hidden run tabs are refreshed when first shown (they each cost up
-    to ~0.1 s on 4 M samples); the Differences tab and the overview always update at once."""
+    """The six plots as tabs. Hidden run tabs are refreshed when first shown (they each cost up
+    to ~0.1 s on 4 M samples); the Differences tab, the overview and the decision risk (a few
+    dozen points) always update at once."""
 
     trim_region_changed = Signal(float)
-    TAB_NAMES: tuple[str, ...] = ("Differences", "Histogram", "Headings", "Q-Q", "Overview")
+    TAB_NAMES: tuple[str, ...] = ("Differences", "Histogram", "Headings", "Q-Q", "Overview", "Decision risk")
 
     def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
@@ -1260,12 +1605,14 @@ class PlotPanel(QtWidgets.QTabWidget):
         self.headings = HeadingsPlot()
         self.qq = QQPlot()
         self.overview = OverviewPlot()
+        self.risk = DecisionRiskPlot()
         self._widgets: tuple[_PlotBase, ...] = (
             self.differences,
             self.histogram,
             self.headings,
             self.qq,
             self.overview,
+            self.risk,
         )
         for w, name in zip(self._widgets, self.TAB_NAMES, strict=True):
             self.addTab(w, name)
@@ -1282,6 +1629,7 @@ class PlotPanel(QtWidgets.QTabWidget):
     def set_result(self, run_result: RunResult | None, settings: Settings | None) -> None:
         self._result, self._settings = run_result, settings
         self.differences.set_result(run_result, settings)
+        self.risk.set_result(run_result, settings)
         self._stale = {self.histogram, self.headings, self.qq}
         cur = self.current_plot()
         if cur in self._stale:
@@ -1289,6 +1637,7 @@ class PlotPanel(QtWidgets.QTabWidget):
 
     def set_trial(self, trial: TrialResult | None) -> None:
         self.overview.set_trial(trial)
+        self.risk.set_trial(trial)
 
     def set_time_mode(self, mode: TimeMode) -> None:
         self.differences.set_time_mode(mode)
