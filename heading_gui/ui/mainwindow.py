@@ -392,6 +392,13 @@ class MainWindow(QMainWindow):
         self.act_log = self._action(
             "Open the &data folder", self._open_data_folder, None, None, "Crash log and recovery file"
         )
+        self.act_plan = self._action(
+            "&Plan a trial…",
+            self.plan_trial_dialog,
+            None,
+            None,
+            "How long a run must be to decide GOOD or BAD with a given risk (from the trial's settings)",
+        )
         self.act_demo = self._action(
             "Open the &demo trial",
             self.open_demo,
@@ -429,6 +436,8 @@ class MainWindow(QMainWindow):
         v.addSeparator()
         v.addAction(self.act_clock)
         v.addAction(self.act_reset_layout)
+        t = mb.addMenu("&Tools")
+        t.addAction(self.act_plan)
         h = mb.addMenu("&Help")
         h.addAction(self.act_about)
         h.addAction(self.act_log)
@@ -1472,6 +1481,16 @@ class MainWindow(QMainWindow):
         if hi <= lo or (hi - lo) > 0.9 * max(pre.t_end, 1e-9):
             return None
         return lo, hi
+
+    def plan_trial_dialog(self) -> Any:
+        """Tools → Plan a trial…: the planner, pre-filled from the trial's settings and runs (it
+        never changes them)."""
+        from .plan import open_plan_dialog
+
+        settings = self.settings_panel.settings() or self.project.settings
+        runs = {r.name: r for r in self._analysis_runs()}
+        self.plan_dialog = open_plan_dialog(self, settings, runs, self.selected_run_name())
+        return self.plan_dialog
 
     # --- output --------------------------------------------------------------------------------
 
