@@ -151,7 +151,18 @@ def test_risk_off_says_so_instead_of_an_empty_plot(shown, runs, settings):
     assert "switched off" in w.message.text()
     assert all(not d for d in w.curve_data.values())
     img = w.grab_plot()
-    assert not img.isNull()
+    assert not img.isNull() and img.size() == w.message.size() * img.devicePixelRatio()
+
+
+def test_risk_off_png_is_the_message(shown, runs, settings, tmp_path):
+    from PySide6.QtGui import QImage
+
+    off = settings.with_changes(risk=False)
+    res = analyze_trial(runs[:1], off)
+    w = shown(DecisionRiskPlot())
+    w.set_result(res.runs[0], off)
+    out = QImage(str(w.save_png(tmp_path / "off.png", width=1600)))
+    assert not out.isNull() and out.width() == round(w.message.width() * w.message.devicePixelRatioF())
 
 
 def test_legend_is_not_cut_off_at_the_default_size(shown, trial, settings):
@@ -356,3 +367,18 @@ def test_tools_plan_from_the_window_leaves_the_settings_alone(qtbot, demo_window
     OUTPUT.mkdir(exist_ok=True)
     d.grab().save(str(OUTPUT / "plan_dialog.png"))
     d.close()
+
+
+def test_plan_dialog_units_convert_the_norms_and_keep_the_plan(qtbot, settings):
+    d = _plan_dialog(qtbot, settings)
+    d.rate.setText("10")
+    d.replan()
+    deg = d.plan
+    d.units.setCurrentIndex(d.units.findData("arcmin"))
+    d.replan()
+    assert float(d.sigma_max.text()) == pytest.approx(6.0, rel=1e-12)  # 0.1° is 6′, not 0.1′
+    assert float(d.sigma_ref_max.text()) == pytest.approx(4.8, rel=1e-12)
+    assert d.plan_settings.units == "arcmin" and [lab.text() for lab in d.unit_labels] == ["′"] * 3
+    # the plan depends on the ratios of the norms only: the same run length in any unit
+    assert (d.plan.n, d.plan.reachable) == (deg.n, deg.reachable)
+    assert d.plan.nu == pytest.approx(deg.nu, rel=1e-12)

@@ -1498,6 +1498,10 @@ class DecisionRiskPlot(OCPlot):
     def grab_plot(self) -> QtGui.QPixmap:
         return self.message.grab() if self.message.isVisible() else super().grab_plot()
 
+    def save_png(self, path: str | os.PathLike[str], width: int | None = None) -> Path:
+        # With the risk off the message is the picture (the hidden plot would render empty).
+        return super().save_png(path, None if self.message.isVisible() else width)
+
     def _say(self, text: str | None) -> None:
         """A plain message instead of the plot (None: the plot)."""
         self.message.setText(text or "")
