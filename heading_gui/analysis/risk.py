@@ -841,3 +841,35 @@ def _duration(s: float) -> str:
     if s < 7200:
         return f"{s / 60:.3g} min"
     return f"{s / 3600:.3g} h"
+
+
+# --- one line for a summary (protocol page 1, under the window's verdict) -------------------------
+
+#: The decision rules in a word or two, for a summary line (settings.DECISION_RULES says more).
+RULE_NAMES = {"paper": "the paper's", "risk-guarded": "risk-guarded"}
+
+
+def risk_sentence(result: Any, settings: Any) -> str:
+    """The verdict's risk and the decision rule in force, in one short sentence.
+
+    result is a RunResult or a WorstCase (whose .risk and .verdict are read) or a RiskResult (the
+    verdict is then told from which probability the verdict risk is). Without a risk (setting off)
+    the sentence says so and still states the rule (ISO/IEC 17025 7.8.6)."""
+    risk = result if isinstance(result, RiskResult) else getattr(result, "risk", None)
+    rule = f"decision rule: {RULE_NAMES.get(settings.decision_rule, settings.decision_rule)}"
+    if risk is None:
+        return f"Decision risk not computed (off in the settings); {rule}."
+    verdict = getattr(result, "verdict", None)
+    vr = risk.verdict_risk
+    if verdict is None and vr is not None:
+        verdict = Verdict.GOOD if vr == risk.p_above_good_limit else Verdict.BAD
+    if vr is None or verdict not in (Verdict.GOOD, Verdict.BAD):
+        return f"No verdict risk: UNDECIDED claims neither GOOD nor BAD; {rule}."
+    lim = 1.0 - risk.p
+    what = (
+        "consumer's risk: D_x in fact above the GOOD limit"
+        if verdict is Verdict.GOOD
+        else "producer's risk: D_x in fact within the BAD limit"
+    )
+    above = f", above 1 − P = {percent(lim)}" if vr > lim else ""
+    return f"{verdict.label} verdict risk {percent(vr)} ({what}){above}; {rule}."

@@ -24,10 +24,11 @@ from PySide6.QtGui import QColor, QFontMetricsF, QPen
 from .._version import __version__
 from ..analysis.method import fmt
 from ..analysis.results import RunResult, TrialResult, Verdict
-from ..analysis.settings import VARIANTS
+from ..analysis.risk import percent, risk_sentence
+from ..analysis.settings import DECISION_RULES, VARIANTS
 from ..analysis.units import SYMBOL, group_digits
 from .layout import Block, Context, DrawBlock, Frame, HtmlBlock, TableBlock
-from .plots import MAX_POINTS, PlotRenderer, RunPlotData, run_plot_data
+from .plots import MAX_POINTS, OCPlotData, PlotRenderer, RunPlotData, oc_plot_data, run_plot_data
 from .protocol import NO_REASON, run_coverage
 
 #: Significant digits of every number in the protocol's tables.
@@ -128,6 +129,7 @@ class Builder:
         self.u2 = unit2_of(self.s.units)
         self.blocks: list[Block] = []
         self.figures = 0
+        self.oc_figures: dict[str, int] = {}  # run name -> number of its operating-characteristic figure
         # The accented symbols in a face that places combining accents right (see layout.Fonts).
         face = ctx.fonts.symbol
 
@@ -359,7 +361,8 @@ class Builder:
                 "<b>Overall verdict: "
                 f"{verdict_html(w.verdict)}</b></span><br/>"
                 f"{self.rich(strip_verdict(w.reason, w.verdict))}<br/>"
-                f'<span class="small">Runs: {runs}. Details in section 7.</span>{covers}</td></tr></table>',
+                f'<span class="small">Runs: {runs}. Details in section 7.</span>{covers}<br/>'
+                f'<span class="small">{self.worst_risk_line()}</span></td></tr></table>',
                 space_after_mm=3.0,
                 splittable=False,
             )
@@ -427,7 +430,7 @@ class Builder:
                 f"{self.q(c6.limit_star_star)}",
             ),
             ("Confidence factor (7)", f"K<sub>TS</sub> = {num(cl.k)} (TS {esc(s.ts_model)} model at P)"),
-            ("Which criteria decide", "(5) and (6), combined per run; worst run for the trial"),
+            ("Decision rule", self.rule_short()),
             ("Stabilization trim", trim),
             ("Drift removal", detrend),
             ("Settings SHA-256", f'<span class="mono">{self.s.digest()}</span>'),
@@ -614,8 +617,11 @@ class Builder:
             space_after_mm=2.5,
         )
         self.plots(run)
+        risk_warnings = set(run.risk.warnings) if run.risk is not None else set()
         for w in run.warnings:
-            self.para(f"<b>Warning:</b> {self.rich(w)}", "small", space_after_mm=1.0)
+            if w not in risk_warnings:  # those are listed in the run's decision risk
+                self.para(f"<b>Warning:</b> {self.rich(w)}", "small", space_after_mm=1.0)
+        self.risk_section(k, run)
 
     def _alignment(self, run: RunResult) -> str:
         al = (run.source or {}).get("alignment")
@@ -662,6 +668,245 @@ class Builder:
         for w in rep.get("warnings") or []:
             parts.append(f"warning: {self.rich(w)}")
         return "; ".join(parts)
+
+    # -- decision rule and risk (issue 11) -----------------------------------------------------------
+
+    def rule_short(self) -> str:
+        """The rule in force in one line (section 2; the whole wording is in section 7)."""
+        if self.s.decision_rule == "risk-guarded":
+            return (
+                "<b>risk-guarded</b>: (5) and (6) combined per run, then a GOOD or BAD stands only if "
+                f"its risk is at most 1 − P = {esc(percent(1.0 - self.s.p))}, else UNDECIDED; worst run "
+                "for the trial"
+            )
+        risk = "decision risk reported, never deciding" if self.s.risk else "decision risk not computed"
+        return f"<b>the paper's</b>: (5) and (6) combined per run; worst run for the trial; {risk}"
+
+    def rule_html(self) -> str:
+        """The decision rule in force, in words (ISO/IEC 17025 7.8.6: the protocol states it)."""
+        lim = esc(percent(1.0 - self.s.p))
+        good = f"{self.S_MAX}² + M²{self.S_REF_MAX}²"
+        bad = f"{self.S_MAX}² + {self.S_REF_MAX}²"
+        paper = (
+            "BAD if criterion (5) or (6) says BAD, GOOD if both say GOOD, otherwise UNDECIDED (a "
+            f"{self.D_X} in the dead zone between the GOOD limit {good} and the BAD limit {bad} is "
+            "UNDECIDED); the trial takes the worst run"
+        )
+        if self.s.decision_rule == "risk-guarded":
+            return (
+                f"<b>risk-guarded</b> ({esc(DECISION_RULES['risk-guarded'])}): first the paper's rule, "
+                f"{paper}; then a GOOD stands only if P(D<sub>x</sub> &gt; {good}) ≤ 1 − P = {lim} "
+                f"(consumer's risk) and a BAD only if P(D<sub>x</sub> ≤ {bad}) ≤ 1 − P (producer's "
+                "risk), else the run is UNDECIDED, its reason saying which. Each run also states the "
+                "paper's own verdict."
+            )
+        reported = (
+            "the decision risk of each verdict is reported beside it and does not change it"
+            if self.s.risk
+            else "the decision risk is not computed (switched off in the settings)"
+        )
+        return f"<b>the paper's</b>, criteria (5) and (6) alone: {paper}; {reported}."
+
+    def worst_risk_line(self) -> str:
+        """Page 1, in the verdict box: the worst case's verdict risk and the rule, in one line."""
+        w = self.trial.worst
+        where = f", worst case (run {esc(w.risk_run)})" if w.risk_run else ""
+        return f"<b>Decision risk{where}.</b> {self.rich(risk_sentence(w, self.s))}"
+
+    def risk_pairs(self, run: RunResult) -> list[tuple[str, str]]:
+        """The numbers of one run's decision risk, label and value."""
+        r = run.risk
+        p = num(self.s.p)
+
+        def prob(v: float) -> str:
+            return f"{num(v)} ({esc(percent(v))})"
+
+        if run.verdict is Verdict.GOOD:
+            meaning = (
+                "consumer's specific risk (JCGM 106): the probability that the TS, judged GOOD, "
+                "in fact exceeds the GOOD limit"
+            )
+        elif run.verdict is Verdict.BAD:
+            meaning = (
+                "producer's specific risk (JCGM 106): the probability that the TS, judged BAD, is "
+                "in fact within the BAD limit"
+            )
+        else:
+            meaning = "none: UNDECIDED claims neither conformity nor nonconformity"
+        vr = "—" if r.verdict_risk is None else prob(r.verdict_risk)
+        lags = f"{num(r.acf_lags)} lag{'s' if r.acf_lags != 1 else ''}"
+        rough = "" if r.acf_converged else "; the autocorrelation did not die out: rough"
+        lo, hi = r.variance_ci
+        return [
+            (
+                f"Effective degrees of freedom ν<sub>eff</sub> of {self.D_X}",
+                f"{num(r.nu_eff)} (Bartlett, from n = {num(run.n)} samples; autocorrelation summed "
+                f"over {lags}{rough})",
+            ),
+            (
+                f"Confidence interval of D<sub>x</sub> at P = {p}",
+                f"[{self.q2(lo)}, {self.q2(hi)}] (two-sided, χ²<sub>ν</sub> with ν = ν<sub>eff</sub>)",
+            ),
+            (
+                f"Upper confidence bound of σ<sub>TS</sub> at P = {p}",
+                f"{self.q(r.sigma_ts_upper)} (one-sided, √(ν{self.D_X}/χ²<sub>ν;1−P</sub> − {self.S_REF}²))",
+            ),
+            (
+                f"P(D<sub>x</sub> &gt; GOOD limit {self.q2(r.limit_good)})",
+                prob(r.p_above_good_limit),
+            ),
+            (f"P(D<sub>x</sub> ≤ BAD limit {self.q2(r.limit_bad)})", prob(r.p_below_bad_limit)),
+            (f"Verdict risk ({verdict_plain(run.verdict)})", f"{vr}: {meaning}"),
+        ]
+
+    def count6_table(self, run: RunResult, caption: str) -> None:
+        c = run.risk.count6
+        reps = run.risk.oc.combined.replicas
+        self.grid_table(
+            [
+                "expected n⁺",
+                "SD of n⁺",
+                "expected n⁺⁺",
+                "SD of n⁺⁺",
+                "allowed n(1&nbsp;−&nbsp;P)",
+                "P(n⁺⁺ &gt; allowed)",
+            ],
+            [
+                [
+                    num(c.n_plus_expected),
+                    num(c.n_plus_sd),
+                    num(c.n_plus_plus_expected),
+                    num(c.n_plus_plus_sd),
+                    num(run.criterion6.allowed),
+                    f"{num(c.p_exceed_allowed)} ({esc(percent(c.p_exceed_allowed))})",
+                ]
+            ],
+            caption=f"{caption} (Monte Carlo, {num(reps)} replicas)",
+            widths=[15, 15, 15, 15, 17, 23],
+            align="cccccc",
+            space_after_mm=1.8,
+        )
+
+    def risk_section(self, k: int, run: RunResult) -> None:
+        """Per run: the rule in force, the numbers of the decision risk, its warnings and the OC."""
+        self.heading(3, f"3.{k}.1&nbsp;&nbsp;Run {esc(run.name)}: decision rule and risk")
+        lim = esc(percent(1.0 - self.s.p))
+        if self.s.decision_rule == "risk-guarded":
+            rule = (
+                "risk-guarded: a GOOD or BAD of criteria (5) and (6) stands only if its risk below is at "
+                f"most 1 − P = {lim}, else the run is UNDECIDED."
+            )
+            paper = run.paper_verdict or run.verdict
+            rule += (
+                f" The paper's criteria say {verdict_html(paper)}; under this rule the verdict is "
+                f"{verdict_html(run.verdict)}."
+            )
+        else:
+            rule = (
+                f"the paper's: criteria (5) and (6) decide, a {self.D_X} in the dead zone between the "
+                "limits gives UNDECIDED"
+            )
+            rule += (
+                "; the risk below is reported and does not change the verdict."
+                if run.risk is not None
+                else "."
+            )
+        if run.risk is None:
+            self.para(
+                f"<b>Decision rule:</b> {rule} The decision risk of this verdict was not computed: it is "
+                "switched off in the settings.",
+                space_after_mm=2.5,
+            )
+            return
+        self.para(f"<b>Decision rule:</b> {rule}", keep_with_next=True, space_after_mm=1.0)
+        self.para(self.rich(run.risk.sentence), keep_with_next=True, space_after_mm=1.5)
+        self.kv_table(self.risk_pairs(run), columns=1, caption="Decision risk of the verdict", label_pct=34)
+        self.count6_table(
+            run, "Criterion (6) under the run's autocorrelation, for a TS exactly at σ<sub>max</sub>"
+        )
+        for w in run.risk.warnings:
+            self.para(f"<b>Warning:</b> {self.rich(w)}", "small", space_after_mm=1.0)
+        self.oc_figure(run)
+
+    def oc_figure(self, run: RunResult) -> None:
+        data = oc_plot_data(run.risk, self.s)
+        if data is None or self.renderer is None:
+            return
+        self.figures += 1
+        fig = self.oc_figures[run.name] = self.figures
+        renderer = self.renderer
+
+        def draw(ctx: Context, rect: QRectF, d: OCPlotData = data) -> None:
+            renderer.render_oc(ctx.painter, rect, d)
+
+        oc = run.risk.oc
+        est = f"{num(data.estimate)}" + (
+            " (beyond the plotted range: drawn at its edge)"
+            if not data.ratio[0] <= data.estimate <= data.ratio[-1]
+            else ""
+        )
+        note = f"; {self.rich(oc.note)}" if oc.note else ""
+        caption = (
+            f'<p class="caption"><b>Figure {fig}.</b> Operating characteristic of run {esc(run.name)}: '
+            "the probability of each verdict against the true σ<sub>TS</sub>/σ<sub>max</sub> for this "
+            f"run's n = {num(run.n)}, ν<sub>eff</sub> = {num(run.risk.nu_eff)}, M, P and models; "
+            "P(GOOD) green (falling), P(UNDECIDED) orange, P(BAD) vermillion (rising). Wide solid lines: "
+            "criterion (5) alone, in closed form (χ²<sub>ν</sub>); narrow dashed lines in a darker shade: "
+            "criteria (5) and (6) combined, by Monte Carlo with the run's autocorrelation "
+            f"({num(data.replicas)} replicas{note}). Black line: "
+            f"this run's estimate {self.S_TS}/σ<sub>max</sub> = {est}; grey dotted: where D<sub>x</sub> "
+            "equals the GOOD and the BAD limit of criterion (5) (the dead zone between).</p>"
+        )
+        self.add(DrawBlock(52.0, draw, keep_with_next=True, space_after_mm=1.0))
+        self.add(HtmlBlock(caption, space_after_mm=2.5))
+
+    def trial_risk(self) -> None:
+        """Section 7: the rule and the decision risk of the worst case."""
+        w = self.trial.worst
+        run = next((r for r in self.trial.runs if r.name == w.risk_run), None)
+        if run is None or run.risk is None:
+            self.kv_table(
+                [
+                    ("Decision rule (ISO/IEC 17025 7.8.6)", self.rule_html()),
+                    ("Decision risk", "not computed (switched off in the settings)"),
+                ],
+                columns=1,
+                caption="Decision rule and risk of the worst case",
+                label_pct=30,
+            )
+            return
+        fig = self.oc_figures.get(run.name)
+        pairs = [("Decision rule (ISO/IEC 17025 7.8.6)", self.rule_html())]
+        pairs += self.risk_pairs(run)
+        if fig is not None:
+            pairs.append(("Operating characteristic", f"Figure {fig} (section 3, run {esc(run.name)})"))
+        self.kv_table(
+            pairs,
+            columns=1,
+            caption=f"Decision rule and risk of the worst case (run {esc(run.name)})",
+            label_pct=30,
+        )
+        self.count6_table(
+            run, f"Criterion (6) of run {esc(run.name)} under its autocorrelation, at σ<sub>max</sub>"
+        )
+        for x in run.risk.warnings:
+            self.para(f"<b>Warning (run {esc(run.name)}):</b> {self.rich(x)}", "small", space_after_mm=1.0)
+        # The worst case's risk is one run's; another run's verdict may be far less sure.
+        lim = 1.0 - self.s.p
+        unsure = [
+            f"run {esc(r.name)} ({verdict_plain(r.verdict)}, {esc(percent(r.risk.verdict_risk))})"
+            for r in self.trial.runs
+            if r is not run
+            and r.risk is not None
+            and r.risk.verdict_risk is not None
+            and r.risk.verdict_risk > lim
+        ]
+        if unsure:
+            self.para(
+                f"Other runs whose verdict risk exceeds 1 − P = {esc(percent(lim))}: {', '.join(unsure)}.",
+                "small",
+                space_after_mm=2.0,
+            )
 
     def plots(self, run: RunResult) -> None:
         data = run_plot_data(run, self.s)
@@ -757,6 +1002,7 @@ class Builder:
         if self.s.variant == "B":
             pairs.append(("Pooled mean (centre c, variant B)", self.q(self.trial.pooled_mean)))
         self.kv_table(pairs, columns=1, caption="Worst case", label_pct=30)
+        self.trial_risk()
         self.verdict_box()
 
     def diagnostics(self) -> None:

@@ -47,6 +47,17 @@ COLORS = {
     "hist_edge": "#0072B2",
     "model": "#000000",
     "norm": "#000000",
+    # The operating characteristic: the window's verdict colours (Okabe-Ito)
+    # wide in the colour: criterion (5) in closed form; narrow, dashed, in a darker shade of it:
+    # (5)+(6) by Monte Carlo, which often lies on the closed form and must still show
+    "oc_good": "#009E73",
+    "oc_undecided": "#E69F00",
+    "oc_bad": "#D55E00",
+    "oc_good_mc": "#00553e",
+    "oc_undecided_mc": "#8a5f00",
+    "oc_bad_mc": "#7a3600",
+    "oc_estimate": "#000000",
+    "oc_limit": "#7F7F7F",
 }
 
 
@@ -206,6 +217,44 @@ def run_plot_data(run: RunResult, settings: object) -> RunPlotData | None:
     )
 
 
+@dataclass(frozen=True)
+class OCPlotData:
+    """The operating characteristic of one run as drawn: P(GOOD), P(UNDECIDED), P(BAD) against
+    the true σ_TS/σ_max, criterion (5) in closed form and criteria (5)+(6) by Monte Carlo."""
+
+    ratio: np.ndarray
+    criterion5: dict[str, np.ndarray]  # "good", "undecided", "bad"
+    combined: dict[str, np.ndarray]
+    replicas: int
+    estimate: float  # the run's σ̂_TS/σ_max
+    good_limit_ratio: float  # σ_TS/σ_max at which D_x equals the GOOD limit ...
+    bad_limit_ratio: float  # ... and the BAD limit (the dead zone lies between)
+
+
+def oc_plot_data(risk: object, settings: object) -> OCPlotData | None:
+    """The curves of a RiskResult's operating characteristic (None without a risk)."""
+    if risk is None:
+        return None
+    oc = risk.oc  # type: ignore[attr-defined]
+    eff = settings.effective()  # type: ignore[attr-defined]
+
+    def curves(c: object) -> dict[str, np.ndarray]:
+        return {k: np.asarray(getattr(c, f"p_{k}"), dtype=np.float64) for k in ("good", "undecided", "bad")}
+
+    def at(limit: float) -> float:
+        return math.sqrt(max(limit - eff.sigma_ref**2, 0.0)) / eff.sigma_max
+
+    return OCPlotData(
+        ratio=np.asarray(oc.sigma_ratio, dtype=np.float64),
+        criterion5=curves(oc.criterion5),
+        combined=curves(oc.combined),
+        replicas=int(oc.combined.replicas),
+        estimate=float(oc.estimate_ratio),
+        good_limit_ratio=at(risk.limit_good),  # type: ignore[attr-defined]
+        bad_limit_ratio=at(risk.limit_bad),  # type: ignore[attr-defined]
+    )
+
+
 class PlotRenderer:
     """Two offscreen plot widgets (series, histogram), reused for every run of a protocol."""
 
@@ -337,6 +386,35 @@ class PlotRenderer:
             plot.addItem(pg.PlotCurveItem([xv, xv], [0.0, top], pen=self._pen(color, 0.3, style)))
         plot.setXRange(h.lo, h.hi, padding=0)
         plot.setYRange(0.0, top, padding=0)
+        self._render(pw, painter, target)
+
+    def render_oc(self, painter: QPainter, target: QRectF, d: OCPlotData) -> None:
+        """Solid: criterion (5) alone (closed form); dashed: (5) and (6) combined (Monte Carlo);
+        the run's estimate a black vertical line, the limits of criterion (5) grey dotted ones."""
+        w_px, h_px = self._scene_size(target)
+        pw = self._widget("oc", w_px, h_px)
+        plot = pw.getPlotItem()
+        plot.clear()
+        plot.setLabel("left", "probability of the verdict", **{"font-size": "10px", "color": "#000000"})
+        plot.setLabel(
+            "bottom", "true σ<sub>TS</sub> / σ<sub>max</sub>", **{"font-size": "10px", "color": "#000000"}
+        )
+        lo, hi = float(d.ratio[0]), float(d.ratio[-1])
+        for xv in (d.good_limit_ratio, d.bad_limit_ratio):
+            if lo < xv < hi:
+                pen = self._pen(COLORS["oc_limit"], 0.2, Qt.PenStyle.DotLine)
+                plot.addItem(pg.PlotCurveItem([xv, xv], [0.0, 1.0], pen=pen))
+        for key in ("good", "undecided", "bad"):
+            color = COLORS[f"oc_{key}"]
+            plot.addItem(pg.PlotCurveItem(d.ratio, d.criterion5[key], pen=self._pen(color, 0.7)))
+        for key in ("good", "undecided", "bad"):
+            dashed = self._pen(COLORS[f"oc_{key}_mc"], 0.25, Qt.PenStyle.DashLine)
+            plot.addItem(pg.PlotCurveItem(d.ratio, d.combined[key], pen=dashed))
+        est = min(max(d.estimate, lo), hi)
+        plot.addItem(pg.PlotCurveItem([est, est], [0.0, 1.0], pen=self._pen(COLORS["oc_estimate"], 0.3)))
+        pad = 0.015 * (hi - lo)  # room for the first and the last tick label
+        plot.setXRange(lo - pad, hi + pad, padding=0)
+        plot.setYRange(-0.05, 1.05, padding=0)
         self._render(pw, painter, target)
 
     def _scene_size(self, target: QRectF) -> tuple[int, int]:
