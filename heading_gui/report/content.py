@@ -710,8 +710,12 @@ class Builder:
     def worst_risk_line(self) -> str:
         """Page 1, in the verdict box: the worst case's verdict risk and the rule, in one line."""
         w = self.trial.worst
-        where = f", worst case (run {esc(w.risk_run)})" if w.risk_run else ""
-        return f"<b>Decision risk{where}.</b> {self.rich(risk_sentence(w, self.s))}"
+        sentence = self.rich(risk_sentence(w, self.s))
+        return (
+            f"<b>Decision risk, worst case (run {esc(w.risk_run)}).</b> {sentence}"
+            if w.risk_run
+            else sentence
+        )
 
     def risk_pairs(self, run: RunResult) -> list[tuple[str, str]]:
         """The numbers of one run's decision risk, label and value."""
@@ -793,7 +797,7 @@ class Builder:
         lim = esc(percent(1.0 - self.s.p))
         if self.s.decision_rule == "risk-guarded":
             rule = (
-                "risk-guarded: a GOOD or BAD of criteria (5) and (6) stands only if its risk below is at "
+                "risk-guarded — a GOOD or BAD of criteria (5) and (6) stands only if its risk below is at "
                 f"most 1 − P = {lim}, else the run is UNDECIDED."
             )
             paper = run.paper_verdict or run.verdict
@@ -803,7 +807,7 @@ class Builder:
             )
         else:
             rule = (
-                f"the paper's: criteria (5) and (6) decide, a {self.D_X} in the dead zone between the "
+                f"the paper's — criteria (5) and (6) decide, a {self.D_X} in the dead zone between the "
                 "limits gives UNDECIDED"
             )
             rule += (
@@ -1032,7 +1036,7 @@ class Builder:
             st = esc(d.stationarity.reading) if d.stationarity is not None else "too few samples"
             rows.append([esc(r.name), shape, st, fmt(d.lag1_autocorrelation, 3), str(round(d.effective_n))])
         self.grid_table(
-            ["Run", "Differences x", "Stationarity", "ρ<sub>1</sub>", "n<sub>eff</sub>"],
+            ["Run", "Differences x", "Stationarity", "ρ<sub>1</sub>", "ν<sub>eff</sub>"],
             rows,
             widths=[10, 38, 34, 9, 9],
             align="lllrr",

@@ -1,0 +1,431 @@
+"""The protocol's decision rule and risk (issue 11, items 3 and 6).
+
+The demo trial's protocol is written with the paper's rule, with the risk-guarded rule and with the
+risk switched off; the text is extracted with pypdf. Every number of a run's "decision rule and
+risk" section must parse back to the result object, and the χ² ones must also equal the formulas
+of the issue evaluated here with scipy.stats.chi2 on the reported ν_eff. The operating
+characteristic's plot is checked on the curves it draws and on the pixels it paints.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+import numpy as np
+import pypdf
+import pytest
+from scipy.stats import chi2
+
+from heading_gui.analysis import analyze_trial
+from heading_gui.analysis.method import fmt
+from heading_gui.analysis.results import Verdict
+from heading_gui.analysis.risk import risk_sentence
+from heading_gui.analysis.settings import Settings
+from heading_gui.analysis.simulate import DEMO_SETTINGS, RunSpec, simulate_run
+from heading_gui.io.project import load_project
+from heading_gui.report.content import DIGITS
+from heading_gui.report.plots import COLORS, PlotRenderer, oc_plot_data
+from heading_gui.report.protocol import ProtocolInfo, write_protocol_pdf
+from heading_gui.resources import demo_dir
+
+INFO = ProtocolInfo(protocol_number="HG-RISK-1", operator="A. Tester")
+NUMBER = r"(-?[0-9.]+(?:e[-+]?[0-9]+)?)"
+
+
+def squash(text: str) -> str:
+    """Single spaces; the control character pypdf reads for D̃x's combining tilde dropped ("Dx")."""
+    return re.sub(r"\s+", " ", re.sub(r"[\x00-\x08\x0b\x0c\x0e-\x1f]", "", text))
+
+
+def page_texts(pdf: Path) -> list[str]:
+    return [squash(p.extract_text()) for p in pypdf.PdfReader(pdf).pages]
+
+
+def count(n: int) -> str:
+    """A count as printed (digits grouped by thousands), read back through squash()."""
+    return f"{n:,}".replace(",", " ")
+
+
+def printed(text: str, value: float, digits: int = DIGITS) -> bool:
+    """The printed number is the value at the protocol's precision (half a unit of its last digit)."""
+    parsed = float(text)
+    if value == 0 or parsed == 0:
+        return abs(parsed - value) <= 1e-300
+    half = 0.5 * 10 ** (math.floor(math.log10(abs(value))) - digits + 1)
+    return abs(parsed - value) <= half * (1 + 1e-9)
+
+
+def grab(pattern: str, text: str) -> tuple[str, ...]:
+    m = re.search(pattern, text)
+    assert m, f"not found: {pattern!r}"
+    return m.groups()
+
+
+def risk_text(texts: list[str], name: str) -> str:
+    """A run's decision rule and risk section, up to the next section."""
+    text = " ".join(texts)
+    start = text.index(f"Run {name}: decision rule and risk")
+    ends = [m.start() for m in re.finditer(r"3\.\d+ Run \S+ — |4 Assumption checks", text[start:])]
+    return text[start : start + ends[0]] if ends else text[start:]
+
+
+def trial_text(texts: list[str]) -> str:
+    text = " ".join(texts)
+    return text[text.index("7 Results over the trial (worst case)") :]
+
+
+def independent(run: Any, settings: Settings) -> dict[str, float]:
+    """The issue's χ² formulas on the reported ν_eff, with scipy.stats (the code uses scipy.special)."""
+    e = settings.effective()
+    nu, d, p = run.risk.nu_eff, run.variance, settings.p
+    good = e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2
+    bad = e.sigma_max**2 + e.sigma_ref_max**2
+    return {
+        "lo": nu * d / chi2.ppf((1 + p) / 2, nu),
+        "hi": nu * d / chi2.ppf((1 - p) / 2, nu),
+        "upper": math.sqrt(max(nu * d / chi2.ppf(1 - p, nu) - e.sigma_ref**2, 0.0)),
+        "above": float(chi2.cdf(nu * d / good, nu)),
+        "below": float(chi2.sf(nu * d / bad, nu)),
+        "good": good,
+        "bad": bad,
+    }
+
+
+def close(a: float, b: float, rel: float = 1e-9) -> bool:
+    return abs(a - b) <= rel * max(abs(a), abs(b)) or abs(a - b) < 1e-300
+
+
+def check_risk_numbers(text: str, run: Any, settings: Settings) -> None:
+    """The section's numbers against the result and against the independent formulas."""
+    r, ref = run.risk, independent(run, settings)
+    u, u2 = "°", "°²"
+    (nu,) = grab(rf"Effective degrees of freedom νeff of Dx {NUMBER} \(Bartlett", text)
+    assert printed(nu, r.nu_eff)
+    lo, hi = grab(rf"Confidence interval of Dx at P = 0\.997 \[{NUMBER}{u2}, {NUMBER}{u2}\]", text)
+    (upper,) = grab(rf"Upper confidence bound of σTS at P = 0\.997 {NUMBER}{u} ", text)
+    good, above = grab(rf"P\(Dx > GOOD limit {NUMBER}{u2}\) {NUMBER} \(", text)
+    bad, below = grab(rf"P\(Dx ≤ BAD limit {NUMBER}{u2}\) {NUMBER} \(", text)
+    for shown, ours, theirs in (
+        (lo, r.variance_ci[0], ref["lo"]),
+        (hi, r.variance_ci[1], ref["hi"]),
+        (upper, r.sigma_ts_upper, ref["upper"]),
+        (above, r.p_above_good_limit, ref["above"]),
+        (below, r.p_below_bad_limit, ref["below"]),
+        (good, r.limit_good, ref["good"]),
+        (bad, r.limit_bad, ref["bad"]),
+    ):
+        assert close(ours, theirs), (shown, ours, theirs)
+        assert printed(shown, ours), (shown, ours)
+    (label, risk) = grab(r"Verdict risk \((GOOD|UNDECIDED|BAD)\) (\S+?):? ", text)
+    assert label == run.verdict.label
+    if run.verdict is Verdict.GOOD:
+        assert printed(risk, ref["above"]) and "consumer's specific risk" in text
+    elif run.verdict is Verdict.BAD:
+        assert printed(risk, ref["below"]) and "producer's specific risk" in text
+    else:
+        assert risk == "—" and "UNDECIDED claims neither" in text
+    row = grab(r"P\(n⁺⁺ > allowed\) " + " ".join([NUMBER] * 6) + r" \(", text)
+    c = r.count6
+    for shown, value in zip(
+        row,
+        (
+            c.n_plus_expected,
+            c.n_plus_sd,
+            c.n_plus_plus_expected,
+            c.n_plus_plus_sd,
+            float(run.criterion6.allowed),
+        ),
+        strict=False,
+    ):
+        assert printed(shown, value), (shown, value)
+    assert printed(row[5], c.p_exceed_allowed)
+    assert f"(Monte Carlo, {count(r.oc.combined.replicas)} replicas)" in text
+
+
+# -- fixtures ----------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def demo_runs() -> tuple[Any, list[Any]]:
+    project = load_project(demo_dir() / "demo.hgtrial")
+    return project, [lr.run for lr in project.load_runs()]
+
+
+def protocol(tmp: Path, project: Any, runs: list[Any], settings: Settings, name: str) -> dict[str, Any]:
+    trial = analyze_trial(runs, settings)
+    out = write_protocol_pdf(tmp / f"{name}.pdf", trial, project, INFO)
+    return {"trial": trial, "texts": page_texts(out), "pdf": out}
+
+
+@pytest.fixture(scope="module")
+def paper(qapp: Any, demo_runs: Any, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    project, runs = demo_runs
+    assert project.settings.decision_rule == "paper" and project.settings.risk
+    return protocol(tmp_path_factory.mktemp("risk"), project, runs, project.settings, "paper")
+
+
+@pytest.fixture(scope="module")
+def guarded(qapp: Any, demo_runs: Any, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    project, runs = demo_runs
+    s = replace(project.settings, decision_rule="risk-guarded")
+    return protocol(tmp_path_factory.mktemp("risk"), project, runs, s, "guarded")
+
+
+@pytest.fixture(scope="module")
+def risk_off(qapp: Any, demo_runs: Any, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    project, runs = demo_runs
+    s = replace(project.settings, risk=False)
+    return protocol(tmp_path_factory.mktemp("risk"), project, runs, s, "off")
+
+
+# -- numbers -----------------------------------------------------------------------------------------
+
+
+def test_each_runs_risk_numbers_equal_the_result_and_the_chi2_formulas(paper: dict[str, Any]) -> None:
+    trial = paper["trial"]
+    for run in trial.runs:
+        check_risk_numbers(risk_text(paper["texts"], run.name), run, trial.settings)
+
+
+def test_worst_case_risk_in_section_7(paper: dict[str, Any]) -> None:
+    trial = paper["trial"]
+    w = trial.worst
+    run = trial.run(w.risk_run)
+    assert run.verdict is w.verdict is Verdict.BAD  # the demo: run3
+    text = trial_text(paper["texts"])
+    assert f"Decision rule and risk of the worst case (run {run.name})" in text
+    check_risk_numbers(text, run, trial.settings)
+    # run4 is GOOD with a 52 % risk (ν_eff ≈ 8): said on the conclusion page, not hidden by run3
+    run4 = trial.run("run4")
+    assert run4.risk.verdict_risk > 1 - trial.settings.p
+    assert re.search(r"Other runs whose verdict risk exceeds 1 − P = 0\.3 %: run run4 \(GOOD, \d+ %\)", text)
+
+
+def test_page_1_states_the_worst_case_risk_and_the_rule(paper: dict[str, Any]) -> None:
+    trial, page1 = paper["trial"], paper["texts"][0]
+    w = trial.worst
+    sentence = risk_sentence(w, trial.settings)
+    assert sentence == (
+        "BAD verdict risk < 0.01 % (producer's risk: D_x in fact within the BAD limit); "
+        "decision rule: the paper's."
+    )
+    assert f"Decision risk, worst case (run {w.risk_run}). {sentence}" in page1
+    assert "Decision rule the paper's: (5) and (6) combined per run" in page1
+
+
+def test_risk_sentence_for_each_verdict(paper: dict[str, Any]) -> None:
+    trial = paper["trial"]
+    s = trial.settings
+    run1, run2, run4 = trial.run("run1"), trial.run("run2"), trial.run("run4")
+    pct = f"{100 * run4.risk.verdict_risk:.0f} %"
+    assert risk_sentence(run4, s) == (
+        f"GOOD verdict risk {pct} (consumer's risk: D_x in fact above the GOOD limit), above 1 − P = 0.3 %; "
+        "decision rule: the paper's."
+    )
+    # a RiskResult on its own: the verdict is told from which probability the risk is
+    assert risk_sentence(run4.risk, s) == risk_sentence(run4, s)
+    assert risk_sentence(run1, s).startswith("GOOD verdict risk < 0.01 % (consumer's risk")
+    assert (
+        risk_sentence(run2, s)
+        == "No verdict risk: UNDECIDED claims neither GOOD nor BAD; decision rule: the paper's."
+    )
+    off = replace(s, decision_rule="risk-guarded")
+    assert risk_sentence(replace(run1, risk=None), off) == (
+        "Decision risk not computed (off in the settings); decision rule: risk-guarded."
+    )
+
+
+def test_risk_warnings_are_in_the_risk_section_once(paper: dict[str, Any]) -> None:
+    trial = paper["trial"]
+    run4 = trial.run("run4")
+    assert len(run4.risk.warnings) >= 2  # risk above 1 − P and ν < 30
+    section = risk_text(paper["texts"], "run4")
+    text = " ".join(paper["texts"])
+    first = text[text.index("3.4 Run run4 — ") : text.index("Run run4: decision rule and risk")]
+    for w in run4.risk.warnings:
+        plain = squash(w.replace("D\u0303x", "Dx"))
+        assert f"Warning: {plain}" in section
+        assert plain not in first  # not repeated with the run's other warnings
+    assert "ν_eff = 8.23 effective degrees of freedom" in section
+
+
+def test_warning_when_criterion_6_tolerates_no_sample(qapp: Any, tmp_path: Path) -> None:
+    """n·(1 − P) < 1: 280 samples at P = 0.997 allow 0.84 samples beyond (**)."""
+    settings = Settings.from_dict({**DEMO_SETTINGS, "trim_start": 60.0})
+    run = simulate_run(RunSpec("short", duration_s=200.0, rate_hz=2.0, seed=3))
+    trial = analyze_trial([run], settings)
+    r = trial.runs[0]
+    assert r.n * (1 - settings.p) < 1
+    out = write_protocol_pdf(tmp_path / "short.pdf", trial, None, INFO)
+    section = risk_text(page_texts(out), "short")
+    assert (
+        f"Warning: n·(1 − P) = {fmt(r.n * (1 - settings.p), 3)} < 1: criterion (6) tolerates no sample"
+        in section
+    )
+    check_risk_numbers(section, r, settings)
+
+
+# -- the rule --------------------------------------------------------------------------------------
+
+
+def test_paper_rule_is_stated(paper: dict[str, Any]) -> None:
+    texts = paper["texts"]
+    for run in paper["trial"].runs:
+        assert (
+            "Decision rule: the paper's — criteria (5) and (6) decide, a Dx in the dead zone between the "
+            "limits gives UNDECIDED; the risk below is reported and does not change the verdict."
+        ) in risk_text(texts, run.name)
+    assert (
+        "Decision rule (ISO/IEC 17025 7.8.6) the paper's, criteria (5) and (6) alone: BAD if criterion "
+        "(5) or (6) says BAD, GOOD if both say GOOD, otherwise UNDECIDED (a Dx in the dead zone between "
+        "the GOOD limit σmax² + M²σref,max² and the BAD limit σmax² + σref,max² is UNDECIDED)"
+    ) in trial_text(texts)
+
+
+def test_risk_guarded_rule_is_stated_and_shows_what_it_did(guarded: dict[str, Any]) -> None:
+    trial, texts = guarded["trial"], guarded["texts"]
+    run4 = trial.run("run4")
+    assert run4.paper_verdict is Verdict.GOOD and run4.verdict is Verdict.UNDECIDED  # risk 52 % > 0.3 %
+    assert (
+        "Decision rule risk-guarded: (5) and (6) combined per run, then a GOOD or BAD stands only if its "
+        "risk is at most 1 − P = 0.3 %, else UNDECIDED" in texts[0]
+    )
+    assert "decision rule: risk-guarded." in texts[0]
+    section = risk_text(texts, "run4")
+    assert (
+        "Decision rule: risk-guarded — a GOOD or BAD of criteria (5) and (6) stands only if its risk"
+        in section
+    )
+    assert "The paper's criteria say GOOD; under this rule the verdict is UNDECIDED." in section
+    check_risk_numbers(section, run4, trial.settings)
+    assert "The paper's criteria say BAD; under this rule the verdict is BAD." in risk_text(texts, "run3")
+    t7 = trial_text(texts)
+    assert "Decision rule (ISO/IEC 17025 7.8.6) risk-guarded (GOOD or BAD only when the verdict's risk" in t7
+    assert "then a GOOD stands only if P(Dx > σmax² + M²σref,max²) ≤ 1 − P = 0.3 %" in t7
+
+
+def test_risk_off_says_so_and_still_states_the_rule(risk_off: dict[str, Any]) -> None:
+    trial, texts = risk_off["trial"], risk_off["texts"]
+    assert all(r.risk is None for r in trial.runs)
+    assert "Decision risk not computed (off in the settings); decision rule: the paper's." in texts[0]
+    assert (
+        "Decision rule the paper's: (5) and (6) combined per run; worst run for the trial; decision risk "
+        "not computed" in texts[0]
+    )
+    for run in trial.runs:
+        section = risk_text(texts, run.name)
+        assert "Decision rule: the paper's — criteria (5) and (6) decide" in section
+        assert (
+            "The decision risk of this verdict was not computed: it is switched off in the settings."
+            in section
+        )
+    t7 = trial_text(texts)
+    assert "Decision rule (ISO/IEC 17025 7.8.6) the paper's, criteria (5) and (6) alone" in t7
+    assert "Decision risk not computed (switched off in the settings)" in t7
+    all_text = " ".join(texts)
+    assert "Operating characteristic of run" not in all_text and "νeff of Dx" not in all_text
+
+
+def test_page_counts_stay_reasonable(paper: dict[str, Any], risk_off: dict[str, Any]) -> None:
+    """One page more per run for its risk (the OC a half-page figure), none without the risk."""
+    assert len(paper["texts"]) <= 7 + len(paper["trial"].runs)
+    assert len(risk_off["texts"]) == 7
+
+
+# -- the operating characteristic -------------------------------------------------------------------
+
+
+def test_oc_figure_per_run_in_the_pdf(paper: dict[str, Any]) -> None:
+    texts = paper["texts"]
+    for run in paper["trial"].runs:
+        section = risk_text(texts, run.name)
+        m = re.search(rf"Figure (\d+)\. Operating characteristic of run {run.name}: ", section)
+        assert m, run.name
+        assert f"({count(run.risk.oc.combined.replicas)} replicas" in section
+        assert re.search(rf"estimate σ̂TS/σmax = {NUMBER}", section)
+        (est,) = grab(rf"estimate σ̂TS/σmax = {NUMBER}", section)
+        assert printed(est, run.risk.oc.estimate_ratio)
+        if run.name == paper["trial"].worst.risk_run:
+            assert f"Operating characteristic Figure {m.group(1)} (section 3, run {run.name})" in trial_text(
+                texts
+            )
+
+
+def _curves_by_pen(plot: Any) -> dict[tuple[str, bool], tuple[np.ndarray, np.ndarray]]:
+    from PySide6.QtCore import Qt
+
+    out = {}
+    for item in plot.listDataItems():
+        pen = item.opts["pen"]
+        x, y = item.getData()
+        out[(pen.color().name().lower(), pen.style() == Qt.PenStyle.DashLine)] = (
+            np.asarray(x),
+            np.asarray(y),
+        )
+    return out
+
+
+def test_oc_plot_draws_the_closed_form_and_the_monte_carlo(qapp: Any, paper: dict[str, Any]) -> None:
+    from PySide6.QtCore import QRectF
+    from PySide6.QtGui import QColor, QImage, QPainter
+
+    trial = paper["trial"]
+    s, e = trial.settings, trial.settings.effective()
+    run = trial.run("run4")
+    data = oc_plot_data(run.risk, s)
+    assert oc_plot_data(None, s) is None
+    assert data.ratio.size >= 31 and data.ratio[0] == 0.5 and data.ratio[-1] == 2.0
+    assert data.replicas == run.risk.oc.combined.replicas >= 400
+
+    # criterion (5) in closed form, independently: D_x(r) = r²σ_max² + σ_ref²
+    nu = run.risk.nu_eff
+    good = e.sigma_max**2 + s.m**2 * e.sigma_ref_max**2
+    bad = e.sigma_max**2 + e.sigma_ref_max**2
+    d = data.ratio**2 * e.sigma_max**2 + e.sigma_ref**2
+    p_good, p_bad = chi2.cdf(nu * good / d, nu), chi2.sf(nu * bad / d, nu)
+
+    image = QImage(800, 300, QImage.Format.Format_ARGB32)
+    image.fill(QColor("white"))
+    painter = QPainter(image)
+    renderer = PlotRenderer(96.0, "DejaVu Sans")
+    try:
+        renderer.render_oc(painter, QRectF(0, 0, 800, 300), data)
+        curves = _curves_by_pen(renderer._widgets["oc"].getPlotItem())
+    finally:
+        painter.end()
+        renderer.close()
+    x, y = curves[(COLORS["oc_good"].lower(), False)]
+    np.testing.assert_allclose(x, data.ratio)
+    np.testing.assert_allclose(y, p_good, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(curves[(COLORS["oc_bad"].lower(), False)][1], p_bad, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(
+        curves[(COLORS["oc_undecided"].lower(), False)][1], np.clip(1 - p_good - p_bad, 0, 1), atol=1e-12
+    )
+    c = run.risk.oc.combined
+    for key, want in (("good", c.p_good), ("undecided", c.p_undecided), ("bad", c.p_bad)):
+        np.testing.assert_array_equal(curves[(COLORS[f"oc_{key}_mc"].lower(), True)][1], np.asarray(want))
+    # the estimate: a vertical black line at σ̂_TS/σ_max
+    est_x, est_y = curves[(COLORS["oc_estimate"].lower(), False)]
+    assert np.allclose(est_x, math.sqrt(run.variance - e.sigma_ref**2) / e.sigma_max) and list(est_y) == [
+        0,
+        1,
+    ]
+
+    # and the pixels: each curve colour is painted (the plot is not blank)
+    arr = np.frombuffer(image.constBits(), dtype=np.uint8).reshape(300, image.bytesPerLine() // 4, 4)[:, :800]
+    rgb = arr[..., 2::-1].astype(int)  # BGRA in memory
+
+    def painted(color: str) -> int:
+        q = QColor(color)
+        return int(np.sum(np.abs(rgb - np.array([q.red(), q.green(), q.blue()])).sum(axis=-1) < 40))
+
+    for key in ("good", "undecided", "bad"):
+        assert painted(COLORS[f"oc_{key}"]) > 200, key
+    assert painted(COLORS["oc_good_mc"]) > 50
