@@ -130,7 +130,7 @@ def check_risk_numbers(text: str, run: Any, settings: Settings) -> None:
     elif run.verdict is Verdict.BAD:
         assert printed(risk, ref["below"]) and "producer's specific risk" in text
     else:
-        assert risk == "—" and "UNDECIDED claims neither" in text
+        assert "Verdict risk (UNDECIDED) none (UNDECIDED claims neither conformity nor nonconformity)" in text
     row = grab(r"P\(n⁺⁺ > allowed\) " + " ".join([NUMBER] * 6) + r" \(", text)
     c = r.count6
     for shown, value in zip(

@@ -736,8 +736,12 @@ class Builder:
                 "in fact within the BAD limit"
             )
         else:
-            meaning = "none: UNDECIDED claims neither conformity nor nonconformity"
-        vr = "—" if r.verdict_risk is None else prob(r.verdict_risk)
+            meaning = ""
+        vr = (
+            "none (UNDECIDED claims neither conformity nor nonconformity)"
+            if r.verdict_risk is None
+            else f"{prob(r.verdict_risk)}: {meaning}"
+        )
         lags = f"{num(r.acf_lags)} lag{'s' if r.acf_lags != 1 else ''}"
         rough = "" if r.acf_converged else "; the autocorrelation did not die out: rough"
         lo, hi = r.variance_ci
@@ -760,7 +764,7 @@ class Builder:
                 prob(r.p_above_good_limit),
             ),
             (f"P(D<sub>x</sub> ≤ BAD limit {self.q2(r.limit_bad)})", prob(r.p_below_bad_limit)),
-            (f"Verdict risk ({verdict_plain(run.verdict)})", f"{vr}: {meaning}"),
+            (f"Verdict risk ({verdict_plain(run.verdict)})", vr),
         ]
 
     def count6_table(self, run: RunResult, caption: str) -> None:
