@@ -102,14 +102,17 @@ def close(a: float, b: float, rel: float = 1e-9) -> bool:
     return abs(a - b) <= rel * max(abs(a), abs(b)) or abs(a - b) < 1e-300
 
 
-def check_risk_numbers(text: str, run: Any, settings: Settings) -> None:
-    """The section's numbers against the result and against the independent formulas."""
+def check_risk_numbers(text: str, run: Any, settings: Settings, table: bool = True) -> None:
+    """The section's numbers against the result and against the independent formulas; table: the
+    criterion (6) numbers are a table row (a run's section), else one line (section 7)."""
     r, ref = run.risk, independent(run, settings)
     u, u2 = "°", "°²"
-    (nu,) = grab(rf"Effective degrees of freedom νeff of Dx {NUMBER} \(Bartlett", text)
+    (nu,) = grab(rf"Degrees of freedom νeff of Dx {NUMBER} \(Bartlett", text)
     assert printed(nu, r.nu_eff)
-    lo, hi = grab(rf"Confidence interval of Dx at P = 0\.997 \[{NUMBER}{u2}, {NUMBER}{u2}\]", text)
-    (upper,) = grab(rf"Upper confidence bound of σTS at P = 0\.997 {NUMBER}{u} ", text)
+    lo, hi = grab(
+        rf"Confidence interval of Dx \[{NUMBER}{u2}, {NUMBER}{u2}\] at P = 0\.997 \(two-sided", text
+    )
+    (upper,) = grab(rf"Upper bound of σTS {NUMBER}{u} at P = 0\.997 \(one-sided", text)
     good, above = grab(rf"P\(Dx > GOOD limit {NUMBER}{u2}\) {NUMBER} \(", text)
     bad, below = grab(rf"P\(Dx ≤ BAD limit {NUMBER}{u2}\) {NUMBER} \(", text)
     for shown, ours, theirs in (
@@ -131,22 +134,23 @@ def check_risk_numbers(text: str, run: Any, settings: Settings) -> None:
         assert printed(risk, ref["below"]) and "producer's specific risk" in text
     else:
         assert "Verdict risk (UNDECIDED) none (UNDECIDED claims neither conformity nor nonconformity)" in text
-    row = grab(r"P\(n⁺⁺ > allowed\) " + " ".join([NUMBER] * 6) + r" \(", text)
     c = r.count6
-    for shown, value in zip(
-        row,
-        (
-            c.n_plus_expected,
-            c.n_plus_sd,
-            c.n_plus_plus_expected,
-            c.n_plus_plus_sd,
-            float(run.criterion6.allowed),
-        ),
-        strict=False,
-    ):
+    values = (c.n_plus_expected, c.n_plus_sd, c.n_plus_plus_expected, c.n_plus_plus_sd)
+    replicas = count(r.oc.combined.replicas)
+    if table:
+        *row, allowed, p_exceed = grab(r"P\(n⁺⁺ > allowed\) " + " ".join([NUMBER] * 6) + r" \(", text)
+        assert f"(Monte Carlo, {replicas} replicas)" in text
+    else:
+        allowed, p_exceed, *row = grab(
+            rf"Criterion \(6\) at σmax P\(n⁺⁺ > allowed {NUMBER}\) = {NUMBER} \(\S+ %\); expected "
+            rf"n⁺ = {NUMBER} \(SD {NUMBER}\), n⁺⁺ = {NUMBER} \(SD {NUMBER}\); Monte Carlo, ",
+            text,
+        )
+        assert f"Monte Carlo, {replicas} replicas, with the run's autocorrelation" in text
+    for shown, value in zip(row, values, strict=True):
         assert printed(shown, value), (shown, value)
-    assert printed(row[5], c.p_exceed_allowed)
-    assert f"(Monte Carlo, {count(r.oc.combined.replicas)} replicas)" in text
+    assert printed(allowed, float(run.criterion6.allowed))
+    assert printed(p_exceed, c.p_exceed_allowed)
 
 
 # -- fixtures ----------------------------------------------------------------------------------------
@@ -201,7 +205,7 @@ def test_worst_case_risk_in_section_7(paper: dict[str, Any]) -> None:
     assert run.verdict is w.verdict is Verdict.BAD  # the demo: run3
     text = trial_text(paper["texts"])
     assert f"Decision rule and risk of the worst case (run {run.name})" in text
-    check_risk_numbers(text, run, trial.settings)
+    check_risk_numbers(text, run, trial.settings, table=False)
     # run4 is GOOD with a 52 % risk (ν_eff ≈ 8): said on the conclusion page, not hidden by run3
     run4 = trial.run("run4")
     assert run4.risk.verdict_risk > 1 - trial.settings.p
@@ -283,9 +287,9 @@ def test_paper_rule_is_stated(paper: dict[str, Any]) -> None:
             "limits gives UNDECIDED; the risk below is reported and does not change the verdict."
         ) in risk_text(texts, run.name)
     assert (
-        "Decision rule (ISO/IEC 17025 7.8.6) the paper's, criteria (5) and (6) alone: BAD if criterion "
-        "(5) or (6) says BAD, GOOD if both say GOOD, otherwise UNDECIDED (a Dx in the dead zone between "
-        "the GOOD limit σmax² + M²σref,max² and the BAD limit σmax² + σref,max² is UNDECIDED)"
+        "Decision rule (ISO/IEC 17025 7.8.6) the paper's, criteria (5) and (6) alone: BAD if (5) or (6) "
+        "says BAD, GOOD if both say GOOD, else UNDECIDED (so is a Dx in the dead zone between the GOOD "
+        "limit σmax² + M²σref,max² and the BAD limit σmax² + σref,max²); the trial takes the worst run"
     ) in trial_text(texts)
 
 

@@ -688,9 +688,9 @@ class Builder:
         good = f"{self.S_MAX}² + M²{self.S_REF_MAX}²"
         bad = f"{self.S_MAX}² + {self.S_REF_MAX}²"
         paper = (
-            "BAD if criterion (5) or (6) says BAD, GOOD if both say GOOD, otherwise UNDECIDED (a "
-            f"{self.D_X} in the dead zone between the GOOD limit {good} and the BAD limit {bad} is "
-            "UNDECIDED); the trial takes the worst run"
+            "BAD if (5) or (6) says BAD, GOOD if both say GOOD, else UNDECIDED (so is a "
+            f"{self.D_X} in the dead zone between the GOOD limit {good} and the BAD limit {bad}); the "
+            "trial takes the worst run"
         )
         if self.s.decision_rule == "risk-guarded":
             return (
@@ -701,7 +701,7 @@ class Builder:
                 "paper's own verdict."
             )
         reported = (
-            "the decision risk of each verdict is reported beside it and does not change it"
+            "the decision risk is reported beside each verdict and does not change it"
             if self.s.risk
             else "the decision risk is not computed (switched off in the settings)"
         )
@@ -747,17 +747,19 @@ class Builder:
         lo, hi = r.variance_ci
         return [
             (
-                f"Effective degrees of freedom ν<sub>eff</sub> of {self.D_X}",
+                f"Degrees of freedom ν<sub>eff</sub> of {self.D_X}",
                 f"{num(r.nu_eff)} (Bartlett, from n = {num(run.n)} samples; autocorrelation summed "
                 f"over {lags}{rough})",
             ),
             (
-                f"Confidence interval of D<sub>x</sub> at P = {p}",
-                f"[{self.q2(lo)}, {self.q2(hi)}] (two-sided, χ²<sub>ν</sub> with ν = ν<sub>eff</sub>)",
+                "Confidence interval of D<sub>x</sub>",
+                f"[{self.q2(lo)}, {self.q2(hi)}] at P = {p} (two-sided, χ²<sub>ν</sub> with ν = "
+                "ν<sub>eff</sub>)",
             ),
             (
-                f"Upper confidence bound of σ<sub>TS</sub> at P = {p}",
-                f"{self.q(r.sigma_ts_upper)} (one-sided, √(ν{self.D_X}/χ²<sub>ν;1−P</sub> − {self.S_REF}²))",
+                "Upper bound of σ<sub>TS</sub>",
+                f"{self.q(r.sigma_ts_upper)} at P = {p} (one-sided, √(ν{self.D_X}/χ²<sub>ν;1−P</sub> − "
+                f"{self.S_REF}²))",
             ),
             (
                 f"P(D<sub>x</sub> &gt; GOOD limit {self.q2(r.limit_good)})",
@@ -888,14 +890,23 @@ class Builder:
         pairs += self.risk_pairs(run)
         if fig is not None:
             pairs.append(("Operating characteristic", f"Figure {fig} (section 3, run {esc(run.name)})"))
+        c = run.risk.count6
+        pairs.insert(
+            -1 if fig is not None else len(pairs),
+            (
+                "Criterion (6) at σ<sub>max</sub>",
+                f"P(n⁺⁺ &gt; allowed {num(run.criterion6.allowed)}) = {num(c.p_exceed_allowed)} "
+                f"({esc(percent(c.p_exceed_allowed))}); expected n⁺ = {num(c.n_plus_expected)} (SD "
+                f"{num(c.n_plus_sd)}), n⁺⁺ = {num(c.n_plus_plus_expected)} (SD {num(c.n_plus_plus_sd)}); "
+                f"Monte Carlo, {num(run.risk.oc.combined.replicas)} replicas, with the run's "
+                "autocorrelation",
+            ),
+        )
         self.kv_table(
             pairs,
             columns=1,
             caption=f"Decision rule and risk of the worst case (run {esc(run.name)})",
             label_pct=30,
-        )
-        self.count6_table(
-            run, f"Criterion (6) of run {esc(run.name)} under its autocorrelation, at σ<sub>max</sub>"
         )
         for x in run.risk.warnings:
             self.para(f"<b>Warning (run {esc(run.name)}):</b> {self.rich(x)}", "small", space_after_mm=1.0)
