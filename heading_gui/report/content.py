@@ -199,7 +199,13 @@ class Builder:
         return f'<p style="margin-bottom: {self.ctx.px(0.6)};"><b>{text_html}</b></p>'
 
     def kv_table(
-        self, pairs: Sequence[tuple[str, str]], *, caption: str = "", columns: int = 2, label_pct: int = 0
+        self,
+        pairs: Sequence[tuple[str, str]],
+        *,
+        caption: str = "",
+        columns: int = 2,
+        label_pct: int = 0,
+        min_rows: int = 2,
     ) -> None:
         """Label/value pairs, `columns` pairs per row (labels shaded)."""
         lp = label_pct or (22 if columns == 1 else 17)
@@ -222,7 +228,7 @@ class Builder:
                 rows,
                 table_attrs=self.table_attrs(),
                 caption=self.caption_html(caption) if caption else "",
-                min_rows=2,
+                min_rows=min_rows,
             )
         )
 
@@ -830,7 +836,11 @@ class Builder:
             return
         self.para(f"<b>Decision rule:</b> {rule}", keep_with_next=True, space_after_mm=1.0)
         self.para(self.rich(run.risk.sentence), keep_with_next=True, space_after_mm=1.5)
-        self.kv_table(self.risk_pairs(run), columns=1, caption="Decision risk of the verdict", label_pct=34)
+        pairs = self.risk_pairs(run)
+        # Whole, with the rule above it: six numbers read together (min_rows: never split)
+        self.kv_table(
+            pairs, columns=1, caption="Decision risk of the verdict", label_pct=34, min_rows=len(pairs)
+        )
         self.count6_table(
             run, "Criterion (6) under the run's autocorrelation, for a TS exactly at σ<sub>max</sub>"
         )
