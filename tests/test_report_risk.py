@@ -353,6 +353,7 @@ def test_oc_figure_per_run_in_the_pdf(paper: dict[str, Any]) -> None:
         m = re.search(rf"Figure (\d+)\. Operating characteristic of run {run.name}: ", section)
         assert m, run.name
         assert f"({count(run.risk.oc.combined.replicas)} replicas" in section
+        assert "true σTS / σmax" in section and "probability of the verdict" in section  # the axes
         assert re.search(rf"estimate σ̂TS/σmax = {NUMBER}", section)
         (est,) = grab(rf"estimate σ̂TS/σmax = {NUMBER}", section)
         assert printed(est, run.risk.oc.estimate_ratio)
