@@ -6,6 +6,7 @@ the result reports."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from scipy import stats
 from heading_gui.analysis import Verdict
 from heading_gui.analysis import table as tbl
 from heading_gui.analysis.method import analyze_trial
-from heading_gui.analysis.risk import OC_RATIOS, measure_correlation, percent, plan_trial, verdict_sentence
+from heading_gui.analysis.risk import OC_RATIOS, measure_correlation, percent, plan_trial, risk_sentence
 from heading_gui.analysis.settings import Settings
 from heading_gui.analysis.simulate import DEMO_SETTINGS, demo_runs
 from heading_gui.analysis.units import group_digits
@@ -182,12 +183,13 @@ def test_legend_is_not_cut_off_at_the_default_size(shown, trial, settings):
 
 def test_verdict_sentence_states_the_risk_and_the_rule(trial):
     w = trial.worst
-    text = verdict_sentence(w.risk, "paper", w.risk_run)
-    assert text.startswith(f"{w.risk_run}: ") and w.risk.sentence in text
+    text = risk_sentence(w, trial.settings)
     assert percent(w.risk.verdict_risk) in text
-    assert "Decision rule: paper (the paper's criteria (5) and (6) alone)." in text
-    assert "risk-guarded (GOOD or BAD only when" in verdict_sentence(w.risk, "risk-guarded")
-    assert verdict_sentence(None, "paper").startswith("Decision risk not computed (switched off")
+    assert text.endswith("decision rule: the paper's.")
+    guarded = risk_sentence(w, replace(trial.settings, decision_rule="risk-guarded"))
+    assert guarded.endswith("decision rule: risk-guarded.")
+    off = risk_sentence(replace(w, risk=None), trial.settings)
+    assert off.startswith("Decision risk not computed (off in the settings)")
 
 
 # --- the window: table columns and the sentence ---------------------------------------------------
@@ -235,8 +237,9 @@ def test_window_table_sentence_and_tab(qtbot, demo_window):
     # the sentence under the big verdict: the worst case's risk and the decision rule
     text = panel.risk_label.text()
     assert panel.risk_label.isVisible()
-    assert text == verdict_sentence(res.worst.risk, res.settings.decision_rule, res.worst.risk_run)
-    assert percent(res.worst.risk.verdict_risk) in text and "Decision rule: paper" in text
+    assert text == f"{res.worst.risk_run}: " + risk_sentence(res.worst, res.settings)
+    assert percent(res.worst.risk.verdict_risk) in text and "decision rule: the paper's" in text
+    assert panel.risk_label.toolTip() == res.worst.risk.sentence
     # the tab follows the selected run
     w.runs_panel.select("run4")
     qtbot.waitUntil(lambda: w.plot_panel.risk.shown is not None and w.plot_panel.risk.shown.name == "run4")

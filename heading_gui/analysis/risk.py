@@ -582,7 +582,7 @@ def assess(
         )
         warns.append(
             f"the {verdict.label} verdict is uncertain: the probability that {side} is {percent(risk)}, "
-            f"above 1 − P = {percent(lim)}; a longer run (heading-gui plan) would settle it, and the "
+            f"above 1 − P = {percent(lim)}; a longer run (the trial planner: Tools → Plan a trial…, or heading-gui plan) would settle it, and the "
             "risk-guarded decision rule would report UNDECIDED"
         )
     if nu < 30:
@@ -601,7 +601,7 @@ def assess(
             "oscillation?): ν_eff is rough and probably optimistic; consider removing a drift"
         )
 
-    dof_words = f"ν_eff = {_num(nu)} effective degrees of freedom of D̃x from n = {n}"
+    dof_words = f"ν_eff = {_num(nu)} effective degrees of freedom of D̃x from n = {_num(n)}"
     bound = f"σ_TS ≤ {with_unit(_num_u(upper), unit)} at P = {p:g}"
     if verdict is Verdict.GOOD:
         sentence = (
@@ -621,10 +621,12 @@ def assess(
                 f"UNDECIDED under the risk-guarded rule: the paper's criteria say {paper_verdict.label}, "
                 f"but with a {percent(pr)} risk, above 1 − P = {percent(lim)}"
             )
+        # UNDECIDED claims neither side; what it can say is where the true variance probably lies.
         sentence = (
-            f"{lead}: the true variance is above the GOOD limit with probability {percent(p_above)}, "
-            f"within the BAD limit with {percent(p_below)}, in the dead zone between them with "
-            f"{percent(max(0.0, p_above + p_below - 1.0))} ({dof_words}); {bound}."
+            f"{lead}: the true variance lies in the dead zone between the GOOD and BAD limits with "
+            f"probability {percent(max(0.0, p_above + p_below - 1.0))}, below the GOOD limit with "
+            f"{percent(1.0 - p_above)}, above the BAD limit with {percent(1.0 - p_below)} "
+            f"({dof_words}); {bound}."
         )
     return RiskResult(
         nu_eff=nu,
@@ -648,21 +650,6 @@ def assess(
 
 def _num_u(v: float) -> str:
     return f"{v:.4g}"
-
-
-def verdict_sentence(risk: RiskResult | None, decision_rule: str = "paper", run: str | None = None) -> str:
-    """The words under a verdict (the window's big verdict, the protocol): the verdict's risk, as
-    RiskResult.sentence says it, and the decision rule used (ISO/IEC 17025 7.8.6 asks for it to be
-    stated). `run` names whose risk it is (the worst case's WorstCase.risk_run); without a risk
-    (switched off) the sentence says so."""
-    from .settings import DECISION_RULES
-
-    rule = f"Decision rule: {decision_rule}"
-    if decision_rule in DECISION_RULES:
-        rule += f" ({DECISION_RULES[decision_rule]})"
-    if risk is None:
-        return f"Decision risk not computed (switched off in the settings). {rule}."
-    return f"{run + ': ' if run else ''}{risk.sentence} {rule}."
 
 
 # --- trial planner (item 4) -------------------------------------------------------------------------

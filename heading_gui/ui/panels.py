@@ -1003,7 +1003,7 @@ class ResultsPanel(QWidget):
         rf = QFont(self.reason_label.font())
         rf.setPointSizeF(max(rf.pointSizeF(), 9) * 1.1)
         self.reason_label.setFont(rf)
-        # The verdict's risk and the decision rule (issue 11), from analysis.risk.verdict_sentence.
+        # The verdict's risk and the decision rule (issue 11), from analysis.risk.risk_sentence.
         self.risk_label = QLabel("")
         self.risk_label.setWordWrap(True)
         self.risk_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
@@ -1201,10 +1201,13 @@ class ResultsPanel(QWidget):
             self.split.setSizes([table_h, max(total - table_h, 60)])
 
     def _set_risk_text(self, result: TrialResult) -> None:
-        from ..analysis.risk import verdict_sentence
+        from ..analysis.risk import risk_sentence
 
+        # The same words as the protocol's first page; the long form is one hover away.
         w, s = result.worst, result.settings
-        self.risk_label.setText(verdict_sentence(w.risk, s.decision_rule, w.risk_run))
+        lead = f"{w.risk_run}: " if w.risk is not None and w.risk_run else ""
+        self.risk_label.setText(lead + risk_sentence(w, s))
+        self.risk_label.setToolTip(w.risk.sentence if w.risk is not None else "")
         self.risk_label.setVisible(True)
 
     @staticmethod
