@@ -283,15 +283,135 @@ def format_import_report(report: dict[str, Any]) -> str:
         rate_s = f"{rate:.3g} Hz" if rate else "rate n/a"
         lines.append(f"  channel {ch.get('name')}: {ch.get('count')} samples, {rate_s}")
     for kind, info in (report.get("rejected") or {}).items():
-        first = ", ".join(str(x) for x in info.get("first_lines", []))
-        lines.append(f"  dropped {info.get('count')}: {kind}" + (f" (lines {first}, ...)" if first else ""))
-    for g in report.get("gaps", [])[:10]:
-        lines.append(f"  gap: {g}")
+        first = _line_refs(info.get("first_lines", []))
+        more = ", ..." if len(info.get("first_lines", [])) < (info.get("count") or 0) else ""
+        lines.append(f"  dropped {info.get('count')}: {kind}" + (f" ({first}{more})" if first else ""))
+    gaps = report.get("gaps", [])
+    for g in gaps[:10]:
+        lines.append(f"  gap: {_gap_text(g)}")
+    if len(gaps) > 10:
+        lines.append(f"  ... and {len(gaps) - 10} more gaps")
     if "lag" in report:
-        lines.append(f"  estimated lag: {report['lag']}")
+        lines.append(f"  estimated lag: {_lag_text(report['lag'])}")
     for w in report.get("warnings", []):
         lines.append(f"  warning: {w}")
     return "\n".join(lines)
+
+
+def _line_refs(refs: list[Any]) -> str:
+    """'file a.csv line 3, 7; file b.log line 2' from the report's [{"file", "line"}, ...]."""
+    by_file: dict[str, list[str]] = {}
+    for ref in refs:
+        if isinstance(ref, dict):
+            by_file.setdefault(Path(str(ref.get("file", ""))).name, []).append(str(ref.get("line", "?")))
+        else:
+            by_file.setdefault("", []).append(str(ref))
+    parts = []
+    for name, nums in by_file.items():
+        word = "line" if len(nums) == 1 else "lines"
+        parts.append((f"{name} " if name else "") + f"{word} {', '.join(nums)}")
+    return "; ".join(parts)
+
+
+def _gap_text(gap: Any) -> str:
+    if not isinstance(gap, dict):
+        return str(gap)
+    from .analysis.method import fmt
+
+    who = f"{gap['sensor']}: " if gap.get("sensor") else ""
+    try:
+        return (
+            f"{who}{fmt(float(gap['duration_s']), 3)} s without data, from {fmt(float(gap['start_s']))} s "
+            f"to {fmt(float(gap['end_s']))} s"
+        )
+    except (KeyError, TypeError, ValueError):
+        return who + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in gap.items() if k != "sensor")
+
+
+def _lag_text(lag: Any) -> str:
+    if not isinstance(lag, dict):
+        return str(lag)
+    from .analysis.method import fmt
+
+    def num(key: str, digits: int = 4) -> str:
+        v = lag.get(key)
+        return fmt(float(v), digits) if isinstance(v, (int, float)) and not isinstance(v, bool) else "n/a"
+
+    if lag.get("observable") and lag.get("lag_s") is not None:
+        lag_s = float(lag["lag_s"])
+        side = "behind" if lag_s >= 0 else "ahead of"
+        text = (
+            f"TS {fmt(abs(lag_s), 4)} s {side} the RS (std of the differences {num('std_at_lag')} "
+            "at that lag, "
+            f"{num('std_at_zero')} at none; heading-rate correlation {num('correlation', 3)}"
+        )
+        if lag.get("window_s") is not None:
+            text += f", searched within ±{num('window_s', 3)} s"
+        text += ")"
+    else:
+        text = "not observable"
+    if lag.get("note"):
+        text += f": {lag['note']}"
+    return text
+
+
+def format_details(result: Any) -> str:
+    """`analyze --verbose`: each run's assumption checks and decision risk in full, as plain lines."""
+    from .analysis.method import fmt
+    from .analysis.risk import percent
+    from .analysis.units import group_digits, with_unit
+
+    unit = result.settings.units
+
+    def dof(v: float) -> str:
+        return group_digits(round(v)) if v >= 100 else fmt(v, 3)
+
+    def wu(v: float, digits: int = 4) -> str:
+        return with_unit(fmt(v, digits), unit)
+
+    def wu2(v: float, digits: int = 4) -> str:
+        return with_unit(fmt(v, digits), unit, power=2)
+
+    out: list[str] = []
+    for r in result.runs:
+        out.append(f"run {r.name}: {r.verdict.label}, n = {group_digits(r.n)}")
+        d = r.diagnostics
+        if d is not None:
+            out.append(
+                f"  lag-1 autocorrelation {fmt(d.lag1_autocorrelation, 3)}; effective degrees of freedom of "
+                f"D̃x {dof(d.effective_n)}; moving-average window {d.moving_average_window} samples"
+            )
+            for c in d.distributions:
+                out.append(
+                    f"  distribution of {c.name} (n = {c.n}): skewness {fmt(c.skewness, 3)}, excess kurtosis "
+                    f"{fmt(c.excess_kurtosis, 3)}, {c.test} statistic {fmt(c.statistic, 4)}, "
+                    f"p = {fmt(c.p_value, 3)}: {c.reading}"
+                )
+            st = d.stationarity
+            if st is not None:
+                out.append(f"  stationarity over {st.segments} segments: {st.reading}")
+        k = r.risk
+        if k is not None:
+            lo, hi = k.variance_ci
+            c6 = k.count6
+            out += [
+                f"  decision risk: ν_eff = {dof(k.nu_eff)} (autocorrelation summed to lag {k.acf_lags}"
+                + ("" if k.acf_converged else ", not died out within the run")
+                + ")",
+                f"  D_x within [{wu2(lo)}, {wu2(hi)}] at P = {k.p:g}; "
+                f"σ_TS ≤ {wu(k.sigma_ts_upper)} (one-sided)",
+                f"  P(D_x above the GOOD limit {wu2(k.limit_good)}) = {percent(k.p_above_good_limit)}; "
+                f"P(D_x within the BAD limit {wu2(k.limit_bad)}) = {percent(k.p_below_bad_limit)}; "
+                f"verdict risk {'none' if k.verdict_risk is None else percent(k.verdict_risk)}",
+                f"  criterion (6) at σ_TS = σ_max: n+ ≈ {fmt(c6.n_plus_expected, 4)}, n++ ≈ "
+                f"{fmt(c6.n_plus_plus_expected, 4)} ± {fmt(c6.n_plus_plus_sd, 3)}, "
+                f"P(n++ above the allowed) = {percent(c6.p_exceed_allowed)}",
+                f"  operating characteristic: {k.oc.combined.replicas} simulated runs of "
+                f"{k.oc.combined.series_length} samples" + (f" ({k.oc.note})" if k.oc.note else ""),
+            ]
+        for w in r.warnings:
+            out.append(f"  warning: {w}")
+    return "\n".join(out)
 
 
 def _width(text: str) -> int:
@@ -386,6 +506,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             print(format_table(result))
     else:
         print(format_table(result))
+    if args.verbose:
+        print(format_details(result), file=sys.stderr if args.json == "-" else sys.stdout)
     return 0
 
 

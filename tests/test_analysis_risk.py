@@ -13,6 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from scipy import stats
+from scipy.integrate import quad
 from scipy.signal import lfilter
 
 from heading_gui.analysis import Norms, Run, Settings, Verdict, analyze_run, analyze_trial
@@ -74,9 +75,11 @@ def test_lag_products_are_the_direct_sums_also_after_the_window_grows():
     raw = c / c[0]
     b = (1 + 2 * dof.rho[1:].sum()) / x.size
     np.testing.assert_allclose(dof.rho[1:], raw[1 : dof.lags + 1] * (1 - b) + b, rtol=1e-12)
-    # and ν is exactly the documented sum up to the cutoff
+    # and ν̂ is exactly the documented sum up to the cutoff, ν its guarded value ν̂²/(ν̂ + 30(1 − 1/ĝ))
     total = 1 + 2 * sum(dof.rho[k] ** 2 for k in range(1, dof.lags + 1))
-    assert dof.nu == pytest.approx((x.size - 1) / total, rel=1e-12)
+    nu_hat = (x.size - 1) / total
+    assert dof.nu_bartlett == pytest.approx(nu_hat, rel=1e-12)
+    assert dof.nu == pytest.approx(nu_hat**2 / (nu_hat + 30 * (1 - 1 / total)), rel=1e-12)
 
 
 def test_nu_eff_sees_a_slow_component_under_white_noise():
@@ -212,24 +215,90 @@ def test_combined_oc_agrees_with_a_direct_simulation_of_both_criteria():
     assert all(c >= b - 1e-12 for c, b in zip(oc.combined.p_bad, oc.criterion5.p_bad, strict=True))
 
 
-def test_combined_oc_is_the_closed_form_where_criterion_6_cannot_bite():
-    # huge n(1 − P) = 36 000 and a strongly correlated run simulated on a shorter series
-    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0, p=0.9)
+def _uniform_normal_tail(q: float, sigma_u: float, s: float) -> float:
+    """P(|U + N| > q), U uniform with σ = sigma_u, N normal with σ = s, by quadrature."""
+    a = math.sqrt(3) * sigma_u
+    return quad(lambda u: stats.norm.sf((q - u) / s) + stats.norm.cdf((-q - u) / s), -a, a)[0] / (2 * a)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_combined_oc_is_the_closed_form_where_criterion_6_cannot_bite(seed):
+    """Acceptance: where (6) cannot bite (huge n(1 − P)), combined and closed form agree within 3
+    points at every ratio of the grid, here on a run simulated on a shorter series.
+
+    With two normal models no n makes (6) harmless: its bands put the expected counts at the
+    allowed n(1 − P) exactly at the limits of (5), and the counts being a noisier estimate of the
+    same D_x (correlated ≈ 0.9 with D̃x) they withhold 4-8 % of the GOODs there at any n (next
+    test). With a uniform TS and a known RS much better than its norm (σ_ref = 0.02), the tails
+    are far thinner than the bands assume: (6) first fails near ratio 1.67, (5) at 1.27."""
+    settings = Settings(
+        Norms(SIGMA_MAX, SIGMA_REF_MAX, sigma_ref=0.02), m=1.0, p=0.99, ts_model="uniform", rs_model="normal"
+    )
     n, rho = 360_000, 0.999
-    dof = R.effective_dof(ar1(n, rho, 1))
+    lim = 1 - settings.p
+    assert n * lim == pytest.approx(3600)
+    dof = R.effective_dof(ar1(n, rho, seed))
     _, _, l1, l2 = band_limits(settings)
     c5 = R.oc_criterion5(dof.nu, settings)
-    combined, _, note = R.simulate_oc(dof, settings, (l1, l2), centered=True, seed=3, criterion5=c5)
-    assert combined.series_length == R.SIM_LENGTH and "the run has 360000" in note
-    assert combined.nu_simulated == pytest.approx(dof.nu, rel=0.1)  # same ν on the shorter series
-    bite = 0
     for i, ratio in enumerate(R.OC_RATIOS):
-        diff = max(abs(combined.p_good[i] - c5.p_good[i]), abs(combined.p_bad[i] - c5.p_bad[i]))
-        if ratio <= 0.8 or ratio >= 1.25:  # (6) agrees with (5) on every replica there
-            assert diff <= 0.03, ratio
-        bite = max(bite, diff)
-    # near σ_max criterion (6) does bite: it is noisier than the variance, even so
-    assert 0.01 < bite < 0.15
+        # (6) cannot bite: wherever (5) is not sure of its verdict, the expected counts beyond the
+        # bands are at most 40 % of the allowed (a uniform's tail, computed here by quadrature)
+        if c5.p_good[i] > 1e-4:
+            assert _uniform_normal_tail(l2, ratio * SIGMA_MAX, 0.02) <= 0.4 * lim, ratio
+        if c5.p_bad[i] < 1 - 1e-4:
+            assert _uniform_normal_tail(l1, ratio * SIGMA_MAX, 0.02) <= 0.4 * lim, ratio
+    combined, _, note = R.simulate_oc(dof, settings, (l1, l2), centered=True, seed=seed, criterion5=c5)
+    assert combined.shortened and combined.series_length == R.SIM_LENGTH and "the run has 360000" in note
+    # the shorter series has the run's ν̂ (its spreads are then matched to the guarded ν)
+    assert combined.nu_simulated == pytest.approx(dof.nu_bartlett, rel=0.1)
+    assert combined.replicas >= 400
+    assert any(0.05 < p < 0.95 for p in c5.p_good)  # the grid does cross the transition
+    for i, ratio in enumerate(R.OC_RATIOS):
+        assert combined.p_good[i] == pytest.approx(c5.p_good[i], abs=0.03), ratio
+        assert combined.p_bad[i] == pytest.approx(c5.p_bad[i], abs=0.03), ratio
+        assert combined.p_undecided[i] == pytest.approx(c5.p_undecided[i], abs=0.03), ratio
+
+
+def test_with_normal_models_criterion_6_bites_at_the_limits_as_a_full_length_simulation_shows():
+    """Normal models, n(1 − P) = 3600: the combined curve leaves the closed form by the share of
+    GOODs of (5) that (6) withholds, and that share is what 600 AR(1) series of the run's full
+    length give by plain numpy (the Monte Carlo runs on 8192 samples)."""
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0, p=0.9)
+    n, rho = 36_000, 0.99
+    k = np.arange(2400)  # ρ^2400 ≈ 3e-11
+    true = rho**k
+    nu = (n - 1) / (1 + 2 * float(np.sum(true[1:] ** 2)))
+    dof = R.EffectiveDof(n, nu, int(k[-1]), True, true, nu)  # the true autocorrelation
+    _, _, l1, l2 = band_limits(settings)
+    c5 = R.oc_criterion5(nu, settings)
+    combined, _, _ = R.simulate_oc(dof, settings, (l1, l2), centered=True, seed=4, criterion5=c5)
+    assert combined.shortened and combined.nu_simulated == pytest.approx(nu, rel=0.05)
+    ratios = (0.9, 0.95, 1.0, 1.05, 1.1)
+    good = bad = SIGMA_MAX**2 + SIGMA_REF_MAX**2
+    allowed = n * (1 - settings.p)
+    withheld = np.zeros(len(ratios))
+    reps, rng = 600, np.random.default_rng(99)
+    for _ in range(reps // 100):
+        w = rng.standard_normal((100, n))
+        w[:, 1:] *= math.sqrt(1 - rho**2)
+        y = lfilter([1.0], [1.0, -rho], w, axis=1)
+        y -= y.mean(axis=1, keepdims=True)
+        s2 = np.square(y).sum(axis=1) / (n - 1)
+        a = np.abs(y)
+        for j, ratio in enumerate(ratios):
+            sd = math.hypot(ratio * SIGMA_MAX, SIGMA_REF_MAX)
+            g5 = s2 * sd**2 <= good
+            g6 = (a > l2 / sd).sum(axis=1) <= allowed
+            b6 = (a > l1 / sd).sum(axis=1) > allowed
+            withheld[j] += np.count_nonzero(g5 & ~(g6 & ~b6 & (s2 * sd**2 <= bad)))
+    withheld /= reps
+    for j, ratio in enumerate(ratios):
+        i = R.OC_RATIOS.index(ratio)
+        mc = c5.p_good[i] - combined.p_good[i]
+        # sd of the difference of the two estimates ≈ 0.015 at a share of 0.06
+        assert mc == pytest.approx(withheld[j], abs=0.05), ratio
+    i1 = R.OC_RATIOS.index(1.0)
+    assert withheld[ratios.index(1.0)] > 0.03 and c5.p_good[i1] - combined.p_good[i1] > 0.03
 
 
 def test_count6_of_white_noise_is_binomial():
@@ -345,45 +414,50 @@ def test_risk_guarded_rule_makes_risky_verdicts_undecided_and_says_why():
 # --- calibration ----------------------------------------------------------------------------------
 
 
-def test_reported_risk_is_calibrated_on_correlated_errors():
-    """Among GOOD verdicts with reported risk ≤ r, the share that is wrong (true D_x above the GOOD
-    limit) stays ≤ r + tolerance; ignoring the correlation (ν = n − 1) fails this badly.
-
-    AR(1) errors with ρ = 0.99 in both sensors, 1000 s at 10 Hz: ν ≈ 100. (With ν of a few tens
-    the estimate of ν is itself so uncertain that the reported risk comes out overconfident:
-    the warning below ν = 30 says so.)"""
+def _calibration_trials(rho: float, n: int, ratios: list[float], seed: int) -> np.ndarray:
+    """(wrong, good, risk, naive risk) per trial: AR(1) differences of n samples with the true ratio
+    σ_TS/σ_max given, prepared as the analysis does; GOOD by criterion (5); wrong when the true D_x
+    is at or above the GOOD limit; risk with the reported ν, naive with ν = n − 1."""
     settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0, diagnostics=False, risk=False)
     good = SIGMA_MAX**2 + SIGMA_REF_MAX**2
-    rng = np.random.default_rng(2024)
-    risk, naive, wrong = [], [], []
-    for seed in range(500):
-        ratio = float(rng.uniform(0.7, 1.25))
-        spec = RunSpec(
-            "c",
-            duration_s=1000.0,
-            rate_hz=10.0,
-            sigma_ts=ratio * SIGMA_MAX,
-            sigma_rs=SIGMA_REF_MAX,
-            tau_ts_s=10.0,
-            tau_rs_s=10.0,
-            yaw_amp=0.0,
-            seed=10_000 + seed,
-        )
-        prep = prepare(simulate_run(spec), settings)
-        if prep.variance > good:
-            continue  # not GOOD by criterion (5)
+    rows = []
+    for i, ratio in enumerate(ratios):
+        x = ar1(n, rho, seed + i, math.hypot(ratio * SIGMA_MAX, SIGMA_REF_MAX))
+        prep = prepare(run_of(x), settings)
         dof = R.effective_dof(prep.series.x, prep.mean)
-        risk.append(R.conformance(prep.variance, dof.nu, settings)[0])
-        naive.append(R.chi2_cdf((prep.n - 1) * prep.variance / good, prep.n - 1))
-        wrong.append(ratio > 1.0)
-    risk, naive, wrong = np.array(risk), np.array(naive), np.array(wrong)
-    assert wrong.size > 200
-    for r in (0.05, 0.1, 0.2, 0.3):
-        sel = risk <= r
-        assert sel.sum() >= 100
-        assert wrong[sel].mean() <= r + 0.03, (r, wrong[sel].mean(), sel.sum())
-    sel = naive <= 0.05
-    assert wrong[sel].mean() > 0.1  # the control: the white-noise ν is overconfident
+        risk = R.conformance(prep.variance, dof.nu, settings)[0]
+        naive = R.chi2_cdf((prep.n - 1) * prep.variance / good, prep.n - 1)
+        rows.append((ratio >= 1.0, prep.variance <= good, risk, naive))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize(("rho", "n"), [(0.9, 400), (0.99, 4000)])
+def test_reported_risk_is_calibrated_on_correlated_errors(rho, n):
+    """Item 5: AR(1) errors with ν̂ ≈ 40 (ν reported ≈ 25), M = 1, σ_ref = σ_ref,max.
+
+    At the GOOD limit itself (ratio 1.0, the worst case) and beyond it (1.1), a wrong GOOD with
+    reported risk ≤ r comes in at most r + tolerance of the runs; and with true ratios spread as the
+    Jeffreys prior assumes (log-uniform over the OC's 0.5-2), the share of wrong GOODs among GOODs
+    with risk ≤ r is at most r + tolerance. Tolerance: 0.012 (what the guard on ν leaves at the
+    limit in tests/benchmarks/calibration_risk.py, 3000 trials a case) + 3 binomial standard errors
+    of the share measured here, √(r(1 − r)/N). Before the guard, at the limit and r = 5 %, 10 % of
+    the runs were wrong GOODs; the naive ν = n − 1 is the control that must fail."""
+    rng = np.random.default_rng(round(rho * 1000) + n)
+    limit, beyond = (
+        _calibration_trials(rho, n, [1.0] * 600, 1000),
+        _calibration_trials(rho, n, [1.1] * 300, 5000),
+    )
+    spread = _calibration_trials(rho, n, list(np.exp(rng.uniform(math.log(0.5), math.log(2.0), 900))), 9000)
+    for r in (0.01, 0.02, 0.05, 0.1, 0.2):
+        for trials in (limit, beyond):
+            share = float(np.mean((trials[:, 1] > 0) & (trials[:, 2] <= r)))
+            assert share <= r + 0.012 + 3 * math.sqrt(r * (1 - r) / len(trials)), (r, share, len(trials))
+        sel = (spread[:, 1] > 0) & (spread[:, 2] <= r)
+        assert sel.sum() >= 50
+        wrong = float(spread[sel, 0].mean())
+        assert wrong <= r + 0.012 + 3 * math.sqrt(r * (1 - r) / sel.sum()), (r, wrong, int(sel.sum()))
+    # the control: ν = n − 1 calls most runs at the limit safe GOODs
+    assert np.mean((limit[:, 1] > 0) & (limit[:, 3] <= 0.05)) > 0.2
 
 
 # --- planner --------------------------------------------------------------------------------------

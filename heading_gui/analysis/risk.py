@@ -11,7 +11,9 @@ effective degrees of freedom
 ρ̂_k from an FFT autocorrelation of x about its mean and K chosen from the data: the initial
 positive sequence of the noise-corrected ρ̂_k² over dyadic blocks of lags (_cutoff). White noise
 gives ν ≈ n − 1; an
-AR(1) error gives ν ≈ n·(1 − ρ²)/(1 + ρ²), which at ρ = 0.999 is n/1000.
+AR(1) error gives ν ≈ n·(1 − ρ²)/(1 + ρ²), which at ρ = 0.999 is n/1000. The ν reported and used
+is that estimate ν̂ reduced to ν̂²/(ν̂ + 30·(1 − 1/ĝ)) (_guarded): ν̂ errs with D̃x, and at a few
+tens of degrees of freedom that made the reported risk of a GOOD about twice too small.
 
 Everything here is reported; the paper's verdicts are never changed (the optional risk-guarded
 decision rule lives in method.py and is off by default). The χ² functions are scipy.special's
@@ -76,10 +78,17 @@ class EffectiveDof:
     lags: int  # the cutoff K of the sum
     converged: bool  # False: the blocks never fell to noise and the sum ran to lag n − 1
     rho: np.ndarray  # ρ̂_0 .. ρ̂_K
+    nu_bartlett: float = math.nan  # (n − 1)/(1 + 2·Σρ̂_k²) before the guard of _guarded
+
+    @property
+    def variance_inflation(self) -> float:
+        """1 + 2·Σρ̂_k² of the process (Bartlett's, unguarded): the planner's correlation measure."""
+        return (self.n - 1) / self.nu_bartlett if self.nu_bartlett > 0 else 1.0
 
     @property
     def inflation(self) -> float:
-        """1 + 2·Σρ̂_k²: how many correlated samples make one independent one, for a variance."""
+        """(n − 1)/ν: how many correlated samples make one independent one, for a variance (with
+        the guard on ν; variance_inflation is the process's own 1 + 2·Σρ̂_k²)."""
         return (self.n - 1) / self.nu
 
 
@@ -142,17 +151,18 @@ def _cutoff(rho: np.ndarray, n: int) -> int | None:
 
 
 def effective_dof(x: np.ndarray, mean: float | None = None) -> EffectiveDof:
-    """ν = (n − 1)/(1 + 2·Σ_{k=1..K} ρ̂_k²) with the data-driven cutoff K of _cutoff."""
+    """ν̂ = (n − 1)/(1 + 2·Σ_{k=1..K} ρ̂_k²) with the data-driven cutoff K of _cutoff (nu_bartlett),
+    and ν, the one every probability uses: ν̂ reduced for its own estimation error (_guarded)."""
     x = np.asarray(x, dtype=np.float64)
     n = int(x.size)
     if n < 2:
-        return EffectiveDof(n, max(n - 1, 0), 0, True, np.ones(1))
+        return EffectiveDof(n, max(n - 1, 0), 0, True, np.ones(1), max(n - 1, 0))
     m = float(np.mean(x)) if mean is None else float(mean)
     max_lag = min(_FIRST_LAGS, n - 1)
     while True:
         c = _lag_products(x, m, max_lag)
         if not c[0] > 0:  # no spread: nothing to correlate
-            return EffectiveDof(n, float(n - 1), 0, True, np.ones(1))
+            return EffectiveDof(n, float(n - 1), 0, True, np.ones(1), float(n - 1))
         rho = c / c[0]
         lag = _cutoff(rho, n)
         if lag is None and max_lag >= n - 1:
@@ -164,7 +174,28 @@ def effective_dof(x: np.ndarray, mean: float | None = None) -> EffectiveDof:
             converged = True
         rho = _unbiased(rho[: lag + 1], n)
         total = 1.0 + 2.0 * float(np.sum(rho[1:] ** 2))
-        return EffectiveDof(n, (n - 1) / total, lag, converged, rho)
+        bartlett = (n - 1) / total
+        return EffectiveDof(n, _guarded(bartlett, total), lag, converged, rho, bartlett)
+
+
+#: ν given for D̃x is Bartlett's estimate ν̂ reduced to ν̂²/(ν̂ + NU_GUARD·(1 − 1/ĝ)), ĝ = 1 + 2·Σρ̂_k².
+NU_GUARD = 30.0
+
+
+def _guarded(nu_hat: float, g: float) -> float:
+    """Bartlett's ν̂ made safe to put in a χ² posterior: ν̂²/(ν̂ + NU_GUARD·(1 − 1/ĝ)).
+
+    ν̂ is itself estimated from the few tens of independent stretches it counts, and it errs the
+    wrong way: on AR(1) errors its relative variance is ≈ 5.5/ν and its log correlates with that of
+    D̃x by ≈ −0.5 (a run that wandered little has both a small D̃x and a short-looking
+    autocorrelation), while D̃x about the run's mean is low by ≈ 2/ν. Taken at face value ν̂ made a
+    GOOD at the GOOD limit look safe (risk ≤ 5 %) in 10 % of runs at ν ≈ 40 and in 7.5 % at ν ≈ 100.
+    Reduced by ν̂/(1 + 30/ν̂), on AR(1) errors with ρ from 0.5 to 0.99 and a true ν from 10 to 360,
+    P(risk ≤ r) at the limit exceeds r by at most 0.02 (mostly under 0.01; unguarded up to 0.14 at
+    ν = 10) for r from 1 % to 20 % (tests/benchmarks/calibration_risk.py, 3000 runs a case). The
+    estimate cannot do better with so few independent stretches: at ν̂ ≈ 8 the guarded ν is ≈ 2
+    and says so. 1 − 1/ĝ leaves white noise (ĝ ≈ 1) at n − 1, and ν ≥ 360 within 10 % of ν̂."""
+    return nu_hat * nu_hat / (nu_hat + NU_GUARD * max(0.0, 1.0 - 1.0 / g))
 
 
 def _unbiased(rho: np.ndarray, n: int) -> np.ndarray:
@@ -212,6 +243,10 @@ class CombinedOC(OCCurves):
     series_length: int = 0  # samples per simulated series (the run's n, or fewer: see note)
     nu_simulated: float = math.nan  # ν of the simulated series before its spread was matched to ν
     seed: int = 0
+    # True: simulated on series_length < n samples spanning the run's duration in correlation times,
+    # with each replica's deviation of D̃x/D_x (and of the counts) from its mean scaled to the run's
+    # ν, so the spread of D̃x is that of the closed form's χ²_ν
+    shortened: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return {**super().to_dict(), "replicas": self.replicas}
@@ -497,7 +532,7 @@ def simulate_oc(
         pg.append(g)
         pb.append(b)
         pu.append(max(0.0, 1.0 - g - b))
-    combined = CombinedOC(tuple(pg), tuple(pu), tuple(pb), replicas, length, nu_sim, seed)
+    combined = CombinedOC(tuple(pg), tuple(pu), tuple(pb), replicas, length, nu_sim, seed, length < n)
 
     i1 = min(range(len(ratios)), key=lambda i: abs(ratios[i] - 1.0))
     scale = n / length
@@ -711,11 +746,12 @@ def measure_correlation(run: Any, settings: Any) -> MeasuredCorrelation:
 
     prep = prepare(run, settings)
     dof = effective_dof(prep.series.x, prep.mean)
+    # the process's correlation (Bartlett's ν̂): the guard of ν belongs to one run's estimate
     dt = np.diff(prep.series.t_source)
     dt = dt[dt > 0]
     if dt.size == 0:
         raise ValueError(f"run {run.name!r}: no time steps to measure a sample rate from")
-    return MeasuredCorrelation(run.name, 1.0 / float(np.median(dt)), dof.n, dof.nu)
+    return MeasuredCorrelation(run.name, 1.0 / float(np.median(dt)), dof.n, dof.nu_bartlett)
 
 
 def _first_n(ok: Any, lo: int) -> int | None:
