@@ -51,8 +51,10 @@ def demo_trial():
 
 @pytest.mark.parametrize(("rho", "n"), [(0.0, 36_000), (0.9, 36_000), (0.99, 36_000), (0.999, 360_000)])
 def test_nu_eff_of_ar1_is_bartletts_within_20_percent(rho, n):
-    got = [R.effective_dof(ar1(n, rho, seed)).nu for seed in range(5)]
-    assert np.median(got) == pytest.approx(bartlett(n, rho), rel=0.20)
+    dofs = [R.effective_dof(ar1(n, rho, seed)) for seed in range(5)]
+    # the ν reported (guarded: −0 %, −4 %, −13 %, −10 % here) and Bartlett's ν̂ behind it (−0 to −5 %)
+    assert np.median([d.nu for d in dofs]) == pytest.approx(bartlett(n, rho), rel=0.20)
+    assert np.median([d.nu_bartlett for d in dofs]) == pytest.approx(bartlett(n, rho), rel=0.10)
 
 
 def test_nu_eff_of_white_noise_is_n_minus_1_within_1_percent():
@@ -228,9 +230,10 @@ def test_combined_oc_is_the_closed_form_where_criterion_6_cannot_bite(seed):
 
     With two normal models no n makes (6) harmless: its bands put the expected counts at the
     allowed n(1 − P) exactly at the limits of (5), and the counts being a noisier estimate of the
-    same D_x (correlated ≈ 0.9 with D̃x) they withhold 4-8 % of the GOODs there at any n (next
-    test). With a uniform TS and a known RS much better than its norm (σ_ref = 0.02), the tails
-    are far thinner than the bands assume: (6) first fails near ratio 1.67, (5) at 1.27."""
+    same D_x (correlated ≈ 0.9 with D̃x) they withhold ~5 % (P = 0.9) to ~10 % (P = 0.99) of the
+    GOODs there at any n (next test). With a uniform TS and a known RS much better than its norm
+    (σ_ref = 0.02), the tails are far thinner than the bands assume: (6) first fails near ratio
+    1.67, (5) at 1.27."""
     settings = Settings(
         Norms(SIGMA_MAX, SIGMA_REF_MAX, sigma_ref=0.02), m=1.0, p=0.99, ts_model="uniform", rs_model="normal"
     )

@@ -191,7 +191,7 @@ def _guarded(nu_hat: float, g: float) -> float:
     autocorrelation), while D̃x about the run's mean is low by ≈ 2/ν. Taken at face value ν̂ made a
     GOOD at the GOOD limit look safe (risk ≤ 5 %) in 10 % of runs at ν ≈ 40 and in 7.5 % at ν ≈ 100.
     Reduced by ν̂/(1 + 30/ν̂), on AR(1) errors with ρ from 0.5 to 0.99 and a true ν from 10 to 360,
-    P(risk ≤ r) at the limit exceeds r by at most 0.02 (mostly under 0.01; unguarded up to 0.14 at
+    P(risk ≤ r) at the limit exceeds r by 0.021 at most (mostly under 0.01; unguarded up to 0.14 at
     ν = 10) for r from 1 % to 20 % (tests/benchmarks/calibration_risk.py, 3000 runs a case). The
     estimate cannot do better with so few independent stretches: at ν̂ ≈ 8 the guarded ν is ≈ 2
     and says so. 1 − 1/ĝ leaves white noise (ĝ ≈ 1) at n − 1, and ν ≥ 360 within 10 % of ν̂."""
@@ -548,7 +548,8 @@ def simulate_oc(
         note = (
             f"criteria (5)+(6) simulated on {replicas} series of {length} samples (the run has {n}) with "
             f"the run's autocorrelation over the same duration: ν = {_num(nu_sim)} (the run's "
-            f"ν_eff = {_num(nu)}), spreads matched to the run's ν; counts scaled by n/{length}"
+            f"Bartlett ν̂ = {_num(dof.nu_bartlett)}), spreads matched to the ν_eff = {_num(nu)} used; "
+            f"counts scaled by n/{length}"
         )
     return combined, count6, note
 
