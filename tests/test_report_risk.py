@@ -257,7 +257,7 @@ def test_risk_warnings_are_in_the_risk_section_once(paper: dict[str, Any]) -> No
         plain = squash(w.replace("D\u0303x", "Dx"))
         assert f"Warning: {plain}" in section
         assert plain not in first  # not repeated with the run's other warnings
-    assert "ν_eff = 8.23 effective degrees of freedom" in section
+    assert f"ν_eff = {run4.risk.nu_eff:.3g} effective degrees of freedom" in section
 
 
 def test_warning_when_criterion_6_tolerates_no_sample(qapp: Any, tmp_path: Path) -> None:

@@ -618,12 +618,12 @@ def assess(
         )
         warns.append(
             f"the {verdict.label} verdict is uncertain: the probability that {side} is {percent(risk)}, "
-            f"above 1 − P = {percent(lim)}; a longer run (the trial planner: Tools → Plan a trial…, or heading-gui plan) would settle it, and the "
-            "risk-guarded decision rule would report UNDECIDED"
+            f"above 1 − P = {percent(lim)}; a longer run (see the trial planner: Tools → Plan a trial…, "
+            "or heading-gui plan) would settle it, and the risk-guarded decision rule would report UNDECIDED"
         )
     if nu < 30:
         warns.append(
-            f"only ν_eff = {_num(nu)} effective degrees of freedom for D̃x from {n} correlated samples: "
+            f"only ν_eff = {_num(nu)} effective degrees of freedom for D̃x from {_num(n)} correlated samples: "
             "the variance estimate, and with it criterion (5), is uncertain"
         )
     if n * lim < 1:
