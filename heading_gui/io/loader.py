@@ -24,7 +24,7 @@ from .hashing import sha256_file
 from .model import MAX_LINES_LISTED, Channel, FileImport, HeadingImportError, read_input
 from .nmea import parse_nmea_bytes
 
-__all__ = ["LoadedRun", "describe_files", "load_run", "sha256_file", "sniff_format"]
+__all__ = ["LoadedRun", "RoleError", "describe_files", "load_run", "sha256_file", "sniff_format"]
 
 Format = Literal["nmea", "excel", "delimited"]
 _SNIFF_BYTES = 1 << 16
@@ -33,6 +33,33 @@ _EXCEL_SUFFIXES = (".xlsx", ".xlsm", ".xlsb", ".ods")
 _EXCEL_MAGIC = (b"PK\x03\x04", b"\xd0\xcf\x11\xe0")  # ZIP (.xlsx, .xlsm, .xlsb, .ods), OLE2 (.xls)
 _GNSS_TALKERS = ("GP", "GN", "GA", "GL", "GB", "GQ", "GI")
 _LOW_TALKERS = ("HE", "HN", "HC", "SD", "II", "TI", "HS", "AG", "AP")
+
+
+class RoleError(HeadingImportError):
+    """No TS/RS pair can be made of the heading sources found.
+
+    The message speaks of the command line's options (--ts, --rs), as the CLI prints it; the
+    fields let the window say the same in terms of its own controls:
+    ``kind``: "no_data", "one_source", "not_found", "ambiguous", "same_channel" or "cannot_tell";
+    ``channels``: the sources found, [{"name", "count", "unit", "files"}], most likely RS first;
+    ``role`` ("TS"/"RS") and ``wanted`` (the name asked for) when a given name is the problem.
+    """
+
+    def __init__(
+        self,
+        file: str,
+        problem: str,
+        *,
+        kind: str,
+        channels: list[dict[str, Any]],
+        role: str | None = None,
+        wanted: str | None = None,
+    ) -> None:
+        super().__init__(file, problem)
+        self.kind = kind
+        self.channels = channels
+        self.role = role
+        self.wanted = wanted
 
 
 @dataclass(frozen=True)
@@ -270,6 +297,37 @@ def _listing(sources: list[_Source]) -> str:
     return ", ".join(parts)
 
 
+def _channel_list(sources: list[_Source]) -> list[dict[str, Any]]:
+    return [
+        {
+            "name": s.channel.name,
+            "count": s.channel.count,
+            "unit": "sentences" if "nmea" in s.formats else "samples",
+            "files": list(s.files),
+        }
+        for s in sorted(sources, key=_rs_score, reverse=True)
+    ]
+
+
+def _role_error(
+    where: str,
+    problem: str,
+    kind: str,
+    sources: list[_Source],
+    role: str | None = None,
+    wanted: str | None = None,
+) -> RoleError:
+    return RoleError(where, problem, kind=kind, channels=_channel_list(sources), role=role, wanted=wanted)
+
+
+def _flags_example(sources: list[_Source]) -> str:
+    """ "--ts A --rs B" with channels of these files (the likeliest reference as the RS)."""
+    ranked = sorted(sources, key=_rs_score, reverse=True)
+    if len(ranked) < 2:
+        return "--ts NAME --rs NAME"
+    return f"--ts {ranked[-1].channel.name} --rs {ranked[0].channel.name}"
+
+
 def _one_source(src: _Source, extra: str = "") -> str:
     unit = "sentences" if "nmea" in src.formats else "samples"
     what = f"{src.channel.name}, {src.channel.count} {unit}"
@@ -287,11 +345,21 @@ def _find(sources: list[_Source], wanted: str, role: str, where: str) -> _Source
     if len(hits) == 1:
         return hits[0]
     if len(hits) > 1:
-        raise HeadingImportError(
-            where, f"{role} {wanted!r} is ambiguous: {', '.join(h.channel.name for h in hits)}"
+        raise _role_error(
+            where,
+            f"{role} {wanted!r} is ambiguous: {', '.join(h.channel.name for h in hits)}",
+            "ambiguous",
+            hits,
+            role,
+            wanted,
         )
-    raise HeadingImportError(
-        where, f"no channel or column named {wanted!r} for the {role} (found: {_listing(sources)})"
+    raise _role_error(
+        where,
+        f"no channel or column named {wanted!r} for the {role} (found: {_listing(sources)})",
+        "not_found",
+        sources,
+        role,
+        wanted,
     )
 
 
@@ -303,11 +371,17 @@ def _choose_roles(
     sources: list[_Source], ts: str | None, rs: str | None, where: str, warnings: list[str]
 ) -> tuple[_Source, _Source, dict[str, Any], dict[str, Any]]:
     if not sources:
-        raise HeadingImportError(where, "no heading data found")
+        raise _role_error(where, "no heading data found", "no_data", sources)
     if ts and rs:
         a, b = _find(sources, ts, "TS", where), _find(sources, rs, "RS", where)
         if a is b:
-            raise HeadingImportError(where, f"the TS and the RS are the same channel ({a.channel.name})")
+            raise _role_error(
+                where,
+                f"the TS and the RS are the same channel ({a.channel.name})",
+                "same_channel",
+                sources,
+                wanted=a.channel.name,
+            )
         if _same(a.channel, b.channel):
             warnings.append(f"{a.channel.name} and {b.channel.name} carry exactly the same headings")
         return a, b, {"guessed": False, "how": "given"}, {"guessed": False, "how": "given"}
@@ -324,12 +398,16 @@ def _choose_roles(
         given = _find(sources, ts or rs or "", "TS" if ts else "RS", where)
         rest = [s for s in distinct if s is not given and not _same(s.channel, given.channel)]
         if not rest:
-            raise HeadingImportError(where, _one_source(given))
+            raise _role_error(where, _one_source(given), "one_source", [given])
         if len(rest) > 1:
             ranked = sorted(rest, key=_rs_score, reverse=True)
             if ts and _rs_score(ranked[0]) == _rs_score(ranked[1]):
-                raise HeadingImportError(
-                    where, f"cannot tell which channel is the RS: {_listing(rest)}; name it (rs=...)"
+                raise _role_error(
+                    where,
+                    f"cannot tell which channel is the RS: {_listing(rest)}; name it with --rs",
+                    "cannot_tell",
+                    rest,
+                    "RS",
                 )
             other = ranked[0] if ts else ranked[-1]
         else:
@@ -339,7 +417,7 @@ def _choose_roles(
         return (given, other, info_given, info_other) if ts else (other, given, info_other, info_given)
     if len(distinct) < 2:
         extra = f" ({'; '.join(copies)})" if copies else ""
-        raise HeadingImportError(where, _one_source(distinct[0], extra))
+        raise _role_error(where, _one_source(distinct[0], extra), "one_source", distinct)
     nmea = any("nmea" in s.formats for s in distinct)
     if not nmea:
         from .delimited import guess_roles
@@ -347,8 +425,12 @@ def _choose_roles(
         names = [s.channel.name for s in distinct]
         t_name, r_name = guess_roles(names)
         if t_name is None or r_name is None or t_name == r_name:
-            raise HeadingImportError(
-                where, f"cannot tell the TS from the RS among {_listing(distinct)}; name them"
+            raise _role_error(
+                where,
+                f"cannot tell the TS from the RS among {_listing(distinct)}; "
+                f"name them with --ts and --rs (e.g. {_flags_example(distinct)})",
+                "cannot_tell",
+                distinct,
             )
         a, b = _find(distinct, t_name, "TS", where), _find(distinct, r_name, "RS", where)
         how = {"guessed": True, "how": "column names"}
@@ -358,18 +440,23 @@ def _choose_roles(
             )
         return a, b, dict(how), dict(how)
     if len(distinct) > 2:
-        raise HeadingImportError(
+        raise _role_error(
             where,
             f"{len(distinct)} heading channels ({_listing(distinct)}): "
             "cannot tell which are the TS and the RS; "
-            "choose them (e.g. --ts HEHDT --rs GPHDT)",
+            f"choose them with --ts and --rs (e.g. {_flags_example(distinct)})",
+            "cannot_tell",
+            distinct,
         )
     x, y = distinct
     sx, sy = _rs_score(x), _rs_score(y)
     if sx == sy:
-        raise HeadingImportError(
+        raise _role_error(
             where,
-            f"cannot tell the TS from the RS between {_listing(distinct)}; choose them (ts=..., rs=...)",
+            f"cannot tell the TS from the RS between {_listing(distinct)}; "
+            f"choose them with --ts and --rs (e.g. {_flags_example(distinct)})",
+            "cannot_tell",
+            distinct,
         )
     rs_src, ts_src = (x, y) if sx > sy else (y, x)
     how = {"guessed": True, "how": "the RS is the more likely reference (talker and sentence type)"}

@@ -18,7 +18,7 @@ from typing import Any
 from .._version import __version__
 from ..analysis.settings import Settings, SettingsError, describe, describe_keys, finite_number
 from ..atomic import remove_stale_temps, write_text_atomic
-from .hashing import sha256_file
+from .hashing import sha256_file, sha256_input
 from .model import HeadingImportError
 
 FORMAT_VERSION = 1
@@ -55,6 +55,64 @@ DELIMITER_NAMES = ("tab", "\\t", "comma", "semicolon", "semi")
 
 class ProjectError(HeadingImportError):
     """A project file that cannot be used; names the file and the field."""
+
+
+def file_name(stored: str) -> str:
+    """The file name of a stored path, whichever system wrote it (a Windows path on Linux too)."""
+    return stored.replace("\\", "/").rstrip("/").rsplit("/", 1)[-1]
+
+
+def find_moved_file(name: str, sha256: str, folders: list[Path]) -> Path | None:
+    """The first ``folder/name`` whose SHA-256 is ``sha256`` (hashed as the import reads it), else None.
+
+    Only the same name with the same contents counts: a file found this way is the very file the
+    trial recorded, so it can be re-linked without asking.
+    """
+    for folder in folders:
+        candidate = folder / name
+        if candidate.is_file() and sha256_input(candidate) == sha256:
+            return candidate
+    return None
+
+
+@dataclass(frozen=True)
+class FolderMatch:
+    """What "Locate all in folder…" found for one input file of a run.
+
+    ``status``: "same" (the file of that name in the folder has the recorded SHA-256), "differs"
+    (it has other contents: ``sha256`` is what it holds), "unreadable" (the import would refuse it),
+    "absent" (no such file in the folder and the stored path is missing too) or "present" (not in
+    the folder, but still where it was).
+    """
+
+    run: str
+    index: int
+    stored: str
+    candidate: Path
+    status: str
+    expected: str
+    sha256: str | None = None
+
+    def describe(self) -> str:
+        """The outcome in plain words, for the window's message."""
+        name = file_name(self.stored)
+        if self.status == "same":
+            return f"{self.run}: {name} found in {self.candidate.parent}, same contents: re-linked"
+        if self.status == "differs":
+            got = (self.sha256 or "?")[:16]
+            return (
+                f"{self.run}: {name} in {self.candidate.parent} is NOT the file added to the trial: "
+                f"its contents differ (SHA-256 {got}… instead of {self.expected[:16]}…); not re-linked. "
+                "If the change is intended, use Locate input file… on this run (you are asked to confirm)"
+            )
+        if self.status == "absent":
+            return f"{self.run}: no file named {name} in {self.candidate.parent}"
+        if self.status == "unreadable":
+            return (
+                f"{self.run}: {name} in {self.candidate.parent} cannot be read as an input "
+                "(not a regular file, too large, or no permission); not re-linked"
+            )
+        return f"{self.run}: {name} is not in {self.candidate.parent}; the file where it was is kept"
 
 
 @dataclass
@@ -124,6 +182,57 @@ class Project:
         )
         self.runs.append(entry)
         return entry
+
+    def search_folders(self, entries: list[RunEntry] | None = None) -> list[Path]:
+        """Where a missing input may have gone: beside the project, then the folders of the inputs
+        (of ``entries``, default all runs) that are still found, each folder once."""
+        folders: list[Path] = []
+        seen: set[str] = set()
+
+        def add(folder: Path) -> None:
+            key = os.path.normcase(str(folder.resolve()))
+            if key not in seen:
+                seen.add(key)
+                folders.append(folder)
+
+        add(self.folder)
+        for e in self.runs if entries is None else entries:
+            for stored in e.files:
+                p = self.resolve(stored)
+                if p.is_file():
+                    add(p.parent)
+        return folders
+
+    def relink_candidates(self, entry: RunEntry, entries: list[RunEntry] | None = None) -> dict[int, Path]:
+        """The missing inputs of ``entry`` found, by name and SHA-256, in ``search_folders``:
+        {index in entry.files: path}. Inputs that are where the project says are not looked for."""
+        missing = [i for i, stored in enumerate(entry.files) if not self.resolve(stored).is_file()]
+        if not missing:
+            return {}
+        folders = self.search_folders(entries)
+        found: dict[int, Path] = {}
+        for i in missing:
+            hit = find_moved_file(file_name(entry.files[i]), entry.sha256[i], folders)
+            if hit is not None:
+                found[i] = hit
+        return found
+
+    def locate_in_folder(self, folder: str | Path, entries: list[RunEntry]) -> list[FolderMatch]:
+        """Look for every input of ``entries`` by name in one folder and compare its SHA-256 with
+        the recorded one (see FolderMatch); nothing is changed here."""
+        where = Path(folder)
+        out: list[FolderMatch] = []
+        for e in entries:
+            for i, (stored, expected) in enumerate(zip(e.files, e.sha256, strict=True)):
+                candidate = where / file_name(stored)
+                if candidate.is_file():
+                    got = sha256_input(candidate)
+                    status = "unreadable" if got is None else ("same" if got == expected else "differs")
+                    out.append(FolderMatch(e.name, i, stored, candidate, status, expected, got))
+                else:
+                    status = "present" if self.resolve(stored).is_file() else "absent"
+                    out.append(FolderMatch(e.name, i, stored, candidate, status, expected))
+        return out
 
     def _where(self) -> str:
         return str(self.path) if self.path else "project"

@@ -2,7 +2,7 @@
 errors, about.
 
 Every modal question the window asks goes through a module-level function here (``show_error``,
-``ask_yes_no``, ``ask_unsaved``, ``get_open_paths``, ``get_open_path``, ``get_save_path``,
+``ask_yes_no``, ``ask_unsaved``, ``get_open_paths``, ``get_open_path``, ``get_save_path``, ``get_folder``,
 ``show_about``, ``ask_protocol_info``, ``exec_dialog``, ``ask_unusable``, ``confirm_changed_input``,
 ``ask_leave_out_reason``, ``ask_save_conflict``, ``ask_open_locked``), so tests replace them with
 monkeypatch and nothing ever blocks a test run.
@@ -65,6 +65,10 @@ OPEN_FILTER = (
     f"{PROJECT_FILTER};;{RUN_FILE_FILTER}"
 )
 INVALID_STYLE = "border: 2px solid #c62828; border-radius: 3px;"
+#: The import dialog's controls, as its messages name them.
+TS_LABEL = "Tested sensor (TS)"
+RS_LABEL = "Reference (RS)"
+ONE_RUN_LABEL = "All files make one run"
 
 
 # --- patchable modal helpers ------------------------------------------------------------------------
@@ -155,22 +159,49 @@ def ask_unsaved(parent: QWidget | None, name: str) -> str:
     }.get(QMessageBox.StandardButton(answer), "cancel")
 
 
+def _start(suggested: str) -> str:
+    """Where a file dialog opens: as suggested, else the last folder a file dialog chose."""
+    from . import state
+
+    if suggested:
+        return suggested
+    last = state.last_folder()
+    return str(last) if last is not None else ""
+
+
+def _chosen(path: str) -> str:
+    """Remember the folder of a choice (not of a cancelled dialog) for the next dialog."""
+    if path:
+        from . import state
+
+        state.remember_folder(path)
+    return path
+
+
 def get_open_paths(
     parent: QWidget | None, caption: str, folder: str = "", filters: str = OPEN_FILTER
 ) -> list[str]:
-    paths, _ = QFileDialog.getOpenFileNames(parent, caption, folder, filters)
+    paths, _ = QFileDialog.getOpenFileNames(parent, caption, _start(folder), filters)
+    if paths:
+        _chosen(paths[0])
     return list(paths)
 
 
 def get_save_path(parent: QWidget | None, caption: str, suggested: str, filters: str) -> str:
-    path, _ = QFileDialog.getSaveFileName(parent, caption, suggested, filters)
-    return path
+    path, _ = QFileDialog.getSaveFileName(parent, caption, _start(suggested), filters)
+    return _chosen(path)
 
 
 def get_open_path(parent: QWidget | None, caption: str, suggested: str, filters: str) -> str:
     """One existing file ("" when cancelled); suggested may name a file that no longer exists."""
-    path, _ = QFileDialog.getOpenFileName(parent, caption, suggested, filters)
-    return path
+    path, _ = QFileDialog.getOpenFileName(parent, caption, _start(suggested), filters)
+    return _chosen(path)
+
+
+def get_folder(parent: QWidget | None, caption: str, folder: str | Path = "") -> str:
+    """One existing folder ("" when cancelled)."""
+    path = QFileDialog.getExistingDirectory(parent, caption, _start(str(folder)))
+    return _chosen(path)
 
 
 def _choose(
@@ -618,6 +649,80 @@ def _load(paths: list[Path], name: str, options: dict[str, Any]) -> Any:
     return load_run(paths, name=name, **options)
 
 
+def _remembered_grouping() -> str:
+    from . import state
+
+    return state.import_grouping()
+
+
+def _remember_grouping(value: str) -> None:
+    from . import state
+
+    state.save_import_grouping(value)
+
+
+def _heading_sources(imp: Any) -> int:
+    """How many distinct heading sources a file holds (a channel repeating another is the same)."""
+    import numpy as np
+
+    distinct: list[Any] = []
+    for ch in getattr(imp, "channels", []):
+        if not any(
+            d.count == ch.count and np.array_equal(d.t, ch.t) and np.array_equal(d.heading, ch.heading)
+            for d in distinct
+        ):
+            distinct.append(ch)
+    return len(distinct)
+
+
+def _names_found(channels: list[dict[str, Any]]) -> str:
+    parts = []
+    for c in channels:
+        files = c.get("files") or []
+        where = f" in {', '.join(Path(str(f)).name for f in files)}" if files else ""
+        parts.append(
+            f"{c.get('name')} ({group_digits(int(c.get('count') or 0))} {c.get('unit', 'samples')}{where})"
+        )
+    return ", ".join(parts) or "none"
+
+
+def dialog_problem(exc: Any, *, several_files: bool = False, one_run: bool = True) -> str:
+    """The loader's error said in terms of the import dialog's controls (the loader's own message
+    speaks of the command line's --ts and --rs). Errors other than a RoleError are shown as they are."""
+    kind = getattr(exc, "kind", None)
+    channels = getattr(exc, "channels", None)
+    if kind is None or channels is None:
+        return str(exc)
+    found = _names_found(channels)
+    choose = f"choose the tested sensor's channel in “{TS_LABEL}” and the reference sensor's in “{RS_LABEL}”"
+    if kind == "no_data":
+        return f"{exc.file}: no heading data found in these files."
+    if kind == "one_source":
+        text = f"Only one heading source: {found}. A run needs the tested sensor (TS) and the reference (RS)."
+        if several_files and not one_run:
+            return text + f" If the other file holds the other sensor, choose “{ONE_RUN_LABEL}”."
+        return text + " Add the file of the other sensor to this run."
+    if kind == "not_found":
+        box = TS_LABEL if exc.role == "TS" else RS_LABEL
+        return (
+            f"There is no channel or column named “{exc.wanted}” (chosen in “{box}”). "
+            f"These files hold: {found}; choose one of them in “{box}”, or “{AUTO}”."
+        )
+    if kind == "ambiguous":
+        box = TS_LABEL if exc.role == "TS" else RS_LABEL
+        return f"“{exc.wanted}” in “{box}” matches several channels: {found}; choose one of them in “{box}”."
+    if kind == "same_channel":
+        return (
+            f"“{TS_LABEL}” and “{RS_LABEL}” name the same channel ({exc.wanted}): "
+            "choose another for one of them."
+        )
+    if kind == "cannot_tell":
+        if exc.role == "RS":
+            return f"Cannot tell which channel is the reference among {found}: choose it in “{RS_LABEL}”."
+        return f"Cannot tell the tested sensor from the reference among {found}: {choose}."
+    return str(exc)
+
+
 class ImportDialog(QDialog):
     """Choose the columns or NMEA channels of new runs, with a preview and the import report.
 
@@ -651,6 +756,9 @@ class ImportDialog(QDialog):
         self._channels_filled = False
         self.preview_ready = False  # True once a preview finished (successfully or not)
         self.preview_error: str | None = None
+        self.preview_exception: Exception | None = None  # the loader's error behind preview_error
+        self.grouping_guessed = False  # "All files make one run" chosen from the files' contents
+        self._user_grouped = False
         self.imports: list[Any] = []
         self._build(options or {}, name)
         self._timer = QTimer(self)
@@ -671,8 +779,9 @@ class ImportDialog(QDialog):
         files_label.setToolTip("\n".join(str(p) for p in self.paths))
 
         self.per_file = QRadioButton("One run per file")
-        self.one_run = QRadioButton("All files make one run (e.g. one log per sensor, or a split log)")
-        self.per_file.setChecked(True)
+        self.one_run = QRadioButton(f"{ONE_RUN_LABEL} (e.g. one log per sensor, or a split log)")
+        remembered = _remembered_grouping()
+        (self.one_run if remembered == "one_run" else self.per_file).setChecked(True)
         group = QButtonGroup(self)
         group.addButton(self.per_file)
         group.addButton(self.one_run)
@@ -680,6 +789,9 @@ class ImportDialog(QDialog):
         self.per_file.setVisible(multi)
         self.one_run.setVisible(multi)
         self.per_file.toggled.connect(self._grouping_changed)
+        # The user's own click (not the guess below): remembered, and never overridden by a guess.
+        self.per_file.clicked.connect(self._grouping_chosen)
+        self.one_run.clicked.connect(self._grouping_chosen)
 
         self.name_edit = QLineEdit(name or self._unique(self.paths[0].stem))
         self.name_edit.setMaxLength(MAX_LINE_CHARS)
@@ -711,8 +823,8 @@ class ImportDialog(QDialog):
 
         form = QFormLayout()
         form.addRow("Run name:", self.name_edit)
-        form.addRow("TS heading:", self.ts_combo)
-        form.addRow("RS heading:", self.rs_combo)
+        form.addRow(f"{TS_LABEL}:", self.ts_combo)
+        form.addRow(f"{RS_LABEL}:", self.rs_combo)
         form.addRow("Time:", self.time_combo)
         form.addRow("", self.lag_check)
         channels_box = QGroupBox("Run and channels")
@@ -872,6 +984,11 @@ class ImportDialog(QDialog):
 
     # preview
     @Slot()
+    def _grouping_chosen(self) -> None:
+        self.grouping_guessed = False
+        self._user_grouped = True
+
+    @Slot()
     def _grouping_changed(self) -> None:
         self.name_edit.setEnabled(len(self.groups()) == 1)
         if len(self.groups()) == 1 and not self.name_edit.text().strip():
@@ -908,7 +1025,7 @@ class ImportDialog(QDialog):
             except HeadingImportError as e:
                 # The files may be readable even if no run can be made with these options: list
                 # their channels, so the user can choose the right ones.
-                return _describe(paths, opts), None, str(e)
+                return _describe(paths, opts), None, e
             imports = list(loaded.imports)
             rest = [p for p in paths if p not in first]
             if rest:
@@ -924,7 +1041,7 @@ class ImportDialog(QDialog):
         self.ok_button.setEnabled(False)
 
     @Slot(int, object)
-    def _on_preview_done(self, job_id: int, result: tuple[list[Any], Any, str | None]) -> None:
+    def _on_preview_done(self, job_id: int, result: tuple[list[Any], Any, Any]) -> None:
         if job_id != self._job:
             return  # superseded by a newer preview
         key = self._job_key
@@ -935,11 +1052,21 @@ class ImportDialog(QDialog):
         if loaded is None:
             self._loaded = None
             self._fill_channels(imports, None)
-            self.preview_error = problem or "cannot import"
+            if self._guess_one_run(imports, problem):
+                return  # previewed again as one run
+            self.preview_exception = problem
+            self.preview_error = (
+                dialog_problem(problem, several_files=len(self.paths) > 1, one_run=len(self.groups()) == 1)
+                if problem is not None
+                else "cannot import"
+            )
             self.preview_ready = True
             self.report_view.setHtml(error_html(self.preview_error))
             self.status.setText(
-                "No run can be made with these options: choose the TS and RS channels, or cancel."
+                f"No run can be made with these options: choose the channels in “{TS_LABEL}” and "
+                f"“{RS_LABEL}”"
+                + (f", or “{ONE_RUN_LABEL}”" if len(self.groups()) > 1 else "")
+                + "; or cancel."
             )
             self.ok_button.setEnabled(False)
             if self._key() != key:
@@ -954,10 +1081,17 @@ class ImportDialog(QDialog):
         )
         self.report_view.setHtml(report_html(getattr(loaded, "report", {}), getattr(loaded, "alignment", {})))
         self.preview_error = None
+        self.preview_exception = None
         self.preview_ready = True
         n = getattr(getattr(loaded, "run", None), "n_raw", None)
         self.status.setText(
-            f"Ready: {_fmt(n)} paired samples in the first run." if n is not None else "Ready."
+            (f"Ready: {_fmt(n)} paired samples in the first run." if n is not None else "Ready.")
+            + (
+                f" Each file holds one heading source, so “{ONE_RUN_LABEL}” was chosen; "
+                "change it above if that is wrong."
+                if self.grouping_guessed and len(self.groups()) == 1
+                else ""
+            )
         )
         self._validate_name()
         if self._key() != key:
@@ -1055,7 +1189,26 @@ class ImportDialog(QDialog):
             self.preview_ready and self.preview_error is None and problem is None and self._job is None
         )
 
+    def _guess_one_run(self, imports: list[Any], problem: Any) -> bool:
+        """One run per file failed because the first file holds one heading source, and so does
+        every file: they are one log per sensor. Choose "All files make one run" (unless the user
+        chose the grouping in this dialog) and preview again; True when it did."""
+        if (
+            self._user_grouped
+            or len(self.paths) < 2
+            or self.one_run.isChecked()
+            or getattr(problem, "kind", None) != "one_source"
+            or len(imports) != len(self.paths)
+            or not all(_heading_sources(imp) == 1 for imp in imports)
+        ):
+            return False
+        self.grouping_guessed = True
+        self.one_run.setChecked(True)  # -> _grouping_changed -> a new preview
+        return True
+
     def done(self, r: int) -> None:
+        if r == QDialog.DialogCode.Accepted and len(self.paths) > 1:
+            _remember_grouping("one_run" if self.one_run.isChecked() else "per_file")
         self._timer.stop()
         if self._job is not None:
             self._tasks.cancel(self._job)

@@ -62,7 +62,7 @@ from ..report.protocol import ProtocolInfo, ReportError, left_out_text, run_cove
 from ..resources import demo_dir, resources_dir
 from . import dialogs, state
 from .guards import install_wheel_guard
-from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel, short_problem
+from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel, field_label, short_problem
 from .workers import AnalysisRunner, Progress, TaskRunner
 
 RUN_SUFFIXES = {".csv", ".txt", ".tsv", ".dat", ".log", ".nmea", ".nme", *dialogs.EXCEL_SUFFIXES}
@@ -114,6 +114,12 @@ class Outcome:
     samples: int | None = None
     rate_hz: float | None = None
     relink: bool = False  # Locate input file…: new files for an existing entry
+    #: Inputs found moved (same name and SHA-256): {index in entry.files: the path found}.
+    moved: dict[int, Path] | None = None
+    #: Said to the user once the job is done: what was re-linked, and what could not be.
+    notes: list[str] | None = None
+    problems: list[str] | None = None
+    skip: bool = False  # nothing to import (Locate all found no usable file for this run)
 
 
 def _short_problem(status: str) -> str:
@@ -136,6 +142,20 @@ def _hashes(loaded: Any, files: list[Path]) -> list[str]:
         if isinstance(f, dict) and f.get("path") and f.get("sha256"):
             reported[str(Path(f["path"]).resolve())] = f["sha256"]
     return [reported.get(str(Path(f).resolve())) or sha256_file(f) for f in files]
+
+
+def _find_moved(project: Project, snapshot: RunEntry, all_runs: list[RunEntry], o: Outcome) -> None:
+    """In the worker: point the snapshot's missing inputs at the files of the same name and SHA-256
+    found beside the project or beside the other inputs. The import then checks the hash of the
+    very bytes it reads, so only the recorded contents are ever analysed under this run."""
+    found = project.relink_candidates(snapshot, all_runs)
+    if not found:
+        return
+    o.moved = dict(found)
+    o.notes = []
+    for i, path in found.items():
+        snapshot.files[i] = str(path)
+        o.notes.append(f"{snapshot.name}: found moved file at {path} (same name and SHA-256)")
 
 
 def _summary(loaded: Any) -> tuple[float | None, int, float | None]:
@@ -170,6 +190,7 @@ class MainWindow(QMainWindow):
         self._shown_run: str | None = None
         self._plots_pending = False
         self.last_error: str | None = None
+        self.relink_log: list[str] = []  # what re-linking did in this window, oldest first
         # Concurrent edits: this window's recovery file, the project's lock and its identity on disk.
         self.window_id = state.new_window_id()
         wid = self.window_id
@@ -258,6 +279,7 @@ class MainWindow(QMainWindow):
         rp.add_requested.connect(self.add_runs_dialog)
         rp.report_requested.connect(self.show_import_report)
         rp.locate_requested.connect(self.locate_input)
+        rp.locate_all_requested.connect(self.locate_all_in_folder)
         rp.leave_out_requested.connect(self.leave_out_run)
         sp.settings_changed.connect(self._on_settings_changed)
         sp.settings_invalid.connect(self._on_settings_invalid)
@@ -416,6 +438,14 @@ class MainWindow(QMainWindow):
         m.addSeparator()
         for a in (self.act_add, self.act_meta):
             m.addAction(a)
+        self.act_locate_all = self._action(
+            "&Locate all in folder…",
+            self.locate_all_in_folder,
+            None,
+            None,
+            "Look in one folder for every input file the trial misses (by name, checked by SHA-256)",
+        )
+        m.addAction(self.act_locate_all)
         m.addSeparator()
         for a in (self.act_csv, self.act_xlsx, self.act_png, self.act_pdf, self.act_print):
             m.addAction(a)
@@ -529,6 +559,13 @@ class MainWindow(QMainWindow):
             return "demo trial"
         return self.project.meta.title or "untitled trial"
 
+    def _file_folder(self) -> Path:
+        """Where a file dialog starts: the trial's folder once it is saved (not the demo's copy),
+        else the folder of the last file chosen in any file dialog, else the home folder."""
+        if self.project.path is not None and not self.is_demo and self.project.folder.is_dir():
+            return self.project.folder
+        return state.last_folder() or Path.home()
+
     def _update_title(self) -> None:
         self.setWindowTitle(f"{self.trial_name()}[*] — heading-gui {__version__}")
         self.setWindowModified(self.dirty)
@@ -617,8 +654,7 @@ class MainWindow(QMainWindow):
 
     @Slot()
     def open_dialog(self) -> None:
-        folder = str(self.project.folder) if self.project.path else ""
-        paths = dialogs.get_open_paths(self, "Open a trial or run files", folder)
+        paths = dialogs.get_open_paths(self, "Open a trial or run files", str(self._file_folder()))
         if paths:
             self.open_paths(paths)
 
@@ -754,7 +790,7 @@ class MainWindow(QMainWindow):
             suggested = (
                 str(self.project.path.with_suffix(SUFFIX))
                 if self.project.path and not self.is_demo
-                else (str(Path.home() / f"{self.project.meta.title or 'trial'}{SUFFIX}"))
+                else (str(self._file_folder() / f"{self.project.meta.title or 'trial'}{SUFFIX}"))
             )
             path = dialogs.get_save_path(self, "Save the trial as", suggested, dialogs.PROJECT_FILTER)
             if not path:
@@ -870,8 +906,9 @@ class MainWindow(QMainWindow):
 
     @Slot()
     def add_runs_dialog(self) -> None:
-        folder = str(self.project.folder) if self.project.path else ""
-        paths = dialogs.get_open_paths(self, "Add run files", folder, dialogs.RUN_FILE_FILTER)
+        paths = dialogs.get_open_paths(
+            self, "Add run files", str(self._file_folder()), dialogs.RUN_FILE_FILTER
+        )
         if paths:
             self.add_run_files(paths)
 
@@ -941,6 +978,7 @@ class MainWindow(QMainWindow):
             return
         project = self.project
         jobs = [(e, copy.deepcopy(e)) for e in entries]  # the worker never sees the GUI's live objects change
+        all_runs = copy.deepcopy(project.runs)  # where the other inputs are: where a moved one may be
 
         def work(progress: Progress) -> list[Outcome]:
             out = []
@@ -950,6 +988,7 @@ class MainWindow(QMainWindow):
                 progress.report(i, len(jobs), f"importing {snapshot.name}…")
                 o = Outcome(entry, snapshot.name)
                 try:
+                    _find_moved(project, snapshot, all_runs, o)
                     o.loaded = project.load_run(snapshot)
                     o.duration_s, o.samples, o.rate_hz = _summary(o.loaded)
                 except (HeadingImportError, OSError, ValueError) as e:
@@ -1010,8 +1049,10 @@ class MainWindow(QMainWindow):
         if stale:
             return  # another trial was opened meanwhile
         errors = []
-        added = False
+        added = relinked = False
         for o in outcomes:
+            if o.skip:
+                continue
             if o.relink:
                 if o.entry is not None and any(o.entry is e for e in self.project.runs):
                     self._finish_relink(o)
@@ -1030,6 +1071,8 @@ class MainWindow(QMainWindow):
             elif o.entry is not None and any(o.entry is e for e in self.project.runs):
                 row = self.run_info.get(id(o.entry)) or RunRow(o.entry.name, o.entry.include)
                 if o.error is None:
+                    if o.moved and self._adopt_moved(o.entry, o.moved):
+                        relinked = True
                     self.loaded[id(o.entry)] = o.loaded
                     row.duration_s, row.samples, row.rate_hz, row.status = (
                         o.duration_s,
@@ -1049,21 +1092,52 @@ class MainWindow(QMainWindow):
             if row is not None and row.status == "loading…" and id(e) not in self.loaded:
                 row.status = "not imported (cancelled)"
         self._refresh_runs()
+        if relinked:
+            self._mark_dirty()
         if added:
             self._mark_dirty()
             names = self.runs_panel.rows()
             if names:
                 self.runs_panel.select(names[-1].name)
+        self._tell_relinks(outcomes)
         if errors:
             msg = "\n".join(f"{name}: {err}" for name, err, _ in errors)
             if any(o.entry is not None and o.error is not None for o in outcomes):
                 msg += (
                     "\n\nThese runs stay in the trial, marked ⚠ in the Runs panel; they are not in the "
                     "verdict, so the protocol cannot be written until each is re-linked (right-click → "
-                    "Locate input file…) or left out of the trial with a reason."
+                    "Locate input file…, or Locate all in folder… for files moved together) or left out "
+                    "of the trial with a reason."
                 )
             self._error("Some runs could not be imported", msg, "\n\n".join(d for *_, d in errors))
         self._request_analysis()
+
+    def _adopt_moved(self, e: RunEntry, moved: dict[int, Path]) -> bool:
+        """Store the paths of inputs found moved (relative to the project, like any other)."""
+        files = list(e.files)
+        for i, path in moved.items():
+            if 0 <= i < len(files):
+                files[i] = self.project.relative(path)
+        if files == e.files:
+            return False
+        e.files = files
+        return True
+
+    def _tell_relinks(self, outcomes: list[Outcome]) -> None:
+        """Say what was re-linked (status bar; kept in relink_log) and, plainly, what could not be
+        (a file of the same name with other contents, or none)."""
+        notes = [n for o in outcomes if o.error is None for n in (o.notes or [])]
+        problems = [p for o in outcomes for p in (o.problems or [])]
+        self.relink_log += notes + problems
+        if notes:
+            self.statusBar().showMessage("; ".join(notes), 15000)
+        if problems:
+            self._error(
+                "Some input files were not re-linked",
+                "\n".join(problems)
+                + "\n\nThese runs stay marked ⚠ until each is re-linked (Locate input file…) or left "
+                "out of the trial with a reason.",
+            )
 
     @Slot(int, object, str)
     def _on_import_failed(self, job_id: int, exc: BaseException, tb: str) -> None:
@@ -1201,6 +1275,56 @@ class MainWindow(QMainWindow):
             row.status = "loading…"
             self._refresh_runs()
         self._start_import(work, f"Re-linking {name}")
+        return True
+
+    def locate_all_in_folder(self, folder: str | os.PathLike[str] | None = None) -> bool:
+        """Locate all in folder…: look in one folder for every input of the runs that cannot be
+        used, by name; a file with the recorded SHA-256 is re-linked, one with other contents is
+        named in a message and left alone (Locate input file… takes it after a confirmation)."""
+        entries = [e for e in self.project.runs if id(e) not in self.loaded]
+        if not entries:
+            self.statusBar().showMessage("Every run's input files are in place: nothing to locate", 8000)
+            return False
+        if folder is None or isinstance(folder, bool):  # triggered(bool) from the action
+            folder = dialogs.get_folder(
+                self, "Locate all in folder: the folder holding the run files", self._file_folder()
+            )
+            if not folder:
+                return False
+        where = Path(folder)
+        project = self.project
+        jobs = [(e, copy.deepcopy(e)) for e in entries]
+
+        def work(progress: Progress) -> list[Outcome]:
+            out = []
+            matches = project.locate_in_folder(where, [snap for _, snap in jobs])
+            for i, (entry, snapshot) in enumerate(jobs):
+                if progress.cancelled:
+                    break
+                progress.report(i, len(jobs), f"looking for the files of {snapshot.name}…")
+                mine = [m for m in matches if m.run == snapshot.name]
+                o = Outcome(entry, snapshot.name, moved={}, notes=[], problems=[])
+                for m in mine:
+                    if m.status == "same":
+                        o.moved[m.index] = m.candidate  # type: ignore[index]
+                        snapshot.files[m.index] = str(m.candidate)
+                        o.notes.append(m.describe())  # type: ignore[union-attr]
+                    elif m.status != "present":
+                        o.problems.append(m.describe())  # type: ignore[union-attr]
+                if not o.moved or o.problems:
+                    # Nothing found for this run, or not all of it: it stays as it is.
+                    o.moved, o.notes, o.skip = None, [], True
+                    out.append(o)
+                    continue
+                try:
+                    o.loaded = project.load_run(snapshot)
+                    o.duration_s, o.samples, o.rate_hz = _summary(o.loaded)
+                except (HeadingImportError, OSError, ValueError) as exc:
+                    o.error, o.details = str(exc), traceback.format_exc()
+                out.append(o)
+            return out
+
+        self._start_import(work, f"Looking for the input files in {where}")
         return True
 
     def _finish_relink(self, o: Outcome) -> None:
@@ -1345,7 +1469,8 @@ class MainWindow(QMainWindow):
     def _on_settings_invalid(self, error: SettingsError) -> None:
         if self.result is not None:
             self.results_panel.set_stale(
-                f"⚠ {error.field}: {error.problem}. The results shown are for the last valid settings."
+                f"⚠ {field_label(error.field)}: {error.problem}. "
+                "The results shown are for the last valid settings."
             )
 
     @Slot(object)
@@ -1498,7 +1623,7 @@ class MainWindow(QMainWindow):
             base = (
                 self.project.path.with_suffix("")
                 if self.project.path and not self.is_demo
-                else Path.home() / "trial"
+                else self._file_folder() / "trial"
             )
             path = dialogs.get_save_path(
                 self, f"Export the results as {what}", f"{base}-results{suffix}", file_filter
@@ -1523,7 +1648,7 @@ class MainWindow(QMainWindow):
         if path is None or isinstance(path, bool):
             tab = self.plot_panel.tabText(self.plot_panel.currentIndex()).lower().replace(" ", "-")
             run = self.runs_panel.selected_name() or "trial"
-            base = self.project.folder if self.project.path and not self.is_demo else Path.home()
+            base = self._file_folder()
             path = dialogs.get_save_path(
                 self, "Save the plot as PNG", str(base / f"{run}-{tab}.png"), "PNG pictures (*.png)"
             )
@@ -1731,7 +1856,7 @@ class MainWindow(QMainWindow):
         return trial, info, page_size, stale
 
     def _protocol_target(self, info: ProtocolInfo) -> str:
-        folder = self.project.folder if self.project.path is not None and not self.is_demo else Path.home()
+        folder = self._file_folder()
         if info.protocol_number.strip():
             name = f"protocol {info.protocol_number.strip()}"
         else:

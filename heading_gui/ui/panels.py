@@ -157,6 +157,43 @@ def short_problem(status: str, name: str) -> str:
     return text.strip() or status
 
 
+#: The settings fields as the panel labels them: a problem is named the way the user sees it
+#: (never the internal name "sigma_max").
+FIELD_LABELS = {
+    "sigma_max": "σ_max",
+    "norms.sigma_max": "σ_max",
+    "sigma_ref_max": "σ_ref,max",
+    "norms.sigma_ref_max": "σ_ref,max",
+    "sigma_ref": "known σ_ref",
+    "norms.sigma_ref": "known σ_ref",
+    "m": "M",
+    "p": "P",
+    "trim_start": "Stabilization trim",
+    "latitude": "Latitude",
+    "detrend": "Drift removal",
+    "variant": "Variant",
+    "units": "Units",
+    "ts_model": "TS error model",
+    "rs_model": "RS error model",
+}
+
+
+def field_label(field: str) -> str:
+    return FIELD_LABELS.get(field, field)
+
+
+def dead_zone_text(limit_good: float, limit_bad: float, m: float, unit: str) -> str:
+    """Criterion (5)'s dead zone in words; with M = 1 there is none (an empty range reads wrong)."""
+    if not limit_bad > limit_good:
+        return (
+            f"No dead zone in (5): M = {num(m)}, so D̃x ≤ {with_unit(limit_good, unit, squared=True)} is GOOD "
+            "and anything above it BAD."
+        )
+    return (
+        f"Dead zone of (5): {num(limit_good)} < D̃x ≤ {with_unit(limit_bad, unit, squared=True)} is UNDECIDED."
+    )
+
+
 def fmt_duration(seconds: float | None) -> str:
     if seconds is None or not math.isfinite(seconds):
         return "—"
@@ -177,6 +214,7 @@ class RunsPanel(QWidget):
     add_requested = Signal()
     report_requested = Signal(str)
     locate_requested = Signal(str)
+    locate_all_requested = Signal()  # Locate all in folder…: every unusable run's files in one folder
     leave_out_requested = Signal(str)
 
     COLUMNS = ("Use", "Run", "Duration", "Samples", "Rate [Hz]", "Verdict")
@@ -213,6 +251,12 @@ class RunsPanel(QWidget):
             "Choose the run's input file again (moved, renamed or changed): the same contents are "
             "re-linked at once, changed contents only after you confirm"
         )
+        self.locate_all_button = QPushButton("Locate all in folder…")
+        self.locate_all_button.setToolTip(
+            "Choose one folder: every input file the trial misses is looked for there by name; those "
+            "with the recorded contents (SHA-256) are re-linked, and you are told which differ"
+        )
+        self.locate_all_button.clicked.connect(self.locate_all_requested)
         self.leave_out_button = QPushButton("Leave out of the trial…")
         self.leave_out_button.setToolTip(
             "Leave the run out of the trial's verdict, with a reason the protocol prints"
@@ -229,6 +273,7 @@ class RunsPanel(QWidget):
         pr = QVBoxLayout()
         pr.setSpacing(2)
         pr.addWidget(self.locate_button)
+        pr.addWidget(self.locate_all_button)
         pr.addWidget(self.leave_out_button)
         pb.addLayout(pr)
         self.problem_box.setVisible(False)
@@ -384,6 +429,8 @@ class RunsPanel(QWidget):
         self.select(name)
         menu = QMenu(self)
         menu.addAction("Locate input file…", lambda: self.locate_requested.emit(name))
+        if self.unusable():
+            menu.addAction("Locate all in folder…", self.locate_all_requested.emit)
         if row.include:
             menu.addAction("Leave out of the trial…", lambda: self.leave_out_requested.emit(name))
         else:
@@ -764,8 +811,8 @@ class SettingsPanel(QWidget):
         c5, c6 = r.criterion5, r.criterion6
         u = s.units
         self.dead_zone.setText(
-            f"Dead zone of (5): {num(c5.limit_good)} < D̃x ≤ {with_unit(c5.limit_bad, u, squared=True)} is "
-            f"UNDECIDED. Bands of (6): L** = ±{with_unit(c6.limit_star_star, u)}, "
+            dead_zone_text(c5.limit_good, c5.limit_bad, s.m, u)
+            + f" Bands of (6): L** = ±{with_unit(c6.limit_star_star, u)}, "
             f"L* = ±{with_unit(c6.limit_star, u)}."
         )
         self.effective_label.setText(self._secant_text(s))
@@ -850,17 +897,7 @@ class SettingsPanel(QWidget):
             self.status.setText("✓ Settings valid — results follow every change.")
             self.status.setStyleSheet("color: #1b5e20;")
         else:
-            label = {
-                "sigma_max": "σ_max",
-                "norms.sigma_max": "σ_max",
-                "sigma_ref_max": "σ_ref,max",
-                "norms.sigma_ref_max": "σ_ref,max",
-                "sigma_ref": "known σ_ref",
-                "m": "M",
-                "p": "P",
-                "trim_start": "Stabilization trim",
-                "latitude": "Latitude",
-            }.get(e.field, e.field)
+            label = field_label(e.field)
             self.status.setText(f"✗ {label}: {e.problem}. The results shown are for the last valid settings.")
             self.status.setStyleSheet("color: #c62828; font-weight: bold;")
 

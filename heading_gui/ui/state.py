@@ -80,6 +80,40 @@ def clear_recent_files() -> None:
     qsettings().setValue("recent_files", [])
 
 
+# --- the folder of the last file dialog -------------------------------------------------------------
+
+
+def remember_folder(path: str | os.PathLike[str]) -> None:
+    """Remember the folder of a file (or a folder) chosen in a file dialog, for the next one."""
+    p = Path(path)
+    folder = p if p.is_dir() else p.parent
+    if str(folder) not in ("", "."):
+        qsettings().setValue("files/last_folder", str(folder.resolve()))
+
+
+def last_folder() -> Path | None:
+    """The folder remembered by ``remember_folder``, if it still exists."""
+    raw = str(qsettings().value("files/last_folder", "") or "")
+    if not raw:
+        return None
+    p = Path(raw)
+    return p if p.is_dir() else None
+
+
+# --- the import dialog's grouping of several files --------------------------------------------------
+
+
+def import_grouping() -> str:
+    """The grouping the import dialog used last: "per_file" (default) or "one_run"."""
+    value = str(qsettings().value("import/grouping", "per_file") or "per_file")
+    return value if value in ("per_file", "one_run") else "per_file"
+
+
+def save_import_grouping(value: str) -> None:
+    if value in ("per_file", "one_run"):
+        qsettings().setValue("import/grouping", value)
+
+
 # --- last norms -----------------------------------------------------------------------------------
 
 
