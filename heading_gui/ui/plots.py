@@ -500,7 +500,41 @@ class DifferencePlot(_PlotBase):
         self.legend = legend
         self.plot_item.setLabel("left", "x = φ − φ_ref [°]")
         self.plot_item.setLabel("bottom", self.time_axis.label_text())
+        # The initial view keeps room for the band labels: they sit right of the last sample and
+        # inside the view, never on the data nor cut off by its edge. Refitted when the view is
+        # resized, until the user zooms or pans.
+        self._fit: tuple[float, float, float, float] | None = None
+        pi.vb.sigResized.connect(self._refit)
+        pi.vb.sigRangeChangedManually.connect(self._stop_fitting)
         self.set_result(None, None)
+
+    def _stop_fitting(self, *_: Any) -> None:
+        self._fit = None
+
+    def _refit(self, *_: Any) -> None:
+        if self._fit is not None:
+            self._apply_fit(*self._fit)
+
+    def _apply_fit(self, t0: float, t1: float, y_lo: float, y_hi: float) -> None:
+        """Show [t0, t1] x [y_lo, y_hi] plus margins, in pixels, for the labels of the lines."""
+        vb = self.plot_item.vb
+        w_px, h_px = max(vb.width(), 1.0), max(vb.height(), 1.0)
+        labels = [ln.label for ln in self._band_lines() if ln.isVisible() and ln.label is not None]
+        label_w = max((lab.boundingRect().width() for lab in labels), default=0.0) + 8.0
+        label_h = max((lab.boundingRect().height() for lab in labels), default=0.0) + 2.0
+        span_t = max(t1 - t0, 1e-9)
+        # The labels' column right of the data: at most 40 % of the view (a narrow plot keeps its data).
+        frac = min((label_w + 0.01 * w_px) / w_px, 0.4)  # (the labels end at 0.99 of the width)
+        x_hi = t1 + span_t * frac / (1.0 - frac)
+        x_lo = t0 - 0.01 * span_t
+        lines = [ln.value() for ln in self._band_lines() if ln.isVisible()]
+        top, bottom = max([*lines, y_hi]), min([*lines, y_lo])
+        # Room above the highest line and below the lowest for a label's height (at most a third each).
+        frac_y = min(label_h / h_px, 0.33)
+        span_y = max(top - bottom, 1e-12) / (1.0 - 2.0 * frac_y)
+        lo = min(y_lo, bottom - frac_y * span_y)
+        hi = max(y_hi, top + frac_y * span_y)
+        self.plot_item.setRange(xRange=(x_lo, x_hi), yRange=(lo, hi), padding=0.0)
 
     def _band_lines(self) -> tuple[pg.InfiniteLine, ...]:
         return (
@@ -535,6 +569,7 @@ class DifferencePlot(_PlotBase):
 
     def set_result(self, run_result: RunResult | None, settings: Settings | None) -> None:
         self._result, self._settings = run_result, settings
+        self._fit = None
         self._clear_excluded()
         if run_result is None:
             self._show_empty("No run selected")
@@ -614,11 +649,10 @@ class DifferencePlot(_PlotBase):
         # but not more than 10 L* away from c, so that one gross error does not squash the bands.
         x_lo, x_hi = data["x_lo"], data["x_hi"]
         span = 10.0 * l_outer
-        y_lo = min(max(x_lo, c - span), c - 1.15 * l_outer)
-        y_hi = max(min(x_hi, c + span), c + 1.15 * l_outer)
-        self.plot_item.setRange(
-            xRange=(min(0.0, float(t[0])), float(t[-1])), yRange=(y_lo, y_hi), padding=0.02
-        )
+        y_lo = min(max(x_lo, c - span), c - 1.05 * l_outer)
+        y_hi = max(min(x_hi, c + span), c + 1.05 * l_outer)
+        self._fit = (min(0.0, float(t[0])), float(t[-1]), y_lo, y_hi)
+        self._apply_fit(*self._fit)
         self.readout.setText(
             f"{fmt_count(r.n)} samples, x̄ = {fmt_value(r.mean, unit)}, s = {fmt_value(r.std, unit)} — "
             "move the mouse over the plot for a read-out"
@@ -1093,7 +1127,8 @@ class OverviewPlot(_PlotBase):
             angle=0,
             pen=kp,
             label="−K·σ_max",
-            labelOpts=_line_label_opts(OKABE_ITO["blue"], 0.01, False) | {"anchors": [(0, 0), (0, 0)]},
+            # Above its line like the others: below it, the label would be cut by the view's edge.
+            labelOpts=_line_label_opts(OKABE_ITO["blue"], 0.01, True) | {"anchors": [(0, 1), (0, 1)]},
         )
         self.zero_line = pg.InfiniteLine(angle=0, pen=pen("#999999", 1))
         for ln in (self.zero_line, self.sigma_max_line, self.k_sigma_upper, self.k_sigma_lower):
@@ -1101,16 +1136,17 @@ class OverviewPlot(_PlotBase):
             self.plot_item.addItem(ln, ignoreBounds=True)
         # The legend gets its own column of the PlotItem's layout, right of the view: however many
         # runs there are, it never covers a bar or a verdict label.
-        legend = pg.LegendItem(offset=None, brush=pg.mkBrush(255, 255, 255, 0), pen=pg.mkPen(None))
-        self.plot_item.layout.addItem(legend, 2, 3)
-        self.plot_item.layout.setColumnStretchFactor(3, 0)
+        # The legend gets its own rows of the PlotItem's layout, under the view: however many runs
+        # there are it never covers a bar or a verdict label, and a narrow window does not cut it
+        # off (a column right of the view was clipped there).
+        legend = self._add_legend(below=True, colCount=4)
         legend.addItem(_legend_proxy_area(brush(OKABE_ITO["grey"], 150)), "estimated σ_TS (bar)")
         legend.addItem(
             pg.ScatterPlotItem(symbol="|", size=16, pen=pen("#000000", 2), brush=brush("#000000")),
-            "confidence limits (7): c ± K_TS·σ_TS (error bar)",
+            "confidence limits (7):<br>c ± K_TS·σ_TS (error bar)",
         )
         legend.addItem(_legend_proxy_line(pen("norm_line", 3)), "norm σ_max")
-        legend.addItem(_legend_proxy_line(kp), "allowed limits ±K_TS·σ_max")
+        legend.addItem(_legend_proxy_line(kp), "allowed limits<br>±K_TS·σ_max")
         for v in (Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD):
             legend.addItem(
                 pg.ScatterPlotItem(
@@ -1118,12 +1154,6 @@ class OverviewPlot(_PlotBase):
                 ),
                 v.label,
             )
-        # Its natural size, at the top of its column (a layout would otherwise stretch its rows
-        # to the view's height).
-        legend.updateSize()
-        legend.setSizePolicy(QtWidgets.QSizePolicy.Policy.Fixed, QtWidgets.QSizePolicy.Policy.Fixed)
-        legend.setMaximumHeight(legend.boundingRect().height())
-        self.plot_item.layout.setAlignment(legend, QtCore.Qt.AlignmentFlag.AlignTop)
         self.legend = legend
         self.plot_item.setLabel("bottom", "run")
         self.plot_item.setLabel("left", "estimated σ_TS, confidence limits [°]")
