@@ -63,6 +63,10 @@ glibc=$(find "$bundle" -type f \( -name '*.so*' -o -name heading-gui \) -exec ob
     grep -o 'GLIBC_[0-9.]*' | sort -uV | tail -1 | sed 's/GLIBC_//') || glibc=unknown
 sed -e "s/@VERSION@/$version/g" -e "s/@ARCH@/$arch/g" -e "s/@GLIBC@/$glibc/g" \
     installer/README-linux.txt >"$bundle/README.txt"
+# The user guide README.txt points to, with the pictures its links name (resources/docs/).
+cp README.md "$bundle/README.md"
+mkdir -p "$bundle/resources/docs"
+cp resources/docs/*.png "$bundle/resources/docs/"
 
 # The bundle must start: a broken one is never packed.
 got=$("$bundle/heading-gui" --version)

@@ -138,7 +138,9 @@ def test_a_project_moved_without_its_data_is_repaired_by_locate_all(qtbot, windo
     assert "not re-linked" in title
     assert "run2: run2.csv in" in text and "contents differ" in text
     assert sha(data / "run2.csv")[:16] in text and recorded[:16] in text
-    assert not any(n in text for n in ("run1", "run3", "run4"))
+    done, rest = text.split("\n\n", 1)
+    assert done.startswith("Re-linked: run1: run1.csv found in") and "run3" in done and "run4" in done
+    assert "run2" not in done and not any(n in rest for n in ("run1", "run3", "run4"))
     assert [window.entry(n).files for n in ("run1", "run3", "run4")] == [
         [f"../data/{n}.csv"] for n in ("run1", "run3", "run4")
     ]

@@ -393,11 +393,12 @@ def evaluate(
     k_ts = single_factor(settings.p, settings.ts_model)
     cl = ConfidenceLimits(k_ts, center, sigma_ts, center - k_ts * sigma_ts, center + k_ts * sigma_ts)
     warnings: list[str] = _quality_warnings(prep)
-    if prep.variance < e.sigma_ref**2:
+    if sigma_ts == 0.0:
         warnings.append(
-            f"D̃x = {fmt(prep.variance)} is below σ_ref² = {fmt(e.sigma_ref**2)}: "
+            f"σ̂_TS = 0: D̃x = {fmt(prep.variance)} ≤ σ_ref² = {fmt(e.sigma_ref**2)}, "
             "the known σ_ref of the RS is "
-            "larger than the scatter of the differences, so σ̂_TS is set to 0; check σ_ref."
+            "at least the scatter of the differences, so σ̂_TS is set to 0 and the confidence limits (7) "
+            f"reduce to the bias c = {fmt(center)}; check σ_ref."
         )
     n_eff = diag.effective_n_mean(prep.n, prep.rho1)  # variant A tests a mean
     if settings.variant == "A":

@@ -757,6 +757,16 @@ class Builder:
         if self.s.variant == "B":
             pairs.append(("Pooled mean (centre c, variant B)", self.q(self.trial.pooled_mean)))
         self.kv_table(pairs, columns=1, caption="Worst case", label_pct=30)
+        zero = [r.name for r in self.trial.runs if r.sigma_ts == 0.0]
+        if zero:
+            # A 0 in the σ̂_TS column and limits collapsed to a point are no misprint: say why.
+            self.para(
+                f"{self.S_TS} = 0 (run{'s' if len(zero) > 1 else ''} {esc(', '.join(zero))}): "
+                f"{self.D_X} ≤ σ<sub>ref</sub>², the known scatter of the RS explains all of the "
+                "differences, so the limits (7) reduce to the bias c; check σ<sub>ref</sub>.",
+                "small",
+                space_after_mm=1.5,
+            )
         self.verdict_box()
 
     def diagnostics(self) -> None:

@@ -430,6 +430,29 @@ def _seconds(v: Any) -> str:
     return f"{_fmt(float(v), 6)} s" if isinstance(v, (int, float)) and not isinstance(v, bool) else "—"
 
 
+def _lines_without_heading(f: dict[str, Any]) -> str:
+    """What became of the lines read that were neither used nor dropped: they hold no heading
+    (other NMEA sentences, rows without a heading value). Said, so that "5 000 read, 1 250 used"
+    next to "Dropped lines: none" is no riddle."""
+    read, used = f.get("lines_read"), f.get("lines_used")
+    if not isinstance(read, int) or not isinstance(used, int):
+        return ""
+    rejected = f.get("rejected") or {}
+    dropped = sum(int(v.get("count", 0)) for v in rejected.values() if isinstance(v, dict))
+    other = read - used - dropped
+    if other <= 0:
+        return ""
+    d = f.get("details") or {}
+    seen = d.get("sentences_seen") if isinstance(d.get("sentences_seen"), dict) else {}
+    headings = set((d.get("channels") or {}).keys()) if isinstance(d.get("channels"), dict) else set()
+    others = [f"{k} {_fmt(v)}" for k, v in seen.items() if k not in headings]
+    if others:
+        what = f"other sentences, not needed: {', '.join(others)}"
+    else:
+        what = "no heading value in them (other columns or sentences), not needed"
+    return f"; {_fmt(other)} hold no heading ({html.escape(what)})"
+
+
 def report_html(report: dict[str, Any] | None, alignment: dict[str, Any] | None = None) -> str:
     """The loader's import report as readable HTML: what was read, dropped, found, paired, estimated."""
     report = report or {}
@@ -454,6 +477,7 @@ def report_html(report: dict[str, Any] | None, alignment: dict[str, Any] | None 
         out.append(
             f"<b>{e(_file_name(f))}</b>: {e(', '.join(h for h in how if h))}; "
             f"{_fmt(f.get('lines_read'))} lines read, {_fmt(f.get('lines_used'))} used"
+            + _lines_without_heading(f)
         )
     if not files and ("lines_read" in report or "lines_used" in report):
         out.append(
@@ -467,7 +491,13 @@ def report_html(report: dict[str, Any] | None, alignment: dict[str, Any] | None 
     for role, label in (("ts", "TS (tested sensor)"), ("rs", "RS (reference)")):
         info = report.get(role)
         if isinstance(info, dict) and info.get("channel"):
-            how = f" — guessed from {e(str(info.get('how', '')))}" if info.get("guessed") else " — as chosen"
+            why = str(info.get("how", ""))
+            # "column names" reads "guessed from column names"; a reason in words after a colon
+            how = (
+                (f" — guessed: {e(why)}" if why.startswith("the ") else f" — guessed from {e(why)}")
+                if info.get("guessed")
+                else " — as chosen"
+            )
             out.append(f"<b>{label}:</b> {e(str(info['channel']))}{how}")
     rejected = report.get("rejected") or {}
     if rejected:
@@ -487,8 +517,13 @@ def report_html(report: dict[str, Any] | None, alignment: dict[str, Any] | None 
             + "</ul>"
         )
     else:
-        out.append("<b>Dropped lines:</b> none")
+        out.append("<b>Dropped lines:</b> none (no line was unreadable or invalid)")
     channels = [c for c in report.get("channels") or [] if isinstance(c, dict)]
+    roles = {
+        (report.get(k) or {}).get("channel"): k.upper()
+        for k in ("ts", "rs")
+        if isinstance(report.get(k), dict)
+    }
     if channels:
         rows = []
         for ch in channels:
@@ -504,12 +539,18 @@ def report_html(report: dict[str, Any] | None, alignment: dict[str, Any] | None 
                 f"<tr><td>{e(str(ch.get('name', '?')))}</td><td align='right'>{_fmt(ch.get('count'))}</td>"
                 f"<td align='right'>{_fmt(rate) + ' Hz' if rate else '—'}</td>"
                 f"<td align='right'>{_seconds(span)}</td>"
-                f"<td>{e(str(ch.get('reference', '')))} heading</td></tr>"
+                f"<td>{e(str(ch.get('reference', '')))} heading</td>"
+                + (f"<td>{roles.get(ch.get('name'), 'not used')}</td>" if roles else "")
+                + "</tr>"
             )
         out.append(
             "<b>Channels found:</b><table cellspacing='0' cellpadding='3'>"
             "<tr><th align='left'>name</th><th>samples</th><th>rate</th><th>span</th>"
-            "<th align='left'>kind</th></tr>" + "".join(rows) + "</table>"
+            "<th align='left'>kind</th>"
+            + ("<th align='left'>in this run</th>" if roles else "")
+            + "</tr>"
+            + "".join(rows)
+            + "</table>"
         )
     aligned = report.get("aligned") or {}
     if aligned:

@@ -1130,11 +1130,13 @@ class MainWindow(QMainWindow):
         problems = [p for o in outcomes for p in (o.problems or [])]
         self.relink_log += notes + problems
         if notes:
-            self.statusBar().showMessage("; ".join(notes), 15000)
+            self.statusBar().showMessage("; ".join(notes), 30000)
         if problems:
+            done = f"Re-linked: {'; '.join(notes)}.\n\n" if notes else ""
             self._error(
                 "Some input files were not re-linked",
-                "\n".join(problems)
+                done
+                + "\n".join(problems)
                 + "\n\nThese runs stay marked ⚠ until each is re-linked (Locate input file…) or left "
                 "out of the trial with a reason.",
             )

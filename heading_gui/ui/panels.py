@@ -178,6 +178,12 @@ FIELD_LABELS = {
 }
 
 
+SIGMA_TS_ZERO_TIP = (
+    "σ̂_TS = 0: D̃x ≤ σ_ref², the RS's known scatter explains all of the differences — the limits (7) "
+    "c ± K_TS·σ̂_TS reduce to the bias c (check σ_ref)"
+)
+
+
 def field_label(field: str) -> str:
     return FIELD_LABELS.get(field, field)
 
@@ -1190,6 +1196,12 @@ class ResultsPanel(QWidget):
                     it.setFont(bold)
                 if worst:
                     it.setToolTip(self._worst_tip(result, j))
+                elif KEYS[j] in ("sigma_ts", "limit_low", "limit_up") and result.runs[i].sigma_ts == 0.0:
+                    # Not a rounding: the limits (7) collapse to the bias. Said where it shows.
+                    it.setToolTip(SIGMA_TS_ZERO_TIP)
+                    f = QFont(it.font())
+                    f.setItalic(True)
+                    it.setFont(f)
                 self.table.setItem(i, j, it)
         w = result.worst
         self.verdict_label.setText(badge(w.verdict))

@@ -50,8 +50,29 @@ def data_dir() -> Path:
     else:
         loc = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation)
         folder = Path(loc) if loc else Path.home() / ".heading-gui"
+        if folder.name == APP_NAME and folder.parent.name == ORG_NAME:
+            # Qt appends the organisation and the application name, both "heading-gui": the
+            # folder the README names is the parent. Data of versions that used the doubled
+            # folder are moved up once, so nothing (recovery files, crash log) is lost.
+            folder = folder.parent
+            _migrate_doubled(folder / APP_NAME, folder)
     folder.mkdir(parents=True, exist_ok=True)
     return folder
+
+
+def _migrate_doubled(old: Path, new: Path) -> None:
+    """Move the entries of the old doubled data folder up into ``new``; a name already taken in
+    ``new`` stays in ``old`` (never overwritten). Failures leave the old folder as it is."""
+    if not old.is_dir():
+        return
+    try:
+        for entry in list(old.iterdir()):
+            target = new / entry.name
+            if not target.exists():
+                os.replace(entry, target)
+        old.rmdir()  # only when empty
+    except OSError:
+        pass
 
 
 def qsettings() -> QSettings:
