@@ -92,6 +92,7 @@ def test_per_file_chosen_by_the_user_is_explained_with_the_dialogs_controls(qtbo
     assert "HEHDT (300 sentences in gyro.log)" in msg
     assert f"choose “{dialogs.ONE_RUN_LABEL}”" in msg
     assert "Only one heading source: HEHDT" in dlg.report_view.toPlainText()
+    assert dlg.ts_combo.itemText(0) == dialogs.AUTO  # no "(auto: HEHDT)" left from the one-run preview
 
 
 def test_the_grouping_chosen_last_is_remembered(qtbot, tmp_path):

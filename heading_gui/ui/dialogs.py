@@ -1095,6 +1095,11 @@ class ImportDialog(QDialog):
             self._fill_channels(imports, None)
             if self._guess_one_run(imports, problem):
                 return  # previewed again as one run
+            for combo in (self.ts_combo, self.rs_combo, self.time_combo):
+                # No run, no automatic choice: an "(auto: …)" of an earlier preview would mislead.
+                combo.blockSignals(True)
+                combo.setItemText(0, AUTO)
+                combo.blockSignals(False)
             self.preview_exception = problem
             self.preview_error = (
                 dialog_problem(problem, several_files=len(self.paths) > 1, one_run=len(self.groups()) == 1)

@@ -42,7 +42,9 @@ def set_data_dir(path: str | os.PathLike[str] | None) -> None:
 
 
 def data_dir() -> Path:
-    """The per-user data directory (QStandardPaths.AppDataLocation), created on first use."""
+    """The per-user data directory, created on first use: QStandardPaths.AppDataLocation without
+    the second "heading-gui" Qt appends (Linux ~/.local/share/heading-gui, Windows
+    %APPDATA%\\heading-gui), as the README says."""
     if _data_dir_override is not None:
         folder = _data_dir_override
     elif os.environ.get("HEADING_GUI_DATA_DIR"):
