@@ -1183,15 +1183,16 @@ class ResultsPanel(QWidget):
             for b in (self.copy_button, self.csv_button, self.xlsx_button):
                 b.setEnabled(False)
             return
-        from ..analysis.table import KEYS, table_cells
+        from ..analysis.table import frame_keys, table_cells
 
         for b in (self.copy_button, self.csv_button, self.xlsx_button):
             b.setEnabled(True)
         self.frame = frame = result.to_frame()
         self._set_headers(result.settings.units, [str(c) for c in frame.columns])
         rows = table_cells(frame)
+        keys = frame_keys(frame)
         # The verdict columns' values ("good", ...; missing in the worst row) choose the tints.
-        verdict_cols = {j: frame.iloc[:, j].tolist() for j, k in enumerate(KEYS) if k in self.VERDICT_KEYS}
+        verdict_cols = {j: frame.iloc[:, j].tolist() for j, k in enumerate(keys) if k in self.VERDICT_KEYS}
         self.table.setRowCount(len(rows))
         bold = QFont(self.table.font())
         bold.setBold(True)
@@ -1212,7 +1213,7 @@ class ResultsPanel(QWidget):
                     it.setFont(bold)
                 if worst:
                     it.setToolTip(self._worst_tip(result, j))
-                elif KEYS[j] in ("sigma_ts", "limit_low", "limit_up") and result.runs[i].sigma_ts == 0.0:
+                elif keys[j] in ("sigma_ts", "limit_low", "limit_up") and result.runs[i].sigma_ts == 0.0:
                     # Not a rounding: the limits (7) collapse to the bias. Said where it shows.
                     it.setToolTip(SIGMA_TS_ZERO_TIP)
                     f = QFont(it.font())
