@@ -69,8 +69,32 @@ def _add_input_options(p: argparse.ArgumentParser) -> None:
         help="one run made of several files (one log per sensor, or a split log); repeatable",
     )
     g.add_argument("--time", metavar="NAME", help="time column")
-    g.add_argument("--ts", metavar="NAME", help="TS column or NMEA channel (e.g. HEHDT)")
+    g.add_argument(
+        "--ts",
+        metavar="NAME[,NAME...]",
+        help="TS column(s) or NMEA channel(s) (e.g. HEHDT, or HEHDT,GPHDT: each judged against the RS)",
+    )
     g.add_argument("--rs", metavar="NAME", help="RS column or NMEA channel (e.g. INHDT)")
+    g.add_argument(
+        "--aux", metavar="NAME[,NAME...]", help="other heading channels, neither TS nor RS (for --hat)"
+    )
+    g.add_argument(
+        "--split",
+        metavar="gaps=S|every=S|course=DEG",
+        help="cut each run file into runs: at gaps longer than S seconds, every S seconds from the first "
+        "common sample, or on steady courses (course changes above DEG degrees)",
+    )
+    g.add_argument(
+        "--windows",
+        metavar="START-END[,...]",
+        help="runs as windows of each run file, START <= t < END, in seconds from the first common "
+        "sample or as ISO 8601 times (START/END also accepted)",
+    )
+    g.add_argument(
+        "--hat",
+        action="store_true",
+        help="estimate each sensor's error σ by the N-cornered hat (needs three or more sensors)",
+    )
     g.add_argument("--sheet", help="Excel sheet name or number")
     g.add_argument("--encoding", help="text encoding (default: detected)")
     g.add_argument(
@@ -244,7 +268,10 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
                 continue
             run_where = f"{where}: runs[{i}] ({entry.name})"
             try:
-                runs.append(project.load_run(entry, **overrides).run)
+                run = project.load_run(entry, **overrides).run
+                if entry.sensor:
+                    run.source["sensor_name"] = entry.sensor
+                runs.append(run)
             except ProjectError:
                 raise
             except HeadingImportError as e:
@@ -255,6 +282,7 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
         if not runs:
             raise CliError(f"{where}: runs: no run is included in the trial")
         left_out = [{"name": e.name, "reason": e.left_out_reason} for e in project.runs if not e.include]
+        args._sensors = list(project.sensors)
         return runs, base_settings, left_out
     groups = [[p] for p in inputs] + [[Path(f) for f in group] for group in args.run]
     if not groups:
@@ -348,10 +376,121 @@ def format_table(result: Any) -> str:
     return "\n".join(out)
 
 
+def _names(text: str | None) -> list[str]:
+    return [n.strip() for n in (text or "").split(",") if n.strip()]
+
+
+def _wants_trial(args: argparse.Namespace) -> bool:
+    """The options only the trial model serves: several TS, windows, splits, AUX sensors, the hat."""
+    return bool(len(_names(args.ts)) > 1 or args.split or args.windows or args.aux or args.hat)
+
+
+def _analyze_files_as_trial(args: argparse.Namespace, settings: Any) -> Any:
+    """Run files as sources of a trial: every TS of --ts against --rs in every window or split."""
+    from .analysis.hat import HatError
+    from .trial import (
+        Sensor,
+        analyze_sensors,
+        compute_hat,
+        group_by_sensor,
+        load_source,
+        parse_windows,
+        resolve_windows,
+        source_runs,
+        with_hat,
+    )
+
+    if any(Path(p).suffix.lower() == ".hgtrial" for p in args.inputs):
+        raise CliError(
+            "--split, --windows, --aux, --hat and several --ts apply to run files, not to a project"
+        )
+    tested, rs, aux = _names(args.ts), args.rs, _names(args.aux)
+    if not tested or not rs:
+        raise CliError("name the sensors: --ts NAME[,NAME...] and --rs NAME")
+    if args.split and args.windows:
+        raise CliError("give either --split or --windows, not both")
+    split = raw_windows = None
+    try:
+        if args.split:
+            from .analysis.split import parse_split
+
+            split = parse_split(args.split)
+        if args.windows:
+            raw_windows = parse_windows(args.windows)
+    except ValueError as e:
+        raise CliError(f"--{'split' if args.split else 'windows'} {e}") from None
+    sensors = (
+        [Sensor(n, "TS", n) for n in tested] + [Sensor(rs, "RS", rs)] + [Sensor(n, "AUX", n) for n in aux]
+    )
+    names = [s.name for s in sensors]
+    if len(set(names)) != len(names):
+        raise CliError(f"a channel is named twice among --ts, --rs and --aux ({', '.join(names)})")
+    groups = [[Path(p)] for p in args.inputs] + [[Path(f) for f in group] for group in args.run]
+    if not groups:
+        raise CliError("no run files given")
+    stems = [g[0].stem for g in groups]
+    opts = {
+        "time": args.time,
+        "sheet": args.sheet,
+        "encoding": args.encoding,
+        "align_lag": bool(args.align_lag),
+    }
+    sources, windows, runs = [], [], []
+    for i, group in enumerate(groups):
+        name = stems[i] if stems.count(stems[i]) == 1 else f"{i + 1}:{stems[i]}"
+        src = load_source(group, sensors, name=name, **opts)
+        wins = (
+            resolve_windows(raw_windows, src.origin, src.epoch, src.imported.where) if raw_windows else None
+        )
+        got, wins = source_runs(src, sensors[: len(tested)], sensors[len(tested)], wins, split)
+        sources.append(src)
+        windows.append(wins)
+        runs += got
+    analysis = analyze_sensors(group_by_sensor(runs, sensors), settings)
+    if args.hat:
+        try:
+            analysis = with_hat(analysis, compute_hat(sources, sensors, windows, settings))
+        except HatError as e:
+            raise CliError(f"--hat: {e}") from None
+    return analysis
+
+
+def format_hat(hat: Any) -> str:
+    from .analysis.method import fmt
+    from .analysis.units import with_unit
+
+    out = [f"{hat.method}, {hat.n} common epochs, intervals at P = {hat.p:g}:"]
+    for s in hat.sensors:
+        flag = f" (raw estimate negative: {fmt(s.raw_variance)})" if s.negative else ""
+        out.append(
+            f"  {s.name}: σ = {with_unit(fmt(s.sigma), hat.unit)} [{fmt(s.ci[0])}, {fmt(s.ci[1])}]{flag}"
+        )
+    for q in hat.pairs:
+        out.append(f"  pair {q.a}−{q.b}: n = {q.n}, variance {with_unit(fmt(q.variance), hat.unit, 2)}")
+    out += [f"  warning: {w}" for w in hat.warnings]
+    return "\n".join(out)
+
+
+def format_analysis(analysis: Any) -> str:
+    if len(analysis.sensors) == 1:
+        text = format_table(analysis.sensors[0].result)
+    else:
+        parts = []
+        for s in analysis.sensors:
+            head = f"== sensor under test {s.sensor.name}" + (
+                f" (s/n {s.sensor.serial})" if s.sensor.serial else ""
+            )
+            parts.append(f"{head}: {s.result.verdict.label}\n{format_table(s.result)}")
+        text = "\n\n".join(parts)
+    if analysis.hat is not None:
+        text += "\n\nN-cornered hat: " + format_hat(analysis.hat)
+    return text
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from .analysis import analyze_trial
     from .analysis.method import AnalysisError
     from .atomic import write_text_atomic
+    from .trial import analyze_sensors, group_by_sensor
 
     if args.table:
         from .analysis.table import table_format
@@ -360,32 +499,42 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             table_format(args.table)  # a wrong suffix is said before the analysis, not after
         except ValueError as e:
             raise CliError(f"--table {e}") from None
-    runs, base, left_out = _load_runs(args)
-    settings = settings_from_args(args, base)
-    try:
-        result = analyze_trial(runs, settings)
-    except AnalysisError as e:
-        projects = [p for p in args.inputs if Path(p).suffix.lower() == ".hgtrial"]
-        if not projects:
-            raise
-        raise CliError(f"{projects[0]}: {e}") from None
+    if _wants_trial(args):
+        settings = settings_from_args(args, None)
+        analysis = _analyze_files_as_trial(args, settings)
+        left_out: list[dict[str, str]] = []
+    else:
+        runs, base, left_out = _load_runs(args)
+        settings = settings_from_args(args, base)
+        try:
+            analysis = analyze_sensors(group_by_sensor(runs, getattr(args, "_sensors", [])), settings)
+        except AnalysisError as e:
+            projects = [p for p in args.inputs if Path(p).suffix.lower() == ".hgtrial"]
+            if not projects:
+                raise
+            raise CliError(f"{projects[0]}: {e}") from None
     if left_out:
         names = ", ".join(f"{d['name']} ({d['reason'] or 'no reason recorded'})" for d in left_out)
         print(f"left out by the user (not in the verdict): {names}", file=sys.stderr)
     if args.table:
         from .analysis.table import write_table
 
-        write_table(result.to_frame(), args.table)
+        several = len(analysis.sensors) > 1
+        for s in analysis.sensors:
+            target = Path(args.table)
+            if several:  # one table per sensor under test: its own norm, verdicts and worst case
+                target = target.with_name(f"{target.stem}-{s.sensor.name}{target.suffix}")
+            write_table(s.result.to_frame(), target)
     if args.json:
-        blob = {**result.to_dict(), "left_out": left_out}
+        blob = {**analysis.to_dict(), "left_out": left_out}
         text = json.dumps(blob, indent=2, ensure_ascii=False, allow_nan=False)
         if args.json == "-":
             sys.stdout.write(text + "\n")
         else:
             write_text_atomic(args.json, text + "\n")
-            print(format_table(result))
+            print(format_analysis(analysis))
     else:
-        print(format_table(result))
+        print(format_analysis(analysis))
     return 0
 
 

@@ -78,7 +78,11 @@ def norms_of(d):
 
 
 def opts(d, i=0):
-    return d["runs"][i]["options"]
+    return d["sources"][i]["options"]
+
+
+def src(d, i=0):
+    return d["sources"][i]
 
 
 def setter(get, key, value):
@@ -116,16 +120,16 @@ ISSUE_CASES = [
     ("sigma_max_true", setter(norms_of, "sigma_max", True), "settings.norms.sigma_max"),
     ("secant_norms_string_false", setter(settings_of, "secant_norms", "false"), "settings.secant_norms"),
     # import options of the wrong type
-    ("max_gap_string", setter(opts, "max_gap", "2"), "runs[1].options.max_gap"),
-    ("max_gap_list", setter(opts, "max_gap", [1, 2]), "runs[1].options.max_gap"),
-    ("max_gap_negative", setter(opts, "max_gap", -1.0), "runs[1].options.max_gap"),
-    ("modes_int", setter(opts, "modes", 3), "runs[1].options.modes"),
-    ("sheet_list", setter(opts, "sheet", ["a"]), "runs[1].options.sheet"),
+    ("max_gap_string", setter(opts, "max_gap", "2"), "sources[1].options.max_gap"),
+    ("max_gap_list", setter(opts, "max_gap", [1, 2]), "sources[1].options.max_gap"),
+    ("max_gap_negative", setter(opts, "max_gap", -1.0), "sources[1].options.max_gap"),
+    ("modes_int", setter(opts, "modes", 3), "sources[1].options.modes"),
+    ("sheet_list", setter(opts, "sheet", ["a"]), "sources[1].options.sheet"),
     # structure, paths, sizes
     ("deep_nesting_100000", setter(lambda d: d["meta"], "title", DEEP), "nested too deeply"),
-    ("path_with_nul", setter(lambda d: d["runs"][0], "files", ["run\x001.csv"]), "runs[1].files[1]"),
-    ("path_5000_chars", setter(lambda d: d["runs"][0], "files", ["a" * 5000]), "runs[1].files[1]"),
-    ("path_empty", setter(lambda d: d["runs"][0], "files", [""]), "runs[1].files[1]"),
+    ("path_with_nul", setter(src, "files", ["run\x001.csv"]), "sources[1].files[1]"),
+    ("path_5000_chars", setter(src, "files", ["a" * 5000]), "sources[1].files[1]"),
+    ("path_empty", setter(src, "files", [""]), "sources[1].files[1]"),
     (
         "one_million_exclusions",
         setter(lambda d: d["runs"][0], "excluded", [[i, i + 0.5] for i in range(1_000_000)]),
@@ -179,9 +183,9 @@ MORE_CASES = [
     ("name_too_long", setter(lambda d: d["runs"][0], "name", "n" * 201), "runs[1].name"),
     ("name_int", setter(lambda d: d["runs"][0], "name", 1), "runs[1].name"),
     ("include_string", setter(lambda d: d["runs"][0], "include", "yes"), "runs[1].include"),
-    ("files_string", setter(lambda d: d["runs"][0], "files", "run1.csv"), "runs[1].files"),
-    ("files_int_item", setter(lambda d: d["runs"][0], "files", [1]), "runs[1].files[1]"),
-    ("sha256_upper", lambda d: d["runs"][0].update(sha256=[d["runs"][0]["sha256"][0].upper()]), "sha256[1]"),
+    ("files_string", setter(src, "files", "run1.csv"), "sources[1].files"),
+    ("files_int_item", setter(src, "files", [1]), "sources[1].files[1]"),
+    ("sha256_upper", lambda d: src(d).update(sha256=[src(d)["sha256"][0].upper()]), "sha256[1]"),
     ("excluded_bool", setter(lambda d: d["runs"][0], "excluded", [[True, 5]]), "runs[1].excluded[1][0]"),
     ("excluded_triple", setter(lambda d: d["runs"][0], "excluded", [[1, 2, 3]]), "runs[1].excluded[1]"),
     ("excluded_reversed", setter(lambda d: d["runs"][0], "excluded", [[5, 1]]), "start < end"),
@@ -192,28 +196,28 @@ MORE_CASES = [
         "runs[1].excluded",
     ),
     # options
-    ("ts_empty", setter(opts, "ts", ""), "runs[1].options.ts"),
-    ("rs_int", setter(opts, "rs", 2), "runs[1].options.rs"),
-    ("time_list", setter(opts, "time", ["t"]), "runs[1].options.time"),
-    ("time_too_long", setter(opts, "time", "t" * 201), "runs[1].options.time"),
-    ("sheet_negative", setter(opts, "sheet", -1), "runs[1].options.sheet"),
-    ("sheet_true", setter(opts, "sheet", True), "runs[1].options.sheet"),
-    ("sheet_huge", setter(opts, "sheet", 10**30), "runs[1].options.sheet"),
-    ("encoding_unknown", setter(opts, "encoding", "klingon"), "runs[1].options.encoding"),
-    ("encoding_not_text", setter(opts, "encoding", "rot13"), "runs[1].options.encoding"),
-    ("encoding_int", setter(opts, "encoding", 8), "runs[1].options.encoding"),
-    ("encoding_nul", setter(opts, "encoding", "utf-8\x00"), "runs[1].options.encoding"),
-    ("encoding_undefined", setter(opts, "encoding", "undefined"), "runs[1].options.encoding"),
-    ("delimiter_two_chars", setter(opts, "delimiter", ";;"), "runs[1].options.delimiter"),
-    ("delimiter_quote", setter(opts, "delimiter", '"'), "runs[1].options.delimiter"),
-    ("decimal_semicolon", setter(opts, "decimal", ";"), "runs[1].options.decimal"),
-    ("modes_letters", setter(opts, "modes", "AXE"), "runs[1].options.modes"),
-    ("modes_empty", setter(opts, "modes", ""), "runs[1].options.modes"),
-    ("epochs_fast", setter(opts, "epochs", "fast"), "runs[1].options.epochs"),
-    ("max_gap_zero", setter(opts, "max_gap", 0), "runs[1].options.max_gap"),
-    ("max_gap_true", setter(opts, "max_gap", True), "runs[1].options.max_gap"),
-    ("align_lag_string", setter(opts, "align_lag", "true"), "runs[1].options.align_lag"),
-    ("option_unknown", setter(opts, "bogus", 1), "runs[1].options: unknown keys: bogus"),
+    ("ts_empty", setter(opts, "ts", ""), "sources[1].options.ts"),
+    ("rs_int", setter(opts, "rs", 2), "sources[1].options.rs"),
+    ("time_list", setter(opts, "time", ["t"]), "sources[1].options.time"),
+    ("time_too_long", setter(opts, "time", "t" * 201), "sources[1].options.time"),
+    ("sheet_negative", setter(opts, "sheet", -1), "sources[1].options.sheet"),
+    ("sheet_true", setter(opts, "sheet", True), "sources[1].options.sheet"),
+    ("sheet_huge", setter(opts, "sheet", 10**30), "sources[1].options.sheet"),
+    ("encoding_unknown", setter(opts, "encoding", "klingon"), "sources[1].options.encoding"),
+    ("encoding_not_text", setter(opts, "encoding", "rot13"), "sources[1].options.encoding"),
+    ("encoding_int", setter(opts, "encoding", 8), "sources[1].options.encoding"),
+    ("encoding_nul", setter(opts, "encoding", "utf-8\x00"), "sources[1].options.encoding"),
+    ("encoding_undefined", setter(opts, "encoding", "undefined"), "sources[1].options.encoding"),
+    ("delimiter_two_chars", setter(opts, "delimiter", ";;"), "sources[1].options.delimiter"),
+    ("delimiter_quote", setter(opts, "delimiter", '"'), "sources[1].options.delimiter"),
+    ("decimal_semicolon", setter(opts, "decimal", ";"), "sources[1].options.decimal"),
+    ("modes_letters", setter(opts, "modes", "AXE"), "sources[1].options.modes"),
+    ("modes_empty", setter(opts, "modes", ""), "sources[1].options.modes"),
+    ("epochs_fast", setter(opts, "epochs", "fast"), "sources[1].options.epochs"),
+    ("max_gap_zero", setter(opts, "max_gap", 0), "sources[1].options.max_gap"),
+    ("max_gap_true", setter(opts, "max_gap", True), "sources[1].options.max_gap"),
+    ("align_lag_string", setter(opts, "align_lag", "true"), "sources[1].options.align_lag"),
+    ("option_unknown", setter(opts, "bogus", 1), "sources[1].options: unknown keys: bogus"),
 ]
 
 
@@ -295,10 +299,10 @@ def test_values_at_the_documented_limits_are_accepted(demo, demo_dict):
     d["meta"]["remarks"] = "r" * MAX_REMARKS_CHARS
     d["meta"]["latitude"] = 90
     d["settings"].update(p=P_MAX, m=M_MIN, trim_start=900, secant_norms=True, latitude=-85)
-    d["runs"][0]["options"].update(
+    d["sources"][0]["options"].update(
         max_gap=5, modes="ae", epochs="ts", sheet=0, delimiter="comma", decimal="."
     )
-    d["runs"][0]["options"].update(encoding="utf-8", align_lag=False)
+    d["sources"][0]["options"].update(encoding="utf-8", align_lag=False)
     d["runs"][1]["excluded"] = [[1000 + 0.3 * i, 1000 + 0.3 * i + 0.1] for i in range(MAX_EXCLUDED)]
     path = demo / "limits.hgtrial"
     path.write_text(json.dumps(d))
@@ -414,7 +418,7 @@ def test_project_without_settings_or_runs_names_the_project(demo, demo_dict):
 
 def test_a_data_error_names_the_project_and_the_run(demo, demo_dict):
     d = copy.deepcopy(demo_dict)
-    d["runs"][1]["options"]["ts"] = "nosuch"
+    d["sources"][1]["options"]["ts"] = "nosuch"
     path = demo / "nosuch.hgtrial"
     path.write_text(json.dumps(d))
     code, _, err = run_cli(["analyze", str(path)])
@@ -428,7 +432,7 @@ def test_a_data_error_names_the_project_and_the_run(demo, demo_dict):
 
 def test_names_with_line_breaks_stay_on_one_line(demo, demo_dict):
     d = copy.deepcopy(demo_dict)
-    d["runs"][0]["files"] = ["no\nsuch\r.csv"]
+    d["sources"][0]["files"] = ["no\nsuch\r.csv"]
     d["runs"][1]["name"] = "two\nlines"
     path = demo / "breaks.hgtrial"
     path.write_text(json.dumps(d))
@@ -606,7 +610,7 @@ def mutations(draw, base):
         parent = _get(d, path[:-1])
         action = draw(st.sampled_from(["replace", "replace", "special", "delete", "add"]))
         names.update(str(k) for k in path if isinstance(k, str))
-        if isinstance(path[-1], int) or (len(path) > 1 and path[0] == "runs"):
+        if isinstance(path[-1], int) or (len(path) > 1 and path[0] in ("runs", "sources", "sensors")):
             names.update({"runs", "run1", "run2", "run3", "input file", "SHA-256"})
         if action == "replace":
             parent[path[-1]] = draw(JSON)

@@ -196,7 +196,7 @@ def test_recovery_round_trip_keeps_inputs_resolvable(gui_home, tmp_path):
     project.runs[0].excluded = [(1.0, 2.0)]
     state.write_recovery(project)
     blob = json.loads(state.recovery_path().read_text(encoding="utf-8"))
-    assert Path(blob["project"]["runs"][0]["files"][0]).is_absolute()
+    assert Path(blob["project"]["sources"][0]["files"][0]).is_absolute()
     back, _ = state.read_recovery()
     assert back.path == folder / "t.hgtrial"
     assert back.runs[0].files == ["r.csv"]  # relative to the project again

@@ -184,6 +184,10 @@ class RunResult:
             d["import"] = src["import"]
         if "alignment" in src:
             d["alignment"] = src["alignment"]
+        # the run as a time window on its files, seconds from their first common sample
+        # (t_start <= t < t_end), and the sensor under test it judges (issue 12)
+        d["window"] = src.get("window")
+        d["sensor"] = src.get("sensor_name") or src.get("sensor")
         return d
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from ..analysis.settings import Settings
 from ..analysis.simulate import DEMO_SETTINGS, DEMO_SPECS, simulate_run
 from ..atomic import write_text_atomic
-from .project import Project, TrialMeta
+from .project import Project, SensorEntry, TrialMeta
 
 DEMO_META = TrialMeta(
     title="Demo sea trial (simulated)",
@@ -71,7 +71,13 @@ def write_demo_trial(outdir: str | Path) -> list[Path]:
         lines.append(f"  {path.name}: {spec.notes}")
     write_text_atomic(out / "README.txt", README.format(runs="\n".join(lines)))
     project = Project(
-        meta=DEMO_META, settings=Settings.from_dict(DEMO_SETTINGS), path=(out / "demo.hgtrial").resolve()
+        meta=DEMO_META,
+        settings=Settings.from_dict(DEMO_SETTINGS),
+        path=(out / "demo.hgtrial").resolve(),
+        sensors=[
+            SensorEntry("ts", "TS", "ts", DEMO_META.ts_type, DEMO_META.ts_serial),
+            SensorEntry("rs", "RS", "rs", DEMO_META.rs_type, DEMO_META.rs_serial),
+        ],
     )
     for spec, path in zip(DEMO_SPECS, files, strict=True):
         project.add_run(spec.name, [path], options={"time": "t", "ts": "ts", "rs": "rs"})

@@ -24,7 +24,18 @@ from .hashing import sha256_file
 from .model import MAX_LINES_LISTED, Channel, FileImport, HeadingImportError, read_input
 from .nmea import parse_nmea_bytes
 
-__all__ = ["LoadedRun", "describe_files", "load_run", "sha256_file", "sniff_format"]
+__all__ = [
+    "ImportedFiles",
+    "LoadedRun",
+    "common_origin",
+    "cut_window",
+    "describe_files",
+    "import_files",
+    "load_run",
+    "pair_run",
+    "sha256_file",
+    "sniff_format",
+]
 
 Format = Literal["nmea", "excel", "delimited"]
 _SNIFF_BYTES = 1 << 16
@@ -43,6 +54,10 @@ class LoadedRun:
     report: dict[str, Any]
     alignment: dict[str, Any]
     imports: list[FileImport] = field(default_factory=list)
+    #: First and last time stamp (the channels' clock) of every heading channel after joining files.
+    spans: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: The clock value of the run's t == 0.
+    t0: float = 0.0
 
 
 def sniff_format(path: str | Path, head: bytes | None = None) -> Format:
@@ -114,13 +129,19 @@ def _import_one(
 
 
 def _import_all(
-    paths: Sequence[str | Path], ts: str | None, rs: str | None, **opts: Any
+    paths: Sequence[str | Path],
+    ts: str | None,
+    rs: str | None,
+    columns_wanted: list[str] | None = None,
+    **opts: Any,
 ) -> tuple[list[Path], list[FileImport], list[str], list[int]]:
     ps = [Path(p) for p in paths]
     if not ps:
         raise HeadingImportError("", "no input file given")
     single = len(ps) == 1
     columns = [ts, rs] if single and ts and rs else None
+    if single and columns_wanted:
+        columns = columns_wanted
     imports, hashes, sizes = [], [], []
     for p in ps:
         try:
@@ -452,9 +473,91 @@ def load_run(
         decimal=decimal,
         modes=modes,
     )
-    where = ", ".join(imp.file for imp in imports)
+    imported = _imported(ps, imports, hashes, sizes)
+    return pair_run(imported, name=name, ts=ts, rs=rs, epochs=epochs, max_gap=max_gap, align_lag=align_lag)
+
+
+@dataclass
+class ImportedFiles:
+    """Files imported once, their channels joined across files: any number of pairings can be made
+    of them (one per sensor under test) without reading a file again."""
+
+    paths: list[Path]
+    imports: list[FileImport]
+    hashes: list[str]
+    sizes: list[int]
+    sources: list[_Source]
+    warnings: list[str]
+
+    @property
+    def where(self) -> str:
+        return ", ".join(imp.file for imp in self.imports)
+
+    def channel(self, wanted: str, role: str = "sensor") -> Channel:
+        return _find(self.sources, wanted, role, self.where).channel
+
+    def spans(self) -> dict[str, tuple[float, float]]:
+        return {
+            s.channel.name: (float(s.channel.t[0]), float(s.channel.t[-1]))
+            for s in self.sources
+            if s.channel.count
+        }
+
+
+def _imported(
+    ps: list[Path], imports: list[FileImport], hashes: list[str], sizes: list[int]
+) -> ImportedFiles:
     warnings: list[str] = []
     sources = _join(imports, warnings)
+    return ImportedFiles(ps, imports, hashes, sizes, sources, warnings)
+
+
+def import_files(
+    paths: Sequence[str | Path],
+    *,
+    columns: Sequence[str] | None = None,
+    time: str | None = None,
+    sheet: str | int | None = None,
+    encoding: str | None = None,
+    delimiter: str | None = None,
+    decimal: str | None = None,
+    modes: str = "AE",
+) -> ImportedFiles:
+    """Import trial files once (``columns``: the heading columns or channels wanted, for a single
+    delimited or Excel file; None: every heading column found)."""
+    cols = list(columns) if columns else None
+    ps, imports, hashes, sizes = _import_all(
+        paths,
+        None,
+        None,
+        time=time,
+        sheet=sheet,
+        encoding=encoding,
+        delimiter=delimiter,
+        decimal=decimal,
+        modes=modes,
+        columns_wanted=cols,
+    )
+    return _imported(ps, imports, hashes, sizes)
+
+
+def pair_run(
+    imported: ImportedFiles,
+    *,
+    name: str | None = None,
+    ts: str | None = None,
+    rs: str | None = None,
+    epochs: Literal["slower", "ts", "rs"] = "slower",
+    max_gap: float | None = None,
+    align_lag: bool = False,
+) -> LoadedRun:
+    """The run of one TS against the RS from files imported once (see ``load_run``)."""
+    if epochs not in ("slower", "ts", "rs"):
+        raise HeadingImportError("", f"epochs must be 'slower', 'ts' or 'rs' (got {epochs!r})")
+    ps, imports, hashes, sizes = imported.paths, imported.imports, imported.hashes, imported.sizes
+    where = imported.where
+    warnings: list[str] = list(imported.warnings)
+    sources = imported.sources
     ts_src, rs_src, ts_info, rs_info = _choose_roles(sources, ts, rs, where, warnings)
     tch, rch = ts_src.channel, rs_src.channel
     if tch.time_kind != rch.time_kind:
@@ -547,10 +650,18 @@ def load_run(
         },
         "warnings": warnings,
     }
+    # The run's window on the files: seconds from the TS and RS's first common sample (the later
+    # of their first samples); the end is one sample period past the last sample, so that
+    # t_start <= t < t_end holds exactly the run's samples.
+    origin = max(float(tch.t[0]), float(rch.t[0]))
+    period = float(np.median(np.diff(aligned.t))) if n > 1 else 0.0
     source = {
         "files": [{"path": str(p), "sha256": d} for p, d in zip(ps, hashes, strict=True)],
         "import": report,
         "alignment": alignment,
+        "sensor": tch.name,
+        "reference": rch.name,
+        "window": {"t_start": t0 - origin, "t_end": float(aligned.t[-1]) - origin + period},
     }
     run = Run(
         name=name or ps[0].stem,
@@ -560,7 +671,66 @@ def load_run(
         t_epoch0=t0 if epoch else None,
         source=source,
     )
-    return LoadedRun(run=run, report=report, alignment=alignment, imports=imports)
+    return LoadedRun(
+        run=run, report=report, alignment=alignment, imports=imports, spans=imported.spans(), t0=t0
+    )
+
+
+def _matches(name: str, wanted: str) -> bool:
+    low = wanted.lower()
+    return name == wanted or name.lower() == low or name.split(":")[-1].lower() == low
+
+
+def common_origin(spans: dict[str, tuple[float, float]], channels: Sequence[str]) -> float | None:
+    """The first common sample of the channels (the latest of their first samples; channels not in
+    ``spans`` are ignored): the origin of run windows. None when no channel is found."""
+    firsts = [a for name, (a, _) in spans.items() if any(_matches(name, c) for c in channels)]
+    return max(firsts) if firsts else None
+
+
+def cut_window(
+    loaded: LoadedRun,
+    window: tuple[float, float],
+    channels: Sequence[str] = (),
+    origin: float | None = None,
+    name: str | None = None,
+) -> LoadedRun:
+    """The part of a loaded run with t_start <= t < t_end, t in seconds from the first common
+    sample of ``channels`` (default: of its TS and RS), or from ``origin`` (the channels' clock).
+
+    The cut run's times are seconds from that origin (so its samples have t in [t_start, t_end)).
+    """
+    from dataclasses import replace
+
+    run = loaded.run
+    src = run.source or {}
+    if origin is None:
+        names = list(channels) or [src.get("sensor", ""), src.get("reference", "")]
+        origin = common_origin(loaded.spans, names)
+        if origin is None:
+            origin = common_origin(loaded.spans, [src.get("sensor", ""), src.get("reference", "")])
+    if origin is None:
+        origin = loaded.t0
+    a, b = float(window[0]), float(window[1])
+    rel = run.t + (loaded.t0 - origin)
+    lo, hi = np.searchsorted(rel, a, side="left"), np.searchsorted(rel, b, side="left")
+    where = ", ".join(f["path"] for f in src.get("files", [])) or run.name
+    if hi - lo == 0:
+        span = f"{rel[0]:.3f} to {rel[-1]:.3f} s" if rel.size else "no samples"
+        raise HeadingImportError(
+            where, f"run {run.name!r}: the window [{a:g}, {b:g}) s holds no samples (the data span {span})"
+        )
+    source = {**src, "window": {"t_start": a, "t_end": b}}
+    cut = Run(
+        name=name or run.name,
+        t=rel[lo:hi],
+        ts=run.ts[lo:hi],
+        rs=run.rs[lo:hi],
+        t_epoch0=origin if run.t_epoch0 is not None else None,
+        excluded=run.excluded,
+        source=source,
+    )
+    return replace(loaded, run=cut, t0=origin)
 
 
 def _span_text(ch: Channel) -> str:

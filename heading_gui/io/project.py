@@ -1,9 +1,21 @@
 """The trial project file (.hgtrial): JSON with a format_version, written atomically.
 
-It holds the trial metadata, the runs (input files relative to the project file, their import
-settings, SHA-256 of each input, excluded intervals), the norms and the analysis settings. Loading
-validates everything and says what is wrong; an input whose hash no longer matches is reported and
-never silently used.
+It holds the trial metadata, the sources (input files relative to the project file, their import
+settings, the SHA-256 of each input, the heading channels found), the sensors (name, role TS / RS /
+AUX, channel, type, serial number, norm), the runs (a source, the TS judged, a time window on the
+source, excluded intervals), the norms and the analysis settings. Loading validates everything
+and says what is wrong; an input whose hash no longer matches is reported and never silently used.
+
+Format versions: 1 stored each run's files inline (one run = its whole files); 2 (written now)
+stores the sources once and the runs as windows on them. A version-1 file still opens: each of its
+runs becomes one run over the whole of its files (window null), with no sensors listed.
+
+In memory a ``RunEntry`` still carries its source's files, hashes and options (the window edits
+them per run); ``save`` groups runs with the same files, hashes and options into one source.
+
+Run windows are [t_start, t_end) in seconds from the source's first common sample (the latest of
+the first samples of the channels the trial uses): a run holds exactly the samples with
+t_start <= t < t_end.
 """
 
 from __future__ import annotations
@@ -21,7 +33,7 @@ from ..atomic import remove_stale_temps, write_text_atomic
 from .hashing import sha256_file
 from .model import HeadingImportError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 SUFFIX = ".hgtrial"
 IMPORT_OPTIONS = (
     "ts",
@@ -48,6 +60,10 @@ MAX_RUNS = 1000
 MAX_FILES_PER_RUN = 1000
 MAX_EXCLUDED = 10_000
 MAX_SHEET = 65_535
+#: Sensors in a trial, heading channels listed per source.
+MAX_SENSORS = 100
+MAX_CHANNELS = 1000
+ROLES = ("TS", "RS", "AUX")
 EPOCHS = ("slower", "ts", "rs")
 #: Delimiter names the delimited reader takes besides a single character.
 DELIMITER_NAMES = ("tab", "\\t", "comma", "semicolon", "semi")
@@ -75,6 +91,22 @@ class TrialMeta:
 
 
 @dataclass
+class SensorEntry:
+    """One heading sensor of the trial: a TS under test, the RS, or an auxiliary one (for the hat)."""
+
+    name: str
+    role: str = "TS"  # "TS", "RS" or "AUX"
+    channel: str | None = None  # column or NMEA channel in the sources (None: the name)
+    type: str = ""
+    serial: str = ""
+    norm: float | None = None  # σ_max (TS) or σ_ref,max (RS) in the settings' units; None: the settings'
+
+    @property
+    def column(self) -> str:
+        return self.channel or self.name
+
+
+@dataclass
 class RunEntry:
     name: str
     files: list[str]  # as stored: relative to the project file where possible
@@ -83,6 +115,10 @@ class RunEntry:
     excluded: list[tuple[float, float]] = field(default_factory=list)
     include: bool = True
     left_out_reason: str = ""  # why the user left the run out (printed in the protocol)
+    sensor: str | None = None  # the TS judged in this run (a sensor's name); None: options' ts or guessed
+    window: tuple[float, float] | None = None  # [t_start, t_end) s from the first common sample; None: all
+    source: str | None = None  # the name of its source in the file (kept across a save when unique)
+    channels: list[str] = field(default_factory=list)  # heading channels of the source, when known
 
 
 @dataclass
@@ -91,6 +127,14 @@ class Project:
     runs: list[RunEntry] = field(default_factory=list)
     settings: Settings | None = None
     path: Path | None = None
+    sensors: list[SensorEntry] = field(default_factory=list)
+
+    def sensor(self, name: str | None) -> SensorEntry | None:
+        return next((s for s in self.sensors if s.name == name), None) if name else None
+
+    @property
+    def reference(self) -> SensorEntry | None:
+        return next((s for s in self.sensors if s.role == "RS"), None)
 
     @property
     def folder(self) -> Path:
@@ -164,35 +208,87 @@ class Project:
         """
         from dataclasses import replace
 
-        from .loader import load_run
+        from .loader import cut_window, load_run
 
         self._check_present(entry)
-        opts = {**entry.options, **{k: v for k, v in overrides.items() if v is not None}}
+        opts = {**entry.options, **self._sensor_options(entry)}
+        opts.update({k: v for k, v in overrides.items() if v is not None})
         loaded = load_run([self.resolve(f) for f in entry.files], name=entry.name, **opts)
         self._check_hashes(entry, [f["sha256"] for f in loaded.run.source["files"]])
+        if entry.window is not None:
+            loaded = cut_window(loaded, entry.window, self.channel_names())
         run = replace(loaded.run, excluded=tuple(tuple(x) for x in entry.excluded))
         return replace(loaded, run=run)
+
+    def _sensor_options(self, entry: RunEntry) -> dict[str, Any]:
+        """The run's TS and the trial's RS as the loader's ts/rs (they override the source's)."""
+        out: dict[str, Any] = {}
+        ts = self.sensor(entry.sensor)
+        if ts is not None:
+            out["ts"] = ts.column
+        if ts is not None and self.reference is not None:
+            out["rs"] = self.reference.column
+        return out
+
+    def channel_names(self) -> list[str]:
+        """The channels the trial's sensors use: their first common sample is a window's origin."""
+        return [s.column for s in self.sensors]
 
     def load_runs(self, **overrides: Any) -> list[Any]:
         return [self.load_run(e, **overrides) for e in self.runs if e.include]
 
-    def to_dict(self, folder: Path | None = None) -> dict[str, Any]:
+    def sources(self, files: list[list[str]] | None = None) -> tuple[list[dict[str, Any]], list[str]]:
+        """The runs' sources as stored (runs with the same files, hashes and options share one) and
+        the source name of each run. ``files``: the runs' file lists to store (default their own)."""
+        files = files if files is not None else [list(e.files) for e in self.runs]
+        out: list[dict[str, Any]] = []
+        keys: dict[str, dict[str, Any]] = {}
+        names: list[str] = []
+        taken: set[str] = set()
+        for e, fl in zip(self.runs, files, strict=True):
+            key = json.dumps([fl, e.sha256, e.options], sort_keys=True)
+            src = keys.get(key)
+            if src is None:
+                wanted = e.source or e.name
+                name, k = wanted, 2
+                while name in taken:
+                    name, k = f"{wanted} ({k})", k + 1
+                taken.add(name)
+                src = {
+                    "name": name,
+                    "files": list(fl),
+                    "sha256": list(e.sha256),
+                    "options": dict(e.options),
+                    "channels": [],
+                }
+                keys[key] = src
+                out.append(src)
+            for ch in e.channels:
+                if ch not in src["channels"]:
+                    src["channels"].append(ch)
+            names.append(src["name"])
+        return out, names
+
+    def to_dict(self, folder: Path | None = None, files: list[list[str]] | None = None) -> dict[str, Any]:
+        sources, names = self.sources(files)
         return {
             "format_version": FORMAT_VERSION,
             "software": {"name": "heading-gui", "version": __version__},
             "meta": asdict(self.meta),
             "settings": self.settings.to_dict() if self.settings is not None else None,
+            "sources": sources,
+            "sensors": [asdict(s) for s in self.sensors],
             "runs": [
                 {
                     "name": e.name,
-                    "files": list(e.files),
-                    "sha256": list(e.sha256),
-                    "options": dict(e.options),
+                    "source": name,
+                    "sensor": e.sensor,
+                    "window": list(e.window) if e.window is not None else None,
                     "excluded": [list(x) for x in e.excluded],
                     "include": e.include,
                     "left_out_reason": e.left_out_reason,
                 }
-                for e in self.runs
+                for e, name in zip(self.runs, names, strict=True)
             ],
         }
 
@@ -207,9 +303,7 @@ class Project:
         files = [list(e.files) for e in self.runs]
         if self.path is None or new_folder != self.folder.resolve():
             files = [[self.relative(self.resolve(f), new_folder) for f in e.files] for e in self.runs]
-        data = self.to_dict()
-        for run_d, run_files in zip(data["runs"], files, strict=True):
-            run_d["files"] = run_files
+        data = self.to_dict(files=files)
         try:
             # What load_project would refuse is never written: a saved trial always opens again.
             project_from_dict(json.loads(json.dumps(data)), target)
@@ -218,8 +312,10 @@ class Project:
         text = json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False)
         write_text_atomic(target, text + "\n")
         # Only once written: a failed save leaves the trial as it was, paths included.
-        for e, run_files in zip(self.runs, files, strict=True):
+        _, source_names = self.sources(files)
+        for e, run_files, source in zip(self.runs, files, source_names, strict=True):
             e.files = run_files
+            e.source = source
         self.path = target
         return target
 
@@ -354,7 +450,7 @@ def project_from_dict(data: Any, path: Path) -> Project:
             f"format_version {describe(version)} is newer than this heading-gui ({__version__}) reads "
             f"({FORMAT_VERSION}); update heading-gui",
         )
-    _unknown(path, data, ("format_version", "software", "meta", "settings", "runs"), "the project")
+    _unknown(path, data, _V2_KEYS if version >= 2 else (*_V2_KEYS[:4], "runs"), "the project")
     software = data.get("software")
     if software is not None:
         _expect(path, software, dict, "software")
@@ -379,50 +475,184 @@ def project_from_dict(data: Any, path: Path) -> Project:
         except SettingsError as e:
             name = "settings" if e.field == "settings" else f"settings.{e.field}"
             raise _fail(path, f"{name}: {e.problem}") from None
+    if version == 1:
+        runs = _runs_v1(path, data)
+        return Project(meta=meta, runs=runs, settings=settings, path=path)
+    sources = _sources_v2(path, data)
+    sensors = _sensors_v2(path, data)
+    runs = _runs_v2(path, data, sources, sensors)
+    return Project(meta=meta, runs=runs, settings=settings, path=path, sensors=sensors)
+
+
+def _files_and_hashes(path: Path, r: dict[str, Any], where: str, name: str) -> tuple[list[str], list[str]]:
+    files = _expect(path, r.get("files"), list, f"{where}.files")
+    if not files:
+        raise _fail(path, f"{where} ({name}) has no input files")
+    if len(files) > MAX_FILES_PER_RUN:
+        raise _fail(path, f"{where}.files: {len(files)} files; at most {MAX_FILES_PER_RUN} per run")
+    for k, f in enumerate(files, start=1):
+        _check_file(path, f, f"{where}.files[{k}]")
+    hashes = _expect(path, r.get("sha256", []), list, f"{where}.sha256")
+    if len(hashes) != len(files):
+        raise _fail(path, f"{where} ({name}): {len(files)} files but {len(hashes)} SHA-256 values")
+    for k, h in enumerate(hashes, start=1):
+        if not (isinstance(h, str) and len(h) == 64 and all(c in "0123456789abcdef" for c in h)):
+            raise _fail(path, f"{where}.sha256[{k}]: {describe(h)} is not a SHA-256 hex digest")
+    return list(files), list(hashes)
+
+
+def _name(path: Path, r: dict[str, Any], where: str, names: set[str], what: str) -> str:
+    name = _text(path, r.get("name"), f"{where}.name")
+    if not name.strip():
+        raise _fail(path, f"{where}.name is empty")
+    if name in names:
+        raise _fail(path, f"{where}: two {what} are named {describe(name)}")
+    names.add(name)
+    return name
+
+
+def _run_common(path: Path, r: dict[str, Any], where: str) -> tuple[list[tuple[float, float]], bool, str]:
+    """A run's excluded intervals, include flag and reason (the same in every format version)."""
+    excluded_d = _expect(path, r.get("excluded", []), list, f"{where}.excluded")
+    if len(excluded_d) > MAX_EXCLUDED:
+        raise _fail(
+            path,
+            f"{where}.excluded: {len(excluded_d)} intervals; at most {MAX_EXCLUDED} per run are allowed",
+        )
+    excluded = [_check_interval(path, iv, f"{where}.excluded[{k}]") for k, iv in enumerate(excluded_d, 1)]
+    include = _expect(path, r.get("include", True), bool, f"{where}.include")
+    reason = _text(path, r.get("left_out_reason", ""), f"{where}.left_out_reason", limit=500)
+    return excluded, include, reason
+
+
+def _runs_list(path: Path, data: dict[str, Any]) -> list[Any]:
     runs_d = _expect(path, data.get("runs", []), list, "runs")
     if len(runs_d) > MAX_RUNS:
         raise _fail(path, f"runs: {len(runs_d)} runs; at most {MAX_RUNS} are allowed")
+    return runs_d
+
+
+def _runs_v1(path: Path, data: dict[str, Any]) -> list[RunEntry]:
+    """Format version 1: each run names its files; it becomes one run over the whole of them."""
     runs: list[RunEntry] = []
     names: set[str] = set()
-    for i, r in enumerate(runs_d, start=1):
+    for i, r in enumerate(_runs_list(path, data), start=1):
         where = f"runs[{i}]"
         _expect(path, r, dict, where)
         _unknown(
             path, r, ("name", "files", "sha256", "options", "excluded", "include", "left_out_reason"), where
         )
-        name = _text(path, r.get("name"), f"{where}.name")
-        if not name.strip():
-            raise _fail(path, f"{where}.name is empty")
-        if name in names:
-            raise _fail(path, f"{where}: two runs are named {describe(name)}")
-        names.add(name)
-        files = _expect(path, r.get("files"), list, f"{where}.files")
-        if not files:
-            raise _fail(path, f"{where} ({name}) has no input files")
-        if len(files) > MAX_FILES_PER_RUN:
-            raise _fail(path, f"{where}.files: {len(files)} files; at most {MAX_FILES_PER_RUN} per run")
-        for k, f in enumerate(files, start=1):
-            _check_file(path, f, f"{where}.files[{k}]")
-        hashes = _expect(path, r.get("sha256", []), list, f"{where}.sha256")
-        if len(hashes) != len(files):
-            raise _fail(path, f"{where} ({name}): {len(files)} files but {len(hashes)} SHA-256 values")
-        for k, h in enumerate(hashes, start=1):
-            if not (isinstance(h, str) and len(h) == 64 and all(c in "0123456789abcdef" for c in h)):
-                raise _fail(path, f"{where}.sha256[{k}]: {describe(h)} is not a SHA-256 hex digest")
+        name = _name(path, r, where, names, "runs")
+        files, hashes = _files_and_hashes(path, r, where, name)
         options = _check_options(
             path, _expect(path, r.get("options", {}), dict, f"{where}.options"), f"{where}.options"
         )
-        excluded_d = _expect(path, r.get("excluded", []), list, f"{where}.excluded")
-        if len(excluded_d) > MAX_EXCLUDED:
-            raise _fail(
-                path,
-                f"{where}.excluded: {len(excluded_d)} intervals; at most {MAX_EXCLUDED} per run are allowed",
+        excluded, include, reason = _run_common(path, r, where)
+        runs.append(RunEntry(name, files, hashes, options, excluded, include, reason))
+    return runs
+
+
+_V2_KEYS = ("format_version", "software", "meta", "settings", "sources", "sensors", "runs")
+
+
+def _sources_v2(path: Path, data: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    sources_d = _expect(path, data.get("sources", []), list, "sources")
+    if len(sources_d) > MAX_RUNS:
+        raise _fail(path, f"sources: {len(sources_d)} sources; at most {MAX_RUNS} are allowed")
+    out: dict[str, dict[str, Any]] = {}
+    names: set[str] = set()
+    for i, s in enumerate(sources_d, start=1):
+        where = f"sources[{i}]"
+        _expect(path, s, dict, where)
+        _unknown(path, s, ("name", "files", "sha256", "options", "channels"), where)
+        name = _name(path, s, where, names, "sources")
+        files, hashes = _files_and_hashes(path, s, where, name)
+        options = _check_options(
+            path, _expect(path, s.get("options", {}), dict, f"{where}.options"), f"{where}.options"
+        )
+        channels = _expect(path, s.get("channels", []), list, f"{where}.channels")
+        if len(channels) > MAX_CHANNELS:
+            raise _fail(path, f"{where}.channels: {len(channels)} channels; at most {MAX_CHANNELS}")
+        for k, c in enumerate(channels, start=1):
+            _text(path, c, f"{where}.channels[{k}]")
+        out[name] = {"files": files, "sha256": hashes, "options": options, "channels": list(channels)}
+    return out
+
+
+def _sensors_v2(path: Path, data: dict[str, Any]) -> list[SensorEntry]:
+    sensors_d = _expect(path, data.get("sensors", []), list, "sensors")
+    if len(sensors_d) > MAX_SENSORS:
+        raise _fail(path, f"sensors: {len(sensors_d)} sensors; at most {MAX_SENSORS} are allowed")
+    out: list[SensorEntry] = []
+    names: set[str] = set()
+    for i, s in enumerate(sensors_d, start=1):
+        where = f"sensors[{i}]"
+        _expect(path, s, dict, where)
+        _unknown(path, s, [f.name for f in fields(SensorEntry)], where)
+        name = _name(path, s, where, names, "sensors")
+        role = s.get("role", "TS")
+        if role not in ROLES:
+            raise _fail(path, f"{where}.role must be one of {', '.join(ROLES)}, got {describe(role)}")
+        channel = s.get("channel")
+        if channel is not None and not _text(path, channel, f"{where}.channel").strip():
+            raise _fail(path, f"{where}.channel must name a column or channel, or be null (the name)")
+        kind = _text(path, s.get("type", ""), f"{where}.type")
+        serial = _text(path, s.get("serial", ""), f"{where}.serial")
+        norm = s.get("norm")
+        if norm is not None:
+            norm = _number(path, norm, f"{where}.norm")
+            if not norm > 0:
+                raise _fail(path, f"{where}.norm must be a number > 0 or null (the settings' norm)")
+        out.append(SensorEntry(name, role, channel, kind, serial, norm))
+    if sum(s.role == "RS" for s in out) > 1:
+        raise _fail(path, "sensors: more than one sensor has the role RS")
+    return out
+
+
+def _runs_v2(
+    path: Path, data: dict[str, Any], sources: dict[str, dict[str, Any]], sensors: list[SensorEntry]
+) -> list[RunEntry]:
+    tested = {s.name for s in sensors if s.role == "TS"}
+    runs: list[RunEntry] = []
+    names: set[str] = set()
+    for i, r in enumerate(_runs_list(path, data), start=1):
+        where = f"runs[{i}]"
+        _expect(path, r, dict, where)
+        _unknown(
+            path,
+            r,
+            ("name", "source", "sensor", "window", "excluded", "include", "left_out_reason"),
+            where,
+        )
+        name = _name(path, r, where, names, "runs")
+        source = _text(path, r.get("source"), f"{where}.source")
+        if source not in sources:
+            raise _fail(path, f"{where}.source: no source named {describe(source)}")
+        sensor = r.get("sensor")
+        if sensor is not None:
+            _text(path, sensor, f"{where}.sensor")
+            if sensor not in tested:
+                raise _fail(path, f"{where}.sensor: no sensor under test (role TS) named {describe(sensor)}")
+        window_d = r.get("window")
+        window = _check_interval(path, window_d, f"{where}.window") if window_d is not None else None
+        excluded, include, reason = _run_common(path, r, where)
+        src = sources[source]
+        runs.append(
+            RunEntry(
+                name,
+                list(src["files"]),
+                list(src["sha256"]),
+                dict(src["options"]),
+                excluded,
+                include,
+                reason,
+                sensor=sensor,
+                window=window,
+                source=source,
+                channels=list(src["channels"]),
             )
-        excluded = [_check_interval(path, iv, f"{where}.excluded[{k}]") for k, iv in enumerate(excluded_d, 1)]
-        include = _expect(path, r.get("include", True), bool, f"{where}.include")
-        reason = _text(path, r.get("left_out_reason", ""), f"{where}.left_out_reason", limit=500)
-        runs.append(RunEntry(name, list(files), list(hashes), options, excluded, include, reason))
-    return Project(meta=meta, runs=runs, settings=settings, path=path)
+        )
+    return runs
 
 
 def load_project(path: str | Path) -> Project:

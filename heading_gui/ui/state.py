@@ -184,7 +184,9 @@ def write_recovery(
     recovered trial still notices at Save a change made to the file on disk since.
     """
     runs = [replace(e, files=[str(project.resolve(f).resolve()) for f in e.files]) for e in project.runs]
-    snapshot = Project(meta=project.meta, runs=runs, settings=project.settings, path=None)
+    snapshot = Project(
+        meta=project.meta, runs=runs, settings=project.settings, path=None, sensors=list(project.sensors)
+    )
     wid = window_id or _default_id()
     blob = {
         "recovery_version": RECOVERY_VERSION,
