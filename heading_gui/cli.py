@@ -605,10 +605,16 @@ def _measured_correlation(args: argparse.Namespace, settings: Any) -> Any:
 
 
 def cmd_demo_data(args: argparse.Namespace) -> int:
-    from .io.demo import write_demo_trial
+    from .io.demo import write_demo_trial, write_three_sensor_trial
 
     files = write_demo_trial(args.outdir)
     print(f"wrote {len(files)} demo runs to {args.outdir}: {', '.join(f.name for f in files)}")
+    second = Path(args.outdir) / "three-sensors"
+    logs = write_three_sensor_trial(second)
+    print(
+        f"wrote a second demo trial (two sensors under test, one reference) to {second}: "
+        f"{', '.join(f.name for f in logs)}, three_sensors.hgtrial"
+    )
     return 0
 
 

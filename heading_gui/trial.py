@@ -320,9 +320,11 @@ def group_by_sensor(runs: Sequence[Run], sensors: Sequence[Sensor] = ()) -> list
 def analyze_sensors(groups: Sequence[tuple[Sensor, list[Run]]], settings: Any) -> TrialAnalysis:
     """Each TS's runs against its own norm (the sensor's, else the settings' σ_max): its verdicts,
     worst case and (variant B) pooled mean are its own. Run names get the sensor's name
-    (``run/SENSOR``) when there are several TS, so that every run stays identifiable."""
+    (``run/SENSOR``) when two sensors' runs have the same name, so that every run stays
+    identifiable."""
     results = []
-    several = len(groups) > 1
+    names = [r.name for _, runs in groups for r in runs]
+    several = len(set(names)) < len(names)
     for sensor, runs in groups:
         s = settings.with_changes(sigma_max=sensor.norm) if sensor.norm is not None else settings
         if several:

@@ -14,10 +14,11 @@ is positive semi-definite, and has the smallest off-diagonal terms; it is solved
 scipy.optimize (SLSQP) and is what is reported when a raw estimate is negative or N > 3.
 
 Confidence intervals: each estimate is a linear combination Σ_p w_p s_p² of the pair variances;
-for Gaussian errors Cov(s_p², s_q²) = 2·C_pq²/ν_pq, with C the covariance matrix of the pair
-difference series and ν_pq = √(ν_p ν_q) from each series' Bartlett ν_eff (risk.effective_dof:
-n - 1 for white errors, fewer for errors correlated in time). Satterthwaite's
-ν = 2·σ̂⁴/Var(σ̂²) then gives a χ²_ν interval; a zero estimate gets [0, upper normal bound].
+for Gaussian errors Cov(s_p², s_q²) ≈ (2/n)·Σ_k γ_pq(k)² (Bartlett), γ_pq the cross-covariance
+function of the pair difference series, summed up to the autocorrelation cutoff found for each
+series' ν_eff (risk.effective_dof): 2·C_pq²/n for white errors, more for errors correlated in
+time. Satterthwaite's ν = 2·σ̂⁴/Var(σ̂²) then gives a χ²_ν interval (the plain χ²_(n-1) one for
+white errors); a zero estimate, or one from a negative raw estimate, gets [0, a normal upper bound].
 """
 
 from __future__ import annotations
@@ -104,28 +105,59 @@ class HatResult:
 
 def pair_statistics(
     blocks: list[np.ndarray], scale: float = 1.0
-) -> tuple[list[tuple[int, int]], np.ndarray, np.ndarray, int]:
-    """(pairs, C, ν, n): the pooled covariance matrix C of the wrapped pair differences (each
-    block about its own mean), each pair's ν_eff summed over blocks, and the number of epochs."""
+) -> tuple[list[tuple[int, int]], np.ndarray, np.ndarray, int, np.ndarray]:
+    """(pairs, C, ν, n, V): the pooled covariance matrix C of the wrapped pair differences (each
+    block about its own mean), each pair's Bartlett ν_eff summed over blocks, the number of epochs,
+    and V[p, q] ≈ Cov(s_p², s_q²) = Σ_blocks 2·n_b/N²·Σ_|k|<=K γ_pq(k)² (Bartlett's formula for the
+    covariance of two sample variances; γ_pq the blocks' cross-covariance functions, K the larger
+    of the two series' autocorrelation cutoffs)."""
     n_sensors = blocks[0].shape[1]
     pairs = list(combinations(range(n_sensors), 2))
-    scatter = np.zeros((len(pairs), len(pairs)))
+    m = len(pairs)
+    scatter = np.zeros((m, m))
     dof = 0
-    nu = np.zeros(len(pairs))
+    nu = np.zeros(m)
     n = 0
+    lag_sums = []
     for h in blocks:
-        if h.shape[0] < 2:
+        nb = h.shape[0]
+        if nb < 2:
             continue
         d = np.column_stack([wrap180(h[:, a] - h[:, b]) for a, b in pairs]) * scale
         d -= d.mean(axis=0)
         scatter += d.T @ d
-        dof += h.shape[0] - 1
-        n += h.shape[0]
-        for k in range(len(pairs)):
-            nu[k] += effective_dof(d[:, k], 0.0).nu
+        dof += nb - 1
+        n += nb
+        lags = []
+        for k in range(m):
+            e = effective_dof(d[:, k], 0.0)
+            nu[k] += e.nu
+            lags.append(e.lags)
+        lag_sums.append((nb, _lagged_squares(d, lags)))
     if dof < 1:
         raise HatError("fewer than two common epochs")
-    return pairs, scatter / dof, nu, n
+    v = sum(2.0 * nb * g for nb, g in lag_sums) / float(n) ** 2
+    return pairs, scatter / dof, nu, n, v
+
+
+def _lagged_squares(d: np.ndarray, lags: list[int]) -> np.ndarray:
+    """G[p, q] = Σ_{|k| <= K_pq} γ_pq(k)², γ_pq(k) = (1/n)·Σ_i d_p(i)·d_q(i + k), by FFT."""
+    nb, m = d.shape
+    k_max = max(lags) if lags else 0
+    nfft = 1 << int(np.ceil(np.log2(nb + k_max + 1)))
+    f = np.fft.rfft(d, nfft, axis=0)
+    out = np.empty((m, m))
+    for p in range(m):
+        for q in range(p, m):
+            cc = np.fft.irfft(np.conj(f[:, p]) * f[:, q], nfft) / nb
+            k = max(lags[p], lags[q])
+            g = (
+                float(cc[0] ** 2 + np.sum(cc[1 : k + 1] ** 2) + np.sum(cc[nfft - k :] ** 2))
+                if k
+                else cc[0] ** 2
+            )
+            out[p, q] = out[q, p] = g
+    return out
 
 
 def raw_weights(n_sensors: int, pairs: list[tuple[int, int]]) -> np.ndarray:
@@ -219,16 +251,14 @@ def n_cornered_hat(
     blocks = [np.asarray(b, dtype=np.float64) for b in blocks if len(b)]
     if not blocks:
         raise HatError("no common epochs")
-    pairs, cov, nu, n = pair_statistics(blocks, scale)
+    pairs, cov, nu, n, cov_s2 = pair_statistics(blocks, scale)
     warnings: list[str] = []
     if n < MIN_EPOCHS:
         warnings.append(f"only {n} common epochs, fewer than {MIN_EPOCHS}: the estimates are very uncertain")
     s2 = np.diag(cov).copy()
     w = raw_weights(n_sensors, pairs)
     raw = w @ s2
-    # Var(σ̂_i²) = Σ_pq w_p w_q · 2 C_pq² / √(ν_p ν_q)
-    nu_pq = np.sqrt(np.outer(nu, nu))
-    cov_s2 = 2.0 * cov**2 / np.maximum(nu_pq, 1e-300)
+    # Var(σ̂_i²) = Σ_pq w_p w_q · Cov(s_p², s_q²)
     var_raw = np.einsum("ip,pq,iq->i", w, cov_s2, w)
     negative = raw < 0
     use_constrained = bool(negative.any()) or n_sensors > 3
@@ -246,7 +276,8 @@ def n_cornered_hat(
     for i, name in enumerate(names):
         v, sd = float(reported[i]), math.sqrt(max(float(var_raw[i]), 0.0))
         if v > 0 and sd > 0 and not negative[i]:
-            nu_i = min(2.0 * v * v / (sd * sd), max_nu)
+            # at least one degree of freedom: below, the χ² quantile of the upper bound underflows
+            nu_i = min(max(2.0 * v * v / (sd * sd), 1.0), max(max_nu, 1.0))
             lo, hi = variance_interval(v, nu_i, p)
         else:
             nu_i = 0.0

@@ -198,3 +198,94 @@ DEMO_SETTINGS: dict[str, Any] = {
 def demo_runs(scale: float = 1.0) -> list[Run]:
     """The demo trial's runs (scale shortens them for tests)."""
     return [simulate_run(replace(s, duration_s=s.duration_s * scale)) for s in DEMO_SPECS]
+
+
+# --- a three-sensor ship log (issue 12): one gyro, two GNSS-aided INS with partly shared errors ---
+
+
+@dataclass(frozen=True)
+class ShipLogSpec:
+    """A gyrocompass at 5 Hz (Schuler oscillation, white noise, a small lag) and two GNSS-aided INS
+    at 1 Hz on epochs offset by half a second, whose errors share a common part (the GNSS errors
+    both are aided by): e_INS1 = c + u1, e_INS2 = k·c + u2, with c, u1, u2 independent AR(1)."""
+
+    duration_s: float = 3600.0
+    t0_posix: float = 1_714_557_600.0  # 2024-05-01T10:00:00Z
+    start_heading: float = 218.0
+    yaw_amp: float = 0.3
+    yaw_period_s: float = 12.0
+    gyro_rate_hz: float = 5.0
+    gyro_offset_s: float = 0.05  # the gyro's epochs: 0.05, 0.25, ... s after the INS1 epochs
+    gyro_schuler_amp: float = 0.10
+    gyro_white: float = 0.03
+    gyro_lag_s: float = 0.05
+    gyro_bias: float = 0.10
+    ins_rate_hz: float = 1.0
+    ins2_offset_s: float = 0.5
+    common_sigma: float = 0.03  # c: the shared GNSS-aiding error
+    common_tau_s: float = 30.0
+    ins2_common_gain: float = 3.0  # k
+    ins1_sigma: float = 0.02  # u1
+    ins2_sigma: float = 0.03  # u2
+    ins_tau_s: float = 20.0
+    ins2_bias: float = -0.05
+    seed: int = 12
+
+    @property
+    def gyro_sigma(self) -> float:
+        """The gyro's nominal error σ (Schuler amplitude²/2 plus the white noise; the lag adds a
+        little in turns)."""
+        return math.sqrt(self.gyro_schuler_amp**2 / 2 + self.gyro_white**2)
+
+    @property
+    def ins1_total(self) -> float:
+        return math.sqrt(self.common_sigma**2 + self.ins1_sigma**2)
+
+    @property
+    def ins2_total(self) -> float:
+        return math.sqrt((self.ins2_common_gain * self.common_sigma) ** 2 + self.ins2_sigma**2)
+
+
+@dataclass(frozen=True, eq=False)
+class SimChannel:
+    name: str  # the NMEA address: HEHDT, INHDT, GPHDT
+    t: np.ndarray  # POSIX seconds
+    heading: np.ndarray  # degrees [0, 360)
+    error: np.ndarray  # heading − true heading at t (degrees), the simulated error
+
+
+def simulate_ship_log(spec: ShipLogSpec = ShipLogSpec()) -> dict[str, SimChannel]:
+    """The three channels (gyro HEHDT, INS1 INHDT, INS2 GPHDT) with their simulated errors."""
+    rng = np.random.default_rng(spec.seed)
+    fine_t = np.arange(-2.0, spec.duration_s + 2.0, 0.01)
+    fine_h = true_heading(fine_t + 2.0, rng, spec.start_heading, spec.yaw_amp, spec.yaw_period_s)
+
+    def truth(t: np.ndarray) -> np.ndarray:
+        return np.interp(t, fine_t, fine_h)
+
+    # the shared INS error c on a 1 Hz grid, read at each INS's epochs
+    n_ins = round(spec.duration_s * spec.ins_rate_hz)
+    grid = np.arange(-1, n_ins + 1) / spec.ins_rate_hz
+    c = _errors(rng, "normal", spec.common_sigma, grid.size, spec.common_tau_s, spec.ins_rate_hz)
+    t1 = np.arange(n_ins) / spec.ins_rate_hz
+    t2 = t1 + spec.ins2_offset_s
+    t2 = t2[t2 < spec.duration_s]
+    e1 = np.interp(t1, grid, c) + _errors(rng, "normal", spec.ins1_sigma, t1.size, spec.ins_tau_s, 1.0)
+    e2 = spec.ins2_common_gain * np.interp(t2, grid, c) + _errors(
+        rng, "normal", spec.ins2_sigma, t2.size, spec.ins_tau_s, 1.0
+    )
+    e2 = e2 + spec.ins2_bias
+    tg = spec.gyro_offset_s + np.arange(round(spec.duration_s * spec.gyro_rate_hz)) / spec.gyro_rate_hz
+    tg = tg[tg < spec.duration_s]
+    phase = float(rng.uniform(0.0, 2.0 * math.pi))
+    eg = (
+        spec.gyro_bias
+        + spec.gyro_schuler_amp * np.sin(2.0 * math.pi * tg / SCHULER_PERIOD_S + phase)
+        + rng.normal(0.0, spec.gyro_white, tg.size)
+    )
+    # the lag: the gyro reports the heading of gyro_lag_s earlier; its error includes that
+    eg = eg + truth(tg - spec.gyro_lag_s) - truth(tg)
+    out = {}
+    for name, t, e in (("HEHDT", tg, eg), ("INHDT", t1, e1), ("GPHDT", t2, e2)):
+        out[name] = SimChannel(name, t + spec.t0_posix, wrap360(truth(t) + e), e)
+    return out

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.settings import Settings
-from ..analysis.simulate import DEMO_SETTINGS, DEMO_SPECS, simulate_run
+from ..analysis.simulate import DEMO_SETTINGS, DEMO_SPECS, ShipLogSpec, simulate_run, simulate_ship_log
 from ..atomic import write_text_atomic
 from .project import Project, SensorEntry, TrialMeta
 
@@ -85,4 +85,95 @@ def write_demo_trial(outdir: str | Path) -> list[Path]:
     return files
 
 
-__all__ = ["DEMO_SETTINGS", "write_demo_trial"]
+THREE_SENSOR_SETTINGS = {
+    **DEMO_SETTINGS,
+    "norms": {"sigma_max": 0.10, "sigma_ref_max": 0.05},
+    "trim_start": 0.0,
+}
+THREE_SENSOR_FILES = {"HEHDT": "GYRO.log", "INHDT": "INS1.log", "GPHDT": "INS2.log"}
+
+THREE_SENSOR_README = """heading-gui demo trial: three heading sensors (simulated)
+=========================================================
+
+One NMEA 0183 log per sensor, each line a logger time stamp (ISO 8601, UTC) and a sentence:
+
+    GYRO.log   $HEHDT at 5 Hz: a gyrocompass with a Schuler oscillation ({schuler}° amplitude,
+               84.4 min), white noise and a {lag} s lag            -- tested sensor
+    INS1.log   $INHDT at 1 Hz: a GNSS-aided INS                     -- reference sensor
+    INS2.log   $GPHDT at 1 Hz, epochs 0.5 s after INS1's: a second GNSS-aided INS -- tested sensor
+
+The two INS share part of their errors (both are aided by the same GNSS): e_INS1 = c + u1,
+e_INS2 = {k}·c + u2. The three-cornered hat therefore gives a negative raw variance for INS1,
+the known sign of correlated errors. Try
+
+    heading-gui analyze --run GYRO.log INS1.log INS2.log --ts HEHDT,GPHDT --rs INHDT --hat \\
+        --sigma-max 0.1 --sigma-ref-max 0.05
+
+or open three_sensors.hgtrial (two half-hour runs per tested sensor).
+"""
+
+
+def nmea_line(t_posix: float, address: str, heading: float) -> str:
+    """A logger line: ISO 8601 UTC time stamp to the millisecond, then the sentence."""
+    import datetime as dt
+
+    ms = round(t_posix * 1000.0)
+    stamp = dt.datetime.fromtimestamp(ms // 1000, dt.UTC).strftime("%Y-%m-%dT%H:%M:%S")
+    body = f"{address},{heading:.2f},T"
+    check = 0
+    for ch in body.encode("ascii"):
+        check ^= ch
+    return f"{stamp}.{ms % 1000:03d}Z ${body}*{check:02X}"
+
+
+def write_three_sensor_trial(outdir: str | Path, spec: ShipLogSpec | None = None) -> list[Path]:
+    """Write GYRO.log, INS1.log, INS2.log, README.txt and three_sensors.hgtrial into outdir."""
+    spec = spec or ShipLogSpec()
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    for name, ch in simulate_ship_log(spec).items():
+        path = out / THREE_SENSOR_FILES[name]
+        lines = [nmea_line(t, name, h) for t, h in zip(ch.t.tolist(), ch.heading.tolist(), strict=True)]
+        write_text_atomic(path, "\n".join(lines) + "\n")
+        files.append(path)
+    write_text_atomic(
+        out / "README.txt",
+        THREE_SENSOR_README.format(
+            schuler=spec.gyro_schuler_amp, lag=spec.gyro_lag_s, k=spec.ins2_common_gain
+        ),
+    )
+    meta = TrialMeta(
+        title="Demo sea trial with three heading sensors (simulated)",
+        ship="MV Demonstrator",
+        ts_type="Gyrocompass GX-1 and INS/GNSS B (simulated)",
+        rs_type="INS/GNSS A (simulated)",
+        organisation="heading-gui demo",
+        date_start="2024-05-01",
+        date_end="2024-05-01",
+        place="Baltic Sea (simulated)",
+        latitude=59.9,
+        remarks="Simulated data: two sensors under test against one reference; the two INS share part of "
+        "their errors, which the N-cornered hat shows as a negative raw variance.",
+    )
+    project = Project(
+        meta=meta,
+        settings=Settings.from_dict(THREE_SENSOR_SETTINGS),
+        path=(out / "three_sensors.hgtrial").resolve(),
+        sensors=[
+            SensorEntry("HEHDT", "TS", "HEHDT", "Gyrocompass GX-1 (simulated)", "GX1-0042"),
+            SensorEntry("GPHDT", "TS", "GPHDT", "INS/GNSS B (simulated)", "INSB-0002"),
+            SensorEntry("INHDT", "RS", "INHDT", "INS/GNSS A (simulated)", "INSA-0001"),
+        ],
+    )
+    half = spec.duration_s / 2
+    for sensor in ("HEHDT", "GPHDT"):
+        for k, window in ((1, (0.0, half)), (2, (half, spec.duration_s))):
+            entry = project.add_run(f"{sensor} {k}", files)
+            entry.sensor, entry.window, entry.source = sensor, window, "three logs"
+            entry.channels = ["HEHDT", "INHDT", "GPHDT"]
+    project.save()
+    return files
+
+
+__all__ = ["DEMO_SETTINGS", "write_demo_trial", "write_three_sensor_trial"]

@@ -1,0 +1,217 @@
+"""The N-cornered hat (issue 12, item 4) against hand formulas, exact identities and simulations with
+known σ; and the acceptance trial: three NMEA logs, two sensors under test, correlated INS errors."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+from dataclasses import replace
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heading_gui.analysis.hat import HatError, n_cornered_hat
+from heading_gui.analysis.simulate import ShipLogSpec, simulate_ship_log
+from heading_gui.cli import main
+from heading_gui.io.demo import write_three_sensor_trial
+
+
+def run_cli(args: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(args)
+    return code, out.getvalue(), err.getvalue()
+
+
+def headings(rng, sigmas, n, start=359.9, correlated=None):
+    """Headings of len(sigmas) sensors on common epochs, crossing north; errors (n, N)."""
+    truth = start + np.cumsum(rng.normal(0, 0.05, n))
+    e = np.column_stack([rng.normal(0, s, n) for s in sigmas])
+    if correlated is not None:
+        i, j, s = correlated
+        c = rng.normal(0, s, n)
+        e[:, i] += c
+        e[:, j] += 2 * c
+    return (truth[:, None] + e) % 360, e
+
+
+def test_three_cornered_hat_is_grubbs_formula():
+    rng = np.random.default_rng(1)
+    h, _ = headings(rng, [0.1, 0.05, 0.2], 5000)
+    r = n_cornered_hat(["a", "b", "c"], [h], p=0.997)
+    s = {}
+    for i, j in combinations(range(3), 2):
+        d = (h[:, i] - h[:, j] + 180.0) % 360.0 - 180.0  # wrapped independently of the module
+        s[i, j] = float(np.var(d, ddof=1))
+    assert r.method == "three-cornered hat (Grubbs)"
+    assert r.sensor("a").variance == pytest.approx((s[0, 1] + s[0, 2] - s[1, 2]) / 2, rel=1e-10)
+    assert r.sensor("b").variance == pytest.approx((s[0, 1] + s[1, 2] - s[0, 2]) / 2, rel=1e-10)
+    assert r.sensor("c").variance == pytest.approx((s[0, 2] + s[1, 2] - s[0, 1]) / 2, rel=1e-10)
+    assert [q.variance for q in r.pairs] == pytest.approx([s[0, 1], s[0, 2], s[1, 2]], rel=1e-12)
+    for got in r.sensors:  # (the intervals' coverage is tested below, over many trials)
+        assert got.ci[0] < got.sigma < got.ci[1] and not got.negative
+        assert got.sigma == pytest.approx(math.sqrt(got.variance))
+
+
+def test_raw_estimate_is_the_covariance_identity():
+    """σ̂_a² = var(a) + cov(b, c) − cov(a, b) − cov(a, c) exactly, for sample (co)variances of the
+    errors: what a correlation does to each estimate."""
+    rng = np.random.default_rng(2)
+    h, e = headings(rng, [0.1, 0.02, 0.03], 3000, correlated=(1, 2, 0.04))
+    r = n_cornered_hat(["g", "i1", "i2"], [h], p=0.95)
+    c = np.cov(e.T, ddof=1)
+    expect = [
+        c[0, 0] + c[1, 2] - c[0, 1] - c[0, 2],
+        c[1, 1] + c[0, 2] - c[0, 1] - c[1, 2],
+        c[2, 2] + c[0, 1] - c[0, 2] - c[1, 2],
+    ]
+    assert [s.raw_variance for s in r.sensors] == pytest.approx(expect, rel=1e-9)
+    # i1 = c + u1, i2 = 2c + u2: raw σ̂_i1² = var(u1) − var(c) < 0, flagged, never NaN
+    i1 = r.sensor("i1")
+    assert i1.negative and i1.raw_variance < 0 and i1.variance >= 0 and i1.sigma >= 0
+    assert r.method.startswith("constrained")
+    assert any("negative" in w and "correlated" in w for w in r.warnings)
+    json.dumps(r.to_dict(), allow_nan=False)  # no NaN anywhere
+    # the constrained R is positive semi-definite and reproduces the pair variances
+    big_r = np.array(r.covariance)
+    assert np.linalg.eigvalsh(big_r).min() > -1e-12
+    for q, (a, b) in zip(r.pairs, combinations(range(3), 2), strict=True):
+        assert big_r[a, a] + big_r[b, b] - 2 * big_r[a, b] == pytest.approx(q.variance, rel=1e-6)
+
+
+def test_constrained_n_cornered_hat_recovers_known_sigmas():
+    rng = np.random.default_rng(3)
+    sig = [0.1, 0.05, 0.2, 0.08, 0.03]
+    h, e = headings(rng, sig, 20000)
+    r = n_cornered_hat(list("abcde"), [h[:10000], h[10000:]], p=0.997)
+    assert r.method == "constrained N-cornered hat (Tavella & Premoli)" and r.n == 20000
+    for s, true, real in zip(r.sensors, sig, e.std(axis=0, ddof=1), strict=True):
+        assert s.ci[0] < true < s.ci[1]
+        assert s.sigma == pytest.approx(real, rel=0.05)
+        # with independent errors the constrained and the classic estimates agree
+        assert s.variance == pytest.approx(s.raw_variance, rel=0.05, abs=2e-5)
+        assert not s.negative
+
+
+def test_intervals_cover_at_their_level():
+    """Coverage of the 95 % intervals of σ over 300 simulated trials (white errors, n = 400)."""
+    rng = np.random.default_rng(4)
+    sig = [0.1, 0.06, 0.15]
+    hits = np.zeros(3)
+    reps = 300
+    for _ in range(reps):
+        h, _ = headings(rng, sig, 400)
+        r = n_cornered_hat(["a", "b", "c"], [h], p=0.95)
+        hits += [s.ci[0] <= t <= s.ci[1] for s, t in zip(r.sensors, sig, strict=True)]
+    cover = hits / reps
+    assert np.all(cover > 0.90) and np.all(cover < 0.99), cover
+
+
+def test_assumption_c_and_too_few_sensors():
+    rng = np.random.default_rng(5)
+    h, _ = headings(rng, [0.1, 0.08, 0.05], 4000)
+    r = n_cornered_hat(["ts", "rs", "aux"], [h], p=0.997, reference="rs", reference_max=0.05)
+    assert r.assumption_c["ok"] is False and r.assumption_c["sigma"] == r.sensor("rs").sigma
+    assert any("assumption (c)" in w and "σ_ref,max = 0.05" in w for w in r.warnings)
+    r = n_cornered_hat(["ts", "rs", "aux"], [h], p=0.997, reference="rs", reference_max=0.2)
+    assert r.assumption_c["ok"] is True and not any("assumption (c)" in w for w in r.warnings)
+    with pytest.raises(HatError, match="at least three"):
+        n_cornered_hat(["a", "b"], [h[:, :2]], p=0.95)
+
+
+# --- the acceptance trial -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def three_logs(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("three")
+    write_three_sensor_trial(out)
+    return out
+
+
+def realized_sigmas(spec: ShipLogSpec) -> dict[str, float]:
+    """σ of each channel's simulated error on the INS1 epochs (the hat's common epochs)."""
+    ch = simulate_ship_log(spec)
+    t = ch["INHDT"].t
+    keep = (t >= ch["GPHDT"].t[0]) & (t <= ch["GPHDT"].t[-1])
+    return {n: float(np.std(np.interp(t[keep], c.t, c.error), ddof=1)) for n, c in ch.items()}
+
+
+ACCEPT = ["--ts", "HEHDT,GPHDT", "--rs", "INHDT", "--hat", "--sigma-max", "0.1", "--sigma-ref-max", "0.05"]
+
+
+def test_acceptance_two_sensors_and_the_hat(three_logs):
+    files = [str(three_logs / f) for f in ("GYRO.log", "INS1.log", "INS2.log")]
+    code, out, err = run_cli(["analyze", "--run", *files, *ACCEPT, "--no-risk", "--json", "-"])
+    assert code == 0, err
+    d = json.loads(out)
+    assert "worst" not in d  # two sensors under test: no pooled worst case
+    assert [s["name"] for s in d["sensors"]] == ["HEHDT", "GPHDT"]
+    assert [r["sensor"] for r in d["runs"]] == ["HEHDT", "GPHDT"]
+    keys = set(d["sensors"][0]["worst"])
+    assert {"variance", "sigma_ts", "verdict", "confidence_limits", "reason"} <= keys
+    for s, r in zip(d["sensors"], d["runs"], strict=True):
+        assert s["role"] == "TS" and s["worst"]["variance"] == r["variance"] and s["verdict"] == r["verdict"]
+    # each sensor's own difference series: the gyro's D̃x is not the INS2's
+    assert d["runs"][0]["variance"] != d["runs"][1]["variance"]
+    hat = d["hat"]
+    names = [s["name"] for s in hat["sensors"]]
+    assert names == ["HEHDT", "GPHDT", "INHDT"]
+    by = dict(zip(names, hat["sensors"], strict=True))
+    spec = ShipLogSpec()
+    real = realized_sigmas(spec)
+    # the gyro's errors are independent of the INS': its interval holds its simulated σ
+    lo, hi = by["HEHDT"]["ci"]
+    assert lo < real["HEHDT"] < hi and lo < spec.gyro_sigma < hi
+    # the INS share errors: INS1's raw estimate is negative, flagged and explained, never NaN
+    assert by["INHDT"]["negative"] and by["INHDT"]["raw_variance"] < 0
+    assert by["INHDT"]["sigma"] >= 0 and not by["GPHDT"]["negative"] and not by["HEHDT"]["negative"]
+    assert any("INHDT" in w and "negative" in w and "correlated" in w for w in hat["warnings"])
+    assert any("negative" in w for w in d["warnings"])
+    assert [(p["a"], p["b"]) for p in hat["pairs"]] == [
+        ("HEHDT", "GPHDT"),
+        ("HEHDT", "INHDT"),
+        ("GPHDT", "INHDT"),
+    ]
+    assert all(p["n"] == hat["n"] > 3000 for p in hat["pairs"])
+
+
+def test_acceptance_independent_errors_all_intervals_hold_the_truth(tmp_path):
+    spec = replace(ShipLogSpec(), ins2_common_gain=0.0)  # INS2 no longer shares INS1's error
+    write_three_sensor_trial(tmp_path, spec)
+    files = [str(tmp_path / f) for f in ("GYRO.log", "INS1.log", "INS2.log")]
+    code, out, err = run_cli(
+        ["analyze", "--run", *files, *ACCEPT, "--no-risk", "--no-diagnostics", "--json", "-"]
+    )
+    assert code == 0, err
+    hat = json.loads(out)["hat"]
+    real = realized_sigmas(spec)
+    assert hat["method"] == "three-cornered hat (Grubbs)"
+    for s in hat["sensors"]:
+        assert not s["negative"]
+        assert s["ci"][0] < real[s["name"]] < s["ci"][1], (s, real)
+
+
+def test_hat_needs_three_sensors_and_the_demo_project_opens(three_logs):
+    files = [str(three_logs / f) for f in ("GYRO.log", "INS1.log")]
+    code, _, err = run_cli(
+        ["analyze", "--run", *files, "--ts", "HEHDT", "--rs", "INHDT", "--hat", *ACCEPT[5:]]
+    )
+    assert code == 2 and "--hat" in err and "three" in err and err.count("\n") == 1
+    code, out, err = run_cli(
+        ["analyze", str(three_logs / "three_sensors.hgtrial"), "--no-risk", "--json", "-"]
+    )
+    assert code == 0, err
+    d = json.loads(out)
+    assert [s["name"] for s in d["sensors"]] == ["HEHDT", "GPHDT"] and "worst" not in d
+    assert [s["serial"] for s in d["sensors"]] == ["GX1-0042", "INSB-0002"]
+    assert [r["name"] for r in d["runs"]] == ["HEHDT 1", "HEHDT 2", "GPHDT 1", "GPHDT 2"]
+    assert [r["window"] for r in d["runs"]][:2] == [
+        {"t_start": 0.0, "t_end": 1800.0},
+        {"t_start": 1800.0, "t_end": 3600.0},
+    ]
+    assert d["sensors"][0]["runs"] == ["HEHDT 1", "HEHDT 2"]
