@@ -275,6 +275,23 @@ class TrialAnalysis:
     def verdict(self) -> Verdict:
         return Verdict.worst([s.result.verdict for s in self.sensors])
 
+    @property
+    def runs(self) -> tuple[Any, ...]:
+        """Every sensor's runs (RunResult), sensor after sensor."""
+        return tuple(r for s in self.sensors for r in s.result.runs)
+
+    @property
+    def software(self) -> dict[str, str]:
+        return dict(self.sensors[0].result.software)
+
+    @property
+    def trial_warnings(self) -> tuple[str, ...]:
+        """Every sensor's trial warnings (prefixed with the sensor when there are several), then the
+        trial's own (the hat's)."""
+        several = len(self.sensors) > 1
+        out = [f"{s.sensor.name}: {w}" if several else w for s in self.sensors for w in s.result.warnings]
+        return (*out, *self.warnings)
+
     def to_dict(self) -> dict[str, Any]:
         """As ``TrialResult.to_dict`` for one TS (its "worst" kept), plus "sensors" (always) and
         "hat" (when computed); with several TS the runs of all, and no top-level "worst"."""
@@ -366,6 +383,36 @@ def compute_hat(
     )
 
 
+def project_hat(project: Any, settings: Any) -> Any:
+    """The N-cornered hat of a project's sensors (three or more) over its included runs' windows.
+
+    Each source is imported again from its files, the SHA-256 of the bytes read checked against the
+    project's; None when the project has fewer than three sensors."""
+    sensors = list(getattr(project, "sensors", []) or [])
+    if len(sensors) < 3:
+        return None
+    from .io.project import ProjectError
+
+    groups: dict[tuple[str, ...], list[Any]] = {}
+    for e in project.runs:
+        if e.include:
+            groups.setdefault(tuple(e.files), []).append(e)
+    sources, windows = [], []
+    for entries in groups.values():
+        first = entries[0]
+        src = load_source(
+            [project.resolve(f) for f in first.files], sensors, name=first.name, **first.options
+        )
+        if list(src.imported.hashes) != list(first.sha256):
+            raise ProjectError(
+                str(project.path), f"run {first.name!r}: an input file changed since it was added"
+            )
+        wins = sorted({e.window for e in entries if e.window is not None})
+        sources.append(src)
+        windows.append(wins if wins and all(e.window is not None for e in entries) else None)
+    return compute_hat(sources, sensors, windows, settings)
+
+
 __all__ = [
     "Sensor",
     "SensorResult",
@@ -379,6 +426,7 @@ __all__ = [
     "load_source",
     "pair",
     "parse_windows",
+    "project_hat",
     "resolve_windows",
     "source_runs",
     "split_windows",

@@ -350,6 +350,8 @@ def _quality_warnings(prep: Prepared) -> list[str]:
         )
     report = (prep.run.source or {}).get("import") or {}
     counts = {c.get("name"): c.get("count") for c in report.get("channels") or [] if isinstance(c, dict)}
+    # a run cut from a longer record (a window) is measured against each sensor's samples in it
+    counts.update((prep.run.source or {}).get("window_counts") or {})
     for role in ("ts", "rs"):
         name = (report.get(role) or {}).get("channel")
         total = counts.get(name)

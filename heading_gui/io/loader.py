@@ -720,7 +720,13 @@ def cut_window(
         raise HeadingImportError(
             where, f"run {run.name!r}: the window [{a:g}, {b:g}) s holds no samples (the data span {span})"
         )
-    source = {**src, "window": {"t_start": a, "t_end": b}}
+    # each channel's samples in the window: what the pairing's share of a sensor is measured against
+    counts: dict[str, int] = {}
+    for imp in loaded.imports:
+        for ch in imp.channels:
+            k = int(np.searchsorted(ch.t, origin + b, "left") - np.searchsorted(ch.t, origin + a, "left"))
+            counts[ch.name] = counts.get(ch.name, 0) + k
+    source = {**src, "window": {"t_start": a, "t_end": b}, "window_counts": counts}
     cut = Run(
         name=name or run.name,
         t=rel[lo:hi],

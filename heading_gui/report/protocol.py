@@ -184,7 +184,13 @@ def render_protocol(device: Any, trial: Any, project: Any = None, info: Protocol
         if ctx.body_h < ctx.mm(100) or ctx.body_w < ctx.mm(100):
             raise ReportError("the printable area is too small for the protocol (at least 100 mm × 100 mm)")
         renderer = PlotRenderer(ctx.dpi, ctx.fonts.sans)
-        builder = Builder(ctx, trial, project, _resolve_text(project, info), renderer)
+        from .parts import PartsBuilder, needs_parts
+
+        if needs_parts(trial):  # several sensors under test, or the N-cornered hat: one part each
+            builder = PartsBuilder(ctx, trial, project, _resolve_text(project, info), renderer)
+        else:
+            one = trial.sensors[0].result if hasattr(trial, "sensors") else trial
+            builder = Builder(ctx, one, project, _resolve_text(project, info), renderer)
         blocks = builder.build()
         pages = paginate(ctx, blocks)  # pass 1: measure and place; the page count is then known
         paint_pages(ctx, pages, builder.frame())  # pass 2: paint, with "Page X of Y"
@@ -351,6 +357,20 @@ def write_protocol_pdf(
     return target
 
 
+def _analysis(project: Any, runs: list[Any]) -> Any:
+    """The project's result: one TrialResult for one sensor under test (as ever), else each sensor's
+    own (trial.TrialAnalysis), with the N-cornered hat when the project has three or more sensors."""
+    from ..trial import analyze_sensors, group_by_sensor, project_hat, with_hat
+
+    analysis = analyze_sensors(group_by_sensor(runs, project.sensors), project.settings)
+    hat = project_hat(project, project.settings)
+    if hat is not None:
+        analysis = with_hat(analysis, hat)
+    if len(analysis.sensors) == 1 and analysis.hat is None:
+        return analysis.sensors[0].result
+    return analysis
+
+
 def write_protocol_cli(args: argparse.Namespace) -> int:
     """`heading-gui report PROJECT -o OUT.pdf [--protocol-number N] [--operator NAME] [--page-size SIZE]`.
 
@@ -361,7 +381,6 @@ def write_protocol_cli(args: argparse.Namespace) -> int:
         # Before Qt starts: a headless report never needs a display, even when DISPLAY is set but dead.
         if sys.platform.startswith("linux"):
             os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-        from ..analysis import analyze_trial
         from ..io.project import load_project
 
         project = load_project(args.project)
@@ -370,10 +389,16 @@ def write_protocol_cli(args: argparse.Namespace) -> int:
             raise ReportError(
                 f"{args.project}: the project has no norms and settings; set them in the window first"
             )
-        runs = [lr.run for lr in project.load_runs()]
+        runs = []
+        for entry in project.runs:
+            if entry.include:
+                run = project.load_run(entry).run
+                if entry.sensor:
+                    run.source["sensor_name"] = entry.sensor
+                runs.append(run)
         if not runs:
             raise ReportError(f"{args.project}: no runs are included in the trial")
-        trial = analyze_trial(runs, project.settings)
+        trial = _analysis(project, runs)
         info = ProtocolInfo(protocol_number=args.protocol_number or "", operator=args.operator or "")
         out = write_protocol_pdf(
             args.output, trial, project, info, page_size=getattr(args, "page_size", "A4")

@@ -1,0 +1,206 @@
+"""The protocol of a trial with several sensors under test (issue 12): one common method section,
+then one part per tested sensor (its type, serial number, norm, runs, worst case and verdict of its
+own, never pooled with another sensor's), then the N-cornered hat when it was computed, and the
+common warnings, reproducibility and signatures.
+
+It reuses ``content.Builder``'s sections: each part points the builder at that sensor's
+``TrialResult`` and at the project's runs of that sensor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..analysis.method import fmt
+from ..analysis.results import Verdict
+from .content import Builder, esc, verdict_html
+from .layout import Block, HtmlBlock
+from .protocol import Coverage, run_coverage
+
+
+@dataclass
+class _ProjectView:
+    """The project as one sensor's part sees it: its runs only (for the coverage check)."""
+
+    base: Any
+    runs: list[Any]
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.base, name)
+
+
+@dataclass(frozen=True)
+class _Overall:
+    """What the common sections ask of "the trial": all sensors' runs, the worst verdict."""
+
+    settings: Any
+    runs: tuple[Any, ...]
+    warnings: tuple[str, ...]
+    software: dict[str, str]
+    verdict: Verdict
+    pooled_mean: float = 0.0
+
+
+def needs_parts(analysis: Any) -> bool:
+    """A TrialAnalysis with several sensors under test or a hat: the protocol in parts."""
+    return hasattr(analysis, "sensors") and (len(analysis.sensors) > 1 or analysis.hat is not None)
+
+
+class PartsBuilder(Builder):
+    def __init__(self, ctx: Any, analysis: Any, project: Any, text: Any, renderer: Any) -> None:
+        self.analysis = analysis
+        overall = _Overall(
+            settings=analysis.settings,
+            runs=analysis.runs,
+            warnings=analysis.trial_warnings,
+            software=analysis.software,
+            verdict=analysis.verdict,
+        )
+        super().__init__(ctx, overall, project, text, renderer)  # type: ignore[arg-type]
+        self.overall = overall
+        self.overall_coverage = self.coverage
+
+    # the TS rows of page 1 list every sensor under test; the RS row the trial's RS
+    def m(self, attr: str) -> str:
+        tested = [s.sensor for s in self.analysis.sensors]
+        rs = next((s for s in getattr(self.project, "sensors", []) or [] if s.role == "RS"), None)
+        if attr == "ts_type":
+            return "; ".join(f"<b>{esc(s.name)}</b>: {esc(s.type or '—')}" for s in tested)
+        if attr == "ts_serial":
+            return "; ".join(f"<b>{esc(s.name)}</b>: {esc(s.serial or '—')}" for s in tested)
+        if attr == "rs_type" and rs is not None and rs.type:
+            return f"<b>{esc(rs.name)}</b>: {esc(rs.type)}"
+        if attr == "rs_serial" and rs is not None and rs.serial:
+            return esc(rs.serial)
+        return super().m(attr)
+
+    def verdict_box(self) -> None:
+        if self.trial is not self.overall:
+            super().verdict_box()
+            return
+        parts = ", ".join(
+            f"{esc(s.sensor.name)}: {verdict_html(s.result.verdict)} (part {chr(65 + i)})"
+            for i, s in enumerate(self.analysis.sensors)
+        )
+        self.add(
+            HtmlBlock(
+                f"<p><b>Verdicts per sensor under test</b> (each against the RS, over its own runs; a "
+                f"verdict is never pooled over two sensors): {parts}.</p>",
+                space_after_mm=3.0,
+            )
+        )
+
+    def _point_at(self, sensor_result: Any) -> None:
+        self.trial = sensor_result.result
+        self.s = sensor_result.result.settings
+        names = {r.name for r in sensor_result.result.runs}
+        entries = [e for e in getattr(self.project, "runs", None) or [] if e.name in names]
+        self.coverage = (
+            run_coverage(self.trial, _ProjectView(self.project, entries))
+            if entries
+            else Coverage(len(names), len(names))
+        )
+
+    def _restore(self) -> None:
+        self.trial = self.overall  # type: ignore[assignment]
+        self.s = self.overall.settings
+        self.coverage = self.overall_coverage
+
+    def build(self) -> list[Block]:
+        self.title()
+        self._point_at(self.analysis.sensors[0])
+        self.method()  # common: the norms of each sensor are in its part
+        for i, part in enumerate(self.analysis.sensors):
+            self._point_at(part)
+            self.sensor_part(i, part)
+        self._restore()
+        if self.analysis.hat is not None:
+            self.hat_section()
+        self.diagnostics()
+        self.warnings()
+        self.reproducibility()
+        self.signatures()
+        return self.blocks
+
+    def sensor_part(self, i: int, part: Any) -> None:
+        sensor, result = part.sensor, part.result
+        e = result.settings.effective()
+        self.heading(
+            2,
+            f"Part {chr(65 + i)}&nbsp;&nbsp;Sensor under test {esc(sensor.name)} — "
+            f"{verdict_html(result.verdict)}",
+            new_page=True,
+        )
+        self.kv_table(
+            [
+                ("Sensor", esc(sensor.name)),
+                ("Type", esc(sensor.type or "—")),
+                ("Serial No.", esc(sensor.serial or "—")),
+                ("Channel", esc(sensor.column)),
+                (f"Norm {self.S_MAX}", self.q(e.sigma_max) + ("" if sensor.norm is None else " (its own)")),
+                ("Runs", esc(", ".join(r.name for r in result.runs))),
+            ],
+            columns=2,
+            label_pct=14,
+        )
+        self.verdict_box()
+        for k, run in enumerate(result.runs, start=1):
+            self.run_section(k, run)
+        self.trial_results()
+
+    def hat_section(self) -> None:
+        hat = self.analysis.hat
+        self.heading(2, "Error σ of each sensor without a perfect reference (N-cornered hat)", new_page=True)
+        self.para(
+            f"Method: {esc(hat.method)} over {hat.n} common epochs of all the sensors (the slowest "
+            "sensor's epochs, the others interpolated; each run's window about its own mean). For "
+            "uncorrelated errors the pairwise difference variances s<sub>ab</sub>² = σ<sub>a</sub>² + "
+            "σ<sub>b</sub>² give each σ² (Grubbs: σ<sub>a</sub>² = (s<sub>ab</sub>² + s<sub>ac</sub>² − "
+            "s<sub>bc</sub>²)/2). Correlated errors bias every estimate and can make one negative; "
+            f"the intervals are at P = {num_p(hat.p)} (χ² with Satterthwaite's ν from Bartlett's "
+            "covariance of the pair variances). Reported for information: the verdicts above do not "
+            "use these estimates."
+        )
+        rows = []
+        for s in hat.sensors:
+            flag = f"negative ({fmt(s.raw_variance, 4)})" if s.negative else fmt(s.raw_variance, 4)
+            rows.append(
+                [
+                    esc(s.name),
+                    self.q(s.sigma),
+                    f"[{fmt(s.ci[0], 4)}, {fmt(s.ci[1], 4)}]",
+                    flag,
+                    fmt(s.nu, 3),
+                ]
+            )
+        self.grid_table(
+            ["Sensor", "σ estimate", f"interval ({esc(self.u)})", f"raw σ² ({esc(self.u2)})", "ν"],
+            rows,
+            widths=[18, 20, 26, 24, 12],
+            align="lrrrr",
+        )
+        self.grid_table(
+            ["Pair", "n", f"difference variance ({esc(self.u2)})"],
+            [[f"{esc(q.a)} − {esc(q.b)}", str(q.n), fmt(q.variance, 6)] for q in hat.pairs],
+            widths=[40, 20, 40],
+            align="lrr",
+        )
+        check = hat.assumption_c
+        if check:
+            ok = check.get("ok")
+            state = "holds" if ok else ("is in doubt" if ok is False else "not checked")
+            self.para(
+                f"<b>Assumption (c)</b> (σ<sub>ref</sub> ≈ {self.S_REF_MAX}): {state} — the RS "
+                f"{esc(check['sensor'])} is estimated at σ = {self.q(check['sigma'])} against "
+                f"{self.S_REF_MAX} = {self.q(check.get('sigma_ref_max'))}."
+            )
+        for w in hat.warnings:
+            self.para(f"• {self.rich(w)}", "small", space_after_mm=1.0)
+
+
+def num_p(p: float) -> str:
+    return f"{p:g}"
+
+
+__all__ = ["PartsBuilder", "needs_parts"]
