@@ -273,3 +273,61 @@ def test_windows_and_sensors_round_trip_and_cut_exactly(tmp_path, three_hours):
     res = json.loads(out)
     assert [r["n"] for r in res["runs"]] == [1800, 1340]
     assert res["sensors"][0]["name"] == "gyro" and res["sensors"][0]["serial"] == "G-1"
+
+
+# --- several sensors under test -----------------------------------------------------------------
+
+
+def three_column_csv(path: Path) -> None:
+    rng = np.random.default_rng(9)
+    t = np.arange(0.0, 3600.0, 0.5)
+    true = (355.0 + 10 * np.sin(t / 300.0)) % 360  # crosses north
+    cols = {
+        "gyro": true + 0.1 + rng.normal(0, 0.05, t.size),
+        "ins2": true - 0.2 + rng.normal(0, 0.16, t.size),
+        "ins1": true + rng.normal(0, 0.03, t.size),
+    }
+    with open(path, "w") as fh:
+        fh.write("t,gyro,ins2,ins1\n")
+        np.savetxt(fh, np.column_stack([t, *(c % 360 for c in cols.values())]), fmt="%.5f", delimiter=",")
+
+
+def test_each_sensor_is_judged_on_its_own(tmp_path):
+    path = tmp_path / "three.csv"
+    three_column_csv(path)
+    opts = ["--time", "t", "--rs", "ins1", *NORMS, "--variant", "B"]
+    code, out, err = run_cli(
+        ["analyze", str(path), "--ts", "gyro,ins2", "--split", "every=1800", "--json", "-", *opts]
+    )
+    assert code == 0, err
+    d = json.loads(out)
+    assert "worst" not in d and [s["name"] for s in d["sensors"]] == ["gyro", "ins2"]
+    assert [r["sensor"] for r in d["runs"]] == ["gyro", "gyro", "ins2", "ins2"]
+    # the same sensor alone, run by run: the same numbers, its own pooled mean (variant B)
+    for s in d["sensors"]:
+        code, out1, err = run_cli(
+            ["analyze", str(path), "--ts", s["name"], "--windows", "0-1800,1800-3600", "--json", "-", *opts]
+        )
+        assert code == 0, err
+        alone = json.loads(out1)
+        for key in ("variance", "sigma_ts", "verdict", "low", "up", "confidence_limits"):
+            assert alone["worst"][key] == s["worst"][key], key
+        assert alone["verdict"] == s["verdict"]
+        # two sensors' runs of one file have the same names: the sensor is added to tell them apart
+        assert s["worst"]["variance_run"] == alone["worst"]["variance_run"] + "/" + s["name"]
+        assert alone["pooled_mean"] == s["pooled_mean"]
+        mine = [r for r in d["runs"] if r["sensor"] == s["name"]]
+        assert [r["variance"] for r in mine] == [r["variance"] for r in alone["runs"]]
+    assert d["sensors"][0]["pooled_mean"] == pytest.approx(0.1, abs=0.01)
+    assert d["sensors"][1]["pooled_mean"] == pytest.approx(-0.2, abs=0.01)
+    # ins2: D ≈ 0.16² + 0.03² > σ_max² + σ_ref,max² = 0.0164: BAD; the gyro GOOD; the trial: the worst
+    assert [s["verdict"] for s in d["sensors"]] == ["good", "bad"] and d["verdict"] == "bad"
+    # text and tables per sensor
+    code, out, err = run_cli(
+        ["analyze", str(path), "--ts", "gyro,ins2", "--table", str(tmp_path / "t.csv"), *opts]
+    )
+    assert code == 0, err
+    assert "== sensor under test gyro: GOOD" in out and "== sensor under test ins2: BAD" in out
+    assert (tmp_path / "t-gyro.csv").is_file() and (tmp_path / "t-ins2.csv").is_file()
+    code, _, err = run_cli(["analyze", str(path), "--ts", "gyro,ins1", *opts])
+    assert code == 2 and "named twice" in err
