@@ -283,6 +283,7 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
             raise CliError(f"{where}: runs: no run is included in the trial")
         left_out = [{"name": e.name, "reason": e.left_out_reason} for e in project.runs if not e.include]
         args._sensors = list(project.sensors)
+        args._project = project
         return runs, base_settings, left_out
     groups = [[p] for p in inputs] + [[Path(f) for f in group] for group in args.run]
     if not groups:
@@ -381,8 +382,12 @@ def _names(text: str | None) -> list[str]:
 
 
 def _wants_trial(args: argparse.Namespace) -> bool:
-    """The options only the trial model serves: several TS, windows, splits, AUX sensors, the hat."""
-    return bool(len(_names(args.ts)) > 1 or args.split or args.windows or args.aux or args.hat)
+    """The options only the trial model serves: several TS, windows, splits, AUX sensors, the hat
+    (a project's own sensors and windows are the project's: there --hat alone is allowed)."""
+    project = any(Path(p).suffix.lower() == ".hgtrial" for p in args.inputs)
+    return bool(
+        len(_names(args.ts)) > 1 or args.split or args.windows or args.aux or (args.hat and not project)
+    )
 
 
 def _analyze_files_as_trial(args: argparse.Namespace, settings: Any) -> Any:
@@ -455,6 +460,20 @@ def _analyze_files_as_trial(args: argparse.Namespace, settings: Any) -> Any:
     return analysis
 
 
+def _project_hat(args: argparse.Namespace, analysis: Any, settings: Any) -> Any:
+    from .analysis.hat import HatError
+    from .trial import project_hat, with_hat
+
+    project = getattr(args, "_project", None)
+    try:
+        hat = project_hat(project, settings) if project is not None else None
+        if hat is None:
+            raise HatError("the N-cornered hat needs a trial project with three or more sensors")
+    except HatError as e:
+        raise CliError(f"--hat: {e}") from None
+    return with_hat(analysis, hat)
+
+
 def format_hat(hat: Any) -> str:
     from .analysis.method import fmt
     from .analysis.units import with_unit
@@ -513,6 +532,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             if not projects:
                 raise
             raise CliError(f"{projects[0]}: {e}") from None
+        if args.hat:
+            analysis = _project_hat(args, analysis, settings)
     if left_out:
         names = ", ".join(f"{d['name']} ({d['reason'] or 'no reason recorded'})" for d in left_out)
         print(f"left out by the user (not in the verdict): {names}", file=sys.stderr)

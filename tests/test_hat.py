@@ -215,3 +215,10 @@ def test_hat_needs_three_sensors_and_the_demo_project_opens(three_logs):
         {"t_start": 1800.0, "t_end": 3600.0},
     ]
     assert d["sensors"][0]["runs"] == ["HEHDT 1", "HEHDT 2"]
+    # the project's hat is over its runs' windows (each half hour a block about its own mean)
+    code, out, err = run_cli(
+        ["analyze", str(three_logs / "three_sensors.hgtrial"), "--hat", "--no-risk", "--json", "-"]
+    )
+    assert code == 0, err
+    hat = json.loads(out)["hat"]
+    assert [s["name"] for s in hat["sensors"]] == ["HEHDT", "GPHDT", "INHDT"] and hat["n"] > 3000

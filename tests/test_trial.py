@@ -273,6 +273,16 @@ def test_windows_and_sensors_round_trip_and_cut_exactly(tmp_path, three_hours):
     res = json.loads(out)
     assert [r["n"] for r in res["runs"]] == [1800, 1340]
     assert res["sensors"][0]["name"] == "gyro" and res["sensors"][0]["serial"] == "G-1"
+    # a sensor's own norm is its σ_max
+    q.sensors[0].norm = 0.2
+    q.save()
+    code, out, err = run_cli(["analyze", str(q.path), "--json", "-", *NORMS])
+    assert code == 0, err
+    res = json.loads(out)
+    assert res["sensors"][0]["norm"] == 0.2 and res["settings"]["norms"]["sigma_max"] == 0.2
+    assert res["runs"][0]["criterion5"]["limit_bad"] == pytest.approx(0.2**2 + 0.08**2)
+    code, _, err = run_cli(["analyze", str(q.path), "--hat", *NORMS])
+    assert code == 2 and "three or more sensors" in err
 
 
 # --- several sensors under test -----------------------------------------------------------------
