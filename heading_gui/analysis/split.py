@@ -61,7 +61,8 @@ def split_every(t: np.ndarray, step_s: float) -> list[Window]:
         raise ValueError(f"the length must be a number of seconds > 0, got {step_s!r}")
     if t.size == 0:
         return []
-    ks = np.unique(np.floor(t / step_s).astype(np.int64))
+    k = np.floor(t / step_s).astype(np.int64)
+    ks = k[np.concatenate(([True], k[1:] != k[:-1]))] if np.all(k[1:] >= k[:-1]) else np.unique(k)
     return [(float(k * step_s), float((k + 1) * step_s)) for k in ks.tolist()]
 
 

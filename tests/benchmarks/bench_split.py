@@ -9,7 +9,8 @@ reference) is written once; then, in this process and on the same file (best of 
 
 both with the import, pairing and analysis (diagnostics on, the decision risk off as in
 bench_analysis). The requirement: the 12 runs take at most twice the one run. Also printed: the
-same with --windows (12 windows given) and the split alone. Exits 1 on FAIL.
+same with --windows (12 windows given), the split alone, and both without the import (the files
+read once, then paired, cut and analysed: that ratio must be at most 2 as well). Exits 1 on FAIL.
 """
 
 from __future__ import annotations
@@ -92,6 +93,25 @@ def main_bench() -> int:
         split = timed([*base, "--split", "every=3600"])
         windows = ",".join(f"{k * 3600}-{(k + 1) * 3600}" for k in range(runs))
         win = timed([*base, "--windows", windows])
+        # the same without the CSV import (the files read once): pairing, cutting and analysing
+        from heading_gui.analysis import Norms, Settings
+        from heading_gui.trial import Sensor, analyze_sensors, group_by_sensor, load_source, source_runs
+
+        sensors = [Sensor("gyro", "TS", "gyro"), Sensor("ins2", "TS", "ins2"), Sensor("ins1", "RS", "ins1")]
+        src = load_source([path], sensors, time="t")
+        settings = Settings(Norms(0.1, 0.08), risk=False)
+
+        def analyse(split: tuple[str, float] | None) -> float:
+            best = float("inf")
+            for _ in range(2):
+                t0 = time.perf_counter()
+                got, _ = source_runs(src, sensors[:2], sensors[2], None, split)
+                analyze_sensors(group_by_sensor(got, sensors), settings)
+                best = min(best, time.perf_counter() - t0)
+            return best
+
+        one_a = analyse(None)
+        split_a = analyse(("every", 3600.0))
         from heading_gui.analysis.split import split_every
 
         tt = np.arange(n) / a.rate
@@ -103,7 +123,8 @@ def main_bench() -> int:
     print(f"{runs} runs per TS (--split):   {split:7.2f} s   ratio {ratio:.2f}")
     print(f"{runs} runs per TS (--windows): {win:7.2f} s   ratio {win / one:.2f}")
     print(f"the split alone:            {split_alone * 1000:7.1f} ms")
-    ok = ratio <= 2.0 and win / one <= 2.0
+    print(f"files read once: one run {one_a:.2f} s, {runs} runs {split_a:.2f} s, ratio {split_a / one_a:.2f}")
+    ok = ratio <= 2.0 and win / one <= 2.0 and split_a / one_a <= 2.0
     print(("PASS" if ok else "FAIL") + f": {runs} runs take {ratio:.2f}× one run (limit 2×)")
     return 0 if ok else 1
 
