@@ -228,7 +228,17 @@ def test_demo_data_writes_a_trial(tmp_path, capsys):
     out = tmp_path / "d"
     assert main(["demo-data", str(out)]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["README.txt", "demo.hgtrial", "run1.csv", "run2.csv", "run3.csv", "run4.csv"]
+    assert names == [
+        "README.txt",
+        "demo.hgtrial",
+        "run1.csv",
+        "run2.csv",
+        "run3.csv",
+        "run4.csv",
+        "three-sensors",
+    ]
+    second = sorted(p.name for p in (out / "three-sensors").iterdir())
+    assert second == ["GYRO.log", "INS1.log", "INS2.log", "README.txt", "three_sensors.hgtrial"]
     assert "GOOD" in (out / "README.txt").read_text()
     # Same data as the committed demo trial in resources/ (the simulator is reproducible by seed).
     from heading_gui.resources import demo_dir
