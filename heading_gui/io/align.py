@@ -36,8 +36,10 @@ def _median_period(t: np.ndarray) -> float:
     """Median sample period (from at most ~20 000 intervals: plenty, and fast on long records)."""
     if t.size < 2:
         return float("inf")
-    d = np.diff(t)
-    return float(np.median(d[:: max(1, d.size // 20_000)]))
+    # every step-th interval only: the same values as np.diff(t)[::step], without the full-size diff
+    step = max(1, (t.size - 1) // 20_000)
+    d = t[1::step] - t[: t.size - 1 : step]
+    return float(np.median(d))
 
 
 def interpolate_heading(
@@ -123,7 +125,9 @@ def align(
     slower = max(p_ts, p_rs)
     if max_gap is None:
         max_gap = 2.0 * slower if np.isfinite(slower) else float("inf")
-    gaps = _gaps(t_ts, max_gap, "ts") + _gaps(rs.t, max_gap, "rs")
+    gaps = _gaps(t_ts, max_gap, "ts")
+    # the columns of one delimited file share one time array: the same gaps for both, scanned once
+    gaps += [{**g, "sensor": "rs"} for g in gaps] if rs.t is t_ts else _gaps(rs.t, max_gap, "rs")
     gaps.sort(key=lambda g: g["start"])
     details: dict[str, Any] = {
         "periods_s": {"ts": p_ts, "rs": p_rs},
@@ -262,10 +266,11 @@ def estimate_lag(
         return nothing("the records are too short for the lag search window", window)
     rates = []
     valid = np.ones(n - m, dtype=bool)
-    for ch, p, u in ((ts, p_ts, unwrapped[0]), (rs, p_rs, unwrapped[1])):
+    gap_lists = _channel_gaps((ts, rs), (p_ts, p_rs), max_gap)
+    for ch, u, gaps in ((ts, unwrapped[0], gap_lists[0]), (rs, unwrapped[1], gap_lists[1])):
         g = np.interp(grid, ch.t, u)
         ok = np.ones(n, dtype=bool)
-        for gp in _gaps(ch.t, max(max_gap, 2.0 * p), ""):
+        for gp in gaps:
             ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
         bad = np.concatenate(([0], np.cumsum(~ok)))
         valid &= (bad[m + 1 :] - bad[: n - m]) == 0  # no invalid grid point within the difference
@@ -302,7 +307,7 @@ def estimate_lag(
     delta = 0.5 * (c0 - c2) / denom if denom < 0 else 0.0
     lag = (lags[i] + float(np.clip(delta, -0.5, 0.5))) * dt
     if refine:
-        lag = _refine_lag(ts, rs, unwrapped, (p_ts, p_rs), max_gap, a, b, window, lag, dt)
+        lag = _refine_lag(ts, rs, unwrapped, (p_ts, p_rs), max_gap, a, b, window, lag, dt, gap_lists)
     std_lag = pair_std.std(lag) if pair_std is not None else None
     return LagEstimate(float(lag), std_lag, std0, corr, True, "", window)
 
@@ -318,6 +323,7 @@ def _refine_lag(
     window: float,
     lag: float,
     coarse_dt: float,
+    gap_lists: tuple[list[dict[str, Any]], list[dict[str, Any]]] | None = None,
 ) -> float:
     """Refine the lag to a small fraction of the sample period.
 
@@ -338,11 +344,13 @@ def _refine_lag(
     if n < 10 * (abs(k0) + 2):
         return lag
     u_ts, u_rs = unwrapped
+    if gap_lists is None:
+        gap_lists = _channel_gaps((ts, rs), periods, max_gap)
     rates, valid = [], np.ones(n, dtype=bool)
-    for ch, u, p in ((ts, u_ts, periods[0]), (rs, u_rs, periods[1])):
+    for ch, u, gaps in ((ts, u_ts, gap_lists[0]), (rs, u_rs, gap_lists[1])):
         g = np.interp(grid, ch.t, u)
         ok = np.ones(grid.size, dtype=bool)
-        for gp in _gaps(ch.t, max(max_gap, 2.0 * p), ""):
+        for gp in gaps:
             ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
         bad = np.concatenate(([0], np.cumsum(~ok)))
         valid &= (bad[m + 1 :] - bad[:n]) == 0
@@ -386,6 +394,19 @@ def _refine_lag(
     x_left = left - 1 + (level - cov(left - 1)) / (cov(left) - cov(left - 1))
     x_right = right + (cov(right) - level) / (cov(right) - cov(right + 1))
     return float(0.5 * (x_left + x_right) * fine_dt)
+
+
+def _channel_gaps(
+    channels: tuple[Channel, Channel], periods: tuple[float, float], max_gap: float
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Each channel's gaps beyond max(max_gap, 2 periods), as the rate grids need them: one scan of
+    each time array for the coarse search and the refinement both (and one for both channels when
+    they share their time stamps, as the columns of one delimited file do)."""
+    (c0, c1), (p0, p1) = channels, periods
+    g0 = _gaps(c0.t, max(max_gap, 2.0 * p0), "")
+    if c1.t is c0.t and max(max_gap, 2.0 * p1) == max(max_gap, 2.0 * p0):
+        return g0, g0
+    return g0, _gaps(c1.t, max(max_gap, 2.0 * p1), "")
 
 
 def _xcorr(a: np.ndarray, b: np.ndarray, k_max: int) -> np.ndarray:
