@@ -13,17 +13,25 @@ plain-language reading rests on the effect sizes (skewness, excess kurtosis: 0 f
 
 from __future__ import annotations
 
+import contextlib
 import math
+import sys
+import threading
+from collections.abc import Callable
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 
 from .results import Diagnostics, DistributionCheck, Stationarity
-from .units import unwrap_deg, wrap180
+from .units import heading_difference, unwrap_deg
 
 MOVING_AVERAGE_WINDOW = 11
 SEGMENTS = 10
 K2_TEST = "D'Agostino-Pearson K²"  # scipy.stats.normaltest
 _FLAT = 16 * float(np.finfo(float).eps)
+#: Threads for the checks: the machines this runs on have two cores or more.
+WORKERS = 2
 
 
 def _shape(x: np.ndarray) -> tuple[float, float] | None:
@@ -84,11 +92,15 @@ def check_distribution(name: str, x: np.ndarray) -> DistributionCheck:
 
 
 def symmetric_first_differences(heading: np.ndarray, unwrapped: np.ndarray | None = None) -> np.ndarray:
-    """phi_(i-1) - phi_(i+1), wrapped into [-180, 180)."""
+    """phi_(i-1) - phi_(i+1), wrapped into [-180, 180).
+
+    heading_difference is wrap180 of the difference, wrapping only the few values outside
+    [-180, 180) (wrap180 leaves the others exactly as they are): one pass where the floor formula
+    takes five and two more full-size arrays."""
     if unwrapped is not None:
         # On the unwrapped series the difference needs no wrapping (steps are far below 180°).
-        return wrap180(unwrapped[:-2] - unwrapped[2:])
-    return wrap180(heading[:-2] - heading[2:])
+        return heading_difference(unwrapped[:-2], unwrapped[2:])
+    return heading_difference(heading[:-2], heading[2:])
 
 
 def moving_average_residuals(
@@ -157,35 +169,75 @@ def effective_n_mean(n: int, rho1: float) -> float:
     return max(1.0, n * (1.0 - r) / (1.0 + r))
 
 
+def _sensor_checks(label: str, h: np.ndarray) -> tuple[DistributionCheck, DistributionCheck]:
+    """The two checks of one sensor, from one unwrapped copy of its heading; each derived series
+    is dropped once checked, so one sensor holds at most two full-size arrays besides its own."""
+    hu = unwrap_deg(h)
+    first = check_distribution(f"{label} symmetrical first differences", symmetric_first_differences(h, hu))
+    residuals = check_distribution(
+        f"{label} residuals from moving average", moving_average_residuals(h, unwrapped=hu)
+    )
+    return first, residuals
+
+
+def start_diagnosis(
+    x: np.ndarray, ts: np.ndarray, rs: np.ndarray, executor: Executor
+) -> Callable[[float | None, float | None], Diagnostics]:
+    """Start the checks of step 9 on ``executor``; the function returned waits for them and
+    assembles the Diagnostics (from rho1 and ν_eff, which the caller may compute meanwhile).
+
+    The five distributions and the stationarity are independent scans of full-size arrays, in
+    numpy and scipy loops that release the GIL: on two cores two of them run at once."""
+    if x.size >= 20:
+        prefetch_stats()
+    parts: list[Future[Any]] = [executor.submit(check_distribution, "differences x", x)]
+    if ts.size > MOVING_AVERAGE_WINDOW:
+        parts += [executor.submit(_sensor_checks, "TS", ts), executor.submit(_sensor_checks, "RS", rs)]
+    st_part = executor.submit(stationarity, x)
+
+    def finish(rho1: float | None = None, nu_eff: float | None = None) -> Diagnostics:
+        checks = [parts[0].result()]
+        if len(parts) > 1:
+            (ts_first, ts_res), (rs_first, rs_res) = parts[1].result(), parts[2].result()
+            # the order: x, TS first differences, RS first differences, TS residuals, RS residuals
+            checks += [ts_first, rs_first, ts_res, rs_res]
+        st = st_part.result()
+        rho = lag1_autocorrelation(x) if rho1 is None else rho1
+        if nu_eff is None:
+            from .risk import effective_dof  # risk imports results, as this module does
+
+            nu_eff = effective_dof(x).nu
+        summary = f"Differences x: {checks[0].reading}."
+        if st is not None:
+            summary += f" Run {st.reading}."
+        return Diagnostics(tuple(checks), st, rho, nu_eff, MOVING_AVERAGE_WINDOW, summary)
+
+    return finish
+
+
 def diagnose(
     x: np.ndarray, ts: np.ndarray, rs: np.ndarray, rho1: float | None = None, nu_eff: float | None = None
 ) -> Diagnostics:
     """All checks of step 9 for one run: x in the result unit, headings in degrees. The effective
     sample size reported is ν_eff of D̃x (risk.effective_dof), computed here unless given."""
-    checks = [check_distribution("differences x", x)]
-    if ts.size > MOVING_AVERAGE_WINDOW:
-        for label, h in (("TS", ts), ("RS", rs)):
-            hu = unwrap_deg(h)
-            checks.append(
-                check_distribution(
-                    f"{label} symmetrical first differences", symmetric_first_differences(h, hu)
-                )
-            )
-            checks.append(
-                check_distribution(
-                    f"{label} residuals from moving average", moving_average_residuals(h, unwrapped=hu)
-                )
-            )
-        # Keep the order: x, TS first differences, RS first differences, TS residuals, RS residuals.
-        checks = [checks[0], checks[1], checks[3], checks[2], checks[4]]
-    st = stationarity(x)
-    rho = lag1_autocorrelation(x) if rho1 is None else rho1
-    if nu_eff is None:
-        from .risk import effective_dof  # risk imports results, as this module does
+    with ThreadPoolExecutor(max_workers=WORKERS, thread_name_prefix="diagnostics") as pool:
+        return start_diagnosis(x, ts, rs, pool)(rho1, nu_eff)
 
-        nu_eff = effective_dof(x).nu
-    n_eff = nu_eff
-    summary = f"Differences x: {checks[0].reading}."
-    if st is not None:
-        summary += f" Run {st.reading}."
-    return Diagnostics(tuple(checks), st, rho, n_eff, MOVING_AVERAGE_WINDOW, summary)
+
+_stats_import: threading.Thread | None = None
+_stats_lock = threading.Lock()
+
+
+def prefetch_stats() -> None:
+    """Import scipy.stats (about a second, for normaltest) on another thread, once: it then
+    overlaps the numpy work before the first test instead of waiting in front of it."""
+    global _stats_import
+    with _stats_lock:
+        if _stats_import is None and "scipy.stats" not in sys.modules:
+            _stats_import = threading.Thread(target=_import_stats, name="scipy.stats import", daemon=True)
+            _stats_import.start()
+
+
+def _import_stats() -> None:
+    with contextlib.suppress(Exception):  # a broken install is reported where normaltest is called
+        import scipy.stats  # noqa: F401

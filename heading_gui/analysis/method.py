@@ -7,7 +7,8 @@ Equation numbers are the paper's: (4) sample variance, (5) variance criterion wi
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -375,13 +376,34 @@ def evaluate(
     prep: Prepared, settings: Settings, center: float, with_diagnostics: bool | None = None
 ) -> RunResult:
     """Steps 4-7 for one prepared run about the given center c, plus the diagnostics of step 9."""
+    do_diag = settings.diagnostics if with_diagnostics is None else with_diagnostics
+    if not do_diag:
+        return _evaluate(prep, settings, center, None)
+    # The checks of step 9 are the longest part: they start first, on two threads of their own,
+    # and the criteria, ν_eff and the risk are computed here meanwhile.
+    with ThreadPoolExecutor(max_workers=diag.WORKERS, thread_name_prefix="diagnostics") as pool:
+        finish = diag.start_diagnosis(prep.series.x, prep.series.ts, prep.series.rs, pool)
+        return _evaluate(prep, settings, center, finish)
+
+
+def _evaluate(
+    prep: Prepared,
+    settings: Settings,
+    center: float,
+    finish_diagnosis: Callable[[float | None, float | None], diag.Diagnostics] | None,
+) -> RunResult:
     e = settings.effective()
     c5 = _criterion5(prep.variance, settings)
     reuse = prep.deviations if center == prep.mean else None
+    if reuse is not None:
+        # criterion (6) makes them |x - c| in place, so they serve once: let go of them now rather
+        # than through the diagnostics (a second evaluate subtracts again, to the same values)
+        object.__setattr__(prep, "deviations", None)
     bands = band_limits(settings)
     c6 = _criterion6(prep.series.x, center, settings, bands, reuse)
+    del reuse
     paper = Verdict.combine(c5.verdict, c6.verdict)
-    do_diag = settings.diagnostics if with_diagnostics is None else with_diagnostics
+    do_diag = finish_diagnosis is not None
     guarded = settings.decision_rule == "risk-guarded"
     need_risk = settings.risk or guarded
     # ν_eff of D̃x serves the risk, the risk-guarded rule and the diagnostics: computed once
@@ -421,11 +443,7 @@ def evaluate(
             paper_verdict=paper,
         )
         warnings.extend(risk.warnings)
-    dg = (
-        diag.diagnose(prep.series.x, prep.series.ts, prep.series.rs, prep.rho1, dof.nu if dof else None)
-        if do_diag
-        else None
-    )
+    dg = finish_diagnosis(prep.rho1, dof.nu if dof else None) if finish_diagnosis is not None else None
     return RunResult(
         name=prep.run.name,
         unit=settings.units,
@@ -560,6 +578,8 @@ def analyze_trial(runs: Sequence[Run], settings: Settings) -> TrialResult:
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         raise AnalysisError(sorted(dup)[0], "two runs have the same name")
+    if settings.diagnostics and any(r.n_raw >= 20 for r in runs):
+        diag.prefetch_stats()  # normaltest's module, imported while the runs are prepared
     preps = [prepare(r, settings) for r in runs]
     pooled = pooled_mean(preps)
     results = tuple(evaluate(p, settings, center_for(settings, p, pooled)) for p in preps)
