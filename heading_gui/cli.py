@@ -348,6 +348,20 @@ def format_table(result: Any) -> str:
     return "\n".join(out)
 
 
+#: Inputs from this size on have far more than the 20 samples the normality tests need.
+PREFETCH_BYTES = 1 << 20
+
+
+def _input_bytes(args: argparse.Namespace) -> int:
+    total = 0
+    for f in [*args.inputs, *(f for group in args.run for f in group)]:
+        try:
+            total += Path(f).stat().st_size
+        except OSError:
+            pass  # the import says what is wrong with it
+    return total
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     from .analysis import analyze_trial
     from .analysis.method import AnalysisError
@@ -360,7 +374,14 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             table_format(args.table)  # a wrong suffix is said before the analysis, not after
         except ValueError as e:
             raise CliError(f"--table {e}") from None
+    if not args.no_diagnostics and _input_bytes(args) >= PREFETCH_BYTES:
+        from .analysis.diagnostics import prefetch_stats
+
+        prefetch_stats()  # normaltest's scipy.stats, imported on the other core while the files are read
     runs, base, left_out = _load_runs(args)
+    from .io.loader import release_memory
+
+    release_memory()  # the imports' buffers, before the analysis needs memory of its own
     settings = settings_from_args(args, base)
     try:
         result = analyze_trial(runs, settings)

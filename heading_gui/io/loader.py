@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import re
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +25,7 @@ from .hashing import sha256_file
 from .model import MAX_LINES_LISTED, Channel, FileImport, HeadingImportError, read_input
 from .nmea import parse_nmea_bytes
 
-__all__ = ["LoadedRun", "describe_files", "load_run", "sha256_file", "sniff_format"]
+__all__ = ["LoadedRun", "describe_files", "load_run", "release_memory", "sha256_file", "sniff_format"]
 
 Format = Literal["nmea", "excel", "delimited"]
 _SNIFF_BYTES = 1 << 16
@@ -552,15 +553,27 @@ def load_run(
         "import": report,
         "alignment": alignment,
     }
+    # align returns arrays of its own: the time origin is moved in place, not into a fourth array
+    t_run = aligned.t
+    t_run -= t0
     run = Run(
         name=name or ps[0].stem,
-        t=aligned.t - t0,
+        t=t_run,
         ts=aligned.ts,
         rs=aligned.rs,
         t_epoch0=t0 if epoch else None,
         source=source,
     )
     return LoadedRun(run=run, report=report, alignment=alignment, imports=imports)
+
+
+def release_memory() -> None:
+    """Hand the memory of dropped imports back to the system: pyarrow's allocator keeps what the
+    parser freed (about twice the columns' size) for reuse, which the analysis after an import
+    never asks of it. Call once the LoadedRun objects of the import are dropped."""
+    pa = sys.modules.get("pyarrow")
+    if pa is not None:
+        pa.default_memory_pool().release_unused()
 
 
 def _span_text(ch: Channel) -> str:
