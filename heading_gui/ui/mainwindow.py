@@ -1063,7 +1063,8 @@ class MainWindow(QMainWindow):
                     "Locate input file…) or left out of the trial with a reason."
                 )
             self._error("Some runs could not be imported", msg, "\n\n".join(d for *_, d in errors))
-        self._request_analysis()
+        # at once: the debounce is for bursts of edits, and an import is one event the user waits on
+        self._request_analysis(immediate=True)
 
     @Slot(int, object, str)
     def _on_import_failed(self, job_id: int, exc: BaseException, tb: str) -> None:
@@ -1377,7 +1378,7 @@ class MainWindow(QMainWindow):
                 runs.append(replace(lr.run, name=e.name, excluded=tuple(tuple(x) for x in e.excluded)))
         return runs
 
-    def _request_analysis(self) -> None:
+    def _request_analysis(self, *, immediate: bool = False) -> None:
         settings = self.settings_panel.settings()
         runs = self._analysis_runs()
         if settings is None or not runs:
@@ -1385,7 +1386,7 @@ class MainWindow(QMainWindow):
             if not runs:
                 self._on_result(None, None)
             return
-        self.analysis.request(runs, settings)
+        self.analysis.request(runs, settings, immediate=immediate)
 
     @Slot(object, object)
     def _on_result(self, result: TrialResult | None, _request: Any) -> None:
