@@ -112,13 +112,17 @@ def moving_average_residuals(
     # Centered moving average by cumulative sums; the heading is offset by its first value first
     # so the running sum stays small and keeps its precision over millions of samples.
     base = h[0]
-    c = np.cumsum(h - base)
+    # in place where the values allow: two full-size arrays (the running sum and the result)
+    # instead of five, the same numbers
+    c = np.subtract(h, base)
+    np.cumsum(c, out=c)
     ma = np.empty(h.size - 2 * half)
     ma[0] = c[window - 1]
-    ma[1:] = c[window:] - c[:-window]
+    np.subtract(c[window:], c[:-window], out=ma[1:])
+    del c
     ma /= window
     ma += base
-    return h[half : h.size - half] - ma
+    return np.subtract(h[half : h.size - half], ma, out=ma)
 
 
 def stationarity(x: np.ndarray, segments: int = SEGMENTS) -> Stationarity | None:

@@ -70,15 +70,31 @@ def unwrap_deg(heading: np.ndarray) -> np.ndarray:
     h = np.asarray(heading, dtype=np.float64)
     if h.size < 2:
         return h.copy()
-    d = np.diff(h)
-    jumps = np.flatnonzero(np.abs(d) > 180.0)
+    jumps = _jumps(h)
     if jumps.size == 0:
         return h.copy()
+    d = h[jumps + 1] - h[jumps]  # np.diff(h) at the jumps
     corr = np.zeros(h.size)
-    corr[jumps + 1] = -360.0 * np.round(d[jumps] / 360.0)
+    corr[jumps + 1] = -360.0 * np.round(d / 360.0)
     np.cumsum(corr, out=corr)
     corr += h
     return corr
+
+
+_BLOCK = 1 << 16  # samples per block of a scan: the temporaries stay in cache, none is full-size
+
+
+def _jumps(h: np.ndarray) -> np.ndarray:
+    """Indices i where |h[i+1] - h[i]| > 180, by blocks: no full-size difference array (on a
+    12 h run each such array is 35 MB of fresh memory for the kernel to fault in and zero)."""
+    n = h.size
+    found = []
+    for i in range(0, n - 1, _BLOCK):
+        d = h[i + 1 : i + _BLOCK + 1] - h[i : min(i + _BLOCK, n - 1)]
+        j = np.flatnonzero((d > 180.0) | (d < -180.0))  # |d| > 180, NaN never
+        if j.size:
+            found.append(j + i)
+    return np.concatenate(found) if found else np.zeros(0, dtype=np.intp)
 
 
 def with_unit(text: str, unit: str, power: int = 1) -> str:

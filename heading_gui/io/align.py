@@ -79,11 +79,19 @@ def interpolate_heading(
     return values, valid, reason
 
 
+_BLOCK = 1 << 16  # samples per block of a scan: the temporaries stay in cache, none is full-size
+
+
 def _gaps(t: np.ndarray, max_gap: float, sensor: str) -> list[dict[str, Any]]:
-    d = np.diff(t)
-    idx = np.flatnonzero(d > max_gap)
+    found = []
+    for i in range(0, t.size - 1, _BLOCK):
+        d = t[i + 1 : i + _BLOCK + 1] - t[i : min(i + _BLOCK, t.size - 1)]  # np.diff, by blocks
+        j = np.flatnonzero(d > max_gap)
+        if j.size:
+            found.append(j + i)
+    idx = np.concatenate(found) if found else np.zeros(0, dtype=np.intp)
     return [
-        {"start": float(t[i]), "end": float(t[i + 1]), "duration": float(d[i]), "sensor": sensor}
+        {"start": float(t[i]), "end": float(t[i + 1]), "duration": float(t[i + 1] - t[i]), "sensor": sensor}
         for i in idx.tolist()
     ]
 
