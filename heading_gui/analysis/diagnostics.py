@@ -30,8 +30,10 @@ MOVING_AVERAGE_WINDOW = 11
 SEGMENTS = 10
 K2_TEST = "D'Agostino-Pearson K²"  # scipy.stats.normaltest
 _FLAT = 16 * float(np.finfo(float).eps)
-#: Threads for the checks: the machines this runs on have two cores or more.
-WORKERS = 2
+#: Threads for the checks. One: they then run beside the criteria, ν_eff and the risk (the
+#: caller's thread) and the scipy.stats import. Two checks at once measured no faster on the
+#: shared two-core machine and held ~100 MB more (two sets of 35 MB temporaries in flight).
+WORKERS = 1
 
 
 def _shape(x: np.ndarray) -> tuple[float, float] | None:
@@ -191,7 +193,7 @@ def start_diagnosis(
     assembles the Diagnostics (from rho1 and ν_eff, which the caller may compute meanwhile).
 
     The five distributions and the stationarity are independent scans of full-size arrays, in
-    numpy and scipy loops that release the GIL: on two cores two of them run at once."""
+    numpy and scipy loops that release the GIL, so they overlap the caller's own work."""
     if x.size >= 20:
         prefetch_stats()
     parts: list[Future[Any]] = [executor.submit(check_distribution, "differences x", x)]
