@@ -69,8 +69,32 @@ def _add_input_options(p: argparse.ArgumentParser) -> None:
         help="one run made of several files (one log per sensor, or a split log); repeatable",
     )
     g.add_argument("--time", metavar="NAME", help="time column")
-    g.add_argument("--ts", metavar="NAME", help="TS column or NMEA channel (e.g. HEHDT)")
+    g.add_argument(
+        "--ts",
+        metavar="NAME[,NAME...]",
+        help="TS column(s) or NMEA channel(s) (e.g. HEHDT, or HEHDT,GPHDT: each judged against the RS)",
+    )
     g.add_argument("--rs", metavar="NAME", help="RS column or NMEA channel (e.g. INHDT)")
+    g.add_argument(
+        "--aux", metavar="NAME[,NAME...]", help="other heading channels, neither TS nor RS (for --hat)"
+    )
+    g.add_argument(
+        "--split",
+        metavar="gaps=S|every=S|course=DEG",
+        help="cut each run file into runs: at gaps longer than S seconds, every S seconds from the first "
+        "common sample, or on steady courses (course changes above DEG degrees)",
+    )
+    g.add_argument(
+        "--windows",
+        metavar="START-END[,...]",
+        help="runs as windows of each run file, START <= t < END, in seconds from the first common "
+        "sample or as ISO 8601 times (START/END also accepted)",
+    )
+    g.add_argument(
+        "--hat",
+        action="store_true",
+        help="estimate each sensor's error σ by the N-cornered hat (needs three or more sensors)",
+    )
     g.add_argument("--sheet", help="Excel sheet name or number")
     g.add_argument("--encoding", help="text encoding (default: detected)")
     g.add_argument(
@@ -244,7 +268,10 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
                 continue
             run_where = f"{where}: runs[{i}] ({entry.name})"
             try:
-                runs.append(project.load_run(entry, **overrides).run)
+                run = project.load_run(entry, **overrides).run
+                if entry.sensor:
+                    run.source["sensor_name"] = entry.sensor
+                runs.append(run)
             except ProjectError:
                 raise
             except HeadingImportError as e:
@@ -255,6 +282,8 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
         if not runs:
             raise CliError(f"{where}: runs: no run is included in the trial")
         left_out = [{"name": e.name, "reason": e.left_out_reason} for e in project.runs if not e.include]
+        args._sensors = list(project.sensors)
+        args._project = project
         return runs, base_settings, left_out
     groups = [[p] for p in inputs] + [[Path(f) for f in group] for group in args.run]
     if not groups:
@@ -283,15 +312,135 @@ def format_import_report(report: dict[str, Any]) -> str:
         rate_s = f"{rate:.3g} Hz" if rate else "rate n/a"
         lines.append(f"  channel {ch.get('name')}: {ch.get('count')} samples, {rate_s}")
     for kind, info in (report.get("rejected") or {}).items():
-        first = ", ".join(str(x) for x in info.get("first_lines", []))
-        lines.append(f"  dropped {info.get('count')}: {kind}" + (f" (lines {first}, ...)" if first else ""))
-    for g in report.get("gaps", [])[:10]:
-        lines.append(f"  gap: {g}")
+        first = _line_refs(info.get("first_lines", []))
+        more = ", ..." if len(info.get("first_lines", [])) < (info.get("count") or 0) else ""
+        lines.append(f"  dropped {info.get('count')}: {kind}" + (f" ({first}{more})" if first else ""))
+    gaps = report.get("gaps", [])
+    for g in gaps[:10]:
+        lines.append(f"  gap: {_gap_text(g)}")
+    if len(gaps) > 10:
+        lines.append(f"  ... and {len(gaps) - 10} more gaps")
     if "lag" in report:
-        lines.append(f"  estimated lag: {report['lag']}")
+        lines.append(f"  estimated lag: {_lag_text(report['lag'])}")
     for w in report.get("warnings", []):
         lines.append(f"  warning: {w}")
     return "\n".join(lines)
+
+
+def _line_refs(refs: list[Any]) -> str:
+    """'file a.csv line 3, 7; file b.log line 2' from the report's [{"file", "line"}, ...]."""
+    by_file: dict[str, list[str]] = {}
+    for ref in refs:
+        if isinstance(ref, dict):
+            by_file.setdefault(Path(str(ref.get("file", ""))).name, []).append(str(ref.get("line", "?")))
+        else:
+            by_file.setdefault("", []).append(str(ref))
+    parts = []
+    for name, nums in by_file.items():
+        word = "line" if len(nums) == 1 else "lines"
+        parts.append((f"{name} " if name else "") + f"{word} {', '.join(nums)}")
+    return "; ".join(parts)
+
+
+def _gap_text(gap: Any) -> str:
+    if not isinstance(gap, dict):
+        return str(gap)
+    from .analysis.method import fmt
+
+    who = f"{gap['sensor']}: " if gap.get("sensor") else ""
+    try:
+        return (
+            f"{who}{fmt(float(gap['duration_s']), 3)} s without data, from {fmt(float(gap['start_s']))} s "
+            f"to {fmt(float(gap['end_s']))} s"
+        )
+    except (KeyError, TypeError, ValueError):
+        return who + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in gap.items() if k != "sensor")
+
+
+def _lag_text(lag: Any) -> str:
+    if not isinstance(lag, dict):
+        return str(lag)
+    from .analysis.method import fmt
+
+    def num(key: str, digits: int = 4) -> str:
+        v = lag.get(key)
+        return fmt(float(v), digits) if isinstance(v, (int, float)) and not isinstance(v, bool) else "n/a"
+
+    if lag.get("observable") and lag.get("lag_s") is not None:
+        lag_s = float(lag["lag_s"])
+        side = "behind" if lag_s >= 0 else "ahead of"
+        text = (
+            f"TS {fmt(abs(lag_s), 4)} s {side} the RS (std of the differences {num('std_at_lag')} "
+            "at that lag, "
+            f"{num('std_at_zero')} at none; heading-rate correlation {num('correlation', 3)}"
+        )
+        if lag.get("window_s") is not None:
+            text += f", searched within ±{num('window_s', 3)} s"
+        text += ")"
+    else:
+        text = "not observable"
+    if lag.get("note"):
+        text += f": {lag['note']}"
+    return text
+
+
+def format_details(result: Any) -> str:
+    """`analyze --verbose`: each run's assumption checks and decision risk in full, as plain lines."""
+    from .analysis.method import fmt
+    from .analysis.risk import percent
+    from .analysis.units import group_digits, with_unit
+
+    unit = result.settings.units
+
+    def dof(v: float) -> str:
+        return group_digits(round(v)) if v >= 100 else fmt(v, 3)
+
+    def wu(v: float, digits: int = 4) -> str:
+        return with_unit(fmt(v, digits), unit)
+
+    def wu2(v: float, digits: int = 4) -> str:
+        return with_unit(fmt(v, digits), unit, power=2)
+
+    out: list[str] = []
+    for r in result.runs:
+        out.append(f"run {r.name}: {r.verdict.label}, n = {group_digits(r.n)}")
+        d = r.diagnostics
+        if d is not None:
+            out.append(
+                f"  lag-1 autocorrelation {fmt(d.lag1_autocorrelation, 3)}; effective degrees of freedom of "
+                f"D̃x {dof(d.effective_n)}; moving-average window {d.moving_average_window} samples"
+            )
+            for c in d.distributions:
+                out.append(
+                    f"  distribution of {c.name} (n = {c.n}): skewness {fmt(c.skewness, 3)}, excess kurtosis "
+                    f"{fmt(c.excess_kurtosis, 3)}, {c.test} statistic {fmt(c.statistic, 4)}, "
+                    f"p = {fmt(c.p_value, 3)}: {c.reading}"
+                )
+            st = d.stationarity
+            if st is not None:
+                out.append(f"  stationarity over {st.segments} segments: {st.reading}")
+        k = r.risk
+        if k is not None:
+            lo, hi = k.variance_ci
+            c6 = k.count6
+            out += [
+                f"  decision risk: ν_eff = {dof(k.nu_eff)} (autocorrelation summed to lag {k.acf_lags}"
+                + ("" if k.acf_converged else ", not died out within the run")
+                + ")",
+                f"  D_x within [{wu2(lo)}, {wu2(hi)}] at P = {k.p:g}; "
+                f"σ_TS ≤ {wu(k.sigma_ts_upper)} (one-sided)",
+                f"  P(D_x above the GOOD limit {wu2(k.limit_good)}) = {percent(k.p_above_good_limit)}; "
+                f"P(D_x within the BAD limit {wu2(k.limit_bad)}) = {percent(k.p_below_bad_limit)}; "
+                f"verdict risk {'none' if k.verdict_risk is None else percent(k.verdict_risk)}",
+                f"  criterion (6) at σ_TS = σ_max: n+ ≈ {fmt(c6.n_plus_expected, 4)}, n++ ≈ "
+                f"{fmt(c6.n_plus_plus_expected, 4)} ± {fmt(c6.n_plus_plus_sd, 3)}, "
+                f"P(n++ above the allowed) = {percent(c6.p_exceed_allowed)}",
+                f"  operating characteristic: {k.oc.combined.replicas} simulated runs of "
+                f"{k.oc.combined.series_length} samples" + (f" ({k.oc.note})" if k.oc.note else ""),
+            ]
+        for w in r.warnings:
+            out.append(f"  warning: {w}")
+    return "\n".join(out)
 
 
 def _width(text: str) -> int:
@@ -303,7 +452,7 @@ def _width(text: str) -> int:
 
 def format_table(result: Any) -> str:
     from .analysis.method import fmt
-    from .analysis.table import KEYS, TEXTS, table_cells
+    from .analysis.table import TEXTS, frame_keys, table_cells
     from .analysis.units import with_unit
 
     def wu(text: str) -> str:
@@ -320,13 +469,14 @@ def format_table(result: Any) -> str:
     ]
     # The table: the frame's cells, formatted as the window shows them (text left, numbers right).
     frame = result.to_frame()
+    keys = frame_keys(frame)  # the paper's columns, then the decision risk's (when computed)
     rows = [list(frame.columns), *table_cells(frame)]
-    widths = [max(_width(row[i]) for row in rows) for i in range(len(KEYS))]
+    widths = [max(_width(row[i]) for row in rows) for i in range(len(keys))]
     for row in rows:
         cells = []
         for i, c in enumerate(row):
             pad = " " * (widths[i] - _width(c))
-            cells.append(c + pad if KEYS[i] in TEXTS else pad + c)
+            cells.append(c + pad if keys[i] in TEXTS else pad + c)
         out.append("  ".join(cells).rstrip())
     w = result.worst
     out += [
@@ -362,10 +512,139 @@ def _input_bytes(args: argparse.Namespace) -> int:
     return total
 
 
+def _names(text: str | None) -> list[str]:
+    return [n.strip() for n in (text or "").split(",") if n.strip()]
+
+
+def _wants_trial(args: argparse.Namespace) -> bool:
+    """The options only the trial model serves: several TS, windows, splits, AUX sensors, the hat
+    (a project's own sensors and windows are the project's: there --hat alone is allowed)."""
+    project = any(Path(p).suffix.lower() == ".hgtrial" for p in args.inputs)
+    return bool(
+        len(_names(args.ts)) > 1 or args.split or args.windows or args.aux or (args.hat and not project)
+    )
+
+
+def _analyze_files_as_trial(args: argparse.Namespace, settings: Any) -> Any:
+    """Run files as sources of a trial: every TS of --ts against --rs in every window or split."""
+    from .analysis.hat import HatError
+    from .trial import (
+        Sensor,
+        analyze_sensors,
+        compute_hat,
+        group_by_sensor,
+        load_source,
+        parse_windows,
+        resolve_windows,
+        source_runs,
+        with_hat,
+    )
+
+    if any(Path(p).suffix.lower() == ".hgtrial" for p in args.inputs):
+        raise CliError(
+            "--split, --windows, --aux, --hat and several --ts apply to run files, not to a project"
+        )
+    tested, rs, aux = _names(args.ts), args.rs, _names(args.aux)
+    if not tested or not rs:
+        raise CliError("name the sensors: --ts NAME[,NAME...] and --rs NAME")
+    if args.split and args.windows:
+        raise CliError("give either --split or --windows, not both")
+    split = raw_windows = None
+    try:
+        if args.split:
+            from .analysis.split import parse_split
+
+            split = parse_split(args.split)
+        if args.windows:
+            raw_windows = parse_windows(args.windows)
+    except ValueError as e:
+        raise CliError(f"--{'split' if args.split else 'windows'} {e}") from None
+    sensors = (
+        [Sensor(n, "TS", n) for n in tested] + [Sensor(rs, "RS", rs)] + [Sensor(n, "AUX", n) for n in aux]
+    )
+    names = [s.name for s in sensors]
+    if len(set(names)) != len(names):
+        raise CliError(f"a channel is named twice among --ts, --rs and --aux ({', '.join(names)})")
+    groups = [[Path(p)] for p in args.inputs] + [[Path(f) for f in group] for group in args.run]
+    if not groups:
+        raise CliError("no run files given")
+    stems = [g[0].stem for g in groups]
+    opts = {
+        "time": args.time,
+        "sheet": args.sheet,
+        "encoding": args.encoding,
+        "align_lag": bool(args.align_lag),
+    }
+    sources, windows, runs = [], [], []
+    for i, group in enumerate(groups):
+        name = stems[i] if stems.count(stems[i]) == 1 else f"{i + 1}:{stems[i]}"
+        src = load_source(group, sensors, name=name, **opts)
+        wins = (
+            resolve_windows(raw_windows, src.origin, src.epoch, src.imported.where) if raw_windows else None
+        )
+        got, wins = source_runs(src, sensors[: len(tested)], sensors[len(tested)], wins, split)
+        sources.append(src)
+        windows.append(wins)
+        runs += got
+    analysis = analyze_sensors(group_by_sensor(runs, sensors), settings)
+    if args.hat:
+        try:
+            analysis = with_hat(analysis, compute_hat(sources, sensors, windows, settings))
+        except HatError as e:
+            raise CliError(f"--hat: {e}") from None
+    return analysis
+
+
+def _project_hat(args: argparse.Namespace, analysis: Any, settings: Any) -> Any:
+    from .analysis.hat import HatError
+    from .trial import project_hat, with_hat
+
+    project = getattr(args, "_project", None)
+    try:
+        hat = project_hat(project, settings) if project is not None else None
+        if hat is None:
+            raise HatError("the N-cornered hat needs a trial project with three or more sensors")
+    except HatError as e:
+        raise CliError(f"--hat: {e}") from None
+    return with_hat(analysis, hat)
+
+
+def format_hat(hat: Any) -> str:
+    from .analysis.method import fmt
+    from .analysis.units import with_unit
+
+    out = [f"{hat.method}, {hat.n} common epochs, intervals at P = {hat.p:g}:"]
+    for s in hat.sensors:
+        flag = f" (raw estimate negative: {fmt(s.raw_variance)})" if s.negative else ""
+        out.append(
+            f"  {s.name}: σ = {with_unit(fmt(s.sigma), hat.unit)} [{fmt(s.ci[0])}, {fmt(s.ci[1])}]{flag}"
+        )
+    for q in hat.pairs:
+        out.append(f"  pair {q.a}−{q.b}: n = {q.n}, variance {with_unit(fmt(q.variance), hat.unit, 2)}")
+    out += [f"  warning: {w}" for w in hat.warnings]
+    return "\n".join(out)
+
+
+def format_analysis(analysis: Any) -> str:
+    if len(analysis.sensors) == 1:
+        text = format_table(analysis.sensors[0].result)
+    else:
+        parts = []
+        for s in analysis.sensors:
+            head = f"== sensor under test {s.sensor.name}" + (
+                f" (s/n {s.sensor.serial})" if s.sensor.serial else ""
+            )
+            parts.append(f"{head}: {s.result.verdict.label}\n{format_table(s.result)}")
+        text = "\n\n".join(parts)
+    if analysis.hat is not None:
+        text += "\n\nN-cornered hat: " + format_hat(analysis.hat)
+    return text
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from .analysis import analyze_trial
     from .analysis.method import AnalysisError
     from .atomic import write_text_atomic
+    from .trial import analyze_sensors, group_by_sensor
 
     if args.table:
         from .analysis.table import table_format
@@ -378,35 +657,53 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         from .analysis.diagnostics import prefetch_stats
 
         prefetch_stats()  # normaltest's scipy.stats, imported on the other core while the files are read
-    runs, base, left_out = _load_runs(args)
     from .io.loader import release_memory
 
-    release_memory()  # the imports' buffers, before the analysis needs memory of its own
-    settings = settings_from_args(args, base)
-    try:
-        result = analyze_trial(runs, settings)
-    except AnalysisError as e:
-        projects = [p for p in args.inputs if Path(p).suffix.lower() == ".hgtrial"]
-        if not projects:
-            raise
-        raise CliError(f"{projects[0]}: {e}") from None
+    if _wants_trial(args):
+        settings = settings_from_args(args, None)
+        analysis = _analyze_files_as_trial(args, settings)
+        left_out: list[dict[str, str]] = []
+    else:
+        runs, base, left_out = _load_runs(args)
+        release_memory()  # the imports' buffers, before the analysis needs memory of its own
+        settings = settings_from_args(args, base)
+        try:
+            analysis = analyze_sensors(group_by_sensor(runs, getattr(args, "_sensors", [])), settings)
+        except AnalysisError as e:
+            projects = [p for p in args.inputs if Path(p).suffix.lower() == ".hgtrial"]
+            if not projects:
+                raise
+            raise CliError(f"{projects[0]}: {e}") from None
+        if args.hat:
+            analysis = _project_hat(args, analysis, settings)
     if left_out:
         names = ", ".join(f"{d['name']} ({d['reason'] or 'no reason recorded'})" for d in left_out)
         print(f"left out by the user (not in the verdict): {names}", file=sys.stderr)
     if args.table:
         from .analysis.table import write_table
 
-        write_table(result.to_frame(), args.table)
+        several = len(analysis.sensors) > 1
+        for s in analysis.sensors:
+            target = Path(args.table)
+            if several:  # one table per sensor under test: its own norm, verdicts and worst case
+                target = target.with_name(f"{target.stem}-{s.sensor.name}{target.suffix}")
+            write_table(s.result.to_frame(), target)
     if args.json:
-        blob = {**result.to_dict(), "left_out": left_out}
+        blob = {**analysis.to_dict(), "left_out": left_out}
         text = json.dumps(blob, indent=2, ensure_ascii=False, allow_nan=False)
         if args.json == "-":
             sys.stdout.write(text + "\n")
         else:
             write_text_atomic(args.json, text + "\n")
-            print(format_table(result))
+            print(format_analysis(analysis))
     else:
-        print(format_table(result))
+        print(format_analysis(analysis))
+    if args.verbose:
+        out = sys.stderr if args.json == "-" else sys.stdout
+        for s in analysis.sensors:
+            if len(analysis.sensors) > 1:
+                print(f"sensor under test {s.sensor.name}:", file=out)
+            print(format_details(s.result), file=out)
     return 0
 
 
@@ -477,10 +774,16 @@ def _measured_correlation(args: argparse.Namespace, settings: Any) -> Any:
 
 
 def cmd_demo_data(args: argparse.Namespace) -> int:
-    from .io.demo import write_demo_trial
+    from .io.demo import write_demo_trial, write_three_sensor_trial
 
     files = write_demo_trial(args.outdir)
     print(f"wrote {len(files)} demo runs to {args.outdir}: {', '.join(f.name for f in files)}")
+    second = Path(args.outdir) / "three-sensors"
+    logs = write_three_sensor_trial(second)
+    print(
+        f"wrote a second demo trial (two sensors under test, one reference) to {second}: "
+        f"{', '.join(f.name for f in logs)}, three_sensors.hgtrial"
+    )
     return 0
 
 
@@ -509,8 +812,22 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     return (CliError, HeadingImportError, AnalysisError, SettingsError, ReportError)
 
 
+def _utf8_streams() -> None:
+    # A Windows console or pipe defaults to a code page without σ, ° or the thin space we print:
+    # a UnicodeEncodeError halfway through a verdict is worse than a UTF-8 byte stream.
+    for stream in (sys.stdout, sys.stderr):
+        encoding = getattr(stream, "encoding", None) or "ascii"
+        try:
+            "σ°±\u202f—".encode(encoding)
+        except (UnicodeEncodeError, LookupError):
+            reconfigure = getattr(stream, "reconfigure", None)
+            if reconfigure is not None:
+                reconfigure(encoding="utf-8", errors="replace")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    _utf8_streams()
     parsers = build_parser()
     if argv and argv[0] in SUBCOMMANDS:
         name, rest = argv[0], argv[1:]

@@ -351,6 +351,8 @@ def _quality_warnings(prep: Prepared) -> list[str]:
         )
     report = (prep.run.source or {}).get("import") or {}
     counts = {c.get("name"): c.get("count") for c in report.get("channels") or [] if isinstance(c, dict)}
+    # a run cut from a longer record (a window) is measured against each sensor's samples in it
+    counts.update((prep.run.source or {}).get("window_counts") or {})
     for role in ("ts", "rs"):
         name = (report.get(role) or {}).get("channel")
         total = counts.get(name)
@@ -415,11 +417,12 @@ def _evaluate(
     k_ts = single_factor(settings.p, settings.ts_model)
     cl = ConfidenceLimits(k_ts, center, sigma_ts, center - k_ts * sigma_ts, center + k_ts * sigma_ts)
     warnings: list[str] = _quality_warnings(prep)
-    if prep.variance < e.sigma_ref**2:
+    if sigma_ts == 0.0:
         warnings.append(
-            f"D̃x = {fmt(prep.variance)} is below σ_ref² = {fmt(e.sigma_ref**2)}: "
+            f"σ̂_TS = 0: D̃x = {fmt(prep.variance)} ≤ σ_ref² = {fmt(e.sigma_ref**2)}, "
             "the known σ_ref of the RS is "
-            "larger than the scatter of the differences, so σ̂_TS is set to 0; check σ_ref."
+            "at least the scatter of the differences, so σ̂_TS is set to 0 and the confidence limits (7) "
+            f"reduce to the bias c = {fmt(center)}; check σ_ref."
         )
     n_eff = diag.effective_n_mean(prep.n, prep.rho1)  # variant A tests a mean
     if settings.variant == "A":

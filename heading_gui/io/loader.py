@@ -25,7 +25,20 @@ from .hashing import sha256_file
 from .model import MAX_LINES_LISTED, Channel, FileImport, HeadingImportError, read_input
 from .nmea import parse_nmea_bytes
 
-__all__ = ["LoadedRun", "describe_files", "load_run", "release_memory", "sha256_file", "sniff_format"]
+__all__ = [
+    "ImportedFiles",
+    "LoadedRun",
+    "RoleError",
+    "common_origin",
+    "cut_window",
+    "describe_files",
+    "import_files",
+    "load_run",
+    "pair_run",
+    "release_memory",
+    "sha256_file",
+    "sniff_format",
+]
 
 Format = Literal["nmea", "excel", "delimited"]
 _SNIFF_BYTES = 1 << 16
@@ -36,6 +49,33 @@ _GNSS_TALKERS = ("GP", "GN", "GA", "GL", "GB", "GQ", "GI")
 _LOW_TALKERS = ("HE", "HN", "HC", "SD", "II", "TI", "HS", "AG", "AP")
 
 
+class RoleError(HeadingImportError):
+    """No TS/RS pair can be made of the heading sources found.
+
+    The message speaks of the command line's options (--ts, --rs), as the CLI prints it; the
+    fields let the window say the same in terms of its own controls:
+    ``kind``: "no_data", "one_source", "not_found", "ambiguous", "same_channel" or "cannot_tell";
+    ``channels``: the sources found, [{"name", "count", "unit", "files"}], most likely RS first;
+    ``role`` ("TS"/"RS") and ``wanted`` (the name asked for) when a given name is the problem.
+    """
+
+    def __init__(
+        self,
+        file: str,
+        problem: str,
+        *,
+        kind: str,
+        channels: list[dict[str, Any]],
+        role: str | None = None,
+        wanted: str | None = None,
+    ) -> None:
+        super().__init__(file, problem)
+        self.kind = kind
+        self.channels = channels
+        self.role = role
+        self.wanted = wanted
+
+
 @dataclass(frozen=True)
 class LoadedRun:
     """A run ready for the analysis, with the import report and the alignment summary."""
@@ -44,6 +84,10 @@ class LoadedRun:
     report: dict[str, Any]
     alignment: dict[str, Any]
     imports: list[FileImport] = field(default_factory=list)
+    #: First and last time stamp (the channels' clock) of every heading channel after joining files.
+    spans: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: The clock value of the run's t == 0.
+    t0: float = 0.0
 
 
 def sniff_format(path: str | Path, head: bytes | None = None) -> Format:
@@ -115,13 +159,19 @@ def _import_one(
 
 
 def _import_all(
-    paths: Sequence[str | Path], ts: str | None, rs: str | None, **opts: Any
+    paths: Sequence[str | Path],
+    ts: str | None,
+    rs: str | None,
+    columns_wanted: list[str] | None = None,
+    **opts: Any,
 ) -> tuple[list[Path], list[FileImport], list[str], list[int]]:
     ps = [Path(p) for p in paths]
     if not ps:
         raise HeadingImportError("", "no input file given")
     single = len(ps) == 1
     columns = [ts, rs] if single and ts and rs else None
+    if single and columns_wanted:
+        columns = columns_wanted
     imports, hashes, sizes = [], [], []
     for p in ps:
         try:
@@ -271,6 +321,37 @@ def _listing(sources: list[_Source]) -> str:
     return ", ".join(parts)
 
 
+def _channel_list(sources: list[_Source]) -> list[dict[str, Any]]:
+    return [
+        {
+            "name": s.channel.name,
+            "count": s.channel.count,
+            "unit": "sentences" if "nmea" in s.formats else "samples",
+            "files": list(s.files),
+        }
+        for s in sorted(sources, key=_rs_score, reverse=True)
+    ]
+
+
+def _role_error(
+    where: str,
+    problem: str,
+    kind: str,
+    sources: list[_Source],
+    role: str | None = None,
+    wanted: str | None = None,
+) -> RoleError:
+    return RoleError(where, problem, kind=kind, channels=_channel_list(sources), role=role, wanted=wanted)
+
+
+def _flags_example(sources: list[_Source]) -> str:
+    """ "--ts A --rs B" with channels of these files (the likeliest reference as the RS)."""
+    ranked = sorted(sources, key=_rs_score, reverse=True)
+    if len(ranked) < 2:
+        return "--ts NAME --rs NAME"
+    return f"--ts {ranked[-1].channel.name} --rs {ranked[0].channel.name}"
+
+
 def _one_source(src: _Source, extra: str = "") -> str:
     unit = "sentences" if "nmea" in src.formats else "samples"
     what = f"{src.channel.name}, {src.channel.count} {unit}"
@@ -288,11 +369,21 @@ def _find(sources: list[_Source], wanted: str, role: str, where: str) -> _Source
     if len(hits) == 1:
         return hits[0]
     if len(hits) > 1:
-        raise HeadingImportError(
-            where, f"{role} {wanted!r} is ambiguous: {', '.join(h.channel.name for h in hits)}"
+        raise _role_error(
+            where,
+            f"{role} {wanted!r} is ambiguous: {', '.join(h.channel.name for h in hits)}",
+            "ambiguous",
+            hits,
+            role,
+            wanted,
         )
-    raise HeadingImportError(
-        where, f"no channel or column named {wanted!r} for the {role} (found: {_listing(sources)})"
+    raise _role_error(
+        where,
+        f"no channel or column named {wanted!r} for the {role} (found: {_listing(sources)})",
+        "not_found",
+        sources,
+        role,
+        wanted,
     )
 
 
@@ -304,11 +395,17 @@ def _choose_roles(
     sources: list[_Source], ts: str | None, rs: str | None, where: str, warnings: list[str]
 ) -> tuple[_Source, _Source, dict[str, Any], dict[str, Any]]:
     if not sources:
-        raise HeadingImportError(where, "no heading data found")
+        raise _role_error(where, "no heading data found", "no_data", sources)
     if ts and rs:
         a, b = _find(sources, ts, "TS", where), _find(sources, rs, "RS", where)
         if a is b:
-            raise HeadingImportError(where, f"the TS and the RS are the same channel ({a.channel.name})")
+            raise _role_error(
+                where,
+                f"the TS and the RS are the same channel ({a.channel.name})",
+                "same_channel",
+                sources,
+                wanted=a.channel.name,
+            )
         if _same(a.channel, b.channel):
             warnings.append(f"{a.channel.name} and {b.channel.name} carry exactly the same headings")
         return a, b, {"guessed": False, "how": "given"}, {"guessed": False, "how": "given"}
@@ -325,12 +422,16 @@ def _choose_roles(
         given = _find(sources, ts or rs or "", "TS" if ts else "RS", where)
         rest = [s for s in distinct if s is not given and not _same(s.channel, given.channel)]
         if not rest:
-            raise HeadingImportError(where, _one_source(given))
+            raise _role_error(where, _one_source(given), "one_source", [given])
         if len(rest) > 1:
             ranked = sorted(rest, key=_rs_score, reverse=True)
             if ts and _rs_score(ranked[0]) == _rs_score(ranked[1]):
-                raise HeadingImportError(
-                    where, f"cannot tell which channel is the RS: {_listing(rest)}; name it (rs=...)"
+                raise _role_error(
+                    where,
+                    f"cannot tell which channel is the RS: {_listing(rest)}; name it with --rs",
+                    "cannot_tell",
+                    rest,
+                    "RS",
                 )
             other = ranked[0] if ts else ranked[-1]
         else:
@@ -340,7 +441,7 @@ def _choose_roles(
         return (given, other, info_given, info_other) if ts else (other, given, info_other, info_given)
     if len(distinct) < 2:
         extra = f" ({'; '.join(copies)})" if copies else ""
-        raise HeadingImportError(where, _one_source(distinct[0], extra))
+        raise _role_error(where, _one_source(distinct[0], extra), "one_source", distinct)
     nmea = any("nmea" in s.formats for s in distinct)
     if not nmea:
         from .delimited import guess_roles
@@ -348,8 +449,12 @@ def _choose_roles(
         names = [s.channel.name for s in distinct]
         t_name, r_name = guess_roles(names)
         if t_name is None or r_name is None or t_name == r_name:
-            raise HeadingImportError(
-                where, f"cannot tell the TS from the RS among {_listing(distinct)}; name them"
+            raise _role_error(
+                where,
+                f"cannot tell the TS from the RS among {_listing(distinct)}; "
+                f"name them with --ts and --rs (e.g. {_flags_example(distinct)})",
+                "cannot_tell",
+                distinct,
             )
         a, b = _find(distinct, t_name, "TS", where), _find(distinct, r_name, "RS", where)
         how = {"guessed": True, "how": "column names"}
@@ -359,18 +464,23 @@ def _choose_roles(
             )
         return a, b, dict(how), dict(how)
     if len(distinct) > 2:
-        raise HeadingImportError(
+        raise _role_error(
             where,
             f"{len(distinct)} heading channels ({_listing(distinct)}): "
             "cannot tell which are the TS and the RS; "
-            "choose them (e.g. --ts HEHDT --rs GPHDT)",
+            f"choose them with --ts and --rs (e.g. {_flags_example(distinct)})",
+            "cannot_tell",
+            distinct,
         )
     x, y = distinct
     sx, sy = _rs_score(x), _rs_score(y)
     if sx == sy:
-        raise HeadingImportError(
+        raise _role_error(
             where,
-            f"cannot tell the TS from the RS between {_listing(distinct)}; choose them (ts=..., rs=...)",
+            f"cannot tell the TS from the RS between {_listing(distinct)}; "
+            f"choose them with --ts and --rs (e.g. {_flags_example(distinct)})",
+            "cannot_tell",
+            distinct,
         )
     rs_src, ts_src = (x, y) if sx > sy else (y, x)
     how = {"guessed": True, "how": "the RS is the more likely reference (talker and sentence type)"}
@@ -453,9 +563,91 @@ def load_run(
         decimal=decimal,
         modes=modes,
     )
-    where = ", ".join(imp.file for imp in imports)
+    imported = _imported(ps, imports, hashes, sizes)
+    return pair_run(imported, name=name, ts=ts, rs=rs, epochs=epochs, max_gap=max_gap, align_lag=align_lag)
+
+
+@dataclass
+class ImportedFiles:
+    """Files imported once, their channels joined across files: any number of pairings can be made
+    of them (one per sensor under test) without reading a file again."""
+
+    paths: list[Path]
+    imports: list[FileImport]
+    hashes: list[str]
+    sizes: list[int]
+    sources: list[_Source]
+    warnings: list[str]
+
+    @property
+    def where(self) -> str:
+        return ", ".join(imp.file for imp in self.imports)
+
+    def channel(self, wanted: str, role: str = "sensor") -> Channel:
+        return _find(self.sources, wanted, role, self.where).channel
+
+    def spans(self) -> dict[str, tuple[float, float]]:
+        return {
+            s.channel.name: (float(s.channel.t[0]), float(s.channel.t[-1]))
+            for s in self.sources
+            if s.channel.count
+        }
+
+
+def _imported(
+    ps: list[Path], imports: list[FileImport], hashes: list[str], sizes: list[int]
+) -> ImportedFiles:
     warnings: list[str] = []
     sources = _join(imports, warnings)
+    return ImportedFiles(ps, imports, hashes, sizes, sources, warnings)
+
+
+def import_files(
+    paths: Sequence[str | Path],
+    *,
+    columns: Sequence[str] | None = None,
+    time: str | None = None,
+    sheet: str | int | None = None,
+    encoding: str | None = None,
+    delimiter: str | None = None,
+    decimal: str | None = None,
+    modes: str = "AE",
+) -> ImportedFiles:
+    """Import trial files once (``columns``: the heading columns or channels wanted, for a single
+    delimited or Excel file; None: every heading column found)."""
+    cols = list(columns) if columns else None
+    ps, imports, hashes, sizes = _import_all(
+        paths,
+        None,
+        None,
+        time=time,
+        sheet=sheet,
+        encoding=encoding,
+        delimiter=delimiter,
+        decimal=decimal,
+        modes=modes,
+        columns_wanted=cols,
+    )
+    return _imported(ps, imports, hashes, sizes)
+
+
+def pair_run(
+    imported: ImportedFiles,
+    *,
+    name: str | None = None,
+    ts: str | None = None,
+    rs: str | None = None,
+    epochs: Literal["slower", "ts", "rs"] = "slower",
+    max_gap: float | None = None,
+    align_lag: bool = False,
+) -> LoadedRun:
+    """The run of one TS against the RS from files imported once (see ``load_run``)."""
+    if epochs not in ("slower", "ts", "rs"):
+        raise HeadingImportError("", f"epochs must be 'slower', 'ts' or 'rs' (got {epochs!r})")
+    ps, imports, hashes, sizes = imported.paths, imported.imports, imported.hashes, imported.sizes
+    where = imported.where
+    warnings: list[str] = list(imported.warnings)
+    sources = imported.sources
     ts_src, rs_src, ts_info, rs_info = _choose_roles(sources, ts, rs, where, warnings)
     tch, rch = ts_src.channel, rs_src.channel
     if tch.time_kind != rch.time_kind:
@@ -548,10 +740,18 @@ def load_run(
         },
         "warnings": warnings,
     }
+    # The run's window on the files: seconds from the TS and RS's first common sample (the later
+    # of their first samples); the end is one sample period past the last sample, so that
+    # t_start <= t < t_end holds exactly the run's samples.
+    origin = max(float(tch.t[0]), float(rch.t[0]))
+    period = float(np.median(np.diff(aligned.t))) if n > 1 else 0.0
     source = {
         "files": [{"path": str(p), "sha256": d} for p, d in zip(ps, hashes, strict=True)],
         "import": report,
         "alignment": alignment,
+        "sensor": tch.name,
+        "reference": rch.name,
+        "window": {"t_start": t0 - origin, "t_end": float(aligned.t[-1]) - origin + period},
     }
     # align returns arrays of its own: the time origin is moved in place, not into a fourth array
     t_run = aligned.t
@@ -564,7 +764,72 @@ def load_run(
         t_epoch0=t0 if epoch else None,
         source=source,
     )
-    return LoadedRun(run=run, report=report, alignment=alignment, imports=imports)
+    return LoadedRun(
+        run=run, report=report, alignment=alignment, imports=imports, spans=imported.spans(), t0=t0
+    )
+
+
+def _matches(name: str, wanted: str) -> bool:
+    low = wanted.lower()
+    return name == wanted or name.lower() == low or name.split(":")[-1].lower() == low
+
+
+def common_origin(spans: dict[str, tuple[float, float]], channels: Sequence[str]) -> float | None:
+    """The first common sample of the channels (the latest of their first samples; channels not in
+    ``spans`` are ignored): the origin of run windows. None when no channel is found."""
+    firsts = [a for name, (a, _) in spans.items() if any(_matches(name, c) for c in channels)]
+    return max(firsts) if firsts else None
+
+
+def cut_window(
+    loaded: LoadedRun,
+    window: tuple[float, float],
+    channels: Sequence[str] = (),
+    origin: float | None = None,
+    name: str | None = None,
+) -> LoadedRun:
+    """The part of a loaded run with t_start <= t < t_end, t in seconds from the first common
+    sample of ``channels`` (default: of its TS and RS), or from ``origin`` (the channels' clock).
+
+    The cut run's times are seconds from that origin (so its samples have t in [t_start, t_end)).
+    """
+    from dataclasses import replace
+
+    run = loaded.run
+    src = run.source or {}
+    if origin is None:
+        names = list(channels) or [src.get("sensor", ""), src.get("reference", "")]
+        origin = common_origin(loaded.spans, names)
+        if origin is None:
+            origin = common_origin(loaded.spans, [src.get("sensor", ""), src.get("reference", "")])
+    if origin is None:
+        origin = loaded.t0
+    a, b = float(window[0]), float(window[1])
+    rel = run.t + (loaded.t0 - origin)
+    lo, hi = np.searchsorted(rel, a, side="left"), np.searchsorted(rel, b, side="left")
+    where = ", ".join(f["path"] for f in src.get("files", [])) or run.name
+    if hi - lo == 0:
+        span = f"{rel[0]:.3f} to {rel[-1]:.3f} s" if rel.size else "no samples"
+        raise HeadingImportError(
+            where, f"run {run.name!r}: the window [{a:g}, {b:g}) s holds no samples (the data span {span})"
+        )
+    # each channel's samples in the window: what the pairing's share of a sensor is measured against
+    counts: dict[str, int] = {}
+    for imp in loaded.imports:
+        for ch in imp.channels:
+            k = int(np.searchsorted(ch.t, origin + b, "left") - np.searchsorted(ch.t, origin + a, "left"))
+            counts[ch.name] = counts.get(ch.name, 0) + k
+    source = {**src, "window": {"t_start": a, "t_end": b}, "window_counts": counts}
+    cut = Run(
+        name=name or run.name,
+        t=rel[lo:hi],
+        ts=run.ts[lo:hi],
+        rs=run.rs[lo:hi],
+        t_epoch0=origin if run.t_epoch0 is not None else None,
+        excluded=run.excluded,
+        source=source,
+    )
+    return replace(loaded, run=cut, t0=origin)
 
 
 def release_memory() -> None:

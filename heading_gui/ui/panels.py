@@ -157,6 +157,49 @@ def short_problem(status: str, name: str) -> str:
     return text.strip() or status
 
 
+#: The settings fields as the panel labels them: a problem is named the way the user sees it
+#: (never the internal name "sigma_max").
+FIELD_LABELS = {
+    "sigma_max": "σ_max",
+    "norms.sigma_max": "σ_max",
+    "sigma_ref_max": "σ_ref,max",
+    "norms.sigma_ref_max": "σ_ref,max",
+    "sigma_ref": "known σ_ref",
+    "norms.sigma_ref": "known σ_ref",
+    "m": "M",
+    "p": "P",
+    "trim_start": "Stabilization trim",
+    "latitude": "Latitude",
+    "detrend": "Drift removal",
+    "variant": "Variant",
+    "units": "Units",
+    "ts_model": "TS error model",
+    "rs_model": "RS error model",
+}
+
+
+SIGMA_TS_ZERO_TIP = (
+    "σ̂_TS = 0: D̃x ≤ σ_ref², the RS's known scatter explains all of the differences — the limits (7) "
+    "c ± K_TS·σ̂_TS reduce to the bias c (check σ_ref)"
+)
+
+
+def field_label(field: str) -> str:
+    return FIELD_LABELS.get(field, field)
+
+
+def dead_zone_text(limit_good: float, limit_bad: float, m: float, unit: str) -> str:
+    """Criterion (5)'s dead zone in words; with M = 1 there is none (an empty range reads wrong)."""
+    if not limit_bad > limit_good:
+        return (
+            f"No dead zone in (5): M = {num(m)}, so D̃x ≤ {with_unit(limit_good, unit, squared=True)} is GOOD "
+            "and anything above it BAD."
+        )
+    return (
+        f"Dead zone of (5): {num(limit_good)} < D̃x ≤ {with_unit(limit_bad, unit, squared=True)} is UNDECIDED."
+    )
+
+
 def fmt_duration(seconds: float | None) -> str:
     if seconds is None or not math.isfinite(seconds):
         return "—"
@@ -177,6 +220,7 @@ class RunsPanel(QWidget):
     add_requested = Signal()
     report_requested = Signal(str)
     locate_requested = Signal(str)
+    locate_all_requested = Signal()  # Locate all in folder…: every unusable run's files in one folder
     leave_out_requested = Signal(str)
 
     COLUMNS = ("Use", "Run", "Duration", "Samples", "Rate [Hz]", "Verdict")
@@ -213,6 +257,12 @@ class RunsPanel(QWidget):
             "Choose the run's input file again (moved, renamed or changed): the same contents are "
             "re-linked at once, changed contents only after you confirm"
         )
+        self.locate_all_button = QPushButton("Locate all in folder…")
+        self.locate_all_button.setToolTip(
+            "Choose one folder: every input file the trial misses is looked for there by name; those "
+            "with the recorded contents (SHA-256) are re-linked, and you are told which differ"
+        )
+        self.locate_all_button.clicked.connect(self.locate_all_requested)
         self.leave_out_button = QPushButton("Leave out of the trial…")
         self.leave_out_button.setToolTip(
             "Leave the run out of the trial's verdict, with a reason the protocol prints"
@@ -229,6 +279,7 @@ class RunsPanel(QWidget):
         pr = QVBoxLayout()
         pr.setSpacing(2)
         pr.addWidget(self.locate_button)
+        pr.addWidget(self.locate_all_button)
         pr.addWidget(self.leave_out_button)
         pb.addLayout(pr)
         self.problem_box.setVisible(False)
@@ -384,6 +435,8 @@ class RunsPanel(QWidget):
         self.select(name)
         menu = QMenu(self)
         menu.addAction("Locate input file…", lambda: self.locate_requested.emit(name))
+        if self.unusable():
+            menu.addAction("Locate all in folder…", self.locate_all_requested.emit)
         if row.include:
             menu.addAction("Leave out of the trial…", lambda: self.leave_out_requested.emit(name))
         else:
@@ -764,8 +817,8 @@ class SettingsPanel(QWidget):
         c5, c6 = r.criterion5, r.criterion6
         u = s.units
         self.dead_zone.setText(
-            f"Dead zone of (5): {num(c5.limit_good)} < D̃x ≤ {with_unit(c5.limit_bad, u, squared=True)} is "
-            f"UNDECIDED. Bands of (6): L** = ±{with_unit(c6.limit_star_star, u)}, "
+            dead_zone_text(c5.limit_good, c5.limit_bad, s.m, u)
+            + f" Bands of (6): L** = ±{with_unit(c6.limit_star_star, u)}, "
             f"L* = ±{with_unit(c6.limit_star, u)}."
         )
         self.effective_label.setText(self._secant_text(s))
@@ -850,17 +903,7 @@ class SettingsPanel(QWidget):
             self.status.setText("✓ Settings valid — results follow every change.")
             self.status.setStyleSheet("color: #1b5e20;")
         else:
-            label = {
-                "sigma_max": "σ_max",
-                "norms.sigma_max": "σ_max",
-                "sigma_ref_max": "σ_ref,max",
-                "norms.sigma_ref_max": "σ_ref,max",
-                "sigma_ref": "known σ_ref",
-                "m": "M",
-                "p": "P",
-                "trim_start": "Stabilization trim",
-                "latitude": "Latitude",
-            }.get(e.field, e.field)
+            label = field_label(e.field)
             self.status.setText(f"✗ {label}: {e.problem}. The results shown are for the last valid settings.")
             self.status.setStyleSheet("color: #c62828; font-weight: bold;")
 
@@ -1003,6 +1046,11 @@ class ResultsPanel(QWidget):
         rf = QFont(self.reason_label.font())
         rf.setPointSizeF(max(rf.pointSizeF(), 9) * 1.1)
         self.reason_label.setFont(rf)
+        # The verdict's risk and the decision rule (issue 11), from analysis.risk.risk_sentence.
+        self.risk_label = QLabel("")
+        self.risk_label.setWordWrap(True)
+        self.risk_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.risk_label.setVisible(False)
         self.stale_label = QLabel("")
         self.stale_label.setWordWrap(True)
         self.stale_label.setStyleSheet(
@@ -1052,6 +1100,7 @@ class ResultsPanel(QWidget):
         head.addWidget(self.verdict_label)
         text = QVBoxLayout()
         text.addWidget(self.reason_label, 1)
+        text.addWidget(self.risk_label)
         text.addWidget(self.stale_label)
         head.addLayout(text, 1)
         # Two by two: a fourth button in the column would make the head taller than the verdict box.
@@ -1097,15 +1146,24 @@ class ResultsPanel(QWidget):
         "Verdict of the run: GOOD if both are GOOD, BAD if either is BAD",
         "Lower confidence limit (7) of the TS total error",
         "Upper confidence limit (7) of the TS total error",
+        # the decision risk's columns (analysis.table.RISK_COLUMNS), when the risk is on
+        "Effective degrees of freedom of D̃x (Bartlett, from the autocorrelation of the differences)",
+        "Probability that the true D_x exceeds the GOOD limit G = σ_max² + M²σ_ref,max² "
+        "(the risk of a GOOD verdict)",
+        "Probability that the true D_x is within the BAD limit T = σ_max² + σ_ref,max² "
+        "(the risk of a BAD verdict)",
+        "The verdict's risk: P(D_x > G) for GOOD (consumer's risk), P(D_x ≤ T) for BAD (producer's); "
+        "none for UNDECIDED",
+        "One-sided upper confidence bound of σ_TS at P",
     )
 
     VERDICT_KEYS = ("criterion5", "criterion6", "verdict")
 
-    def _set_headers(self, unit: str) -> None:
-        heads = self.headers(unit)
+    def _set_headers(self, unit: str, heads: list[str] | None = None) -> None:
+        heads = heads if heads is not None else self.headers(unit)
         self.table.setColumnCount(len(heads))
         self.table.setHorizontalHeaderLabels(heads)
-        for i, tip in enumerate(self.TOOLTIPS):
+        for i, tip in enumerate(self.TOOLTIPS[: len(heads)]):
             self.table.horizontalHeaderItem(i).setToolTip(tip)
 
     def set_result(self, result: TrialResult | None) -> None:
@@ -1120,19 +1178,21 @@ class ResultsPanel(QWidget):
                 "No result yet: add runs (drop files onto the window) to see the verdicts."
             )
             self.diagnostics.setHtml("")
+            self.risk_label.setVisible(False)
             self.frame = None
             for b in (self.copy_button, self.csv_button, self.xlsx_button):
                 b.setEnabled(False)
             return
-        from ..analysis.table import KEYS, table_cells
+        from ..analysis.table import frame_keys, table_cells
 
         for b in (self.copy_button, self.csv_button, self.xlsx_button):
             b.setEnabled(True)
         self.frame = frame = result.to_frame()
-        self._set_headers(result.settings.units)
+        self._set_headers(result.settings.units, [str(c) for c in frame.columns])
         rows = table_cells(frame)
+        keys = frame_keys(frame)
         # The verdict columns' values ("good", ...; missing in the worst row) choose the tints.
-        verdict_cols = {j: frame.iloc[:, j].tolist() for j, k in enumerate(KEYS) if k in self.VERDICT_KEYS}
+        verdict_cols = {j: frame.iloc[:, j].tolist() for j, k in enumerate(keys) if k in self.VERDICT_KEYS}
         self.table.setRowCount(len(rows))
         bold = QFont(self.table.font())
         bold.setBold(True)
@@ -1153,6 +1213,12 @@ class ResultsPanel(QWidget):
                     it.setFont(bold)
                 if worst:
                     it.setToolTip(self._worst_tip(result, j))
+                elif keys[j] in ("sigma_ts", "limit_low", "limit_up") and result.runs[i].sigma_ts == 0.0:
+                    # Not a rounding: the limits (7) collapse to the bias. Said where it shows.
+                    it.setToolTip(SIGMA_TS_ZERO_TIP)
+                    f = QFont(it.font())
+                    f.setItalic(True)
+                    it.setFont(f)
                 self.table.setItem(i, j, it)
         w = result.worst
         self.verdict_label.setText(badge(w.verdict))
@@ -1164,6 +1230,7 @@ class ResultsPanel(QWidget):
             f"Overall verdict of the trial: the worst run ({', '.join(w.verdict_runs)})"
         )
         self.reason_label.setText(w.reason)
+        self._set_risk_text(result)
         self.diagnostics.setHtml(self.diagnostics_html(result, self._diagnostics_first))
         self._fit_table()
 
@@ -1183,9 +1250,21 @@ class ResultsPanel(QWidget):
             table_h = min(h, max(total - 60, total // 2))
             self.split.setSizes([table_h, max(total - table_h, 60)])
 
+    def _set_risk_text(self, result: TrialResult) -> None:
+        from ..analysis.risk import risk_sentence
+
+        # The same words as the protocol's first page; the long form is one hover away.
+        w, s = result.worst, result.settings
+        lead = f"{w.risk_run}: " if w.risk is not None and w.risk_run else ""
+        self.risk_label.setText(lead + risk_sentence(w, s))
+        self.risk_label.setToolTip(w.risk.sentence if w.risk is not None else "")
+        self.risk_label.setVisible(True)
+
     @staticmethod
     def _worst_tip(result: TrialResult, col: int) -> str:
         w = result.worst
+        if col >= 15:
+            return f"decision risk of run {w.risk_run}: the run with the trial's verdict and the largest D̃x"
         return {
             3: f"largest D̃x: run {w.variance_run}",
             4: f"largest σ̂_TS: run {w.sigma_ts_run}",

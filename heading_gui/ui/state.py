@@ -42,7 +42,9 @@ def set_data_dir(path: str | os.PathLike[str] | None) -> None:
 
 
 def data_dir() -> Path:
-    """The per-user data directory (QStandardPaths.AppDataLocation), created on first use."""
+    """The per-user data directory, created on first use: QStandardPaths.AppDataLocation without
+    the second "heading-gui" Qt appends (Linux ~/.local/share/heading-gui, Windows
+    %APPDATA%\\heading-gui), as the README says."""
     if _data_dir_override is not None:
         folder = _data_dir_override
     elif os.environ.get("HEADING_GUI_DATA_DIR"):
@@ -50,8 +52,29 @@ def data_dir() -> Path:
     else:
         loc = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation)
         folder = Path(loc) if loc else Path.home() / ".heading-gui"
+        if folder.name == APP_NAME and folder.parent.name == ORG_NAME:
+            # Qt appends the organisation and the application name, both "heading-gui": the
+            # folder the README names is the parent. Data of versions that used the doubled
+            # folder are moved up once, so nothing (recovery files, crash log) is lost.
+            folder = folder.parent
+            _migrate_doubled(folder / APP_NAME, folder)
     folder.mkdir(parents=True, exist_ok=True)
     return folder
+
+
+def _migrate_doubled(old: Path, new: Path) -> None:
+    """Move the entries of the old doubled data folder up into ``new``; a name already taken in
+    ``new`` stays in ``old`` (never overwritten). Failures leave the old folder as it is."""
+    if not old.is_dir():
+        return
+    try:
+        for entry in list(old.iterdir()):
+            target = new / entry.name
+            if not target.exists():
+                os.replace(entry, target)
+        old.rmdir()  # only when empty
+    except OSError:
+        pass
 
 
 def qsettings() -> QSettings:
@@ -78,6 +101,40 @@ def add_recent_file(path: str | os.PathLike[str]) -> list[str]:
 
 def clear_recent_files() -> None:
     qsettings().setValue("recent_files", [])
+
+
+# --- the folder of the last file dialog -------------------------------------------------------------
+
+
+def remember_folder(path: str | os.PathLike[str]) -> None:
+    """Remember the folder of a file (or a folder) chosen in a file dialog, for the next one."""
+    p = Path(path)
+    folder = p if p.is_dir() else p.parent
+    if str(folder) not in ("", "."):
+        qsettings().setValue("files/last_folder", str(folder.resolve()))
+
+
+def last_folder() -> Path | None:
+    """The folder remembered by ``remember_folder``, if it still exists."""
+    raw = str(qsettings().value("files/last_folder", "") or "")
+    if not raw:
+        return None
+    p = Path(raw)
+    return p if p.is_dir() else None
+
+
+# --- the import dialog's grouping of several files --------------------------------------------------
+
+
+def import_grouping() -> str:
+    """The grouping the import dialog used last: "per_file" (default) or "one_run"."""
+    value = str(qsettings().value("import/grouping", "per_file") or "per_file")
+    return value if value in ("per_file", "one_run") else "per_file"
+
+
+def save_import_grouping(value: str) -> None:
+    if value in ("per_file", "one_run"):
+        qsettings().setValue("import/grouping", value)
 
 
 # --- last norms -----------------------------------------------------------------------------------
@@ -184,7 +241,9 @@ def write_recovery(
     recovered trial still notices at Save a change made to the file on disk since.
     """
     runs = [replace(e, files=[str(project.resolve(f).resolve()) for f in e.files]) for e in project.runs]
-    snapshot = Project(meta=project.meta, runs=runs, settings=project.settings, path=None)
+    snapshot = Project(
+        meta=project.meta, runs=runs, settings=project.settings, path=None, sensors=list(project.sensors)
+    )
     wid = window_id or _default_id()
     blob = {
         "recovery_version": RECOVERY_VERSION,
