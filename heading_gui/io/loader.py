@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import re
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,7 @@ __all__ = [
     "import_files",
     "load_run",
     "pair_run",
+    "release_memory",
     "sha256_file",
     "sniff_format",
 ]
@@ -751,9 +753,12 @@ def pair_run(
         "reference": rch.name,
         "window": {"t_start": t0 - origin, "t_end": float(aligned.t[-1]) - origin + period},
     }
+    # align returns arrays of its own: the time origin is moved in place, not into a fourth array
+    t_run = aligned.t
+    t_run -= t0
     run = Run(
         name=name or ps[0].stem,
-        t=aligned.t - t0,
+        t=t_run,
         ts=aligned.ts,
         rs=aligned.rs,
         t_epoch0=t0 if epoch else None,
@@ -825,6 +830,15 @@ def cut_window(
         source=source,
     )
     return replace(loaded, run=cut, t0=origin)
+
+
+def release_memory() -> None:
+    """Hand the memory of dropped imports back to the system: pyarrow's allocator keeps what the
+    parser freed (about twice the columns' size) for reuse, which the analysis after an import
+    never asks of it. Call once the LoadedRun objects of the import are dropped."""
+    pa = sys.modules.get("pyarrow")
+    if pa is not None:
+        pa.default_memory_pool().release_unused()
 
 
 def _span_text(ch: Channel) -> str:

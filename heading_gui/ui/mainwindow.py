@@ -1147,7 +1147,8 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                     "of the trial with a reason."
                 )
             self._error("Some runs could not be imported", msg, "\n\n".join(d for *_, d in errors))
-        self._request_analysis()
+        # at once: the debounce is for bursts of edits, and an import is one event the user waits on
+        self._request_analysis(immediate=True)
 
     def _adopt_moved(self, e: RunEntry, moved: dict[int, Path]) -> bool:
         """Store the paths of inputs found moved (relative to the project, like any other)."""
@@ -1546,7 +1547,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 runs.append(replace(lr.run, name=e.name, excluded=tuple(tuple(x) for x in e.excluded)))
         return runs
 
-    def _request_analysis(self) -> None:
+    def _request_analysis(self, *, immediate: bool = False) -> None:
         settings = self.settings_panel.settings()
         runs = self._analysis_runs()
         if settings is None or not runs:
@@ -1554,7 +1555,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             if not runs:
                 self._on_result(None, None)
             return
-        self.analysis.request(runs, settings)
+        self.analysis.request(runs, settings, immediate=immediate)
 
     @Slot(object, object)
     def _on_result(self, result: TrialResult | None, _request: Any) -> None:
