@@ -942,3 +942,12 @@ def test_unreadable_long_field_gives_no_numpy_warning() -> None:
         imp = parse_nmea_bytes(("\n".join(lines) + "\n").encode(), "long.log")
     assert imp.channel("HEHDT").heading.tolist() == [10.0]
     assert imp.rejected.counts == {"unreadable heading field": 1}
+
+
+def test_reference_of_a_channel_is_that_of_the_samples_kept() -> None:
+    # Found by the property test: a repeated time stamp whose dropped repeat has no T flag made the
+    # kept channel's reference "unknown", though every sample kept is a true heading.
+    lines = _gen_log(random.Random(162), 5, missing=False)
+    assert sum("$PASHR" in ln for ln in lines) == 3 and any(",99.017,," in ln for ln in lines)
+    ref = _check_generated(lines)
+    assert ref["PASHR"].reference == "true"

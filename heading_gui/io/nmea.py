@@ -1542,21 +1542,23 @@ class _Parser:
             step = np.diff(ts)
             out_of_order = int(np.count_nonzero(step < 0))
             n_dup = 0
+            refs = head.ref[sel]
             if out_of_order or not (step > 0).all():
                 del step
                 order = np.argsort(ts, kind="stable")
                 ts = ts[order]
                 hd = head.heading[sel][order]
+                refs = refs[order]
                 lines = head.line[sel][order]
                 dup = np.concatenate(([False], np.diff(ts) == 0))
                 n_dup = int(np.count_nonzero(dup))
                 if n_dup:
                     dup_lines.append(lines[dup])
-                    ts, hd = ts[~dup], hd[~dup]
+                    # the channel's reference is that of the samples kept, not of the repeats dropped
+                    ts, hd, refs = ts[~dup], hd[~dup], refs[~dup]
             else:  # the usual case: already in order, no repeats
                 del step
                 hd = head.heading[sel]
-            refs = head.ref[sel]
             n_true = int(np.count_nonzero(refs == _REF_TRUE))
             n_mag = int(np.count_nonzero(refs == _REF_MAG))
             ref = _REF_NAMES[_REF_TRUE if n_true >= max(n_mag, 1) else (_REF_MAG if n_mag else _REF_UNKNOWN)]
