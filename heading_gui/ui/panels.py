@@ -47,7 +47,7 @@ from PySide6.QtWidgets import (
 )
 
 from ..analysis import Norms, Run, Settings, SettingsError, TrialResult, Verdict
-from ..analysis.settings import DETRENDS, VARIANTS
+from ..analysis.settings import DECISION_RULES, DETRENDS, VARIANTS
 from ..analysis.units import PER_DEGREE, SYMBOL, format_number, group_digits
 from .dialogs import INVALID_STYLE, parse_latitude, parse_number
 from .guards import prefer_click_focus
@@ -175,7 +175,12 @@ FIELD_LABELS = {
     "units": "Units",
     "ts_model": "TS error model",
     "rs_model": "RS error model",
+    "decision_rule": "Decision rule",
+    "risk": "Decision risk",
 }
+
+#: The decision rules as the panel's combo names them (settings.DECISION_RULES says what each does).
+DECISION_RULE_NAMES = {"paper": "the paper's (default)", "risk-guarded": "risk-guarded"}
 
 
 SIGMA_TS_ZERO_TIP = (
@@ -665,6 +670,24 @@ class SettingsPanel(QWidget):
             vbox.addWidget(expl)
         self.variant_group.buttonToggled.connect(self._variant_toggled)
         decision.addRow(vbox)
+        # ISO/IEC 17025 7.8.6: the rule is a choice the protocol states; the paper's is the default.
+        self.decision_rule = QComboBox()
+        for key, text in DECISION_RULES.items():
+            self.decision_rule.addItem(DECISION_RULE_NAMES.get(key, key), key)
+            self.decision_rule.setItemData(self.decision_rule.count() - 1, text, Qt.ItemDataRole.ToolTipRole)
+        self.decision_rule.setToolTip(
+            "paper: the verdicts of criteria (5) and (6) as they are (the default). risk-guarded: a GOOD "
+            "or BAD stands only if its risk is at most 1 − P, else UNDECIDED. The protocol states the rule."
+        )
+        self.decision_rule.currentIndexChanged.connect(self._changed)
+        self.risk = QCheckBox("Compute the decision risk (ν_eff, OC curves)")
+        self.risk.setToolTip(
+            "The risk of each verdict from the autocorrelation of the differences: reported beside the "
+            "verdict, never changing it (unless the risk-guarded rule is chosen)"
+        )
+        self.risk.toggled.connect(self._changed)
+        decision.addRow("Decision rule:", self.decision_rule)
+        decision.addRow(self.risk)
         decision_box = QGroupBox("Decision rule")
         decision_box.setLayout(decision)
 
@@ -760,6 +783,8 @@ class SettingsPanel(QWidget):
             "trim_start": self.trim,
             "detrend": self.detrend,
             "latitude": self.latitude,
+            "decision_rule": self.decision_rule,
+            "risk": self.risk,
         }
         self.set_excluded_run(None, [])
         self._update_unit_labels()
@@ -787,6 +812,9 @@ class SettingsPanel(QWidget):
             self.trim.setText(f"{settings.trim_start:.10g}")
             self.detrend.setCurrentIndex(max(self.detrend.findData(settings.detrend), 0))
             self.diagnostics.setChecked(settings.diagnostics)
+            self.decision_rule.setCurrentIndex(max(self.decision_rule.findData(settings.decision_rule), 0))
+            self.risk.setChecked(settings.risk)
+            self._extra = dict(settings.extra)
         finally:
             self._loading = False
         self._update_unit_labels()
@@ -875,6 +903,10 @@ class SettingsPanel(QWidget):
             latitude=latitude,
             secant_norms=self.secant.isChecked(),
             diagnostics=self.diagnostics.isChecked(),
+            risk=self.risk.isChecked(),
+            decision_rule=self.decision_rule.currentData(),
+            # what the panel has no field for travels with the settings, never reset behind the user
+            extra=dict(getattr(self, "_extra", {})),
         )
 
     @Slot()
