@@ -103,7 +103,9 @@ def _lag_products(x: np.ndarray, mean: float, max_lag: int) -> np.ndarray:
     import scipy.fft as sfft
 
     n = x.size
-    block = max(8 * max_lag, 1 << 14)
+    # never a block longer than the series: at max_lag = n − 1 a block of 8·max_lag would be an FFT
+    # of ~9n points of which 7n are zeros (a 432 000-sample NMEA run spent 2 s there)
+    block = min(max(8 * max_lag, 1 << 14), max(n, 1))
     nfft = sfft.next_fast_len(block + max_lag, real=True)
     nb = -(-n // block)
     pad = np.zeros(nb * block + max_lag)
