@@ -110,6 +110,9 @@ def _lag_products(x: np.ndarray, mean: float, max_lag: int) -> np.ndarray:
     nb = -(-n // block)
     pad = np.zeros(nb * block + max_lag)
     np.subtract(x, mean, out=pad[:n])
+    if nb == 1:  # one block: its extension is itself with zeros, one transform serves both
+        fa = sfft.rfft(pad[:block], nfft)
+        return sfft.irfft(fa.real**2 + fa.imag**2, nfft)[: max_lag + 1]
     acc = np.zeros(nfft // 2 + 1, dtype=np.complex128)
     per_chunk = max(1, (1 << 20) // nfft)
     step = pad.strides[0]
