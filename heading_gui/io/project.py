@@ -738,12 +738,13 @@ def _runs_v2(
         name = _name(path, r, where, names, "runs")
         source = _text(path, r.get("source"), f"{where}.source")
         if source not in sources:
-            raise _fail(path, f"{where}.source: no source named {describe(source)}")
+            raise _fail(path, f"{where}.source: no source named {describe(source)} in sources")
         sensor = r.get("sensor")
         if sensor is not None:
             _text(path, sensor, f"{where}.sensor")
             if sensor not in tested:
-                raise _fail(path, f"{where}.sensor: no sensor under test (role TS) named {describe(sensor)}")
+                problem = f"no sensor under test (role TS) named {describe(sensor)} in sensors"
+                raise _fail(path, f"{where}.sensor: {problem}")
         window_d = r.get("window")
         window = _check_interval(path, window_d, f"{where}.window") if window_d is not None else None
         excluded, include, reason = _run_common(path, r, where)
