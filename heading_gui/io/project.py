@@ -561,7 +561,13 @@ def project_from_dict(data: Any, path: Path) -> Project:
             f"format_version {describe(version)} is newer than this heading-gui ({__version__}) reads "
             f"({FORMAT_VERSION}); update heading-gui",
         )
-    _unknown(path, data, _V2_KEYS if version >= 2 else (*_V2_KEYS[:4], "runs"), "the project")
+    # the format's own keys: a format-1 file with sources or sensors says which format lacks them
+    _unknown(
+        path,
+        data,
+        _V2_KEYS if version >= 2 else (*_V2_KEYS[:4], "runs"),
+        f"the project (format_version {version})",
+    )
     software = data.get("software")
     if software is not None:
         _expect(path, software, dict, "software")
