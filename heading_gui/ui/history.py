@@ -173,10 +173,14 @@ class HistoryMixin:
             reload = []
             for s in states:
                 e = s.entry
-                same_inputs = (e.files, e.sha256, e.options) == (
+                # a run cut from a source is its files and its window and sensor: data imported for
+                # another window are not this run's
+                same_inputs = (e.files, e.sha256, e.options, e.window, e.sensor) == (
                     s.values["files"],
                     s.values["sha256"],
                     s.values["options"],
+                    s.values["window"],
+                    s.values["sensor"],
                 )
                 current = self.loaded.get(id(e)) if same_inputs else None
                 for key, value in copy.deepcopy(s.values).items():
