@@ -290,6 +290,60 @@ class MainWindow(QMainWindow):
         res.export_csv_requested.connect(self.export_csv)
         res.export_xlsx_requested.connect(self.export_xlsx)
         res.run_activated.connect(rp.select)
+        self._build_timeline()
+
+    def _build_timeline(self) -> None:
+        """The trial's time line (issue 12), docked under the plots; edits come back through
+        ``_set_runs``."""
+        try:
+            from .timeline import TimelineView
+        except ImportError:  # no pyqtgraph: the window still opens
+            self.timeline = None
+            return
+        self.timeline = TimelineView()
+        self.timeline.runs_requested.connect(self._set_runs)
+        self.timeline.split_requested.connect(self.split_dialog)
+        self.timeline_dock = self._dock(
+            "Time line", "timeline_dock", self.timeline, Qt.DockWidgetArea.BottomDockWidgetArea
+        )
+        self.tabifyDockWidget(self.results_dock, self.timeline_dock)
+        self.results_dock.raise_()
+
+    def _set_runs(self, runs: list[RunEntry], description: str = "") -> None:
+        """THE entry point of every edit of the trial's runs from the time line or a split: the
+        runs replaced, the new or changed ones imported again, the trial re-analysed. (An undo
+        command wraps this one call: it holds the runs before and after.)"""
+        old = {id(e) for e in self.project.runs}
+        for e in self.project.runs:
+            if not any(e is n for n in runs):
+                self.loaded.pop(id(e), None)
+                self.run_info.pop(id(e), None)
+        self.project.runs = list(runs)
+        fresh = [e for e in runs if id(e) not in old]
+        for e in fresh:
+            self.run_info[id(e)] = RunRow(e.name, e.include, status="loading…")
+        self._mark_dirty()
+        self._refresh_runs()
+        if description:
+            self.statusBar().showMessage(description, 8000)
+        self._load_entries(fresh)  # analyses when done (at once when nothing is new)
+
+    def split_dialog(self) -> Any:
+        """Trial → Split into runs…: the proposal drawn on the time line; applied when accepted."""
+        from .split import SplitDialog
+
+        if self.timeline is None:
+            return None
+        self.timeline_dock.show()
+        self.timeline_dock.raise_()
+        dlg = SplitDialog(self.timeline, self)
+        dlg.accepted.connect(
+            lambda: dlg.result_runs is not None and self._set_runs(dlg.result_runs, dlg.description)
+        )
+        dlg.setModal(True)
+        dlg.show()
+        self.split_dialog_shown = dlg
+        return dlg
 
     def _action(
         self,
@@ -466,6 +520,11 @@ class MainWindow(QMainWindow):
         v.addSeparator()
         v.addAction(self.act_clock)
         v.addAction(self.act_reset_layout)
+        tr = mb.addMenu("T&rial")
+        self.act_split = tr.addAction("&Split into runs…", self.split_dialog)
+        self.act_split.setToolTip("Propose runs by gaps, steady course or every N minutes, on the time line")
+        if self.timeline is not None:
+            v.insertAction(v.actions()[3], self.timeline_dock.toggleViewAction())
         t = mb.addMenu("&Tools")
         t.addAction(self.act_plan)
         h = mb.addMenu("&Help")
@@ -588,6 +647,8 @@ class MainWindow(QMainWindow):
             self._show_progress(False)
         self.project = project
         self.loaded = {}
+        if getattr(self, "timeline", None) is not None:
+            self.timeline.sources.clear()  # another trial: its files are read again
         self.run_info = {
             id(e): RunRow(e.name, e.include, status="loading…", left_out_reason=e.left_out_reason)
             for e in project.runs
@@ -1177,6 +1238,8 @@ class MainWindow(QMainWindow):
                     info.verdict = None
             rows.append(info)
         self.runs_panel.set_rows(rows)
+        if getattr(self, "timeline", None) is not None:
+            self.timeline.set_project(self.project, self.loaded)
         for a in (self.act_csv, self.act_xlsx):
             a.setEnabled(self.result is not None)
         self._update_protocol_actions()

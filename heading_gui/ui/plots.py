@@ -924,7 +924,8 @@ class HistogramPlot(_PlotBase):
 
 
 class HeadingsPlot(_PlotBase):
-    """φ (TS) and φ_ref (RS) over time, 0-360°, decimated; no vertical strokes at the 0/360 wrap."""
+    """φ (TS) and φ_ref (RS) over time, 0-360°, decimated; no vertical strokes at the 0/360 wrap; the
+    heading axis fits the data."""
 
     def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
         self.time_axis = TimeAxisItem("bottom")
@@ -951,9 +952,6 @@ class HeadingsPlot(_PlotBase):
         self._epoch0: float | None = None
         self._time_mode: TimeMode = "elapsed"
         pi.setLabel("left", "heading [°]")
-        pi.getAxis("left").setTicks(
-            [[(v, f"{v:g}") for v in range(0, 361, 90)], [(v, "") for v in range(0, 361, 30)]]
-        )
         pi.setLabel("bottom", self.time_axis.label_text())
         self.set_result(None, None)
 
@@ -1012,8 +1010,23 @@ class HeadingsPlot(_PlotBase):
         self.set_time_mode(self._time_mode)
         self.plot_item.setTitle(f"Run {r.name}: headings of the used samples", size="10pt")
         self.plot_item.setRange(
-            xRange=(min(0.0, float(t[0])), float(t[-1])), yRange=(0.0, 360.0), padding=0.02
+            xRange=(min(0.0, float(t[0])), float(t[-1])), yRange=heading_y_range(data), padding=0
         )
+
+
+def heading_y_range(data: dict[str, Any]) -> tuple[float, float]:
+    """The headings' extent with a 5 % margin (at least ±0.5°): a ship on 218° fills the plot
+    instead of lying as a flat line in a fixed 0-360° frame."""
+    lo, hi = np.inf, -np.inf
+    for key in ("ts", "rs"):
+        y = data[key][1]
+        finite = y[np.isfinite(y)]
+        if finite.size:
+            lo, hi = min(lo, float(finite.min())), max(hi, float(finite.max()))
+    if not np.isfinite(lo):
+        return 0.0, 360.0
+    margin = max(0.05 * (hi - lo), 0.5)
+    return lo - margin, hi + margin
 
 
 # --------------------------------------------------------------------------------------------

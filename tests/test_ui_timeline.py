@@ -1,0 +1,150 @@
+"""The trial's time line (issue 12): runs dragged, split, per-sensor verdicts, save and reopen."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_ui_window import WAIT_MS, calls, make_window, wait_result  # noqa: F401
+
+from heading_gui.analysis import analyze_trial
+from heading_gui.analysis import split as splitting
+from heading_gui.io.loader import cut_window, load_run
+from heading_gui.io.project import Project, load_project
+
+OUTPUT = Path(__file__).parent / "output"
+DEMO = Path(__file__).parents[1] / "resources" / "demo" / "demo.hgtrial"
+
+
+def _save(widget, name: str) -> None:
+    OUTPUT.mkdir(exist_ok=True)
+    widget.grab().save(str(OUTPUT / name))
+
+
+def _settle(qtbot, w) -> None:
+    qtbot.waitUntil(lambda: not w.busy and w._import_job is None, timeout=WAIT_MS)
+    qtbot.wait(50)
+    qtbot.waitUntil(lambda: not w.busy, timeout=WAIT_MS)
+
+
+def gap_csv(path: Path) -> Path:
+    """3 h at 1 Hz with two 60 s gaps (after 3600 s and after 7200 s); the ship on 218°."""
+    t = np.arange(0.0, 10800.0, 1.0)
+    t = t[~(((t > 3600) & (t < 3661)) | ((t > 7200) & (t < 7261)))]
+    rng = np.random.default_rng(7)
+    rs = 218.0 + 2.0 * np.sin(t / 300.0)
+    ts = rs + 0.3 + rng.normal(0.0, 0.2, t.size)
+    with open(path, "w") as fh:
+        fh.write("time,ts,rs\n")
+        for a, b, c in zip(t, ts % 360, rs % 360, strict=True):
+            fh.write(f"{a:.1f},{b:.4f},{c:.4f}\n")
+    return path
+
+
+@pytest.fixture
+def gap_window(qtbot, calls, tmp_path):  # noqa: F811
+    path = gap_csv(tmp_path / "long.csv")
+    project = Project()
+    project.path = tmp_path / "long.hgtrial"
+    project.add_run("long", [path], {"ts": "ts", "rs": "rs"})
+    project.save()
+    w = make_window(qtbot)
+    w.open_project(project.path)
+    wait_result(qtbot, w)
+    _settle(qtbot, w)
+    return w, path
+
+
+def test_headings_plot_fits_the_data(qtbot, gap_window):
+    w, _ = gap_window
+    hd = w.plot_panel.headings
+    hd.set_result(w.result.runs[0], w.result.settings)
+    lo, hi = hd.plot_item.viewRange()[1]
+    data = np.concatenate([w.loaded[id(w.project.runs[0])].run.ts, w.loaded[id(w.project.runs[0])].run.rs])
+    # the ship on 218 ± 2.5°: the axis spans the data and a margin, not 0-360°
+    assert lo <= data.min() and hi >= data.max()
+    assert hi - lo < 1.5 * (data.max() - data.min()) + 2.0
+
+
+def test_drag_a_run_cuts_that_window(qtbot, gap_window):
+    w, path = gap_window
+    tl = w.timeline
+    assert len(tl.regions) == 1  # the whole source
+    # the time line: unwrapped, autoscaled, a NaN at each of the two gaps
+    t, y = tl.curves[0].getOriginalDataset()
+    assert sorted(t[np.isnan(y)].tolist()) == [3661.0, 7261.0]  # the NaN at the first sample after each gap
+    assert np.count_nonzero(np.isnan(y)) == 2
+    lo, hi = tl.y_range()
+    assert 210 < lo < 216 and 220 < hi < 226
+    # a user's drag: the draft's region, then the drag's finish
+    tl.create_run((5000.0, 6000.0))
+    _settle(qtbot, w)
+    wait_result(qtbot, w, lambda r: len(r.runs) == 2)
+    new = w.project.runs[-1]
+    assert new.window == (5000.0, 6000.0)
+    expected = cut_window(load_run([path], ts="ts", rs="rs"), (5000.0, 6000.0))
+    assert expected.run.n_raw == 1000
+    assert w.result.run(new.name).n == analyze_trial([expected.run], w.result.settings).runs[0].n
+    # drag its right edge to 6500 s
+    reg = next(r for r in tl.regions if r.group.entries[0].name == new.name)
+    reg.setRegion((5000.0, 6500.0))
+    reg.sigRegionChangeFinished.emit(reg)
+    _settle(qtbot, w)
+    cut = cut_window(load_run([path], ts="ts", rs="rs"), (5000.0, 6500.0)).run
+    assert cut.n_raw == 1500
+    n = analyze_trial([cut], w.result.settings).runs[0].n
+    wait_result(qtbot, w, lambda r: any(x.name == new.name and x.n == n for x in r.runs))
+    assert w.project.runs[-1].window == (5000.0, 6500.0)
+    w.timeline_dock.raise_()
+    qtbot.wait(50)
+    _save(w, "timeline_window.png")
+    # rename, delete through the same entry point
+    tl.ask_text = lambda title, current: "station A"
+    tl.rename_region(next(r for r in tl.regions if r.group.window == (5000.0, 6500.0)))
+    assert [e.name for e in w.project.runs] == ["long", "station A"]
+    tl.delete_region(next(r for r in tl.regions if r.group.window == (5000.0, 6500.0)))
+    assert [e.name for e in w.project.runs] == ["long"]
+
+
+def test_split_by_gaps_gives_three_runs(qtbot, gap_window):
+    w, path = gap_window
+    dlg = w.split_dialog()
+    try:
+        dlg.gap_s.setValue(10.0)
+        assert len(w.timeline.preview_regions) == 3
+        qtbot.wait(50)
+        _save(w, "timeline_split_preview.png")
+        _save(dlg, "timeline_split_dialog.png")
+        dlg.finish(replace=True)
+    finally:
+        dlg.close()
+    assert not w.timeline.preview_regions
+    _settle(qtbot, w)
+    wait_result(qtbot, w, lambda r: len(r.runs) == 3)
+    loaded = load_run([path], ts="ts", rs="rs")
+    windows = splitting.split_gaps(loaded.run.t, 10.0)
+    assert [tuple(e.window) for e in w.project.runs] == windows
+    counts = [loaded.run.t[splitting.select(loaded.run.t, win)].size for win in windows]
+    assert counts == [3601, 3540, 3539]
+    assert [w.loaded[id(e)].run.n_raw for e in w.project.runs] == counts
+    cuts = [cut_window(loaded, win, name=f"r{k}").run for k, win in enumerate(windows)]
+    assert [r.n for r in w.result.runs] == [r.n for r in analyze_trial(cuts, w.result.settings).runs]
+    # save and reopen: the windows stay
+    assert w.save()
+    again = load_project(w.project.path)
+    assert [tuple(e.window) for e in again.runs] == windows
+    w.open_project(w.project.path)
+    wait_result(qtbot, w, lambda r: len(r.runs) == 3)
+    assert [w.loaded[id(e)].run.n_raw for e in w.project.runs] == counts
+    cuts = [cut_window(loaded, win, name=f"r{k}").run for k, win in enumerate(windows)]
+    assert [r.n for r in w.result.runs] == [r.n for r in analyze_trial(cuts, w.result.settings).runs]
+
+
+def test_old_format_trial_still_opens(qtbot, calls):  # noqa: F811
+    w = make_window(qtbot)
+    w.open_project(DEMO)
+    wait_result(qtbot, w)
+    assert len(w.result.runs) == len(load_project(DEMO).runs)
+    _settle(qtbot, w)
+    assert w.timeline.source_combo.count() == len(load_project(DEMO).runs)  # one source per run file
