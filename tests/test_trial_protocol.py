@@ -83,10 +83,12 @@ def test_window_opens_the_new_format_and_the_old(qtbot, calls, three, tmp_path):
     w.open_project(str(three / "three_sensors.hgtrial"))
     wait_result(qtbot, w)
     assert not calls.errors
-    assert [r.name for r in w.result.runs] == ["HEHDT 1", "HEHDT 2", "GPHDT 1", "GPHDT 2"]
-    # the window (old behaviour until its sensor selector comes) analyses each run's own window
+    qtbot.waitUntil(lambda: w.trial_analysis is not None, timeout=30_000)
+    assert [r.name for r in w.trial_analysis.runs] == ["HEHDT 1", "HEHDT 2", "GPHDT 1", "GPHDT 2"]
+    # the window analyses each run's own window, each sensor on its own (the first one shown)
     p = load_project(three / "three_sensors.hgtrial")
-    assert [r.n for r in w.result.runs] == [p.load_run(e).run.n_raw for e in p.runs]
+    assert [r.n for r in w.trial_analysis.runs] == [p.load_run(e).run.n_raw for e in p.runs]
+    assert [r.name for r in w.result.runs] == ["HEHDT 1", "HEHDT 2"]
     out = tmp_path / "window.png"
     w.grab().save(str(out))
     # saved again from the window it is still format 2 with its sensors and windows

@@ -148,3 +148,111 @@ def test_old_format_trial_still_opens(qtbot, calls):  # noqa: F811
     assert len(w.result.runs) == len(load_project(DEMO).runs)
     _settle(qtbot, w)
     assert w.timeline.source_combo.count() == len(load_project(DEMO).runs)  # one source per run file
+
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory) -> Path:
+    from heading_gui.io.demo import write_three_sensor_trial
+
+    out = tmp_path_factory.mktemp("three")
+    write_three_sensor_trial(out)
+    return out / "three_sensors.hgtrial"
+
+
+def test_two_sensors_under_test_have_their_own_verdicts(qtbot, calls, three, tmp_path):  # noqa: F811
+    from heading_gui.trial import analyze_sensors, group_by_sensor, project_hat
+
+    w = make_window(qtbot)
+    w.open_project(three)
+    wait_result(qtbot, w)
+    qtbot.waitUntil(
+        lambda: w.trial_analysis is not None and w.trial_analysis.hat is not None, timeout=WAIT_MS
+    )
+    _settle(qtbot, w)
+    # independently: the project's runs loaded and judged per sensor
+    p = load_project(three)
+    runs = []
+    for e in p.runs:
+        r = p.load_run(e).run
+        runs.append(type(r)(**{**r.__dict__, "source": {**r.source, "sensor_name": e.sensor}}))
+    expected = analyze_sensors(group_by_sensor(runs, p.sensors), w.project.settings)
+    got = w.trial_analysis
+    assert [s.sensor.name for s in got.sensors] == ["HEHDT", "GPHDT"]
+    for a, b in zip(got.sensors, expected.sensors, strict=True):
+        assert a.result.verdict == b.result.verdict
+        assert a.result.worst.variance == pytest.approx(b.result.worst.variance, rel=1e-12)
+        assert [r.n for r in a.result.runs] == [r.n for r in b.result.runs]
+    bar = w.sensor_bar
+    assert bar.isVisible() and bar.combo.count() == 2
+    # the results panel shows the chosen sensor's own table
+    assert [r.name for r in w.results_panel.result.runs] == ["HEHDT 1", "HEHDT 2"]
+    bar.combo.setCurrentIndex(1)
+    qtbot.waitUntil(lambda: w.results_panel.result is got.sensors[1].result, timeout=WAIT_MS)
+    assert [r.name for r in w.result.runs] == ["GPHDT 1", "GPHDT 2"]
+    # every run's verdict badge in the Runs panel, both sensors'
+    badges = {row.name: row.verdict for row in w.runs_panel.rows()}
+    assert all(badges[r.name] == r.verdict for r in got.runs)
+    # the hat: one row per sensor, the negative raw estimate flagged
+    hat = project_hat(p, w.project.settings)
+    assert bar.hat_table.rowCount() == 3
+    for i, s in enumerate(hat.sensors):
+        assert bar.hat_table.item(i, 0).text() == s.name
+        assert ("negative" in bar.hat_table.item(i, 4).text()) == s.negative
+    bar.hat_button.setChecked(True)
+    w.results_dock.raise_()
+    qtbot.wait(50)
+    _save(w, "timeline_sensors.png")
+    _save(bar, "timeline_sensor_bar.png")
+    # the RS's raw estimate is negative in this demo (correlated INS): no one-click σ_ref
+    assert hat.sensor("INHDT").negative and not bar.use_button.isEnabled()
+
+
+def test_hat_estimate_as_known_sigma_ref(qtbot, calls, tmp_path, monkeypatch):  # noqa: F811
+    """Independent errors: the RS's σ̂ set as known σ_ref in one click, its origin in the protocol."""
+    import pypdf
+
+    from heading_gui.ui import dialogs
+
+    monkeypatch.setattr(dialogs, "ask_protocol_info", lambda parent, info, page_size="A4", **kw: (info, "A4"))
+
+    from heading_gui.analysis.simulate import ShipLogSpec
+    from heading_gui.io.demo import write_three_sensor_trial
+    from heading_gui.trial import project_hat
+
+    write_three_sensor_trial(tmp_path, ShipLogSpec(common_sigma=1e-4, ins2_common_gain=0.0))
+    path = tmp_path / "three_sensors.hgtrial"
+    w = make_window(qtbot)
+    w.open_project(path)
+    qtbot.waitUntil(
+        lambda: w.trial_analysis is not None and w.trial_analysis.hat is not None, timeout=WAIT_MS
+    )
+    _settle(qtbot, w)
+    p = load_project(path)
+    rs = project_hat(p, w.project.settings).sensor("INHDT")
+    assert not rs.negative and 0.015 < rs.sigma < 0.04  # simulated 0.02° (plus what the gyro adds)
+    bar = w.sensor_bar
+    assert bar.use_button.isEnabled()
+    bar.use_button.click()
+    assert w.project.settings.norms.sigma_ref == pytest.approx(rs.sigma, rel=1e-5)
+    assert w.settings_panel.settings().norms.sigma_ref == pytest.approx(rs.sigma, rel=1e-5)
+    origin = w.project.meta.sigma_ref_origin
+    assert origin.startswith("the N-cornered hat of") and "INHDT" in origin
+    wait_result(qtbot, w, lambda r: r.settings.norms.sigma_ref is not None)
+    _settle(qtbot, w)
+    assert all(
+        s.result.settings.norms.sigma_ref == w.project.settings.norms.sigma_ref
+        for s in w.trial_analysis.sensors
+    )
+    # saved and reopened: σ_ref and its origin stay; the protocol in parts says where it came from
+    assert w.save_as(tmp_path / "with_ref.hgtrial")
+    again = load_project(tmp_path / "with_ref.hgtrial")
+    assert again.meta.sigma_ref_origin == origin
+    out = w.export_protocol(tmp_path / "p.pdf")
+    assert out is not None, calls.errors
+    text = " ".join(" ".join(pg.extract_text().split()) for pg in pypdf.PdfReader(str(out)).pages)
+    assert "Part A Sensor under test HEHDT" in text and "Part B Sensor under test GPHDT" in text
+    assert "from the N-cornered hat of" in text
+    # typing another σ_ref by hand drops the hat's origin
+    w.settings_panel.set_settings(w.project.settings.with_changes(sigma_ref=0.03), w.project.meta.latitude)
+    w._on_settings_changed(w.settings_panel.settings())
+    assert w.project.meta.sigma_ref_origin == ""

@@ -146,6 +146,7 @@ class TrialMeta:
     place: str = ""
     latitude: float | None = None
     remarks: str = ""
+    sigma_ref_origin: str = ""  # where the known σ_ref came from (e.g. the N-cornered hat), for the protocol
 
 
 @dataclass

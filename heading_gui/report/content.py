@@ -400,6 +400,9 @@ class Builder:
         else:
             norm_ts = f"{self.q(e.sigma_max)} (not scaled with latitude)"
         ref_note = f" (= {self.S_REF_MAX}, assumption (c))" if s.norms.sigma_ref is None else " (given)"
+        origin = getattr(self.meta, "sigma_ref_origin", "") if self.meta is not None else ""
+        if s.norms.sigma_ref is not None and origin:
+            ref_note = f" (given: from {esc(origin)})"
         variant = f"{esc(s.variant)}: {esc(VARIANTS[s.variant])}"
         centre = {
             "A": "c = 0",

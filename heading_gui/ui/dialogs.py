@@ -1277,6 +1277,7 @@ META_LABELS: dict[str, str] = {
     "place": "Place / sea area",
     "latitude": "Latitude φ [°, north +]",
     "remarks": "Remarks",
+    "sigma_ref_origin": "Known σ_ref taken from",
 }
 
 

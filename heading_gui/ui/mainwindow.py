@@ -291,6 +291,70 @@ class MainWindow(QMainWindow):
         res.export_xlsx_requested.connect(self.export_xlsx)
         res.run_activated.connect(rp.select)
         self._build_timeline()
+        self._build_sensor_bar()
+
+    def _build_sensor_bar(self) -> None:
+        """Several sensors under test (issue 12): the selector and the hat above the results."""
+        from . import sensors
+
+        self.trial_analysis: Any = None  # trial.TrialAnalysis of a trial judged per sensor
+        self._analyzer: tuple[str, Any] | None = None
+        self.sensor_bar = sensors.install(self)
+        self.sensor_bar.sensor_changed.connect(self._on_sensor_chosen)
+        self.sensor_bar.use_sigma_ref.connect(self.use_hat_sigma_ref)
+
+    def _analysis_function(self) -> Any:
+        """The worker's analysis for this trial (per sensor, with the hat, when it has several);
+        made again only when the runs or the sensors change (it keeps the hat meanwhile)."""
+        from . import sensors
+
+        key = repr((self.project.runs, self.project.sensors))
+        if self._analyzer is None or self._analyzer[0] != key:
+            self._analyzer = (key, sensors.analyzer(self.project))
+        return self._analyzer[1]
+
+    def _on_sensor_chosen(self, name: str) -> None:
+        self._on_result(self.trial_analysis, None)
+        selected = self.selected_run_name()
+        if (
+            self.result is not None
+            and self.result.runs
+            and selected not in {r.name for r in self.result.runs}
+        ):
+            self.runs_panel.select(self.result.runs[0].name)  # a run of the sensor shown
+
+    def _follow_sensor(self, run: str) -> None:
+        """A run of another sensor chosen in the Runs panel: that sensor's results are shown."""
+        e = self.entry(run) if run else None
+        bar = self.sensor_bar
+        if self.trial_analysis is not None and e is not None and e.sensor and e.sensor != bar.current:
+            i = bar.combo.findData(e.sensor)
+            if i >= 0:
+                bar.combo.setCurrentIndex(i)
+
+    def _sensor_view(self, result: Any) -> Any:
+        """A per-sensor analysis: kept, and the chosen sensor's TrialResult shown."""
+        from . import sensors
+
+        if not sensors.is_analysis(result):
+            if result is None or not hasattr(result, "sensors"):
+                self.trial_analysis = None
+                self.sensor_bar.set_analysis(None)
+            return result
+        self.trial_analysis = result
+        self.sensor_bar.set_analysis(result, {s.name: s.role for s in self.project.sensors})
+        return self.sensor_bar.sensor_result()
+
+    def use_hat_sigma_ref(self, sigma: float, origin: str) -> None:
+        """The hat's σ̂ of the RS as the known σ_ref, its origin recorded for the protocol."""
+        settings = self.project.settings
+        if settings is None:
+            return
+        new = settings.with_changes(sigma_ref=float(f"{sigma:.6g}"))
+        self.settings_panel.set_settings(new, self.project.meta.latitude)
+        self._on_settings_changed(new)
+        self.project.meta.sigma_ref_origin = origin[:200]
+        self.statusBar().showMessage(f"Known σ_ref = {sigma:.6g} set, from {origin}", 10000)
 
     def _build_timeline(self) -> None:
         """The trial's time line (issue 12), docked under the plots; edits come back through
@@ -654,6 +718,7 @@ class MainWindow(QMainWindow):
             for e in project.runs
         }
         self.result = None
+        self.trial_analysis = None
         self._shown_run = None
         settings = project.settings or self._initial_settings()
         self.settings_panel.set_settings(settings, project.meta.latitude)
@@ -1518,6 +1583,7 @@ class MainWindow(QMainWindow):
     def _on_run_selected(self, name: str) -> None:
         e = self.entry(name) if name else None
         self.settings_panel.set_excluded_run(e.name if e else None, e.excluded if e else [])
+        self._follow_sensor(name)
         self._show_selected_plot()
 
     def selected_run_name(self) -> str | None:
@@ -1530,6 +1596,8 @@ class MainWindow(QMainWindow):
         self.results_panel.set_stale(None)
         if settings == self.project.settings and self.result is not None:
             return  # e.g. "0.10" typed over "0.1": nothing to re-analyse, nothing unsaved
+        if self.project.settings is None or settings.norms.sigma_ref != self.project.settings.norms.sigma_ref:
+            self.project.meta.sigma_ref_origin = ""  # a known σ_ref typed in is no longer the hat's
         self.project.settings = settings
         try:
             state.save_last_settings(settings.to_dict())
@@ -1584,16 +1652,19 @@ class MainWindow(QMainWindow):
             if not runs:
                 self._on_result(None, None)
             return
+        self.analysis.analyze = self._analysis_function()
         self.analysis.request(runs, settings)
 
     @Slot(object, object)
     def _on_result(self, result: TrialResult | None, _request: Any) -> None:
+        result = self._sensor_view(result)
         self.result = result
         self.results_panel.set_result(result)
         if self.settings_panel.error is None:
             self.results_panel.set_stale(None)
         self.settings_panel.set_derived(result)
-        self.runs_panel.set_verdicts({r.name: r.verdict for r in result.runs} if result else {})
+        shown = self.trial_analysis if self.trial_analysis is not None else result
+        self.runs_panel.set_verdicts({r.name: r.verdict for r in shown.runs} if shown else {})
         for a in (self.act_csv, self.act_xlsx):
             a.setEnabled(result is not None)
         self._update_protocol_actions()
@@ -1914,6 +1985,8 @@ class MainWindow(QMainWindow):
         if self._refuse_unusable(title):
             return None
         trial = self.results_panel.result
+        if trial is not None and self.trial_analysis is not None:
+            trial = self.trial_analysis  # the protocol in parts: every sensor (report.parts)
         if trial is None:
             self._update_protocol_actions()
             self.statusBar().showMessage("No protocol: there are no results to report", 8000)
@@ -1950,7 +2023,7 @@ class MainWindow(QMainWindow):
         return str(folder / f"{name}.pdf")
 
     def _results_changed(self, trial: TrialResult) -> bool:
-        if self.results_panel.result is trial:
+        if self.results_panel.result is trial or (trial is not None and trial is self.trial_analysis):
             return False
         self.statusBar().showMessage(
             "The results changed while the dialog was open: nothing written; try again", 10000

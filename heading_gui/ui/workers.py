@@ -208,6 +208,9 @@ class AnalysisRunner(QObject):
         self._pending: AnalysisRequest | None = None
         self._running: tuple[int, AnalysisRequest] | None = None
         self.completed_generation = 0  # the generation of the last result delivered (tests wait on it)
+        #: (runs, settings) -> result, in the worker: a trial with several sensors under test sets
+        #: its own (ui.sensors.analyzer), which gives a trial.TrialAnalysis
+        self.analyze: Callable[[Sequence[Run], Settings], Any] = analyze_trial
 
     @property
     def busy(self) -> bool:
@@ -244,9 +247,10 @@ class AnalysisRunner(QObject):
             return  # the running job starts the pending one when it finishes
         req = self._pending
         self._pending = None
+        analyze = self.analyze
 
         def work(progress: Progress) -> TrialResult:
-            trial = analyze_trial(req.runs, req.settings)
+            trial = analyze(req.runs, req.settings)
             # The results table shows the result's pandas frame: pandas' first import (about 1 s)
             # happens here, off the GUI thread, not in the table's first update.
             import pandas  # noqa: F401
