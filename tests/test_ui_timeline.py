@@ -184,6 +184,13 @@ def test_two_sensors_under_test_have_their_own_verdicts(qtbot, calls, three, tmp
         assert [r.n for r in a.result.runs] == [r.n for r in b.result.runs]
     bar = w.sensor_bar
     assert bar.isVisible() and bar.combo.count() == 2
+    # the time line: three sensors, one region per window for the two TS' entries
+    tl = w.timeline
+    assert len(tl.curves) == 3 and [r.group.window for r in tl.regions] == [(0.0, 1800.0), (1800.0, 3600.0)]
+    assert [e.name for e in tl.regions[0].group.entries] == ["HEHDT 1", "GPHDT 1"]
+    w.timeline_dock.raise_()
+    qtbot.wait(50)
+    _save(w.timeline, "timeline_three_sensors.png")
     # the results panel shows the chosen sensor's own table
     assert [r.name for r in w.results_panel.result.runs] == ["HEHDT 1", "HEHDT 2"]
     bar.combo.setCurrentIndex(1)
@@ -205,6 +212,24 @@ def test_two_sensors_under_test_have_their_own_verdicts(qtbot, calls, three, tmp
     _save(bar, "timeline_sensor_bar.png")
     # the RS's raw estimate is negative in this demo (correlated INS): no one-click σ_ref
     assert hat.sensor("INHDT").negative and not bar.use_button.isEnabled()
+    # a split every 20 min makes one run per TS on each window, each sensor judged on its own
+    dlg = w.split_dialog()
+    try:
+        dlg.by_every.setChecked(True)
+        dlg.minutes.setValue(20.0)
+        assert len(tl.preview_regions) == 3
+        dlg.finish(replace=True)
+    finally:
+        dlg.close()
+    _settle(qtbot, w)
+    qtbot.waitUntil(lambda: w.trial_analysis is not None and len(w.trial_analysis.runs) == 6, timeout=WAIT_MS)
+    assert [e.name for e in w.project.runs] == [f"{s} run {k}" for k in (1, 2, 3) for s in ("HEHDT", "GPHDT")]
+    assert [len(s.result.runs) for s in w.trial_analysis.sensors] == [3, 3]
+    assert sorted({tuple(e.window) for e in w.project.runs}) == [
+        (0.0, 1200.0),
+        (1200.0, 2400.0),
+        (2400.0, 3600.0),
+    ]
 
 
 def test_hat_estimate_as_known_sigma_ref(qtbot, calls, tmp_path, monkeypatch):  # noqa: F811
@@ -247,7 +272,7 @@ def test_hat_estimate_as_known_sigma_ref(qtbot, calls, tmp_path, monkeypatch):  
     assert w.save_as(tmp_path / "with_ref.hgtrial")
     again = load_project(tmp_path / "with_ref.hgtrial")
     assert again.meta.sigma_ref_origin == origin
-    out = w.export_protocol(tmp_path / "p.pdf")
+    out = w.export_protocol(OUTPUT / "timeline_hat_protocol.pdf")
     assert out is not None, calls.errors
     text = " ".join(" ".join(pg.extract_text().split()) for pg in pypdf.PdfReader(str(out)).pages)
     assert "Part A Sensor under test HEHDT" in text and "Part B Sensor under test GPHDT" in text

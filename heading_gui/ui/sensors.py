@@ -22,7 +22,7 @@ from ..analysis.method import fmt
 from ..io.project import Project
 
 #: The origin of a known σ_ref taken from the hat, as the protocol prints it.
-HAT_ORIGIN = "the N-cornered hat of {date} ({sensor}: σ̂ = {sigma} {unit}, {n} common epochs)"
+HAT_ORIGIN = "the N-cornered hat of {date} ({sensor}: σ = {sigma} {unit}, {n} common epochs)"
 
 
 def needs_sensors(project: Project) -> bool:

@@ -288,7 +288,8 @@ class TimelineView(QtWidgets.QWidget):
             "Shift+drag: new run · drag a run or its edges: adjust · double-click: rename · right-click: menu"
         )
         self.hint.setStyleSheet("color: #555")
-        bar.addWidget(QtWidgets.QLabel("Source:"))
+        self.source_label = QtWidgets.QLabel("Source:")
+        bar.addWidget(self.source_label)
         bar.addWidget(self.source_combo, 1)
         bar.addWidget(self.new_button)
         bar.addWidget(self.split_button)
@@ -340,6 +341,7 @@ class TimelineView(QtWidgets.QWidget):
         self.key = self.source_combo.currentData()
         self.source_combo.blockSignals(False)
         self.source_combo.setVisible(len(keys) > 1)
+        self.source_label.setVisible(len(keys) > 1)
         self.redraw()
 
     @staticmethod
@@ -402,7 +404,8 @@ class TimelineView(QtWidgets.QWidget):
             reg = RunRegion(g, self)
             pi.addItem(reg, ignoreBounds=True)
             self.regions.append(reg)
-        pi.setTitle(f"{len(self.regions)} run(s) on the time line", size="10pt")
+        n = len(self.regions)
+        pi.setTitle(f"{n} run{'s' if n != 1 else ''} on the time line", size="10pt")
         if np.isfinite(lo):
             margin = max(0.05 * (hi - lo), 0.5)
             pi.setRange(
