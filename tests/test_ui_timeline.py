@@ -281,3 +281,53 @@ def test_hat_estimate_as_known_sigma_ref(qtbot, calls, tmp_path, monkeypatch):  
     w.settings_panel.set_settings(w.project.settings.with_changes(sigma_ref=0.03), w.project.meta.latitude)
     w._on_settings_changed(w.settings_panel.settings())
     assert w.project.meta.sigma_ref_origin == ""
+
+
+def _drag(qtbot, widget, points, modifiers) -> None:
+    """A left-button drag through the points (QTest keeps the button held between the events)."""
+    from PySide6.QtCore import Qt
+
+    left = Qt.MouseButton.LeftButton
+    first, *rest = [p.toPoint() for p in points]
+    qtbot.mousePress(widget, left, modifiers, first)
+    for p in rest:
+        qtbot.mouseMove(widget, p, delay=5)
+    qtbot.mouseRelease(widget, left, modifiers, rest[-1])
+
+
+def test_mouse_drag_in_new_run_mode_creates_a_run(qtbot, gap_window):
+    """Real mouse events: in "New run" mode a drag draws a run over the dragged time span (over
+    the run of the whole source, too); without it the drag pans."""
+    from PySide6.QtCore import QPointF, Qt
+
+    w, path = gap_window
+    w.timeline_dock.raise_()
+    qtbot.wait(50)
+    tl = w.timeline
+    vb = tl.view_box
+    port = tl.plot.viewport()
+
+    def at(t: float) -> QPointF:
+        scene = vb.mapViewToScene(QPointF(t, float(np.mean(tl.y_range()))))
+        return QPointF(tl.plot.mapFromScene(scene))
+
+    # "New run" mode (QTest's mouse moves carry no modifiers, so Shift is tested by the mode's
+    # twin: both make TimelineView.creating true)
+    tl.new_button.setChecked(True)
+    _drag(
+        qtbot, port, [at(float(t)) for t in np.linspace(2000.0, 4000.0, 12)], Qt.KeyboardModifier.NoModifier
+    )
+    assert not tl.new_button.isChecked()  # one run per click of the button
+    _settle(qtbot, w)
+    assert len(w.project.runs) == 2
+    a, b = w.project.runs[-1].window
+    # to the pixel: a pixel is a few seconds wide here
+    px = (tl.plot_item.viewRange()[0][1] - tl.plot_item.viewRange()[0][0]) / vb.width()
+    assert abs(a - 2000.0) < 3 * px and abs(b - 4000.0) < 3 * px
+    wait_result(qtbot, w, lambda r: len(r.runs) == 2)
+    cut = cut_window(load_run([path], ts="ts", rs="rs"), (a, b)).run
+    assert w.loaded[id(w.project.runs[-1])].run.n_raw == cut.n_raw
+    # out of the mode the same drag pans: no new run
+    _drag(qtbot, port, [at(float(t)) for t in np.linspace(6000.0, 7000.0, 8)], Qt.KeyboardModifier.NoModifier)
+    _settle(qtbot, w)
+    assert len(w.project.runs) == 2

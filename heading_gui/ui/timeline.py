@@ -206,9 +206,7 @@ class _RunDrag:
         view_box.mouseDragEvent = self  # type: ignore[method-assign]
 
     def __call__(self, ev: Any, axis: Any = None) -> None:
-        shift = bool(ev.modifiers() & QtCore.Qt.KeyboardModifier.ShiftModifier)
-        creating = self.owner.new_run_mode or shift
-        if ev.button() != QtCore.Qt.MouseButton.LeftButton or not (creating or self._start is not None):
+        if not (self.owner.creating(ev) or self._start is not None):
             self.pan(ev, axis)
             return
         ev.accept()
@@ -242,6 +240,12 @@ class RunRegion(pg.LinearRegionItem):
             self.lines[0], group.label, position=0.96, anchors=[(0, 0), (0, 0)], color="#1a3d66"
         )
         self.sigRegionChangeFinished.connect(lambda *_a: view.region_moved(self))
+
+    def mouseDragEvent(self, ev: Any) -> None:
+        if self.view.creating(ev):
+            ev.ignore()  # Shift+drag (or "New run") draws a new run, over a run too (a part of it)
+            return
+        super().mouseDragEvent(ev)
 
     def mouseClickEvent(self, ev: Any) -> None:
         if ev.button() == QtCore.Qt.MouseButton.RightButton and not self.moving:
@@ -312,6 +316,11 @@ class TimelineView(QtWidgets.QWidget):
     @property
     def new_run_mode(self) -> bool:
         return self.new_button.isChecked()
+
+    def creating(self, ev: Any) -> bool:
+        """A left-button drag with Shift held, or in "New run" mode, draws a new run."""
+        shift = bool(ev.modifiers() & QtCore.Qt.KeyboardModifier.ShiftModifier)
+        return ev.button() == QtCore.Qt.MouseButton.LeftButton and (self.new_run_mode or shift)
 
     # --- data ------------------------------------------------------------------------------
 
