@@ -23,7 +23,7 @@ def _save(widget, name: str) -> None:
 
 
 def _settle(qtbot, w) -> None:
-    qtbot.waitUntil(lambda: not w.busy and w._import_job is None, timeout=WAIT_MS)
+    qtbot.waitUntil(lambda: not w.busy and w._import_job is None and not w.timeline.loading, timeout=WAIT_MS)
     qtbot.wait(50)
     qtbot.waitUntil(lambda: not w.busy, timeout=WAIT_MS)
 

@@ -712,7 +712,7 @@ class MainWindow(QMainWindow):
         self.project = project
         self.loaded = {}
         if getattr(self, "timeline", None) is not None:
-            self.timeline.sources.clear()  # another trial: its files are read again
+            self.timeline.forget_sources()  # another trial: its files are read again
         self.run_info = {
             id(e): RunRow(e.name, e.include, status="loading…", left_out_reason=e.left_out_reason)
             for e in project.runs

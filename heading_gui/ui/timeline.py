@@ -278,6 +278,16 @@ class TimelineView(QtWidgets.QWidget):
         self.preview_regions: list[pg.LinearRegionItem] = []
         self.curves: list[pg.PlotDataItem] = []
         self.ask_text: Callable[[str, str], str | None] = self._ask_text
+        # The sources are imported in a worker (a day's log takes a while): the GUI never waits.
+        from .workers import TaskRunner
+
+        self.tasks = TaskRunner(self)
+        self.tasks.done.connect(self._on_loaded)
+        self.tasks.failed.connect(
+            lambda job, exc, _tb: self._on_loaded(job, f"the source cannot be shown: {exc}")
+        )
+        self._jobs: dict[int, tuple[int, tuple[str, ...]]] = {}  # job -> (generation, source key)
+        self._generation = 0
         lay = QtWidgets.QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
         bar = QtWidgets.QHBoxLayout()
@@ -336,10 +346,11 @@ class TimelineView(QtWidgets.QWidget):
         for k in list(self.sources):
             if k not in keys:
                 del self.sources[k]
+        pending = {k for _g, k in self._jobs.values()}
         for k in keys:
-            if k not in self.sources and project is not None:
+            if k not in self.sources and k not in pending and project is not None:
                 entries = [e for e in project.runs if source_key(e) == k]
-                self.sources[k] = self._load(project, entries, loaded.get(id(entries[0])))
+                self._start_load(project, entries, loaded.get(id(entries[0])), k)
         self.source_combo.blockSignals(True)
         self.source_combo.clear()
         for k in keys:
@@ -353,18 +364,41 @@ class TimelineView(QtWidgets.QWidget):
         self.source_label.setVisible(len(keys) > 1)
         self.redraw()
 
-    @staticmethod
-    def _load(project: Project, entries: list[RunEntry], loaded: Any) -> Any:
+    def forget_sources(self) -> None:
+        """Another trial: its files are read again; a load still running for the last is dropped."""
+        self._generation += 1
+        self.sources.clear()
+        self._jobs.clear()
+
+    @property
+    def loading(self) -> bool:
+        return bool(self._jobs)
+
+    def _start_load(
+        self, project: Project, entries: list[RunEntry], loaded: Any, key: tuple[str, ...]
+    ) -> None:
         from ..trial import load_source
 
         sensors = source_sensors(project, entries, loaded)
-        first = entries[0]
-        try:
-            return load_source(
-                [project.resolve(f) for f in first.files], sensors, name=first.source, **first.options
-            )
-        except (HeadingImportError, OSError, ValueError) as e:
-            return f"the source cannot be shown: {e}"
+        first = copy.deepcopy(entries[0])
+        paths = [project.resolve(f) for f in first.files]
+
+        def work(_progress: Any) -> Any:
+            try:
+                return load_source(paths, sensors, name=first.source, **first.options)
+            except (HeadingImportError, OSError, ValueError) as e:
+                return f"the source cannot be shown: {e}"
+
+        job, _ = self.tasks.submit(work)
+        self._jobs[job] = (self._generation, key)
+
+    def _on_loaded(self, job: int, source: Any) -> None:
+        generation, key = self._jobs.pop(job, (None, None))
+        if generation != self._generation or key is None:
+            return
+        self.sources[key] = source
+        if key == self.key:
+            self.redraw()
 
     @property
     def source(self) -> Any:
@@ -384,7 +418,13 @@ class TimelineView(QtWidgets.QWidget):
         self.clear_preview()
         src = self.sources.get(self.key) if self.key is not None else None
         if self.project is None or src is None or isinstance(src, str):
-            pi.setTitle(src if isinstance(src, str) else "No runs in the trial", size="10pt")
+            if isinstance(src, str):
+                title = src
+            elif self.key is not None:
+                title = "Reading the source…"
+            else:
+                title = "No runs in the trial"
+            pi.setTitle(title, size="10pt")
             return
         sensors = source_sensors(self.project, [e for e in self.project.runs if source_key(e) == self.key])
         ref: float | None = None
