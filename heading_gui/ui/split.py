@@ -124,9 +124,11 @@ class SplitDialog(QtWidgets.QDialog):
     def update_preview(self, *_a: Any) -> None:
         if self.loaded is None:
             self.windows = []
-            self.summary.setText(
-                getattr(self, "_problem", "No source to split: add the trial's files first.")
-            )
+            if self.timeline.loading:
+                problem = "The time line is still reading the source: close and try again in a moment."
+            else:
+                problem = getattr(self, "_problem", "No source to split: add the trial's files first.")
+            self.summary.setText(problem)
         else:
             self.windows = proposal(self.timeline.source, self.loaded, self.method, self.params())
             n = len(self.windows)
