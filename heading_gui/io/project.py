@@ -148,6 +148,7 @@ class TrialMeta:
     remarks: str = ""
     #: The test protocol's number: this trial's, never taken over by the next one.
     protocol_number: str = ""
+    sigma_ref_origin: str = ""  # where the known σ_ref came from (e.g. the N-cornered hat), for the protocol
 
 
 @dataclass

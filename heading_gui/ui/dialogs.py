@@ -1278,6 +1278,7 @@ META_LABELS: dict[str, str] = {
     "latitude": "Latitude φ [°, north +]",
     "remarks": "Remarks",
     "protocol_number": "Test protocol No.",
+    "sigma_ref_origin": "Known σ_ref taken from",
 }
 
 
