@@ -105,6 +105,21 @@ def test_drag_a_run_cuts_that_window(qtbot, gap_window):
     assert [e.name for e in w.project.runs] == ["long", "station A"]
     tl.delete_region(next(r for r in tl.regions if r.group.window == (5000.0, 6500.0)))
     assert [e.name for e in w.project.runs] == ["long"]
+    # each edit on the time line is one undo step, back to the exact window and its analysis
+    w.act_undo.trigger()  # the delete
+    assert [e.name for e in w.project.runs] == ["long", "station A"]
+    w.act_undo.trigger()  # the rename
+    assert [e.name for e in w.project.runs] == ["long", new.name]
+    w.act_undo.trigger()  # the edge dragged to 6500 s
+    assert w.project.runs[-1].window == (5000.0, 6000.0)
+    _settle(qtbot, w)
+    n = analyze_trial([expected.run], w.result.settings).runs[0].n
+    wait_result(qtbot, w, lambda r: any(x.name == new.name and x.n == n for x in r.runs))
+    w.act_undo.trigger()  # the run created
+    assert [e.name for e in w.project.runs] == ["long"]
+    _settle(qtbot, w)
+    wait_result(qtbot, w, lambda r: len(r.runs) == 1)
+    assert not w.isWindowModified()  # back at the state opened
 
 
 def test_split_by_gaps_gives_three_runs(qtbot, gap_window):
@@ -277,6 +292,13 @@ def test_hat_estimate_as_known_sigma_ref(qtbot, calls, tmp_path, monkeypatch):  
     text = " ".join(" ".join(pg.extract_text().split()) for pg in pypdf.PdfReader(str(out)).pages)
     assert "Part A Sensor under test HEHDT" in text and "Part B Sensor under test GPHDT" in text
     assert "from the N-cornered hat of" in text
+    # the value and its origin are one undo step: undone, no origin is claimed for the old σ_ref
+    assert w.act_undo.text().startswith("Undo known σ_ref")
+    w.act_undo.trigger()
+    assert w.project.settings.norms.sigma_ref is None and w.project.meta.sigma_ref_origin == ""
+    w.act_redo.trigger()
+    assert w.project.meta.sigma_ref_origin == origin
+    assert w.project.settings.norms.sigma_ref == pytest.approx(rs.sigma, rel=1e-5)
     # typing another σ_ref by hand drops the hat's origin
     w.settings_panel.set_settings(w.project.settings.with_changes(sigma_ref=0.03), w.project.meta.latitude)
     w._on_settings_changed(w.settings_panel.settings())
