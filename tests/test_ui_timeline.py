@@ -331,3 +331,26 @@ def test_mouse_drag_in_new_run_mode_creates_a_run(qtbot, gap_window):
     _drag(qtbot, port, [at(float(t)) for t in np.linspace(6000.0, 7000.0, 8)], Qt.KeyboardModifier.NoModifier)
     _settle(qtbot, w)
     assert len(w.project.runs) == 2
+
+
+def test_a_hat_that_cannot_be_computed_leaves_the_verdicts(tmp_path):
+    """The hat re-reads the sources: a file changed since it was added is said in a warning, and
+    each sensor's verdict still comes (those were imported and hash-checked before)."""
+    from heading_gui.io.demo import write_three_sensor_trial
+    from heading_gui.trial import analyze_sensors, group_by_sensor
+    from heading_gui.ui.sensors import analyzer
+
+    write_three_sensor_trial(tmp_path)
+    p = load_project(tmp_path / "three_sensors.hgtrial")
+    runs = [p.load_run(e).run for e in p.runs]
+    analyze = analyzer(p)
+    with open(tmp_path / "INS1.log", "a") as fh:
+        fh.write("$INHDT,218.0,T*00\n")  # the log changed after the runs were imported
+    got = analyze(runs, p.settings)
+    assert got.hat is None and any("N-cornered hat not computed" in w for w in got.warnings)
+    named = [
+        type(r)(**{**r.__dict__, "source": {**r.source, "sensor_name": e.sensor}})
+        for r, e in zip(runs, p.runs, strict=True)
+    ]
+    expected = analyze_sensors(group_by_sensor(named, p.sensors), p.settings)
+    assert [s.result.verdict for s in got.sensors] == [s.result.verdict for s in expected.sensors]

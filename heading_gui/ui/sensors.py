@@ -19,6 +19,7 @@ from typing import Any
 from PySide6 import QtCore, QtWidgets
 
 from ..analysis.method import fmt
+from ..io.model import HeadingImportError
 from ..io.project import Project
 
 #: The origin of a known σ_ref taken from the hat, as the protocol prints it.
@@ -63,10 +64,16 @@ def analyzer(project: Project) -> Callable[[Sequence[Any], Any], Any]:
                 hat = cache.get(key)
             if hat is None:
                 snapshot.settings = settings
-                hat = project_hat(snapshot, settings)
+                try:
+                    hat = project_hat(snapshot, settings)
+                except (HeadingImportError, ValueError, OSError) as e:  # ProjectError, HatError too
+                    # the verdicts do not depend on the hat: they stand, the hat's problem is said
+                    hat = f"N-cornered hat not computed: {e}"
                 with lock:
                     cache[key] = hat
-            if hat is not None:
+            if isinstance(hat, str):
+                analysis = replace(analysis, warnings=(*analysis.warnings, hat))
+            elif hat is not None:
                 analysis = with_hat(analysis, hat)
         return analysis
 
