@@ -566,6 +566,7 @@ class SettingsPanel(QWidget):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self._last_valid: Settings | None = None
+        self._extra: dict[str, Any] = {}  # Settings.extra of the settings shown: kept, no field for it
         self._unit = "deg"
         self._loading = False
         self.error: SettingsError | None = None
@@ -906,7 +907,7 @@ class SettingsPanel(QWidget):
             risk=self.risk.isChecked(),
             decision_rule=self.decision_rule.currentData(),
             # what the panel has no field for travels with the settings, never reset behind the user
-            extra=dict(getattr(self, "_extra", {})),
+            extra=dict(self._extra),
         )
 
     @Slot()
