@@ -658,3 +658,50 @@ def test_binary_kind(head: bytes, kind: str | None) -> None:
     from heading_gui.io.textdecode import binary_kind
 
     assert binary_kind(head) == kind
+
+
+def test_streamed_read_grows_past_a_low_estimate_and_keeps_every_value(tmp_path: Path) -> None:
+    """The numeric columns are read block by block into arrays sized from the first 64 KiB's
+    line length (issue 14). Long lines at the start make that estimate far too low: the arrays
+    must grow and every value must still be there, in order, as written."""
+    n_long, n_short = 2_000, 300_000
+    t = np.arange(n_long + n_short) * 0.01
+    ts = (t * 7.3) % 360.0
+    rs = (t * 7.3 + 0.25) % 360.0
+    lines = ["t,ts,rs"]
+    lines += [f"{t[i]:.2f},{ts[i]:.6f}{'0' * 40},{rs[i]:.6f}" for i in range(n_long)]
+    lines += [f"{t[i]:.2f},{ts[i]:.6f},{rs[i]:.6f}" for i in range(n_long, n_long + n_short)]
+    p = tmp_path / "long_first.csv"
+    p.write_text("\n".join(lines) + "\n")
+    fi = read_delimited(p)
+    assert fi.details["parser"] == "fast"
+    assert fi.lines_used == n_long + n_short and fi.rejected.total() == 0
+    by_name = {ch.name: ch for ch in fi.channels}
+    np.testing.assert_array_equal(by_name["ts"].t, np.round(t, 2))
+    np.testing.assert_array_equal(by_name["ts"].heading, np.round(ts, 6) % 360.0)
+    np.testing.assert_array_equal(by_name["rs"].heading, np.round(rs, 6) % 360.0)
+
+
+@pytest.mark.parametrize("bad", ["blank", "fields", "text"])
+def test_a_bad_row_after_many_blocks_is_reported_with_its_line(tmp_path: Path, bad: str) -> None:
+    """A bad row beyond the first blocks of the streamed pass: the file is read the full way and
+    the row is reported with its physical line, the others kept (nothing silently lost)."""
+    n = 400_000  # ~9 MB: several of pyarrow's 4 MB blocks before the bad row
+    t = np.arange(n) * 0.01
+    rows = [f"{t[i]:.2f},{(i % 3600) * 0.1:.1f},{(i % 3600) * 0.1 + 0.05:.2f}" for i in range(n)]
+    k = n - 1234  # 0-based data row; its line is k + 2 (the header is line 1)
+    rows[k] = {"blank": "", "fields": "1,2", "text": f"{t[k]:.2f},oops,3.0"}[bad]
+    p = tmp_path / f"bad_{bad}.csv"
+    p.write_text("t,ts,rs\n" + "\n".join(rows) + "\n")
+    fi = read_delimited(p)
+    counts = {ch.name: ch.count for ch in fi.channels}
+    if bad == "blank":  # pyarrow reads it as a row of empty cells: a blank line, not rejected data
+        assert fi.rejected.total() == 0
+        assert counts == {"ts": n - 1, "rs": n - 1}
+        return
+    assert fi.details["parser"] != "fast"
+    assert fi.rejected.total() == 1
+    (lines,) = fi.rejected.lines.values()
+    assert lines == [k + 2]
+    # a text cell costs only its own column's sample; a short row the whole row
+    assert counts == ({"ts": n - 1, "rs": n} if bad == "text" else {"ts": n - 1, "rs": n - 1})

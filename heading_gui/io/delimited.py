@@ -1244,6 +1244,86 @@ def _arrow_read(
     return table, invalid
 
 
+@dataclass
+class _Columns:
+    """Numeric columns read straight into numpy (``_arrow_stream``), in the shape ``_build`` reads
+    from a pyarrow Table."""
+
+    num_rows: int
+    arrays: dict[str, np.ndarray]
+
+    def column(self, name: str) -> np.ndarray:
+        return self.arrays[name]
+
+
+def _arrow_stream(
+    source: Any,
+    sn: _Sniff,
+    include: list[str],
+    types: dict[str, pa.DataType],
+    encoding: str,
+    text: memoryview,
+) -> _Columns | None:
+    """The common case, all-numeric columns and no bad row, block by block into numpy arrays.
+
+    ``read_csv`` holds the whole table (and, while it parses, about as much again) before a column
+    is copied out of it: on a 12 h run that is ~200 MB of memory touched for nothing. Here each
+    block is copied into the growing result and dropped. Any problem (a bad row, a value that is
+    no number, a line too long, an undecodable byte) returns None and the caller reads the file
+    again the full way, which reports it with its line: this pass only decides what it can decide
+    without a handler of bad rows (a Python call per row, and rows numbered only when serial)."""
+    # Where the arrays start: the rows the file holds at the first 64 KiB's bytes per line. They
+    # grow when it holds more; when it holds fewer, the pages never written are never touched.
+    sample = bytes(text[: 1 << 16])
+    lines = max(1, sample.count(b"\n"), sample.count(b"\r"))
+    cap = int(len(text) / (len(sample) / lines) * 1.02) + 1024 if sample else 1024
+    out = {name: np.empty(cap) for name in include}
+    k = 0
+    try:
+        reader = pacsv.open_csv(
+            source,
+            read_options=pacsv.ReadOptions(
+                column_names=sn.names, use_threads=True, block_size=BLOCK_BYTES, encoding=encoding
+            ),
+            parse_options=pacsv.ParseOptions(
+                delimiter=sn.delimiter,
+                quote_char='"',
+                double_quote=True,
+                escape_char=False,
+                newlines_in_values=False,
+                ignore_empty_lines=False,  # a blank line is a bad row here: the full way counts it
+            ),
+            convert_options=pacsv.ConvertOptions(
+                include_columns=include,
+                column_types=types,
+                decimal_point=sn.decimal,
+                null_values=list(NULL_STRINGS),
+                strings_can_be_null=True,
+                quoted_strings_can_be_null=True,
+            ),
+        )
+        for batch in reader:
+            m = batch.num_rows
+            if k + m > cap:
+                cap = max(2 * cap, k + m)
+                out = {name: _grown(arr, k, cap) for name, arr in out.items()}
+            for name in include:
+                col = batch.column(name)
+                if not pa.types.is_float64(col.type):
+                    return None
+                out[name][k : k + m] = col.to_numpy(zero_copy_only=False)
+            k += m
+    except (pa.ArrowException, UnicodeError):
+        return None
+    return _Columns(k, {name: arr[:k] for name, arr in out.items()})
+
+
+def _grown(arr: np.ndarray, used: int, cap: int) -> np.ndarray:
+    new = np.empty(cap)
+    new[:used] = arr[:used]
+    return new
+
+
 def _is_ascii(view: memoryview) -> bool:
     """True when every byte is below 128 (one vectorised pass, no copy)."""
     if len(view) == 0:
@@ -1396,6 +1476,10 @@ def _read_table(p: Path, label: str, src: _Text, sn: _Sniff, roles: Roles, min_h
         return pa.BufferReader(pa.py_buffer(view))
 
     parser = "fast"
+    if all(pa.types.is_float64(t) for t in fast_types.values()):
+        streamed = _arrow_stream(source(), sn, include, fast_types, src.encoding, view)
+        if streamed is not None:
+            return _build(p, label, src, sn, roles, streamed, [], parser, min_headings)
     table: pa.Table | None = None
     invalid: list[_Invalid] = []
     try:
@@ -1461,7 +1545,7 @@ def _build(
     src: _Text,
     sn: _Sniff,
     roles: Roles,
-    table: pa.Table,
+    table: pa.Table | _Columns,
     invalid: list[_Invalid],
     parser: str,
     min_headings: int,
@@ -1497,6 +1581,8 @@ def _build(
     tcol = table.column(roles.time)
     if roles.date:
         tv = date_and_time_from_strings(table.column(roles.date), tcol)
+    elif isinstance(tcol, np.ndarray):
+        tv = seconds_time(ColumnValues(tcol))
     elif pa.types.is_floating(tcol.type):
         tv = seconds_time(ColumnValues(_to_numpy_f64(tcol)))
     else:
@@ -1504,7 +1590,9 @@ def _build(
     heads: dict[str, ColumnValues] = {}
     for h in roles.headings:
         col = table.column(h)
-        if pa.types.is_floating(col.type):
+        if isinstance(col, np.ndarray):
+            heads[h] = ColumnValues(col)
+        elif pa.types.is_floating(col.type):
             heads[h] = ColumnValues(_to_numpy_f64(col))
         else:
             heads[h] = numbers_from_strings(col, sn.decimal)
