@@ -164,3 +164,39 @@ def test_lag_estimate_is_not_pulled_to_half_sample_shifts(lag: float) -> None:
     run = simulate_run(replace(DEMO_SPECS[0], lag_s=lag))
     est = estimate_lag(ch("TS", run.t, run.ts), ch("RS", run.t, run.rs))
     assert est.lag_s == pytest.approx(lag, abs=0.005)
+
+
+def test_unwrapped_at_and_interp_equal_the_full_unwrap():
+    """The lag search's unwrapped values at a few samples (issue 14: no full-size copy) are the
+    numbers of the full unwrap, bit for bit, and so are the rate grids interpolated from them."""
+    from heading_gui.analysis.units import unwrap_at, unwrap_deg, wrap_jumps
+    from heading_gui.io.align import _Unwrapped
+
+    rng = np.random.default_rng(5)
+    with_wraps = 0
+    for trial in range(300):
+        n = int(rng.integers(1, 3000))
+        t = np.cumsum(rng.uniform(0.01, 1.0, n))
+        h = np.cumsum(rng.normal(0.0, [1.0, 30.0, 90.0][trial % 3], n)) % 360.0
+        full = unwrap_deg(h)
+        with_wraps += wrap_jumps(h).size > 0
+        idx = rng.integers(0, n, 200)
+        assert np.array_equal(unwrap_at(h, idx), full[idx])
+        grid = np.sort(rng.uniform(t[0] - 3.0, t[-1] + 3.0, int(rng.integers(1, 500))))
+        if trial % 5 == 0:  # grid points on the samples themselves
+            grid = np.sort(np.concatenate((grid, t[::3])))
+        assert np.array_equal(_Unwrapped(h).interp(grid, t), np.interp(grid, t, full)), trial
+    assert with_wraps > 150  # most series cross 0/360, in both directions
+
+
+def test_aligned_headings_are_read_only_views():
+    """Identical stamps: the run's headings are the channel's samples, not copies, and cannot be
+    written through (a write raises instead of changing the import's data)."""
+    t = np.arange(100.0)
+    ts = Channel("TS", t, np.full(100, 10.0))
+    rs = Channel("RS", t, np.full(100, 11.0))
+    a = align(ts, rs)
+    assert np.shares_memory(a.ts, ts.heading) and np.shares_memory(a.rs, rs.heading)
+    assert not np.shares_memory(a.t, ts.t)  # the run moves its time origin in place
+    with pytest.raises(ValueError):
+        a.ts[0] = 1.0

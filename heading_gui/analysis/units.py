@@ -81,6 +81,31 @@ def unwrap_deg(heading: np.ndarray) -> np.ndarray:
     return corr
 
 
+def unwrap_at(heading: np.ndarray, index: np.ndarray, jumps: np.ndarray | None = None) -> np.ndarray:
+    """``unwrap_deg(heading)[index]``, the same numbers, without the full-size unwrapped series.
+
+    ``jumps``: ``wrap_jumps(heading)`` when the caller has it. The correction at i is the sum of
+    the whole turns at the jumps before i (sums of multiples of 360, exact in floating point), added
+    to the heading as unwrap_deg adds it."""
+    h = np.asarray(heading, dtype=np.float64)
+    index = np.asarray(index, dtype=np.intp)
+    j = wrap_jumps(h) if jumps is None else jumps
+    values = h[index]
+    if j.size == 0:
+        return values
+    turns = np.concatenate(([0.0], np.cumsum(-360.0 * np.round((h[j + 1] - h[j]) / 360.0))))
+    corr = turns[np.searchsorted(j + 1, index, side="right")]
+    corr += values
+    return corr
+
+
+def wrap_jumps(heading: np.ndarray) -> np.ndarray:
+    """Indices i where the heading steps by more than 180° from i to i + 1 (where unwrap_deg adds
+    whole turns from i + 1 on)."""
+    h = np.asarray(heading, dtype=np.float64)
+    return _jumps(h) if h.size >= 2 else np.zeros(0, dtype=np.intp)
+
+
 _BLOCK = 1 << 16  # samples per block of a scan: the temporaries stay in cache, none is full-size
 
 

@@ -18,7 +18,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..analysis.units import unwrap_deg, wrap180, wrap360
+from ..analysis.units import unwrap_at, wrap180, wrap360, wrap_jumps
 from .model import Channel
 
 __all__ = ["Aligned", "LagEstimate", "align", "estimate_lag", "interpolate_heading", "wrap180", "wrap360"]
@@ -42,8 +42,37 @@ def _median_period(t: np.ndarray) -> float:
     return float(np.median(d))
 
 
+class _Unwrapped:
+    """A heading's unwrapped values where they are asked for, the same numbers as
+    ``unwrap_deg(heading)[index]``: a 12 h record's full unwrapped copy is 35 MB of fresh memory
+    (per sensor) that the rate grids, which look at a few hundred thousand samples, do not need."""
+
+    def __init__(self, heading: np.ndarray) -> None:
+        self.heading = np.asarray(heading, dtype=np.float64)
+        self.jumps = wrap_jumps(self.heading)
+
+    def at(self, index: np.ndarray) -> np.ndarray:
+        return unwrap_at(self.heading, index, self.jumps)
+
+    def interp(self, grid: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """``np.interp(grid, t, unwrap_deg(heading))``: the same pairs of samples bracket every
+        grid point, so the numbers are the same."""
+        n = t.size
+        i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, max(n - 2, 0))
+        if n < 2:
+            return np.interp(grid, t, self.at(np.zeros(t.size, dtype=np.intp)))
+        sel = np.concatenate((i, i + 1, [0, n - 1]))
+        sel.sort()  # np.unique hashes: ten times slower here than a sort and a comparison
+        sel = sel[np.concatenate(([True], sel[1:] != sel[:-1]))]
+        return np.interp(grid, t[sel], self.at(sel))
+
+
 def interpolate_heading(
-    t_new: np.ndarray, t: np.ndarray, heading: np.ndarray, max_gap: float, unwrapped: np.ndarray | None = None
+    t_new: np.ndarray,
+    t: np.ndarray,
+    heading: np.ndarray,
+    max_gap: float,
+    unwrapped: np.ndarray | _Unwrapped | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Heading at ``t_new`` from the series (t, heading), wrap-safe.
 
@@ -52,7 +81,11 @@ def interpolate_heading(
     valid. Invalid values are NaN.
     """
     t_new = np.asarray(t_new, dtype=np.float64)
-    u = unwrap_deg(heading) if unwrapped is None else unwrapped
+    u = _Unwrapped(heading) if unwrapped is None else unwrapped
+
+    def at(index: np.ndarray) -> np.ndarray:
+        return u.at(index) if isinstance(u, _Unwrapped) else u[index]
+
     n = t.size
     reason = np.zeros(t_new.size, dtype=np.int8)
     if n == 0:
@@ -61,7 +94,7 @@ def interpolate_heading(
     if n == 1:
         exact = t_new == t[0]
         reason[~exact] = 1
-        return np.where(exact, wrap360(u[0]), np.nan), exact, reason
+        return np.where(exact, wrap360(at(np.zeros(1, dtype=np.intp))[0]), np.nan), exact, reason
     # one binary search, then the linear interpolation by hand (np.interp would search again)
     i = np.clip(np.searchsorted(t, t_new, side="right") - 1, 0, n - 2)
     t0, t1 = t[i], t[i + 1]
@@ -72,8 +105,8 @@ def interpolate_heading(
     reason[outside] = 1
     reason[gap] = 2
     valid = reason == 0
-    u0 = u[i]
-    values = u0 + (u[i + 1] - u0) * ((t_new - t0) / span)
+    u0 = at(i)
+    values = u0 + (at(i + 1) - u0) * ((t_new - t0) / span)
     values = wrap360(values)
     values[~valid] = np.nan
     return values, valid, reason
@@ -145,7 +178,7 @@ def align(
     if t_ts.size == rs.t.size and np.array_equal(t_ts, rs.t):
         details["interpolated"] = None
         details["identical_stamps"] = True
-        return Aligned(t_ts.copy(), ts.heading.copy(), rs.heading.copy(), which, {}, gaps, details)
+        return Aligned(t_ts.copy(), _shared(ts.heading), _shared(rs.heading), which, {}, gaps, details)
     details["identical_stamps"] = False
     if which == "rs":
         t, own = rs.t, rs.heading
@@ -161,9 +194,18 @@ def align(
     if n_out + n_gap:
         t, own, other = t[valid], own[valid], other[valid]
     else:
-        t, own = t.copy(), own.copy()
+        t, own = t.copy(), _shared(own)
     out_ts, out_rs = (other, own) if which == "rs" else (own, other)
     return Aligned(t, out_ts, out_rs, which, dropped, gaps, details)
+
+
+def _shared(a: np.ndarray) -> np.ndarray:
+    """The channel's own samples, read-only, instead of a copy: the run's headings are never
+    written to (a write would raise here, not change the import's data), and a 12 h run's two
+    copies would be 70 MB of fresh memory. The time stamps are copied: the run moves their origin."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
 
 
 @dataclass(frozen=True)
@@ -200,7 +242,7 @@ class _Pair:
         max_gap: float,
         limit: int | None,
         periods: tuple[float, float],
-        unwrapped: tuple[np.ndarray, np.ndarray],
+        unwrapped: tuple[_Unwrapped, _Unwrapped],
     ) -> None:
         self.ts_slower = periods[0] >= periods[1]
         slow, fast = (ts, rs) if self.ts_slower else (rs, ts)
@@ -245,7 +287,7 @@ def estimate_lag(
     if max_gap is None:
         max_gap = 2.0 * max(p_ts, p_rs)
     # the spread of the differences is a diagnostic: 50 000 epochs pin it down to 0.3 %
-    unwrapped = (unwrap_deg(ts.heading), unwrap_deg(rs.heading))
+    unwrapped = (_Unwrapped(ts.heading), _Unwrapped(rs.heading))
     periods = (p_ts, p_rs)
     pair_std = _Pair(ts, rs, max_gap, _MAX_STD, periods, unwrapped) if ts.count > 1 and rs.count > 1 else None
     std0 = pair_std.std(0.0) if pair_std is not None else None
@@ -276,7 +318,7 @@ def estimate_lag(
     valid = np.ones(n - m, dtype=bool)
     gap_lists = _channel_gaps((ts, rs), (p_ts, p_rs), max_gap)
     for ch, u, gaps in ((ts, unwrapped[0], gap_lists[0]), (rs, unwrapped[1], gap_lists[1])):
-        g = np.interp(grid, ch.t, u)
+        g = u.interp(grid, ch.t)
         ok = np.ones(n, dtype=bool)
         for gp in gaps:
             ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
@@ -323,7 +365,7 @@ def estimate_lag(
 def _refine_lag(
     ts: Channel,
     rs: Channel,
-    unwrapped: tuple[np.ndarray, np.ndarray],
+    unwrapped: tuple[_Unwrapped, _Unwrapped],
     periods: tuple[float, float],
     max_gap: float,
     a: float,
@@ -356,7 +398,7 @@ def _refine_lag(
         gap_lists = _channel_gaps((ts, rs), periods, max_gap)
     rates, valid = [], np.ones(n, dtype=bool)
     for ch, u, gaps in ((ts, u_ts, gap_lists[0]), (rs, u_rs, gap_lists[1])):
-        g = np.interp(grid, ch.t, u)
+        g = u.interp(grid, ch.t)
         ok = np.ones(grid.size, dtype=bool)
         for gp in gaps:
             ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
