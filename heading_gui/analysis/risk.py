@@ -108,19 +108,26 @@ def _lag_products(x: np.ndarray, mean: float, max_lag: int) -> np.ndarray:
     block = min(max(8 * max_lag, 1 << 14), max(n, 1))
     nfft = sfft.next_fast_len(block + max_lag, real=True)
     nb = -(-n // block)
-    pad = np.zeros(nb * block + max_lag)
-    np.subtract(x, mean, out=pad[:n])
     if nb == 1:  # one block: its extension is itself with zeros, one transform serves both
-        fa = sfft.rfft(pad[:block], nfft)
+        pad = np.zeros(block)
+        np.subtract(x, mean, out=pad[:n])
+        fa = sfft.rfft(pad, nfft)
         return sfft.irfft(fa.real**2 + fa.imag**2, nfft)[: max_lag + 1]
     acc = np.zeros(nfft // 2 + 1, dtype=np.complex128)
     per_chunk = max(1, (1 << 20) // nfft)
-    step = pad.strides[0]
+    # the deviations chunk by chunk (with the next max_lag samples, zeros past the end), not a
+    # full-size zero-padded copy of the run: the same numbers, 35 MB less on a 12 h run
+    seg = np.empty(per_chunk * block + max_lag)
+    step = seg.strides[0]
     for j0 in range(0, nb, per_chunk):
         j1 = min(nb, j0 + per_chunk)
-        a = pad[j0 * block : j1 * block].reshape(j1 - j0, block)
+        lo, hi = j0 * block, j1 * block + max_lag
+        m = min(hi, n) - lo
+        np.subtract(x[lo : lo + m], mean, out=seg[:m])
+        seg[m : hi - lo] = 0.0
+        a = seg[: (j1 - j0) * block].reshape(j1 - j0, block)
         e = np.lib.stride_tricks.as_strided(
-            pad[j0 * block :], shape=(j1 - j0, block + max_lag), strides=(block * step, step), writeable=False
+            seg, shape=(j1 - j0, block + max_lag), strides=(block * step, step), writeable=False
         )
         fa = sfft.rfft(a, nfft, axis=1)
         fe = sfft.rfft(e, nfft, axis=1)
