@@ -8,7 +8,10 @@ every contender alike, best of the rounds each:
 - CSV (4.32 M rows, 12 h at 100 Hz, bench_import.make_csv): ``pyarrow.csv.read_csv`` alone, in this
   process, against the `heading-gui analyze --json` subprocess (risk and diagnostics on, the
   defaults) on the big file minus the same on a 10-row file of the same kind (net: the interpreter
-  start and the imports every run pays are not the path's). Target: net ≤ 3.0× pyarrow.
+  start and the imports every run pays are not the path's). Target: net ≤ 3.0× pyarrow. Also
+  printed, like for like: the bare read in a fresh process of its own, net of a 10-row read (this
+  machine's VM faults in every page a fresh process touches at ~30 µs each; the in-process read
+  reuses the pages of the rounds before).
 - NMEA (864 000 sentences with ISO logger stamps, bench_import_nmea.write_log): a per-line loop of
   ``datetime.fromisoformat`` + ``pynmea2.parse(check=True)`` on a 50 000-line slice, scaled to the
   file, against the `analyze` subprocess's net time (big log minus its first 10 lines). Target:
@@ -101,6 +104,16 @@ def spawn(
 
 
 LAST_CPU = 0.0
+
+
+#: The bare read in a fresh process of its own, as the `analyze` child is: on this machine's VM a
+#: page touched for the first time costs ~30 µs (the host backs it lazily), so the in-process read
+#: (whose pool keeps the pages of the rounds before) and a fresh process differ by seconds.
+_PYARROW_CHILD = "import sys, pyarrow.csv as c; c.read_csv(sys.argv[1])"
+
+
+def pyarrow_cmd(path: Path) -> list[str]:
+    return [sys.executable, "-c", _PYARROW_CHILD, str(path)]
 
 
 def analyze_cmd(path: Path, json_out: Path) -> list[str]:
@@ -303,6 +316,10 @@ def run_rounds(
             table = pacsv.read_csv(files["csv"])
             keep("pyarrow", time.perf_counter() - t)
             del table
+            for k in ("csv", "csv_small"):
+                dt, peak, _ = spawn(pyarrow_cmd(files[k]), None, folder)
+                keep("pyarrow_child_" + k, dt)
+                rss["pyarrow_child_" + k] = min(rss.get("pyarrow_child_" + k, 1 << 62), peak)
         if "nmea" in only:
             per = bench_import_nmea.baseline_per_line(files["log"])
             if per is not None:
@@ -371,6 +388,13 @@ def report(
             f"(10 rows) = {net_csv:.3f} s net; verdict {blob['verdict']}, n = {n:,}"
         )
         print(f"CSV ratio                      : {ratio:.2f}x pyarrow  (limit {CSV_LIMIT})  {_pf(good)}")
+        fresh = best["pyarrow_child_csv"] - best["pyarrow_child_csv_small"]
+        print(
+            f"  like for like, pyarrow in a fresh process too: {best['pyarrow_child_csv']:.3f} s - "
+            f"{best['pyarrow_child_csv_small']:.3f} s = {fresh:.3f} s net; ratio {net_csv / fresh:.2f}x "
+            f"({_pf(net_csv / fresh <= CSV_LIMIT)}); its peak memory "
+            f"{rss['pyarrow_child_csv'] / 2**20:.0f} MiB"
+        )
         cpu = best["cpu_csv" + v] - best["cpu_csv_small" + v]
         print(f"  CPU time (user + system), net: {cpu:.3f} s (best of the rounds, all threads)")
         big, small = rss["csv" + v], rss["csv_small" + v]
