@@ -211,7 +211,7 @@ def common_epochs(source: SourceData, sensors: Sequence[Sensor], max_gap: float 
     sample periods, never outside their span); epochs where one is missing are dropped. Returns an
     array (epochs, 1 + N): time in seconds from the source's origin, then one column per sensor."""
     chans = [source.imported.channel(s.column, s.role) for s in sensors]
-    periods = [float(np.median(np.diff(c.t))) if c.count > 1 else np.inf for c in chans]
+    periods = [float(np.median(np.diff(c.t), overwrite_input=True)) if c.count > 1 else np.inf for c in chans]
     order = sorted(range(len(chans)), key=lambda i: (-periods[i], sensors[i].role != "RS"))
     base = chans[order[0]]
     t = base.t

@@ -26,7 +26,7 @@ COURSE_MIN_S = 300.0
 
 
 def _period(t: np.ndarray) -> float:
-    return float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    return float(np.median(np.diff(t), overwrite_input=True)) if t.size > 1 else 0.0
 
 
 def _segments(t: np.ndarray, starts: np.ndarray, lasts: np.ndarray) -> list[Window]:

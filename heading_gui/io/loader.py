@@ -235,7 +235,7 @@ class _Source:
 
 
 def _median_period(t: np.ndarray) -> float:
-    return float(np.median(np.diff(t))) if t.size > 1 else float("inf")
+    return float(np.median(np.diff(t), overwrite_input=True)) if t.size > 1 else float("inf")
 
 
 def _join(imports: list[FileImport], warnings: list[str]) -> list[_Source]:
@@ -744,7 +744,8 @@ def pair_run(
     # of their first samples); the end is one sample period past the last sample, so that
     # t_start <= t < t_end holds exactly the run's samples.
     origin = max(float(tch.t[0]), float(rch.t[0]))
-    period = float(np.median(np.diff(aligned.t))) if n > 1 else 0.0
+    # the diff is ours: partitioned in place rather than copied (35 MB on a 12 h run)
+    period = float(np.median(np.diff(aligned.t), overwrite_input=True)) if n > 1 else 0.0
     source = {
         "files": [{"path": str(p), "sha256": d} for p, d in zip(ps, hashes, strict=True)],
         "import": report,
