@@ -34,6 +34,8 @@ from heading_gui.io.model import (
     Channel,
     FileImport,
     HeadingImportError,
+    InputStream,
+    NotAscii,
     RejectCounter,
     only_import_errors,
     read_input,
@@ -1263,6 +1265,7 @@ def _arrow_stream(
     types: dict[str, pa.DataType],
     encoding: str,
     text: memoryview,
+    total: int | None = None,
 ) -> _Columns | None:
     """The common case, all-numeric columns and no bad row, block by block into numpy arrays.
 
@@ -1276,7 +1279,8 @@ def _arrow_stream(
     # grow when it holds more; when it holds fewer, the pages never written are never touched.
     sample = bytes(text[: 1 << 16])
     lines = max(1, sample.count(b"\n"), sample.count(b"\r"))
-    cap = int(len(text) / (len(sample) / lines) * 1.02) + 1024 if sample else 1024
+    size = len(text) if total is None else total
+    cap = int(size / (len(sample) / lines) * 1.02) + 1024 if sample else 1024
     out = {name: np.empty(cap) for name in include}
     k = 0
     try:
@@ -1313,7 +1317,7 @@ def _arrow_stream(
                     return None
                 out[name][k : k + m] = col.to_numpy(zero_copy_only=False)
             k += m
-    except (pa.ArrowException, UnicodeError):
+    except (pa.ArrowException, UnicodeError, NotAscii):
         return None
     return _Columns(k, {name: arr[:k] for name, arr in out.items()})
 
@@ -1377,12 +1381,35 @@ def _read_delimited(
     skip_rows: int | None,
     min_headings: int,
 ) -> FileImport:
+    head, sn, roles = _prelude(
+        label, data, len(data), time, columns, encoding, delimiter, decimal, skip_rows, min_headings
+    )
+    return _read_table(p, label, _text_source(data, head, sn), sn, roles, min_headings)
+
+
+#: What _prelude looks at: the first HEAD_BYTES, and for UTF-16/32 twice that after the BOM.
+PRELUDE_BYTES = 2 * HEAD_BYTES + 4
+
+
+def _prelude(
+    label: str,
+    data: bytes,
+    size: int,
+    time: str | None,
+    columns: list[str] | None,
+    encoding: str | None,
+    delimiter: str | None,
+    decimal: str | None,
+    skip_rows: int | None,
+    min_headings: int,
+) -> tuple[bytes, _Sniff, Roles]:
+    """The checks and the sniffing from the head of the file (``data`` holds at least its first
+    PRELUDE_BYTES, ``size`` is the file's): (the head as UTF-8, the sniff, the column roles)."""
     delim = _normalize_delimiter(label, delimiter)
     if decimal is not None and decimal not in (".", ","):
         raise HeadingImportError(label, f"unusable decimal mark {decimal!r}; use '.' or ','")
     if delim is not None and decimal == "," and delim == ",":
         raise HeadingImportError(label, "decimal comma needs a delimiter other than comma")
-    size = len(data)
     if size == 0:
         raise HeadingImportError(label, "empty file")
     head_raw = bytes(data[:HEAD_BYTES])
@@ -1402,7 +1429,7 @@ def _read_delimited(
         # UTF-16/32: the sample is decoded here (lines are split on UTF-8 bytes); the file itself is
         # decoded by pyarrow while it parses (ReadOptions.encoding).
         raw_head = bytes(data[enc.bom : enc.bom + 2 * HEAD_BYTES])
-        complete = len(data) - enc.bom <= 2 * HEAD_BYTES
+        complete = size - enc.bom <= 2 * HEAD_BYTES
         decoder = codecs.getincrementaldecoder(enc.codec)(errors="replace")
         head = decoder.decode(raw_head, final=complete).encode("utf-8")
         if complete and not head.strip():
@@ -1411,7 +1438,61 @@ def _read_delimited(
             raise HeadingImportError(label, "binary data, not a text file")
     sn = _sniff(label, head, complete, enc, delimiter=delim, decimal=decimal, skip_rows=skip_rows)
     roles = choose_roles(label, sn.names, sn.profiles, time=time, columns=columns, min_headings=min_headings)
-    return _read_table(p, label, _text_source(data, head, sn), sn, roles, min_headings)
+    return head, sn, roles
+
+
+def read_delimited_stream(
+    stream: InputStream,
+    *,
+    time: str | None = None,
+    columns: list[str] | None = None,
+    encoding: str | None = None,
+    delimiter: str | None = None,
+    decimal: str | None = None,
+    min_headings: int = 2,
+) -> FileImport | None:
+    """``read_delimited`` of a file read once through ``stream`` (hashed as it is parsed), for
+    the common case only: ASCII text, numeric time and heading columns, no bad row. Otherwise
+    None, the stream's bytes are dropped, and the caller reads the file whole the usual way (which
+    finds, and reports, the same things it always did). Raises only HeadingImportError (what the
+    head alone shows: an empty file, binary data, no heading column...)."""
+    label = stream.label
+    with only_import_errors(label):
+        head_data = stream.head(PRELUDE_BYTES)
+        _, sn, roles = _prelude(
+            label,
+            head_data,
+            stream.file_size,
+            time,
+            columns,
+            encoding,
+            delimiter,
+            decimal,
+            None,
+            min_headings,
+        )
+        if not (sn.enc.ascii_compatible and sn.enc.bom == 0 and _is_ascii(memoryview(head_data))):
+            return None
+        if roles.date or roles.time_format != "seconds" or stream.at_end:
+            return None  # not numeric, or the whole file is in the head: nothing to stream
+        include = [roles.time, *roles.headings]
+        types: dict[str, pa.DataType] = {c: pa.float64() for c in include}
+        stream.start(sn.data_offset)
+        estimate = memoryview(head_data)[sn.data_offset :]
+        columns_read = _arrow_stream(stream, sn, include, types, "utf8", estimate, stream.file_size)
+        if columns_read is None or not stream.at_end:
+            return None
+        return _build(
+            stream.path,
+            label,
+            _Text(stream.tail, 0, "utf8"),
+            sn,
+            roles,
+            columns_read,
+            [],
+            "fast",
+            min_headings,
+        )
 
 
 @dataclass

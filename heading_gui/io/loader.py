@@ -22,7 +22,15 @@ from heading_gui.analysis.run import Run
 
 from .align import Aligned, LagEstimate, align, estimate_lag
 from .hashing import sha256_file
-from .model import MAX_LINES_LISTED, Channel, FileImport, HeadingImportError, read_input
+from .model import (
+    MAX_LINES_LISTED,
+    Channel,
+    FileImport,
+    HeadingImportError,
+    InputBytes,
+    InputStream,
+    read_input,
+)
 from .nmea import parse_nmea_bytes
 
 __all__ = [
@@ -133,7 +141,10 @@ def _import_one(
     label = path.name or str(path)
     # One read: the bytes hashed are the bytes parsed, so the SHA-256 reported (and printed in a
     # protocol) is that of the data analysed even if the file is swapped while it is read.
-    src = read_input(label, path)
+    first = _first_read(path, label, time, encoding, delimiter, decimal, columns, min_headings)
+    if isinstance(first, tuple):
+        return first  # streamed through in one pass
+    src = first
     data = src.data
     fmt = sniff_format(path, data[:_SNIFF_BYTES])
     if fmt == "nmea":
@@ -156,6 +167,79 @@ def _import_one(
             data=data,
         )
     return imp, src.sha256, src.size
+
+
+#: Delimited files at least this large are first read as a stream (hashed block by block as
+#: they are parsed) rather than whole: a 12 h CSV need not sit in memory beside its columns.
+STREAM_MIN_BYTES = 8 << 20
+
+
+class _WholeFile:
+    """The bytes of a file read whole after its head was read from a stream: the same shape as
+    read_input's InputBytes for _import_one."""
+
+    def __init__(self, stream: InputStream, data: bytes) -> None:
+        self.data = data
+        self._stream = stream
+
+    @property
+    def sha256(self) -> str:
+        return self._stream.sha256
+
+    @property
+    def size(self) -> int:
+        return self._stream.size
+
+
+def _first_read(
+    path: Path,
+    label: str,
+    time: str | None,
+    encoding: str | None,
+    delimiter: str | None,
+    decimal: str | None,
+    columns: list[str] | None,
+    min_headings: int,
+) -> tuple[FileImport, str, int] | InputBytes | _WholeFile:
+    """A big delimited file in the common case is parsed as it is read, in one streamed pass
+    (hashed block by block): the whole import. Otherwise the file's bytes, read once: a small file,
+    another format, or non-ASCII text, text times... found in the head read the rest of the same
+    read. Only a problem the streamed parse meets past the head (a bad row) reads the file again,
+    and then only if it is still the file the stream read (the same SHA-256)."""
+    try:
+        size = path.stat().st_size
+    except OSError:
+        size = 0  # read_input says what is wrong, in its words
+    if size < STREAM_MIN_BYTES or path.suffix.lower() in _EXCEL_SUFFIXES:
+        return read_input(label, path)
+    from .delimited import PRELUDE_BYTES, read_delimited_stream
+
+    with InputStream(label, path) as stream:
+        head = stream.head(PRELUDE_BYTES)
+        if sniff_format(path, head[:_SNIFF_BYTES]) == "delimited":
+            imp = read_delimited_stream(
+                stream,
+                time=time,
+                columns=columns,
+                encoding=encoding,
+                delimiter=delimiter,
+                decimal=decimal,
+                min_headings=min_headings,
+            )
+            if imp is not None:
+                return imp, stream.sha256, stream.size
+        if not stream.streamed:
+            return _WholeFile(stream, stream.read_rest())
+        stream.drain()
+        seen = stream.sha256
+    src = read_input(label, path)
+    if src.sha256 != seen:
+        raise HeadingImportError(
+            label,
+            "changed while it was read (a logger still writing it?): "
+            "import it again once the file is complete",
+        )
+    return src
 
 
 def _import_all(

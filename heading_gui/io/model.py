@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import os
 import stat
 import threading
@@ -102,6 +103,149 @@ def open_input(label: str, path: str | Path, *, max_bytes: int = MAX_INPUT_BYTES
     except BaseException:
         os.close(fd)
         raise
+
+
+class NotAscii(Exception):
+    """An InputStream met a byte >= 128: the streamed reading gives way to the whole-file one."""
+
+
+class InputStream(io.RawIOBase):
+    """One input file read once, front to back, each block hashed as it is handed on: the
+    SHA-256 is of exactly the bytes parsed, as with InputBytes, without the whole file in memory
+    (a 12 h CSV is 130 MB of it).
+
+    ``head(n)`` reads (and keeps) the first n bytes; ``start(offset)`` then serves the file from
+    ``offset`` of the head on, to a parser that reads it through. Only ASCII is passed on (the
+    streamed path decodes nothing): a byte >= 128 after the head raises NotAscii. ``tail`` keeps
+    the last bytes read (64 KiB or more). The hash and size are of the whole file only once a
+    read has returned nothing (``at_end``)."""
+
+    TAIL = 1 << 16
+
+    def __init__(self, label: str, path: str | Path, *, max_bytes: int = MAX_INPUT_BYTES) -> None:
+        super().__init__()
+        self.label = label
+        self.path = Path(path)
+        self.max_bytes = max_bytes
+        self._fh = open_input(label, path, max_bytes=max_bytes)
+        self.file_size = os.fstat(self._fh.fileno()).st_size
+        self._hasher = hashlib.sha256()
+        self.size = 0
+        self.at_end = False
+        self._head = b""
+        self._head_read = False
+        self._rest_thread: threading.Thread | None = None
+        self._pending = memoryview(b"")
+        self.tail = b""
+
+    def _took(self, chunk: memoryview) -> None:
+        self.size += len(chunk)
+        if self.size > self.max_bytes:  # grew while it was read
+            raise HeadingImportError(
+                self.label, f"larger than the {self.max_bytes / 1024**3:g} GB an input may have"
+            )
+        self._hasher.update(chunk)
+        if len(chunk) >= self.TAIL:
+            self.tail = bytes(chunk[-self.TAIL :])
+        else:
+            self.tail = self.tail[-self.TAIL :] + bytes(chunk)
+
+    def head(self, n: int) -> bytes:
+        """The first n bytes (fewer at the end of the file); the same bytes when asked again."""
+        if self._head_read:
+            return self._head[:n]
+        self._head_read = True
+        try:
+            data = self._fh.read(n)
+        except OSError as exc:
+            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
+        self._took(memoryview(data))
+        self.at_end = len(data) < n
+        self._head = data
+        return data
+
+    def start(self, offset: int) -> None:
+        self._pending = memoryview(self._head)[offset:]
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, b: Any) -> int:
+        out = memoryview(b).cast("B")
+        if len(self._pending):
+            k = min(len(out), len(self._pending))
+            out[:k] = self._pending[:k]
+            self._pending = self._pending[k:]
+            return k
+        if self.at_end:
+            return 0
+        try:
+            k = self._fh.readinto(out) or 0
+        except OSError as exc:
+            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
+        if k == 0:
+            self.at_end = True
+            return 0
+        got = out[:k]
+        self._took(got)
+        if int(np.frombuffer(got, dtype=np.uint8).max()) >= 128:
+            raise NotAscii(self.label)
+        return k
+
+    @property
+    def streamed(self) -> bool:
+        """Whether bytes beyond the head were handed on (and so are no longer at hand)."""
+        return self.size > len(self._head)
+
+    def read_rest(self) -> bytes:
+        """The whole file, when only the head was read so far: the head and the rest, one read.
+        The rest is hashed on another thread (as InputBytes does) while the caller parses."""
+        if self.streamed:
+            raise RuntimeError("read_rest after the stream was read")
+        try:
+            rest = self._fh.read(self.max_bytes + 1 - self.size)
+        except MemoryError:
+            raise HeadingImportError(self.label, "not enough memory to read this file") from None
+        except OSError as exc:
+            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
+        self.size += len(rest)
+        if self.size > self.max_bytes:  # grew while it was read
+            raise HeadingImportError(
+                self.label, f"larger than the {self.max_bytes / 1024**3:g} GB an input may have"
+            )
+        self.at_end = True
+        data = self._head + rest if rest else self._head
+        self._rest_thread = threading.Thread(target=self._hasher.update, args=(rest,), daemon=True)
+        self._rest_thread.start()
+        return data
+
+    def drain(self) -> None:
+        """Read (and hash) what the parser left unread, so that ``sha256`` is the whole file's."""
+        buf = bytearray(1 << 20)
+        while self.readinto_raw(buf):
+            pass
+
+    def readinto_raw(self, b: bytearray) -> int:
+        try:
+            k = self._fh.readinto(b) or 0
+        except OSError as exc:
+            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
+        if k == 0:
+            self.at_end = True
+        else:
+            self._took(memoryview(b)[:k])
+        return k
+
+    @property
+    def sha256(self) -> str:
+        if self._rest_thread is not None:
+            self._rest_thread.join()
+            self._rest_thread = None
+        return self._hasher.hexdigest()
+
+    def close(self) -> None:
+        self._fh.close()
+        super().close()
 
 
 class InputBytes:

@@ -1,0 +1,164 @@
+"""Big delimited files are parsed as they are read, hashed block by block (issue 14).
+
+What must not change: the values, the import report, and that the SHA-256 is of the bytes
+analysed. What must: the file's bytes are never all in memory at once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import heading_gui.io.loader as loader_mod
+from heading_gui.io.model import HeadingImportError
+
+N = 200_000
+
+
+def _rows(n: int = N) -> list[str]:
+    t = np.arange(n) * 0.01
+    ts = (100.0 + 30.0 * np.sin(t / 50.0)) % 360.0
+    rs = (ts - 0.05 + 0.01 * np.cos(t)) % 360.0
+    # an ignored comment column makes the file much larger than its three numeric columns
+    return [f"{t[i]:.2f},{ts[i]:.6f},{rs[i]:.6f},logger note {i:08d} ok" for i in range(n)]
+
+
+def _write(path: Path, rows: list[str]) -> bytes:
+    data = ("t,ts,rs,note\n" + "\n".join(rows) + "\n").encode("ascii", errors="strict")
+    path.write_bytes(data)
+    return data
+
+
+def _load(path: Path, monkeypatch: pytest.MonkeyPatch, stream: bool) -> loader_mod.LoadedRun:
+    monkeypatch.setattr(loader_mod, "STREAM_MIN_BYTES", 0 if stream else 1 << 62)
+    return loader_mod.load_run([path], ts="ts", rs="rs")
+
+
+def _same(a: loader_mod.LoadedRun, b: loader_mod.LoadedRun) -> None:
+    for k in ("t", "ts", "rs"):
+        np.testing.assert_array_equal(getattr(a.run, k), getattr(b.run, k))
+    assert a.report == b.report
+
+
+def test_streamed_import_equals_the_whole_file_import_and_hashes_the_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "big.csv"
+    data = _write(path, _rows())
+    streamed = _load(path, monkeypatch, stream=True)
+    assert streamed.report["files"][0]["sha256"] == hashlib.sha256(data).hexdigest()
+    assert streamed.report["files"][0]["size_bytes"] == len(data)
+    assert streamed.imports[0].details["parser"] == "fast"
+    _same(streamed, _load(path, monkeypatch, stream=False))
+    assert streamed.run.ts.size == N
+
+
+def test_streamed_import_never_holds_the_whole_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No whole-file read, and the parser takes the file in blocks far smaller than the file."""
+    from heading_gui.io.delimited import BLOCK_BYTES
+    from heading_gui.io.model import InputStream
+
+    path = tmp_path / "big.csv"
+    size = len(_write(path, _rows(400_000)))
+    assert size > 4 * BLOCK_BYTES
+    reads: list[int] = []
+    real = InputStream.readinto
+
+    def recorded(self, b):
+        k = real(self, b)
+        reads.append(k)
+        return k
+
+    monkeypatch.setattr(InputStream, "readinto", recorded)
+    monkeypatch.setattr(loader_mod, "read_input", None)  # a whole-file read would fail here
+    loaded = _load(path, monkeypatch, stream=True)
+    assert loaded.run.ts.size == 400_000
+    assert sum(reads) == size - len(b"t,ts,rs,note\n")  # every byte after the header, once
+    assert max(reads) <= 2 * BLOCK_BYTES < size
+    assert loaded.report["files"][0]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("bad", ["fields", "text", "latin1"])
+def test_a_problem_past_the_head_reads_the_file_again_with_the_same_result(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, bad: str
+) -> None:
+    rows = _rows()
+    k = N - 777
+    path = tmp_path / f"{bad}.csv"
+    if bad == "latin1":
+        rows[k] = rows[k].replace("logger note", "Messfahrt \xfc")
+        path.write_bytes(("t,ts,rs,note\n" + "\n".join(rows) + "\n").encode("latin-1"))
+    else:
+        rows[k] = {"fields": "1,2", "text": rows[k].replace(",", ",x", 1)}[bad]
+        _write(path, rows)
+    streamed = _load(path, monkeypatch, stream=True)
+    whole = _load(path, monkeypatch, stream=False)
+    _same(streamed, whole)
+    assert streamed.report["files"][0]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    if bad != "latin1":
+        assert streamed.report["rejected"], streamed.report["rejected"]
+
+
+def test_a_file_changed_between_the_stream_and_the_second_read_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The second read (after a bad row past the head) must see the file the stream saw: a logger
+    still appending, or a swap, is an error, never a run from one file with another's hash."""
+    rows = _rows()
+    rows[N - 10] = "1,2"
+    path = tmp_path / "live.csv"
+    _write(path, rows)
+    real = loader_mod.read_input
+
+    def appended_then_read(label, p, **kw):
+        with open(p, "ab") as fh:
+            fh.write(b"2000.00,1.0,1.0,late\n")
+        return real(label, p, **kw)
+
+    monkeypatch.setattr(loader_mod, "read_input", appended_then_read)
+    with pytest.raises(HeadingImportError, match="changed while it was read"):
+        _load(path, monkeypatch, stream=True)
+
+
+def test_other_formats_over_the_threshold_are_read_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An NMEA log (or text times) found in the head: the rest of the same read, one open."""
+    lines = []
+    for i in range(3000):
+        for talker, h in (("HE", 10.0 + i * 0.01), ("GP", 10.05 + i * 0.01)):
+            body = f"{talker}HDT,{h:.2f},T"
+            cs = 0
+            for ch in body.encode():
+                cs ^= ch
+            lines.append(f"2024-05-01T00:{i // 600:02d}:{i % 600 / 10:04.1f}Z ${body}*{cs:02X}")
+    path = tmp_path / "log.nmea"
+    data = ("\r\n".join(lines) + "\r\n").encode()
+    path.write_bytes(data)
+    opened = []
+    real_open = loader_mod.InputStream
+
+    def counting(*a, **kw):
+        opened.append(a)
+        return real_open(*a, **kw)
+
+    monkeypatch.setattr(loader_mod, "InputStream", counting)
+    monkeypatch.setattr(loader_mod, "read_input", None)  # must not be needed
+    monkeypatch.setattr(loader_mod, "STREAM_MIN_BYTES", 0)
+    imp, digest, size = loader_mod._import_one(
+        path,
+        time=None,
+        sheet=None,
+        encoding=None,
+        delimiter=None,
+        decimal=None,
+        modes="AE",
+        columns=None,
+        min_headings=1,
+    )
+    assert len(opened) == 1
+    assert digest == hashlib.sha256(data).hexdigest() and size == len(data)
+    assert imp.format == "nmea" and {ch.name for ch in imp.channels} == {"HEHDT", "GPHDT"}
