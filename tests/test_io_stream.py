@@ -65,14 +65,14 @@ def test_streamed_import_never_holds_the_whole_file(tmp_path: Path, monkeypatch:
     size = len(_write(path, _rows(400_000)))
     assert size > 4 * BLOCK_BYTES
     reads: list[int] = []
-    real = InputStream.readinto
+    real = InputStream.read
 
-    def recorded(self, b):
-        k = real(self, b)
-        reads.append(k)
-        return k
+    def recorded(self, n=-1):
+        out = real(self, n)
+        reads.append(len(out))
+        return out
 
-    monkeypatch.setattr(InputStream, "readinto", recorded)
+    monkeypatch.setattr(InputStream, "read", recorded)
     monkeypatch.setattr(loader_mod, "read_input", None)  # a whole-file read would fail here
     loaded = _load(path, monkeypatch, stream=True)
     assert loaded.run.ts.size == 400_000

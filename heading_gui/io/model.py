@@ -170,6 +170,30 @@ class InputStream(io.RawIOBase):
     def readable(self) -> bool:
         return True
 
+    def read(self, size: int = -1) -> bytes:
+        """One block for the parser (pyarrow reads through ``read``): the file's own bytes object,
+        not RawIOBase's buffer and its copy."""
+        if size is None or size < 0:
+            size = self.max_bytes + 1 - self.size
+        if len(self._pending):
+            k = min(size, len(self._pending))
+            out = bytes(self._pending[:k])
+            self._pending = self._pending[k:]
+            return out
+        if self.at_end or size == 0:
+            return b""
+        try:
+            chunk = self._fh.read(size)
+        except OSError as exc:
+            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
+        if not chunk:
+            self.at_end = True
+            return b""
+        self._took(memoryview(chunk))
+        if int(np.frombuffer(chunk, dtype=np.uint8).max()) >= 128:
+            raise NotAscii(self.label)
+        return chunk
+
     def readinto(self, b: Any) -> int:
         out = memoryview(b).cast("B")
         if len(self._pending):
