@@ -498,20 +498,6 @@ def format_table(result: Any) -> str:
     return "\n".join(out)
 
 
-#: Inputs from this size on have far more than the 20 samples the normality tests need.
-PREFETCH_BYTES = 1 << 20
-
-
-def _input_bytes(args: argparse.Namespace) -> int:
-    total = 0
-    for f in [*args.inputs, *(f for group in args.run for f in group)]:
-        try:
-            total += Path(f).stat().st_size
-        except OSError:
-            pass  # the import says what is wrong with it
-    return total
-
-
 def _names(text: str | None) -> list[str]:
     return [n.strip() for n in (text or "").split(",") if n.strip()]
 
@@ -653,10 +639,6 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             table_format(args.table)  # a wrong suffix is said before the analysis, not after
         except ValueError as e:
             raise CliError(f"--table {e}") from None
-    if not args.no_diagnostics and _input_bytes(args) >= PREFETCH_BYTES:
-        from .analysis.diagnostics import prefetch_stats
-
-        prefetch_stats()  # normaltest's scipy.stats, imported on the other core while the files are read
     from .io.loader import release_memory
 
     if _wants_trial(args):

@@ -73,10 +73,13 @@ def test_moments_and_readings_of_the_normality_check():
     rng = np.random.default_rng(0)
     for sample in (rng.normal(0, 1, 50_000), rng.uniform(-1, 1, 50_000), rng.standard_t(4, 50_000)):
         c = check_distribution("x", sample)
-        # the effect sizes are the diagnostics' own two-pass moments; the test is scipy's
+        # the effect sizes are the diagnostics' own two-pass moments; the test is scipy's, computed
+        # from those moments (diagnostics.k2_test): equal to normaltest to rounding, no longer exactly
         assert c.skewness == pytest.approx(stats.skew(sample), rel=1e-9, abs=1e-12)
         assert c.excess_kurtosis == pytest.approx(stats.kurtosis(sample), rel=1e-9)
-        assert (c.statistic, c.p_value) == tuple(stats.normaltest(sample))
+        want = stats.normaltest(sample)
+        assert c.statistic == pytest.approx(want.statistic, rel=1e-9)
+        assert c.p_value == pytest.approx(want.pvalue, rel=1e-9, abs=1e-12)
     # a uniform's excess kurtosis is -1.2 (by hand: E[u^4] / E[u^2]^2 - 3 = (1/5) / (1/9) - 3)
     assert check_distribution("u", rng.uniform(-1, 1, 400_000)).excess_kurtosis == pytest.approx(
         -1.2, abs=0.02

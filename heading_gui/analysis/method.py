@@ -601,8 +601,6 @@ def analyze_trial(runs: Sequence[Run], settings: Settings) -> TrialResult:
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         raise AnalysisError(sorted(dup)[0], "two runs have the same name")
-    if settings.diagnostics and any(r.n_raw >= 20 for r in runs):
-        diag.prefetch_stats()  # normaltest's module, imported while the runs are prepared
     preps = [prepare(r, settings) for r in runs]
     pooled = pooled_mean(preps)
     results = tuple(evaluate(p, settings, center_for(settings, p, pooled)) for p in preps)
