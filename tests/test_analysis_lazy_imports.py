@@ -26,8 +26,8 @@ print(heavy())
 
 from heading_gui.analysis import Settings, analyze_trial
 from heading_gui.analysis.simulate import DEMO_SETTINGS, demo_runs
-# N*U band factors (brentq), the exponential drift (minimize_scalar) and the normality tests
-# (scipy.stats)
+# N*U band factors (brentq), the exponential drift (minimize_scalar); scipy.stats comes with the
+# simulation's scipy.signal (the normality tests no longer need it: test_no_scipy_stats_for_an_analysis)
 analyze_trial(demo_runs(0.5), Settings.from_dict(dict(DEMO_SETTINGS, rs_model="uniform", variant="B",
                                                       detrend="exp")))
 print(heavy())
@@ -47,3 +47,27 @@ def test_heavy_scipy_modules_load_with_the_first_analysis_not_at_import():
     )
     # the control: the same check sees them once the analysis has run
     assert after_analysis == repr(sorted(HEAVY))
+
+
+_ANALYSIS_ONLY = """
+import sys
+import numpy as np
+from heading_gui.analysis import Norms, Settings, analyze_trial
+from heading_gui.analysis.run import Run
+
+rng = np.random.default_rng(0)
+n = 5000
+rs = np.mod(355.0 + np.cumsum(rng.normal(0, 0.1, n)), 360.0)
+ts = np.mod(rs + rng.normal(0, 0.05, n), 360.0)
+r = analyze_trial([Run("a", np.arange(n) * 0.1, ts, rs)], Settings(Norms(0.1, 0.08)))
+assert r.runs[0].diagnostics is not None and r.runs[0].diagnostics.distributions[0].statistic > 0
+print("scipy.stats" in sys.modules)
+"""
+
+
+def test_no_scipy_stats_for_an_analysis_with_its_diagnostics():
+    # the normality tests' K² comes from the moments (diagnostics.k2_test): a run's analysis, with
+    # the diagnostics and the risk on, spares the second-long scipy.stats import
+    proc = subprocess.run([sys.executable, "-c", _ANALYSIS_ONLY], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "False"

@@ -84,9 +84,11 @@ def install_excepthook() -> Any:
 
 
 #: Imported on another core once the window is built: each takes about a second, and the first
-#: analysis (scipy.stats for the normality checks, scipy.optimize for drift fits) and the first
-#: results table (pandas) would otherwise wait for them after the window is shown.
-WARM_UP_MODULES = ("scipy.stats", "scipy.optimize", "pandas")
+#: analysis (scipy.optimize for drift fits and band factors) and the first results table (pandas)
+#: would otherwise wait for them after the window is shown. Not scipy.stats: the normality checks
+#: compute their test from the moments (diagnostics.k2_test) and nothing else of the analysis
+#: imports it.
+WARM_UP_MODULES = ("scipy.optimize", "pandas")
 
 
 def _warm_up() -> None:
