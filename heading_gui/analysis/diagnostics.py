@@ -217,7 +217,8 @@ def _check(name: str, n: int, moments: _Moments | None) -> DistributionCheck:
 
 
 def symmetric_first_differences(heading: np.ndarray, unwrapped: np.ndarray | None = None) -> np.ndarray:
-    """phi_(i-1) - phi_(i+1), wrapped into [-180, 180).
+    """phi_(i-1) - phi_(i+1), wrapped into [-180, 180): the whole array. The checks make the same
+    values block by block (_sensor_blocks) and hold none of it; this stays the definition.
 
     heading_difference is wrap180 of the difference, wrapping only the few values outside
     [-180, 180) (wrap180 leaves the others exactly as they are): one pass where the floor formula
@@ -231,7 +232,8 @@ def symmetric_first_differences(heading: np.ndarray, unwrapped: np.ndarray | Non
 def moving_average_residuals(
     heading: np.ndarray, window: int = MOVING_AVERAGE_WINDOW, unwrapped: np.ndarray | None = None
 ) -> np.ndarray:
-    """Residuals of the unwrapped heading from its symmetrical moving average (edges dropped)."""
+    """Residuals of the unwrapped heading from its symmetrical moving average (edges dropped): the
+    whole array. The checks make the same values block by block (_sensor_blocks)."""
     h = unwrap_deg(heading) if unwrapped is None else unwrapped
     half = window // 2
     # Centered moving average by cumulative sums; the heading is offset by its first value first
