@@ -571,3 +571,31 @@ def test_helpers():
     idx = np.arange(100)
     assert pc.even_subset(idx, 10).size == 10 and pc.even_subset(idx, 10)[[0, -1]].tolist() == [0, 99]
     assert pc.fmt_value(0.380056, "deg") == "0.3801°" and pc.fmt_value(1.5, "mrad") == "1.5 mrad"
+
+
+def test_plot_data_by_blocks_equal_the_whole_array_formulas(settings: Settings) -> None:
+    """The out-of-band samples and the wrap breaks are found by blocks (issue 14: no full-size
+    temporaries); the sets are those of the whole-array formulas, across block edges too."""
+    from heading_gui.analysis.run import Run
+    from heading_gui.ui.plots import prepare_difference_data
+
+    rng = np.random.default_rng(11)
+    n = 3 * (1 << 16) + 17
+    t = np.arange(n) * 0.1
+    rs = rng.uniform(0.0, 360.0, 1) + np.cumsum(rng.normal(0.0, 3.0, n))
+    rs %= 360.0
+    ts = (rs + rng.normal(0.0, 0.1, n)) % 360.0
+    r = analyze_trial([Run("blocks", t, ts, rs)], settings).runs[0]
+    d = prepare_difference_data(r)
+    c6 = r.criterion6
+    dev = np.abs(r.series.x - c6.center)
+    inner, outer = sorted((c6.limit_star, c6.limit_star_star))
+    want = np.flatnonzero(dev > inner)
+    assert want.size > 100  # the bands are crossed, at many places
+    np.testing.assert_array_equal(d["idx"], want)
+    np.testing.assert_array_equal(d["outer"], dev[want] > outer)
+    tt, hh = pc.break_wraps(t, ts)
+    jumps = np.flatnonzero(np.abs(np.diff(ts)) > 180.0) + 1
+    assert jumps.size > 10
+    np.testing.assert_array_equal(tt, np.insert(t, jumps, t[jumps]))
+    np.testing.assert_array_equal(hh, np.insert(ts, jumps, np.nan))

@@ -184,6 +184,9 @@ def _sorted_series(r: RunResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     return t, x, ts, rs
 
 
+_BLOCK = 1 << 16
+
+
 def prepare_difference_data(r: RunResult) -> dict[str, Any] | None:
     """Sorted (t, x), the indices of the samples beyond L** (split at L*) and the data range."""
     if r.series is None or r.series.t.size == 0:
@@ -192,11 +195,18 @@ def prepare_difference_data(r: RunResult) -> dict[str, Any] | None:
     if "difference" not in cache:
         t, x, _, _ = _sorted_series(r)
         c6 = r.criterion6
-        dev = np.subtract(x, c6.center)
-        np.abs(dev, out=dev)
         l_outer, l_inner = max(c6.limit_star, c6.limit_star_star), min(c6.limit_star, c6.limit_star_star)
-        idx = np.flatnonzero(dev > l_inner)
-        outer = dev[idx] > l_outer
+        # |x - c| by blocks: the few samples beyond the inner band, without a full-size copy of x
+        # (35 MB of fresh memory on a 12 h run, while the window waits for its plots)
+        idx_parts, outer_parts = [], []
+        for i in range(0, x.size, _BLOCK):
+            dev = np.subtract(x[i : i + _BLOCK], c6.center)
+            np.abs(dev, out=dev)
+            j = np.flatnonzero(dev > l_inner)
+            idx_parts.append(j + i)
+            outer_parts.append(dev[j] > l_outer)
+        idx = np.concatenate(idx_parts) if idx_parts else np.zeros(0, dtype=np.intp)
+        outer = np.concatenate(outer_parts) if outer_parts else np.zeros(0, dtype=bool)
         cache["difference"] = {
             "t": t,
             "x": x,

@@ -21,7 +21,7 @@ from PySide6 import QtGui
 
 from ..analysis import units
 from ..analysis.results import Verdict
-from ..analysis.units import SYMBOL
+from ..analysis.units import SYMBOL, wrap_jumps
 
 TimeMode = Literal["elapsed", "clock"]
 TIME_MODES: tuple[str, ...] = ("elapsed", "clock")
@@ -311,9 +311,7 @@ def break_wraps(
     """
     if heading.size < 2:
         return t, heading
-    d = np.diff(heading)
-    np.abs(d, out=d)
-    idx = np.flatnonzero(d > 180.0) + 1
+    idx = wrap_jumps(heading) + 1  # |step| > 180°, by blocks: no full-size diff
     if gaps:
         extra = []
         for a, b in gaps:
