@@ -11,6 +11,7 @@ result is dropped.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import threading
 import traceback
@@ -174,6 +175,24 @@ class TaskRunner(QObject):
         self._active.pop(job_id, None)
 
 
+def _prepare_hidden_plots(result: Any) -> None:
+    """The Headings tab's data (both headings with their wrap breaks: four full-size arrays on a
+    12 h run) on a pool thread once the verdict is shown, not before it: the tab is drawn only
+    when chosen, and by then its data are ready (or made then, on first use)."""
+    runs = list(getattr(result, "runs", ()))
+    if not runs:
+        return
+
+    def work() -> None:
+        from .plots import prepare_heading_data
+
+        for r in runs:
+            with contextlib.suppress(Exception):  # made (and any error shown) on first use instead
+                prepare_heading_data(r)
+
+    QThreadPool.globalInstance().start(work)
+
+
 @dataclass(frozen=True)
 class AnalysisRequest:
     runs: tuple[Run, ...]
@@ -255,11 +274,12 @@ class AnalysisRunner(QObject):
             # happens here, off the GUI thread, not in the table's first update.
             import pandas  # noqa: F401
 
-            from .plots import prepare_plot_data
+            from .plots import prepare_difference_data
 
             for r in trial.runs:
-                # what the plots derive from a result is made on first use: here, off the GUI thread
-                prepare_plot_data(r)
+                # what the shown plot derives from a result is made here, off the GUI thread; the
+                # other tabs' data after the result is on screen (_prepare_hidden_plots)
+                prepare_difference_data(r)
             return trial
 
         job_id, _ = self._tasks.submit(work)
@@ -282,6 +302,7 @@ class AnalysisRunner(QObject):
         if req is not None and req.generation == self._generation:
             self.completed_generation = req.generation
             self.result_ready.emit(result, req)
+            _prepare_hidden_plots(result)
 
     @Slot(int, object, str)
     def _on_failed(self, job_id: int, exc: BaseException, tb: str) -> None:
