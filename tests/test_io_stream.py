@@ -162,3 +162,30 @@ def test_other_formats_over_the_threshold_are_read_once(
     assert len(opened) == 1
     assert digest == hashlib.sha256(data).hexdigest() and size == len(data)
     assert imp.format == "nmea" and {ch.name for ch in imp.channels} == {"HEHDT", "GPHDT"}
+
+
+@pytest.mark.parametrize("ending", ["crlf", "unterminated", "truncated", "semicolon_comma"])
+def test_line_endings_and_a_cut_last_line_read_as_the_whole_file_way(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, ending: str
+) -> None:
+    rows = _rows(150_000)
+    sep, head = "\n", "t,ts,rs,note"
+    if ending == "crlf":
+        sep = "\r\n"
+    elif ending == "semicolon_comma":
+        head = "t;ts;rs;note"
+        rows = [r.replace(",", ";").replace(".", ",") for r in rows]
+    text = head + sep + sep.join(rows)
+    if ending == "truncated":
+        text += sep + rows[-1][:9]  # the logger stopped in the middle of a row
+    elif ending != "unterminated":
+        text += sep
+    path = tmp_path / f"{ending}.csv"
+    path.write_bytes(text.encode("ascii"))
+    streamed = _load(path, monkeypatch, stream=True)
+    _same(streamed, _load(path, monkeypatch, stream=False))
+    assert streamed.run.ts.size == 150_000
+    if ending == "truncated":
+        assert streamed.report["rejected"] != {}
+    else:
+        assert streamed.imports[0].details["parser"] == "fast"
