@@ -197,6 +197,7 @@ def test_aligned_headings_are_read_only_views():
     rs = Channel("RS", t, np.full(100, 11.0))
     a = align(ts, rs)
     assert np.shares_memory(a.ts, ts.heading) and np.shares_memory(a.rs, rs.heading)
-    assert not np.shares_memory(a.t, ts.t)  # the run moves its time origin in place
-    with pytest.raises(ValueError):
-        a.ts[0] = 1.0
+    assert np.shares_memory(a.t, ts.t)
+    for arr in (a.t, a.ts, a.rs):
+        with pytest.raises(ValueError):
+            arr[0] = 1.0

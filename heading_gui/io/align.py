@@ -178,7 +178,7 @@ def align(
     if t_ts.size == rs.t.size and np.array_equal(t_ts, rs.t):
         details["interpolated"] = None
         details["identical_stamps"] = True
-        return Aligned(t_ts.copy(), _shared(ts.heading), _shared(rs.heading), which, {}, gaps, details)
+        return Aligned(_shared(t_ts), _shared(ts.heading), _shared(rs.heading), which, {}, gaps, details)
     details["identical_stamps"] = False
     if which == "rs":
         t, own = rs.t, rs.heading
@@ -194,15 +194,15 @@ def align(
     if n_out + n_gap:
         t, own, other = t[valid], own[valid], other[valid]
     else:
-        t, own = t.copy(), _shared(own)
+        t, own = _shared(t), _shared(own)
     out_ts, out_rs = (other, own) if which == "rs" else (own, other)
     return Aligned(t, out_ts, out_rs, which, dropped, gaps, details)
 
 
 def _shared(a: np.ndarray) -> np.ndarray:
-    """The channel's own samples, read-only, instead of a copy: the run's headings are never
-    written to (a write would raise here, not change the import's data), and a 12 h run's two
-    copies would be 70 MB of fresh memory. The time stamps are copied: the run moves their origin."""
+    """The channel's own samples, read-only, instead of a copy: the run's arrays are never
+    written to (a write would raise here, not change the import's data), and a 12 h run's three
+    copies would be 104 MB of fresh memory. The run moves the time origin into a new array."""
     v = a.view()
     v.flags.writeable = False
     return v

@@ -838,9 +838,14 @@ def pair_run(
         "reference": rch.name,
         "window": {"t_start": t0 - origin, "t_end": float(aligned.t[-1]) - origin + period},
     }
-    # align returns arrays of its own: the time origin is moved in place, not into a fourth array
+    # the time origin moved in place when align's t is its own, into a new array when it is the
+    # channel's (read-only), and not at all when the channel's time starts at 0
     t_run = aligned.t
-    t_run -= t0
+    if t0 != 0.0:
+        if t_run.flags.writeable:
+            t_run -= t0
+        else:
+            t_run = t_run - t0
     run = Run(
         name=name or ps[0].stem,
         t=t_run,
