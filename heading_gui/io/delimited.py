@@ -1220,12 +1220,25 @@ def _arrow_read(
         invalid.append(_Invalid(row.number, row.text or "", row.actual_columns))
         return "skip"
 
-    table = pacsv.read_csv(
-        source,
-        read_options=pacsv.ReadOptions(
+    table = pacsv.read_csv(source, **_csv_options(sn, include, types, encoding, threads, on_invalid))
+    return table, invalid
+
+
+def _csv_options(
+    sn: _Sniff,
+    include: list[str],
+    types: dict[str, pa.DataType],
+    encoding: str,
+    threads: bool,
+    on_invalid: Callable[[Any], str] | None,
+) -> dict[str, Any]:
+    """pyarrow's options for this file: one place, so the streamed pass and the full read parse
+    alike (the streamed pass has no handler of bad rows: a bad row stops it)."""
+    return {
+        "read_options": pacsv.ReadOptions(
             column_names=sn.names, use_threads=threads, block_size=BLOCK_BYTES, encoding=encoding
         ),
-        parse_options=pacsv.ParseOptions(
+        "parse_options": pacsv.ParseOptions(
             delimiter=sn.delimiter,
             quote_char='"',
             double_quote=True,
@@ -1234,7 +1247,7 @@ def _arrow_read(
             ignore_empty_lines=False,  # blank lines stay as empty rows: row numbers stay physical
             invalid_row_handler=on_invalid,
         ),
-        convert_options=pacsv.ConvertOptions(
+        "convert_options": pacsv.ConvertOptions(
             include_columns=include,
             column_types=types,
             decimal_point=sn.decimal,
@@ -1242,8 +1255,7 @@ def _arrow_read(
             strings_can_be_null=True,
             quoted_strings_can_be_null=True,
         ),
-    )
-    return table, invalid
+    }
 
 
 @dataclass
@@ -1284,28 +1296,7 @@ def _arrow_stream(
     out = {name: np.empty(cap) for name in include}
     k = 0
     try:
-        reader = pacsv.open_csv(
-            source,
-            read_options=pacsv.ReadOptions(
-                column_names=sn.names, use_threads=True, block_size=BLOCK_BYTES, encoding=encoding
-            ),
-            parse_options=pacsv.ParseOptions(
-                delimiter=sn.delimiter,
-                quote_char='"',
-                double_quote=True,
-                escape_char=False,
-                newlines_in_values=False,
-                ignore_empty_lines=False,  # a blank line is a bad row here: the full way counts it
-            ),
-            convert_options=pacsv.ConvertOptions(
-                include_columns=include,
-                column_types=types,
-                decimal_point=sn.decimal,
-                null_values=list(NULL_STRINGS),
-                strings_can_be_null=True,
-                quoted_strings_can_be_null=True,
-            ),
-        )
+        reader = pacsv.open_csv(source, **_csv_options(sn, include, types, encoding, True, None))
         for batch in reader:
             m = batch.num_rows
             if k + m > cap:

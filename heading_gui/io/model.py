@@ -138,31 +138,47 @@ class InputStream(io.RawIOBase):
         self._pending = memoryview(b"")
         self.tail = b""
 
-    def _took(self, chunk: memoryview) -> None:
+    def _took(self, chunk: memoryview, *, hash_now: bool = True) -> None:
         self.size += len(chunk)
         if self.size > self.max_bytes:  # grew while it was read
             raise HeadingImportError(
                 self.label, f"larger than the {self.max_bytes / 1024**3:g} GB an input may have"
             )
-        self._hasher.update(chunk)
+        if hash_now:
+            self._hasher.update(chunk)
         if len(chunk) >= self.TAIL:
             self.tail = bytes(chunk[-self.TAIL :])
         else:
             self.tail = self.tail[-self.TAIL :] + bytes(chunk)
 
-    def head(self, n: int) -> bytes:
-        """The first n bytes (fewer at the end of the file); the same bytes when asked again."""
-        if self._head_read:
-            return self._head[:n]
-        self._head_read = True
+    def _file_read(self, size: int) -> bytes:
         try:
-            data = self._fh.read(n)
+            return self._fh.read(size)
+        except MemoryError:
+            raise HeadingImportError(self.label, "not enough memory to read this file") from None
         except OSError as exc:
             raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
-        self._took(memoryview(data))
-        self.at_end = len(data) < n
-        self._head = data
-        return data
+
+    def _block(self, size: int, *, ascii_only: bool) -> bytes:
+        """The next bytes of the file (b"" at its end), counted and hashed."""
+        if self.at_end or size == 0:
+            return b""
+        chunk = self._file_read(size)
+        if not chunk:
+            self.at_end = True
+            return b""
+        self._took(memoryview(chunk))
+        if ascii_only and int(np.frombuffer(chunk, dtype=np.uint8).max()) >= 128:
+            raise NotAscii(self.label)
+        return chunk
+
+    def head(self, n: int) -> bytes:
+        """The first n bytes (fewer at the end of the file); the same bytes when asked again."""
+        if not self._head_read:
+            self._head_read = True
+            self._head = self._block(n, ascii_only=False)
+            self.at_end = self.at_end or len(self._head) < n
+        return self._head[:n]
 
     def start(self, offset: int) -> None:
         self._pending = memoryview(self._head)[offset:]
@@ -170,9 +186,9 @@ class InputStream(io.RawIOBase):
     def readable(self) -> bool:
         return True
 
-    def read(self, size: int = -1) -> bytes:
+    def read(self, size: int | None = -1) -> bytes:
         """One block for the parser (pyarrow reads through ``read``): the file's own bytes object,
-        not RawIOBase's buffer and its copy."""
+        not RawIOBase's buffer and its copy. Past the head, only ASCII (else NotAscii)."""
         if size is None or size < 0:
             size = self.max_bytes + 1 - self.size
         if len(self._pending):
@@ -180,41 +196,13 @@ class InputStream(io.RawIOBase):
             out = bytes(self._pending[:k])
             self._pending = self._pending[k:]
             return out
-        if self.at_end or size == 0:
-            return b""
-        try:
-            chunk = self._fh.read(size)
-        except OSError as exc:
-            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
-        if not chunk:
-            self.at_end = True
-            return b""
-        self._took(memoryview(chunk))
-        if int(np.frombuffer(chunk, dtype=np.uint8).max()) >= 128:
-            raise NotAscii(self.label)
-        return chunk
+        return self._block(size, ascii_only=True)
 
     def readinto(self, b: Any) -> int:
         out = memoryview(b).cast("B")
-        if len(self._pending):
-            k = min(len(out), len(self._pending))
-            out[:k] = self._pending[:k]
-            self._pending = self._pending[k:]
-            return k
-        if self.at_end:
-            return 0
-        try:
-            k = self._fh.readinto(out) or 0
-        except OSError as exc:
-            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
-        if k == 0:
-            self.at_end = True
-            return 0
-        got = out[:k]
-        self._took(got)
-        if int(np.frombuffer(got, dtype=np.uint8).max()) >= 128:
-            raise NotAscii(self.label)
-        return k
+        data = self.read(len(out))
+        out[: len(data)] = data
+        return len(data)
 
     @property
     def streamed(self) -> bool:
@@ -226,39 +214,17 @@ class InputStream(io.RawIOBase):
         The rest is hashed on another thread (as InputBytes does) while the caller parses."""
         if self.streamed:
             raise RuntimeError("read_rest after the stream was read")
-        try:
-            rest = self._fh.read(self.max_bytes + 1 - self.size)
-        except MemoryError:
-            raise HeadingImportError(self.label, "not enough memory to read this file") from None
-        except OSError as exc:
-            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
-        self.size += len(rest)
-        if self.size > self.max_bytes:  # grew while it was read
-            raise HeadingImportError(
-                self.label, f"larger than the {self.max_bytes / 1024**3:g} GB an input may have"
-            )
+        rest = self._file_read(self.max_bytes + 1 - self.size) if not self.at_end else b""
+        self._took(memoryview(rest), hash_now=False)
         self.at_end = True
-        data = self._head + rest if rest else self._head
         self._rest_thread = threading.Thread(target=self._hasher.update, args=(rest,), daemon=True)
         self._rest_thread.start()
-        return data
+        return self._head + rest if rest else self._head
 
     def drain(self) -> None:
         """Read (and hash) what the parser left unread, so that ``sha256`` is the whole file's."""
-        buf = bytearray(1 << 20)
-        while self.readinto_raw(buf):
+        while self._block(1 << 20, ascii_only=False):
             pass
-
-    def readinto_raw(self, b: bytearray) -> int:
-        try:
-            k = self._fh.readinto(b) or 0
-        except OSError as exc:
-            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
-        if k == 0:
-            self.at_end = True
-        else:
-            self._took(memoryview(b)[:k])
-        return k
 
     @property
     def sha256(self) -> str:
