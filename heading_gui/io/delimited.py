@@ -1464,10 +1464,9 @@ def read_delimited_stream(
         )
         if not (sn.enc.ascii_compatible and sn.enc.bom == 0 and _is_ascii(memoryview(head_data))):
             return None
-        if roles.date or roles.time_format != "seconds" or stream.at_end:
+        include, types, numeric = _fast_columns(roles)
+        if not numeric or stream.at_end:
             return None  # not numeric, or the whole file is in the head: nothing to stream
-        include = [roles.time, *roles.headings]
-        types: dict[str, pa.DataType] = {c: pa.float64() for c in include}
         stream.start(sn.data_offset)
         estimate = memoryview(head_data)[sn.data_offset :]
         columns_read = _arrow_stream(stream, sn, include, types, "utf8", estimate, stream.file_size)
@@ -1536,19 +1535,26 @@ def _replaced(data: bytes, sn: _Sniff) -> _Text:
     return _Text(text, sn.data_offset, "utf8")
 
 
-def _read_table(p: Path, label: str, src: _Text, sn: _Sniff, roles: Roles, min_headings: int) -> FileImport:
+def _fast_columns(roles: Roles) -> tuple[list[str], dict[str, pa.DataType], bool]:
+    """The columns the fast pass reads, their types, and whether all are numbers (then the file
+    can be read block by block straight into numpy: _arrow_stream)."""
     include = [roles.time, *roles.headings] + ([roles.date] if roles.date else [])
-    fast_types: dict[str, pa.DataType] = {h: pa.float64() for h in roles.headings}
-    fast_types[roles.time] = pa.float64() if roles.time_format == "seconds" else pa.string()
+    types: dict[str, pa.DataType] = {h: pa.float64() for h in roles.headings}
+    types[roles.time] = pa.float64() if roles.time_format == "seconds" else pa.string()
     if roles.date:
-        fast_types[roles.date] = pa.string()
+        types[roles.date] = pa.string()
+    return include, types, all(pa.types.is_float64(t) for t in types.values())
+
+
+def _read_table(p: Path, label: str, src: _Text, sn: _Sniff, roles: Roles, min_headings: int) -> FileImport:
+    include, fast_types, numeric = _fast_columns(roles)
     view = memoryview(src.buf)[src.start :]
 
     def source() -> Any:
         return pa.BufferReader(pa.py_buffer(view))
 
     parser = "fast"
-    if all(pa.types.is_float64(t) for t in fast_types.values()):
+    if numeric:
         streamed = _arrow_stream(source(), sn, include, fast_types, src.encoding, view)
         if streamed is not None:
             return _build(p, label, src, sn, roles, streamed, [], parser, min_headings)

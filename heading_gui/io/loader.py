@@ -174,23 +174,6 @@ def _import_one(
 STREAM_MIN_BYTES = 8 << 20
 
 
-class _WholeFile:
-    """The bytes of a file read whole after its head was read from a stream: the same shape as
-    read_input's InputBytes for _import_one."""
-
-    def __init__(self, stream: InputStream, data: bytes) -> None:
-        self.data = data
-        self._stream = stream
-
-    @property
-    def sha256(self) -> str:
-        return self._stream.sha256
-
-    @property
-    def size(self) -> int:
-        return self._stream.size
-
-
 def _first_read(
     path: Path,
     label: str,
@@ -200,7 +183,7 @@ def _first_read(
     decimal: str | None,
     columns: list[str] | None,
     min_headings: int,
-) -> tuple[FileImport, str, int] | InputBytes | _WholeFile:
+) -> tuple[FileImport, str, int] | InputBytes | InputStream:
     """A big delimited file in the common case is parsed as it is read, in one streamed pass
     (hashed block by block): the whole import. Otherwise the file's bytes, read once: a small file,
     another format, or non-ASCII text, text times... found in the head read the rest of the same
@@ -229,7 +212,8 @@ def _first_read(
             if imp is not None:
                 return imp, stream.sha256, stream.size
         if not stream.streamed:
-            return _WholeFile(stream, stream.read_rest())
+            stream.read_rest()
+            return stream
         stream.drain()
         seen = stream.sha256
     src = read_input(label, path)

@@ -137,13 +137,12 @@ class InputStream(io.RawIOBase):
         self._rest_thread: threading.Thread | None = None
         self._pending = memoryview(b"")
         self.tail = b""
+        self.data = b""  # the whole file, only after read_rest
 
     def _took(self, chunk: memoryview, *, hash_now: bool = True) -> None:
         self.size += len(chunk)
-        if self.size > self.max_bytes:  # grew while it was read
-            raise HeadingImportError(
-                self.label, f"larger than the {self.max_bytes / 1024**3:g} GB an input may have"
-            )
+        if self.size > self.max_bytes:
+            raise _grew(self.label, self.max_bytes)
         if hash_now:
             self._hasher.update(chunk)
         if len(chunk) >= self.TAIL:
@@ -151,19 +150,11 @@ class InputStream(io.RawIOBase):
         else:
             self.tail = self.tail[-self.TAIL :] + bytes(chunk)
 
-    def _file_read(self, size: int) -> bytes:
-        try:
-            return self._fh.read(size)
-        except MemoryError:
-            raise HeadingImportError(self.label, "not enough memory to read this file") from None
-        except OSError as exc:
-            raise HeadingImportError(self.label, f"cannot read: {exc.strerror or exc}") from None
-
     def _block(self, size: int, *, ascii_only: bool) -> bytes:
         """The next bytes of the file (b"" at its end), counted and hashed."""
         if self.at_end or size == 0:
             return b""
-        chunk = self._file_read(size)
+        chunk = _read_bytes(self._fh, self.label, size)
         if not chunk:
             self.at_end = True
             return b""
@@ -210,16 +201,18 @@ class InputStream(io.RawIOBase):
         return self.size > len(self._head)
 
     def read_rest(self) -> bytes:
-        """The whole file, when only the head was read so far: the head and the rest, one read.
-        The rest is hashed on another thread (as InputBytes does) while the caller parses."""
+        """The whole file, when only the head was read so far: the head and the rest, one read,
+        kept as ``data`` (the stream then stands for InputBytes: data, sha256, size). The rest is
+        hashed on another thread (as InputBytes does) while the caller parses."""
         if self.streamed:
             raise RuntimeError("read_rest after the stream was read")
-        rest = self._file_read(self.max_bytes + 1 - self.size) if not self.at_end else b""
+        rest = _read_bytes(self._fh, self.label, self.max_bytes + 1 - self.size) if not self.at_end else b""
         self._took(memoryview(rest), hash_now=False)
         self.at_end = True
         self._rest_thread = threading.Thread(target=self._hasher.update, args=(rest,), daemon=True)
         self._rest_thread.start()
-        return self._head + rest if rest else self._head
+        self.data = self._head + rest if rest else self._head
+        return self.data
 
     def drain(self) -> None:
         """Read (and hash) what the parser left unread, so that ``sha256`` is the whole file's."""
@@ -267,17 +260,27 @@ class InputBytes:
         return self._hasher.hexdigest()
 
 
+def _read_bytes(fh: BinaryIO, label: str, n: int) -> bytes:
+    """Up to n bytes of an open input, its read errors as HeadingImportError."""
+    try:
+        return fh.read(n)
+    except MemoryError:
+        raise HeadingImportError(label, "not enough memory to read this file") from None
+    except OSError as exc:
+        raise HeadingImportError(label, f"cannot read: {exc.strerror or exc}") from None
+
+
+def _grew(label: str, max_bytes: int) -> HeadingImportError:
+    """An input that grew past the limit while it was read (open_input checked its size)."""
+    return HeadingImportError(label, f"larger than the {max_bytes / 1024**3:g} GB an input may have")
+
+
 def read_input(label: str, path: str | Path, *, max_bytes: int = MAX_INPUT_BYTES) -> InputBytes:
     """Read one input file whole, once, read-only (see ``open_input``), and start hashing it."""
     with open_input(label, path, max_bytes=max_bytes) as fh:
-        try:
-            data = fh.read(max_bytes + 1)
-        except MemoryError:
-            raise HeadingImportError(label, "not enough memory to read this file") from None
-        except OSError as exc:
-            raise HeadingImportError(label, f"cannot read: {exc.strerror or exc}") from None
-    if len(data) > max_bytes:  # grew while it was read
-        raise HeadingImportError(label, f"larger than the {max_bytes / 1024**3:g} GB an input may have")
+        data = _read_bytes(fh, label, max_bytes + 1)
+    if len(data) > max_bytes:
+        raise _grew(label, max_bytes)
     return InputBytes(label, Path(path), data)
 
 
