@@ -58,9 +58,9 @@ class _Unwrapped:
         """``np.interp(grid, t, unwrap_deg(heading))``: the same pairs of samples bracket every
         grid point, so the numbers are the same."""
         n = t.size
-        i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, max(n - 2, 0))
         if n < 2:
-            return np.interp(grid, t, self.at(np.zeros(t.size, dtype=np.intp)))
+            return np.interp(grid, t, self.at(np.zeros(n, dtype=np.intp)))
+        i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, n - 2)
         sel = np.concatenate((i, i + 1, [0, n - 1]))
         sel.sort()  # np.unique hashes: ten times slower here than a sort and a comparison
         sel = sel[np.concatenate(([True], sel[1:] != sel[:-1]))]
@@ -72,7 +72,7 @@ def interpolate_heading(
     t: np.ndarray,
     heading: np.ndarray,
     max_gap: float,
-    unwrapped: np.ndarray | _Unwrapped | None = None,
+    unwrapped: _Unwrapped | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Heading at ``t_new`` from the series (t, heading), wrap-safe.
 
@@ -82,10 +82,6 @@ def interpolate_heading(
     """
     t_new = np.asarray(t_new, dtype=np.float64)
     u = _Unwrapped(heading) if unwrapped is None else unwrapped
-
-    def at(index: np.ndarray) -> np.ndarray:
-        return u.at(index) if isinstance(u, _Unwrapped) else u[index]
-
     n = t.size
     reason = np.zeros(t_new.size, dtype=np.int8)
     if n == 0:
@@ -94,7 +90,7 @@ def interpolate_heading(
     if n == 1:
         exact = t_new == t[0]
         reason[~exact] = 1
-        return np.where(exact, wrap360(at(np.zeros(1, dtype=np.intp))[0]), np.nan), exact, reason
+        return np.where(exact, wrap360(u.at(np.zeros(1, dtype=np.intp))[0]), np.nan), exact, reason
     # one binary search, then the linear interpolation by hand (np.interp would search again)
     i = np.clip(np.searchsorted(t, t_new, side="right") - 1, 0, n - 2)
     t0, t1 = t[i], t[i + 1]
@@ -105,8 +101,8 @@ def interpolate_heading(
     reason[outside] = 1
     reason[gap] = 2
     valid = reason == 0
-    u0 = at(i)
-    values = u0 + (at(i + 1) - u0) * ((t_new - t0) / span)
+    u0 = u.at(i)
+    values = u0 + (u.at(i + 1) - u0) * ((t_new - t0) / span)
     values = wrap360(values)
     values[~valid] = np.nan
     return values, valid, reason

@@ -230,12 +230,6 @@ def prepare_heading_data(r: RunResult) -> dict[str, Any] | None:
     return cache["headings"]
 
 
-def prepare_plot_data(r: RunResult) -> None:
-    """Everything the plots derive from a result, made ahead (the window calls it off the GUI thread)."""
-    prepare_difference_data(r)
-    prepare_heading_data(r)
-
-
 def _trim_region() -> pg.LinearRegionItem:
     reg = pg.LinearRegionItem(
         (0.0, 0.0), movable=False, brush=brush(OKABE_ITO["grey"], 55), pen=pen(OKABE_ITO["grey"], 1)
