@@ -71,3 +71,30 @@ def test_no_scipy_stats_for_an_analysis_with_its_diagnostics():
     proc = subprocess.run([sys.executable, "-c", _ANALYSIS_ONLY], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "False"
+
+
+_IMPORT_ONLY = """
+import sys
+from pathlib import Path
+import numpy as np
+from heading_gui.io.loader import load_run
+
+folder = Path(sys.argv[1])
+t = np.arange(20000) * 0.1
+rows = "\\n".join(f"{a:.1f},{10 + a / 100:.4f},{10.02 + a / 100:.4f}" for a in t)
+(folder / "run.csv").write_text("t,ts,rs\\n" + rows + "\\n1e9,,\\n")  # an empty cell: a null
+assert "pandas" not in sys.modules
+loaded = load_run([folder / "run.csv"], ts="ts", rs="rs")
+assert loaded.run.ts.size == 20000, loaded.run.ts.size
+print("pandas" in sys.modules)
+"""
+
+
+def test_a_delimited_import_does_not_import_pandas(tmp_path):
+    """The window's first import of a file would wait half a second for pandas, which pyarrow's
+    to_numpy and pa.array of a list import; the readers take the column buffers themselves."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _IMPORT_ONLY, str(tmp_path)], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.strip() == "False"

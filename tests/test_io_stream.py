@@ -189,3 +189,49 @@ def test_line_endings_and_a_cut_last_line_read_as_the_whole_file_way(
         assert streamed.report["rejected"] != {}
     else:
         assert streamed.imports[0].details["parser"] == "fast"
+
+
+@pytest.mark.parametrize("ending", ["\n", "\r\n"])
+@pytest.mark.parametrize("stream", [True, False])
+def test_blocks_parsed_in_parallel_give_the_rows_in_file_order(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, ending: str, stream: bool
+) -> None:
+    """Small blocks (hundreds of them, each cut after its last LF and parsed on a pool thread):
+    every value, empty cells included, as Python's own float() reads the file's text."""
+    import heading_gui.io.delimited as delim
+
+    monkeypatch.setattr(delim, "BLOCK_BYTES", 1 << 14)
+    rows = _rows(60_000)
+    for i in range(5, len(rows), 997):  # an empty RS cell now and then: dropped, counted
+        f = rows[i].split(",")
+        rows[i] = ",".join([f[0], f[1], "", f[3]])
+    path = tmp_path / "blocks.csv"
+    path.write_bytes(("t,ts,rs,note" + ending + ending.join(rows)).encode("ascii"))  # last row unterminated
+    loaded = _load(path, monkeypatch, stream=stream)
+    fields = [r.split(",") for r in rows]
+    keep = [f for f in fields if f[2] != ""]
+    assert loaded.imports[0].details["parser"] == "fast"
+    ts = loaded.imports[0].channel("ts")
+    rs = loaded.imports[0].channel("rs")
+    np.testing.assert_array_equal(ts.t, [float(f[0]) for f in fields])
+    np.testing.assert_array_equal(ts.heading, [float(f[1]) for f in fields])
+    np.testing.assert_array_equal(rs.t, [float(f[0]) for f in keep])
+    np.testing.assert_array_equal(rs.heading, [float(f[2]) for f in keep])
+    assert loaded.imports[0].lines_read == len(rows)
+    assert loaded.report["files"][0]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_cr_only_line_ends_are_read_by_arrows_serial_reader(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No LF in a block: the blocks cannot be cut, and the rows are still all read."""
+    rows = _rows(50_000)
+    path = tmp_path / "mac.csv"
+    path.write_bytes(("t,ts,rs,note\r" + "\r".join(rows) + "\r").encode("ascii"))
+    loaded = _load(path, monkeypatch, stream=True)
+    ts = loaded.imports[0].channel("ts")
+    np.testing.assert_array_equal(ts.heading, [float(r.split(",")[1]) for r in rows])
+    assert loaded.report["files"][0]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    # the whole-file read of such a file is the serial streamed pass, not the careful one
+    monkeypatch.setattr(loader_mod, "STREAM_MIN_BYTES", 1 << 62)
+    assert loader_mod.load_run([path], ts="ts", rs="rs").imports[0].details["parser"] == "fast"

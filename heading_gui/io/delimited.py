@@ -16,10 +16,12 @@ from __future__ import annotations
 import codecs
 import csv
 import datetime as _dt
+import functools
 import os
 import re
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -482,7 +484,11 @@ def _text_getter(arr: pa.Array | pa.ChunkedArray) -> Callable[[int], str]:
     return text_at
 
 
-_NULLS_PA = pa.array(list(NULL_STRINGS), type=pa.large_string())
+@functools.cache
+def _nulls_pa() -> pa.Array:
+    """NULL_STRINGS as an Arrow array, made on first use: ``pa.array`` of a Python list imports
+    pandas (to look for pandas objects), half a second the import of every file would pay."""
+    return pa.array(list(NULL_STRINGS), type=pa.large_string())
 
 
 def _flat(arr: pa.Array | pa.ChunkedArray) -> pa.Array:
@@ -498,7 +504,7 @@ def numbers_from_strings(arr: pa.Array | pa.ChunkedArray, decimal: str = ".") ->
     """Parse a string column into numbers, marking missing cells and text cells (vectorised)."""
     arr = _flat(arr)
     s = pc.utf8_trim_whitespace(arr)
-    missing = _to_numpy_bool(pc.or_kleene(pc.is_null(s), pc.is_in(s, value_set=_NULLS_PA)))
+    missing = _to_numpy_bool(pc.or_kleene(pc.is_null(s), pc.is_in(s, value_set=_nulls_pa())))
     isnum = pc.match_substring_regex(s, f"^(?:{_NUM[decimal]})$")
     if decimal == ",":
         s = pc.replace_substring(s, ",", ".")
@@ -613,7 +619,7 @@ def time_from_strings(
         return seconds_time(cv)
     arr = _flat(arr)
     s = pc.utf8_trim_whitespace(arr)
-    missing = _to_numpy_bool(pc.or_kleene(pc.is_null(s), pc.is_in(s, value_set=_NULLS_PA)))
+    missing = _to_numpy_bool(pc.or_kleene(pc.is_null(s), pc.is_in(s, value_set=_nulls_pa())))
     if fmt == "datetime":
         values = _datetime_seconds(s)
         kind: Literal["epoch", "relative"] = "epoch"
@@ -638,7 +644,7 @@ def date_and_time_from_strings(
     joined = pc.binary_join_element_wise(d.fill_null(""), t.fill_null(""), pa.scalar(" ", pa.large_string()))
     tv = time_from_strings(joined, "datetime")
     # A row is missing when its time of day is; a bad or missing date makes it unreadable.
-    tmiss = _to_numpy_bool(pc.or_kleene(pc.is_null(t), pc.is_in(t, value_set=_NULLS_PA)))
+    tmiss = _to_numpy_bool(pc.or_kleene(pc.is_null(t), pc.is_in(t, value_set=_nulls_pa())))
     tv.values = np.where(tmiss, np.nan, tv.values)  # "2024-05-02 " alone would read as midnight
     nonnum = np.isnan(tv.values) & ~tmiss
     tv.missing = tmiss
@@ -1295,22 +1301,107 @@ def _arrow_stream(
     cap = int(size / (len(sample) / lines) * 1.02) + 1024 if sample else 1024
     out = {name: np.empty(cap) for name in include}
     k = 0
+
+    def put(batch: Any) -> bool:
+        """Append one parsed block's columns (False: a column is not all numbers)."""
+        nonlocal k, cap, out
+        m = batch.num_rows
+        if k + m > cap:
+            cap = max(2 * cap, k + m)
+            out = {name: _grown(arr, k, cap) for name, arr in out.items()}
+        for name in include:
+            col = batch.column(name)
+            if not pa.types.is_float64(col.type):
+                return False
+            j = k
+            for chunk in col.chunks if isinstance(col, pa.ChunkedArray) else (col,):
+                _float64_into(chunk, out[name][j : j + len(chunk)])
+                j += len(chunk)
+        k += m
+        return True
+
     try:
-        reader = pacsv.open_csv(source, **_csv_options(sn, include, types, encoding, True, None))
-        for batch in reader:
-            m = batch.num_rows
-            if k + m > cap:
-                cap = max(2 * cap, k + m)
-                out = {name: _grown(arr, k, cap) for name, arr in out.items()}
-            for name in include:
-                col = batch.column(name)
-                if not pa.types.is_float64(col.type):
+        done = False
+        if encoding == "utf8" and hasattr(source, "read"):
+            cut = _parallel_blocks(source, sn, include, types, put)
+            if cut is False:
+                return None
+            if cut is None:  # no LF to cut at (CR-only lines?): Arrow's serial reader, if it can
+                if not isinstance(source, pa.BufferReader):
                     return None
-                out[name][k : k + m] = col.to_numpy(zero_copy_only=False)
-            k += m
+                source.seek(0)
+                k = 0
+            done = bool(cut)
+        if not done:
+            reader = pacsv.open_csv(source, **_csv_options(sn, include, types, encoding, True, None))
+            for batch in reader:
+                if not put(batch):
+                    return None
     except (pa.ArrowException, UnicodeError, NotAscii):
         return None
     return _Columns(k, {name: arr[:k] for name, arr in out.items()})
+
+
+#: Blocks parsed at once (besides the one being read): enough to keep both cores parsing while
+#: this thread reads and hashes the next block, few enough that the file is never held.
+_IN_FLIGHT = 3
+
+
+def _parallel_blocks(
+    source: Any, sn: _Sniff, include: list[str], types: dict[str, pa.DataType], put: Callable[[Any], bool]
+) -> bool | None:
+    """Parse ``source`` (read through ``read``, UTF-8) in blocks of whole lines on two threads, and
+    hand each block's table to ``put`` in file order. False when ``put`` refuses one, None when a
+    block holds no LF to cut at (a line longer than a block, or CR-only line ends).
+
+    Arrow's streaming reader parses one block after the other, on one core; its whole-table reader
+    uses every core but holds the whole table. Here this thread reads (and, through the source,
+    hashes) the file block by block while two others parse, so the file's bytes are still read
+    once, front to back, and never all in memory. A block ends after its last LF, as Arrow's own
+    blocks do when values hold no newline (``newlines_in_values`` is off): the rows are the same."""
+    opts = _csv_options(sn, include, types, "utf8", False, None)
+
+    def parse(block: memoryview) -> Any:
+        return pacsv.read_csv(pa.BufferReader(pa.py_buffer(block)), **opts)
+
+    pending: deque[Future[Any]] = deque()
+    carry = b""
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="csv-parse") as pool:
+        try:
+            while True:
+                chunk = source.read(BLOCK_BYTES)
+                if not chunk:
+                    if carry:
+                        pending.append(pool.submit(parse, memoryview(carry)))
+                    break
+                buf = carry + chunk if carry else chunk
+                cut = buf.rfind(b"\n") + 1
+                if cut == 0:
+                    return None
+                pending.append(pool.submit(parse, memoryview(buf)[:cut]))
+                carry = buf[cut:]
+                while len(pending) > _IN_FLIGHT:
+                    if not put(pending.popleft().result()):
+                        return False
+            while pending:
+                if not put(pending.popleft().result()):
+                    return False
+            return True
+        finally:
+            for f in pending:
+                f.cancel()
+
+
+def _float64_into(col: pa.Array, out: np.ndarray) -> None:
+    """``out[:] = col.to_numpy(zero_copy_only=False)`` (NaN where null) from the column's own
+    buffers: Arrow's to_numpy goes through its pandas conversion and imports pandas, half a
+    second that the window's first import would wait for."""
+    n = len(col)
+    validity, values = col.buffers()[:2]
+    out[:] = np.frombuffer(values, dtype=np.float64, count=n, offset=col.offset * 8)
+    if col.null_count:
+        bits = np.unpackbits(np.frombuffer(validity, dtype=np.uint8), bitorder="little")
+        out[bits[col.offset : col.offset + n] == 0] = np.nan
 
 
 def _grown(arr: np.ndarray, used: int, cap: int) -> np.ndarray:
