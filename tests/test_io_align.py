@@ -201,3 +201,17 @@ def test_aligned_headings_are_read_only_views():
     for arr in (a.t, a.ts, a.rs):
         with pytest.raises(ValueError):
             arr[0] = 1.0
+
+
+def test_a_time_array_shared_by_both_channels_gives_the_same_lag_as_two_copies() -> None:
+    """The columns of one file share their time stamps: the grid's brackets are found once for
+    both (_shared_brackets), and every number is what two separate arrays give."""
+    rng = np.random.default_rng(7)
+    t = np.arange(200_000) * 0.01
+    true = 100.0 + 40.0 * np.sin(t / 30.0) + 25.0 * np.sin(t / 7.0)
+    ts_h = np.mod(np.interp(t - 0.035, t, true) + rng.normal(0, 0.02, t.size), 360.0)
+    rs_h = np.mod(true + rng.normal(0, 0.02, t.size), 360.0)
+    shared = estimate_lag(Channel("TS", t, ts_h), Channel("RS", t, rs_h))
+    apart = estimate_lag(Channel("TS", t, ts_h), Channel("RS", t.copy(), rs_h))
+    assert shared.observable and shared == apart
+    assert shared.lag_s == pytest.approx(0.035, abs=0.003)

@@ -54,17 +54,30 @@ class _Unwrapped:
     def at(self, index: np.ndarray) -> np.ndarray:
         return unwrap_at(self.heading, index, self.jumps)
 
-    def interp(self, grid: np.ndarray, t: np.ndarray) -> np.ndarray:
+    def interp(self, grid: np.ndarray, t: np.ndarray, sel: np.ndarray | None = None) -> np.ndarray:
         """``np.interp(grid, t, unwrap_deg(heading))``: the same pairs of samples bracket every
-        grid point, so the numbers are the same."""
+        grid point, so the numbers are the same. ``sel``: ``_brackets(grid, t)`` when known."""
         n = t.size
         if n < 2:
             return np.interp(grid, t, self.at(np.zeros(n, dtype=np.intp)))
-        i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, n - 2)
-        sel = np.concatenate((i, i + 1, [0, n - 1]))
-        sel.sort()  # np.unique hashes: ten times slower here than a sort and a comparison
-        sel = sel[np.concatenate(([True], sel[1:] != sel[:-1]))]
+        if sel is None:
+            sel = _brackets(grid, t)
         return np.interp(grid, t[sel], self.at(sel))
+
+
+def _brackets(grid: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The samples of t (at least two) that bracket the grid points, and its ends, ascending."""
+    n = t.size
+    i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, n - 2)
+    sel = np.concatenate((i, i + 1, [0, n - 1]))
+    sel.sort()  # np.unique hashes: ten times slower here than a sort and a comparison
+    return sel[np.concatenate(([True], sel[1:] != sel[:-1]))]
+
+
+def _shared_brackets(grid: np.ndarray, ts: Channel, rs: Channel) -> np.ndarray | None:
+    """The columns of one delimited file share one time array: their grid points' brackets (a
+    binary search of the grid in a 12 h record, ~50 ms) are found once for both."""
+    return _brackets(grid, ts.t) if ts.t is rs.t and ts.t.size >= 2 else None
 
 
 def interpolate_heading(
@@ -313,8 +326,9 @@ def estimate_lag(
     rates = []
     valid = np.ones(n - m, dtype=bool)
     gap_lists = _channel_gaps((ts, rs), (p_ts, p_rs), max_gap)
+    sel = _shared_brackets(grid, ts, rs)
     for ch, u, gaps in ((ts, unwrapped[0], gap_lists[0]), (rs, unwrapped[1], gap_lists[1])):
-        g = u.interp(grid, ch.t)
+        g = u.interp(grid, ch.t, sel)
         ok = np.ones(n, dtype=bool)
         for gp in gaps:
             ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
@@ -393,8 +407,9 @@ def _refine_lag(
     if gap_lists is None:
         gap_lists = _channel_gaps((ts, rs), periods, max_gap)
     rates, valid = [], np.ones(n, dtype=bool)
+    sel = _shared_brackets(grid, ts, rs)
     for ch, u, gaps in ((ts, u_ts, gap_lists[0]), (rs, u_rs, gap_lists[1])):
-        g = u.interp(grid, ch.t)
+        g = u.interp(grid, ch.t, sel)
         ok = np.ones(grid.size, dtype=bool)
         for gp in gaps:
             ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
