@@ -129,12 +129,22 @@ class SourceData:
 
 
 def load_source(
-    paths: Sequence[str | Path], sensors: Sequence[Sensor], name: str | None = None, **options: Any
+    paths: Sequence[str | Path],
+    sensors: Sequence[Sensor],
+    name: str | None = None,
+    *,
+    imported: ImportedFiles | None = None,
+    **options: Any,
 ) -> SourceData:
-    """Import a source's files once; the sensors' channels set the origin of its windows."""
-    file_opts = {k: v for k, v in options.items() if k in FILE_OPTIONS and v is not None}
-    columns = [s.column for s in sensors] or None
-    imported = import_files(paths, columns=columns, **file_opts)
+    """Import a source's files once; the sensors' channels set the origin of its windows.
+
+    ``imported``: these files as an import of a run already read them (``LoadedRun.imported``):
+    used as they are, the same bytes, not read again. A sensor whose channel they lack raises
+    HeadingImportError, as a file without it would."""
+    if imported is None:
+        file_opts = {k: v for k, v in options.items() if k in FILE_OPTIONS and v is not None}
+        columns = [s.column for s in sensors] or None
+        imported = import_files(paths, columns=columns, **file_opts)
     for s in sensors:
         imported.channel(s.column, s.role)  # a missing channel is said now, naming the sensor's role
     spans = imported.spans()

@@ -376,3 +376,43 @@ def test_a_hat_that_cannot_be_computed_leaves_the_verdicts(tmp_path):
     ]
     expected = analyze_sensors(group_by_sensor(named, p.sensors), p.settings)
     assert [s.result.verdict for s in got.sensors] == [s.result.verdict for s in expected.sensors]
+
+
+def test_the_time_line_draws_the_run_import_without_reading_the_file_again(
+    qtbot,
+    calls,  # noqa: F811
+    tmp_path,
+    monkeypatch,
+):
+    """Opening a trial imports each source once: the time line takes the channels of the run's
+    import (same bytes, same hash), and draws what a fresh import of the file gives."""
+    from dataclasses import replace
+
+    import heading_gui.trial as trial_mod
+    from heading_gui.ui.timeline import heading_curve
+
+    path = gap_csv(tmp_path / "long.csv")
+    project = Project()
+    project.path = tmp_path / "long.hgtrial"
+    project.add_run("long", [path], {"ts": "ts", "rs": "rs"})
+    project.save()
+    reads: list[object] = []
+    real = trial_mod.import_files
+    monkeypatch.setattr(trial_mod, "import_files", lambda *a, **k: reads.append(a) or real(*a, **k))
+    w = make_window(qtbot)
+    w.open_project(project.path)
+    wait_result(qtbot, w)
+    _settle(qtbot, w)
+    assert reads == []  # no second read for the time line
+    fresh = load_run([path], ts="ts", rs="rs")
+    t, y = w.timeline.curves[0].getOriginalDataset()
+    ch = fresh.imported.channel("ts")
+    t_ref, y_ref = heading_curve(ch.t - w.timeline.source.origin, ch.heading)
+    assert np.array_equal(t, t_ref) and np.array_equal(y, y_ref, equal_nan=True)
+    # a source whose hashes are not the run's import's is read again
+    entry = w.project.runs[0]
+    w.timeline.forget_sources()
+    other = replace(fresh, imported=replace(fresh.imported, hashes=["0" * 64]))
+    w.timeline._start_load(w.project, [entry], other, ("x",))
+    qtbot.waitUntil(lambda: not w.timeline.loading, timeout=WAIT_MS)
+    assert len(reads) == 1

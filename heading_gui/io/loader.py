@@ -96,6 +96,9 @@ class LoadedRun:
     spans: dict[str, tuple[float, float]] = field(default_factory=dict)
     #: The clock value of the run's t == 0.
     t0: float = 0.0
+    #: The files as this import read them (every channel, joined across files): a time line of the
+    #: same source is drawn from them without reading the files again.
+    imported: ImportedFiles | None = field(default=None, repr=False, compare=False)
 
 
 def sniff_format(path: str | Path, head: bytes | None = None) -> Format:
@@ -839,7 +842,13 @@ def pair_run(
         source=source,
     )
     return LoadedRun(
-        run=run, report=report, alignment=alignment, imports=imports, spans=imported.spans(), t0=t0
+        run=run,
+        report=report,
+        alignment=alignment,
+        imports=imports,
+        spans=imported.spans(),
+        t0=t0,
+        imported=imported,
     )
 
 

@@ -1342,7 +1342,10 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             rows.append(info)
         self.runs_panel.set_rows(rows)
         if getattr(self, "timeline", None) is not None:
-            self.timeline.set_project(self.project, self.loaded)
+            importing = self._import_job is not None or any(
+                r.status == "loading…" for r in self.run_info.values()
+            )
+            self.timeline.set_project(self.project, self.loaded, importing=importing)
         for a in (self.act_csv, self.act_xlsx):
             a.setEnabled(self.result is not None)
         self._update_protocol_actions()

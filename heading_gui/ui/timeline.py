@@ -13,6 +13,7 @@ line draws such a group as one region and edits the group as a whole.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -334,8 +335,12 @@ class TimelineView(QtWidgets.QWidget):
 
     # --- data ------------------------------------------------------------------------------
 
-    def set_project(self, project: Project | None, loaded: dict[int, Any] | None = None) -> None:
-        """Show the project's runs (the sources are imported once per set of files)."""
+    def set_project(
+        self, project: Project | None, loaded: dict[int, Any] | None = None, *, importing: bool = False
+    ) -> None:
+        """Show the project's runs (the sources are imported once per set of files). ``importing``:
+        the window is importing runs; a source none of whose runs is imported yet waits for them
+        (it is drawn from their import) rather than reading its files beside them."""
         self.project = project
         loaded = loaded or {}
         keys: list[tuple[str, ...]] = []
@@ -350,7 +355,10 @@ class TimelineView(QtWidgets.QWidget):
         for k in keys:
             if k not in self.sources and k not in pending and project is not None:
                 entries = [e for e in project.runs if source_key(e) == k]
-                self._start_load(project, entries, loaded.get(id(entries[0])), k)
+                have = next((loaded[id(e)] for e in entries if id(e) in loaded), None)
+                if have is None and importing:
+                    continue
+                self._start_load(project, entries, have, k)
         self.source_combo.blockSignals(True)
         self.source_combo.clear()
         for k in keys:
@@ -382,9 +390,19 @@ class TimelineView(QtWidgets.QWidget):
         sensors = source_sensors(project, entries, loaded)
         first = copy.deepcopy(entries[0])
         paths = [project.resolve(f) for f in first.files]
+        # the run was just imported from these files (their hashes are the source's key): its
+        # channels are drawn, rather than a second read of a 12 h file beside the analysis
+        imported = getattr(loaded, "imported", None)
+        if imported is not None and list(imported.hashes) != list(first.sha256):
+            imported = None  # not the bytes the trial names: read the files
 
         def work(_progress: Any) -> Any:
             try:
+                if imported is not None:
+                    with contextlib.suppress(HeadingImportError):  # a sensor it lacks: read them all
+                        return load_source(
+                            paths, sensors, name=first.source, imported=imported, **first.options
+                        )
                 return load_source(paths, sensors, name=first.source, **first.options)
             except (HeadingImportError, OSError, ValueError) as e:
                 return f"the source cannot be shown: {e}"
