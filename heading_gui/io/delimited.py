@@ -33,6 +33,8 @@ import pyarrow.csv as pacsv
 
 from heading_gui.analysis.units import wrap360
 from heading_gui.io.model import (
+    HEAD_BYTES,
+    PRELUDE_BYTES,
     Channel,
     FileImport,
     HeadingImportError,
@@ -918,7 +920,6 @@ def assemble(
 # Delimited text: sniffing
 # --------------------------------------------------------------------------------------------------
 
-HEAD_BYTES = 64 * 1024
 BLOCK_BYTES = 4 << 20  # pyarrow block: longer lines are refused with a clear message
 _PROFILE_ROWS = 500
 _DELIMS = {"\t": "tab", ";": "semicolon", ",": "comma"}
@@ -1467,10 +1468,6 @@ def _read_delimited(
         label, data, len(data), time, columns, encoding, delimiter, decimal, skip_rows, min_headings
     )
     return _read_table(p, label, _text_source(data, head, sn), sn, roles, min_headings)
-
-
-#: What _prelude looks at: the first HEAD_BYTES, and for UTF-16/32 twice that after the BOM.
-PRELUDE_BYTES = 2 * HEAD_BYTES + 4
 
 
 def _prelude(

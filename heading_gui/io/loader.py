@@ -24,6 +24,7 @@ from .align import Aligned, LagEstimate, align, estimate_lag
 from .hashing import sha256_file
 from .model import (
     MAX_LINES_LISTED,
+    PRELUDE_BYTES,
     Channel,
     FileImport,
     HeadingImportError,
@@ -198,11 +199,11 @@ def _first_read(
         size = 0  # read_input says what is wrong, in its words
     if size < STREAM_MIN_BYTES or path.suffix.lower() in _EXCEL_SUFFIXES:
         return read_input(label, path)
-    from .delimited import PRELUDE_BYTES, read_delimited_stream
-
     with InputStream(label, path) as stream:
         head = stream.head(PRELUDE_BYTES)
         if sniff_format(path, head[:_SNIFF_BYTES]) == "delimited":
+            from .delimited import read_delimited_stream
+
             imp = read_delimited_stream(
                 stream,
                 time=time,

@@ -105,6 +105,14 @@ def open_input(label: str, path: str | Path, *, max_bytes: int = MAX_INPUT_BYTES
         raise
 
 
+#: The head of a delimited file that its sniffing looks at.
+HEAD_BYTES = 64 * 1024
+#: What the delimited reader's prelude looks at: the first HEAD_BYTES, and for UTF-16/32 twice
+#: that after the BOM. Here, not in the reader, so that a big NMEA log need not import it (and
+#: pyarrow) to find out that it is not delimited text.
+PRELUDE_BYTES = 2 * HEAD_BYTES + 4
+
+
 class NotAscii(Exception):
     """An InputStream met a byte >= 128: the streamed reading gives way to the whole-file one."""
 
