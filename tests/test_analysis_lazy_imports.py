@@ -106,18 +106,8 @@ from pathlib import Path
 import heading_gui.io.loader as loader
 
 loader.STREAM_MIN_BYTES = 0  # read as a big file is: the stream's head first
-folder = Path(sys.argv[1])
-lines = []
-for i in range(2000):
-    for talker, h in (("HE", 10.0 + i * 0.01), ("GP", 10.05 + i * 0.01)):
-        body = f"{talker}HDT,{h:.2f},T"
-        cs = 0
-        for ch in body.encode():
-            cs ^= ch
-        lines.append(f"2024-05-01T00:{i // 600:02d}:{i % 600 / 10:04.1f}Z ${body}*{cs:02X}")
-(folder / "log.nmea").write_text("\\n".join(lines) + "\\n")
-loaded = loader.load_run([folder / "log.nmea"], ts="GPHDT", rs="HEHDT")
-assert loaded.run.ts.size == 2000, loaded.run.ts.size
+loaded = loader.load_run([Path(sys.argv[1])], ts="HEHDT", rs="GPHDT")
+assert loaded.run.ts.size > 1000, loaded.run.ts.size
 print(sorted(m for m in ("heading_gui.io.delimited", "pyarrow") if m in sys.modules))
 """
 
@@ -125,8 +115,11 @@ print(sorted(m for m in ("heading_gui.io.delimited", "pyarrow") if m in sys.modu
 def test_a_big_nmea_log_does_not_import_the_delimited_reader(tmp_path):
     """The head says NMEA before anything else is imported: the delimited reader and pyarrow
     (an eighth of a second) are not paid for by a log."""
+    from test_io_loader import T_RS, T_TS, nmea_lines, write
+
+    log = write(tmp_path / "trial.log", nmea_lines("HEHDT", T_TS, seed=1) + nmea_lines("GPHDT", T_RS, seed=2))
     proc = subprocess.run(
-        [sys.executable, "-c", _NMEA_ONLY, str(tmp_path)], capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", _NMEA_ONLY, str(log)], capture_output=True, text=True, timeout=300
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stdout.strip() == "[]"
