@@ -235,3 +235,55 @@ def test_cr_only_line_ends_are_read_by_arrows_serial_reader(
     # the whole-file read of such a file is the serial streamed pass, not the careful one
     monkeypatch.setattr(loader_mod, "STREAM_MIN_BYTES", 1 << 62)
     assert loader_mod.load_run([path], ts="ts", rs="rs").imports[0].details["parser"] == "fast"
+
+
+@pytest.mark.parametrize("stream", [True, False])
+@pytest.mark.parametrize("ending", ["\n", "\r\n"])
+def test_a_quote_left_open_rejects_its_line_and_no_other(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, stream: bool, ending: str
+) -> None:
+    """Arrow reads the lines after a quote that is not closed on its line as part of one value, to
+    the end of its block: 76 597 rows of a 300 000-row file vanished without a word. The line is
+    rejected, counted and named, and every other row is read."""
+    rows = _rows(N)
+    k = N // 2
+    rows[k] = rows[k].replace("logger note", '"logger note')  # an ignored text column
+    rows[k + 7] = rows[k + 7].split(",")[0] + ',"1.5,2.5,x'  # a heading opened and never closed
+    rows[k + 9] = rows[k + 9].replace("logger note", '"quoted, ""fine"" note"')  # closed: kept
+    path = tmp_path / "quote.csv"
+    path.write_bytes(("t,ts,rs,note" + ending + ending.join(rows) + ending).encode("ascii"))
+    loaded = _load(path, monkeypatch, stream=stream)
+    rep = loaded.report["files"][0]
+    assert rep["rejected"] == {"quote not closed on its line": {"count": 2, "first_lines": [k + 2, k + 9]}}
+    assert rep["lines_read"] == N
+    ts = loaded.imports[0].channel("ts")
+    kept = [r.split(",") for i, r in enumerate(rows) if i not in (k, k + 7)]
+    np.testing.assert_array_equal(ts.t, [float(f[0]) for f in kept])
+    np.testing.assert_array_equal(ts.heading, [float(f[1]) for f in kept])
+    assert rep["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_well_formed_quotes_keep_the_fast_parse(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    rows = [r.replace("logger note", '"logger, ""note""') + '"' for r in _rows(50_000)]
+    rows[10] = rows[10].replace('"logger', '"the 12"" logger')  # a doubled quote in a quoted field
+    rows[20] = rows[20].split(",")[0] + ',10.5,10.6,5" screen'  # a quote inside an unquoted field is text
+    path = tmp_path / "quoted.csv"
+    path.write_bytes(("t,ts,rs,note\n" + "\n".join(rows) + "\n").encode("ascii"))
+    for stream in (True, False):
+        loaded = _load(path, monkeypatch, stream=stream)
+        assert loaded.report["files"][0]["rejected"] == {}
+        assert loaded.imports[0].details["parser"] == "fast"
+        assert loaded.imports[0].channel("ts").heading[20] == 10.5
+
+
+def test_a_quote_left_open_in_utf16_text_is_rejected_too(tmp_path: Path) -> None:
+    """Excel's "Unicode text" export: UTF-16 with a BOM, tab-separated."""
+    from heading_gui.io.delimited import read_delimited
+
+    lines = [f"{i * 0.1:.1f}\t{100 + i * 0.001:.3f}\t{100.05 + i * 0.001:.3f}\tnote {i}" for i in range(3000)]
+    lines[1500] = lines[1500].replace("note", '"note')
+    path = tmp_path / "unicode.txt"
+    path.write_bytes(("t\tts\trs\tnote\r\n" + "\r\n".join(lines) + "\r\n").encode("utf-16"))
+    imp = read_delimited(path)
+    assert imp.rejected.as_dict() == {"quote not closed on its line": {"count": 1, "first_lines": [1502]}}
+    assert imp.channel("ts").count == 2999

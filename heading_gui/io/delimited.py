@@ -686,8 +686,9 @@ K_DUP = "duplicated time (dropped)"
 K_NONFINITE = "non-finite time"
 K_FIELDS = "wrong number of fields"
 K_TRUNC = "truncated last line"
+K_QUOTE = "quote not closed on its line"
 
-_KIND_ORDER = [K_FIELDS, K_TRUNC, K_MISSING, K_NONNUM, K_NONFINITE, K_RANGE, K_UNSORTED, K_DUP]
+_KIND_ORDER = [K_FIELDS, K_TRUNC, K_QUOTE, K_MISSING, K_NONNUM, K_NONFINITE, K_RANGE, K_UNSORTED, K_DUP]
 
 
 def _lines_text(lines: list[int], count: int, unit: str) -> str:
@@ -1338,9 +1339,72 @@ def _arrow_stream(
             for batch in reader:
                 if not put(batch):
                     return None
-    except (pa.ArrowException, UnicodeError, NotAscii):
+    except (pa.ArrowException, UnicodeError, NotAscii, _QuoteSpansLines):
         return None
     return _Columns(k, {name: arr[:k] for name, arr in out.items()})
+
+
+class _QuoteSpansLines(Exception):
+    """A block's rows are fewer than its lines: a quote opened and not closed on its line."""
+
+
+def _records(buf: bytes, start: int, end: int) -> int:
+    """The records Arrow makes of buf[start:end]: one per line (LF, CRLF or a lone CR; an empty
+    line is a record of nulls, a blank one an invalid row), unless a quoted value spans lines."""
+    n = buf.count(b"\n", start, end) + buf.count(b"\r", start, end) - buf.count(b"\r\n", start, end)
+    if end > start and buf[end - 1 : end] not in (b"\n", b"\r"):
+        n += 1
+    return n
+
+
+def _records_expected(src: _Text, sn: _Sniff) -> int | None:
+    """The records pyarrow's input must give when every quote closes on its line; None when it
+    holds no quote (then none can run over a line end)."""
+    buf, start = src.buf, src.start
+    if src.encoding == "utf8" or sn.enc.ascii_compatible:
+        return _records(buf, start, len(buf)) if buf.find(b'"', start) >= 0 else None
+    text = bytes(memoryview(buf)[start:]).decode(src.encoding, errors="replace")
+    if '"' not in text:
+        return None
+    n = text.count("\n") + text.count("\r") - text.count("\r\n")
+    return n + 1 if text and text[-1] not in "\r\n" else n
+
+
+def _field_pattern(delimiter: str) -> re.Pattern[bytes]:
+    """A line of fields as Arrow reads them (quote '"', doubled to escape it, no escape char): a
+    field that opens a quote must close it on the line; a quote inside an unquoted field is text."""
+    d = re.escape(delimiter.encode())
+    field = rb'(?:"(?:[^"]|"")*"(?:(?!' + d + rb").)*|(?:(?!" + d + rb'|")[^\r\n])(?:(?!' + d + rb").)*|)"
+    return re.compile(field + rb"(?:" + d + field + rb")*", re.DOTALL)
+
+
+def _close_quotes(src: _Text, sn: _Sniff) -> tuple[_Text, list[int]]:
+    """The text as UTF-8 with every line whose quote does not close on it blanked (spaces: the
+    same bytes, read as a blank line), and those lines' numbers. Arrow would otherwise read the
+    lines after such a quote as part of one value, to the end of its block, and drop them unsaid."""
+    if src.encoding == "utf8":
+        buf, start = bytearray(memoryview(src.buf)[src.start :]), 0
+    else:
+        fixed = _replaced(src.buf, sn)
+        buf, start = bytearray(fixed.buf), fixed.start
+    arr = np.frombuffer(buf, dtype=np.uint8)[start:]
+    quotes = np.flatnonzero(arr == 34)
+    nxt = np.empty_like(arr)
+    nxt[:-1], nxt[-1:] = arr[1:], 0
+    ends = np.flatnonzero((arr == 10) | ((arr == 13) & (nxt != 10)))
+    del nxt
+    pattern = _field_pattern(sn.delimiter)
+    lines: list[int] = []
+    for k in np.unique(np.searchsorted(ends, quotes)).tolist():
+        b = int(ends[k - 1]) + 1 if k else 0
+        e = int(ends[k]) if k < ends.size else arr.size
+        text = bytes(arr[b:e])
+        if text.endswith(b"\r"):
+            text = text[:-1]
+        if pattern.fullmatch(text) is None:
+            arr[b:e] = 32  # (a CRLF's CR too: still one line end)
+            lines.append(sn.data_line + k)
+    return _Text(bytes(buf), start, "utf8"), lines
 
 
 #: Blocks parsed at once (besides the one being read): enough to keep both cores parsing while
@@ -1362,8 +1426,11 @@ def _parallel_blocks(
     blocks do when values hold no newline (``newlines_in_values`` is off): the rows are the same."""
     opts = _csv_options(sn, include, types, "utf8", False, None)
 
-    def parse(block: memoryview) -> Any:
-        return pacsv.read_csv(pa.BufferReader(pa.py_buffer(block)), **opts)
+    def parse(buf: bytes, end: int) -> Any:
+        table = pacsv.read_csv(pa.BufferReader(pa.py_buffer(memoryview(buf)[:end])), **opts)
+        if buf.find(b'"', 0, end) >= 0 and table.num_rows != _records(buf, 0, end):
+            raise _QuoteSpansLines
+        return table
 
     pending: deque[Future[Any]] = deque()
     carry = b""
@@ -1373,13 +1440,13 @@ def _parallel_blocks(
                 chunk = source.read(BLOCK_BYTES)
                 if not chunk:
                     if carry:
-                        pending.append(pool.submit(parse, memoryview(carry)))
+                        pending.append(pool.submit(parse, carry, len(carry)))
                     break
                 buf = carry + chunk if carry else chunk
                 cut = buf.rfind(b"\n") + 1
                 if cut == 0:
                     return None
-                pending.append(pool.submit(parse, memoryview(buf)[:cut]))
+                pending.append(pool.submit(parse, buf, cut))
                 carry = buf[cut:]
                 while len(pending) > _IN_FLIGHT:
                     if not put(pending.popleft().result()):
@@ -1634,7 +1701,16 @@ def _fast_columns(roles: Roles) -> tuple[list[str], dict[str, pa.DataType], bool
     return include, types, all(pa.types.is_float64(t) for t in types.values())
 
 
-def _read_table(p: Path, label: str, src: _Text, sn: _Sniff, roles: Roles, min_headings: int) -> FileImport:
+def _read_table(
+    p: Path,
+    label: str,
+    src: _Text,
+    sn: _Sniff,
+    roles: Roles,
+    min_headings: int,
+    quote_lines: list[int] | None = None,
+) -> FileImport:
+    """``quote_lines``: the lines _close_quotes blanked in ``src`` (they are rejected)."""
     include, fast_types, numeric = _fast_columns(roles)
     view = memoryview(src.buf)[src.start :]
 
@@ -1644,8 +1720,11 @@ def _read_table(p: Path, label: str, src: _Text, sn: _Sniff, roles: Roles, min_h
     parser = "fast"
     if numeric:
         streamed = _arrow_stream(source(), sn, include, fast_types, src.encoding, view)
+        expected = _records_expected(src, sn) if streamed is not None else None
+        if expected is not None and streamed.num_rows != expected:
+            streamed = None  # a quote ran over line ends: the careful read says which lines
         if streamed is not None:
-            return _build(p, label, src, sn, roles, streamed, [], parser, min_headings)
+            return _build(p, label, src, sn, roles, streamed, [], parser, min_headings, quote_lines)
     table: pa.Table | None = None
     invalid: list[_Invalid] = []
     try:
@@ -1668,7 +1747,7 @@ def _read_table(p: Path, label: str, src: _Text, sn: _Sniff, roles: Roles, min_h
         # UTF-16 surrogate... Decoded once more here, with those bytes replaced.
         if src.encoding == "utf8":
             raise
-        return _read_table(p, label, _replaced(src.buf, sn), sn, roles, min_headings)
+        return _read_table(p, label, _replaced(src.buf, sn), sn, roles, min_headings, quote_lines)
     except pa.ArrowException as exc:
         if _is_long_line_error(exc):
             long_src = src if src.encoding == "utf8" else _replaced(src.buf, sn)
@@ -1682,7 +1761,17 @@ def _read_table(p: Path, label: str, src: _Text, sn: _Sniff, roles: Roles, min_h
                 ) from None
             raise HeadingImportError(label, "a line is too long; not a delimited text file?") from None
         raise HeadingImportError(label, f"cannot read as delimited text: {_clip(str(exc), 200)}") from None
-    return _build(p, label, src, sn, roles, table, invalid, parser, min_headings)
+    expected = _records_expected(src, sn)
+    if expected is not None and table.num_rows + len(invalid) != expected:
+        # fewer records than lines: a quote opened on a line ran over its end and took the lines
+        # after it as part of one value; those lines are said, never dropped unsaid
+        if quote_lines is not None:
+            raise HeadingImportError(
+                label, "quoted values run over line ends and the lines cannot be told apart", sn.data_line
+            )
+        fixed, lines = _close_quotes(src, sn)
+        return _read_table(p, label, fixed, sn, roles, min_headings, lines)
+    return _build(p, label, src, sn, roles, table, invalid, parser, min_headings, quote_lines)
 
 
 def _unterminated_tail(src: _Text, enc: TextEncoding) -> str:
@@ -1715,9 +1804,12 @@ def _build(
     invalid: list[_Invalid],
     parser: str,
     min_headings: int,
+    quote_lines: list[int] | None = None,
 ) -> FileImport:
     n = table.num_rows
     rejected = RejectCounter()
+    if quote_lines:
+        rejected.add_many(K_QUOTE, quote_lines)
     # Skipped rows (bad field count, whitespace-only lines) shift the table's rows against the lines.
     gaps = sorted(iv.number for iv in invalid if iv.number is not None)
     gap_rows = np.asarray(gaps, dtype=np.int64) - np.arange(len(gaps), dtype=np.int64) - 1
@@ -1730,7 +1822,7 @@ def _build(
     # The last line without a line break and with too few fields was cut off while writing.
     last_num = max((iv.number for iv in invalid if iv.number is not None), default=None)
     tail_text = _unterminated_tail(src, sn.enc)
-    extra = 0
+    extra = len(quote_lines or ())  # read, and rejected: they are blank in the text parsed
     tail_is_invalid = False
     for iv in invalid:
         if not iv.text.strip():
