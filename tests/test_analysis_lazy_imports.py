@@ -123,3 +123,25 @@ def test_a_big_nmea_log_does_not_import_the_delimited_reader(tmp_path):
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stdout.strip() == "[]"
+
+
+_WARM_UP = """
+import sys, time
+import heading_gui.ui.app as app
+
+seen = {}
+time.sleep = lambda s: seen.update(pandas="pandas" in sys.modules, optimize="scipy.optimize" in sys.modules)
+app._warm_up()
+print(seen["pandas"], seen["optimize"], "scipy.optimize" in sys.modules)
+"""
+
+
+def test_the_window_warm_up_imports_pandas_first_and_scipy_optimize_later():
+    """pandas serves the first verdict (the results table); scipy.optimize no default analysis
+    needs, and its import would compete with the first import and analysis on two cores."""
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    proc = subprocess.run(
+        [sys.executable, "-c", _WARM_UP], capture_output=True, text=True, timeout=300, env=env
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.split() == ["True", "False", "True"]

@@ -7,6 +7,7 @@ import contextlib
 import importlib
 import sys
 import threading
+import time
 import traceback
 from types import TracebackType
 from typing import Any
@@ -83,17 +84,26 @@ def install_excepthook() -> Any:
     return previous
 
 
-#: Imported on another core once the window is built: each takes about a second, and the first
-#: analysis (scipy.optimize for drift fits and band factors) and the first results table (pandas)
-#: would otherwise wait for them after the window is shown. Not scipy.stats: the normality checks
-#: compute their test from the moments (diagnostics.k2_test) and nothing else of the analysis
-#: imports it.
-WARM_UP_MODULES = ("scipy.optimize", "pandas")
+#: Imported on another core once the window is built, each taking about a second: pandas at once
+#: (the results panel shows the result's frame, so the first verdict needs it), scipy.optimize
+#: (drift fits, the band factors of uniform models, the hat) only after WARM_UP_LATER_S, since
+#: no analysis with the default settings needs it and on two cores its import would slow the first
+#: import and analysis by a third (file chosen to verdict on a 12 h CSV: 1.73-1.94 s without it,
+#: 1.97-2.64 s with it, measured alternately). An analysis that needs it sooner imports it itself.
+#: Not scipy.stats: the normality checks compute their test from the moments
+#: (diagnostics.k2_test) and nothing else of the analysis imports it.
+WARM_UP_MODULES = ("pandas",)
+WARM_UP_LATER = ("scipy.optimize",)
+WARM_UP_LATER_S = 15.0
 
 
-def _warm_up() -> None:
+def _warm_up(later_s: float = WARM_UP_LATER_S) -> None:
     for name in WARM_UP_MODULES:
         with contextlib.suppress(Exception):  # a broken install is reported where the module is used
+            importlib.import_module(name)
+    time.sleep(later_s)
+    for name in WARM_UP_LATER:
+        with contextlib.suppress(Exception):
             importlib.import_module(name)
 
 

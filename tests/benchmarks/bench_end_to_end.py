@@ -148,10 +148,10 @@ def gui_child(path: Path, warm_up: str) -> int:
     w.show()
     app.processEvents()
     thread = None
-    if warm_up != "none":
+    if warm_up == "done":  # the user took longer to choose the file than the imports took
+        ui_app._warm_up(later_s=0.0)
+    elif warm_up == "race":
         thread = ui_app.start_warm_up()  # as run_gui does once the window is built
-        if warm_up == "done":  # the user took longer to choose the file than the imports took
-            thread.join()
     label = w.results_panel.verdict_label
     marks: dict[str, float] = {}
     loop = QEventLoop()
