@@ -84,15 +84,16 @@ def install_excepthook() -> Any:
     return previous
 
 
-#: Imported on another core once the window is built, each taking about a second: pandas at once
-#: (the results panel shows the result's frame, so the first verdict needs it), scipy.optimize
+#: Imported on another core once the window is built: the delimited reader (pyarrow, an eighth of
+#: a second, which a text file's import needs first) and pandas (about a second; the results panel
+#: shows the result's frame, so the first verdict needs it) at once, scipy.optimize
 #: (drift fits, the band factors of uniform models, the hat) only after WARM_UP_LATER_S, since
 #: no analysis with the default settings needs it and on two cores its import would slow the first
 #: import and analysis by a third (file chosen to verdict on a 12 h CSV: 1.73-1.94 s without it,
 #: 1.97-2.64 s with it, measured alternately). An analysis that needs it sooner imports it itself.
 #: Not scipy.stats: the normality checks compute their test from the moments
 #: (diagnostics.k2_test) and nothing else of the analysis imports it.
-WARM_UP_MODULES = ("pandas",)
+WARM_UP_MODULES = ("heading_gui.io.delimited", "pandas")
 WARM_UP_LATER = ("scipy.optimize",)
 WARM_UP_LATER_S = 15.0
 
