@@ -13,6 +13,7 @@ request.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -184,7 +185,7 @@ def align(
         "max_gap_s": max_gap,
         "lag_applied_s": float(lag),
     }
-    if t_ts.size == rs.t.size and np.array_equal(t_ts, rs.t):
+    if t_ts is rs.t or (t_ts.size == rs.t.size and np.array_equal(t_ts, rs.t)):
         details["interpolated"] = None
         details["identical_stamps"] = True
         return Aligned(_shared(t_ts), _shared(ts.heading), _shared(rs.heading), which, {}, gaps, details)
@@ -323,18 +324,8 @@ def estimate_lag(
     m = max(1, round(_RATE_SPAN_S / dt))
     if n <= m + 4 * k_max + 8:
         return nothing("the records are too short for the lag search window", window)
-    rates = []
-    valid = np.ones(n - m, dtype=bool)
     gap_lists = _channel_gaps((ts, rs), (p_ts, p_rs), max_gap)
-    sel = _shared_brackets(grid, ts, rs)
-    for ch, u, gaps in ((ts, unwrapped[0], gap_lists[0]), (rs, unwrapped[1], gap_lists[1])):
-        g = u.interp(grid, ch.t, sel)
-        ok = np.ones(n, dtype=bool)
-        for gp in gaps:
-            ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
-        bad = np.concatenate(([0], np.cumsum(~ok)))
-        valid &= (bad[m + 1 :] - bad[: n - m]) == 0  # no invalid grid point within the difference
-        rates.append(g[m:] - g[:-m])
+    rates, valid = _rates(grid, m, (ts, rs), unwrapped, gap_lists)
     # the differences over m steps are smooth: every (m // 2)-th is enough for the coarse peak
     q = max(1, m // 2)
     r_ts, r_rs = (r[::q].copy() for r in rates)
@@ -403,19 +394,9 @@ def _refine_lag(
     n = grid.size - m
     if n < 10 * (abs(k0) + 2):
         return lag
-    u_ts, u_rs = unwrapped
     if gap_lists is None:
         gap_lists = _channel_gaps((ts, rs), periods, max_gap)
-    rates, valid = [], np.ones(n, dtype=bool)
-    sel = _shared_brackets(grid, ts, rs)
-    for ch, u, gaps in ((ts, u_ts, gap_lists[0]), (rs, u_rs, gap_lists[1])):
-        g = u.interp(grid, ch.t, sel)
-        ok = np.ones(grid.size, dtype=bool)
-        for gp in gaps:
-            ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
-        bad = np.concatenate(([0], np.cumsum(~ok)))
-        valid &= (bad[m + 1 :] - bad[:n]) == 0
-        rates.append(g[m:] - g[:-m])
+    rates, valid = _rates(grid, m, (ts, rs), unwrapped, gap_lists)
     r_ts, r_rs = (np.where(valid, r - r[valid].mean(), 0.0) if valid.any() else r for r in rates)
     cache: dict[int, float] = {}
 
@@ -455,6 +436,32 @@ def _refine_lag(
     x_left = left - 1 + (level - cov(left - 1)) / (cov(left) - cov(left - 1))
     x_right = right + (cov(right) - level) / (cov(right) - cov(right + 1))
     return float(0.5 * (x_left + x_right) * fine_dt)
+
+
+def _rates(
+    grid: np.ndarray,
+    m: int,
+    channels: tuple[Channel, Channel],
+    unwrapped: tuple[_Unwrapped, _Unwrapped],
+    gap_lists: tuple[list[dict[str, Any]], list[dict[str, Any]]],
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """Each channel's heading rate over m grid steps on the grid, and where both are valid (no
+    grid point of the difference in a gap). The two channels on two threads: numpy lets go of the
+    GIL in the searches, gathers and sums that make them, and nothing else runs meanwhile."""
+    n = grid.size
+    sel = _shared_brackets(grid, *channels)
+
+    def one(i: int) -> tuple[np.ndarray, np.ndarray]:
+        g = unwrapped[i].interp(grid, channels[i].t, sel)
+        ok = np.ones(n, dtype=bool)
+        for gp in gap_lists[i]:
+            ok[np.searchsorted(grid, gp["start"], "right") : np.searchsorted(grid, gp["end"], "left")] = False
+        bad = np.concatenate(([0], np.cumsum(~ok)))
+        return g[m:] - g[:-m], (bad[m + 1 :] - bad[: n - m]) == 0
+
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="lag") as pool:
+        (r_ts, ok_ts), (r_rs, ok_rs) = pool.map(one, (0, 1))
+    return [r_ts, r_rs], ok_ts & ok_rs
 
 
 def _channel_gaps(

@@ -460,7 +460,13 @@ def _find(sources: list[_Source], wanted: str, role: str, where: str) -> _Source
 
 
 def _same(a: Channel, b: Channel) -> bool:
-    return a.count == b.count and np.array_equal(a.t, b.t) and np.array_equal(a.heading, b.heading)
+    if a.count != b.count:
+        return False
+    # the heads first: two sensors' channels differ there, and a full compare of 12 h is 30 ms
+    k = min(a.count, 4096)
+    if not (np.array_equal(a.heading[:k], b.heading[:k]) and np.array_equal(a.t[:k], b.t[:k])):
+        return False
+    return (a.t is b.t or np.array_equal(a.t, b.t)) and np.array_equal(a.heading, b.heading)
 
 
 def _choose_roles(
