@@ -416,3 +416,24 @@ def test_the_time_line_draws_the_run_import_without_reading_the_file_again(
     w.timeline._start_load(w.project, [entry], other, ("x",))
     qtbot.waitUntil(lambda: not w.timeline.loading, timeout=WAIT_MS)
     assert len(reads) == 1
+
+
+def test_the_time_line_draws_a_run_whose_channels_were_chosen_automatically(qtbot, calls, tmp_path):  # noqa: F811
+    """No ts/rs in the run's options (the import chose them): the time line still draws both
+    sensors, those the run's import paired."""
+    path = gap_csv(tmp_path / "auto.csv")
+    project = Project()
+    project.path = tmp_path / "auto.hgtrial"
+    project.add_run("auto", [path], {})
+    project.save()
+    w = make_window(qtbot)
+    w.open_project(project.path)
+    wait_result(qtbot, w)
+    _settle(qtbot, w)
+    names = sorted(c.name() for c in w.timeline.curves)
+    assert names == ["rs (RS)", "ts (TS)"]
+    loaded = w.loaded[id(w.project.runs[0])]
+    ts_curve = next(c for c in w.timeline.curves if c.name() == "ts (TS)")
+    _, y = ts_curve.getOriginalDataset()
+    assert np.nanmin(y) < 217.0 and np.nanmax(y) > 219.0  # the ship on 218 ± 2°
+    assert loaded.report["ts"]["channel"] == "ts"

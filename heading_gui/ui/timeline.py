@@ -288,6 +288,9 @@ class TimelineView(QtWidgets.QWidget):
             lambda job, exc, _tb: self._on_loaded(job, f"the source cannot be shown: {exc}")
         )
         self._jobs: dict[int, tuple[int, tuple[str, ...]]] = {}  # job -> (generation, source key)
+        # source key -> the sensors drawn: those its load found (a run's automatic TS/RS choice is
+        # in its import, not in the trial's options)
+        self._sensors: dict[tuple[str, ...], list[SensorEntry]] = {}
         self._generation = 0
         lay = QtWidgets.QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
@@ -377,6 +380,7 @@ class TimelineView(QtWidgets.QWidget):
         self._generation += 1
         self.sources.clear()
         self._jobs.clear()
+        self._sensors.clear()
 
     @property
     def loading(self) -> bool:
@@ -388,6 +392,7 @@ class TimelineView(QtWidgets.QWidget):
         from ..trial import load_source
 
         sensors = source_sensors(project, entries, loaded)
+        self._sensors[key] = sensors
         first = copy.deepcopy(entries[0])
         paths = [project.resolve(f) for f in first.files]
         # the run was just imported from these files (their hashes are the source's key): its
@@ -444,7 +449,8 @@ class TimelineView(QtWidgets.QWidget):
                 title = "No runs in the trial"
             pi.setTitle(title, size="10pt")
             return
-        sensors = source_sensors(self.project, [e for e in self.project.runs if source_key(e) == self.key])
+        entries = [e for e in self.project.runs if source_key(e) == self.key]
+        sensors = source_sensors(self.project, entries) or self._sensors.get(self.key, [])
         ref: float | None = None
         lo, hi = np.inf, -np.inf
         t_end = 0.0
