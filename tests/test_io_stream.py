@@ -127,17 +127,10 @@ def test_other_formats_over_the_threshold_are_read_once(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """An NMEA log (or text times) found in the head: the rest of the same read, one open."""
-    lines = []
-    for i in range(3000):
-        for talker, h in (("HE", 10.0 + i * 0.01), ("GP", 10.05 + i * 0.01)):
-            body = f"{talker}HDT,{h:.2f},T"
-            cs = 0
-            for ch in body.encode():
-                cs ^= ch
-            lines.append(f"2024-05-01T00:{i // 600:02d}:{i % 600 / 10:04.1f}Z ${body}*{cs:02X}")
-    path = tmp_path / "log.nmea"
-    data = ("\r\n".join(lines) + "\r\n").encode()
-    path.write_bytes(data)
+    from test_io_loader import T_RS, T_TS, nmea_lines, write
+
+    path = write(tmp_path / "log.nmea", nmea_lines("HEHDT", T_TS, seed=1) + nmea_lines("GPHDT", T_RS, seed=2))
+    data = path.read_bytes()
     opened = []
     real_open = loader_mod.InputStream
 

@@ -468,6 +468,10 @@ class TimeValues(ColumnValues):
 
 
 def _to_numpy_f64(arr: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    if pa.types.is_float64(arr.type):
+        out = np.empty(len(arr))
+        _float64_into(arr, out)
+        return out
     out = arr.to_numpy(zero_copy_only=False) if isinstance(arr, pa.Array) else arr.to_numpy()
     return np.asarray(out, dtype=np.float64)
 
@@ -1315,10 +1319,7 @@ def _arrow_stream(
             col = batch.column(name)
             if not pa.types.is_float64(col.type):
                 return False
-            j = k
-            for chunk in col.chunks if isinstance(col, pa.ChunkedArray) else (col,):
-                _float64_into(chunk, out[name][j : j + len(chunk)])
-                j += len(chunk)
+            _float64_into(col, out[name][k : k + m])
         k += m
         return True
 
@@ -1363,11 +1364,8 @@ def _records_expected(src: _Text, sn: _Sniff) -> int | None:
     buf, start = src.buf, src.start
     if src.encoding == "utf8" or sn.enc.ascii_compatible:
         return _records(buf, start, len(buf)) if buf.find(b'"', start) >= 0 else None
-    text = bytes(memoryview(buf)[start:]).decode(src.encoding, errors="replace")
-    if '"' not in text:
-        return None
-    n = text.count("\n") + text.count("\r") - text.count("\r\n")
-    return n + 1 if text and text[-1] not in "\r\n" else n
+    text = bytes(memoryview(buf)[start:]).decode(src.encoding, errors="replace").encode("utf-8")
+    return _records(text, 0, len(text)) if b'"' in text else None
 
 
 def _field_pattern(delimiter: str) -> re.Pattern[bytes]:
@@ -1460,16 +1458,21 @@ def _parallel_blocks(
                 f.cancel()
 
 
-def _float64_into(col: pa.Array, out: np.ndarray) -> None:
-    """``out[:] = col.to_numpy(zero_copy_only=False)`` (NaN where null) from the column's own
-    buffers: Arrow's to_numpy goes through its pandas conversion and imports pandas, half a
-    second that the window's first import would wait for."""
-    n = len(col)
-    validity, values = col.buffers()[:2]
-    out[:] = np.frombuffer(values, dtype=np.float64, count=n, offset=col.offset * 8)
-    if col.null_count:
-        bits = np.unpackbits(np.frombuffer(validity, dtype=np.uint8), bitorder="little")
-        out[bits[col.offset : col.offset + n] == 0] = np.nan
+def _float64_into(col: pa.Array | pa.ChunkedArray, out: np.ndarray) -> None:
+    """``out[:] = col.to_numpy(zero_copy_only=False)`` (NaN where null) for a float64 column,
+    from its own buffers: Arrow's to_numpy goes through its pandas conversion and imports pandas,
+    half a second that the window's first import would wait for."""
+    j = 0
+    for chunk in col.chunks if isinstance(col, pa.ChunkedArray) else (col,):
+        n = len(chunk)
+        if n:
+            validity, values = chunk.buffers()[:2]
+            part = out[j : j + n]
+            part[:] = np.frombuffer(values, dtype=np.float64, count=n, offset=chunk.offset * 8)
+            if chunk.null_count:
+                bits = np.unpackbits(np.frombuffer(validity, dtype=np.uint8), bitorder="little")
+                part[bits[chunk.offset : chunk.offset + n] == 0] = np.nan
+        j += n
 
 
 def _grown(arr: np.ndarray, used: int, cap: int) -> np.ndarray:
