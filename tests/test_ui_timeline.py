@@ -67,6 +67,20 @@ def test_headings_plot_fits_the_data(qtbot, gap_window):
     assert hi - lo < 1.5 * (data.max() - data.min()) + 2.0
 
 
+def test_the_time_line_legend_sits_outside_the_curves(qtbot, gap_window):
+    """A run that fills the view had its curves' ends under the legend (top right, inside)."""
+    w, _ = gap_window
+    tl = w.timeline
+    tl.plot.resize(900, 400)
+    qtbot.wait(50)
+    names = [label.text for _, label in tl.legend.items]
+    assert names == ["ts (TS)", "rs (RS)"]
+    view = tl.view_box.sceneBoundingRect()
+    legend = tl.legend.sceneBoundingRect()
+    assert legend.height() > 0 and legend.top() >= view.bottom()
+    _save(tl, "timeline_legend.png")
+
+
 def test_drag_a_run_cuts_that_window(qtbot, gap_window):
     w, path = gap_window
     tl = w.timeline

@@ -109,6 +109,7 @@ from .plots_common import (
     VERDICT_SYMBOLS,
     TimeAxisItem,
     TimeMode,
+    add_legend,
     break_wraps,
     brush,
     even_subset,
@@ -323,29 +324,7 @@ class _PlotBase(QtWidgets.QWidget):
         self._settings: Settings | None = None
 
     def _add_legend(self, below: bool = False, **kwargs: Any) -> pg.LegendItem:
-        """A legend in the view's top left corner, placed without pyqtgraph's anchor.
-
-        PlotItem.addLegend(offset=...) anchors the legend with a geometryChanged slot that reads the
-        ViewBox; when a plot widget is destroyed the ViewBox goes first and that slot raises
-        "Internal C++ object (ViewBox) already deleted" (pyqtgraph/pyqtgraph#2770). A legend
-        without offset has no such slot; at the top left it simply keeps a fixed position.
-        """
-        if below:
-            # In the PlotItem's own layout under the time axis: a dense series fills the whole view,
-            # so a legend inside it would always cover samples and labels.
-            legend = pg.LegendItem(
-                offset=None, brush=pg.mkBrush(255, 255, 255, 0), pen=pg.mkPen(None), **kwargs
-            )
-            self.plot_item.layout.addItem(legend, 4, 1)
-            self.plot_item.layout.setRowStretchFactor(4, 0)
-        else:
-            legend = pg.LegendItem(
-                offset=None, brush=pg.mkBrush(255, 255, 255, 220), pen=pen("#999999"), **kwargs
-            )
-            legend.setParentItem(self.plot_item.vb)
-            legend.setPos(8, 8)
-        self.plot_item.legend = legend  # so items added with a name join it, as with addLegend
-        return legend
+        return add_legend(self.plot_item, below, **kwargs)
 
     # Items that must not appear in an exported picture (crosshair etc.).
     def _transient_items(self) -> list[QtWidgets.QGraphicsItem]:

@@ -13,7 +13,7 @@ import os
 import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pyqtgraph as pg
@@ -107,6 +107,30 @@ def pen(role_or_hex: str, width: float = 1.0, style: str = "solid", alpha: int =
 
 def brush(role_or_hex: str, alpha: int = 255) -> QtGui.QBrush:
     return pg.mkBrush(qcolor(COLORS.get(role_or_hex, role_or_hex), alpha))
+
+
+def add_legend(plot_item: pg.PlotItem, below: bool = False, **kwargs: Any) -> pg.LegendItem:
+    """A legend for ``plot_item``: in the view's top left corner, or (``below``) in the PlotItem's
+    own layout under the time axis, where a dense series that fills the whole view cannot run under
+    it. Placed without pyqtgraph's anchor.
+
+    PlotItem.addLegend(offset=...) anchors the legend with a geometryChanged slot that reads the
+    ViewBox; when a plot widget is destroyed the ViewBox goes first and that slot raises
+    "Internal C++ object (ViewBox) already deleted" (pyqtgraph/pyqtgraph#2770). A legend
+    without offset has no such slot; at the top left it simply keeps a fixed position.
+    """
+    if below:
+        legend = pg.LegendItem(offset=None, brush=pg.mkBrush(255, 255, 255, 0), pen=pg.mkPen(None), **kwargs)
+        plot_item.layout.addItem(legend, 4, 1)
+        plot_item.layout.setRowStretchFactor(4, 0)
+    else:
+        legend = pg.LegendItem(
+            offset=None, brush=pg.mkBrush(255, 255, 255, 220), pen=pen("#999999"), **kwargs
+        )
+        legend.setParentItem(plot_item.vb)
+        legend.setPos(8, 8)
+    plot_item.legend = legend  # so items added with a name join it, as with addLegend
+    return legend
 
 
 def unit_symbol(unit: str) -> str:

@@ -26,7 +26,7 @@ from PySide6 import QtCore, QtWidgets
 from ..analysis.units import unwrap_deg
 from ..io.model import HeadingImportError
 from ..io.project import Project, RunEntry, SensorEntry
-from .plots_common import OKABE_ITO, brush, pen
+from .plots_common import OKABE_ITO, add_legend, brush, pen
 
 Window = tuple[float, float]
 
@@ -238,7 +238,12 @@ class RunRegion(pg.LinearRegionItem):
         self.group, self.view = group, view
         self.setZValue(-10)
         self.label = pg.InfLineLabel(
-            self.lines[0], group.label, position=0.96, anchors=[(0, 0), (0, 0)], color="#1a3d66"
+            self.lines[0],
+            group.label,
+            position=0.96,
+            anchors=[(0, 0), (0, 0)],
+            color="#1a3d66",
+            fill=pg.mkBrush(255, 255, 255, 200),  # readable where a curve runs under the name
         )
         self.sigRegionChangeFinished.connect(lambda *_a: view.region_moved(self))
 
@@ -320,7 +325,8 @@ class TimelineView(QtWidgets.QWidget):
         self.plot_item.showGrid(x=True, y=True, alpha=0.25)
         self.plot_item.setLabel("left", "heading, unwrapped [°]")
         self.plot_item.setLabel("bottom", "time from the first common sample [s]")
-        self.legend = self.plot_item.addLegend(offset=(-10, 10))  # top right: run labels sit top left
+        # under the time axis: a long run fills the view, and a legend inside it hid the curves
+        self.legend = add_legend(self.plot_item, below=True, colCount=6)
         self.draft = pg.LinearRegionItem((0, 0), movable=False, brush=brush(OKABE_ITO["orange"], 70))
         self.draft.setVisible(False)
         self.plot_item.addItem(self.draft, ignoreBounds=True)
