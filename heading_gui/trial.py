@@ -29,8 +29,9 @@ from .analysis.method import AnalysisError, analyze_trial
 from .analysis.results import TrialResult, Verdict, _plain
 from .analysis.run import Run
 from .io.align import interpolate_heading
-from .io.loader import ImportedFiles, LoadedRun, common_origin, cut_window, import_files, pair_run
+from .io.loader import ImportedFiles, import_files
 from .io.model import HeadingImportError
+from .io.pairing import LoadedRun, common_origin, cut_window, pair_run
 from .io.project import SensorEntry
 
 Sensor = SensorEntry
@@ -38,7 +39,7 @@ Window = tuple[float, float]
 
 #: Import options that belong to the files (the rest pair a TS with the RS).
 FILE_OPTIONS = ("time", "sheet", "encoding", "delimiter", "decimal", "modes")
-PAIR_OPTIONS = ("epochs", "max_gap", "align_lag")
+PAIR_OPTIONS = ("epochs", "max_gap", "align_lag", "pairing")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -77,7 +77,7 @@ _IMPORT_ONLY = """
 import sys
 from pathlib import Path
 import numpy as np
-from heading_gui.io.loader import load_run
+from heading_gui.io.pairing import load_run
 
 folder = Path(sys.argv[1])
 t = np.arange(20000) * 0.1
@@ -104,9 +104,10 @@ _NMEA_ONLY = """
 import sys
 from pathlib import Path
 import heading_gui.io.loader as loader
+from heading_gui.io.pairing import load_run
 
 loader.STREAM_MIN_BYTES = 0  # read as a big file is: the stream's head first
-loaded = loader.load_run([Path(sys.argv[1])], ts="HEHDT", rs="GPHDT")
+loaded = load_run([Path(sys.argv[1])], ts="HEHDT", rs="GPHDT")
 assert loaded.run.ts.size > 1000, loaded.run.ts.size
 print(sorted(m for m in ("heading_gui.io.delimited", "pyarrow") if m in sys.modules))
 """

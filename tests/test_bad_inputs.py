@@ -24,9 +24,9 @@ from hypothesis import strategies as st
 
 from heading_gui.io.delimited import read_delimited
 from heading_gui.io.excel import read_excel
-from heading_gui.io.loader import LoadedRun, load_run
 from heading_gui.io.model import HeadingImportError
 from heading_gui.io.nmea import parse_nmea_bytes
+from heading_gui.io.pairing import LoadedRun, load_run
 
 BAD = Path(__file__).parent / "data" / "bad"
 EXPECTED: dict[str, dict[str, Any]] = json.loads((BAD / "EXPECTED.json").read_text(encoding="utf-8"))

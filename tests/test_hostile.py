@@ -18,8 +18,8 @@ import pytest
 
 from heading_gui.io import loader as loader_mod
 from heading_gui.io import model
-from heading_gui.io.loader import load_run
 from heading_gui.io.model import HeadingImportError
+from heading_gui.io.pairing import load_run
 from heading_gui.io.project import Project, ProjectError, RunEntry
 
 posix_only = pytest.mark.skipif(sys.platform == "win32", reason="FIFOs and /dev are POSIX")

@@ -313,7 +313,8 @@ def test_xls_and_ods_import_like_xlsx(tmp_path: Path, with_dates: bool) -> None:
 
 
 def test_loader_routes_xls_and_ods(tmp_path: Path) -> None:
-    from heading_gui.io.loader import load_run, sniff_format
+    from heading_gui.io.loader import sniff_format
+    from heading_gui.io.pairing import load_run
 
     rows = _table(False)
     _write_xls(tmp_path / "a.xls", rows)

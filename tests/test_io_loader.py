@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heading_gui.io.loader import describe_files, load_run, sha256_file, sniff_format
+from heading_gui.io.loader import describe_files, sha256_file, sniff_format
 from heading_gui.io.model import HeadingImportError
+from heading_gui.io.pairing import load_run
 
 UTC = UTC
 T0 = datetime(2024, 5, 1, 12, 0, 0, tzinfo=UTC)

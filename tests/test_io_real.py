@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heading_gui.io.loader import load_run
 from heading_gui.io.model import HeadingImportError
 from heading_gui.io.nmea import parse_nmea_bytes, read_nmea
+from heading_gui.io.pairing import load_run
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
 

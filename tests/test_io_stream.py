@@ -14,6 +14,7 @@ import pytest
 
 import heading_gui.io.loader as loader_mod
 from heading_gui.io.model import HeadingImportError
+from heading_gui.io.pairing import LoadedRun, load_run
 
 N = 200_000
 
@@ -32,12 +33,12 @@ def _write(path: Path, rows: list[str]) -> bytes:
     return data
 
 
-def _load(path: Path, monkeypatch: pytest.MonkeyPatch, stream: bool) -> loader_mod.LoadedRun:
+def _load(path: Path, monkeypatch: pytest.MonkeyPatch, stream: bool) -> LoadedRun:
     monkeypatch.setattr(loader_mod, "STREAM_MIN_BYTES", 0 if stream else 1 << 62)
-    return loader_mod.load_run([path], ts="ts", rs="rs")
+    return load_run([path], ts="ts", rs="rs")
 
 
-def _same(a: loader_mod.LoadedRun, b: loader_mod.LoadedRun) -> None:
+def _same(a: LoadedRun, b: LoadedRun) -> None:
     for k in ("t", "ts", "rs"):
         np.testing.assert_array_equal(getattr(a.run, k), getattr(b.run, k))
     assert a.report == b.report
@@ -227,7 +228,7 @@ def test_cr_only_line_ends_are_read_by_arrows_serial_reader(
     assert loaded.report["files"][0]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
     # the whole-file read of such a file is the serial streamed pass, not the careful one
     monkeypatch.setattr(loader_mod, "STREAM_MIN_BYTES", 1 << 62)
-    assert loader_mod.load_run([path], ts="ts", rs="rs").imports[0].details["parser"] == "fast"
+    assert load_run([path], ts="ts", rs="rs").imports[0].details["parser"] == "fast"
 
 
 @pytest.mark.parametrize("stream", [True, False])

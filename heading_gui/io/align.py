@@ -19,10 +19,21 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..analysis.run import Pairing
 from ..analysis.units import unwrap_at, wrap180, wrap360, wrap_jumps
 from .model import Channel
 
-__all__ = ["Aligned", "LagEstimate", "align", "estimate_lag", "interpolate_heading", "wrap180", "wrap360"]
+__all__ = [
+    "COINCIDE_S",
+    "METHODS",
+    "Aligned",
+    "LagEstimate",
+    "align",
+    "estimate_lag",
+    "interpolate_heading",
+    "wrap180",
+    "wrap360",
+]
 
 Epochs = Literal["slower", "ts", "rs"]
 _TIE = 0.01  # sample periods within 1 % count as the same rate
@@ -94,32 +105,69 @@ def interpolate_heading(
     span, 2 the bracketing samples are more than ``max_gap`` apart. Exact time matches are always
     valid. Invalid values are NaN.
     """
+    values, valid, reason, _ = _interpolate(t_new, t, heading, max_gap, unwrapped)
+    return values, valid, reason
+
+
+#: Epochs of the two sensors within this many seconds of each other are one epoch: the pair is made
+#: of the two samples as they are, without interpolation (issue 22: stamps rounded differently by
+#: two loggers must not cost the RS a share of its noise variance).
+COINCIDE_S = 1e-3
+
+
+def _interpolate(
+    t_new: np.ndarray,
+    t: np.ndarray,
+    heading: np.ndarray,
+    max_gap: float,
+    unwrapped: _Unwrapped | None = None,
+    snap: float = 0.0,
+    fractions: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """``interpolate_heading``, and with ``fractions`` each point's fraction f between its two
+    bracketing samples (0 or 1 on a sample; NaN where invalid). With ``snap`` > 0 a point within
+    ``snap`` seconds of a sample takes that sample's value as it is (f = 0 or 1), gap or not."""
     t_new = np.asarray(t_new, dtype=np.float64)
     u = _Unwrapped(heading) if unwrapped is None else unwrapped
     n = t.size
     reason = np.zeros(t_new.size, dtype=np.int8)
     if n == 0:
         reason[:] = 1
-        return np.full(t_new.size, np.nan), np.zeros(t_new.size, dtype=bool), reason
+        nan = np.full(t_new.size, np.nan)
+        return nan, np.zeros(t_new.size, dtype=bool), reason, nan.copy() if fractions else None
     if n == 1:
-        exact = t_new == t[0]
+        exact = np.abs(t_new - t[0]) <= snap if snap > 0 else t_new == t[0]
         reason[~exact] = 1
-        return np.where(exact, wrap360(u.at(np.zeros(1, dtype=np.intp))[0]), np.nan), exact, reason
+        values = np.where(exact, wrap360(u.at(np.zeros(1, dtype=np.intp))[0]), np.nan)
+        return values, exact, reason, np.where(exact, 0.0, np.nan) if fractions else None
     # one binary search, then the linear interpolation by hand (np.interp would search again)
     i = np.clip(np.searchsorted(t, t_new, side="right") - 1, 0, n - 2)
     t0, t1 = t[i], t[i + 1]
-    outside = (t_new < t[0]) | (t_new > t[-1])
     span = t1 - t0
-    exact = (t_new == t0) | (t_new == t1)
+    if snap > 0:
+        near0, near1 = np.abs(t_new - t0) <= snap, np.abs(t1 - t_new) <= snap
+        exact = near0 | near1
+        outside = ~exact & ((t_new < t[0]) | (t_new > t[-1]))
+    else:
+        outside = (t_new < t[0]) | (t_new > t[-1])
+        exact = (t_new == t0) | (t_new == t1)
     gap = ~exact & ~outside & (span > max_gap)
     reason[outside] = 1
     reason[gap] = 2
     valid = reason == 0
     u0 = u.at(i)
-    values = u0 + (u.at(i + 1) - u0) * ((t_new - t0) / span)
+    frac = (t_new - t0) / span
+    if snap > 0 and exact.any():
+        # a sample within the tolerance is the pair's value as it is: the nearer end of the bracket
+        frac = np.where(near0 & (~near1 | (np.abs(t_new - t0) <= np.abs(t1 - t_new))), 0.0, frac)
+        frac = np.where(exact & (frac != 0.0), 1.0, frac)
+    values = u0 + (u.at(i + 1) - u0) * frac
     values = wrap360(values)
     values[~valid] = np.nan
-    return values, valid, reason
+    if not fractions:
+        return values, valid, reason, None
+    frac[~valid] = np.nan
+    return values, valid, reason, frac
 
 
 _BLOCK = 1 << 16  # samples per block of a scan: the temporaries stay in cache, none is full-size
@@ -150,19 +198,37 @@ class Aligned:
     dropped: dict[str, int] = field(default_factory=dict)
     gaps: list[dict[str, Any]] = field(default_factory=list)
     details: dict[str, Any] = field(default_factory=dict)
+    pairing: Pairing | None = None
+
+
+Method = Literal["interpolate", "nearest"]
+METHODS: tuple[str, ...] = ("interpolate", "nearest")
 
 
 def align(
-    ts: Channel, rs: Channel, *, epochs: Epochs = "slower", max_gap: float | None = None, lag: float = 0.0
+    ts: Channel,
+    rs: Channel,
+    *,
+    epochs: Epochs = "slower",
+    max_gap: float | None = None,
+    lag: float = 0.0,
+    method: Method = "interpolate",
 ) -> Aligned:
-    """Put TS and RS on common epochs (by default the slower sensor's; the faster is interpolated).
+    """Put TS and RS on common epochs (by default the slower sensor's; on a tie the TS's).
 
-    ``max_gap`` (seconds; default twice the slower sensor's median sample period): no
-    interpolation across a longer gap, and gaps longer than this are reported. ``lag`` (seconds,
-    positive when the TS lags): the TS time stamps are shifted by -lag first.
+    ``method``: "interpolate" (default) interpolates the other sensor linearly onto the kept epochs
+    (an epoch within COINCIDE_S of one of its samples takes that sample as it is); "nearest" takes
+    the other sensor's nearest sample within half its sample period, as it is, each sample at most
+    once (for logs whose stamps are jittered copies of common epochs). ``max_gap`` (seconds;
+    default twice the slower sensor's median sample period): no interpolation across a longer gap,
+    and gaps longer than this are reported. ``lag`` (seconds, positive when the TS lags): the TS
+    time stamps are shifted by -lag first. The result's ``pairing`` says per pair what was done
+    (analysis.run.Pairing).
     """
     if epochs not in ("slower", "ts", "rs"):
         raise ValueError(f"epochs must be 'slower', 'ts' or 'rs' (got {epochs!r})")
+    if method not in METHODS:
+        raise ValueError(f"pairing must be one of {', '.join(METHODS)} (got {method!r})")
     if ts.time_kind != rs.time_kind:
         raise ValueError(f"cannot align {ts.name} ({ts.time_kind} time) with {rs.name} ({rs.time_kind} time)")
     t_ts = ts.t - lag if lag else ts.t
@@ -188,25 +254,115 @@ def align(
     if t_ts is rs.t or (t_ts.size == rs.t.size and np.array_equal(t_ts, rs.t)):
         details["interpolated"] = None
         details["identical_stamps"] = True
-        return Aligned(_shared(t_ts), _shared(ts.heading), _shared(rs.heading), which, {}, gaps, details)
+        pairing = Pairing("identical", which)
+        return Aligned(
+            _shared(t_ts), _shared(ts.heading), _shared(rs.heading), which, {}, gaps, details, pairing
+        )
     details["identical_stamps"] = False
+    other_name: Literal["ts", "rs"] = "ts" if which == "rs" else "rs"
     if which == "rs":
-        t, own = rs.t, rs.heading
-        other, valid, reason = interpolate_heading(t, t_ts, ts.heading, max_gap)
-        details["interpolated"] = "ts"
+        t, own, o_t, o_h, o_p = rs.t, rs.heading, t_ts, ts.heading, p_ts
     else:
-        t, own = t_ts, ts.heading
-        other, valid, reason = interpolate_heading(t, rs.t, rs.heading, max_gap)
-        details["interpolated"] = "rs"
+        t, own, o_t, o_h, o_p = t_ts, ts.heading, rs.t, rs.heading, p_rs
+    details["interpolated"] = other_name
+    if method == "nearest":
+        other, valid, reason, offset, motion = _nearest(t, o_t, o_h, o_p, max_gap)
+        g = None
+        details["interpolated"] = None
+        details["nearest"] = other_name
+    else:
+        other, valid, reason, frac = _interpolate(t, o_t, o_h, max_gap, snap=COINCIDE_S, fractions=True)
+        assert frac is not None
+        # the white-noise variance factor of each pair, and its distance to the nearer sample
+        g = (1.0 - frac) ** 2 + frac**2
+        offset = _offsets(t, o_t, frac)
+        motion = None
     n_out = int(np.count_nonzero(reason == 1))
     n_gap = int(np.count_nonzero(reason == 2))
+    n_taken = int(np.count_nonzero(reason == 3))
     dropped = {"outside_span": n_out, "in_gap": n_gap}
-    if n_out + n_gap:
+    if method == "nearest":
+        dropped["no_sample_near"] = n_gap
+        dropped["in_gap"] = 0
+        dropped["sample_taken"] = n_taken
+    if n_out + n_gap + n_taken:
         t, own, other = t[valid], own[valid], other[valid]
+        g, offset, motion = (None if a is None else a[valid] for a in (g, offset, motion))
     else:
         t, own = _shared(t), _shared(own)
     out_ts, out_rs = (other, own) if which == "rs" else (own, other)
-    return Aligned(t, out_ts, out_rs, which, dropped, gaps, details)
+    pairing = Pairing(
+        method,
+        which,
+        other_name,
+        g,
+        offset,
+        motion,
+    )
+    return Aligned(t, out_ts, out_rs, which, dropped, gaps, details, pairing)
+
+
+def _offsets(t_new: np.ndarray, t: np.ndarray, frac: np.ndarray) -> np.ndarray:
+    """Each point's distance in seconds to the nearer of its two bracketing samples (NaN where the
+    fraction is)."""
+    n = t.size
+    if n < 2:
+        return np.where(np.isfinite(frac), np.abs(t_new - t[0]) if n else np.nan, np.nan)
+    i = np.clip(np.searchsorted(t, t_new, side="right") - 1, 0, n - 2)
+    return np.where(np.isfinite(frac), np.minimum(np.abs(t_new - t[i]), np.abs(t[i + 1] - t_new)), np.nan)
+
+
+def _nearest(
+    t_new: np.ndarray, t: np.ndarray, heading: np.ndarray, period: float, max_gap: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The nearest sample of (t, heading) to each point, within half the series' sample period,
+    each sample paired at most once (with the nearest of the points that chose it).
+
+    Returns (values, valid, reason, offset in s, motion in degrees): reason 0 valid, 1 outside the
+    series' span, 2 no sample within half a period, 3 the sample went to a nearer point. motion is
+    the series' heading rate at the sample (central difference of the unwrapped heading, never
+    across a gap longer than ``max_gap``) times the offset: what the time between the two stamps
+    adds to the difference."""
+    m = t_new.size
+    n = t.size
+    reason = np.zeros(m, dtype=np.int8)
+    if n == 0:
+        reason[:] = 1
+        nan = np.full(m, np.nan)
+        return nan, np.zeros(m, dtype=bool), reason, nan.copy(), nan.copy()
+    half = 0.5 * period if np.isfinite(period) else np.inf
+    j = np.clip(np.searchsorted(t, t_new), 1, max(n - 1, 1)) if n > 1 else np.zeros(m, dtype=np.intp)
+    if n > 1:
+        left = t_new - t[j - 1] <= t[j] - t_new
+        j = np.where(left, j - 1, j)
+    dt = t_new - t[j]
+    far = np.abs(dt) > max(half, COINCIDE_S)
+    outside = far & ((t_new < t[0]) | (t_new > t[-1]))
+    reason[outside] = 1
+    reason[far & ~outside] = 2
+    # one sample, one pair: where two points chose the same sample, the nearer keeps it
+    cand = np.flatnonzero(reason == 0)
+    if cand.size > 1:
+        order = np.lexsort((np.abs(dt[cand]), j[cand]))
+        c = cand[order]
+        repeat = np.concatenate(([False], j[c][1:] == j[c][:-1]))
+        reason[c[repeat]] = 3
+    valid = reason == 0
+    u = _Unwrapped(heading)
+    values = np.where(valid, wrap360(u.at(j)), np.nan)
+    if n > 2:
+        lo, hi = np.clip(j - 1, 0, n - 1), np.clip(j + 1, 0, n - 1)
+        # one-sided at the ends and beside a gap
+        lo = np.where(t[j] - t[lo] > max_gap, j, lo)
+        hi = np.where(t[hi] - t[j] > max_gap, j, hi)
+        span = t[hi] - t[lo]
+        ul, uh = u.at(lo), u.at(hi)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rate = np.where(span > 0, (uh - ul) / span, 0.0)
+    else:
+        rate = np.zeros(m)
+    motion = np.where(valid, rate * dt, np.nan)
+    return values, valid, reason, np.abs(dt), motion
 
 
 def _shared(a: np.ndarray) -> np.ndarray:

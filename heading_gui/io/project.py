@@ -47,6 +47,7 @@ IMPORT_OPTIONS = (
     "epochs",
     "max_gap",
     "align_lag",
+    "pairing",
 )
 MAX_PROJECT_BYTES = 50 * 1024 * 1024
 #: Text limits (characters): one-line fields (title, ship, sensors, serial numbers, operator,
@@ -65,6 +66,7 @@ MAX_SENSORS = 100
 MAX_CHANNELS = 1000
 ROLES = ("TS", "RS", "AUX")
 EPOCHS = ("slower", "ts", "rs")
+PAIRINGS = ("interpolate", "nearest")
 #: Delimiter names the delimited reader takes besides a single character.
 DELIMITER_NAMES = ("tab", "\\t", "comma", "semicolon", "semi")
 
@@ -320,7 +322,7 @@ class Project:
         """
         from dataclasses import replace
 
-        from .loader import cut_window, load_run
+        from .pairing import cut_window, load_run
 
         self._check_present(entry)
         opts = {**entry.options, **self._sensor_options(entry)}
@@ -523,6 +525,9 @@ def _check_options(path: Path, options: dict[str, Any], where: str) -> dict[str,
                 raise _fail(path, f"{w} must be a number of seconds > 0 or null (automatic), got {v!r}")
         elif key == "align_lag":
             _expect(path, v, bool, w)
+        elif key == "pairing":
+            if v not in PAIRINGS:
+                raise _fail(path, f"{w} must be one of {', '.join(PAIRINGS)}, got {describe(v)}")
         out[key] = v
     return out
 

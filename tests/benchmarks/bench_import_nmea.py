@@ -103,8 +103,8 @@ def baseline_per_line(path: Path, n_lines: int = BASELINE_LINES) -> float | None
 def bench_nmea(hours: float = HOURS) -> dict[str, float | bool | None]:
     """Generate the log, time load_run against the baseline and measure peak memory."""
     from heading_gui.io.align import align
-    from heading_gui.io.loader import load_run
     from heading_gui.io.nmea import parse_nmea_bytes
+    from heading_gui.io.pairing import load_run
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "trial.log"
