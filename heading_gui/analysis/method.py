@@ -25,6 +25,7 @@ from .results import (
     ConfidenceLimits,
     Criterion5,
     Criterion6,
+    PairingEffect,
     Preprocessing,
     RunResult,
     Series,
@@ -32,13 +33,15 @@ from .results import (
     Verdict,
     WorstCase,
 )
-from .run import Run
+from .run import Pairing, Run
 from .settings import Settings
 from .units import fmt_count, group_digits, heading_difference, with_unit
 
 MIN_SAMPLES = 3
-#: Fewer samples than this still get a verdict (the paper sets no minimum) but a warning says it is
-#: too little data to rest a verdict on; as does a pairing that used under 10 % of a sensor's samples.
+#: A run of fewer paired samples than this is UNDECIDED ("too few samples for a verdict"), whatever
+#: criteria (5) and (6) say (kept as its paper_verdict), with no decision risk (issue 22): the paper
+#: sets no minimum, but three pairs with D̃x = 0 must not print GOOD with a "< 0.01 %" risk. A
+#: pairing that used under 10 % of a sensor's samples is warned about.
 MIN_VERDICT_SAMPLES = 30
 MIN_PAIRED_FRACTION = 0.10
 SOFTWARE = {"name": "heading-gui", "version": __version__}
@@ -69,6 +72,7 @@ class Prepared:
     variance: float
     rho1: float
     deviations: np.ndarray | None = None  # x - mean, exactly, when criterion (6) may reuse it
+    pairing: Pairing | None = None  # the used samples' pairing (run.pairing, as trimmed)
 
 
 def fmt(v: float, digits: int = 4) -> str:
@@ -189,9 +193,12 @@ def prepare(run: Run, settings: Settings) -> Prepared:
         if n_nonfinite:
             steps.append(f"dropped {group_digits(n_nonfinite)} non-finite samples")
 
+    pairing = run.pairing
     if keep is not None:
         t, ts, rs, x = t[keep], ts[keep], rs[keep], x[keep]
         total = None
+        if pairing is not None:
+            pairing = pairing.take(keep)
     n = int(x.size)
     if n < MIN_SAMPLES:
         problem = (
@@ -251,7 +258,89 @@ def prepare(run: Run, settings: Settings) -> Prepared:
     # Deviations from the first-pass mean serve criterion (6) when they are exactly x - c (variant
     # C, and the mean's correction vanished in rounding), which is the common case.
     reusable = dev if (settings.variant == "C" and mean == mean0) else None
-    return Prepared(run, series, pre, n, mean, variance, rho1, reusable)
+    return Prepared(run, series, pre, n, mean, variance, rho1, reusable, pairing)
+
+
+#: A pairing that may have removed more than this share of D̃x is said in the run's warnings.
+PAIRING_WARN_SHARE = 0.02
+
+
+def pairing_effect(pairing: Pairing | None, variance: float, settings: Settings) -> PairingEffect | None:
+    """What the pairing may have done to D̃x, over the used pairs (see results.PairingEffect);
+    None for a run given as pairs (no pairing recorded)."""
+    if pairing is None:
+        return None
+    e = settings.effective()
+    scale = settings.per_degree
+    g_bar = _mean(pairing.g, 1.0)
+    offset = _mean(pairing.offset, 0.0)
+    removed = 0.0
+    basis = "no interpolation"
+    if pairing.method == "interpolate" and pairing.other == "rs":
+        removed = (1.0 - g_bar) * e.sigma_ref_max**2
+        basis = "(1 − ḡ)·σ_ref,max²: the RS's uncorrelated error at its norm"
+    elif pairing.method == "interpolate" and pairing.other == "ts":
+        known = settings.norms.sigma_ref
+        ref_min, which = (
+            (known, "the known σ_ref") if known is not None else (settings.m * e.sigma_ref_max, "M·σ_ref,max")
+        )
+        removed = (1.0 - g_bar) / g_bar * max(variance - ref_min**2, 0.0) if g_bar > 0 else math.inf
+        basis = (
+            f"(1 − ḡ)/ḡ·(D̃x − σ_ref,min²), σ_ref,min = {which}: the TS's uncorrelated error at the most "
+            "the pairs allow"
+        )
+    motion_rms = motion_above = None
+    if pairing.motion is not None:
+        m = pairing.motion
+        motion_rms = math.sqrt(_mean(np.square(m, dtype=np.float64), 0.0)) * scale
+        motion_above = int(np.count_nonzero(np.abs(m) * scale > e.sigma_max / 3.0))
+    return PairingEffect(
+        method=pairing.method,
+        epochs=pairing.epochs,
+        other=pairing.other,
+        mean_offset_s=offset,
+        white_variance_factor=g_bar,
+        max_removed=removed,
+        max_removed_deg2=removed / scale**2,
+        basis=basis,
+        motion_rms=motion_rms,
+        motion_above=motion_above,
+    )
+
+
+def _mean(a: np.ndarray | None, empty: float) -> float:
+    return float(np.mean(a, dtype=np.float64)) if a is not None and a.size else empty
+
+
+def _pairing_warnings(effect: PairingEffect | None, variance: float, settings: Settings) -> list[str]:
+    if effect is None:
+        return []
+
+    def v(x: float, power: int = 1) -> str:
+        return with_unit(fmt(x, 3), settings.units, power)
+
+    out = []
+    if effect.max_removed > PAIRING_WARN_SHARE * variance:
+        who = (effect.other or "?").upper()
+        share = f"{100 * effect.max_removed / variance:.3g} %" if variance > 0 else "all"
+        out.append(
+            f"the pairing interpolated the {who} onto the {effect.epochs.upper()}'s epochs (mean offset "
+            f"{fmt(effect.mean_offset_s, 3)} s, white-noise variance factor "
+            f"ḡ = {fmt(effect.white_variance_factor, 4)}): this may have removed up to "
+            f"{v(effect.max_removed, 2)} ({share} of D̃x) of the {who}'s uncorrelated noise, so D̃x may be low "
+            "by that much. The paper's verdict is that of the pairs as defined; σ_TS's upper bound, the GOOD "
+            f"verdict's risk and the risk-guarded rule use D̃x + {v(effect.max_removed, 2)}. Log both "
+            "sensors on common epochs to avoid it."
+        )
+    limit = settings.effective().sigma_max / 3.0
+    if effect.motion_rms is not None and effect.motion_rms > limit:
+        out.append(
+            f"the pairing took the nearest samples, {fmt(effect.mean_offset_s, 3)} s apart on average, while "
+            f"the heading moved {v(effect.motion_rms)} RMS within those offsets, more than σ_max/3 = "
+            f"{v(limit)} ({group_digits(effect.motion_above or 0)} pairs beyond it): the motion adds to D̃x, "
+            "so the TS looks worse than it is; pairing by interpolation (the default) follows the motion."
+        )
+    return out
 
 
 def _criterion5(variance: float, settings: Settings) -> Criterion5:
@@ -366,8 +455,9 @@ def _quality_warnings(prep: Prepared) -> list[str]:
     out = []
     if prep.n < MIN_VERDICT_SAMPLES:
         out.append(
-            f"only {prep.n} samples were used, fewer than {MIN_VERDICT_SAMPLES}: too few for the verdict "
-            "to rest on; check the run's files and channels."
+            f"only {group_digits(prep.n)} samples were used, fewer than {MIN_VERDICT_SAMPLES}: too few for "
+            "a verdict, so the run is UNDECIDED and no decision risk is given; check the run's files and "
+            "channels."
         )
     report = (prep.run.source or {}).get("import") or {}
     counts = {c.get("name"): c.get("count") for c in report.get("channels") or [] if isinstance(c, dict)}
@@ -425,18 +515,30 @@ def _evaluate(
     c6 = _criterion6(prep.series.x, center, settings, bands, reuse)
     del reuse
     paper = Verdict.combine(c5.verdict, c6.verdict)
+    effect = pairing_effect(prep.pairing, prep.variance, settings)
+    # what the conservative figures use: D̃x plus the most the pairing may have removed from it
+    upper_variance = prep.variance + (effect.max_removed if effect is not None else 0.0)
     do_diag = finish_diagnosis is not None
     guarded = settings.decision_rule == "risk-guarded"
     need_risk = settings.risk or guarded
     # ν_eff of D̃x serves the risk, the risk-guarded rule and the diagnostics: computed once
     dof = risk_mod.effective_dof(prep.series.x, prep.mean) if (need_risk or do_diag) else None
     verdict, reason = paper, _run_reason(prep.run.name, c5, c6, paper, settings.units)
-    if guarded and paper is not Verdict.UNDECIDED:
-        verdict, reason = _risk_guarded(prep, settings, paper, reason, dof)
+    too_few = prep.n < MIN_VERDICT_SAMPLES
+    if too_few:
+        # the paper sets no minimum, but no GOOD or BAD rests on a handful of pairs; the formal
+        # result of (5)/(6) stays in paper_verdict, and no probability is claimed for it
+        verdict, reason = Verdict.UNDECIDED, _too_few_reason(prep.run.name, prep.n, paper, reason)
+        need_risk = False
+    elif guarded and paper is not Verdict.UNDECIDED:
+        verdict, reason = _risk_guarded(prep, settings, paper, reason, dof, upper_variance)
     sigma_ts = math.sqrt(max(prep.variance - e.sigma_ref**2, 0.0))
     k_ts = single_factor(settings.p, settings.ts_model)
     cl = ConfidenceLimits(k_ts, center, sigma_ts, center - k_ts * sigma_ts, center + k_ts * sigma_ts)
-    warnings: list[str] = _quality_warnings(prep)
+    # what the import said of this run's samples (rows dropped, gaps: io.pairing) comes first
+    data = (prep.run.source or {}).get("data_warnings") or []
+    warnings: list[str] = [str(w) for w in data]
+    warnings += _quality_warnings(prep) + _pairing_warnings(effect, prep.variance, settings)
     if sigma_ts == 0.0:
         warnings.append(
             f"σ̂_TS = 0: D̃x = {fmt(prep.variance)} ≤ σ_ref² = {fmt(e.sigma_ref**2)}, "
@@ -464,6 +566,7 @@ def _evaluate(
             centered=settings.variant != "A",
             dof=dof,
             paper_verdict=paper,
+            upper_variance=upper_variance,
         )
         warnings.extend(risk.warnings)
     dg = finish_diagnosis(prep.rho1, dof.nu if dof else None) if finish_diagnosis is not None else None
@@ -488,15 +591,36 @@ def _evaluate(
         risk=risk,
         decision_rule=settings.decision_rule,
         paper_verdict=paper,
+        pairing=effect,
+        risk_reason=_too_few_text(prep.n) if too_few and (settings.risk or guarded) else None,
+    )
+
+
+def _too_few_text(n: int) -> str:
+    return f"too few samples for a verdict (n = {group_digits(n)}, fewer than {MIN_VERDICT_SAMPLES})"
+
+
+def _too_few_reason(name: str, n: int, paper: Verdict, paper_reason: str) -> str:
+    said = paper_reason.split(": ", 1)[1] if ": " in paper_reason else paper_reason
+    return (
+        f"UNDECIDED — {run_label(name)}: {_too_few_text(n)}; the paper's criteria alone would say "
+        f"{paper.label} ({said})"
     )
 
 
 def _risk_guarded(
-    prep: Prepared, settings: Settings, paper: Verdict, reason: str, dof: risk_mod.EffectiveDof
+    prep: Prepared,
+    settings: Settings,
+    paper: Verdict,
+    reason: str,
+    dof: risk_mod.EffectiveDof,
+    upper_variance: float,
 ) -> tuple[Verdict, str]:
     """Item 3 of issue 11: GOOD only if P(D_x > GOOD limit) <= 1 - P, BAD only if
-    P(D_x <= BAD limit) <= 1 - P; otherwise UNDECIDED, with the reason saying which."""
-    p_above, p_below = risk_mod.conformance(prep.variance, dof.nu, settings)
+    P(D_x <= BAD limit) <= 1 - P; otherwise UNDECIDED, with the reason saying which. The GOOD side
+    takes D̃x + what the pairing may have removed (upper_variance), the BAD side D̃x itself: each
+    the conservative end for its verdict."""
+    p_above, p_below = risk_mod.conformance(prep.variance, dof.nu, settings, upper_variance)
     lim = 1.0 - settings.p
     risk, what = (
         (p_above, "D_x exceeds the GOOD limit σ_max² + M²σ_ref,max²")
@@ -541,6 +665,8 @@ def _worst(results: Sequence[RunResult], unit: str) -> WorstCase:
     first = next(r for r in results if r.verdict is verdict)
     with_risk = [r for r in results if r.verdict is verdict and r.risk is not None]
     risk_run = max(with_risk, key=lambda r: r.variance) if with_risk else None
+    # no run with the trial's verdict has a risk: say why, from the first that states a reason
+    why = None if with_risk else next((r for r in results if r.verdict is verdict and r.risk_reason), None)
     if len(results) == 1:
         reason = first.reason
     elif verdict is Verdict.GOOD:
@@ -563,6 +689,7 @@ def _worst(results: Sequence[RunResult], unit: str) -> WorstCase:
         reason=reason,
         risk=risk_run.risk if risk_run is not None else None,
         risk_run=risk_run.name if risk_run is not None else None,
+        risk_reason=f"run {why.name}: {why.risk_reason}" if why is not None else None,
     )
 
 

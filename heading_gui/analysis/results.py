@@ -63,6 +63,70 @@ class Preprocessing:
 
 
 @dataclass(frozen=True)
+class PairingEffect:
+    """What the pairing of the TS and RS samples may have done to D̃x (issue 22), over the samples
+    used: the paper's D̃x and verdict are those of the pairs; the conservative figures (σ_TS's
+    upper bound, the GOOD verdict's risk, the risk-guarded rule) use D̃x + max_removed.
+
+    Linear interpolation at a fraction f multiplies the variance of the interpolated sensor's
+    uncorrelated error by g = (1 − f)² + f²; ḡ is its mean over the pairs. Interpolating the RS can
+    thus remove at most (1 − ḡ)·σ_ref,max²; interpolating the TS at most (1 − ḡ)·σ_TS², with
+    σ_TS² ≤ (D̃x − σ_ref,min²)/ḡ (σ_ref,min: the known σ_ref, else M·σ_ref,max), i.e.
+    (1 − ḡ)/ḡ·(D̃x − σ_ref,min²)."""
+
+    method: str  # "identical", "interpolate" or "nearest"
+    epochs: str  # whose epochs the pairs keep: "ts" or "rs"
+    other: str | None  # the sensor interpolated (or taken nearest) onto them; None when identical
+    mean_offset_s: float  # mean distance of a pair's epoch to the other sensor's nearest sample
+    white_variance_factor: float  # ḡ (1 when nothing was interpolated)
+    max_removed: float  # the most interpolation can have removed from D̃x, in the result's unit²
+    max_removed_deg2: float  # the same in °²
+    basis: str  # what the bound rests on, in words
+    motion_rms: float | None = None  # nearest: RMS heading change within the offsets (result unit)
+    motion_above: int | None = None  # nearest: pairs whose heading change exceeds σ_max/3
+
+    def summary(self, unit: str) -> str:
+        """How the pairs were made and what it may do to D̃x, in one sentence (window, protocol)."""
+        from .units import format_number, with_unit
+
+        kept = self.epochs.upper()
+        other = (self.other or "").upper()
+        off = format_number(self.mean_offset_s, 3)
+        if self.method == "identical":
+            return "the TS and RS share their time stamps: paired as they are, nothing interpolated"
+        if self.method == "nearest":
+            text = (
+                f"the nearest {other} sample to each of the {kept}'s epochs, within half a period, taken as "
+                f"it is (mean offset {off} s; nothing interpolated, so D̃x keeps every noise variance)"
+            )
+            if self.motion_rms is not None:
+                moved = with_unit(format_number(self.motion_rms, 3), unit)
+                text += f"; the heading moved {moved} RMS within the offsets, which adds to D̃x"
+            return text
+        removed = with_unit(format_number(self.max_removed, 3), unit, 2)
+        return (
+            f"the {other} interpolated linearly onto the {kept}'s epochs (mean offset {off} s to its nearest "
+            f"sample; white-noise variance factor ḡ = {format_number(self.white_variance_factor, 4)}): "
+            f"interpolation may have removed up to {removed} of D̃x ({self.basis}); the conservative "
+            "figures (σ_TS's upper bound, the GOOD verdict's risk) include it"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "method": self.method,
+            "epochs": self.epochs,
+            "other": self.other,
+            "mean_offset_s": self.mean_offset_s,
+            "white_variance_factor": self.white_variance_factor,
+            "max_removed": self.max_removed,
+            "max_removed_deg2": self.max_removed_deg2,
+            "basis": self.basis,
+            "motion_rms": self.motion_rms,
+            "motion_above_sigma_max_3": self.motion_above,
+        }
+
+
+@dataclass(frozen=True)
 class Criterion5:
     """Variance criterion (5): BAD if D > sigma_max^2 + sigma_ref,max^2; GOOD if D <= ... M^2 ..."""
 
@@ -171,10 +235,26 @@ class RunResult:
     risk: Any = None  # RiskResult (risk.py) when settings.risk, else None
     decision_rule: str = "paper"
     paper_verdict: Verdict | None = None  # the paper's verdict (differs only under risk-guarded)
+    pairing: PairingEffect | None = None  # how the pairs were made, and what it may do to D̃x
+    #: why the decision risk is not available although asked for (risk is then None), e.g. too few
+    #: samples for a verdict; None when it was computed or not asked for
+    risk_reason: str | None = None
+
+    @property
+    def variance_conservative(self) -> float:
+        """D̃x plus the most the pairing may have removed from it: what the conservative figures use."""
+        return self.variance + (self.pairing.max_removed if self.pairing is not None else 0.0)
 
     def to_dict(self) -> dict[str, Any]:
-        d = _plain(self, skip={"series", "source", "risk"})
-        d["risk"] = self.risk.to_dict() if self.risk is not None else None
+        d = _plain(self, skip={"series", "source", "risk", "pairing", "risk_reason"})
+        if self.risk is not None:
+            d["risk"] = self.risk.to_dict()
+        elif self.risk_reason is not None:
+            from .risk import unavailable_dict
+
+            d["risk"] = unavailable_dict(self.risk_reason)
+        else:
+            d["risk"] = None
         src = self.source or {}
         files = src.get("files") or []
         d["file"] = files[0]["path"] if files else src.get("file")
@@ -183,7 +263,10 @@ class RunResult:
         if "import" in src:
             d["import"] = src["import"]
         if "alignment" in src:
-            d["alignment"] = src["alignment"]
+            d["alignment"] = dict(src["alignment"])
+        if self.pairing is not None:
+            d.setdefault("alignment", {})
+            d["alignment"]["pairing"] = _plain(self.pairing.to_dict())
         # the run as a time window on its files, seconds from their first common sample
         # (t_start <= t < t_end), and the sensor under test it judges (issue 12)
         d["window"] = src.get("window")
@@ -204,6 +287,8 @@ class WorstCase:
     reason: str
     risk: Any = None  # RiskResult of risk_run: the run with the trial's verdict and the largest D̃x
     risk_run: str | None = None
+    #: why no risk is given although asked for (no run with the trial's verdict has one), else None
+    risk_reason: str | None = None
 
 
 @dataclass(frozen=True)
@@ -241,8 +326,12 @@ class TrialResult:
         return trial_frame(self, units)
 
     def to_dict(self) -> dict[str, Any]:
-        worst = _plain(self.worst, skip={"risk"})
+        worst = _plain(self.worst, skip={"risk", "risk_reason"})
         worst["risk"] = self.worst.risk.to_dict() if self.worst.risk is not None else None
+        if self.worst.risk is None and self.worst.risk_reason is not None:
+            from .risk import unavailable_dict
+
+            worst["risk"] = unavailable_dict(self.worst.risk_reason)
         worst["confidence_limits"] = {"low": self.worst.low, "up": self.worst.up}
         return {
             "software": dict(self.software),

@@ -338,6 +338,14 @@ class RiskResult:
         }
 
 
+def unavailable_dict(reason: str) -> dict[str, Any]:
+    """A run's "risk" in the JSON when no figure can be supported (too few samples...): every key of
+    RiskResult.to_dict, null, and the reason; never a "< 0.01 %" or a σ_TS bound of 0."""
+    keys = ("nu_eff", "acf_lags", "variance_ci", "sigma_ts_upper", "p_above_good_limit")
+    keys += ("p_below_bad_limit", "verdict_risk", "count6", "oc")
+    return {**dict.fromkeys(keys), "reason": reason}
+
+
 # --- closed forms -----------------------------------------------------------------------------------
 
 
@@ -347,16 +355,25 @@ def limits(settings: Any) -> tuple[float, float]:
     return e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2, e.sigma_max**2 + e.sigma_ref_max**2
 
 
-def conformance(variance: float, nu: float, settings: Any) -> tuple[float, float]:
+def conformance(
+    variance: float, nu: float, settings: Any, upper_variance: float | None = None
+) -> tuple[float, float]:
     """(p_above_good_limit, p_below_bad_limit) under the Jeffreys prior on D_x: the posterior of
-    ν·D̃x/D_x is χ²_ν, so P(D_x > G) = F_ν(ν·D̃x/G) and P(D_x ≤ T) = 1 − F_ν(ν·D̃x/T)."""
+    ν·D̃x/D_x is χ²_ν, so P(D_x > G) = F_ν(ν·D̃x/G) and P(D_x ≤ T) = 1 − F_ν(ν·D̃x/T).
+    ``upper_variance`` (D̃x plus what the pairing may have removed from it) is used for the first,
+    the conservative end for a GOOD; the second takes D̃x, the conservative end for a BAD."""
     good, bad = limits(settings)
-    return chi2_cdf(nu * variance / good, nu), chi2_sf(nu * variance / bad, nu)
+    up = variance if upper_variance is None else upper_variance
+    return chi2_cdf(nu * up / good, nu), chi2_sf(nu * variance / bad, nu)
 
 
-def variance_interval(variance: float, nu: float, p: float) -> tuple[float, float]:
-    """Two-sided χ²_ν confidence interval of D_x at P."""
-    return nu * variance / chi2_ppf((1 + p) / 2, nu), nu * variance / chi2_ppf((1 - p) / 2, nu)
+def variance_interval(
+    variance: float, nu: float, p: float, upper_variance: float | None = None
+) -> tuple[float, float]:
+    """Two-sided χ²_ν confidence interval of D_x at P (its upper end from ``upper_variance`` when
+    given: D̃x plus what the pairing may have removed)."""
+    up = variance if upper_variance is None else upper_variance
+    return nu * variance / chi2_ppf((1 + p) / 2, nu), nu * up / chi2_ppf((1 - p) / 2, nu)
 
 
 def sigma_ts_upper(variance: float, nu: float, p: float, sigma_ref: float) -> float:
@@ -595,20 +612,24 @@ def assess(
     centered: bool,
     dof: EffectiveDof | None = None,
     paper_verdict: Verdict | None = None,
+    upper_variance: float | None = None,
 ) -> RiskResult:
     """The decision risk of one run (issue 11, item 2) from its preprocessed differences x.
 
     verdict is the run's verdict as reported (after the decision rule); paper_verdict the paper's,
     when the risk-guarded rule changed it. bands are (L*, L**); centered is False in variant A
-    (deviations about zero), True otherwise.
+    (deviations about zero), True otherwise. upper_variance: D̃x plus the most the pairing may have
+    removed from it (issue 22); σ_TS's upper bound, the interval's upper end and the GOOD verdict's
+    risk use it.
     """
     e = settings.effective()
     dof = dof if dof is not None else effective_dof(x)
     nu, n, p = dof.nu, dof.n, settings.p
     good, bad = limits(settings)
-    p_above, p_below = conformance(variance, nu, settings)
-    ci = variance_interval(variance, nu, p)
-    upper = sigma_ts_upper(variance, nu, p, e.sigma_ref)
+    up_var = variance if upper_variance is None else upper_variance
+    p_above, p_below = conformance(variance, nu, settings, up_var)
+    ci = variance_interval(variance, nu, p, up_var)
+    upper = sigma_ts_upper(up_var, nu, p, e.sigma_ref)
     risk = {Verdict.GOOD: p_above, Verdict.BAD: p_below}.get(verdict)
     c5 = oc_criterion5(nu, settings)
     combined, count6, note = simulate_oc(
@@ -906,9 +927,17 @@ def risk_sentence(result: Any, settings: Any) -> str:
     the sentence says so and still states the rule (ISO/IEC 17025 7.8.6)."""
     risk = result if isinstance(result, RiskResult) else getattr(result, "risk", None)
     rule = f"decision rule: {RULE_NAMES.get(settings.decision_rule, settings.decision_rule)}"
-    if risk is None:
-        return f"Decision risk not computed (off in the settings); {rule}."
     verdict = getattr(result, "verdict", None)
+    if risk is None:
+        asked = settings.risk or settings.decision_rule == "risk-guarded"
+        if not asked:
+            return f"Decision risk not computed (off in the settings); {rule}."
+        reason = getattr(result, "risk_reason", None)
+        if reason:
+            return f"Decision risk not available: {reason}; {rule}."
+        if verdict is Verdict.UNDECIDED:
+            return f"No verdict risk: UNDECIDED claims neither GOOD nor BAD; {rule}."
+        return f"Decision risk not available; {rule}."
     vr = risk.verdict_risk
     if verdict is None and vr is not None:
         verdict = Verdict.GOOD if vr == risk.p_above_good_limit else Verdict.BAD

@@ -145,7 +145,8 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
     s = result.settings
     unit = check_unit(units or s.units)
     k = PER_DEGREE[unit] / PER_DEGREE[s.units]  # exactly 1.0 in the result's own unit
-    with_risk = any(r.risk is not None for r in result.runs)
+    # the risk columns whenever the risk was asked for: a run without one says why (risk_reason)
+    with_risk = any(r.risk is not None or r.risk_reason is not None for r in result.runs)
     spec = columns(with_risk)
     keys = tuple(c[0] for c in spec)
     cols: dict[str, list[Any]] = {key: [] for key in keys}
@@ -217,9 +218,15 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
         }
     )
     if with_risk:
+        from .risk import limits
+
+        good, bad = limits(s)
         frame.attrs["risk_run"] = result.worst.risk_run  # whose risk the worst-case row shows
-        frame.attrs["limit_good"] = next(r.risk.limit_good for r in result.runs if r.risk) * k * k
-        frame.attrs["limit_bad"] = next(r.risk.limit_bad for r in result.runs if r.risk) * k * k
+        frame.attrs["limit_good"] = good * k * k
+        frame.attrs["limit_bad"] = bad * k * k
+        # runs whose risk cannot be supported (too few samples...): "n/a" in the text, the reason in
+        # the norms and settings
+        frame.attrs["risk_unavailable"] = {r.name: r.risk_reason for r in result.runs if r.risk_reason}
     return frame
 
 
@@ -258,13 +265,25 @@ def format_cell(key: str, value: Any) -> str:
     return format_number(float(value))
 
 
+#: A risk cell of a run whose risk is not available (frame.attrs["risk_unavailable"]).
+NOT_AVAILABLE = "n/a"
+
+
 def table_cells(frame: pd.DataFrame) -> list[list[str]]:
-    """Every row of the frame, formatted by format_cell."""
+    """Every row of the frame, formatted by format_cell; "n/a" in the risk cells of a run whose risk
+    is not available (too few samples for a verdict...)."""
     keys = frame_keys(frame)
-    return [
-        [format_cell(key, v) for key, v in zip(keys, row, strict=True)]
-        for row in frame.itertuples(index=False, name=None)
-    ]
+    unavailable = frame.attrs.get("risk_unavailable") or {}
+    out = []
+    for row in frame.itertuples(index=False, name=None):
+        na = bool(unavailable) and row[0] in unavailable
+        out.append(
+            [
+                NOT_AVAILABLE if na and key in RISK_KEYS else format_cell(key, v)
+                for key, v in zip(keys, row, strict=True)
+            ]
+        )
+    return out
 
 
 def tsv_text(frame: pd.DataFrame) -> str:
@@ -328,6 +347,8 @@ def metadata_rows(frame: pd.DataFrame) -> list[tuple[str, Any, str, str]]:
             ),
             ("table.risk_run", a.get("risk_run"), "", "the run whose risk the worst-case row shows"),
         ]
+        for run, reason in (a.get("risk_unavailable") or {}).items():
+            rows.append(("risk_unavailable", reason, "", f"{run}: no decision risk (its cells are empty)"))
     for f in a.get("inputs", []):
         rows.append(("input.sha256", f.get("sha256"), "", f"{f.get('run')}: {f.get('path')}"))
     return rows
