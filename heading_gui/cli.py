@@ -103,6 +103,13 @@ def _add_input_options(p: argparse.ArgumentParser) -> None:
         default=None,
         help="apply the estimated TS-RS time offset (default: report it only)",
     )
+    g.add_argument(
+        "--pairing",
+        choices=("interpolate", "nearest"),
+        help="how TS and RS samples are paired when their time stamps differ: interpolate the other "
+        "sensor linearly onto the kept epochs (default), or take its nearest sample within half a "
+        "period (for stamps that are jittered copies of common epochs)",
+    )
     g.add_argument("--verbose", action="store_true", help="print the import report")
 
 
@@ -235,8 +242,8 @@ def settings_from_args(args: argparse.Namespace, base: Any = None) -> Any:
 def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str, str]]]:
     """The runs to analyse, the project's settings if a project was given, and the project's runs the
     user left out ({"name", "reason"}: the verdict does not cover them, and the JSON says so)."""
-    from .io.loader import load_run
     from .io.model import HeadingImportError
+    from .io.pairing import load_run
 
     inputs = [Path(p) for p in args.inputs]
     projects = [p for p in inputs if p.suffix.lower() == ".hgtrial"]
@@ -249,6 +256,7 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
         "sheet": args.sheet,
         "encoding": args.encoding,
         "align_lag": bool(args.align_lag),
+        "pairing": args.pairing,
     }
     if projects:
         if len(projects) > 1 or len(inputs) > 1 or args.run:
@@ -289,7 +297,7 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
     if not groups:
         raise CliError("no run files given")
     for group in groups:
-        loaded = load_run(group, **opts)
+        loaded = load_run(group, **{k: v for k, v in opts.items() if v is not None})
         if args.verbose:
             print(format_import_report(loaded.report), file=sys.stderr)
         runs.append(loaded.run)
@@ -560,6 +568,7 @@ def _analyze_files_as_trial(args: argparse.Namespace, settings: Any) -> Any:
         "sheet": args.sheet,
         "encoding": args.encoding,
         "align_lag": bool(args.align_lag),
+        "pairing": args.pairing,
     }
     sources, windows, runs = [], [], []
     for i, group in enumerate(groups):
@@ -749,7 +758,7 @@ def _measured_correlation(args: argparse.Namespace, settings: Any) -> Any:
             found = [measure_correlation(r, base) for r in runs]
             measured = max(found, key=lambda m: m.variance_time_s)
         else:
-            from .io.loader import load_run
+            from .io.pairing import load_run
 
             measured = measure_correlation(load_run([path]).run, settings)
     return measured

@@ -547,6 +547,8 @@ class Builder:
             ("Preprocessing steps", steps),
             ("Alignment", self._alignment(run)),
         ]
+        if run.pairing is not None:
+            pairs.append(("Pairing", self.rich(run.pairing.summary(self.s.units))))
         imp = self._import_summary(run)
         if imp:
             pairs.append(("Import", imp))
@@ -831,10 +833,13 @@ class Builder:
                 else "."
             )
         if run.risk is None:
+            why = (
+                f"is not available: {esc(run.risk_reason)}; no probability is claimed for it"
+                if run.risk_reason
+                else "was not computed: it is switched off in the settings"
+            )
             self.para(
-                f"<b>Decision rule:</b> {rule} The decision risk of this verdict was not computed: it is "
-                "switched off in the settings.",
-                space_after_mm=2.5,
+                f"<b>Decision rule:</b> {rule} The decision risk of this verdict {why}.", space_after_mm=2.5
             )
             return
         self.para(f"<b>Decision rule:</b> {rule}", keep_with_next=True, space_after_mm=1.0)

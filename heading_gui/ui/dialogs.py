@@ -70,6 +70,12 @@ TS_LABEL = "Tested sensor (TS)"
 RS_LABEL = "Reference (RS)"
 ONE_RUN_LABEL = "All files make one run"
 
+#: The import dialog's pairing choices (label, the loader's ``pairing`` option).
+PAIRING_CHOICES = (
+    ("Interpolate the other sensor (default)", "interpolate"),
+    ("Nearest sample, as it is (jittered stamps)", "nearest"),
+)
+
 
 # --- patchable modal helpers ------------------------------------------------------------------------
 
@@ -685,7 +691,7 @@ def _describe(paths: list[Path], options: dict[str, Any]) -> list[Any]:
 
 
 def _load(paths: list[Path], name: str, options: dict[str, Any]) -> Any:
-    from ..io.loader import load_run
+    from ..io.pairing import load_run
 
     return load_run(paths, name=name, **options)
 
@@ -861,6 +867,19 @@ class ImportDialog(QDialog):
             "Shift the TS time stamps by the lag estimated from the data before pairing"
         )
         self.lag_check.setChecked(bool(options.get("align_lag", False)))
+        self.pairing_combo = QComboBox()
+        for label, method in PAIRING_CHOICES:
+            self.pairing_combo.addItem(label, method)
+        self.pairing_combo.setCurrentIndex(
+            max(self.pairing_combo.findData(options.get("pairing", "interpolate")), 0)
+        )
+        self.pairing_combo.setToolTip(
+            "How TS and RS samples are paired where their time stamps differ. Interpolate (the default) "
+            "follows the ship's motion, but may lower D̃x by up to (1 − ḡ)·σ_ref,max²: the results state "
+            "that amount and the conservative figures include it. Nearest sample: for logs whose stamps "
+            "are jittered copies of common epochs; it warns where the heading moves within the offsets."
+        )
+        self.pairing_combo.currentIndexChanged.connect(self._schedule_preview)
 
         form = QFormLayout()
         form.addRow("Run name:", self.name_edit)
@@ -868,6 +887,7 @@ class ImportDialog(QDialog):
         form.addRow(f"{RS_LABEL}:", self.rs_combo)
         form.addRow("Time:", self.time_combo)
         form.addRow("", self.lag_check)
+        form.addRow("Pairing:", self.pairing_combo)
         channels_box = QGroupBox("Run and channels")
         channels_box.setLayout(form)
 
@@ -986,6 +1006,8 @@ class ImportDialog(QDialog):
                     opts[key] = text
         if self.lag_check.isChecked():
             opts["align_lag"] = True
+        if self.pairing_combo.currentData() != "interpolate":
+            opts["pairing"] = self.pairing_combo.currentData()
         return opts
 
     def groups(self) -> list[list[Path]]:

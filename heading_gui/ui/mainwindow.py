@@ -1124,7 +1124,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 progress.report(i, len(choices), f"importing {c.name}…")
                 o = Outcome(None, c.name, files=list(c.files), options=dict(c.options))
                 try:
-                    from ..io.loader import load_run
+                    from ..io.pairing import load_run
 
                     loaded = (
                         c.loaded
@@ -1443,7 +1443,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             progress.report(0, 1, f"importing {name}…")
             o = Outcome(e, name, files=chosen, options=options, relink=True)
             try:
-                from ..io.loader import load_run
+                from ..io.pairing import load_run
 
                 o.loaded = load_run(list(chosen), name=name, **options)
                 o.sha256 = [f["sha256"] for f in o.loaded.run.source["files"]]

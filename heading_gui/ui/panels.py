@@ -1412,6 +1412,10 @@ class ResultsPanel(QWidget):
                 + e("; ".join(pre.steps))
                 + f" (used {group(pre.n_used)} of {group(pre.n_raw)} samples)."
             )
+            if r.pairing is not None:
+                lines.append("Pairing: " + e(r.pairing.summary(result.settings.units)) + ".")
+            if r.risk_reason:
+                lines.append("Decision risk not available: " + e(r.risk_reason) + ".")
             parts.append(f"<p style='margin:0 0 8px 0'>{head}<br>" + "<br>".join(lines) + "</p>")
         return "".join(parts)
 
