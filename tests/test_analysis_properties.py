@@ -5,6 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from heading_gui.analysis import Norms, Run, Settings, Verdict, analyze_run
+from heading_gui.analysis.method import MIN_VERDICT_SAMPLES
 
 S = Settings(Norms(0.1, 0.08), m=0.8, diagnostics=False)
 
@@ -65,5 +66,7 @@ def test_result_is_self_consistent(run):
     x = np.mod(run.ts - run.rs + 180, 360) - 180
     assert c6.n_plus == int(np.sum(np.abs(x - c6.center) > c6.limit_star))
     worst = Verdict.worst([c5.verdict, c6.verdict])
-    assert r.verdict is worst
+    assert r.paper_verdict is worst
+    # fewer than 30 samples: no verdict (issue 22), the paper's kept in paper_verdict
+    assert r.verdict is (worst if r.n >= MIN_VERDICT_SAMPLES else Verdict.UNDECIDED)
     assert r.confidence_limits.low <= r.confidence_limits.center <= r.confidence_limits.up

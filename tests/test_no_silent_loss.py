@@ -15,7 +15,7 @@ import pytest
 from heading_gui import cli
 from heading_gui.analysis import Norms, Settings, analyze_run
 from heading_gui.analysis.run import Run
-from heading_gui.io.loader import load_run
+from heading_gui.io.pairing import load_run
 
 
 def _signed_csv(path: Path, n: int = 2000) -> np.ndarray:
@@ -74,8 +74,10 @@ def _settings(**kw) -> Settings:
 
 def test_too_few_samples_warn_but_keep_the_paper_verdict() -> None:
     r = analyze_run(_run(3), _settings())
-    assert r.verdict.label == "GOOD"  # the paper's criteria decide, as before
+    # no verdict from 3 samples (issue 22): UNDECIDED, the paper's criteria kept in paper_verdict
+    assert r.verdict.label == "UNDECIDED" and r.paper_verdict.label == "GOOD"
     assert any("only 3 samples were used, fewer than 30" in w for w in r.warnings)
+    assert analyze_run(_run(30), _settings()).verdict.label == "GOOD"
     assert not any("fewer than 30" in w for w in analyze_run(_run(30), _settings()).warnings)
 
 

@@ -240,9 +240,19 @@ def test_risk_sentence_for_each_verdict(paper: dict[str, Any]) -> None:
         risk_sentence(run2, s)
         == "No verdict risk: UNDECIDED claims neither GOOD nor BAD; decision rule: the paper's."
     )
-    off = replace(s, decision_rule="risk-guarded")
+    off = replace(s, risk=False)
     assert risk_sentence(replace(run1, risk=None), off) == (
-        "Decision risk not computed (off in the settings); decision rule: risk-guarded."
+        "Decision risk not computed (off in the settings); decision rule: the paper's."
+    )
+    # asked for (the risk-guarded rule needs it) but not there: never "not computed"
+    guarded = replace(s, decision_rule="risk-guarded")
+    assert risk_sentence(replace(run1, risk=None), guarded) == (
+        "Decision risk not available; decision rule: risk-guarded."
+    )
+    too_few = replace(run1, risk=None, risk_reason="too few samples for a verdict (n = 12, fewer than 30)")
+    assert risk_sentence(too_few, s) == (
+        "Decision risk not available: too few samples for a verdict (n = 12, fewer than 30); "
+        "decision rule: the paper's."
     )
 
 

@@ -37,7 +37,8 @@ def demo_result():
 
 def hand_run() -> tuple[Run, Settings]:
     """Eight differences, variant A (center 0), normal models, P = 0.99, σ_max 0.3, σ_ref,max 0.4."""
-    x = np.array([0.0, 0.1, -0.1, 0.2, -0.2, 1.2, -1.4, 0.6])
+    # Eight values, four times over: 32 samples, above the 30 a verdict needs (issue 22).
+    x = np.tile([0.0, 0.1, -0.1, 0.2, -0.2, 1.2, -1.4, 0.6], 4)
     rs = np.full(x.size, 100.0)
     run = Run("hand", np.arange(x.size, dtype=float), rs + x, rs)
     s = Settings(Norms(0.3, 0.4), m=0.5, p=0.99, variant="A", diagnostics=False)
@@ -65,20 +66,20 @@ def test_frame_of_a_hand_made_run():
         "up (7) [°]",
     ]
     row = frame.iloc[0]
-    # By hand: sum x = 0.4, sum x² = 3.86, so x̄ = 0.05 and D̃x = (3.86 − 8·0.05²)/7 = 3.84/7.
-    variance = 3.84 / 7
+    # By hand: sum x = 1.6, sum x² = 15.44, so x̄ = 0.05 and D̃x = (15.44 − 32·0.05²)/31 = 15.36/31.
+    variance = 15.36 / 31
     sigma_ts = math.sqrt(variance - 0.4**2)
     z = stats.norm.ppf(0.995)  # normal TS and RS: K* = K** = K_TS = z_(1+P)/2
     # L* = z·√(0.3² + 0.4²) = 1.288 and L** = z·√(0.3² + 0.5²·0.4²) = 0.929: |−1.4| is beyond both,
-    # 1.2 beyond L** only; allowed = 8·(1 − 0.99) = 0.08.
-    assert row["Run"] == "hand" and row["n"] == 8
+    # 1.2 beyond L** only (each four times); allowed = 32·(1 − 0.99) = 0.32.
+    assert row["Run"] == "hand" and row["n"] == 32
     assert row["x̄ [°]"] == pytest.approx(0.05, rel=1e-13)
     assert row["D̃x [°²]"] == pytest.approx(variance, rel=1e-13)
     assert row["σ̂_TS [°]"] == pytest.approx(sigma_ts, rel=1e-13)
-    assert (row["n+"], row["n++"]) == (1, 2)
-    assert row["allowed"] == pytest.approx(0.08, rel=1e-12)
+    assert (row["n+"], row["n++"]) == (4, 8)
+    assert row["allowed"] == pytest.approx(0.32, rel=1e-12)
     assert row["K*"] == pytest.approx(z, rel=1e-12) and row["K**"] == pytest.approx(z, rel=1e-12)
-    # D̃x = 0.549 > σ_max² + σ_ref,max² = 0.25: (5) BAD; n+ = 1 > 0.08: (6) BAD.
+    # D̃x = 0.495 > σ_max² + σ_ref,max² = 0.25: (5) BAD; n+ = 4 > 0.32: (6) BAD.
     assert (row["(5)"], row["(6)"], row["Verdict"]) == ("bad", "bad", "bad")
     assert row["low (7) [°]"] == pytest.approx(-z * sigma_ts, rel=1e-12)
     assert row["up (7) [°]"] == pytest.approx(z * sigma_ts, rel=1e-12)
@@ -87,10 +88,10 @@ def test_frame_of_a_hand_made_run():
     assert pd.isna(worst["n"]) and pd.isna(worst["x̄ [°]"]) and pd.isna(worst["(5)"])
     assert tbl.table_cells(frame) == [
         [
-            *("hand", "8", "0.05", "0.5486", "0.6234", "1", "2", "0.08", "2.576", "2.576"),
-            *("bad", "bad", "✗ BAD", "−1.606", "1.606"),
+            *("hand", "32", "0.05", "0.4955", "0.5792", "4", "8", "0.32", "2.576", "2.576"),
+            *("bad", "bad", "✗ BAD", "−1.492", "1.492"),
         ],
-        ["worst case", "", "", "0.5486", "0.6234", "", "", "", "", "", "", "", "✗ BAD", "−1.606", "1.606"],
+        ["worst case", "", "", "0.4955", "0.5792", "", "", "", "", "", "", "", "✗ BAD", "−1.492", "1.492"],
     ]
 
 
@@ -154,8 +155,8 @@ def test_risk_columns_are_the_chi2_formulas_with_the_reported_nu():
     assert frame.attrs["columns"] == [*tbl.KEYS, *tbl.RISK_KEYS]
     row = frame.iloc[0]
     nu = res.runs[0].risk.nu_eff
-    assert row["ν_eff"] == nu and 0 < nu <= 7
-    d = 3.84 / 7  # D̃x by hand (deg²), as above
+    assert row["ν_eff"] == nu and 0 < nu <= 31
+    d = 15.36 / 31  # D̃x by hand (deg²), as above
     good, bad = 0.3**2 + 0.5**2 * 0.4**2, 0.3**2 + 0.4**2
     assert row["P(D_x > G)"] == pytest.approx(stats.chi2.cdf(nu * d / good, nu), rel=1e-9)
     assert row["P(D_x ≤ T)"] == pytest.approx(stats.chi2.sf(nu * d / bad, nu), rel=1e-9)

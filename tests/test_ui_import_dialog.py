@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from PySide6.QtWidgets import QDialog
 
-from heading_gui.io.loader import RoleError, load_run
+from heading_gui.io.loader import RoleError
+from heading_gui.io.pairing import load_run
 from heading_gui.ui import dialogs
 
 WAIT_MS = 30_000

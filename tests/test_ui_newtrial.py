@@ -25,7 +25,7 @@ from test_ui_window import (  # the window's own test helpers (patched dialogs, 
 
 from heading_gui.analysis import Norms, Settings, analyze_trial
 from heading_gui.io import presets as io_presets
-from heading_gui.io.loader import load_run
+from heading_gui.io.pairing import load_run
 from heading_gui.io.project import load_project
 from heading_gui.report.protocol import ProtocolInfo
 from heading_gui.ui import dialogs, presets_ui, state

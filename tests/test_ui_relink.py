@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from heading_gui.analysis import analyze_trial
-from heading_gui.io.loader import load_run
+from heading_gui.io.pairing import load_run
 from heading_gui.io.project import load_project
 from heading_gui.resources import demo_dir
 from heading_gui.ui import dialogs

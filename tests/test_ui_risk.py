@@ -188,7 +188,7 @@ def test_verdict_sentence_states_the_risk_and_the_rule(trial):
     assert text.endswith("decision rule: the paper's.")
     guarded = risk_sentence(w, replace(trial.settings, decision_rule="risk-guarded"))
     assert guarded.endswith("decision rule: risk-guarded.")
-    off = risk_sentence(replace(w, risk=None), trial.settings)
+    off = risk_sentence(replace(w, risk=None), replace(trial.settings, risk=False))
     assert off.startswith("Decision risk not computed (off in the settings)")
 
 

@@ -119,7 +119,7 @@ def test_sigma_ts_zero_is_explained_in_the_table_and_the_warnings(qtbot, trial):
 
 
 def test_the_import_report_says_what_became_of_the_lines_not_used():
-    from heading_gui.io.loader import load_run
+    from heading_gui.io.pairing import load_run
     from heading_gui.ui.dialogs import report_html
 
     log = Path(__file__).parents[2] / "shared" / "data" / "real" / "rst39.log"

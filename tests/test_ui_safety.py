@@ -146,7 +146,7 @@ def pdf_pages(path: Path) -> list[str]:
 
 def expected_trial(project_path: Path, names: list[str], replace_files: dict[str, Path] | None = None):
     """The verdict over the named runs, imported here from the files on disk (the demo's options)."""
-    from heading_gui.io.loader import load_run
+    from heading_gui.io.pairing import load_run
 
     project = load_project(project_path)
     runs = []

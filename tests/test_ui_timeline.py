@@ -10,7 +10,7 @@ from test_ui_window import WAIT_MS, calls, make_window, wait_result  # noqa: F40
 
 from heading_gui.analysis import analyze_trial
 from heading_gui.analysis import split as splitting
-from heading_gui.io.loader import cut_window, load_run
+from heading_gui.io.pairing import cut_window, load_run
 from heading_gui.io.project import Project, load_project
 
 OUTPUT = Path(__file__).parent / "output"

@@ -302,7 +302,7 @@ def test_drop_a_csv_adds_a_run(qtbot, demo, tmp_path, calls):
     wait_result(qtbot, w, lambda r: len(r.runs) == 5)
     assert [e.name for e in w.project.runs][-1] == "extra run"
     assert w.runs_panel.selected_name() == "extra run"
-    from heading_gui.io.loader import load_run
+    from heading_gui.io.pairing import load_run
 
     extra = load_run([path], name="extra run").run
     expected = analyze_trial([*trial_runs(w), extra], demo_settings())  # the saved demo has the 4 runs
