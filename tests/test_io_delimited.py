@@ -283,7 +283,10 @@ def test_out_of_range_counted_with_physical_lines(tmp_path: Path) -> None:
     fi = read_delimited(write(tmp_path, "range.csv", text))
     assert fi.rejected.counts == {"heading outside [-180, 360]": 3}
     assert fi.rejected.lines["heading outside [-180, 360]"] == [5, 7, 8]
-    assert fi.warnings == ["3 rows dropped: heading outside [-180, 360] in 'ts', 'rs' (lines 5, 7, 8)"]
+    # 3 of the 6 data rows: more than 1 % of the file, so the warning gives the share
+    assert fi.warnings == [
+        "3 of 6 rows (50.0 %) dropped: heading outside [-180, 360] in 'ts', 'rs' (lines 5, 7, 8)"
+    ]
     np.testing.assert_array_equal(fi.channel("ts").t, [0, 3, 4, 5])
     np.testing.assert_array_equal(fi.channel("rs").t, [0, 1, 2, 4, 5])
     assert fi.lines_read == 6 and fi.lines_used == 6

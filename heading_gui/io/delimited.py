@@ -41,6 +41,7 @@ from heading_gui.io.model import (
     InputStream,
     NotAscii,
     RejectCounter,
+    dropped_count,
     only_import_errors,
     read_input,
 )
@@ -715,22 +716,26 @@ def role_map(names: list[str], roles: Roles) -> dict[str, str]:
     return {c: role(c) for c in names}
 
 
-def warning_sentences(rejected: RejectCounter, notes: dict[str, str], unit: str = "line") -> list[str]:
-    """Plain sentences for the import report, one per kind of rejected row, with counts and lines."""
+def warning_sentences(
+    rejected: RejectCounter, notes: dict[str, str], unit: str = "line", total: int = 0
+) -> list[str]:
+    """Plain sentences for the import report, one per kind of rejected row, with counts and lines;
+    a kind that drops more than 1 % of the ``total`` rows read says so ('1 500 of 3 000 rows
+    (50.0 %) dropped: ...')."""
     out = []
     kinds = sorted(rejected.counts, key=lambda k: _KIND_ORDER.index(k) if k in _KIND_ORDER else 99)
     for kind in kinds:
         n = rejected.counts[kind]
         where = _lines_text(rejected.lines.get(kind, []), n, unit)
         where = f" ({where})" if where else ""
-        rows = "row" if n == 1 else "rows"
         note = notes.get(kind, "")
-        if kind == K_UNSORTED:
-            out.append(f"{n} {rows} out of time order, sorted into place: time not increasing{note}{where}")
+        if kind == K_UNSORTED:  # sorted into place, not dropped: no share of a loss
+            rows = dropped_count(n, 0, "row")
+            out.append(f"{rows} out of time order, sorted into place: time not increasing{note}{where}")
         elif kind == K_DUP:
-            out.append(f"{n} {rows} dropped: duplicated time{note}{where}")
+            out.append(f"{dropped_count(n, total, 'row')} dropped: duplicated time{note}{where}")
         else:
-            out.append(f"{n} {rows} dropped: {kind}{note}{where}")
+            out.append(f"{dropped_count(n, total, 'row')} dropped: {kind}{note}{where}")
     return out
 
 
@@ -894,7 +899,7 @@ def assemble(
     details["rejected_by_column"] = {
         c: {k: v for k, v in d.items() if v} for c, d in by_column.items() if any(d.values())
     }
-    warnings.extend(warning_sentences(rejected, notes, unit))
+    warnings.extend(warning_sentences(rejected, notes, unit, lines_read))
     if time.rollovers:
         warnings.append(f"the time of day passed midnight {time.rollovers} time(s): 86400 s added each time")
 

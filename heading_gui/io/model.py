@@ -15,6 +15,8 @@ from typing import Any, BinaryIO, Literal
 
 import numpy as np
 
+from ..analysis.units import group_digits
+
 MAX_LINES_LISTED = 5  # "the first few line numbers" of each kind of rejected line
 #: The largest input file read (a 12-hour 100 Hz CSV is ~0.15 GB); larger ones are refused before
 #: any byte is read, as are FIFOs, devices and sockets, which could block or never end.
@@ -290,6 +292,19 @@ def read_input(label: str, path: str | Path, *, max_bytes: int = MAX_INPUT_BYTES
     if len(data) > max_bytes:
         raise _grew(label, max_bytes)
     return InputBytes(label, Path(path), data)
+
+
+#: One reason that drops more than this share of a file's lines is a large loss: its warning
+#: states the count against the file's lines, never just "N lines dropped".
+LARGE_LOSS_SHARE = 0.01
+
+
+def dropped_count(count: int, total: int, noun: str = "line") -> str:
+    """How many lines one reason dropped: '1 line', '12 lines', and for more than 1 % of the
+    file's ``total`` lines '3 012 of 6 000 lines (50.2 %)' (digits grouped as in the reports)."""
+    if total > 0 and count > LARGE_LOSS_SHARE * total:
+        return f"{group_digits(count)} of {group_digits(total)} {noun}s ({100.0 * count / total:.1f} %)"
+    return f"{group_digits(count)} {noun if count == 1 else noun + 's'}"
 
 
 @dataclass

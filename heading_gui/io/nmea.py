@@ -31,7 +31,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
 from ..analysis.units import wrap360
-from .model import Channel, FileImport, HeadingImportError, RejectCounter
+from .model import Channel, FileImport, HeadingImportError, RejectCounter, dropped_count
 
 __all__ = ["parse_nmea_bytes", "read_nmea"]
 
@@ -1320,7 +1320,7 @@ class _Parser:
         self.details["channels"] = chan_details
         if not channels:
             raise HeadingImportError(self.file, self._no_usable_problem(head, code))
-        self._warn(rej)
+        self._warn(rej, n_lines)
         return FileImport(
             file=self.file,
             format="nmea",
@@ -1606,14 +1606,13 @@ class _Parser:
             extra = " (the lines have no logger timestamps and the stream has no ZDA/RMC/GGA time)"
         return f"no usable heading: {', '.join(parts)} heading sentences, all dropped ({why}){extra}"
 
-    def _warn(self, rej: RejectCounter) -> None:
+    def _warn(self, rej: RejectCounter, n_lines: int) -> None:
         for kind, count in rej.counts.items():
             if kind in ("comment",):
                 continue
             lines = rej.lines.get(kind, [])
             at = f" (first at line {lines[0]})" if lines else ""
-            noun = "line" if count == 1 else "lines"
-            self.warnings.append(f"{count} {noun} dropped: {kind}{at}")
+            self.warnings.append(f"{dropped_count(count, n_lines)} dropped: {kind}{at}")
 
 
 def parse_nmea_bytes(
