@@ -10,7 +10,12 @@ import functools
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
+import numpy as np
+import openpyxl
+import pytest
+
 from heading_gui.io.delimited import read_delimited
+from heading_gui.io.excel import read_excel
 from heading_gui.io.nmea import parse_nmea_bytes
 
 T0 = datetime(2024, 5, 1, 12, 0, 0, tzinfo=UTC)
@@ -51,6 +56,113 @@ def _csv(tmp_path: Path, name: str, text: str) -> Path:
     p = tmp_path / name
     p.write_bytes(text.encode("utf-8"))
     return p
+
+
+# ----------------------------------------------------------------------------------------------
+# A rejected row never enters the duplicate-time check
+# ----------------------------------------------------------------------------------------------
+
+
+def test_nmea_rejected_heading_keeps_the_valid_one_at_its_time() -> None:
+    lines = [
+        f"{_stamp(0)} {_sentence('HEHDT,10.00,T')}",
+        f"{_stamp(1)} {_sentence('HEHDT,400.00,T')}",  # rejected: out of range
+        f"{_stamp(1)} {_sentence('HEHDT,11.00,T')}",  # valid, same time
+        f"{_stamp(2)} {_sentence('HEHDT,12.00,T')}",
+        f"{_stamp(3)} {_sentence('HEHDT,13.00,T')}",
+        f"{_stamp(3)} {_sentence('HEHDT,,T')}",  # rejected after the valid one: empty field
+    ]
+    imp = parse_nmea_bytes(_joined(lines, ["\n"] * len(lines)), "rej.log")
+    ch = imp.channel("HEHDT")
+    assert ch.heading.tolist() == [10.0, 11.0, 12.0, 13.0]
+    np.testing.assert_allclose(ch.t, [_epoch(i) for i in range(4)], rtol=0, atol=1e-6)
+    assert imp.rejected.counts == {"heading outside [0, 360)": 1, "empty heading field": 1}
+    assert imp.rejected.lines == {"heading outside [0, 360)": [2], "empty heading field": [6]}
+
+
+@pytest.mark.parametrize("rejected_first", [True, False])
+def test_delimited_rejected_row_keeps_the_valid_row_at_its_time(tmp_path: Path, rejected_first: bool) -> None:
+    bad, good = "1,400,12", "1,13,14"
+    pair = [bad, good] if rejected_first else [good, bad]
+    text = "t,ts,rs\n" + "\n".join(["0,10,11", *pair, "2,15,16"]) + "\n"
+    fi = read_delimited(_csv(tmp_path, "rej.csv", text))
+    np.testing.assert_array_equal(fi.channel("ts").t, [0, 1, 2])
+    np.testing.assert_array_equal(fi.channel("ts").heading, [10, 13, 15])
+    np.testing.assert_array_equal(fi.channel("rs").t, [0, 1, 2])
+    # the valid row gives the RS at t = 1, not the rejected row's 12
+    np.testing.assert_array_equal(fi.channel("rs").heading, [11, 14, 16])
+    bad_line = 3 if rejected_first else 4
+    assert fi.rejected.counts == {"heading outside [-180, 360]": 1}
+    assert fi.rejected.lines == {"heading outside [-180, 360]": [bad_line]}
+    assert fi.lines_read == 4 and fi.lines_used == 3
+    assert not any("duplicated" in w for w in fi.warnings)
+
+
+def test_delimited_row_rejected_in_every_heading_is_no_duplicate(tmp_path: Path) -> None:
+    # one heading column: the rejected row gives nothing at all
+    text = "t,heading\n0,10\n1,400\n1,11\n2,12\n2,-200\n3,13\n"
+    fi = read_delimited(_csv(tmp_path, "one.csv", text), min_headings=1)
+    ch = fi.channel("heading")
+    np.testing.assert_array_equal(ch.t, [0, 1, 2, 3])
+    np.testing.assert_array_equal(ch.heading, [10, 11, 12, 13])
+    assert fi.rejected.counts == {"heading outside [-180, 360]": 2}
+    assert fi.rejected.lines == {"heading outside [-180, 360]": [3, 6]}
+    assert fi.lines_read == 6 and fi.lines_used == 4
+
+
+def test_delimited_real_duplicates_still_dropped_beside_a_rejected_row(tmp_path: Path) -> None:
+    # two valid rows at t = 1 (the second a duplicate) and a rejected one between them; rows out
+    # of order are sorted first
+    text = "t,ts,rs\n0,10,11\n1,13,14\n1,400,12\n1,15,16\n3,19,20\n2,17,18\n"
+    fi = read_delimited(_csv(tmp_path, "dup.csv", text))
+    np.testing.assert_array_equal(fi.channel("ts").t, [0, 1, 2, 3])
+    np.testing.assert_array_equal(fi.channel("ts").heading, [10, 13, 17, 19])
+    np.testing.assert_array_equal(fi.channel("rs").heading, [11, 14, 18, 20])
+    assert fi.rejected.counts == {
+        "heading outside [-180, 360]": 1,
+        "duplicated time (dropped)": 1,
+        "time not increasing (sorted)": 1,
+    }
+    assert fi.rejected.lines["heading outside [-180, 360]"] == [4]
+    assert fi.rejected.lines["duplicated time (dropped)"] == [5]
+    assert fi.rejected.lines["time not increasing (sorted)"] == [7]
+
+
+def test_delimited_rejected_rows_give_their_valid_headings_where_no_row_does(tmp_path: Path) -> None:
+    # two rows at t = 1, each rejected in another column: each gives the heading it has
+    text = "t,ts,rs\n0,10,11\n1,400,12\n1,13,500\n2,15,16\n"
+    fi = read_delimited(_csv(tmp_path, "half.csv", text))
+    np.testing.assert_array_equal(fi.channel("ts").heading, [10, 13, 15])
+    np.testing.assert_array_equal(fi.channel("rs").heading, [11, 12, 16])
+    assert fi.rejected.counts == {"heading outside [-180, 360]": 2}
+    assert fi.lines_used == 4
+
+
+def test_delimited_repeated_time_among_rows_missing_a_column_is_still_counted(tmp_path: Path) -> None:
+    # The RS logged more slowly, its cells empty in between: two rows at t = 1 with an empty RS
+    # are a repeated time of the TS, counted as before, never dropped unsaid.
+    text = "t,ts,rs\n0,10,11\n1,12,\n1,13,\n2,14,15\n2,16,17\n3,18,19\n"
+    fi = read_delimited(_csv(tmp_path, "sparse.csv", text))
+    np.testing.assert_array_equal(fi.channel("ts").t, [0, 1, 2, 3])
+    np.testing.assert_array_equal(fi.channel("ts").heading, [10, 12, 14, 18])
+    np.testing.assert_array_equal(fi.channel("rs").t, [0, 2, 3])
+    np.testing.assert_array_equal(fi.channel("rs").heading, [11, 15, 19])
+    assert fi.rejected.counts == {"missing value": 2, "duplicated time (dropped)": 2}
+    assert fi.rejected.lines == {"missing value": [3, 4], "duplicated time (dropped)": [4, 6]}
+
+
+def test_excel_rejected_row_keeps_the_valid_row_at_its_time(tmp_path: Path) -> None:
+    wb = openpyxl.Workbook()
+    ws = wb.active
+    for row in [["t", "ts", "rs"], [0, 10, 11], [1, 400, 12], [1, 13, 14], [2, 15, 16]]:
+        ws.append(row)
+    p = tmp_path / "rej.xlsx"
+    wb.save(p)
+    fi = read_excel(p)
+    np.testing.assert_array_equal(fi.channel("ts").heading, [10, 13, 15])
+    np.testing.assert_array_equal(fi.channel("rs").heading, [11, 14, 16])
+    assert fi.rejected.counts == {"heading outside [-180, 360]": 1}
+    assert fi.rejected.lines == {"heading outside [-180, 360]": [3]}
 
 
 # ----------------------------------------------------------------------------------------------

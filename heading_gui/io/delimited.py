@@ -864,30 +864,54 @@ def assemble(
             if rows.size:
                 rejected.add_many(kind, line_of(rows))
 
-        # Time order: sort what is out of order, drop exact duplicates (the first one is kept).
-        idx = np.flatnonzero(valid_t)
+        # Time order: sort what is out of order, drop repeated times (the first value is kept).
+        # Only rows that give a heading take part, and at one time the rows valid in every column
+        # come first: a row rejected for one heading (400°) never costs the valid row at its
+        # time, nor counts as its duplicate; its other headings count where no such row has one.
+        full = valid_t.copy()
+        gives = np.zeros(n_rows, dtype=bool)
+        for n in names:
+            full &= ok_h[n]
+            gives |= ok_h[n]
+        idx = np.flatnonzero(gives)
         tv = t[idx]
         back = np.flatnonzero(tv[1:] < tv[:-1]) + 1
         if back.size:
             rejected.add_many(K_UNSORTED, line_of(idx[back]))
-            order = np.argsort(tv, kind="stable")
-            idx = idx[order]
-            tv = tv[order]
-        dup = np.flatnonzero(tv[1:] == tv[:-1]) + 1
-        if dup.size:
-            rejected.add_many(K_DUP, np.sort(line_of(idx[dup])))
-            keep = np.ones(idx.size, dtype=bool)
-            keep[dup] = False
-            idx = idx[keep]
+        partial = ~full[idx]
+        same = tv[1:] == tv[:-1]
+        shared = partial.any() and bool((same & (partial[1:] | partial[:-1])).any())
+        if back.size or shared:
+            # by time, and at one time the full rows first (each group in the file's order)
+            order = np.lexsort((partial, tv)) if shared else np.argsort(tv, kind="stable")
+            idx, tv = idx[order], tv[order]
+            same = tv[1:] == tv[:-1]
+        dup_rows = []
+        if not shared and same.any():  # only full rows share a time: the later ones are repeats
+            dup = np.concatenate(([False], same))
+            dup_rows.append(idx[dup])
+            idx = idx[~dup]
         used = np.zeros(n_rows, dtype=bool)
         channels = []
         for n in names:
             sel = idx[ok_h[n][idx]]
+            tc = t[sel]
+            if shared:  # one value of this column per time, that of the first row (full first)
+                first = np.concatenate(([True], tc[1:] != tc[:-1]))
+                if not first.all():
+                    at = np.maximum.accumulate(np.where(first, np.arange(first.size), 0))
+                    kept_by = sel[at]  # the row whose value is kept at each one's time
+                    repeat = ~first & ~(~full[sel] & full[kept_by])
+                    dup_rows.append(sel[repeat])
+                    sel, tc = sel[first], tc[first]
             used[sel] = True
             h = to_0_360(n, hv[n][sel])
-            tc = t[sel]
             tc.flags.writeable = False
             channels.append(Channel(n, tc, h, time.kind))
+        if dup_rows:
+            repeats = np.unique(np.concatenate(dup_rows))
+            if repeats.size:
+                rejected.add_many(K_DUP, line_of(repeats))
         lines_used = int(np.count_nonzero(used))
     lines_read = n_rows - blank_rows + extra_rows_read
     details["blank_lines"] = blank_rows
