@@ -7,6 +7,7 @@ written, not from the readers."""
 from __future__ import annotations
 
 import functools
+import random
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
@@ -56,6 +57,94 @@ def _csv(tmp_path: Path, name: str, text: str) -> Path:
     p = tmp_path / name
     p.write_bytes(text.encode("utf-8"))
     return p
+
+
+# ----------------------------------------------------------------------------------------------
+# NMEA: line ends detected per line
+# ----------------------------------------------------------------------------------------------
+
+
+def _check_all_read(data: bytes, n: int, generic: bool) -> None:
+    imp = parse_nmea_bytes(data, "switch.log", _force_generic=generic)
+    ch = imp.channel("HEHDT")
+    assert ch.count == n
+    np.testing.assert_allclose(ch.t, [_epoch(i) for i in range(n)], rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(ch.heading, [_heading(i) for i in range(n)])
+    assert imp.lines_read == n and imp.lines_used == n
+    assert imp.rejected.total() == 0 and imp.warnings == []
+
+
+@pytest.mark.parametrize("generic", [False, True])
+@pytest.mark.parametrize(
+    ("first", "second", "label"),
+    [
+        ("\n", "\r", f"mixed (LF 3{NNBSP}000, CR 3{NNBSP}000)"),
+        ("\r\n", "\r", f"mixed (CRLF 3{NNBSP}000, CR 3{NNBSP}000)"),
+        ("\r", "\n", f"mixed (LF 3{NNBSP}000, CR 3{NNBSP}000)"),
+    ],
+)
+def test_nmea_line_ends_changing_halfway_read_every_sentence(
+    first: str, second: str, label: str, generic: bool
+) -> None:
+    # The log of the issue: 3000 sentences with one line end, then 3000 with a bare CR. Read at
+    # LF alone, the CR half was one "line", dropped as one malformed sentence.
+    n = 6000
+    data = _joined(_nmea_lines(n), [first] * 3000 + [second] * 3000)
+    _check_all_read(data, n, generic)
+    assert parse_nmea_bytes(data, "switch.log").details["line_endings"] == label
+
+
+@pytest.mark.parametrize("generic", [False, True])
+def test_nmea_few_cr_lines_at_the_end(generic: bool) -> None:
+    # Three CR lines after the LF ones: a "line" no longer than a few sentences, which only the
+    # lines the fast path leaves over show.
+    n = 3003
+    data = _joined(_nmea_lines(n), ["\n"] * 3000 + ["\r"] * 3)
+    _check_all_read(data, n, generic)
+
+
+@pytest.mark.parametrize(("n", "generic"), [(6000, False), (6000, True), (12000, True)])
+def test_nmea_line_ends_mixed_line_by_line(n: int, generic: bool) -> None:
+    # Every line its own end (12 000 generic lines: more left-over lines than are looked at one
+    # by one, so the whole buffer is searched for a lone CR).
+    rnd = random.Random(n)
+    eols = [rnd.choice(["\n", "\r\n", "\r"]) for _ in range(n)]
+    data = _joined(_nmea_lines(n), eols)
+    _check_all_read(data, n, generic)
+    kinds = {"LF": eols.count("\n"), "CRLF": eols.count("\r\n"), "CR": eols.count("\r")}
+    expected = "mixed (" + ", ".join(f"{k} {v:,}".replace(",", NNBSP) for k, v in kinds.items()) + ")"
+    assert parse_nmea_bytes(data, "mix.log").details["line_endings"] == expected
+
+
+def test_nmea_line_numbers_count_cr_lines() -> None:
+    # A bad sentence after CR lines is named at its line as an editor counts it.
+    lines = _nmea_lines(10)
+    lines[7] = f"{_stamp(7)} $HEHDT,{_heading(7):.2f},T*ZZ"  # a garbled checksum: malformed
+    data = _joined(lines, ["\n"] * 4 + ["\r"] * 6)
+    imp = parse_nmea_bytes(data, "cr.log")
+    assert imp.rejected.counts == {"malformed sentence": 1}
+    assert imp.rejected.lines["malformed sentence"] == [8]
+    assert imp.channel("HEHDT").count == 9
+
+
+def test_nmea_doubled_cr_before_lf_is_one_line_end() -> None:
+    # CR CR LF (a text-mode conversion done twice) ends one line, as it always did.
+    n = 200
+    data = _joined(_nmea_lines(n), ["\r\r\n"] * n)
+    imp = parse_nmea_bytes(data, "crcr.log")
+    assert imp.channel("HEHDT").count == n and imp.lines_read == n
+    assert imp.rejected.total() == 0
+
+
+def test_delimited_line_ends_changing_halfway_read_every_row(tmp_path: Path) -> None:
+    rows = _rows(6000)
+    text = "t,ts,rs\n" + "".join(rows[:3000]) + "".join(r.replace("\n", "\r") for r in rows[3000:])
+    fi = read_delimited(_csv(tmp_path, "mixed.csv", text))
+    np.testing.assert_allclose(
+        fi.channel("ts").t, [round(0.1 * i, 1) for i in range(6000)], rtol=0, atol=1e-9
+    )
+    np.testing.assert_array_equal(fi.channel("rs").heading, [_heading(i + 3) for i in range(6000)])
+    assert fi.lines_read == 6000 and fi.rejected.total() == 0
 
 
 # ----------------------------------------------------------------------------------------------

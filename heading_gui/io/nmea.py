@@ -4,7 +4,10 @@ A 12-hour log of two 10 Hz channels has close to a million lines, so nothing her
 in Python except for the rare odd line. The file is read once into a byte buffer and handled as
 numpy arrays:
 
-* line boundaries come from one scan for ``\\n``;
+* line boundaries come from one scan for ``\\n``; a lone ``\\r`` ends a line too (line ends may
+  change anywhere in a log). Only a log that has one is split again, exactly, at every LF, CRLF
+  and lone CR: the few lines longer than any sentence, and the lines the fast path leaves over,
+  show it cheaply;
 * lines of the same length that share one shape with a sample line (machine-written logs are
   nearly all like that) are checked against that shape as 2-D byte blocks and their fields are
   cut at fixed columns (the "template" fast path);
@@ -30,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
-from ..analysis.units import wrap360
+from ..analysis.units import group_digits, wrap360
 from .model import Channel, FileImport, HeadingImportError, RejectCounter, dropped_count
 
 __all__ = ["parse_nmea_bytes", "read_nmea"]
@@ -610,6 +613,8 @@ class _LineTemplate:
         """Template from one raw line (line ending included: it is checked like any literal)."""
         line = raw.rstrip(b" \t\r")
         n = len(line)
+        if b"\r" in raw[n:].rstrip(b"\r"):
+            return None  # a CR before a blank ends a line by itself: never inside a template
         dcol = -1
         for i, c in enumerate(line[:_HEAD]):
             if c in (36, 33):
@@ -869,11 +874,34 @@ def _parse_time(typ: str, f: _Fields) -> tuple[np.ndarray, np.ndarray, np.ndarra
 # the parser
 
 
+def _lone_cr(buf: np.ndarray, cr: np.ndarray) -> np.ndarray:
+    """The CRs of ``cr`` that end a line by themselves: followed by a byte other than LF or CR (a
+    run of CRs before an LF, as a doubled text-mode conversion writes, is part of that line end; a
+    CR that ends the buffer ends its last line anyway)."""
+    cr = cr[cr + 1 < buf.size]
+    nxt = buf[cr + 1]
+    return cr[(nxt != 10) & (nxt != 13)]
+
+
+def _holds_lone_cr(data: bytes, starts: np.ndarray, ends: np.ndarray) -> bool:
+    """Whether one of the byte ranges [start, end) (a few) holds a lone CR (see _lone_cr)."""
+    for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+        p = data.find(b"\r", s, e)
+        while p >= 0:
+            if p + 1 < len(data) and data[p + 1] not in (10, 13):
+                return True
+            p = data.find(b"\r", p + 1, e)
+    return False
+
+
 class _Parser:
-    def __init__(self, data: bytes, file: str, modes: str, force_generic: bool) -> None:
+    def __init__(
+        self, data: bytes, file: str, modes: str, force_generic: bool, exact_eol: bool = False
+    ) -> None:
         self.file = file
         self.modes = modes
         self.force_generic = force_generic
+        self.exact_eol = exact_eol
         self.details: dict[str, Any] = {}
         self.warnings: list[str] = []
         self._prepare_buffer(data)
@@ -902,11 +930,31 @@ class _Parser:
         self.data = data
         self.buf = buf
         nl = _scan_byte(buf, 10)
-        sep = 10
-        if nl.size == 0:
-            cr = _scan_byte(buf, 13)
-            if cr.size:
-                nl, sep = cr, 13
+        if not self.exact_eol and nl.size:
+            # A log whose line ends change to CR halfway is one "line" of thousands of sentences
+            # from there: a line longer than any sentence is looked into before any parsing.
+            most = _MAX_SENTENCE + _HEAD
+            long = np.flatnonzero(np.diff(nl) > most + 1)
+            a, z = nl[long] + 1, nl[long + 1]
+            if nl[0] - offset > most:
+                a, z = np.append(a, offset), np.append(z, nl[0])
+            if buf.size - nl[-1] - 1 > most:
+                a, z = np.append(a, nl[-1] + 1), np.append(z, buf.size)
+            self.exact_eol = a.size > 0 and _holds_lone_cr(data, a, z)
+        eol_label = None
+        if self.exact_eol or nl.size == 0:
+            # every LF, and every lone CR: the exact line ends of a log whose line ends change
+            lone = _lone_cr(buf, _scan_byte(buf, 13))
+            n_crlf = int(np.count_nonzero(buf[nl[nl > 0] - 1] == 13)) if nl.size else 0
+            end_cr = int(buf.size > 0 and buf[-1] == 13)  # ends the last line, though no lone CR
+            kinds = {"LF": nl.size - n_crlf, "CRLF": n_crlf, "CR": lone.size + end_cr}
+            found = [k for k, v in kinds.items() if v]
+            if len(found) > 1:
+                eol_label = "mixed (" + ", ".join(f"{k} {group_digits(kinds[k])}" for k in found) + ")"
+            elif found:
+                eol_label = found[0]
+            if lone.size:
+                nl = np.sort(np.concatenate((nl, lone)))
         pos_t = np.int32 if buf.size < 2**31 - 1 else np.int64  # halves these two arrays
         starts = np.empty(nl.size + 1, dtype=pos_t)
         starts[0] = offset
@@ -921,8 +969,8 @@ class _Parser:
         self.starts, self.ends = starts, ends
         self.n = starts.size
         head = data[:65536]
-        if sep == 13:
-            self.details["line_endings"] = "CR"
+        if eol_label is not None:
+            self.details["line_endings"] = eol_label
         else:
             self.details["line_endings"] = "CRLF" if head.count(b"\r\n") * 2 > head.count(b"\n") else "LF"
         self.cat = np.full(self.n, _BLANK, dtype=np.int8)
@@ -1246,15 +1294,29 @@ class _Parser:
 
     # -- putting it together ------------------------------------------------------------------
 
-    def run(self) -> FileImport:
+    def run(self) -> FileImport | None:
+        """The import; None when lines split at LF alone hold a lone CR (then parse again with
+        ``exact_eol``)."""
         if self.force_generic:
             lens = self.ends - self.starts
             rest = np.flatnonzero(lens > 0)
         else:
             rest = self._template_pass(0, self.n)
+        if not self.exact_eol and self._lone_cr_in(rest):
+            return None
         self._rest = rest
         self._generic_pass(rest)
         return self._finish()
+
+    def _lone_cr_in(self, rows: np.ndarray) -> bool:
+        """Whether these lines (split at LF) hold a lone CR, which ends a line too. A line the
+        template pass took holds none (a template's bytes are printable up to its trailing
+        blanks and CRs), so only the lines left over are looked at: usually none or a few."""
+        if rows.size == 0:
+            return False
+        if rows.size > 4096:
+            return _lone_cr(self.buf, _scan_byte(self.buf, 13)).size > 0
+        return _holds_lone_cr(self.data, self.starts[rows], self.ends[rows])
 
     def _finish(self) -> FileImport:
         self.starts = self.ends = np.zeros(0, dtype=np.int64)  # not needed any more: free them
@@ -1621,7 +1683,11 @@ def parse_nmea_bytes(
     """Parse an NMEA 0183 log already read into memory (the loader hashes the same bytes)."""
     modes = _check_modes(file, modes)
     try:
-        return _Parser(data, str(file), modes, _force_generic).run()
+        imp = _Parser(data, str(file), modes, _force_generic).run()
+        if imp is None:  # a lone CR ends lines too: the rare log whose line ends change
+            imp = _Parser(data, str(file), modes, _force_generic, exact_eol=True).run()
+        assert imp is not None
+        return imp
     except HeadingImportError:
         raise
     except (ValueError, IndexError, MemoryError) as exc:  # never let a numpy error escape a reader
