@@ -17,6 +17,8 @@ import pytest
 
 from heading_gui.io.delimited import read_delimited
 from heading_gui.io.excel import read_excel
+from heading_gui.io.loader import STREAM_MIN_BYTES, import_files
+from heading_gui.io.model import HeadingImportError
 from heading_gui.io.nmea import parse_nmea_bytes
 
 T0 = datetime(2024, 5, 1, 12, 0, 0, tzinfo=UTC)
@@ -252,6 +254,93 @@ def test_excel_rejected_row_keeps_the_valid_row_at_its_time(tmp_path: Path) -> N
     np.testing.assert_array_equal(fi.channel("rs").heading, [11, 14, 16])
     assert fi.rejected.counts == {"heading outside [-180, 360]": 1}
     assert fi.rejected.lines == {"heading outside [-180, 360]": [3]}
+
+
+# ----------------------------------------------------------------------------------------------
+# Delimited text: an encoding that changes inside the file
+# ----------------------------------------------------------------------------------------------
+
+
+HALF = 1500
+SWITCH_LINE = 1 + HALF + 1  # the header, 1500 rows, then the second encoding
+
+
+@pytest.mark.parametrize(
+    ("first", "second", "before", "after"),
+    [
+        ("utf-16", "utf-8", "UTF-16 (little-endian)", "UTF-8 or 8-bit text"),  # the file
+        ("utf-16-be", "utf-8", "UTF-16 (big-endian)", "UTF-8 or 8-bit text"),
+        ("utf-16", "utf-16-be", "UTF-16 (little-endian)", "UTF-16 of the other byte order"),
+        ("utf-8", "utf-16-le", "ASCII", "UTF-16"),
+        ("utf-8", "utf-16", "ASCII", "UTF-16"),  # with its BOM
+    ],
+)
+def test_encoding_switch_is_an_error_at_its_line(
+    tmp_path: Path, first: str, second: str, before: str, after: str
+) -> None:
+    rows = _rows(2 * HALF)
+    data = ("t,ts,rs\n" + "".join(rows[:HALF])).encode(first) + "".join(rows[HALF:]).encode(second)
+    p = tmp_path / "joined.csv"
+    p.write_bytes(data)
+    with pytest.raises(HeadingImportError) as err:
+        read_delimited(p)
+    e = err.value
+    assert e.file == "joined.csv" and e.line == SWITCH_LINE
+    assert f"{before} before, {after} from here on" in e.problem
+    assert str(e).startswith(f"joined.csv, line {SWITCH_LINE}: the text changes encoding")
+
+
+def test_encoding_switch_in_a_file_read_as_a_stream(tmp_path: Path) -> None:
+    # Big enough for the streamed read, whose head is plain ASCII: the switch is past the head.
+    n_rows = STREAM_MIN_BYTES // 20 + 1000
+    rows = _rows(n_rows)
+    tail = 1000
+    data = ("t,ts,rs\n" + "".join(rows[:-tail])).encode("ascii") + "".join(rows[-tail:]).encode("utf-16-le")
+    assert len(data) > STREAM_MIN_BYTES
+    p = tmp_path / "big.csv"
+    p.write_bytes(data)
+    with pytest.raises(HeadingImportError) as err:
+        import_files([p])
+    assert err.value.line == 1 + n_rows - tail + 1
+    assert "ASCII before, UTF-16 from here on" in err.value.problem
+
+
+def test_one_encoding_throughout_is_no_switch(tmp_path: Path) -> None:
+    # UTF-16 with long Cyrillic notes (no ASCII units for a while) and UTF-8 with a power cut's
+    # NULs read as before.
+    note = "Курс гирокомпаса после поворота на новый галс"  # 45 letters, no ASCII
+    text = "t,ts,rs,note\n" + "".join(r.rstrip("\n") + f",{note}\n" for r in _rows(100))
+    p16 = tmp_path / "notes16.csv"
+    p16.write_bytes(text.encode("utf-16"))
+    fi = read_delimited(p16)
+    assert fi.channel("ts").count == 100 and fi.rejected.total() == 0
+    rows = _rows(100)
+    p8 = tmp_path / "cut.csv"
+    cut = b"\x00" * 40 + b"\n"
+    p8.write_bytes(("t,ts,rs\n" + "".join(rows[:50])).encode() + cut + "".join(rows[50:]).encode())
+    fi = read_delimited(p8)
+    assert fi.channel("ts").count == 100
+
+
+def test_one_stray_line_in_another_encoding_is_a_bad_line(tmp_path: Path) -> None:
+    # One UTF-16 line amid UTF-8 ones: it and the line after it (which its line end's NUL
+    # begins) are rejected, as they were before.
+    rows = _rows(100)
+    stray = "0.05,1.00,2.00\n".encode("utf-16-le")
+    p1 = tmp_path / "stray.csv"
+    p1.write_bytes(("t,ts,rs\n" + "".join(rows[:50])).encode() + stray + "".join(rows[50:]).encode())
+    fi = read_delimited(p1)
+    assert fi.channel("ts").count == 99
+    assert fi.rejected.counts == {"non-numeric value": 2}
+    assert fi.rejected.lines["non-numeric value"] == [52, 53]
+    # one long UTF-8 line (more than 32 code units of no ASCII) amid UTF-16 ones
+    text = "t,ts,rs,note\n" + "".join(r.rstrip("\n") + ",ok\n" for r in rows)
+    long_line = "1.05,3.00,4.00,a note in UTF-8 longer than sixty-four bytes of the file\n"
+    p2 = tmp_path / "stray16.csv"
+    p2.write_bytes(text.encode("utf-16") + long_line.encode() + "15.0,1.0,2.0,ok\n".encode("utf-16-le"))
+    fi = read_delimited(p2)
+    assert fi.channel("ts").count == 100  # the line after it is read into its garbled text
+    assert fi.rejected.lines == {"non-numeric value": [102]}
 
 
 # ----------------------------------------------------------------------------------------------

@@ -50,6 +50,7 @@ from heading_gui.io.textdecode import (
     TextEncoding,
     control_ratio,
     detect_encoding,
+    encoding_switch,
     magic_kind,
 )
 
@@ -1599,6 +1600,12 @@ def _prelude(
     what = magic_kind(head_raw) if not enc.bom else None
     if what is not None:
         raise HeadingImportError(label, f"binary data, not a text file ({what})")
+    # Read in one encoding, the part in another is a few garbled lines (or one long one): its rows
+    # would go under a count of one. Looked for before the binary check, to which UTF-16 after
+    # 8-bit text is control bytes. ``data`` is the whole file, or its head when it is streamed.
+    switch = encoding_switch(bytes(data), enc)
+    if switch is not None:
+        raise HeadingImportError(label, switch.problem, switch.line)
     if enc.ascii_compatible:
         if control_ratio(head_raw[enc.bom :]) > BINARY_CONTROL_RATIO:
             raise HeadingImportError(label, "binary data, not a text file")
