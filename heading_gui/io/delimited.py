@@ -41,6 +41,7 @@ from heading_gui.io.model import (
     InputStream,
     NotAscii,
     RejectCounter,
+    dropped_count,
     only_import_errors,
     read_input,
 )
@@ -49,6 +50,7 @@ from heading_gui.io.textdecode import (
     TextEncoding,
     control_ratio,
     detect_encoding,
+    encoding_switch,
     magic_kind,
 )
 
@@ -715,22 +717,26 @@ def role_map(names: list[str], roles: Roles) -> dict[str, str]:
     return {c: role(c) for c in names}
 
 
-def warning_sentences(rejected: RejectCounter, notes: dict[str, str], unit: str = "line") -> list[str]:
-    """Plain sentences for the import report, one per kind of rejected row, with counts and lines."""
+def warning_sentences(
+    rejected: RejectCounter, notes: dict[str, str], unit: str = "line", total: int = 0
+) -> list[str]:
+    """Plain sentences for the import report, one per kind of rejected row, with counts and lines;
+    a kind that drops more than 1 % of the ``total`` rows read says so ('1 500 of 3 000 rows
+    (50.0 %) dropped: ...')."""
     out = []
     kinds = sorted(rejected.counts, key=lambda k: _KIND_ORDER.index(k) if k in _KIND_ORDER else 99)
     for kind in kinds:
         n = rejected.counts[kind]
         where = _lines_text(rejected.lines.get(kind, []), n, unit)
         where = f" ({where})" if where else ""
-        rows = "row" if n == 1 else "rows"
         note = notes.get(kind, "")
-        if kind == K_UNSORTED:
-            out.append(f"{n} {rows} out of time order, sorted into place: time not increasing{note}{where}")
+        if kind == K_UNSORTED:  # sorted into place, not dropped: no share of a loss
+            rows = dropped_count(n, 0, "row")
+            out.append(f"{rows} out of time order, sorted into place: time not increasing{note}{where}")
         elif kind == K_DUP:
-            out.append(f"{n} {rows} dropped: duplicated time{note}{where}")
+            out.append(f"{dropped_count(n, total, 'row')} dropped: duplicated time{note}{where}")
         else:
-            out.append(f"{n} {rows} dropped: {kind}{note}{where}")
+            out.append(f"{dropped_count(n, total, 'row')} dropped: {kind}{note}{where}")
     return out
 
 
@@ -859,30 +865,54 @@ def assemble(
             if rows.size:
                 rejected.add_many(kind, line_of(rows))
 
-        # Time order: sort what is out of order, drop exact duplicates (the first one is kept).
-        idx = np.flatnonzero(valid_t)
+        # Time order: sort what is out of order, drop repeated times (the first value is kept).
+        # Only rows that give a heading take part, and at one time the rows valid in every column
+        # come first: a row rejected for one heading (400°) never costs the valid row at its
+        # time, nor counts as its duplicate; its other headings count where no such row has one.
+        full = valid_t.copy()
+        gives = np.zeros(n_rows, dtype=bool)
+        for n in names:
+            full &= ok_h[n]
+            gives |= ok_h[n]
+        idx = np.flatnonzero(gives)
         tv = t[idx]
         back = np.flatnonzero(tv[1:] < tv[:-1]) + 1
         if back.size:
             rejected.add_many(K_UNSORTED, line_of(idx[back]))
-            order = np.argsort(tv, kind="stable")
-            idx = idx[order]
-            tv = tv[order]
-        dup = np.flatnonzero(tv[1:] == tv[:-1]) + 1
-        if dup.size:
-            rejected.add_many(K_DUP, np.sort(line_of(idx[dup])))
-            keep = np.ones(idx.size, dtype=bool)
-            keep[dup] = False
-            idx = idx[keep]
+        partial = ~full[idx]
+        same = tv[1:] == tv[:-1]
+        shared = partial.any() and bool((same & (partial[1:] | partial[:-1])).any())
+        if back.size or shared:
+            # by time, and at one time the full rows first (each group in the file's order)
+            order = np.lexsort((partial, tv)) if shared else np.argsort(tv, kind="stable")
+            idx, tv = idx[order], tv[order]
+            same = tv[1:] == tv[:-1]
+        dup_rows = []
+        if not shared and same.any():  # only full rows share a time: the later ones are repeats
+            dup = np.concatenate(([False], same))
+            dup_rows.append(idx[dup])
+            idx = idx[~dup]
         used = np.zeros(n_rows, dtype=bool)
         channels = []
         for n in names:
             sel = idx[ok_h[n][idx]]
+            tc = t[sel]
+            if shared:  # one value of this column per time, that of the first row (full first)
+                first = np.concatenate(([True], tc[1:] != tc[:-1]))
+                if not first.all():
+                    at = np.maximum.accumulate(np.where(first, np.arange(first.size), 0))
+                    kept_by = sel[at]  # the row whose value is kept at each one's time
+                    repeat = ~first & ~(~full[sel] & full[kept_by])
+                    dup_rows.append(sel[repeat])
+                    sel, tc = sel[first], tc[first]
             used[sel] = True
             h = to_0_360(n, hv[n][sel])
-            tc = t[sel]
             tc.flags.writeable = False
             channels.append(Channel(n, tc, h, time.kind))
+        if dup_rows:
+            repeats = np.unique(np.concatenate(dup_rows))
+            if repeats.size:
+                rejected.add_many(K_DUP, line_of(repeats))
         lines_used = int(np.count_nonzero(used))
     lines_read = n_rows - blank_rows + extra_rows_read
     details["blank_lines"] = blank_rows
@@ -894,7 +924,7 @@ def assemble(
     details["rejected_by_column"] = {
         c: {k: v for k, v in d.items() if v} for c, d in by_column.items() if any(d.values())
     }
-    warnings.extend(warning_sentences(rejected, notes, unit))
+    warnings.extend(warning_sentences(rejected, notes, unit, lines_read))
     if time.rollovers:
         warnings.append(f"the time of day passed midnight {time.rollovers} time(s): 86400 s added each time")
 
@@ -1570,6 +1600,12 @@ def _prelude(
     what = magic_kind(head_raw) if not enc.bom else None
     if what is not None:
         raise HeadingImportError(label, f"binary data, not a text file ({what})")
+    # Read in one encoding, the part in another is a few garbled lines (or one long one): its rows
+    # would go under a count of one. Looked for before the binary check, to which UTF-16 after
+    # 8-bit text is control bytes. ``data`` is the whole file, or its head when it is streamed.
+    switch = encoding_switch(bytes(data), enc)
+    if switch is not None:
+        raise HeadingImportError(label, switch.problem, switch.line)
     if enc.ascii_compatible:
         if control_ratio(head_raw[enc.bom :]) > BINARY_CONTROL_RATIO:
             raise HeadingImportError(label, "binary data, not a text file")
