@@ -27,6 +27,7 @@ from heading_gui.analysis import Norms, Run, Settings, SettingsError, analyze_tr
 from heading_gui.analysis.exclusions import exclusion_mask
 from heading_gui.analysis.kfactor import band_factor, single_factor
 from heading_gui.analysis.settings import M_MIN, P_MAX, SIGMA_LIMIT, SIGMA_MIN
+from heading_gui.analysis.units import convert_norm
 from heading_gui.cli import main
 from heading_gui.io.demo import write_demo_trial
 from heading_gui.io.project import (
@@ -166,6 +167,34 @@ MORE_CASES = [
     ("settings_unknown_key", setter(settings_of, "sigma_maxx", 1), "settings: unknown keys: sigma_maxx"),
     ("norms_unknown_key", setter(norms_of, "x" * 1000, 1), "settings.norms: unknown keys: xxx"),
     ("norms_not_object", setter(settings_of, "norms", [0.1, 0.08]), "settings.norms"),
+    # the norms' unit (issue 22): a known unit, named as the field; converted norms stay in range
+    ("norms_unit_rad", setter(norms_of, "unit", "rad"), "settings.norms.unit"),
+    ("norms_unit_number", setter(norms_of, "unit", 60), "settings.norms.unit"),
+    (
+        "no_norms_unit_units_rad",
+        lambda d: (norms_of(d).pop("unit", None), d["settings"].update(units="rad")),
+        "settings.units",
+    ),
+    (
+        "norms_unit_deg_units_rad",
+        lambda d: (norms_of(d).update(unit="deg"), d["settings"].update(units="rad")),
+        "settings.units",
+    ),
+    (
+        "norms_converted_below_min",
+        lambda d: norms_of(d).update(unit="arcsec", sigma_max=2 * SIGMA_MIN, sigma_ref_max=2 * SIGMA_MIN),
+        "settings.norms.sigma_max",
+    ),
+    (
+        "sensor_norm_unit_rad",
+        lambda d: d["sensors"][0].update(norm=0.1, norm_unit="rad"),
+        "sensors[1].norm_unit",
+    ),
+    (
+        "sensor_norm_unit_list",
+        lambda d: d["sensors"][0].update(norm=0.1, norm_unit=["deg"]),
+        "sensors[1].norm_unit",
+    ),
     ("settings_not_object", lambda d: d.update(settings="C"), "settings"),
     # meta
     ("title_201", setter(lambda d: d["meta"], "title", "T" * (MAX_LINE_CHARS + 1)), "meta.title"),
@@ -664,7 +693,14 @@ def test_random_mutations_give_a_clear_error_or_a_valid_result(mutation_folder, 
         if key == "effective_norms":
             continue
         if key == "norms":
+            # in their own unit in the file (norms.unit, else the settings' units), in units in force
+            stored = value.get("unit", s.get("units", "deg"))
             for nk, nv in value.items():
+                if nk == "unit":
+                    assert got["norms"]["unit"] == got["units"]
+                    continue
+                if nv is not None and stored != got["units"]:
+                    nv = convert_norm(nv, stored, got["units"])
                 assert got["norms"][nk] == nv and isinstance(nv, bool) is False
             continue
         assert got[key] == (value.upper() if key == "variant" else value), key

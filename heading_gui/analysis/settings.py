@@ -12,7 +12,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .kfactor import MODELS
-from .units import PER_DEGREE
+from .units import PER_DEGREE, convert_norm
 
 Variant = Literal["A", "B", "C"]
 Detrend = Literal["none", "poly1", "poly2", "poly3", "exp"]
@@ -120,7 +120,8 @@ def _sigma(name: str, value: Any) -> float:
 
 @dataclass(frozen=True)
 class Norms:
-    """Standard-deviation norms, in the settings' unit.
+    """Standard-deviation norms, in the settings' unit (``Settings.units``: a project, a preset and
+    the JSON state it with the norms, as ``norms.unit``; ``Settings.in_units`` converts them).
 
     sigma_ref is the RS's known standard deviation used for sigma_TS (default: its norm, the paper's
     assumption (c) that sigma_ref,max is close to the true sigma_ref).
@@ -238,6 +239,25 @@ class Settings:
             secant=secant,
         )
 
+    def in_units(self, unit: str) -> Settings:
+        """The same settings with the norms expressed in ``unit``: 0.1° becomes 6′, never 0.1′.
+
+        As the window converts its norm fields when its unit changes (``units.convert_norm``), so
+        the verdicts stay: the same physical norms. The latitude stays in degrees."""
+        unit = _choice("units", unit, tuple(PER_DEGREE))
+        if unit == self.units:
+            return self
+        n = self.norms
+
+        def conv(v: float | None) -> float | None:
+            return None if v is None else convert_norm(v, self.units, unit)
+
+        try:
+            norms = Norms(conv(n.sigma_max), conv(n.sigma_ref_max), conv(n.sigma_ref))
+        except SettingsError as e:
+            raise SettingsError(e.field, f"{e.problem} (converted from {self.units} to {unit})") from None
+        return replace(self, norms=norms, units=unit)
+
     def with_changes(self, **changes: Any) -> Settings:
         """A copy with some settings (or norms: sigma_max, sigma_ref_max, sigma_ref) changed."""
         norm_keys = {"sigma_max", "sigma_ref_max", "sigma_ref"}
@@ -245,15 +265,22 @@ class Settings:
         return replace(self, norms=norms, **changes)
 
     def to_dict(self) -> dict[str, Any]:
+        """The settings as the JSON, the project and the table write them; the norms (as given and
+        as the criteria use them) each state their unit, ``unit`` (always ``units``)."""
         d = asdict(self)
         d.pop("extra")
+        d["norms"]["unit"] = self.units
         eff = self.effective()
-        d["effective_norms"] = asdict(eff)
+        d["effective_norms"] = {**asdict(eff), "unit": self.units}
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Settings:
-        """Inverse of to_dict; unknown keys are an error so a typo in a project is never ignored."""
+        """Inverse of to_dict; unknown keys are an error so a typo in a project is never ignored.
+
+        The norms are read in their own ``norms.unit`` and expressed in ``units`` (converted as the
+        window converts them when they differ); without ``norms.unit`` (the files written before
+        the norms stated it) they are in ``units``, as they always were."""
         if not isinstance(d, dict):
             raise SettingsError("settings", "must be a JSON object")
         d = dict(d)
@@ -261,9 +288,13 @@ class Settings:
         norms = d.pop("norms", None)
         if not isinstance(norms, dict):
             raise SettingsError("norms", "missing or not an object with sigma_max and sigma_ref_max")
-        unknown = set(norms) - {"sigma_max", "sigma_ref_max", "sigma_ref"}
+        unknown = set(norms) - {"sigma_max", "sigma_ref_max", "sigma_ref", "unit"}
         if unknown:
             raise SettingsError("norms", f"unknown keys: {describe_keys(unknown)}")
+        norms = dict(norms)
+        norm_unit = norms.pop("unit", None)
+        if norm_unit is not None:
+            _choice("norms.unit", norm_unit, tuple(PER_DEGREE))
         for key in ("sigma_max", "sigma_ref_max"):
             if key not in norms:
                 raise SettingsError(f"norms.{key}", "missing")
@@ -275,9 +306,22 @@ class Settings:
             n = Norms(**norms)
         except SettingsError as e:
             raise SettingsError(f"norms.{e.field}", e.problem) from None
-        return cls(norms=n, **d)
+        units = d.get("units", "deg")
+        if norm_unit is None or norm_unit == units:
+            return cls(norms=n, **d)
+        stored = cls(norms=n, **{**d, "units": norm_unit})
+        try:
+            return stored.in_units(units)
+        except SettingsError as e:
+            raise SettingsError(e.field if e.field == "units" else f"norms.{e.field}", e.problem) from None
 
     def digest(self) -> str:
-        """SHA-256 of the canonical JSON of the settings: printed on the protocol for reproduction."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"), allow_nan=False)
+        """SHA-256 of the canonical JSON of the settings: printed on the protocol for reproduction.
+
+        Without the norms' ``unit`` keys of to_dict: they repeat ``units``, which the digest holds,
+        so the same settings keep the digest they had before the norms stated their unit (every
+        settings SHA-256 on an earlier protocol can still be reproduced)."""
+        d = self.to_dict()
+        del d["norms"]["unit"], d["effective_norms"]["unit"]
+        blob = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(blob.encode()).hexdigest()

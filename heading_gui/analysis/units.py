@@ -26,6 +26,19 @@ def check_unit(unit: str) -> str:
     return unit
 
 
+def convert_norm(value: float, from_unit: str, to_unit: str) -> float:
+    """A norm (a standard deviation) expressed in another unit: 0.1° is 6′, never 0.1′.
+
+    To 10 significant digits, the number the window's norm field shows after a change of unit
+    (6, not the product's 6.000000000000001): the window, the command line's --units and a project
+    whose norms are stored in another unit then hold the same number, and the settings the same
+    SHA-256. 10 digits are far below any norm's own precision (a relative 5e-11)."""
+    if from_unit == to_unit:
+        return float(value)
+    factor = PER_DEGREE[to_unit] / PER_DEGREE[from_unit]
+    return float(f"{value * factor:.10g}")
+
+
 def wrap180(x: np.ndarray | float) -> np.ndarray:
     """Wrap angles in degrees into [-180, 180).
 

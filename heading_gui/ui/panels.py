@@ -48,7 +48,7 @@ from PySide6.QtWidgets import (
 
 from ..analysis import Norms, Run, Settings, SettingsError, TrialResult, Verdict
 from ..analysis.settings import DECISION_RULES, DETRENDS, VARIANTS
-from ..analysis.units import PER_DEGREE, SYMBOL, format_number, group_digits
+from ..analysis.units import SYMBOL, convert_norm, format_number, group_digits
 from .dialogs import INVALID_STYLE, parse_latitude, parse_number
 from .guards import prefer_click_focus
 
@@ -979,7 +979,6 @@ class SettingsPanel(QWidget):
         old = self._unit
         self._unit = new
         if not self._loading and new != old:
-            factor = PER_DEGREE[new] / PER_DEGREE[old]
             self._loading = True
             try:
                 for e in (self.sigma_max, self.sigma_ref_max, self.sigma_ref):
@@ -987,7 +986,8 @@ class SettingsPanel(QWidget):
                         v = parse_number(e.text())
                     except ValueError:
                         continue  # leave an empty or invalid field as typed
-                    e.setText(f"{v * factor:.10g}")
+                    # the conversion of the CLI's --units and of a project's norms: the same number
+                    e.setText(f"{convert_norm(v, old, new):.10g}")
             finally:
                 self._loading = False
         self._update_unit_labels()

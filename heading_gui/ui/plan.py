@@ -31,7 +31,7 @@ from PySide6.QtWidgets import (
 )
 
 from ..analysis import Norms, Run, Settings, SettingsError
-from ..analysis.units import PER_DEGREE, SYMBOL, format_number, group_digits
+from ..analysis.units import SYMBOL, convert_norm, format_number, group_digits
 from .dialogs import INVALID_STYLE, parse_number
 from .guards import prefer_click_focus
 from .panels import P_PRESETS, UNIT_NAMES
@@ -275,13 +275,12 @@ class PlanDialog(QDialog):
     def _units_changed(self) -> None:
         """Convert the typed norms to the new unit (0.1° becomes 6′, not 0.1′)."""
         new = self.units.currentData()
-        factor = PER_DEGREE[new] / PER_DEGREE[self._unit]
-        self._unit = new
+        old, self._unit = self._unit, new
         self._loading = True
         try:
             for e in (self.sigma_max, self.sigma_ref_max, self.sigma_ref):
                 try:
-                    e.setText(f"{parse_number(e.text()) * factor:.10g}")
+                    e.setText(f"{convert_norm(parse_number(e.text()), old, new):.10g}")
                 except ValueError:
                     continue  # an empty or invalid field stays as typed
         finally:
