@@ -33,7 +33,9 @@ def _line_text(text: str) -> str:
 
 
 def _add_settings_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("norms and settings (in --units)")
+    g = p.add_argument_group(
+        "norms and settings (the norms in --units; without it, in a project's own unit, else deg)"
+    )
     g.add_argument("--sigma-max", type=float, help="TS norm σ_max")
     g.add_argument("--sigma-ref-max", type=float, help="RS norm σ_ref,max")
     g.add_argument("--sigma-ref", type=float, help="known σ_ref of the RS (default: σ_ref,max)")
@@ -222,6 +224,13 @@ def settings_from_args(args: argparse.Namespace, base: Any = None) -> Any:
     missing = [o for o in ("sigma_max", "sigma_ref_max") if o not in given]
     if base is None and missing:
         raise CliError("missing norm(s): " + ", ".join("--" + m.replace("_", "-") for m in missing))
+    if base is not None and given.get("units", base.units) != base.units:
+        # The project's norms in the unit asked for (0.1° as 6′), as the window converts them; the
+        # norms given with it (--sigma-max 6 --units arcmin: 6′) then replace them in that unit.
+        try:
+            base = base.in_units(given["units"])
+        except SettingsError as e:
+            raise CliError(f"--units {given['units']}: the project's {e.field}: {e.problem}") from None
     try:
         if base is not None:
             return base.with_changes(**given)
@@ -739,8 +748,12 @@ def _measured_correlation(args: argparse.Namespace, settings: Any) -> Any:
             from .io.project import load_project
 
             project = load_project(path)
-            base = project.settings.with_changes(
-                sigma_max=args.sigma_max, sigma_ref_max=args.sigma_ref_max, sigma_ref=args.sigma_ref
+            # the trial's trim and drift removal; the norms given (in --units) replace all three
+            base = (project.settings or settings).with_changes(
+                units=settings.units,
+                sigma_max=args.sigma_max,
+                sigma_ref_max=args.sigma_ref_max,
+                sigma_ref=args.sigma_ref,
             )
             runs = [lr.run for lr in project.load_runs()]
             if not runs:

@@ -265,6 +265,7 @@ class SensorResult:
             "type": self.sensor.type,
             "serial": self.sensor.serial,
             "norm": self.result.settings.norms.sigma_max,
+            "norm_unit": self.result.settings.units,
             "runs": [r.name for r in self.result.runs],
             "worst": d["worst"],
             "verdict": d["verdict"],
@@ -353,7 +354,8 @@ def analyze_sensors(groups: Sequence[tuple[Sensor, list[Run]]], settings: Any) -
     names = [r.name for _, runs in groups for r in runs]
     several = len(set(names)) < len(names)
     for sensor, runs in groups:
-        s = settings.with_changes(sigma_max=sensor.norm) if sensor.norm is not None else settings
+        own = sensor.norm_in(settings.units)  # kept in its own unit: 0.1° is 6′ in arcmin
+        s = settings.with_changes(sigma_max=own) if own is not None else settings
         if several:
             runs = [replace(r, name=f"{r.name}/{sensor.name}") for r in runs]
         try:
@@ -381,7 +383,8 @@ def compute_hat(
     for src, wins in zip(sources, windows, strict=True):
         blocks += hat_blocks(src, sensors, wins)
     rs = next((s for s in sensors if s.role == "RS"), None)
-    ref_max = rs.norm if rs is not None and rs.norm is not None else settings.effective().sigma_ref_max
+    own = rs.norm_in(settings.units) if rs is not None else None
+    ref_max = own if own is not None else settings.effective().sigma_ref_max
     return n_cornered_hat(
         [s.name for s in sensors],
         blocks,

@@ -51,7 +51,8 @@ def test_round_trip_keeps_the_norms_and_never_the_trials_own_settings(tmp_path: 
         decision_rule="risk-guarded",
     )
     assert s == expected
-    assert set(json.loads(path.read_text(encoding="utf-8"))["presets"][0]["settings"]) == set(P.PRESET_FIELDS)
+    stored = json.loads(path.read_text(encoding="utf-8"))["presets"][0]["settings"]
+    assert set(stored) == {*P.PRESET_FIELDS, P.NORM_UNIT} and stored[P.NORM_UNIT] == "deg"
 
 
 def _file(tmp_path: Path, presets: list) -> Path:

@@ -258,6 +258,7 @@ def test_windows_and_sensors_round_trip_and_cut_exactly(tmp_path, three_hours):
         "type": "",
         "serial": "G-1",
         "norm": None,
+        "norm_unit": None,  # the unit of its own norm; none without one
     }
     q = load_project(p.path)
     assert q.runs[1].window == (3660.0, 5000.0) and q.runs[1].sensor == "gyro" and q.sensors == p.sensors

@@ -1,7 +1,7 @@
 """Norm presets: named norm sets ("IMO A.424 gyrocompass") the user saves once and loads into any trial.
 
 A preset holds the norms and the decision settings that come with a norm (units, σ_max, σ_ref,max,
-the known σ_ref, M, P, the error models, the variant, the X·sec φ form and the decision rule),
+the known σ_ref and their unit, M, P, the error models, the variant, the X·sec φ form and the decision rule),
 never what belongs to one trial: its latitude, its stabilization trim, drift removal or excluded
 intervals. The presets live in one JSON file in the user's data folder, written atomically and
 checked on reading by the same rules as a project's settings (``analysis.settings``), so a preset
@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ..analysis.settings import Norms, Settings, SettingsError, describe, describe_keys
+from ..analysis.units import PER_DEGREE
 from ..atomic import write_text_atomic
 from .model import HeadingImportError
 
@@ -39,6 +40,10 @@ PRESET_FIELDS = (
     "decision_rule",
 )
 NORM_FIELDS = ("sigma_max", "sigma_ref_max", "sigma_ref")
+#: The unit of the preset's norms, written with them (as a project's ``settings.norms.unit``). A
+#: preset without it (written before) has its norms in its ``units``, as then; one whose norms are
+#: in another unit than its ``units`` has them converted on reading, as the window converts them.
+NORM_UNIT = "norm_unit"
 MAX_PRESETS = 500
 MAX_NAME_CHARS = 80
 MAX_FILE_BYTES = 1_000_000
@@ -74,7 +79,7 @@ class NormPreset:
         return base.with_changes(**self.values)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "settings": dict(self.values)}
+        return {"name": self.name, "settings": {**self.values, NORM_UNIT: self.values["units"]}}
 
 
 def preset_values(settings: Settings) -> dict[str, Any]:
@@ -106,20 +111,28 @@ def preset_from_dict(d: Any) -> NormPreset:
     values = d.get("settings")
     if not isinstance(values, dict):
         raise SettingsError("settings", f"must be an object, got {describe(values)}")
-    unknown = set(values) - set(PRESET_FIELDS)
+    unknown = set(values) - {*PRESET_FIELDS, NORM_UNIT}
     if unknown:
         raise SettingsError("settings", f"unknown keys: {describe_keys(unknown)}")
     for key in ("sigma_max", "sigma_ref_max"):
         if key not in values:
             raise SettingsError(key, "missing")
-    rest = {k: v for k, v in values.items() if k not in NORM_FIELDS}
+    rest = {k: v for k, v in values.items() if k not in (*NORM_FIELDS, NORM_UNIT)}
+    units = rest.get("units", "deg")
+    norm_unit = values.get(NORM_UNIT)
+    if norm_unit is None:
+        norm_unit = units
+    elif not isinstance(norm_unit, str) or norm_unit not in PER_DEGREE:
+        raise SettingsError(NORM_UNIT, f"must be one of {', '.join(PER_DEGREE)}, got {describe(norm_unit)}")
     # Settings checks every value (a bool is no number, a string no bool, P below its limit…);
     # a X·sec φ preset is checked at a latitude of 0, as its trial brings its own.
     checked = Settings(
         norms=Norms(values["sigma_max"], values["sigma_ref_max"], values.get("sigma_ref")),
         latitude=0.0 if rest.get("secant_norms") is True else None,
-        **rest,
+        **{**rest, "units": norm_unit},
     )
+    if norm_unit != units:
+        checked = checked.in_units(units)
     return NormPreset(name, preset_values(checked))
 
 
@@ -203,6 +216,7 @@ def find(presets: list[NormPreset], name: str) -> NormPreset | None:
 
 __all__ = [
     "FILE_NAME",
+    "NORM_UNIT",
     "PRESET_FIELDS",
     "NormPreset",
     "PresetError",

@@ -6,6 +6,10 @@ AUX, channel, type, serial number, norm), the runs (a source, the TS judged, a t
 source, excluded intervals), the norms and the analysis settings. Loading validates everything
 and says what is wrong; an input whose hash no longer matches is reported and never silently used.
 
+Every norm carries its unit (``settings.norms.unit``, ``sensors[].norm_unit``), so a change of the
+results' unit (``settings.units``) never re-reads one: 0.1° stays 0.1°, shown as 6′. A file
+written before the norms stated their unit has them in its ``settings.units``, as then.
+
 Format versions: 1 stored each run's files inline (one run = its whole files); 2 (written now)
 stores the sources once and the runs as windows on them. A version-1 file still opens: each of its
 runs becomes one run over the whole of its files (window null), with no sensors listed.
@@ -29,6 +33,7 @@ from typing import Any
 
 from .._version import __version__
 from ..analysis.settings import Settings, SettingsError, describe, describe_keys, finite_number
+from ..analysis.units import PER_DEGREE, convert_norm
 from ..atomic import remove_stale_temps, write_text_atomic
 from .hashing import sha256_file, sha256_input
 from .model import HeadingImportError
@@ -160,11 +165,20 @@ class SensorEntry:
     channel: str | None = None  # column or NMEA channel in the sources (None: the name)
     type: str = ""
     serial: str = ""
-    norm: float | None = None  # σ_max (TS) or σ_ref,max (RS) in the settings' units; None: the settings'
+    norm: float | None = None  # σ_max (TS) or σ_ref,max (RS); None: the settings'
+    #: The unit of ``norm``, kept with it: a change of the settings' unit never re-reads it (0.1°
+    #: stays 0.1°, as 6′). None: the settings' unit (a project saved without settings).
+    norm_unit: str | None = None
 
     @property
     def column(self) -> str:
         return self.channel or self.name
+
+    def norm_in(self, unit: str) -> float | None:
+        """The sensor's own norm expressed in ``unit`` (None: it has none)."""
+        if self.norm is None:
+            return None
+        return convert_norm(self.norm, self.norm_unit or unit, unit)
 
 
 @dataclass
@@ -597,7 +611,10 @@ def project_from_dict(data: Any, path: Path) -> Project:
         runs = _runs_v1(path, data)
         return Project(meta=meta, runs=runs, settings=settings, path=path)
     sources = _sources_v2(path, data)
-    sensors = _sensors_v2(path, data)
+    # A sensor's norm stored without its unit is in the unit of the project's norms (files written
+    # before the norms stated their unit: the settings' units, as it always was).
+    norms_unit = None if settings is None else data["settings"]["norms"].get("unit", settings.units)
+    sensors = _sensors_v2(path, data, norms_unit)
     runs = _runs_v2(path, data, sources, sensors)
     return Project(meta=meta, runs=runs, settings=settings, path=path, sensors=sensors)
 
@@ -697,7 +714,7 @@ def _sources_v2(path: Path, data: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _sensors_v2(path: Path, data: dict[str, Any]) -> list[SensorEntry]:
+def _sensors_v2(path: Path, data: dict[str, Any], norms_unit: str | None) -> list[SensorEntry]:
     sensors_d = _expect(path, data.get("sensors", []), list, "sensors")
     if len(sensors_d) > MAX_SENSORS:
         raise _fail(path, f"sensors: {len(sensors_d)} sensors; at most {MAX_SENSORS} are allowed")
@@ -721,7 +738,15 @@ def _sensors_v2(path: Path, data: dict[str, Any]) -> list[SensorEntry]:
             norm = _number(path, norm, f"{where}.norm")
             if not norm > 0:
                 raise _fail(path, f"{where}.norm must be a number > 0 or null (the settings' norm)")
-        out.append(SensorEntry(name, role, channel, kind, serial, norm))
+        unit = s.get("norm_unit")
+        if unit is not None and (not isinstance(unit, str) or unit not in PER_DEGREE):
+            units = ", ".join(PER_DEGREE)
+            raise _fail(path, f"{where}.norm_unit must be one of {units} or null, got {describe(unit)}")
+        if norm is None:
+            unit = None
+        elif unit is None:
+            unit = norms_unit
+        out.append(SensorEntry(name, role, channel, kind, serial, norm, unit))
     if sum(s.role == "RS" for s in out) > 1:
         raise _fail(path, "sensors: more than one sensor has the role RS")
     return out
