@@ -275,6 +275,11 @@ def test_plan_takes_its_norms_in_the_units_given(demo):
         assert a["reachable"] and (b["n"], b["duration_s"]) == (a["n"], a["duration_s"])
         assert b["p_good_at_ratio_good"] == pytest.approx(a["p_good_at_ratio_good"], rel=1e-9)
         assert b["p_bad_at_ratio_bad"] == pytest.approx(a["p_bad_at_ratio_bad"], rel=1e-9)
+    # a trial saved without settings: the norms given and the defaults (it raised AttributeError)
+    d = json.loads((demo / "demo.hgtrial").read_text())
+    del d["settings"]
+    bare = plan(*arcmin, "--from", str(_write(demo, "no-settings.hgtrial", d)))
+    assert bare["reachable"] and bare["n"] > 0
 
 
 # --- the settings, a project and a preset ------------------------------------------------------------
