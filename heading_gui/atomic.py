@@ -2,10 +2,16 @@
 so a crash never leaves half a project, half a protocol or half a JSON.
 
 Every writer of the app goes through ``atomic_writer``, so all refuse the same targets the same
-way (a read-only file, a folder, a device) and none reports success for a write that failed: the
-old file stays as it was. The temp file is named after the target and the writing process, so a
-save killed before its rename leaves a hidden ``.NAME.PID.XXXX.tmp`` that the next write of the
-same target (or the next open of a project) removes once that process is gone.
+way (a read-only file, a folder, a block device) and none reports success for a write that
+failed: the old file stays as it was, and the error names the target (never the hidden temp file)
+with the cause in words. A character device or a pipe
+(``/dev/null``, ``/dev/stdout``) is written directly: it cannot be renamed over. A symbolic link is
+followed: the file it points to is replaced, the link kept.
+
+The temp file is named after the target and the writing process, so a write killed before its
+rename leaves a hidden ``.NAME.PID.XXXX.tmp`` that the next write of the same target (or the next
+open of a project, or the window's next start for its data folder) removes once that process is
+gone.
 """
 
 from __future__ import annotations
@@ -26,10 +32,22 @@ _TEMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[^.]+\.tmp$")
 class TargetError(PermissionError):
     """A target that no writer of the app may replace (read-only, a folder, a device...)."""
 
+    def __str__(self) -> str:
+        return f"{self.filename}: {self.strerror}"
+
+
+class WriteError(OSError):
+    """A write that failed; ``filename`` is the target, ``strerror`` the cause in words."""
+
+    def __str__(self) -> str:
+        return f"{self.filename}: cannot write: {self.strerror}"
+
 
 def _pid_alive(pid: int) -> bool:
     if pid == os.getpid():
         return True
+    if pid <= 0:
+        return False
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -65,36 +83,130 @@ def remove_stale_temps(folder: str | os.PathLike[str], name: str | None = None) 
     return removed
 
 
+# --- which targets are refused -----------------------------------------------------------------
+
+
+def is_stream(path: str | os.PathLike[str]) -> bool:
+    """A character device or a pipe (``/dev/null``, ``/dev/stdout`` in a pipe): written directly."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)
+
+
 def check_writable(target: Path) -> None:
-    """Raise TargetError if ``target`` exists and must not be replaced.
+    """Raise TargetError if ``target`` must not or cannot be written.
 
     Read-only means no write permission bit at all, checked on the mode and not with access(),
-    which always says yes to root: a 0444 file is refused for every user, as a protocol is.
+    which always says yes to root: a 0444 file is refused for every user, as a protocol is. A
+    character device or a pipe is allowed (written directly); its folder is then not checked.
     """
     try:
         st = os.stat(target)
     except FileNotFoundError:
-        return
+        st = None
     except OSError as exc:
-        problem = f"cannot check the file: {exc.strerror}"
-        raise TargetError(exc.errno or errno.EACCES, problem, str(target)) from None
-    if stat.S_ISDIR(st.st_mode):
-        raise TargetError(errno.EISDIR, "is a folder", str(target))
-    if not stat.S_ISREG(st.st_mode):
-        raise TargetError(errno.EACCES, "is not a regular file", str(target))
-    if not st.st_mode & 0o222 or not os.access(target, os.W_OK):
-        raise TargetError(errno.EACCES, "the file exists and is read-only", str(target))
+        raise TargetError(exc.errno or errno.EACCES, _cause(exc, target), str(target)) from None
+    if st is not None:
+        if stat.S_ISDIR(st.st_mode):
+            raise TargetError(errno.EISDIR, "is a folder", str(target))
+        if stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode):
+            return
+        if not stat.S_ISREG(st.st_mode):
+            raise TargetError(errno.EACCES, "is not a regular file (a block device or a socket)", str(target))
+        if not st.st_mode & 0o222 or not os.access(target, os.W_OK):
+            raise TargetError(errno.EACCES, "the file exists and is read-only", str(target))
+    folder = _folder(target)
+    if not folder.exists():
+        raise TargetError(errno.ENOENT, f"the folder {folder} does not exist", str(target))
+    if not folder.is_dir():
+        raise TargetError(errno.ENOTDIR, f"{folder} is not a folder", str(target))
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise TargetError(errno.EACCES, f"no permission to write in the folder {folder}", str(target))
+
+
+def _folder(target: Path) -> Path:
+    return target.parent if str(target.parent) else Path(".")
+
+
+def _cause(exc: OSError, target: Path) -> str:
+    """An OSError of a write as words that name no temp file."""
+    code = exc.errno
+    folder = _folder(target)
+    if code == errno.ENOENT and not folder.is_dir():
+        return f"the folder {folder} does not exist"
+    if code == errno.ENOTDIR:
+        return f"the folder {folder} does not exist (part of its path is a file)"
+    if code == errno.EROFS:
+        return "the file system is read-only"
+    if code in (errno.EACCES, errno.EPERM):
+        return f"no permission to write (in the folder {folder})"
+    if code == errno.ENOSPC:
+        return "No space left on device"
+    if code == getattr(errno, "EDQUOT", -1):
+        return "disk quota exceeded"
+    if code == errno.ENXIO:
+        return "no program is reading from this pipe"
+    if code == errno.EISDIR:
+        return "is a folder"
+    return exc.strerror or str(exc)
+
+
+def _write_error(exc: OSError, target: Path) -> OSError:
+    if isinstance(exc, (TargetError, WriteError)):
+        return exc
+    return WriteError(exc.errno or errno.EIO, _cause(exc, target), str(target))
+
+
+# --- writing -------------------------------------------------------------------------------------
+
+
+def _resolved(path: str | os.PathLike[str]) -> Path:
+    """The file a path names: a symbolic link is followed, so the link stays and its file is replaced."""
+    target = Path(path)
+    if target.is_symlink():
+        with contextlib.suppress(OSError, ValueError):
+            return Path(os.path.realpath(target))
+    return target
+
+
+@contextlib.contextmanager
+def _stream_writer(target: Path, mode: str, encoding: str | None) -> Iterator[IO]:
+    """A character device or a pipe, opened as it is: no temp file, no rename, no fsync."""
+    flags = os.O_WRONLY | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_BINARY", 0)
+    nonblock = getattr(os, "O_NONBLOCK", 0)
+    try:
+        # Non-blocking open: a pipe nobody reads is an error at once, never a hang.
+        fd = os.open(target, flags | nonblock)
+        if nonblock:
+            os.set_blocking(fd, True)
+    except OSError as e:
+        raise _write_error(e, target) from None
+    try:
+        with os.fdopen(fd, mode, encoding=None if "b" in mode else encoding) as fh:
+            yield fh
+            fh.flush()
+    except OSError as e:
+        raise _write_error(e, target) from None
 
 
 @contextlib.contextmanager
 def atomic_writer(
     path: str | os.PathLike[str], mode: str = "w", encoding: str | None = "utf-8"
 ) -> Iterator[IO]:
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
+    target = _resolved(path)
     check_writable(target)
+    if is_stream(target):
+        with _stream_writer(target, mode, encoding) as fh:
+            yield fh
+        return
+    folder = _folder(target)
     remove_stale_temps(folder, target.name)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=folder)
+    except OSError as e:
+        raise _write_error(e, target) from None
     try:
         # mkstemp creates 0600; give the file the mode a plain open() would (or the replaced file's).
         try:
@@ -109,9 +221,11 @@ def atomic_writer(
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _write_error(exc, target) from None
         raise
 
 

@@ -4,7 +4,9 @@ on the same analysis, io and report code."""
 from __future__ import annotations
 
 import argparse
+import io
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -627,6 +629,15 @@ def format_analysis(analysis: Any) -> str:
     return text
 
 
+def _is_stdout(path: str) -> bool:
+    """--json /dev/stdout (or any name of the file stdout writes to): the same as --json -."""
+    try:
+        a, b = os.stat(path), os.fstat(sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+        return False
+    return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     from .analysis.method import AnalysisError
     from .atomic import write_text_atomic
@@ -673,7 +684,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if args.json:
         blob = {**analysis.to_dict(), "left_out": left_out}
         text = json.dumps(blob, indent=2, ensure_ascii=False, allow_nan=False)
-        if args.json == "-":
+        if args.json == "-" or _is_stdout(args.json):
             sys.stdout.write(text + "\n")
         else:
             write_text_atomic(args.json, text + "\n")
@@ -681,7 +692,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     else:
         print(format_analysis(analysis))
     if args.verbose:
-        out = sys.stderr if args.json == "-" else sys.stdout
+        out = sys.stderr if args.json == "-" or (args.json and _is_stdout(args.json)) else sys.stdout
         for s in analysis.sensors:
             if len(analysis.sensors) > 1:
                 print(f"sensor under test {s.sensor.name}:", file=out)
@@ -719,7 +730,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             raise
         raise CliError(str(e)) from None
     text = json.dumps(plan.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
-    if args.json == "-":
+    if args.json == "-" or (args.json and _is_stdout(args.json)):
         sys.stdout.write(text + "\n")
         return 0
     if args.json:
@@ -832,6 +843,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"heading-gui: error: {one_line(str(e))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as e:
+        from .atomic import TargetError, WriteError
+
+        if isinstance(e, (TargetError, WriteError)):  # they name the target
+            print(f"heading-gui: error: {one_line(str(e))}", file=sys.stderr)
+            return EXIT_BAD_INPUT
         where = f"{e.filename}: " if getattr(e, "filename", None) else ""
         print(f"heading-gui: error: {one_line(f'{where}{e.strerror or e}')}", file=sys.stderr)
         return EXIT_BAD_INPUT

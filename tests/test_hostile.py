@@ -319,6 +319,99 @@ def test_leftover_of_a_killed_save_is_removed(tmp_path: Path) -> None:
     assert not other.exists()
 
 
+# -- writes that say what failed -------------------------------------------------------------------
+
+NORMS = ["--sigma-max", "0.1", "--sigma-ref-max", "0.08"]
+SMALL_CSV = ["--time", "t", "--ts", "gyro", "--rs", "ref", *NORMS]  # the columns of _csv()
+
+
+@pytest.mark.parametrize(
+    ("where", "code", "cause"),
+    [
+        ("mkstemp", 28, "No space left on device"),
+        ("write", 28, "No space left on device"),
+        ("replace", 28, "No space left on device"),
+        ("mkstemp", 30, "the file system is read-only"),
+        ("mkstemp", 13, "no permission to write"),
+    ],
+)
+def test_a_failed_write_names_the_target_and_the_cause(
+    tmp_path: Path, monkeypatch, capsys, where, code, cause
+):
+    """The error is about out.json, never the hidden .out.json.PID.XXXX.tmp the OS complained about."""
+    from heading_gui import atomic, cli
+
+    data = tmp_path / "run.csv"
+    data.write_bytes(_csv(0.5))
+    out = tmp_path / "out.json"
+    out.write_text("old\n")
+
+    def failing(*args, **kw):
+        tmp = args[0] if where == "replace" else kw.get("prefix", "") + "XXXX.tmp"
+        raise OSError(code, os.strerror(code), str(tmp))
+
+    if where == "mkstemp":
+        monkeypatch.setattr(atomic.tempfile, "mkstemp", failing)
+    elif where == "replace":
+        monkeypatch.setattr(atomic.os, "replace", failing)
+    else:
+        monkeypatch.setattr(atomic.os, "fsync", failing)
+    assert cli.main(["analyze", str(data), *SMALL_CSV, "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"heading-gui: error: {out}: cannot write: {cause}" + (
+        f" (in the folder {tmp_path})\n" if code == 13 else "\n"
+    )
+    assert ".tmp" not in err
+    assert out.read_text() == "old\n" and _hidden_temps(tmp_path) == []
+
+
+@posix_only
+def test_character_devices_are_written_directly(tmp_path: Path, capsys) -> None:
+    """--json /dev/null is a success (written, not refused as "not a regular file"), and
+    /dev/stdout is the standard output, whether a pipe or a file."""
+    import subprocess
+
+    data = tmp_path / "run.csv"
+    data.write_bytes(_csv(0.5))
+    cmd = [sys.executable, "-m", "heading_gui", "analyze", str(data), *SMALL_CSV]
+    from heading_gui import cli
+
+    assert cli.main(["analyze", str(data), *SMALL_CSV, "--json", "/dev/null"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == "" and "GOOD" in captured.out  # the text table, as with any --json FILE
+    piped = subprocess.run([*cmd, "--json", "/dev/stdout"], capture_output=True, text=True, timeout=120)
+    assert piped.returncode == 0, piped.stderr
+    blob = json.loads(piped.stdout)  # the JSON alone, as with --json -
+    assert [r["name"] for r in blob["runs"]] == ["run"] and blob["runs"][0]["mean"] == pytest.approx(0.5)
+    to_file = tmp_path / "stdout.txt"
+    with open(to_file, "w") as fh:
+        redirected = subprocess.run(
+            [*cmd, "--json", "/dev/stdout"], stdout=fh, stderr=subprocess.PIPE, timeout=120
+        )
+    assert redirected.returncode == 0
+    assert json.loads(to_file.read_text()) == blob
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "stdout.txt"]  # no temp left
+
+
+def test_stale_recovery_temps_are_removed_at_the_next_start(tmp_path: Path, gui_home: Path) -> None:
+    """Each window writes its own recovery-ID.json: a temp of one killed before its rename is never
+    removed by a later write of the same name, so the window's start removes it once its PID is gone."""
+    import subprocess
+
+    from heading_gui.ui import state
+
+    dead = int(
+        subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True).stdout
+    )
+    gui_home.mkdir(parents=True, exist_ok=True)
+    stale = gui_home / f".recovery-1a2b.json.{dead}.x7q9.tmp"
+    stale.write_text("{half a recovery")
+    live = gui_home / f".recovery-3c4d.json.{os.getpid()}.k2j4.tmp"  # a write in progress here
+    live.write_text("{")
+    assert state.orphaned_recoveries() == []
+    assert not stale.exists() and live.exists()
+
+
 # -- Excel bombs -------------------------------------------------------------------------------
 # Each bomb is made here, small on disk, and imported in a fresh interpreter so that its peak memory
 # (ru_maxrss) is its own: refused in < 2 s with < 300 MB more than the interpreter had before.

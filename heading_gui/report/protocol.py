@@ -354,7 +354,7 @@ def write_protocol_pdf(
         with atomic_writer(target, "wb") as fh:
             fh.write(data)
     except OSError as e:
-        raise ReportError(f"{target}: cannot write: {e.strerror or e}") from None
+        raise ReportError(str(e)) from None  # it names the target and the cause
     return target
 
 

@@ -54,6 +54,7 @@ from PySide6.QtWidgets import (
 
 from .._version import __version__
 from ..analysis import AnalysisError, Norms, Settings, SettingsError, TrialResult
+from ..atomic import TargetError, WriteError
 from ..io.hashing import sha256_file
 from ..io.model import HeadingImportError
 from ..io.project import SUFFIX, Project, ProjectError, RunEntry, TrialMeta, load_project
@@ -998,7 +999,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         except (OSError, ValueError) as e:
             if lock is not None and lock is not self._lock:
                 lock.unlock()
-            self._error("Cannot save the trial", f"{target}: {e}", traceback.format_exc())
+            self._error("Cannot save the trial", _write_message(target, e), traceback.format_exc())
             return False
         # Read back at once: a write by another program from now on is a conflict at the next Save.
         self._adopt_file(saved, lock, state.file_identity(saved), read_only=False)
@@ -1851,7 +1852,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         try:
             out = self.results_panel.write_table(path)
         except (OSError, ValueError) as e:
-            msg = f"{path}: {e.strerror or e}" if isinstance(e, OSError) else str(e)
+            msg = _write_message(path, e)
             self._error(f"Cannot write the {what} file", msg, traceback.format_exc())
             return None
         self.statusBar().showMessage(f"Wrote {out}", 5000)
@@ -1873,7 +1874,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         try:
             out = self.plot_panel.save_png(path)
         except OSError as e:
-            self._error("Cannot write the picture", f"{path}: {e}", traceback.format_exc())
+            self._error("Cannot write the picture", _write_message(path, e), traceback.format_exc())
             return None
         self.statusBar().showMessage(f"Wrote {out}", 5000)
         return Path(out)
@@ -2225,6 +2226,16 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self._release_lock()
         state.release_window(self.window_id)
         event.accept()
+
+
+def _write_message(path: str | os.PathLike[str], e: BaseException) -> str:
+    """A failed write as one line naming the target (the atomic writer's errors name it already,
+    and never its hidden temp file)."""
+    if isinstance(e, (TargetError, WriteError)):
+        return str(e)
+    if isinstance(e, OSError):
+        return f"{path}: cannot write: {e.strerror or e}"
+    return f"{path}: {e}"
 
 
 def pdf_page_count(path: str | os.PathLike[str]) -> int | None:

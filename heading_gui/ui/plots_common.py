@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
@@ -369,20 +368,20 @@ def is_non_decreasing(t: np.ndarray) -> bool:
 
 
 def save_pixmap_atomic(pixmap: QtGui.QPixmap | QtGui.QImage, path: str | os.PathLike[str]) -> Path:
-    """Write a PNG via a temp file in the target's folder and os.replace, so a crash or a full
-    disk never leaves a truncated picture under the final name."""
+    """Write a PNG through the app's one atomic writer (temp file beside the target, then a rename),
+    so a crash or a full disk never leaves a truncated picture under the final name, and the
+    targets every writer refuses are refused here too."""
+    from PySide6.QtCore import QBuffer, QByteArray, QIODevice
+
+    from ..atomic import WriteError, write_bytes_atomic
+
     target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".png", dir=folder)
-    os.close(fd)
-    try:
-        if not pixmap.save(tmp, "PNG"):
-            raise OSError(f"could not write PNG {target}")
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    data = QByteArray()
+    buf = QBuffer(data)
+    buf.open(QIODevice.OpenModeFlag.WriteOnly)
+    ok = pixmap.save(buf, "PNG")
+    buf.close()
+    if not ok:
+        raise WriteError(5, "the PNG could not be produced", str(target))  # 5: EIO
+    write_bytes_atomic(target, bytes(data.data()))
     return target

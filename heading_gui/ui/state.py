@@ -21,7 +21,7 @@ from typing import Any
 
 from PySide6.QtCore import QLockFile, QSettings, QStandardPaths, QSysInfo
 
-from ..atomic import write_text_atomic
+from ..atomic import remove_stale_temps, write_text_atomic
 from ..io.hashing import sha256_file
 from ..io.project import Project, project_from_dict
 from ..report.protocol import PAGE_SIZES
@@ -289,8 +289,14 @@ class Recovery:
 
 
 def orphaned_recoveries() -> list[Recovery]:
-    """The recovery files of windows that are gone (crashed or killed), newest first."""
+    """The recovery files of windows that are gone (crashed or killed), newest first.
+
+    First the temp files that writes killed before their rename left in the data folder
+    (``.recovery-ID.json.PID.XXXX.tmp``) are removed, once their process is gone: each window has
+    its own recovery file, so no later write of the same name would ever remove them.
+    """
     folder = data_dir()
+    remove_stale_temps(folder)
     paths = [*sorted(folder.glob(f"{RECOVERY_PREFIX}*.json")), folder / LEGACY_RECOVERY]
     found = []
     for path in paths:
