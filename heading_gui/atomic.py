@@ -2,9 +2,9 @@
 so a crash never leaves half a project, half a protocol or half a JSON.
 
 Every writer of the app goes through ``atomic_writer``, so all refuse the same targets the same
-way (a read-only file, a folder, a block device) and none reports success for a write that
-failed: the old file stays as it was, and the error names the target (never the hidden temp file)
-with the cause in words. A character device or a pipe
+way (a read-only file, a folder, a block device, one of the trial's inputs: ``refuse_inputs``) and
+none reports success for a write that failed: the old file stays as it was, and the error names
+the target (never the hidden temp file) with the cause in words. A character device or a pipe
 (``/dev/null``, ``/dev/stdout``) is written directly: it cannot be renamed over. A symbolic link is
 followed: the file it points to is replaced, the link kept.
 
@@ -22,7 +22,7 @@ import os
 import re
 import stat
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import IO
 
@@ -30,7 +30,7 @@ _TEMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[^.]+\.tmp$")
 
 
 class TargetError(PermissionError):
-    """A target that no writer of the app may replace (read-only, a folder, a device...)."""
+    """A target that no writer of the app may replace (read-only, a folder, an input...)."""
 
     def __str__(self) -> str:
         return f"{self.filename}: {self.strerror}"
@@ -84,6 +84,56 @@ def remove_stale_temps(folder: str | os.PathLike[str], name: str | None = None) 
 
 
 # --- which targets are refused -----------------------------------------------------------------
+
+
+def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """Whether two paths name one file: the same device and inode when both exist (so hard links,
+    symbolic links and ``../dir/./x`` all count), else the same fully resolved path."""
+    try:
+        sa, sb = os.stat(a), os.stat(b)
+    except OSError:
+        pass
+    else:
+        return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+    try:
+        ra, rb = os.path.realpath(a), os.path.realpath(b)
+    except (OSError, ValueError):
+        ra, rb = os.path.abspath(a), os.path.abspath(b)
+    return os.path.normcase(ra) == os.path.normcase(rb)
+
+
+def refuse_inputs(
+    target: str | os.PathLike[str],
+    inputs: Iterable[str | os.PathLike[str]],
+    what: str = "an input of the trial",
+) -> None:
+    """TargetError when ``target`` is one of ``inputs`` (or the same file by another name).
+
+    The one check of every writer (analyze --json/--table, report -o, demo-data, the window's Save
+    As and exports): a trial's run files and its project are never replaced by an output.
+    """
+    for p in inputs:
+        if same_file(target, p):
+            where = "" if os.fspath(p) == os.fspath(target) else f" ({p})"
+            raise TargetError(
+                errno.EEXIST,
+                f"refusing to overwrite {what}{where}; choose another file name",
+                os.fspath(target),
+            )
+
+
+def refuse_same_outputs(targets: Sequence[tuple[str, str | os.PathLike[str]]]) -> None:
+    """TargetError when two outputs of one command are the same file: (what, path) pairs, e.g.
+    ("--json", "out.csv"), ("--table", "out.csv"); the second would replace the first."""
+    for i, (what_a, a) in enumerate(targets):
+        for what_b, b in targets[:i]:
+            if same_file(a, b):
+                raise TargetError(
+                    errno.EEXIST,
+                    f"{what_a} and {what_b} name the same file: the second output would replace the "
+                    "first; give each its own file name",
+                    os.fspath(a),
+                )
 
 
 def is_stream(path: str | os.PathLike[str]) -> bool:

@@ -7,6 +7,7 @@ import argparse
 import io
 import json
 import os
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -130,6 +131,11 @@ def build_parser() -> dict[str, argparse.ArgumentParser]:
 
     demo = argparse.ArgumentParser(prog="heading-gui demo-data", description="Write the demo trial.")
     demo.add_argument("outdir", help="folder to write the demo runs into")
+    demo.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the demo's files in a folder that holds some of them already (refused without)",
+    )
 
     report = argparse.ArgumentParser(prog="heading-gui report", description="Write the test protocol (PDF).")
     report.add_argument("project", help="trial project (.hgtrial)")
@@ -258,6 +264,8 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
         from .io.project import ProjectError, load_project
 
         project = load_project(projects[0])
+        tested = [s.name for s in project.sensors if s.role == "TS"]
+        _check_outputs(args, [*inputs, *_project_inputs(project)], tested)  # before its runs are read
         base_settings = project.settings
         where = projects[0]
         if base_settings is None and (args.sigma_max is None or args.sigma_ref_max is None):
@@ -629,6 +637,34 @@ def format_analysis(analysis: Any) -> str:
     return text
 
 
+def _argument_inputs(args: argparse.Namespace) -> list[Path]:
+    """The files named on the command line as inputs (run files, --run groups, a project)."""
+    return [Path(p) for p in args.inputs] + [Path(f) for group in args.run for f in group]
+
+
+def _project_inputs(project: Any) -> list[Path]:
+    """A project's own file and every input of its runs (those left out too)."""
+    from .report.protocol import input_paths
+
+    return input_paths(None, project)
+
+
+#: Characters a sensor's name may not bring into a file name (separators, Windows' reserved ones).
+_NOT_IN_FILE_NAMES = re.compile(r'[\\/:*?"<>|\x00-\x1f]+')
+
+
+def _table_targets(table: str, sensors: Sequence[str] | None) -> list[Path]:
+    """--table's file, or one per sensor under test (NAME-SENSOR.csv) when there are several."""
+    target = Path(table)
+    if not sensors or len(sensors) < 2:
+        return [target]
+    out = []
+    for name in sensors:
+        part = _NOT_IN_FILE_NAMES.sub("-", name).strip(" .") or "sensor"
+        out.append(target.with_name(f"{target.stem}-{part}{target.suffix}"))
+    return out
+
+
 def _is_stdout(path: str) -> bool:
     """--json /dev/stdout (or any name of the file stdout writes to): the same as --json -."""
     try:
@@ -636,6 +672,26 @@ def _is_stdout(path: str) -> bool:
     except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
         return False
     return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+
+def _check_outputs(
+    args: argparse.Namespace, inputs: Sequence[Path], sensors: Sequence[str] | None = None
+) -> list[tuple[str, Path]]:
+    """analyze's output files, each refused when it is an input or another output, or cannot be
+    written (a read-only file, a missing folder): exit 2 before the analysis, never after it."""
+    from .atomic import check_writable, refuse_inputs, refuse_same_outputs
+
+    outputs: list[tuple[str, Path]] = []
+    if args.table:
+        outputs += [("--table", t) for t in _table_targets(args.table, sensors)]
+    if args.json and args.json != "-" and not _is_stdout(args.json):
+        outputs.append(("--json", Path(args.json)))
+    for _what, target in outputs:
+        refuse_inputs(target, inputs)
+    refuse_same_outputs(outputs)
+    for _what, target in outputs:
+        check_writable(target)
+    return outputs
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -650,6 +706,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             table_format(args.table)  # a wrong suffix is said before the analysis, not after
         except ValueError as e:
             raise CliError(f"--table {e}") from None
+    _check_outputs(args, _argument_inputs(args), _names(args.ts))  # before anything is read
     from .io.loader import release_memory
 
     if _wants_trial(args):
@@ -672,14 +729,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if left_out:
         names = ", ".join(f"{d['name']} ({d['reason'] or 'no reason recorded'})" for d in left_out)
         print(f"left out by the user (not in the verdict): {names}", file=sys.stderr)
+    project = getattr(args, "_project", None)
+    inputs = _argument_inputs(args) + (_project_inputs(project) if project is not None else [])
+    # Every output checked before the first is written: none replaces an input or another output.
+    outputs = _check_outputs(args, inputs, [s.sensor.name for s in analysis.sensors])
     if args.table:
         from .analysis.table import write_table
 
-        several = len(analysis.sensors) > 1
-        for s in analysis.sensors:
-            target = Path(args.table)
-            if several:  # one table per sensor under test: its own norm, verdicts and worst case
-                target = target.with_name(f"{target.stem}-{s.sensor.name}{target.suffix}")
+        tables = [t for what, t in outputs if what == "--table"]
+        for s, target in zip(analysis.sensors, tables, strict=True):
             write_table(s.result.to_frame(), target)
     if args.json:
         blob = {**analysis.to_dict(), "left_out": left_out}
@@ -706,6 +764,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from .analysis.settings import Norms, Settings
     from .atomic import write_text_atomic
 
+    if args.json and args.json != "-" and args.from_path:
+        from .atomic import refuse_inputs
+
+        refuse_inputs(args.json, [args.from_path], "the input of --from")
     settings = Settings(
         Norms(args.sigma_max, args.sigma_ref_max, args.sigma_ref),
         m=args.m,
@@ -767,11 +829,20 @@ def _measured_correlation(args: argparse.Namespace, settings: Any) -> Any:
 
 
 def cmd_demo_data(args: argparse.Namespace) -> int:
-    from .io.demo import write_demo_trial, write_three_sensor_trial
+    from .io.demo import THREE_SENSOR_FOLDER, demo_targets, write_demo_trial, write_three_sensor_trial
 
-    files = write_demo_trial(args.outdir)
+    out = Path(args.outdir)
+    present = [p for p in demo_targets(out) if p.exists() or p.is_symlink()]
+    if present and not args.force:
+        names = ", ".join(p.relative_to(out).as_posix() for p in present[:6])
+        more = f" and {len(present) - 6} more" if len(present) > 6 else ""
+        raise CliError(
+            f"{out}: the folder already holds files the demo would replace ({names}{more}): "
+            "choose an empty or new folder, or give --force to replace them"
+        )
+    files = write_demo_trial(out)
     print(f"wrote {len(files)} demo runs to {args.outdir}: {', '.join(f.name for f in files)}")
-    second = Path(args.outdir) / "three-sensors"
+    second = out / THREE_SENSOR_FOLDER
     logs = write_three_sensor_trial(second)
     print(
         f"wrote a second demo trial (two sensors under test, one reference) to {second}: "

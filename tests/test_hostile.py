@@ -284,7 +284,7 @@ def test_every_writer_refuses_a_read_only_target(tmp_path: Path, capsys, writer:
     else:
         argv = {
             "json": ["analyze", str(project), "--json", str(target)],
-            "demo-data": ["demo-data", str(target.parent)],
+            "demo-data": ["demo-data", str(target.parent), "--force"],  # refused even so
             "report": ["report", str(project), "-o", str(target)],
         }[writer]
         assert cli.main(argv) == 2
@@ -319,10 +319,136 @@ def test_leftover_of_a_killed_save_is_removed(tmp_path: Path) -> None:
     assert not other.exists()
 
 
-# -- writes that say what failed -------------------------------------------------------------------
+# -- outputs never replace inputs ----------------------------------------------------------------
 
 NORMS = ["--sigma-max", "0.1", "--sigma-ref-max", "0.08"]
 SMALL_CSV = ["--time", "t", "--ts", "gyro", "--rs", "ref", *NORMS]  # the columns of _csv()
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    """Every file under folder and its bytes: what a refused write must leave as it was."""
+    return {
+        p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
+    }
+
+
+@pytest.mark.parametrize("how", ["run_file", "project", "dotted_path", "hard_link", "symlink"])
+def test_analyze_json_never_replaces_an_input(tmp_path: Path, capsys, how: str) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import write_demo_trial
+
+    demo = tmp_path / "demo"
+    write_demo_trial(demo)
+    (tmp_path / "other").mkdir()
+    target = {
+        "run_file": demo / "run1.csv",
+        "project": demo / "demo.hgtrial",
+        "dotted_path": tmp_path / "other" / ".." / "demo" / "." / "run1.csv",
+        "hard_link": tmp_path / "other" / "alias.csv",
+        "symlink": tmp_path / "other" / "link.csv",
+    }[how]
+    if how == "hard_link":
+        os.link(demo / "run1.csv", target)
+    elif how == "symlink":
+        target.symlink_to(demo / "run1.csv")
+    before = _tree(tmp_path)
+    runs = [str(demo / f"run{i}.csv") for i in (1, 2, 3)]
+    argvs = [["analyze", str(demo / "demo.hgtrial"), "--json", str(target)]]
+    if how != "project":  # the project is no input of an analysis of its run files
+        argvs.append(["analyze", *runs, *NORMS, "--json", str(target)])
+    for argv in argvs:
+        assert cli.main(argv) == 2, argv
+        captured = capsys.readouterr()
+        assert captured.out == ""
+        assert captured.err.count("\n") == 1 and "Traceback" not in captured.err
+        assert str(target) in captured.err and "refusing to overwrite an input of the trial" in captured.err
+    assert _tree(tmp_path) == before
+
+
+def test_per_sensor_tables_never_replace_an_input(tmp_path: Path, capsys) -> None:
+    """--table t.csv with two sensors under test writes t-gyro.csv and t-ins2.csv: an input of that
+    name is refused before anything is written (t-ins2.csv is not written either)."""
+    from test_trial import three_column_csv
+
+    from heading_gui import cli
+
+    data = tmp_path / "t-gyro.csv"
+    three_column_csv(data)
+    before = _tree(tmp_path)
+    argv = ["analyze", str(data), "--time", "t", "--rs", "ins1", *NORMS, "--ts", "gyro,ins2"]
+    assert cli.main([*argv, "--table", str(tmp_path / "t.csv")]) == 2
+    err = capsys.readouterr().err
+    assert f"{data}: refusing to overwrite an input of the trial" in err
+    assert _tree(tmp_path) == before  # neither table written
+    # the same with another name: both tables, the input as it was
+    assert cli.main([*argv, "--table", str(tmp_path / "u.csv")]) == 0
+    capsys.readouterr()
+    assert (tmp_path / "u-gyro.csv").is_file() and (tmp_path / "u-ins2.csv").is_file()
+    assert data.read_bytes() == before["t-gyro.csv"]
+
+
+@pytest.mark.parametrize("exists", [False, True])
+def test_json_and_table_naming_one_file_is_refused(tmp_path: Path, capsys, exists: bool) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import write_demo_trial
+
+    write_demo_trial(tmp_path / "demo")
+    out = tmp_path / "out.csv"
+    if exists:
+        out.write_bytes(b"keep me")
+    before = _tree(tmp_path)
+    code = cli.main(
+        ["analyze", str(tmp_path / "demo" / "demo.hgtrial"), "--json", str(out), "--table", str(out)]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "--json and --table name the same file" in err and str(out) in err
+    assert _tree(tmp_path) == before
+
+
+def test_demo_data_refuses_a_folder_with_any_of_its_files(tmp_path: Path, capsys) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import demo_targets
+
+    trial = tmp_path / "trial"
+    (trial / "three-sensors").mkdir(parents=True)
+    (trial / "run3.csv").write_bytes(b"the user's run 3")
+    (trial / "three-sensors" / "GYRO.log").write_bytes(b"the user's gyro log")
+    (trial / "notes.txt").write_bytes(b"not the demo's")
+    before = _tree(trial)
+    assert cli.main(["demo-data", str(trial)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "--force" in captured.err
+    assert "run3.csv" in captured.err and "three-sensors/GYRO.log" in captured.err
+    assert _tree(trial) == before
+    # a folder that holds none of them (an empty one, or other files only) is written
+    (trial / "run3.csv").unlink()
+    (trial / "three-sensors" / "GYRO.log").unlink()
+    assert cli.main(["demo-data", str(trial)]) == 0
+    capsys.readouterr()
+    assert all(p.is_file() for p in demo_targets(trial))
+    assert (trial / "notes.txt").read_bytes() == b"not the demo's"
+    # --force replaces them
+    (trial / "run3.csv").write_bytes(b"the user's run 3")
+    assert cli.main(["demo-data", str(trial), "--force"]) == 0
+    assert (trial / "run3.csv").read_bytes().startswith(b"t,")
+
+
+def test_report_refuses_an_input_by_another_name(tmp_path: Path, capsys) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import write_demo_trial
+
+    demo = tmp_path / "demo"
+    write_demo_trial(demo)
+    os.link(demo / "run2.csv", tmp_path / "protocol.pdf")
+    before = _tree(tmp_path)
+    for target in (demo / ".." / "demo" / "." / "demo.hgtrial", tmp_path / "protocol.pdf"):
+        assert cli.main(["report", str(demo / "demo.hgtrial"), "-o", str(target)]) == 2
+        err = capsys.readouterr().err
+        assert str(target) in err and "refusing to overwrite an input of the trial" in err
+    assert _tree(tmp_path) == before
+
+
+# -- writes that say what failed -------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
@@ -363,6 +489,25 @@ def test_a_failed_write_names_the_target_and_the_cause(
     )
     assert ".tmp" not in err
     assert out.read_text() == "old\n" and _hidden_temps(tmp_path) == []
+
+
+def test_a_missing_folder_is_said_so(tmp_path: Path, capsys) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import write_demo_trial
+
+    data = tmp_path / "run.csv"
+    data.write_bytes(_csv(0.5))
+    for opt, name in (("--json", "r.json"), ("--table", "r.csv")):
+        target = tmp_path / "no such folder" / name
+        assert cli.main(["analyze", str(data), *SMALL_CSV, opt, str(target)]) == 2
+        captured = capsys.readouterr()
+        assert captured.err == f"heading-gui: error: {target}: the folder {target.parent} does not exist\n"
+        assert captured.out == ""  # said before the analysis, not after it
+    write_demo_trial(tmp_path / "demo")
+    target = tmp_path / "no such folder" / "p.pdf"
+    assert cli.main(["report", str(tmp_path / "demo" / "demo.hgtrial"), "-o", str(target)]) == 2
+    assert f"{target}: the folder {target.parent} does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "no such folder").exists()
 
 
 @posix_only

@@ -438,6 +438,40 @@ def test_a_stale_lock_of_a_dead_process_is_taken_over(qtbot, answers, tmp_path):
     idle(qtbot, w)
 
 
+def test_save_as_and_exports_never_replace_an_input(qtbot, answers, tmp_path):
+    folder = trial_folder(tmp_path)
+    project = folder / "demo.hgtrial"
+    os.link(folder / "run1.csv", tmp_path / "alias.hgtrial")  # run1.csv by another name
+    w = make_window(qtbot)
+    assert w.open_project(project)
+    idle(qtbot, w)
+    qtbot.waitUntil(lambda: w.result is not None, timeout=WAIT_MS)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    alias = tmp_path / "alias.hgtrial"
+    assert not w.save_as(alias)
+    assert w.export_csv(folder / "run2.csv") is None
+    assert w.export_xlsx(project) is None
+    assert w.save_png(folder / "." / "run3.csv") is None
+    assert w.export_protocol(folder / "run4.csv") is None
+    titles = [t for t, _, _ in answers.errors]
+    assert titles == [
+        "Cannot save the trial",
+        "Cannot write the CSV file",
+        "Cannot write the Excel workbook file",
+        "Cannot write the picture",
+        "Cannot write the protocol",
+    ]
+    for (_, msg, _), name in zip(
+        answers.errors, [alias, "run2.csv", project, "run3.csv", "run4.csv"], strict=True
+    ):
+        assert "refusing to overwrite" in msg and str(
+            name if isinstance(name, Path) else folder / name
+        ) in msg.replace("/./", "/"), msg
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert alias.read_bytes() == before["run1.csv"]
+    assert w.project.path == project  # the trial is still that file
+
+
 # -- recovery files and autosave --------------------------------------------------------------------
 
 

@@ -126,6 +126,24 @@ def nmea_line(t_posix: float, address: str, heading: float) -> str:
     return f"{stamp}.{ms % 1000:03d}Z ${body}*{check:02X}"
 
 
+#: The sub-folder of ``heading-gui demo-data DIR`` that holds the three-sensor trial.
+THREE_SENSOR_FOLDER = "three-sensors"
+
+
+def demo_targets(outdir: str | Path) -> list[Path]:
+    """Every file ``heading-gui demo-data outdir`` writes (the two demo trials)."""
+    out = Path(outdir)
+    second = out / THREE_SENSOR_FOLDER
+    return [
+        *(out / f"{spec.name}.csv" for spec in DEMO_SPECS),
+        out / "README.txt",
+        out / "demo.hgtrial",
+        *(second / name for name in THREE_SENSOR_FILES.values()),
+        second / "README.txt",
+        second / "three_sensors.hgtrial",
+    ]
+
+
 def write_three_sensor_trial(outdir: str | Path, spec: ShipLogSpec | None = None) -> list[Path]:
     """Write GYRO.log, INS1.log, INS2.log, README.txt and three_sensors.hgtrial into outdir."""
     spec = spec or ShipLogSpec()
@@ -176,4 +194,4 @@ def write_three_sensor_trial(outdir: str | Path, spec: ShipLogSpec | None = None
     return files
 
 
-__all__ = ["DEMO_SETTINGS", "write_demo_trial", "write_three_sensor_trial"]
+__all__ = ["DEMO_SETTINGS", "demo_targets", "write_demo_trial", "write_three_sensor_trial"]

@@ -299,40 +299,20 @@ def input_paths(trial: Any, project: Any) -> list[Path]:
     return paths
 
 
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        if a.exists() and b.exists():
-            return os.path.samefile(a, b)
-    except OSError:
-        pass
-    return os.path.normcase(os.path.abspath(a)) == os.path.normcase(os.path.abspath(b))
-
-
 def check_target(path: str | os.PathLike[str], trial: Any = None, project: Any = None) -> Path:
     """The target as a Path if a protocol may be written there; ReportError saying why not."""
+    from ..atomic import TargetError, check_writable, refuse_inputs
+
     target = Path(path)
     if not str(path).strip():
         raise ReportError("no output file given")
     if target.is_dir():
         raise ReportError(f"{target}: is a folder; give the name of the PDF file to write")
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.exists():
-        raise ReportError(f"{target}: the folder {folder} does not exist")
-    if not folder.is_dir():
-        raise ReportError(f"{target}: {folder} is not a folder")
-    for p in input_paths(trial, project):
-        if _same_file(target, p):
-            raise ReportError(
-                f"{target}: refusing to overwrite an input of the trial; choose another file name"
-            )
-    from ..atomic import TargetError, check_writable
-
     try:
+        refuse_inputs(target, input_paths(trial, project))
         check_writable(target)
     except TargetError as e:
-        raise ReportError(f"{target}: {e.strerror}") from None
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ReportError(f"{target}: no permission to write in {folder}")
+        raise ReportError(str(e)) from None
     return target
 
 
@@ -354,7 +334,7 @@ def write_protocol_pdf(
         with atomic_writer(target, "wb") as fh:
             fh.write(data)
     except OSError as e:
-        raise ReportError(str(e)) from None  # it names the target and the cause
+        raise ReportError(str(e)) from None
     return target
 
 

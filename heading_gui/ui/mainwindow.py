@@ -54,7 +54,7 @@ from PySide6.QtWidgets import (
 
 from .._version import __version__
 from ..analysis import AnalysisError, Norms, Settings, SettingsError, TrialResult
-from ..atomic import TargetError, WriteError
+from ..atomic import TargetError, WriteError, refuse_inputs
 from ..io.hashing import sha256_file
 from ..io.model import HeadingImportError
 from ..io.project import SUFFIX, Project, ProjectError, RunEntry, TrialMeta, load_project
@@ -961,6 +961,20 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 return False
         return self._save_to(Path(path))
 
+    def _run_inputs(self) -> list[Path]:
+        """The input files of every run of the trial (those left out too)."""
+        return [self.project.resolve(f) for e in self.project.runs for f in e.files]
+
+    def _refuse_input(self, target: str | os.PathLike[str], title: str) -> bool:
+        """True (and the error shown) when target is the project file or one of the trial's inputs:
+        an export or a Save As never replaces them (the check every writer shares)."""
+        try:
+            refuse_inputs(target, report.input_paths(None, self.project))
+        except TargetError as e:
+            self._error(title, str(e))
+            return True
+        return False
+
     def _save_to(self, path: Path) -> bool:
         target = path if path.suffix.lower() == SUFFIX else path.with_suffix(SUFFIX)
         same = not self.is_demo and self._same_path(target, self.project.path)
@@ -980,6 +994,12 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                     return self.reload_from_disk()
                 if answer != "overwrite":
                     return False
+        else:
+            try:
+                refuse_inputs(target, self._run_inputs())
+            except TargetError as e:
+                self._error("Cannot save the trial", str(e))
+                return False
         held = self._lock is not None and self._same_path(target, self._lock_path)
         lock = self._lock if held else None
         if lock is None:
@@ -1849,6 +1869,8 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 return None
             if Path(path).suffix.lower() != suffix:
                 path = f"{path}{suffix}"  # the format is the menu's, whatever name was typed
+        if self._refuse_input(path, f"Cannot write the {what} file"):
+            return None
         try:
             out = self.results_panel.write_table(path)
         except (OSError, ValueError) as e:
@@ -1871,6 +1893,8 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             )
             if not path:
                 return None
+        if self._refuse_input(path, "Cannot write the picture"):
+            return None
         try:
             out = self.plot_panel.save_png(path)
         except OSError as e:
