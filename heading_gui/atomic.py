@@ -12,21 +12,39 @@ The temp file is named after the target and the writing process, so a write kill
 rename leaves a hidden ``.NAME.PID.XXXX.tmp`` that the next write of the same target (or the next
 open of a project, or the window's next start for its data folder) removes once that process is
 gone.
+
+``save_bytes`` is the compare-and-swap of a project save from several windows: under a lock file
+beside the target (created with O_EXCL, held only around the check and the rename), the file is
+replaced only if it still holds the bytes the caller last read or wrote, and the identity returned
+is that of the bytes written, never of what a read-back would find.
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import os
 import re
+import socket
 import stat
 import tempfile
-from collections.abc import Iterable, Iterator, Sequence
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
 _TEMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[^.]+\.tmp$")
+
+#: How long a save waits for another process's save of the same file to finish.
+SAVE_LOCK_WAIT_S = 10.0
+#: A lock of another computer (its process cannot be checked from here) is stale after this long;
+#: a save holds its lock only while it hashes and renames one file of at most 50 MB.
+STALE_LOCK_S = 120.0
+#: A lock file without its owner's line: its writer died between creating and filling it.
+STALE_EMPTY_LOCK_S = 2.0
 
 
 class TargetError(PermissionError):
@@ -41,6 +59,27 @@ class WriteError(OSError):
 
     def __str__(self) -> str:
         return f"{self.filename}: cannot write: {self.strerror}"
+
+
+class ChangedOnDisk(OSError):
+    """``save_bytes``: the file no longer holds what the caller expected; nothing was written."""
+
+    def __init__(self, target: str, what: str, sha256: str | None = None) -> None:
+        super().__init__(errno.EEXIST, what, target)
+        self.what = what  # "was changed on disk" or "was deleted or moved"
+        self.sha256 = sha256  # what the file holds now (None: no file)
+
+    def __str__(self) -> str:
+        return f"{self.filename} {self.what}"
+
+
+@dataclass(frozen=True)
+class Written:
+    """What a write left in the file: the SHA-256 and size of the bytes written, and the time."""
+
+    sha256: str
+    size: int
+    mtime_ns: int
 
 
 def _pid_alive(pid: int) -> bool:
@@ -204,7 +243,7 @@ def _cause(exc: OSError, target: Path) -> str:
 
 
 def _write_error(exc: OSError, target: Path) -> OSError:
-    if isinstance(exc, (TargetError, WriteError)):
+    if isinstance(exc, (TargetError, WriteError, ChangedOnDisk)):
         return exc
     return WriteError(exc.errno or errno.EIO, _cause(exc, target), str(target))
 
@@ -245,7 +284,19 @@ def _stream_writer(target: Path, mode: str, encoding: str | None) -> Iterator[IO
 def atomic_writer(
     path: str | os.PathLike[str], mode: str = "w", encoding: str | None = "utf-8"
 ) -> Iterator[IO]:
-    target = _resolved(path)
+    with _atomic_writer(_resolved(path), mode, encoding) as fh:
+        yield fh
+
+
+@contextlib.contextmanager
+def _atomic_writer(
+    target: Path,
+    mode: str,
+    encoding: str | None,
+    commit: Callable[[], contextlib.AbstractContextManager[object]] | None = None,
+) -> Iterator[IO]:
+    """``commit``: entered around the rename only, once the temp file is written and synced (the
+    save lock and its check: held for a rename, never for a write to a slow disk)."""
     check_writable(target)
     if is_stream(target):
         with _stream_writer(target, mode, encoding) as fh:
@@ -270,7 +321,8 @@ def atomic_writer(
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, target)
+        with commit() if commit is not None else contextlib.nullcontext():
+            os.replace(tmp, target)
     except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -287,3 +339,123 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
 def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> None:
     with atomic_writer(path, "wb") as fh:
         fh.write(data)
+
+
+# --- saves from several windows: check and replace as one step -----------------------------------
+
+
+def save_lock_path(target: str | os.PathLike[str]) -> Path:
+    t = Path(target)
+    return t.with_name(f".{t.name}.saving")
+
+
+def _sha256_of(path: Path) -> str | None:
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except FileNotFoundError:
+        return None
+    return h.hexdigest()
+
+
+def _break_if_stale(lock: Path) -> None:
+    """Remove the lock file if its owner is gone; nothing when it is held or already gone.
+
+    A stale lock is moved aside under a unique name, never just deleted: of two processes that
+    both find it stale only one moves it, and one that moved a fresh lock by mistake (its owner
+    replaced the stale one in between) links it back.
+    """
+    try:
+        st = os.stat(lock)
+        with open(lock, encoding="utf-8", errors="replace") as fh:
+            owner = fh.read(200).split()
+    except OSError:
+        return
+    age = time.time() - st.st_mtime
+    if len(owner) >= 2 and owner[0].isdigit():
+        pid, host = int(owner[0]), owner[1]
+        stale = not _pid_alive(pid) if host == socket.gethostname() else age > STALE_LOCK_S
+    else:
+        stale = age > STALE_EMPTY_LOCK_S
+    if not stale:
+        return
+    aside = lock.with_name(f"{lock.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.stale")
+    try:
+        os.rename(lock, aside)
+    except OSError:
+        return  # another process moved it first
+    try:
+        moved = os.stat(aside)
+        if (moved.st_dev, moved.st_ino) != (st.st_dev, st.st_ino):
+            with contextlib.suppress(OSError):
+                os.link(aside, lock)  # a live owner's lock: put it back (never over a new one)
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(aside)
+
+
+@contextlib.contextmanager
+def save_lock(target: Path, wait_s: float = SAVE_LOCK_WAIT_S) -> Iterator[None]:
+    """Hold ``.NAME.saving`` beside the target (O_EXCL) while checking and replacing it."""
+    lock = save_lock_path(target)
+    token = f"{os.getpid()} {socket.gethostname()} {uuid.uuid4().hex}\n"
+    deadline = time.monotonic() + wait_s
+    delay = 0.0005
+    while True:
+        try:
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o644)
+        except FileExistsError:
+            _break_if_stale(lock)
+            if time.monotonic() > deadline:
+                raise WriteError(
+                    errno.EBUSY,
+                    f"another heading-gui is saving it (lock {lock.name}); try again",
+                    str(target),
+                ) from None
+            time.sleep(delay)
+            delay = min(delay * 2, 0.02)
+            continue
+        except OSError as e:
+            raise _write_error(e, target) from None
+        try:
+            os.write(fd, token.encode())
+        finally:
+            os.close(fd)
+        break
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            with open(lock, encoding="utf-8", errors="replace") as fh:
+                mine = fh.read(200) == token
+            if mine:
+                os.unlink(lock)
+
+
+def save_bytes(path: str | os.PathLike[str], data: bytes, *, expect_sha256: str | None = None) -> Written:
+    """Replace ``path`` with ``data`` atomically; with ``expect_sha256``, only if the file still
+    holds those bytes (ChangedOnDisk otherwise, and nothing is written).
+
+    The check and the rename are one step for every process that saves through here (the lock
+    file); the Written returned is that of ``data``, which the caller keeps as the file's identity.
+    """
+    target = _resolved(path)
+
+    @contextlib.contextmanager
+    def check_and_replace() -> Iterator[None]:
+        with save_lock(target):
+            if expect_sha256 is not None:
+                now = _sha256_of(target)
+                if now is None:
+                    raise ChangedOnDisk(str(target), "was deleted or moved")
+                if now != expect_sha256:
+                    raise ChangedOnDisk(str(target), "was changed on disk", now)
+            yield
+
+    with _atomic_writer(target, "wb", None, check_and_replace) as fh:
+        fh.write(data)
+        fh.flush()
+        mtime_ns = os.fstat(fh.fileno()).st_mtime_ns  # a rename keeps it
+    return Written(hashlib.sha256(data).hexdigest(), len(data), mtime_ns)

@@ -914,9 +914,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"heading-gui: error: {one_line(str(e))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as e:
-        from .atomic import TargetError, WriteError
+        from .atomic import ChangedOnDisk, TargetError, WriteError
 
-        if isinstance(e, (TargetError, WriteError)):  # they name the target
+        if isinstance(e, (TargetError, WriteError, ChangedOnDisk)):  # they name the target
             print(f"heading-gui: error: {one_line(str(e))}", file=sys.stderr)
             return EXIT_BAD_INPUT
         where = f"{e.filename}: " if getattr(e, "filename", None) else ""

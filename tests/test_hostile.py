@@ -557,6 +557,111 @@ def test_stale_recovery_temps_are_removed_at_the_next_start(tmp_path: Path, gui_
     assert not stale.exists() and live.exists()
 
 
+# -- saves from two windows ------------------------------------------------------------------------
+# Each "window" is a process that saves the same project 400 times through Project.save, the call
+# MainWindow._save_to makes: it expects the bytes it last read or wrote, and on a conflict reloads.
+# Every save records the token it writes and the token of the file it expected to replace; a
+# replacement that was not asked for makes two saves that expected the same token (a fork).
+
+_SAVER = r"""
+import hashlib, json, sys, time
+from pathlib import Path
+from heading_gui.atomic import ChangedOnDisk
+from heading_gui.io.project import project_from_dict
+
+path, me, n, go = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3]), Path(sys.argv[4])
+
+def reload():
+    data = path.read_bytes()  # one read: the hash and the project are of the same bytes
+    return project_from_dict(json.loads(data), path.resolve()), hashlib.sha256(data).hexdigest()
+
+project, identity = reload()
+(go.parent / f"ready-{me}").touch()
+while not go.exists():
+    time.sleep(0.001)
+saved, conflicts = [], 0
+for i in range(n):
+    parent, token = project.meta.remarks, f"{me}-{i}"
+    project.meta.remarks, project.meta.title = token, f"after {parent}"
+    try:
+        project.save(path, expect_sha256=identity)
+    except ChangedOnDisk:
+        conflicts += 1
+        project, identity = reload()
+        continue
+    identity = project.written.sha256
+    saved.append([token, parent])
+print(json.dumps({"saved": saved, "conflicts": conflicts}))
+"""
+
+
+@pytest.fixture
+def memory_folder(tmp_path: Path):
+    """A folder in memory where there is one (/dev/shm): the race is the same as on a disk, whose
+    fsync and rename would make the 800 saves take 10 s instead of 2."""
+    import shutil
+    import tempfile
+
+    shm = Path("/dev/shm")
+    if not (shm.is_dir() and os.access(shm, os.W_OK | os.X_OK)):
+        yield tmp_path
+        return
+    folder = Path(tempfile.mkdtemp(prefix="heading-gui-race-", dir=shm))
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_two_windows_saving_never_replace_each_other_silently(memory_folder: Path) -> None:
+    import subprocess
+    from collections import Counter
+
+    from heading_gui.io.demo import write_demo_trial
+    from heading_gui.io.project import load_project
+
+    write_demo_trial(memory_folder)
+    path = memory_folder / "demo.hgtrial"
+    project = load_project(path)
+    project.meta.remarks = "start"
+    project.save(path)
+    go = memory_folder / "go"
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _SAVER, str(path), me, "400", str(go)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for me in ("A", "B")
+    ]
+    ready = [memory_folder / f"ready-{me}" for me in ("A", "B")]
+    deadline = time.monotonic() + 120
+    while not all(r.exists() for r in ready) and time.monotonic() < deadline:
+        time.sleep(0.01)  # both have read the file: they start saving together
+    go.touch()
+    results = []
+    for p in procs:
+        out, err = p.communicate(timeout=240)
+        assert p.returncode == 0, err
+        results.append(json.loads(out))
+    saved = [tuple(s) for r in results for s in r["saved"]]
+    conflicts = sum(r["conflicts"] for r in results)
+    assert len(saved) + conflicts == 800
+    assert conflicts > 0 and all(r["saved"] for r in results)  # the two did race
+    forks = {parent: n for parent, n in Counter(parent for _, parent in saved).items() if n > 1}
+    assert forks == {}, f"{sum(forks.values()) - len(forks)} silent replacements"
+    # and so the saves form one chain from the first file to the one on disk
+    child = {parent: token for token, parent in saved}
+    chain, at = [], "start"
+    while at in child:
+        at = child[at]
+        chain.append(at)
+    assert len(chain) == len(saved)
+    assert load_project(path).meta.remarks == chain[-1]
+    assert not [p.name for p in memory_folder.iterdir() if p.name.startswith(".demo.hgtrial.")]
+
+
 # -- Excel bombs -------------------------------------------------------------------------------
 # Each bomb is made here, small on disk, and imported in a fresh interpreter so that its peak memory
 # (ru_maxrss) is its own: refused in < 2 s with < 300 MB more than the interpreter had before.

@@ -438,6 +438,79 @@ def test_a_stale_lock_of_a_dead_process_is_taken_over(qtbot, answers, tmp_path):
     idle(qtbot, w)
 
 
+def _other_windows_save(project: Path, title: str, save: Any = None) -> bytes:
+    """Another window's save of the project (the same call, through the save lock): its bytes."""
+    other = load_project(project)
+    other.meta.title = title
+    (save or type(other).save)(other, project)
+    return project.read_bytes()
+
+
+def test_the_window_keeps_the_hash_of_the_bytes_it_wrote(qtbot, answers, tmp_path, monkeypatch):
+    """Another window's save landing just after this one's rename is a conflict at the next Save:
+    the window remembers what it wrote, never what a read of the file finds afterwards."""
+    from heading_gui.io.project import Project
+
+    folder = trial_folder(tmp_path)
+    project = folder / "demo.hgtrial"
+    a = make_window(qtbot)
+    assert a.open_project(project)
+    idle(qtbot, a)
+    real_save = Project.save
+    wrote: list[bytes] = []
+
+    def save_then_another_window_saves(self, path=None, **kw):
+        out = real_save(self, path, **kw)
+        wrote.append(Path(out).read_bytes())
+        _other_windows_save(Path(out), "B's title", real_save)
+        return out
+
+    monkeypatch.setattr(Project, "save", save_then_another_window_saves)
+    a.project.meta.title = "A's title"
+    a._mark_dirty()
+    assert a.save()
+    monkeypatch.setattr(Project, "save", real_save)
+    assert json.loads(wrote[0])["meta"]["title"] == "A's title"
+    assert a._identity.sha256 == hashlib.sha256(wrote[0]).hexdigest()
+    b_bytes = project.read_bytes()
+    assert json.loads(b_bytes)["meta"]["title"] == "B's title"
+    a.project.meta.place = "A's place"
+    a._mark_dirty()
+    answers.conflict_answer = "cancel"
+    assert not a.save()
+    assert answers.conflicts == [("demo.hgtrial", "was changed on disk")]
+    assert project.read_bytes() == b_bytes
+
+
+def test_a_save_between_the_check_and_the_rename_is_asked(qtbot, answers, tmp_path, monkeypatch):
+    """The window's own look at the file finds it unchanged, then another window saves: the
+    replacement, checked again under the save lock, is refused and the user is asked."""
+    folder = trial_folder(tmp_path)
+    project = folder / "demo.hgtrial"
+    a = make_window(qtbot)
+    assert a.open_project(project)
+    idle(qtbot, a)
+    others: list[bytes] = []
+
+    def unchanged_then_another_window_saves(path):
+        others.append(_other_windows_save(project, f"B's title {len(others)}"))
+        return ""
+
+    monkeypatch.setattr(a, "_changed_on_disk", unchanged_then_another_window_saves)
+    a.project.meta.title = "A's title"
+    a._mark_dirty()
+    answers.conflict_answer = "cancel"
+    assert not a.save()
+    assert answers.conflicts == [("demo.hgtrial", "was changed on disk")]
+    assert project.read_bytes() == others[0] and a.isWindowModified()
+    answers.conflict_answer = "overwrite"  # asked again (another save came), and the user says so
+    assert a.save()
+    assert len(answers.conflicts) == 2 and len(others) == 2
+    assert json.loads(project.read_text(encoding="utf-8"))["meta"]["title"] == "A's title"
+    assert a._identity.sha256 == hashlib.sha256(project.read_bytes()).hexdigest()
+    assert not [p.name for p in folder.iterdir() if p.name.endswith((".tmp", ".saving"))]
+
+
 def test_save_as_and_exports_never_replace_an_input(qtbot, answers, tmp_path):
     folder = trial_folder(tmp_path)
     project = folder / "demo.hgtrial"

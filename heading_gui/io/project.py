@@ -29,7 +29,7 @@ from typing import Any
 
 from .._version import __version__
 from ..analysis.settings import Settings, SettingsError, describe, describe_keys, finite_number
-from ..atomic import remove_stale_temps, write_text_atomic
+from ..atomic import Written, remove_stale_temps, save_bytes
 from .hashing import sha256_file, sha256_input
 from .model import HeadingImportError
 
@@ -189,6 +189,9 @@ class Project:
     settings: Settings | None = None
     path: Path | None = None
     sensors: list[SensorEntry] = field(default_factory=list)
+    #: What the last ``save`` wrote (the SHA-256 and size of its bytes): the file as this process
+    #: left it, never a read-back, which may already be another window's save.
+    written: Written | None = field(default=None, repr=False, compare=False)
 
     def sensor(self, name: str | None) -> SensorEntry | None:
         return next((s for s in self.sensors if s.name == name), None) if name else None
@@ -404,8 +407,13 @@ class Project:
             ],
         }
 
-    def save(self, path: str | Path | None = None) -> Path:
-        """Write atomically; a new location rewrites the stored relative paths."""
+    def save(self, path: str | Path | None = None, *, expect_sha256: str | None = None) -> Path:
+        """Write atomically; a new location rewrites the stored relative paths.
+
+        ``expect_sha256``: replace the file only if it still holds those bytes (what this window
+        read or last wrote), checked and replaced as one step (``atomic.save_bytes``); else
+        ``atomic.ChangedOnDisk`` and nothing is written.
+        """
         target = Path(path) if path is not None else self.path
         if target is None:
             raise ValueError("no path to save the project to")
@@ -422,13 +430,14 @@ class Project:
         except ProjectError as e:
             raise ValueError(f"the trial cannot be saved as it is: {e.problem}") from None
         text = json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False)
-        write_text_atomic(target, text + "\n")
+        written = save_bytes(target, (text + "\n").encode("utf-8"), expect_sha256=expect_sha256)
         # Only once written: a failed save leaves the trial as it was, paths included.
         _, source_names = self.sources(files)
         for e, run_files, source in zip(self.runs, files, source_names, strict=True):
             e.files = run_files
             e.source = source
         self.path = target
+        self.written = written
         return target
 
 

@@ -54,7 +54,7 @@ from PySide6.QtWidgets import (
 
 from .._version import __version__
 from ..analysis import AnalysisError, Norms, Settings, SettingsError, TrialResult
-from ..atomic import TargetError, WriteError, refuse_inputs
+from ..atomic import ChangedOnDisk, TargetError, WriteError, refuse_inputs
 from ..io.hashing import sha256_file
 from ..io.model import HeadingImportError
 from ..io.project import SUFFIX, Project, ProjectError, RunEntry, TrialMeta, load_project
@@ -961,6 +961,18 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 return False
         return self._save_to(Path(path))
 
+    def _conflict(self, target: Path, what: str) -> bool | None:
+        """The project file changed on disk: the user's choice. None: overwrite it; else the
+        result of saving under another name, reloading, or cancelling."""
+        answer = dialogs.ask_save_conflict(self, target.name, what)
+        if answer == "save_as":
+            return self.save_as()
+        if answer == "reload":
+            return self.reload_from_disk()
+        if answer != "overwrite":
+            return False
+        return None
+
     def _run_inputs(self) -> list[Path]:
         """The input files of every run of the trial (those left out too)."""
         return [self.project.resolve(f) for e in self.project.runs for f in e.files]
@@ -984,16 +996,15 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 f"{target.name} is open read-only here (another window has it open): save under another name",
             )
             return False
+        expect: str | None = None  # the bytes the file must still hold for this save to replace it
         if same:
             what = self._changed_on_disk(target)
             if what:
-                answer = dialogs.ask_save_conflict(self, target.name, what)
-                if answer == "save_as":
-                    return self.save_as()
-                if answer == "reload":
-                    return self.reload_from_disk()
-                if answer != "overwrite":
-                    return False
+                decided = self._conflict(target, what)
+                if decided is not None:
+                    return decided
+            elif self._identity is not None:
+                expect = self._identity.sha256
         else:
             try:
                 refuse_inputs(target, self._run_inputs())
@@ -1014,15 +1025,29 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 )
                 return False
         self.project.settings = self.settings_panel.settings() or self.project.settings
-        try:
-            saved = self.project.save(target)
-        except (OSError, ValueError) as e:
-            if lock is not None and lock is not self._lock:
-                lock.unlock()
-            self._error("Cannot save the trial", _write_message(target, e), traceback.format_exc())
-            return False
-        # Read back at once: a write by another program from now on is a conflict at the next Save.
-        self._adopt_file(saved, lock, state.file_identity(saved), read_only=False)
+        while True:
+            try:
+                # Checked and replaced as one step: another window's save after the check above
+                # is caught here, never silently replaced.
+                saved = self.project.save(target, expect_sha256=expect)
+                break
+            except ChangedOnDisk as e:
+                decided = self._conflict(target, e.what)
+                if decided is not None:
+                    if lock is not None and lock is not self._lock:
+                        lock.unlock()
+                    return decided
+                expect = None  # overwrite: the user chose so
+            except (OSError, ValueError) as e:
+                if lock is not None and lock is not self._lock:
+                    lock.unlock()
+                self._error("Cannot save the trial", _write_message(target, e), traceback.format_exc())
+                return False
+        # The identity of the bytes this window wrote, never a read-back (which may already be
+        # another window's save): a change on disk from now on is a conflict at the next Save.
+        w = self.project.written
+        identity = state.FileIdentity(w.mtime_ns, w.size, w.sha256) if w is not None else None
+        self._adopt_file(saved, lock, identity, read_only=False)
         self.is_demo = False
         self._history_saved()
         self.dirty = False
