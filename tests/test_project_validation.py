@@ -28,7 +28,7 @@ from heading_gui.analysis.exclusions import exclusion_mask
 from heading_gui.analysis.kfactor import band_factor, single_factor
 from heading_gui.analysis.settings import M_MIN, P_MAX, SIGMA_LIMIT, SIGMA_MIN
 from heading_gui.cli import main
-from heading_gui.io.demo import write_demo_trial
+from heading_gui.io.demo import write_demo_trial, write_three_sensor_trial
 from heading_gui.io.project import (
     MAX_EXCLUDED,
     MAX_LINE_CHARS,
@@ -218,6 +218,41 @@ MORE_CASES = [
     ("max_gap_true", setter(opts, "max_gap", True), "sources[1].options.max_gap"),
     ("align_lag_string", setter(opts, "align_lag", "true"), "sources[1].options.align_lag"),
     ("option_unknown", setter(opts, "bogus", 1), "sources[1].options: unknown keys: bogus"),
+    # effective_norms: derived from the norms, but checked like every field
+    (
+        "effective_string",
+        setter(lambda d: d["settings"]["effective_norms"], "sigma_max", "0.1"),
+        "settings.effective_norms.sigma_max",
+    ),
+    ("effective_list", setter(settings_of, "effective_norms", [0.1, 0.08]), "settings.effective_norms"),
+    (
+        "effective_nan",
+        setter(lambda d: d["settings"]["effective_norms"], "sigma_ref", NAN_LIT),
+        "settings.effective_norms.sigma_ref",
+    ),
+    (
+        "effective_1e308",
+        setter(lambda d: d["settings"]["effective_norms"], "sigma_max", 1e308),
+        "settings.effective_norms.sigma_max",
+    ),
+    (
+        "effective_other_value",
+        setter(lambda d: d["settings"]["effective_norms"], "sigma_ref_max", 5.0),
+        "but the analysis uses 0.08",
+    ),
+    (
+        "effective_secant_true",
+        setter(lambda d: d["settings"]["effective_norms"], "secant", True),
+        "settings.effective_norms.secant",
+    ),
+    (
+        "effective_unknown_key",
+        setter(lambda d: d["settings"]["effective_norms"], "k", 1),
+        "settings.effective_norms: unknown keys: k",
+    ),
+    # a lone UTF-16 surrogate is no character: nothing could print or write it
+    ("run_name_surrogate", setter(lambda d: d["runs"][0], "name", "run\ud800"), "runs[1].name: \\ud800"),
+    ("title_surrogate", setter(lambda d: d["meta"], "title", "\udcff"), "meta.title: \\udcff"),
 ]
 
 
@@ -278,6 +313,7 @@ def test_the_two_silent_verdict_changes_are_refused(demo, demo_dict):
     d1 = copy.deepcopy(d)
     d1["settings"]["norms"]["sigma_max"] = 1.0
     d1["settings"]["norms"]["sigma_ref_max"] = 0.8
+    del d1["settings"]["effective_norms"]  # derived from the norms: a hand edit drops or fixes it
     (demo / "loose.hgtrial").write_text(json.dumps(d1))
     code, out, _ = run_cli(["analyze", str(demo / "loose.hgtrial"), "--json", "-"])
     assert code == 0 and json.loads(out)["worst"]["verdict"] == "good"
@@ -299,6 +335,7 @@ def test_values_at_the_documented_limits_are_accepted(demo, demo_dict):
     d["meta"]["remarks"] = "r" * MAX_REMARKS_CHARS
     d["meta"]["latitude"] = 90
     d["settings"].update(p=P_MAX, m=M_MIN, trim_start=900, secant_norms=True, latitude=-85)
+    del d["settings"]["effective_norms"]  # derived: σ_max·sec 85° is no longer what the file says
     d["sources"][0]["options"].update(
         max_gap=5, modes="ae", epochs="ts", sheet=0, delimiter="comma", decimal="."
     )
@@ -456,6 +493,118 @@ def test_save_never_writes_what_load_refuses(demo, tmp_path):
     with pytest.raises(ValueError, match=r"meta\.title"):
         p.save()
     assert target.read_bytes() == before
+
+
+# --- strict and clear (issue 23): duplicate keys, the sensors' norms and channels ------------------
+
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("three")
+    write_three_sensor_trial(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def three_dict(three) -> dict[str, Any]:
+    return json.loads((three / "three_sensors.hgtrial").read_text())
+
+
+def refused(path: Path, field: str) -> str:
+    """The project is refused by load_project and by analyze (exit 2, one line), naming it and field."""
+    with pytest.raises(ProjectError) as e:
+        load_project(path)
+    msg = str(e.value)
+    assert str(path) in msg and field in msg, msg
+    code, out, err = run_cli(["analyze", str(path)])
+    assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
+    assert str(path) in err and field in err, err
+    return msg
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        (
+            '"sigma_max": 0.1',
+            '"sigma_max": 0.1, "sigma_max": 5.0',
+            "settings.norms.sigma_max is given twice (0.1, then 5.0)",
+        ),
+        (
+            '"sigma_max": 0.1',
+            '"sigma_max": 0.1, "sigma\\u005fmax": 5.0',
+            "settings.norms.sigma_max is given twice",
+        ),
+        ('"name": "run2"', '"name": "run2", "name": "run9"', "sources[2].name is given twice"),
+        (
+            '"format_version": 2',
+            '"format_version": 2, "format_version": 2',
+            "format_version is given twice (2, then 2)",
+        ),
+    ],
+    ids=["norm", "norm_escaped", "run_name", "same_value"],
+)
+def test_a_key_given_twice_is_refused(demo, old, new, field):
+    """The last value would win: a BAD trial read as GOOD with sigma_max 5.0 after 0.1."""
+    text = (demo / "demo.hgtrial").read_text()
+    assert old in text
+    path = demo / "twice.hgtrial"
+    path.write_text(text.replace(old, new, 1))  # the first: settings.norms before effective_norms
+    refused(path, field)
+    path.unlink()
+
+
+# (id, mutation of the three-sensor demo, a word the message must contain)
+SENSOR_CASES = [
+    ("rs_norm", setter(lambda d: d["sensors"][2], "norm", 0.5), "sensors[3].norm"),
+    ("ts_norm_at_limit", setter(lambda d: d["sensors"][0], "norm", SIGMA_LIMIT), "sensors[1].norm"),
+    ("ts_norm_1e308", setter(lambda d: d["sensors"][1], "norm", 1e308), "sensors[2].norm"),
+    (
+        "ts_norm_ratio",
+        setter(lambda d: d["sensors"][0], "norm", 1e5),
+        "sensors[1].norm (HEHDT's σ_max): σ_max / σ_ref,max",
+    ),
+    (
+        "serial_surrogate",
+        setter(lambda d: d["sensors"][0], "serial", "GX1-\ud800"),
+        "sensors[1].serial: \\ud800",
+    ),
+    (
+        "channel_not_in_source",
+        setter(lambda d: d["sensors"][0], "channel", "XXHDT"),
+        "sensors[1].channel: 'XXHDT' is not a channel",
+    ),
+    (
+        "channel_of_the_rs",
+        setter(lambda d: d["sensors"][1], "channel", "INHDT"),
+        "sensors[2].channel: 'INHDT' is the channel of the reference sensor",
+    ),
+]
+
+
+@pytest.mark.parametrize(("case", "mutate", "field"), [pytest.param(*c, id=c[0]) for c in SENSOR_CASES])
+def test_each_bad_sensor_field_is_named(three, three_dict, case, mutate, field):
+    d = copy.deepcopy(three_dict)
+    mutate(d)
+    path = three / f"bad_{case}.hgtrial"
+    path.write_text(json.dumps(d))
+    msg = refused(path, field)
+    if case == "rs_norm":  # said where σ_ref,max is set instead
+        assert "settings.norms.sigma_ref_max" in msg
+    path.unlink()
+
+
+def test_a_sensor_norm_in_range_is_its_sigma_max(three, three_dict):
+    """The control of the cases above: a TS's own norm is used for that sensor only."""
+    d = copy.deepcopy(three_dict)
+    d["sensors"][0]["norm"] = 0.25
+    path = three / "own_norm.hgtrial"
+    path.write_text(json.dumps(d))
+    code, out, err = run_cli(["analyze", str(path), "--json", "-"])
+    assert code == 0, err
+    sensors = {s["name"]: s for s in json.loads(out)["sensors"]}
+    assert sensors["HEHDT"]["norm"] == 0.25 and sensors["GPHDT"]["norm"] == 0.1  # the settings'
+    path.unlink()
 
 
 # --- excluded intervals: the one-after-another rule, in O(n log n) --------------------------------

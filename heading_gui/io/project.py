@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import codecs
 import json
+import math
 import os
+import re
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -456,10 +458,21 @@ def _expect(path: Path, value: Any, kind: type | tuple[type, ...], where: str) -
     return value
 
 
+_SURROGATE = re.compile("[\ud800-\udfff]")
+
+
 def _text(path: Path, value: Any, where: str, limit: int = MAX_LINE_CHARS) -> str:
     _expect(path, value, str, where)
     if len(value) > limit:
         raise _fail(path, f"{where} is {len(value)} characters long; at most {limit} are allowed")
+    bad = _SURROGATE.search(value)
+    if bad is not None:
+        # "\ud800" alone is valid JSON but no character: no output (terminal, JSON, PDF) can write it.
+        raise _fail(
+            path,
+            f"{where}: \\u{ord(bad.group()):04x} at character {bad.start() + 1} is a lone UTF-16 "
+            "surrogate, not a character; write the text as valid Unicode",
+        )
     return value
 
 
@@ -602,12 +615,16 @@ def project_from_dict(data: Any, path: Path) -> Project:
         except SettingsError as e:
             name = "settings" if e.field == "settings" else f"settings.{e.field}"
             raise _fail(path, f"{name}: {e.problem}") from None
+    if settings is not None:
+        _check_effective_norms(path, data["settings"], settings)
     if version == 1:
         runs = _runs_v1(path, data)
         return Project(meta=meta, runs=runs, settings=settings, path=path)
     sources = _sources_v2(path, data)
     sensors = _sensors_v2(path, data)
     runs = _runs_v2(path, data, sources, sensors)
+    _check_sensor_norms(path, sensors, settings)
+    _check_sensor_channels(path, sensors, runs, sources)
     return Project(meta=meta, runs=runs, settings=settings, path=path, sensors=sensors)
 
 
@@ -783,6 +800,140 @@ def _runs_v2(
     return runs
 
 
+def _check_effective_norms(path: Path, settings_d: dict[str, Any], settings: Settings) -> None:
+    """settings.effective_norms, written for the reader (σ_max·sec φ...), is derived from the norms:
+    checked like every field, and a value other than the one the analysis uses is refused (a hand
+    edit of it would otherwise change nothing without a word)."""
+    if "effective_norms" not in settings_d:
+        return
+    where = "settings.effective_norms"
+    given = _expect(path, settings_d["effective_norms"], dict, where)
+    used = asdict(settings.effective())
+    _unknown(path, given, used, where)
+    for key, value in given.items():
+        w = f"{where}.{key}"
+        ref = used[key]
+        if isinstance(ref, float):
+            v = _number(path, value, w)
+            same = math.isclose(v, ref, rel_tol=1e-9, abs_tol=0.0)
+        else:
+            same = value == ref
+        if not same:
+            raise _fail(
+                path,
+                f"{w} is {describe(value)}, but the analysis uses {describe(ref)} (from settings.norms "
+                "and the sec φ factor): it is derived, not set; correct it or remove effective_norms",
+            )
+
+
+def _check_sensor_norms(path: Path, sensors: list[SensorEntry], settings: Settings | None) -> None:
+    """A TS's own norm replaces σ_max for that sensor, so it must pass the settings' checks.
+
+    The RS's norm is refused rather than applied: σ_ref,max has one place, settings.norms, which
+    the window's settings show and edit, the criteria use and the protocol prints; a second value
+    in sensors[] would contradict what the engineer sees. An AUX sensor is not judged at all.
+    """
+    for i, s in enumerate(sensors, start=1):
+        if s.norm is None:
+            continue
+        where = f"sensors[{i}].norm"
+        if s.role == "RS":
+            raise _fail(
+                path,
+                f"{where}: the reference sensor's norm σ_ref,max is set in settings.norms.sigma_ref_max "
+                "(the one the criteria use and the protocol prints), not here; set it there and make "
+                "this null",
+            )
+        if s.role == "AUX":
+            raise _fail(path, f"{where}: an auxiliary sensor (role AUX) is not judged; make this null")
+        from ..analysis.settings import Norms
+
+        try:  # as analysis will use it: σ_max of that sensor, with the trial's σ_ref,max
+            settings.with_changes(sigma_max=s.norm) if settings is not None else Norms(s.norm, s.norm)
+        except SettingsError as e:
+            raise _fail(path, f"{where} ({s.name}'s σ_max): {e.problem}") from None
+
+
+def _check_sensor_channels(
+    path: Path, sensors: list[SensorEntry], runs: list[RunEntry], sources: dict[str, dict[str, Any]]
+) -> None:
+    """Every sensor reads a channel its sources have (where they list theirs), and no TS reads the
+    RS's channel: it would be judged against itself."""
+    index = {s.name: i for i, s in enumerate(sensors, start=1)}
+    rs = next((s for s in sensors if s.role == "RS"), None)
+    for i, s in enumerate(sensors, start=1):
+        if rs is not None and s.role == "TS" and s.column == rs.column:
+            raise _fail(
+                path,
+                f"sensors[{i}].channel: {describe(s.column)} is the channel of the reference sensor "
+                f"(sensors[{index[rs.name]}]); a sensor under test would be judged against itself",
+            )
+    listed = [src["channels"] for src in sources.values()]
+    if listed and all(listed):
+        known = {c for chans in listed for c in chans}
+        for i, s in enumerate(sensors, start=1):
+            if s.column not in known:
+                raise _fail(
+                    path,
+                    f"sensors[{i}].channel: {describe(s.column)} is not a channel of any source "
+                    f"(they have {describe_keys(known)})",
+                )
+    tested = [s for s in sensors if s.role == "TS"]
+    for k, e in enumerate(runs, start=1):
+        if not e.channels:
+            continue
+        ts = next((s for s in tested if s.name == e.sensor), None)
+        if ts is None and e.sensor is None and len(tested) == 1:
+            ts = tested[0]
+        for s in (ts, rs):
+            if s is not None and s.column not in e.channels:
+                raise _fail(
+                    path,
+                    f"sensors[{index[s.name]}].channel: {describe(s.column)} is not a channel of the "
+                    f"source {describe(e.source)} of runs[{k}] ({e.name}), which has "
+                    f"{describe_keys(e.channels)}",
+                )
+
+
+class _DuplicateKeys(dict):
+    """A JSON object that named a key twice: (key, first value, later value) of each."""
+
+    duplicates: list[tuple[str, Any, Any]]
+
+
+def _object_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    twice: list[tuple[str, Any, Any]] = []
+    for k, v in pairs:
+        if k in out:
+            twice.append((k, out[k], v))
+        out[k] = v
+    if not twice:
+        return out
+    marked = _DuplicateKeys(out)
+    marked.duplicates = twice
+    return marked
+
+
+def _first_duplicate(data: Any) -> str | None:
+    """Where the first duplicated key is, as the field names of the messages (runs[2].name)."""
+    stack: list[tuple[str, Any]] = [("", data)]
+    while stack:
+        where, node = stack.pop()
+        if isinstance(node, _DuplicateKeys):
+            key, first, later = node.duplicates[0]
+            field_name = f"{where}.{key}" if where else key
+            return (
+                f"{field_name} is given twice ({describe(first)}, then {describe(later)}): which one is "
+                "meant cannot be known; keep one"
+            )
+        if isinstance(node, dict):
+            stack += [(f"{where}.{k}" if where else str(k), v) for k, v in reversed(node.items())]
+        elif isinstance(node, list):
+            stack += [(f"{where}[{i}]", v) for i, v in reversed(list(enumerate(node, start=1)))]
+    return None
+
+
 def load_project(path: str | Path) -> Project:
     p = Path(path)
     remove_stale_temps(p.parent, p.name)  # of a save of this project killed before its rename
@@ -798,11 +949,21 @@ def load_project(path: str | Path) -> Project:
     except UnicodeDecodeError as e:
         raise _fail(p, f"not UTF-8 text (byte {e.start})") from None
     try:
-        data = json.loads(text)
+        seen: list[bool] = []
+
+        def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
+            d = _object_pairs(items)
+            if isinstance(d, _DuplicateKeys):
+                seen.append(True)
+            return d
+
+        data = json.loads(text, object_pairs_hook=pairs)
     except json.JSONDecodeError as e:
         raise ProjectError(str(p), f"not valid JSON: {e.msg} (column {e.colno})", line=e.lineno) from None
     except RecursionError:
         raise _fail(p, "JSON nested too deeply") from None
     except ValueError as e:  # an integer of more than 4300 digits (Python's int-from-text limit)
         raise _fail(p, f"not a usable JSON number: {str(e).split(';')[0]}") from None
+    if seen:  # the last value of a duplicated key would win: "sigma_max": 0.1, "sigma_max": 5.0
+        raise _fail(p, _first_duplicate(data) or "a key is given twice")
     return project_from_dict(data, p.resolve())
