@@ -284,7 +284,7 @@ def test_every_writer_refuses_a_read_only_target(tmp_path: Path, capsys, writer:
     else:
         argv = {
             "json": ["analyze", str(project), "--json", str(target)],
-            "demo-data": ["demo-data", str(target.parent)],
+            "demo-data": ["demo-data", str(target.parent), "--force"],  # refused even so
             "report": ["report", str(project), "-o", str(target)],
         }[writer]
         assert cli.main(argv) == 2
@@ -317,6 +317,349 @@ def test_leftover_of_a_killed_save_is_removed(tmp_path: Path) -> None:
 
     write_text_atomic(tmp_path / "other.hgtrial", "{}\n")
     assert not other.exists()
+
+
+# -- outputs never replace inputs ----------------------------------------------------------------
+
+NORMS = ["--sigma-max", "0.1", "--sigma-ref-max", "0.08"]
+SMALL_CSV = ["--time", "t", "--ts", "gyro", "--rs", "ref", *NORMS]  # the columns of _csv()
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    """Every file under folder and its bytes: what a refused write must leave as it was."""
+    return {
+        p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
+    }
+
+
+@pytest.mark.parametrize("how", ["run_file", "project", "dotted_path", "hard_link", "symlink"])
+def test_analyze_json_never_replaces_an_input(tmp_path: Path, capsys, how: str) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import write_demo_trial
+
+    demo = tmp_path / "demo"
+    write_demo_trial(demo)
+    (tmp_path / "other").mkdir()
+    target = {
+        "run_file": demo / "run1.csv",
+        "project": demo / "demo.hgtrial",
+        "dotted_path": tmp_path / "other" / ".." / "demo" / "." / "run1.csv",
+        "hard_link": tmp_path / "other" / "alias.csv",
+        "symlink": tmp_path / "other" / "link.csv",
+    }[how]
+    if how == "hard_link":
+        os.link(demo / "run1.csv", target)
+    elif how == "symlink":
+        target.symlink_to(demo / "run1.csv")
+    before = _tree(tmp_path)
+    runs = [str(demo / f"run{i}.csv") for i in (1, 2, 3)]
+    argvs = [["analyze", str(demo / "demo.hgtrial"), "--json", str(target)]]
+    if how != "project":  # the project is no input of an analysis of its run files
+        argvs.append(["analyze", *runs, *NORMS, "--json", str(target)])
+    for argv in argvs:
+        assert cli.main(argv) == 2, argv
+        captured = capsys.readouterr()
+        assert captured.out == ""
+        assert captured.err.count("\n") == 1 and "Traceback" not in captured.err
+        assert str(target) in captured.err and "refusing to overwrite an input of the trial" in captured.err
+    assert _tree(tmp_path) == before
+
+
+def test_per_sensor_tables_never_replace_an_input(tmp_path: Path, capsys) -> None:
+    """--table t.csv with two sensors under test writes t-gyro.csv and t-ins2.csv: an input of that
+    name is refused before anything is written (t-ins2.csv is not written either)."""
+    from test_trial import three_column_csv
+
+    from heading_gui import cli
+
+    data = tmp_path / "t-gyro.csv"
+    three_column_csv(data)
+    before = _tree(tmp_path)
+    argv = ["analyze", str(data), "--time", "t", "--rs", "ins1", *NORMS, "--ts", "gyro,ins2"]
+    assert cli.main([*argv, "--table", str(tmp_path / "t.csv")]) == 2
+    err = capsys.readouterr().err
+    assert f"{data}: refusing to overwrite an input of the trial" in err
+    assert _tree(tmp_path) == before  # neither table written
+    # the same with another name: both tables, the input as it was
+    assert cli.main([*argv, "--table", str(tmp_path / "u.csv")]) == 0
+    capsys.readouterr()
+    assert (tmp_path / "u-gyro.csv").is_file() and (tmp_path / "u-ins2.csv").is_file()
+    assert data.read_bytes() == before["t-gyro.csv"]
+
+
+@pytest.mark.parametrize("exists", [False, True])
+def test_json_and_table_naming_one_file_is_refused(tmp_path: Path, capsys, exists: bool) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import write_demo_trial
+
+    write_demo_trial(tmp_path / "demo")
+    out = tmp_path / "out.csv"
+    if exists:
+        out.write_bytes(b"keep me")
+    before = _tree(tmp_path)
+    code = cli.main(
+        ["analyze", str(tmp_path / "demo" / "demo.hgtrial"), "--json", str(out), "--table", str(out)]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "--json and --table name the same file" in err and str(out) in err
+    assert _tree(tmp_path) == before
+
+
+def test_demo_data_refuses_a_folder_with_any_of_its_files(tmp_path: Path, capsys) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import demo_targets
+
+    trial = tmp_path / "trial"
+    (trial / "three-sensors").mkdir(parents=True)
+    (trial / "run3.csv").write_bytes(b"the user's run 3")
+    (trial / "three-sensors" / "GYRO.log").write_bytes(b"the user's gyro log")
+    (trial / "notes.txt").write_bytes(b"not the demo's")
+    before = _tree(trial)
+    assert cli.main(["demo-data", str(trial)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "--force" in captured.err
+    assert "run3.csv" in captured.err and "three-sensors/GYRO.log" in captured.err
+    assert _tree(trial) == before
+    # a folder that holds none of them (an empty one, or other files only) is written
+    (trial / "run3.csv").unlink()
+    (trial / "three-sensors" / "GYRO.log").unlink()
+    assert cli.main(["demo-data", str(trial)]) == 0
+    capsys.readouterr()
+    assert all(p.is_file() for p in demo_targets(trial))
+    assert (trial / "notes.txt").read_bytes() == b"not the demo's"
+    # --force replaces them
+    (trial / "run3.csv").write_bytes(b"the user's run 3")
+    assert cli.main(["demo-data", str(trial), "--force"]) == 0
+    assert (trial / "run3.csv").read_bytes().startswith(b"t,")
+
+
+def test_report_refuses_an_input_by_another_name(tmp_path: Path, capsys) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import write_demo_trial
+
+    demo = tmp_path / "demo"
+    write_demo_trial(demo)
+    os.link(demo / "run2.csv", tmp_path / "protocol.pdf")
+    before = _tree(tmp_path)
+    for target in (demo / ".." / "demo" / "." / "demo.hgtrial", tmp_path / "protocol.pdf"):
+        assert cli.main(["report", str(demo / "demo.hgtrial"), "-o", str(target)]) == 2
+        err = capsys.readouterr().err
+        assert str(target) in err and "refusing to overwrite an input of the trial" in err
+    assert _tree(tmp_path) == before
+
+
+# -- writes that say what failed -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("where", "code", "cause"),
+    [
+        ("mkstemp", 28, "No space left on device"),
+        ("write", 28, "No space left on device"),
+        ("replace", 28, "No space left on device"),
+        ("mkstemp", 30, "the file system is read-only"),
+        ("mkstemp", 13, "no permission to write"),
+    ],
+)
+def test_a_failed_write_names_the_target_and_the_cause(
+    tmp_path: Path, monkeypatch, capsys, where, code, cause
+):
+    """The error is about out.json, never the hidden .out.json.PID.XXXX.tmp the OS complained about."""
+    from heading_gui import atomic, cli
+
+    data = tmp_path / "run.csv"
+    data.write_bytes(_csv(0.5))
+    out = tmp_path / "out.json"
+    out.write_text("old\n")
+
+    def failing(*args, **kw):
+        tmp = args[0] if where == "replace" else kw.get("prefix", "") + "XXXX.tmp"
+        raise OSError(code, os.strerror(code), str(tmp))
+
+    if where == "mkstemp":
+        monkeypatch.setattr(atomic.tempfile, "mkstemp", failing)
+    elif where == "replace":
+        monkeypatch.setattr(atomic.os, "replace", failing)
+    else:
+        monkeypatch.setattr(atomic.os, "fsync", failing)
+    assert cli.main(["analyze", str(data), *SMALL_CSV, "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"heading-gui: error: {out}: cannot write: {cause}" + (
+        f" (in the folder {tmp_path})\n" if code == 13 else "\n"
+    )
+    assert ".tmp" not in err
+    assert out.read_text() == "old\n" and _hidden_temps(tmp_path) == []
+
+
+def test_a_missing_folder_is_said_so(tmp_path: Path, capsys) -> None:
+    from heading_gui import cli
+    from heading_gui.io.demo import write_demo_trial
+
+    data = tmp_path / "run.csv"
+    data.write_bytes(_csv(0.5))
+    for opt, name in (("--json", "r.json"), ("--table", "r.csv")):
+        target = tmp_path / "no such folder" / name
+        assert cli.main(["analyze", str(data), *SMALL_CSV, opt, str(target)]) == 2
+        captured = capsys.readouterr()
+        assert captured.err == f"heading-gui: error: {target}: the folder {target.parent} does not exist\n"
+        assert captured.out == ""  # said before the analysis, not after it
+    write_demo_trial(tmp_path / "demo")
+    target = tmp_path / "no such folder" / "p.pdf"
+    assert cli.main(["report", str(tmp_path / "demo" / "demo.hgtrial"), "-o", str(target)]) == 2
+    assert f"{target}: the folder {target.parent} does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "no such folder").exists()
+
+
+@posix_only
+def test_character_devices_are_written_directly(tmp_path: Path, capsys) -> None:
+    """--json /dev/null is a success (written, not refused as "not a regular file"), and
+    /dev/stdout is the standard output, whether a pipe or a file."""
+    import subprocess
+
+    data = tmp_path / "run.csv"
+    data.write_bytes(_csv(0.5))
+    cmd = [sys.executable, "-m", "heading_gui", "analyze", str(data), *SMALL_CSV]
+    from heading_gui import cli
+
+    assert cli.main(["analyze", str(data), *SMALL_CSV, "--json", "/dev/null"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == "" and "GOOD" in captured.out  # the text table, as with any --json FILE
+    piped = subprocess.run([*cmd, "--json", "/dev/stdout"], capture_output=True, text=True, timeout=120)
+    assert piped.returncode == 0, piped.stderr
+    blob = json.loads(piped.stdout)  # the JSON alone, as with --json -
+    assert [r["name"] for r in blob["runs"]] == ["run"] and blob["runs"][0]["mean"] == pytest.approx(0.5)
+    to_file = tmp_path / "stdout.txt"
+    with open(to_file, "w") as fh:
+        redirected = subprocess.run(
+            [*cmd, "--json", "/dev/stdout"], stdout=fh, stderr=subprocess.PIPE, timeout=120
+        )
+    assert redirected.returncode == 0
+    assert json.loads(to_file.read_text()) == blob
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "stdout.txt"]  # no temp left
+
+
+def test_stale_recovery_temps_are_removed_at_the_next_start(tmp_path: Path, gui_home: Path) -> None:
+    """Each window writes its own recovery-ID.json: a temp of one killed before its rename is never
+    removed by a later write of the same name, so the window's start removes it once its PID is gone."""
+    import subprocess
+
+    from heading_gui.ui import state
+
+    dead = int(
+        subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True).stdout
+    )
+    gui_home.mkdir(parents=True, exist_ok=True)
+    stale = gui_home / f".recovery-1a2b.json.{dead}.x7q9.tmp"
+    stale.write_text("{half a recovery")
+    live = gui_home / f".recovery-3c4d.json.{os.getpid()}.k2j4.tmp"  # a write in progress here
+    live.write_text("{")
+    assert state.orphaned_recoveries() == []
+    assert not stale.exists() and live.exists()
+
+
+# -- saves from two windows ------------------------------------------------------------------------
+# Each "window" is a process that saves the same project 400 times through Project.save, the call
+# MainWindow._save_to makes: it expects the bytes it last read or wrote, and on a conflict reloads.
+# Every save records the token it writes and the token of the file it expected to replace; a
+# replacement that was not asked for makes two saves that expected the same token (a fork).
+
+_SAVER = r"""
+import hashlib, json, sys, time
+from pathlib import Path
+from heading_gui.atomic import ChangedOnDisk
+from heading_gui.io.project import project_from_dict
+
+path, me, n, go = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3]), Path(sys.argv[4])
+
+def reload():
+    data = path.read_bytes()  # one read: the hash and the project are of the same bytes
+    return project_from_dict(json.loads(data), path.resolve()), hashlib.sha256(data).hexdigest()
+
+project, identity = reload()
+(go.parent / f"ready-{me}").touch()
+while not go.exists():
+    time.sleep(0.001)
+saved, conflicts = [], 0
+for i in range(n):
+    parent, token = project.meta.remarks, f"{me}-{i}"
+    project.meta.remarks, project.meta.title = token, f"after {parent}"
+    try:
+        project.save(path, expect_sha256=identity)
+    except ChangedOnDisk:
+        conflicts += 1
+        project, identity = reload()
+        continue
+    identity = project.written.sha256
+    saved.append([token, parent])
+print(json.dumps({"saved": saved, "conflicts": conflicts}))
+"""
+
+
+@pytest.fixture
+def memory_folder(tmp_path: Path):
+    """A folder in memory where there is one (/dev/shm): the race is the same as on a disk, whose
+    fsync and rename would make the 800 saves take 10 s instead of 2."""
+    import shutil
+    import tempfile
+
+    shm = Path("/dev/shm")
+    if not (shm.is_dir() and os.access(shm, os.W_OK | os.X_OK)):
+        yield tmp_path
+        return
+    folder = Path(tempfile.mkdtemp(prefix="heading-gui-race-", dir=shm))
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_two_windows_saving_never_replace_each_other_silently(memory_folder: Path) -> None:
+    import subprocess
+    from collections import Counter
+
+    from heading_gui.io.demo import write_demo_trial
+    from heading_gui.io.project import load_project
+
+    write_demo_trial(memory_folder)
+    path = memory_folder / "demo.hgtrial"
+    project = load_project(path)
+    project.meta.remarks = "start"
+    project.save(path)
+    go = memory_folder / "go"
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _SAVER, str(path), me, "400", str(go)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for me in ("A", "B")
+    ]
+    ready = [memory_folder / f"ready-{me}" for me in ("A", "B")]
+    deadline = time.monotonic() + 120
+    while not all(r.exists() for r in ready) and time.monotonic() < deadline:
+        time.sleep(0.01)  # both have read the file: they start saving together
+    go.touch()
+    results = []
+    for p in procs:
+        out, err = p.communicate(timeout=240)
+        assert p.returncode == 0, err
+        results.append(json.loads(out))
+    saved = [tuple(s) for r in results for s in r["saved"]]
+    conflicts = sum(r["conflicts"] for r in results)
+    assert len(saved) + conflicts == 800
+    assert conflicts > 0 and all(r["saved"] for r in results)  # the two did race
+    forks = {parent: n for parent, n in Counter(parent for _, parent in saved).items() if n > 1}
+    assert forks == {}, f"{sum(forks.values()) - len(forks)} silent replacements"
+    # and so the saves form one chain from the first file to the one on disk
+    child = {parent: token for token, parent in saved}
+    chain, at = [], "start"
+    while at in child:
+        at = child[at]
+        chain.append(at)
+    assert len(chain) == len(saved)
+    assert load_project(path).meta.remarks == chain[-1]
+    assert not [p.name for p in memory_folder.iterdir() if p.name.startswith(".demo.hgtrial.")]
 
 
 # -- Excel bombs -------------------------------------------------------------------------------

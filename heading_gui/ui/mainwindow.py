@@ -54,6 +54,7 @@ from PySide6.QtWidgets import (
 
 from .._version import __version__
 from ..analysis import AnalysisError, Norms, Settings, SettingsError, TrialResult
+from ..atomic import ChangedOnDisk, TargetError, WriteError, refuse_inputs
 from ..io.hashing import sha256_file
 from ..io.model import HeadingImportError
 from ..io.project import SUFFIX, Project, ProjectError, RunEntry, TrialMeta, load_project
@@ -960,6 +961,32 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 return False
         return self._save_to(Path(path))
 
+    def _conflict(self, target: Path, what: str) -> bool | None:
+        """The project file changed on disk: the user's choice. None: overwrite it; else the
+        result of saving under another name, reloading, or cancelling."""
+        answer = dialogs.ask_save_conflict(self, target.name, what)
+        if answer == "save_as":
+            return self.save_as()
+        if answer == "reload":
+            return self.reload_from_disk()
+        if answer != "overwrite":
+            return False
+        return None
+
+    def _run_inputs(self) -> list[Path]:
+        """The input files of every run of the trial (those left out too)."""
+        return [self.project.resolve(f) for e in self.project.runs for f in e.files]
+
+    def _refuse_input(self, target: str | os.PathLike[str], title: str) -> bool:
+        """True (and the error shown) when target is the project file or one of the trial's inputs:
+        an export or a Save As never replaces them (the check every writer shares)."""
+        try:
+            refuse_inputs(target, report.input_paths(None, self.project))
+        except TargetError as e:
+            self._error(title, str(e))
+            return True
+        return False
+
     def _save_to(self, path: Path) -> bool:
         target = path if path.suffix.lower() == SUFFIX else path.with_suffix(SUFFIX)
         same = not self.is_demo and self._same_path(target, self.project.path)
@@ -969,16 +996,21 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 f"{target.name} is open read-only here (another window has it open): save under another name",
             )
             return False
+        expect: str | None = None  # the bytes the file must still hold for this save to replace it
         if same:
             what = self._changed_on_disk(target)
             if what:
-                answer = dialogs.ask_save_conflict(self, target.name, what)
-                if answer == "save_as":
-                    return self.save_as()
-                if answer == "reload":
-                    return self.reload_from_disk()
-                if answer != "overwrite":
-                    return False
+                decided = self._conflict(target, what)
+                if decided is not None:
+                    return decided
+            elif self._identity is not None:
+                expect = self._identity.sha256
+        else:
+            try:
+                refuse_inputs(target, self._run_inputs())
+            except TargetError as e:
+                self._error("Cannot save the trial", str(e))
+                return False
         held = self._lock is not None and self._same_path(target, self._lock_path)
         lock = self._lock if held else None
         if lock is None:
@@ -993,15 +1025,29 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 )
                 return False
         self.project.settings = self.settings_panel.settings() or self.project.settings
-        try:
-            saved = self.project.save(target)
-        except (OSError, ValueError) as e:
-            if lock is not None and lock is not self._lock:
-                lock.unlock()
-            self._error("Cannot save the trial", f"{target}: {e}", traceback.format_exc())
-            return False
-        # Read back at once: a write by another program from now on is a conflict at the next Save.
-        self._adopt_file(saved, lock, state.file_identity(saved), read_only=False)
+        while True:
+            try:
+                # Checked and replaced as one step: another window's save after the check above
+                # is caught here, never silently replaced.
+                saved = self.project.save(target, expect_sha256=expect)
+                break
+            except ChangedOnDisk as e:
+                decided = self._conflict(target, e.what)
+                if decided is not None:
+                    if lock is not None and lock is not self._lock:
+                        lock.unlock()
+                    return decided
+                expect = None  # overwrite: the user chose so
+            except (OSError, ValueError) as e:
+                if lock is not None and lock is not self._lock:
+                    lock.unlock()
+                self._error("Cannot save the trial", _write_message(target, e), traceback.format_exc())
+                return False
+        # The identity of the bytes this window wrote, never a read-back (which may already be
+        # another window's save): a change on disk from now on is a conflict at the next Save.
+        w = self.project.written
+        identity = state.FileIdentity(w.mtime_ns, w.size, w.sha256) if w is not None else None
+        self._adopt_file(saved, lock, identity, read_only=False)
         self.is_demo = False
         self._history_saved()
         self.dirty = False
@@ -1848,10 +1894,12 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 return None
             if Path(path).suffix.lower() != suffix:
                 path = f"{path}{suffix}"  # the format is the menu's, whatever name was typed
+        if self._refuse_input(path, f"Cannot write the {what} file"):
+            return None
         try:
             out = self.results_panel.write_table(path)
         except (OSError, ValueError) as e:
-            msg = f"{path}: {e.strerror or e}" if isinstance(e, OSError) else str(e)
+            msg = _write_message(path, e)
             self._error(f"Cannot write the {what} file", msg, traceback.format_exc())
             return None
         self.statusBar().showMessage(f"Wrote {out}", 5000)
@@ -1870,10 +1918,12 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             )
             if not path:
                 return None
+        if self._refuse_input(path, "Cannot write the picture"):
+            return None
         try:
             out = self.plot_panel.save_png(path)
         except OSError as e:
-            self._error("Cannot write the picture", f"{path}: {e}", traceback.format_exc())
+            self._error("Cannot write the picture", _write_message(path, e), traceback.format_exc())
             return None
         self.statusBar().showMessage(f"Wrote {out}", 5000)
         return Path(out)
@@ -2225,6 +2275,16 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self._release_lock()
         state.release_window(self.window_id)
         event.accept()
+
+
+def _write_message(path: str | os.PathLike[str], e: BaseException) -> str:
+    """A failed write as one line naming the target (the atomic writer's errors name it already,
+    and never its hidden temp file)."""
+    if isinstance(e, (TargetError, WriteError)):
+        return str(e)
+    if isinstance(e, OSError):
+        return f"{path}: cannot write: {e.strerror or e}"
+    return f"{path}: {e}"
 
 
 def pdf_page_count(path: str | os.PathLike[str]) -> int | None:
