@@ -843,7 +843,7 @@ def test_random_mutations_give_a_clear_error_or_a_valid_result(mutation_folder, 
             continue
         if key == "norms":
             # in their own unit in the file (norms.unit, else the settings' units), in units in force
-            stored = value.get("unit", s.get("units", "deg"))
+            stored = value.get("unit") or s.get("units", "deg")  # a null unit is no unit
             for nk, nv in value.items():
                 if nk == "unit":
                     assert got["norms"]["unit"] == got["units"]

@@ -838,13 +838,21 @@ def _check_effective_norms(path: Path, settings_d: dict[str, Any], settings: Set
         return
     where = "settings.effective_norms"
     given = _expect(path, settings_d["effective_norms"], dict, where)
-    used = asdict(settings.effective())
+    # written with the unit they are in (Settings.to_dict): the settings' units
+    used = {**asdict(settings.effective()), "unit": settings.units}
     _unknown(path, given, used, where)
+    unit = given.get("unit") or settings.units  # null: no unit, as for settings.norms
+    if unit not in PER_DEGREE:
+        raise _fail(path, f"{where}.unit must be one of {', '.join(PER_DEGREE)} (got {describe(unit)})")
     for key, value in given.items():
         w = f"{where}.{key}"
         ref = used[key]
+        if key == "unit":
+            continue
         if isinstance(ref, float):
             v = _number(path, value, w)
+            if key != "secant" and unit != settings.units:
+                v = convert_norm(v, unit, settings.units)  # stated in their own unit, like the norms
             same = math.isclose(v, ref, rel_tol=1e-9, abs_tol=0.0)
         else:
             same = value == ref
