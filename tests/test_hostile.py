@@ -798,3 +798,54 @@ def test_import_dialog_preview_refuses_a_fifo(tmp_path: Path) -> None:
     with _elapsed_under(2.0):
         text = _read_head(fifo)
     assert text == "(cannot read gyro.log: is a FIFO (named pipe), not a regular file: refused)"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_AS is enforced on Linux")
+def test_demo_analyses_within_a_3_gb_address_space(tmp_path: Path) -> None:
+    """Every read once reserved 4 GiB + 1 bytes (a read of n bytes allocates n first): under a 3 GB
+    address space even a 100-line CSV was 'not enough memory to read this file'."""
+    import resource
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (3_000_000_000, 3_000_000_000))
+
+    folder = tmp_path / "d"
+    cli = [sys.executable, "-m", "heading_gui"]
+    made = subprocess.run(
+        [*cli, "demo-data", str(folder)], capture_output=True, text=True, timeout=300, preexec_fn=limit
+    )
+    assert made.returncode == 0, made.stderr
+    done = subprocess.run(
+        [*cli, "analyze", str(folder / "demo.hgtrial"), "--json", "-"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=limit,
+    )
+    assert done.returncode == 0, done.stderr
+    verdicts = [r["verdict"] for r in json.loads(done.stdout)["runs"]]
+    assert verdicts == ["good", "undecided", "bad", "good"]
+
+
+def test_a_read_takes_the_size_it_finds_and_reads_on_if_the_file_grew(tmp_path: Path, monkeypatch) -> None:
+    """The read is of the size fstat gives (not of the 4 GB limit); a file with more bytes than that
+    (it grew, or says 0 as in /proc) is read on to its end, and still refused past the limit."""
+    path = tmp_path / "run.csv"
+    payload = _csv(0.5, 3000)
+    path.write_bytes(payload)
+    real_fstat = os.fstat
+
+    class Shrunk:
+        def __init__(self, st: os.stat_result) -> None:
+            self._st = st
+            self.st_size = 100  # as if 100 bytes when opened
+
+        def __getattr__(self, name: str):
+            return getattr(self._st, name)
+
+    monkeypatch.setattr(model.os, "fstat", lambda fd: Shrunk(real_fstat(fd)))
+    assert model.read_input("run.csv", path).data == payload
+    with pytest.raises(HeadingImportError, match=r"run\.csv: larger than the"):
+        model.read_input("run.csv", path, max_bytes=len(payload) - 1)
+    monkeypatch.undo()
+    assert model.read_input("run.csv", path).data == payload

@@ -188,8 +188,11 @@ class InputStream(io.RawIOBase):
     def read(self, size: int | None = -1) -> bytes:
         """One block for the parser (pyarrow reads through ``read``): the file's own bytes object,
         not RawIOBase's buffer and its copy. Past the head, only ASCII (else NotAscii)."""
-        if size is None or size < 0:
-            size = self.max_bytes + 1 - self.size
+        if size is None or size < 0:  # to the end, a block at a time: never a buffer of the limit's size
+            parts = []
+            while block := self.read(_GROW_BLOCK):
+                parts.append(block)
+            return b"".join(parts)
         if len(self._pending):
             k = min(size, len(self._pending))
             out = bytes(self._pending[:k])
@@ -214,7 +217,7 @@ class InputStream(io.RawIOBase):
         hashed on another thread (as InputBytes does) while the caller parses."""
         if self.streamed:
             raise RuntimeError("read_rest after the stream was read")
-        rest = _read_bytes(self._fh, self.label, self.max_bytes + 1 - self.size) if not self.at_end else b""
+        rest = _read_to_end(self._fh, self.label, self.max_bytes + 1 - self.size) if not self.at_end else b""
         self._took(memoryview(rest), hash_now=False)
         self.at_end = True
         self._rest_thread = threading.Thread(target=self._hasher.update, args=(rest,), daemon=True)
@@ -278,6 +281,30 @@ def _read_bytes(fh: BinaryIO, label: str, n: int) -> bytes:
         raise HeadingImportError(label, f"cannot read: {exc.strerror or exc}") from None
 
 
+#: What is read at a time past the size the file had when it was opened (a log still being written).
+_GROW_BLOCK = 1 << 20
+
+
+def _read_to_end(fh: BinaryIO, label: str, limit: int) -> bytes:
+    """The rest of an open input, at most ``limit`` bytes: one read of the size fstat gives (a read
+    of n bytes reserves n bytes first, so reading "up to the limit" would reserve 4 GiB for a
+    100-line file), then on in blocks while the file still has more (it grew since, or its size
+    says 0, as in /proc)."""
+    try:
+        expected = os.fstat(fh.fileno()).st_size - fh.tell()
+    except OSError as exc:
+        raise HeadingImportError(label, f"cannot read: {exc.strerror or exc}") from None
+    first = _read_bytes(fh, label, max(0, min(expected, limit)))
+    parts, total = [first], len(first)
+    while total < limit:
+        more = _read_bytes(fh, label, min(_GROW_BLOCK, limit - total))
+        if not more:
+            break
+        parts.append(more)
+        total += len(more)
+    return first if len(parts) == 1 else b"".join(parts)
+
+
 def _grew(label: str, max_bytes: int) -> HeadingImportError:
     """An input that grew past the limit while it was read (open_input checked its size)."""
     return HeadingImportError(label, f"larger than the {max_bytes / 1024**3:g} GB an input may have")
@@ -286,7 +313,7 @@ def _grew(label: str, max_bytes: int) -> HeadingImportError:
 def read_input(label: str, path: str | Path, *, max_bytes: int = MAX_INPUT_BYTES) -> InputBytes:
     """Read one input file whole, once, read-only (see ``open_input``), and start hashing it."""
     with open_input(label, path, max_bytes=max_bytes) as fh:
-        data = _read_bytes(fh, label, max_bytes + 1)
+        data = _read_to_end(fh, label, max_bytes + 1)
     if len(data) > max_bytes:
         raise _grew(label, max_bytes)
     return InputBytes(label, Path(path), data)
