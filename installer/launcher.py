@@ -18,6 +18,12 @@ import os
 import sys
 import time
 
+# A workbook's reader process (heading_gui/io/excel_child.py) is this executable again: no -m here.
+if sys.argv[1:2] == ["--heading-gui-workbook-reader"]:
+    from heading_gui.io.excel_child import main as reader_main
+
+    raise SystemExit(reader_main(sys.argv[2:]))
+
 from heading_gui.cli import main
 
 SHOWN_TIMEOUT_S = 120.0

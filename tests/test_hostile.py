@@ -320,10 +320,12 @@ def test_leftover_of_a_killed_save_is_removed(tmp_path: Path) -> None:
 
 
 # -- Excel bombs -------------------------------------------------------------------------------
-# Each bomb is made here, small on disk, and imported in a fresh interpreter so that its peak memory
-# (ru_maxrss) is its own: refused in < 2 s with < 300 MB more than the interpreter had before.
-# calamine aborts the whole process when a sheet's range cannot be allocated, so a bound that
-# failed would show here as a dead child, never as a hung or crashed test run.
+# Each bomb is made here, small on disk, and imported in a fresh interpreter, whose own peak memory
+# (ru_maxrss) grows by < 300 MB: the parse runs in its reader process (heading_gui.io.excel_child),
+# whose peak, through RUSAGE_CHILDREN once the reader has ended, stays under the reader's memory
+# limit. calamine aborts its process when an allocation fails: a limit that failed would show here
+# as a dead import process or a reader peak over the limit, never as a hung or crashed test run (the
+# reader's own time limit, and the 120 s timeout here, bound the time).
 
 import io  # noqa: E402
 import json  # noqa: E402
@@ -332,9 +334,12 @@ import subprocess  # noqa: E402
 import zipfile  # noqa: E402
 import zlib  # noqa: E402
 
+from heading_gui.io.excel_child import MEMORY_BYTES  # noqa: E402
+
 _BOMB_CHILD = r"""
 import json, resource, sys, time
 import numpy, pyarrow, python_calamine  # noqa: F401  (in the baseline: every import costs memory)
+from heading_gui.io import excel_child
 from heading_gui.io.excel import read_excel
 from heading_gui.io.model import HeadingImportError
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -347,11 +352,14 @@ except HeadingImportError as exc:
 out["seconds"] = time.perf_counter() - t0
 scale = 1024 if sys.platform != "darwin" else 1024 * 1024
 out["rss_growth_mb"] = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / scale
+excel_child._close_readers()  # the reader has reaped its children: their peak is in RUSAGE_CHILDREN
+out["reader_peak_mb"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / scale
 print(json.dumps(out))
 """
 
-_TIME_LIMIT_S = 2.0
 _RSS_LIMIT_MB = 300.0
+_READER_LIMIT_MB = MEMORY_BYTES / 2**20
+_OVER_MEMORY = "needs more than the 1.5 GB of memory a workbook's reader may use"
 
 
 def _import_in_child(path: Path) -> dict:
@@ -360,8 +368,8 @@ def _import_in_child(path: Path) -> dict:
     )
     assert proc.returncode == 0, f"the import process died ({proc.returncode}): {proc.stderr[-2000:]}"
     out = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert out["seconds"] < _TIME_LIMIT_S, out
     assert out["rss_growth_mb"] < _RSS_LIMIT_MB, out
+    assert out["reader_peak_mb"] < _READER_LIMIT_MB, out  # 0: refused before any reader
     return out
 
 
@@ -512,7 +520,8 @@ def test_high_ratio_below_the_absolute_cap_is_refused(tmp_path: Path) -> None:
 
 
 def test_forged_small_sizes_are_refused(tmp_path: Path) -> None:
-    """The directory says 10 kB, the member inflates to 3.9 GB: reading stops at 10 kB (CRC error)."""
+    """The directory says 10 kB, the member inflates to 3.9 GB: calamine's zip reader stops at the
+    declared size, and the sheet is refused as corrupt."""
     path = tmp_path / "forged.xlsx"
     forged = (_repeated_deflate(_BLOCK, _BOMB_TIMES), 0x1234, 10_000)
     path.write_bytes(_members_zip(_workbook_members(), {"xl/worksheets/sheet1.xml": forged}))
@@ -520,7 +529,7 @@ def test_forged_small_sizes_are_refused(tmp_path: Path) -> None:
 
 
 def test_forged_sizes_with_a_matching_crc_are_cut_at_the_declared_size(tmp_path: Path) -> None:
-    """The CRC of the first 10 kB matches: the member is cut there, calamine never sees the rest."""
+    """The CRC of the first 10 kB matches: the zip reader stops at the declared size all the same."""
     path = tmp_path / "forged_crc.xlsx"
     stream = _repeated_deflate(_BLOCK, _BOMB_TIMES)
     head = zlib.decompressobj(-15).decompress(stream, 10_000)
@@ -593,30 +602,37 @@ def _rows_xml(n: int, refs: bool = True) -> str:
 
 
 @pytest.mark.parametrize(
-    ("extra", "rows", "cols"),
+    ("extra", "read"),
     [
-        ('<row r="1048576"><c r="XFD1048576"><v>1</v></c></row>', "1,048,576", "16,384"),  # Excel's last cell
-        ('<row r="30"><c r="ZZZZ30"><v>1</v></c></row>', "30", "475,254"),  # past Excel's 16,384 columns
-        ('<row r="99999999"><c r="A99999999"><v>1</v></c></row>', "99,999,999", "3"),
+        ('<row r="1048576"><c r="XFD1048576"><v>1</v></c></row>', False),  # Excel's last cell
+        ('<row r="30"><c r="AAAA30"><v>1</v></c></row>', True),  # 30 x 18,279 cells: past XFD, small
+        ('<row r="99999999"><c r="A99999999"><v>1</v></c></row>', False),
     ],
 )
-def test_far_away_cell_is_refused(tmp_path: Path, extra: str, rows: str, cols: str) -> None:
-    """One cell far away makes the reader allocate every cell up to it (32 bytes each): refused."""
+def test_far_away_cell_is_bounded(tmp_path: Path, extra: str, read: bool) -> None:
+    """One cell far away makes the reader allocate every cell up to it (32 bytes each): beyond the
+    reader's memory, refused; within it, read like any sheet (Excel's last column is no bound)."""
     members = _workbook_members()
     members["xl/worksheets/sheet1.xml"] = _sheet_xml(_rows_xml(20) + extra)
     path = tmp_path / "far.xlsx"
     path.write_bytes(_members_zip(members))
-    _refused(path, f"span {rows} rows x {cols} columns")
+    if not read:
+        _refused(path, _OVER_MEMORY)
+        return
+    out = _import_in_child(path)
+    assert out["ok"], out
+    assert out["channels"]["ts"] == [100.0 + i for i in range(20)]
 
 
-def test_cells_without_references_are_counted_like_the_reader_does(tmp_path: Path) -> None:
-    """Cells and rows without r="..." take the next position: one far row, then 2,000 cells on it."""
+def test_cells_without_references_far_away_are_bounded(tmp_path: Path) -> None:
+    """Cells and rows without r="..." take the next position: one far row, then 2,000 cells on it
+    (40 M cells); the same sheet without that row, and without any reference at all, reads."""
     members = _workbook_members()
     far = '<row r="20000">' + "<c><v>1</v></c>" * 2_000 + "</row>"
     members["xl/worksheets/sheet1.xml"] = _sheet_xml(_rows_xml(20) + far)
     path = tmp_path / "noref.xlsx"
     path.write_bytes(_members_zip(members))
-    _refused(path, "span 20,000 rows x 2,000 columns")
+    _refused(path, _OVER_MEMORY)
     # The same sheet without that row, and without any reference at all, reads as it should.
     members["xl/worksheets/sheet1.xml"] = _sheet_xml(_rows_xml(20, refs=False))
     path.write_bytes(_members_zip(members))
@@ -626,7 +642,8 @@ def test_cells_without_references_are_counted_like_the_reader_does(tmp_path: Pat
 
 
 def test_xls_far_away_cell_is_refused(tmp_path: Path) -> None:
-    """An .xls (not compressed) whose one cell sits at row 65536, column 65536: 4.3 G cells."""
+    """An .xls (not compressed) whose one cell sits at row 65536, column 65536: 4.3 G cells, over the
+    reader's memory; the same file with the cell where xlwt put it reads."""
     import xlwt
 
     wb = xlwt.Workbook()
@@ -648,7 +665,7 @@ def test_xls_far_away_cell_is_refused(tmp_path: Path) -> None:
     struct.pack_into("<HH", data, at + 4, 0xFFFF, 0xFFFF)
     path = tmp_path / "far.xls"
     path.write_bytes(bytes(data))
-    _refused(path, "span 65,536 rows x 65,536 columns")
+    _refused(path, _OVER_MEMORY)
     struct.pack_into("<HH", data, at + 4, 200, 200)  # the cell where xlwt put it: read
     path.write_bytes(bytes(data))
     out = _import_in_child(path)
@@ -685,33 +702,27 @@ def _ods(extra_rows: str) -> bytes:
 
 
 @pytest.mark.parametrize(
-    ("extra", "words"),
+    "extra",
     [
-        (
-            '<table:table-row table:number-rows-repeated="1000000"><table:table-cell '
-            'table:number-columns-repeated="1000" office:value-type="float" office:value="1"/>'
-            "</table:table-row>",
-            "span 1,000,021 rows x 1,000 columns",
-        ),
-        (
-            '<table:table-row table:number-rows-repeated="100000"><table:table-cell '
-            'table:number-columns-repeated="10" office:value-type="string"><text:p>'
-            + "x" * 1000
-            + "</text:p></table:table-cell></table:table-row>",
-            "million characters once repeated",
-        ),
-        (
-            '<table:table-row><table:table-cell office:value-type="string"><text:p>'
-            '<text:s text:c="900000000"/></text:p></table:table-cell></table:table-row>',
-            "million characters once repeated",
-        ),
+        '<table:table-row table:number-rows-repeated="1000000"><table:table-cell '
+        'table:number-columns-repeated="1000" office:value-type="float" office:value="1"/>'
+        "</table:table-row>",
+        '<table:table-row table:number-rows-repeated="100000"><table:table-cell '
+        'table:number-columns-repeated="10" office:value-type="string"><text:p>'
+        + "x" * 1000
+        + "</text:p></table:table-cell></table:table-row>",
+        '<table:table-row><table:table-cell office:value-type="string"><text:p>'
+        '<text:s text:c="900000000"/></text:p></table:table-cell></table:table-row>',
     ],
     ids=["repeated-cells", "repeated-text", "repeated-spaces"],
 )
-def test_ods_repeat_bombs_are_refused(tmp_path: Path, extra: str, words: str) -> None:
+def test_ods_repeat_bombs_are_refused(tmp_path: Path, extra: str) -> None:
+    """A billion cells or characters once repeats are expanded: over the reader's memory, or
+    refused by calamine itself."""
     path = tmp_path / "repeat.ods"
     path.write_bytes(_ods(extra))
-    _refused(path, words)
+    message = _refused(path)
+    assert _OVER_MEMORY in message or "corrupt or unreadable .ods file" in message, message
 
 
 def test_ods_with_the_usual_empty_repeats_reads(tmp_path: Path) -> None:
@@ -778,10 +789,10 @@ def _xlsb_far_cell(row: int, col: int, part: str = "worksheets/sheet1.bin") -> b
 def test_xlsb_far_away_cell_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "far.xlsb"
     path.write_bytes(_xlsb_far_cell(1_048_575, 16_383))
-    _refused(path, "span 1,048,576 rows x 16,384 columns")
-    # A sheet part outside xl/worksheets/ is found through the workbook's relationships.
+    _refused(path, _OVER_MEMORY)
     path.write_bytes(_xlsb_far_cell(1_048_575, 16_383, part="data/part7.bin"))
-    _refused(path, "xl/data/part7.bin", "span 1,048,576 rows x 16,384 columns")
+    message = _refused(path)  # a sheet part outside xl/worksheets/: calamine finds no workbook
+    assert _OVER_MEMORY in message or "corrupt or unreadable .xlsb file" in message, message
     path.write_bytes(_xlsb_far_cell(9, 2))  # the same workbook with a near cell reads
     out = _import_in_child(path)
     assert out["ok"], out
@@ -798,6 +809,66 @@ def test_import_dialog_preview_refuses_a_fifo(tmp_path: Path) -> None:
     with _elapsed_under(2.0):
         text = _read_head(fifo)
     assert text == "(cannot read gyro.log: is a FIFO (named pipe), not a regular file: refused)"
+
+
+def _strings_bomb(millions: int, seed: int = 1) -> tuple[bytes, int]:
+    """A workbook whose sharedStrings.xml holds ``millions`` million one-letter strings (17 bytes
+    each, one in eight not an 'a'): it unpacks about 65 times its size, so every bound the app checks
+    on the archive passes, and calamine makes a String of each. (bytes, unpacked size)"""
+    rng = np.random.default_rng(seed)
+    letters = np.where(
+        rng.random(1_000_000) < 0.12, rng.integers(ord("b"), ord("z") + 1, 1_000_000), ord("a")
+    )
+    block = "".join(f"<si><t>{chr(c)}</t></si>" for c in letters).encode()
+    head = b'<?xml version="1.0" encoding="UTF-8"?><sst xmlns="http://schemas.openxmlformats.org/spreadsheetml/2006/main">'
+    c = zlib.compressobj(9, zlib.DEFLATED, -15)
+    first = c.compress(head) + c.flush(zlib.Z_FULL_FLUSH)
+    unit = c.compress(block) + c.flush(zlib.Z_FULL_FLUSH)  # after a full flush each copy compresses alike
+    stream = first + unit * millions + c.compress(b"</sst>") + c.flush(zlib.Z_FINISH)
+    crc = zlib.crc32(head)
+    for _ in range(millions):
+        crc = zlib.crc32(block, crc)
+    crc = zlib.crc32(b"</sst>", crc)
+    size = len(head) + len(block) * millions + len(b"</sst>")
+    return _members_zip(_workbook_members(), {"xl/sharedStrings.xml": (stream, crc, size)}), size
+
+
+_PEAK_OF_CHILDREN = r"""
+import json, resource, subprocess, sys
+proc = subprocess.run(sys.argv[1:], capture_output=True, text=True, timeout=300)
+scale = 1024 if sys.platform != "darwin" else 1024 * 1024
+peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * scale  # bytes, the largest process
+print(json.dumps({"status": proc.returncode, "stderr": proc.stderr, "peak_bytes": peak}))
+"""
+
+
+def test_shared_strings_bomb_exits_2_naming_the_file_and_the_limit(tmp_path: Path) -> None:
+    """20 M shared strings (340 MB of XML in 5 MB) pass the archive's bounds; with the reader's
+    memory set to 700 MB the CLI exits 2 naming the file and that limit, and no process of the
+    whole tree (CLI, reader, its child) ever had 700 MB."""
+    from heading_gui.io.excel_limits import MAX_RATIO, MAX_UNPACKED_BYTES
+
+    data, size = _strings_bomb(20)
+    assert size < MAX_UNPACKED_BYTES and size < MAX_RATIO * len(data), "the bomb must pass the bounds"
+    path = tmp_path / "strings.xlsx"
+    path.write_bytes(data)
+    env = dict(os.environ, HEADING_GUI_WORKBOOK_MEMORY_MB="700")
+    cli = [sys.executable, "-m", "heading_gui", "analyze", str(path), "--sigma-max", "0.1"]
+    proc = subprocess.run(
+        [sys.executable, "-c", _PEAK_OF_CHILDREN, *cli], capture_output=True, text=True, timeout=320, env=env
+    )
+    out = json.loads(proc.stdout)
+    assert out["status"] == 2, out
+    assert "strings.xlsx: " in out["stderr"] and "needs more than the 700 MB of memory" in out["stderr"], out
+    assert "Traceback" not in out["stderr"], out
+    assert 0 < out["peak_bytes"] < 700e6, out
+    # The control: the same workbook without the strings reads within the same limit.
+    from heading_gui.io.excel import read_excel
+    from heading_gui.io.excel_child import ReaderLimits
+
+    path.write_bytes(_members_zip(_workbook_members()))
+    fi = read_excel(path, limits=ReaderLimits(memory_bytes=700_000_000))
+    assert fi.channel("ts").heading.tolist() == [100.0 + i for i in range(20)]
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_AS is enforced on Linux")

@@ -336,6 +336,31 @@ def test_invalid_files_show_the_error_and_the_window_goes_on(qtbot, window, tmp_
     assert len(w.result.runs) == 4
 
 
+def test_a_workbook_whose_reader_aborts_is_an_error_and_the_window_goes_on(
+    qtbot, demo, tmp_path, calls, monkeypatch
+):
+    """The workbook's reader process dies (calamine's abort on a failed allocation, here made by
+    the test hook): the import dialog says so, naming the file, and the window keeps its trial."""
+    import openpyxl
+
+    w = demo
+    path = tmp_path / "aborts.xlsx"
+    wb = openpyxl.Workbook()
+    for row in [["t", "ts", "rs"], *[[i * 0.5, 100.0 + i, 100.5 + i] for i in range(50)]]:
+        wb.active.append(row)
+    wb.save(path)
+    monkeypatch.setenv("HEADING_GUI_TEST_CHILD", "abort")
+    drop_files(w, [path])
+    qtbot.waitUntil(lambda: w.import_dialog is not None and w.import_dialog.preview_ready, timeout=WAIT_MS)
+    error = w.import_dialog.preview_error or ""
+    assert "aborts.xlsx: its reader process stopped" in error, error
+    assert not w.import_dialog.ok_button.isEnabled()
+    w.import_dialog.reject()
+    qtbot.waitUntil(lambda: w.import_dialog is None, timeout=WAIT_MS)
+    assert [e.name for e in w.project.runs] == ["run1", "run2", "run3", "run4"]
+    assert len(w.result.runs) == 4 and not calls.errors
+
+
 def test_save_close_and_reopen(qtbot, demo, tmp_path, calls):
     w = demo
     type_into(qtbot, w.settings_panel.sigma_max, "0.12")

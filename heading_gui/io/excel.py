@@ -7,7 +7,11 @@ row numbers in messages are the spreadsheet's, and each cell keeps the type cala
 the cell and its number format (float or int, str, bool, datetime, date, time, timedelta). pandas
 would add a DataFrame we only take apart again, turn integral floats into ints and text such as
 'NA' into NaN before our own checks see it. Column roles, checks and channel assembly are the ones
-in ``delimited.py``. Every bound (zip bombs, cell ranges) is checked first, by ``excel_limits``.
+in ``delimited.py``.
+
+The parse runs in a reader process with hard memory and time limits (``excel_child``); here, in
+the app's process, only the cheap exact checks of ``excel_limits`` (file size, archive members and
+their declared sizes) come first.
 """
 
 from __future__ import annotations
@@ -36,10 +40,11 @@ from heading_gui.io.delimited import (
     string_kind,
     time_from_strings,
 )
+from heading_gui.io.excel_child import ReaderLimits, read_in_child
 from heading_gui.io.excel_limits import OLE_MAGIC, ZIP_MAGIC, checked_xls, checked_zip
 from heading_gui.io.model import FileImport, HeadingImportError, RejectCounter, only_import_errors, read_input
 
-__all__ = ["read_excel"]
+__all__ = ["parse_workbook", "read_excel"]
 
 _PROFILE_ROWS = 1000
 _SUFFIX = {"xlsx": ".xlsx", "xlsb": ".xlsb", "ods": ".ods", "xls": ".xls"}
@@ -55,25 +60,27 @@ def _of(kinds: np.ndarray, *types: type) -> np.ndarray:
     return out
 
 
-def _open_workbook(label: str, data: bytes) -> tuple[Any, str]:
-    """(calamine workbook, kind) of checked bytes: 'xlsx' (also .xlsm), 'xlsb', 'ods' or 'xls'."""
+def _checked_kind(label: str, data: bytes) -> str:
+    """The kind of a workbook's bytes, its cheap bounds checked: 'xlsx' (also .xlsm), 'xlsb',
+    'ods' or 'xls'."""
     if not data:
         raise HeadingImportError(label, "empty file")
     if data.startswith(ZIP_MAGIC):
-        kind, safe = checked_zip(label, data)
-    elif data.startswith(OLE_MAGIC):
+        return checked_zip(label, data)
+    if data.startswith(OLE_MAGIC):
         checked_xls(label, data)
-        kind, safe = "xls", data
-    else:
-        raise HeadingImportError(
-            label,
-            "not an Excel or OpenDocument workbook (.xlsx, .xlsm, .xlsb, .xls, .ods): "
-            "no ZIP or OLE2 signature",
-        )
+        return "xls"
+    raise HeadingImportError(
+        label,
+        "not an Excel or OpenDocument workbook (.xlsx, .xlsm, .xlsb, .xls, .ods): no ZIP or OLE2 signature",
+    )
+
+
+def _open_workbook(label: str, data: bytes, kind: str) -> Any:
     from python_calamine import CalamineWorkbook  # imported here: only Excel users pay for it
 
     try:
-        return CalamineWorkbook.from_filelike(io.BytesIO(safe)), kind
+        return CalamineWorkbook.from_filelike(io.BytesIO(data))
     except BaseException as exc:  # calamine's errors of a damaged workbook, and its panics
         _reraise_interrupts(exc)
         raise HeadingImportError(label, f"corrupt or unreadable {_SUFFIX[kind]} file ({_why(exc)})") from None
@@ -81,8 +88,8 @@ def _open_workbook(label: str, data: bytes) -> tuple[Any, str]:
 
 def _reraise_interrupts(exc: BaseException) -> None:
     """A Rust panic in calamine arrives as pyo3's PanicException, a BaseException: it is a damaged
-    file like any other; only a real interrupt goes on up."""
-    if isinstance(exc, KeyboardInterrupt | SystemExit | GeneratorExit):
+    file like any other; only a real interrupt, and running out of memory, go on up."""
+    if isinstance(exc, KeyboardInterrupt | SystemExit | GeneratorExit | MemoryError):
         raise exc
 
 
@@ -249,30 +256,53 @@ def read_excel(
     columns: list[str] | None = None,
     min_headings: int = 2,
     data: bytes | None = None,
+    limits: ReaderLimits | None = None,
+    in_process: bool = False,
 ) -> FileImport:
     """Read one sheet of a workbook (.xlsx, .xlsm, .xlsb, .xls or .ods; the first sheet unless
     ``sheet`` names one, by name or 0-based number) into one Channel per heading column. ``data``:
-    the file's bytes when the caller has read (and hashed) them already; they are parsed from
-    memory, the file is not opened again. Raises only HeadingImportError.
+    the file's bytes when the caller has read (and hashed) them already; they are parsed, the
+    file is not opened again. The parse runs in a reader process within ``limits`` (default:
+    ``excel_child.default_limits()``); ``in_process``: here, without limits (tests, benchmarks).
+    Raises only HeadingImportError.
     """
     p = Path(path)
     label = p.name or str(p)
     with only_import_errors(label):
         if data is None:
             data = read_input(label, p).data
-        return _read_excel(p, data, label, sheet, time, columns, min_headings)
+        kind = _checked_kind(label, data)
+        if in_process:
+            return parse_workbook(
+                label, str(p), data, kind, sheet=sheet, time=time, columns=columns, min_headings=min_headings
+            )
+        return read_in_child(
+            label,
+            str(p),
+            data,
+            kind,
+            sheet=sheet,
+            time=time,
+            columns=columns,
+            min_headings=min_headings,
+            limits=limits,
+        )
 
 
-def _read_excel(
-    p: Path,
-    data: bytes,
+def parse_workbook(
     label: str,
+    file: str,
+    data: bytes,
+    kind: str,
+    *,
     sheet: str | int | None,
     time: str | None,
     columns: list[str] | None,
     min_headings: int,
 ) -> FileImport:
-    wb, kind = _open_workbook(label, data)
+    """Parse a workbook's checked bytes (``kind`` from ``_checked_kind``), in this process, without
+    limits: what the reader process runs (``excel_child``)."""
+    wb = _open_workbook(label, data, kind)
     try:
         sheets = list(wb.sheet_names)
         index = _pick_sheet(label, sheets, sheet)
@@ -353,7 +383,7 @@ def _read_excel(
         "guess": {"ts": ts_guess, "rs": rs_guess},
     }
     return assemble(
-        file=str(p),
+        file=file,
         label=label,
         fmt="excel",
         n_rows=int(body.shape[0]),
