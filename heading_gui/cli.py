@@ -405,12 +405,12 @@ def format_details(result: Any) -> str:
     """`analyze --verbose`: each run's assumption checks and decision risk in full, as plain lines."""
     from .analysis.method import fmt
     from .analysis.risk import percent
-    from .analysis.units import group_digits, with_unit
+    from .analysis.units import format_dof, group_digits, with_unit
 
     unit = result.settings.units
 
     def dof(v: float) -> str:
-        return group_digits(round(v)) if v >= 100 else fmt(v, 3)
+        return format_dof(v)
 
     def wu(v: float, digits: int = 4) -> str:
         return with_unit(fmt(v, digits), unit)

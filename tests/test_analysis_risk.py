@@ -635,3 +635,47 @@ def test_simulator_schuler_oscillation_adds_its_variance_at_84_4_minutes():
     coef, *_ = np.linalg.lstsq(a, extra, rcond=None)
     assert math.hypot(*coef) == pytest.approx(0.2, rel=1e-6)
     assert np.abs(extra - a @ coef).max() < 1e-6
+
+
+# --- presentation (issue 24, item 7) ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("p", "text"),
+    [
+        (0.0, "< 0.01 %"),
+        (5e-5, "< 0.01 %"),
+        (1e-4, "0.01 %"),
+        (0.0312, "3.1 %"),
+        (0.52, "52 %"),
+        (0.994, "99 %"),
+        (0.997, "99.7 %"),
+        (0.9996, "99.96 %"),
+        (0.99995, "> 99.99 %"),
+        (1.0, "> 99.99 %"),
+    ],
+)
+def test_percent_is_never_0_or_100(p, text):
+    assert R.percent(p) == text
+
+
+def test_percent_never_rounds_to_a_certainty_on_a_fine_grid():
+    for p in np.concatenate([np.linspace(0.0, 1e-3, 1001), np.linspace(0.99, 1.0, 10001)]):
+        s = R.percent(float(p))
+        number = s.removeprefix("< ").removeprefix("> ").removesuffix(" %")
+        assert 0.0 < float(number) < 100.0, (p, s)
+        # a shown number rounds the probability: within half a unit of its last digit
+        if not s.startswith(("<", ">")):
+            decimals = len(number.partition(".")[2])
+            assert abs(float(number) - 100 * p) <= 0.5 * 10**-decimals + 1e-9, (p, s)
+
+
+@pytest.mark.parametrize(
+    ("v", "text"), [(1.77, "1.77"), (52.44, "52.4"), (860.2, "860"), (4321.6, "4\u202f322")]
+)
+def test_degrees_of_freedom_have_one_format(v, text):
+    from heading_gui.analysis.table import format_cell
+    from heading_gui.analysis.units import format_dof
+
+    assert format_dof(v) == text
+    assert format_cell("nu_eff", v) == text

@@ -227,7 +227,7 @@ def test_numbers_parse_back_to_the_results(demo: dict[str, Any]) -> None:
             assert within_printed_precision(float(parsed), value), (r.name, parsed, value)
         assert (v5, v6, v) == (r.criterion5.verdict.label, r.criterion6.verdict.label, r.verdict.label)
     w = trial.worst
-    m = re.search(r"Confidence limits \(7\) over the trial \[(\S+)°, (\S+)°\]", page)
+    m = re.search(r"The paper's limits \(7\) over the trial \(plug-in values\) \[(\S+)°, (\S+)°\]", page)
     assert m
     assert within_printed_precision(float(m.group(1)), w.low) and within_printed_precision(
         float(m.group(2)), w.up

@@ -107,8 +107,10 @@ def check_risk_numbers(text: str, run: Any, settings: Settings, table: bool = Tr
     criterion (6) numbers are a table row (a run's section), else one line (section 7)."""
     r, ref = run.risk, independent(run, settings)
     u, u2 = "°", "°²"
-    (nu,) = grab(rf"Degrees of freedom νeff of Dx {NUMBER} \(Bartlett", text)
-    assert printed(nu, r.nu_eff)
+    (nu,) = grab(r"Degrees of freedom νeff of Dx ([0-9][0-9 .]*?) \(Bartlett", text)
+    # ν_eff has one format everywhere (issue 24): 3 significant digits, whole and grouped from 1000
+    whole = float(nu.replace(" ", ""))
+    assert printed(nu.replace(" ", ""), r.nu_eff, 3) if r.nu_eff < 1000 else whole == round(r.nu_eff)
     lo, hi = grab(
         rf"Confidence interval of Dx \[{NUMBER}{u2}, {NUMBER}{u2}\] at P = 0\.997 \(two-sided", text
     )
@@ -142,7 +144,7 @@ def check_risk_numbers(text: str, run: Any, settings: Settings, table: bool = Tr
         assert f"(Monte Carlo, {replicas} replicas)" in text
     else:
         allowed, p_exceed, *row = grab(
-            rf"Criterion \(6\) at σmax P\(n⁺⁺ > allowed {NUMBER}\) = {NUMBER} \(\S+ %\); expected "
+            rf"Criterion \(6\) at σmax P\(n⁺⁺ > allowed {NUMBER}\) = {NUMBER} \((?:[<>] )?\S+ %\); expected "
             rf"n⁺ = {NUMBER} \(SD {NUMBER}\), n⁺⁺ = {NUMBER} \(SD {NUMBER}\); Monte Carlo, ",
             text,
         )

@@ -292,8 +292,8 @@ def test_plan_dialog_equals_plan_trial_with_a_correlation_time(qtbot, settings):
     assert d.plan == direct and direct.reachable
     v = d.values
     assert v["reachable"] == "yes" and v["n"] == group_digits(direct.n)
-    assert v["p_good"].startswith(f"{direct.p_good_at_ratio_good:.4f}")
-    assert v["p_bad"].startswith(f"{direct.p_bad_at_ratio_bad:.4f}")
+    assert v["p_good"].startswith(percent(direct.p_good_at_ratio_good))
+    assert v["p_bad"].startswith(percent(direct.p_bad_at_ratio_bad))
     assert v["reason"] == direct.reason and direct.duration_s >= 120
     assert f"{group_digits(round(direct.duration_s))} s" in v["duration"]
     # the planned run's OC: criterion (5) at the planned ν, by scipy
@@ -385,3 +385,15 @@ def test_plan_dialog_units_convert_the_norms_and_keep_the_plan(qtbot, settings):
     # the plan depends on the ratios of the norms only: the same run length in any unit
     assert (d.plan.n, d.plan.reachable) == (deg.n, deg.reachable)
     assert d.plan.nu == pytest.approx(deg.nu, rel=1e-12)
+
+
+def test_diagnostics_text_shows_the_effective_n_as_the_table_does(trial):
+    """ν_eff = 1.77 was shown as "2" in the diagnostics (issue 24, item 7): one format everywhere."""
+    from heading_gui.analysis.table import format_cell
+    from heading_gui.ui.panels import ResultsPanel
+
+    r = next(r for r in trial.runs if r.diagnostics is not None)
+    low = replace(r, diagnostics=replace(r.diagnostics, effective_n=1.77))
+    text = ResultsPanel.diagnostics_html(replace(trial, runs=(low,)), low.name)
+    assert "effective sample size ≈ 1.77 of" in text
+    assert format_cell("nu_eff", 1.77) == "1.77"

@@ -35,7 +35,7 @@ from .results import (
 )
 from .run import Pairing, Run
 from .settings import Settings
-from .units import fmt_count, group_digits, heading_difference, with_unit
+from .units import fmt_count, format_dof, group_digits, heading_difference, with_unit
 
 MIN_SAMPLES = 3
 #: A run of fewer paired samples than this is UNDECIDED ("too few samples for a verdict"), whatever
@@ -543,7 +543,7 @@ def _evaluate(
         warnings.append(
             f"σ̂_TS = 0: D̃x = {fmt(prep.variance)} ≤ σ_ref² = {fmt(e.sigma_ref**2)}, "
             "the known σ_ref of the RS is "
-            "at least the scatter of the differences, so σ̂_TS is set to 0 and the confidence limits (7) "
+            "at least the scatter of the differences, so σ̂_TS is set to 0 and the limits (7) "
             f"reduce to the bias c = {fmt(center)}; check σ_ref."
         )
     n_eff = diag.effective_n_mean(prep.n, prep.rho1)  # variant A tests a mean
@@ -634,7 +634,7 @@ def _risk_guarded(
     return Verdict.UNDECIDED, (
         f"UNDECIDED — {who} (risk-guarded decision rule): the paper's criteria say {paper.label} "
         f"({said}), but the probability that {what} is {risk_mod.percent(risk)}, above 1 − P = "
-        f"{risk_mod.percent(lim)} (ν_eff = {fmt(dof.nu)})"
+        f"{risk_mod.percent(lim)} (ν_eff = {format_dof(dof.nu)})"
     )
 
 

@@ -35,7 +35,7 @@ from scipy import special
 
 from .kfactor import SQRT3, _nu_tail
 from .results import Verdict
-from .units import with_unit
+from .units import format_dof, with_unit
 
 #: The operating characteristic's grid of true σ_TS / σ_max (31 points, 1.0 among them).
 OC_RATIOS: tuple[float, ...] = tuple(round(0.5 + 0.05 * i, 10) for i in range(31))
@@ -574,8 +574,9 @@ def simulate_oc(
     if length < n:
         note = (
             f"criteria (5)+(6) simulated on {replicas} series of {length} samples (the run has {n}) with "
-            f"the run's autocorrelation over the same duration: ν = {_num(nu_sim)} (the run's "
-            f"Bartlett ν̂ = {_num(dof.nu_bartlett)}), spreads matched to the ν_eff = {_num(nu)} used; "
+            f"the run's autocorrelation over the same duration: ν = {format_dof(nu_sim)} (the run's "
+            f"Bartlett ν̂ = {format_dof(dof.nu_bartlett)}), spreads matched to the ν_eff = "
+            f"{format_dof(nu)} used; "
             f"counts scaled by n/{length}"
         )
     return combined, count6, note
@@ -593,13 +594,26 @@ def _num(v: float) -> str:
 
 
 def percent(p: float) -> str:
-    """A probability in words: '12 %', '0.31 %', '< 0.01 %'."""
+    """A probability in words: '12 %', '0.31 %', '99.7 %', '< 0.01 %', '> 99.99 %'.
+
+    The one format of a probability everywhere (window, command line, protocol, table cells). Never
+    '0 %' or '100 %': a probability from a finite run is neither, and 99.7 % rounded to '100 %'
+    would read as a certainty."""
+    p = float(p)
+    if math.isnan(p):
+        return "—"
     if p < 1e-4:
         return "< 0.01 %"
     if p > 1 - 1e-4:
-        return "> 99.99 %" if p < 1 else "100 %"
+        return "> 99.99 %"
     v = 100 * p
-    return f"{v:.2g} %" if v < 10 else f"{v:.0f} %"
+    if v < 10:
+        return f"{v:.2g} %"
+    if round(v) < 100:
+        return f"{v:.0f} %"
+    # 99.5 .. 99.99: as many decimals as keep it below 100 (at most two: above, '> 99.99 %')
+    decimals = 1 if round(v, 1) < 100 else 2
+    return f"{v:.{decimals}f} %"
 
 
 def assess(
@@ -654,7 +668,8 @@ def assess(
         )
     if nu < 30:
         warns.append(
-            f"only ν_eff = {_num(nu)} effective degrees of freedom for D̃x from {_num(n)} correlated samples: "
+            f"only ν_eff = {format_dof(nu)} effective degrees of freedom for D̃x from {_num(n)} "
+            "correlated samples: "
             "the variance estimate, and with it criterion (5), is uncertain"
         )
     if n * lim < 1:
@@ -668,7 +683,7 @@ def assess(
             "oscillation?): ν_eff is rough and probably optimistic; consider removing a drift"
         )
 
-    dof_words = f"ν_eff = {_num(nu)} effective degrees of freedom of D̃x from n = {_num(n)}"
+    dof_words = f"ν_eff = {format_dof(nu)} effective degrees of freedom of D̃x from n = {_num(n)}"
     bound = f"σ_TS ≤ {with_unit(_num_u(upper), unit)} at P = {p:g}"
     if verdict is Verdict.GOOD:
         sentence = (
@@ -896,7 +911,8 @@ def plan_trial(
     duration = n / rate_hz
     binding = "GOOD at ratio_good" if n_good >= n_bad else "BAD at ratio_bad"
     reason = (
-        f"A run of {_duration(duration)} ({n} samples at {rate_hz:g} Hz, ν_eff = {_num(nu)}) judges a TS at "
+        f"A run of {_duration(duration)} ({n} samples at {rate_hz:g} Hz, ν_eff = {format_dof(nu)}) "
+        "judges a TS at "
         f"{ratio_good:g}·σ_max GOOD with probability {p_good(n):.3f} and one at {ratio_bad:g}·σ_max BAD "
         f"with probability {p_bad(n):.3f} by criterion (5) (asked: ≥ {target:g} each; the {binding} "
         f"sets the length), for {source}. Add the stabilization time that will be trimmed."

@@ -20,7 +20,16 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .units import PER_DEGREE, SYMBOL, check_unit, fmt_count, format_number, group_digits, unit_label
+from .units import (
+    PER_DEGREE,
+    SYMBOL,
+    check_unit,
+    fmt_count,
+    format_dof,
+    format_number,
+    group_digits,
+    unit_label,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -262,8 +271,7 @@ def format_cell(key: str, value: Any) -> str:
 
         return percent(float(value))
     if key == "nu_eff":
-        v = float(value)
-        return group_digits(round(v)) if abs(v) >= 1000 else format_number(v, 3)
+        return format_dof(float(value))
     return format_number(float(value))
 
 

@@ -175,6 +175,15 @@ def fmt_count(v: float) -> str:
     return text.replace(",", THOUSANDS_SEP).replace("-", "\u2212")
 
 
+def format_dof(v: float | None) -> str:
+    """Degrees of freedom (ν_eff, an effective sample size) for people, the one format everywhere:
+    3 significant digits ('1.77', '52.4', '860'), whole and grouped from 1000 ('4 320')."""
+    if v is None or not math.isfinite(float(v)):
+        return format_number(v)
+    v = float(v)
+    return group_digits(round(v)) if abs(v) >= 1000 else format_number(v, 3)
+
+
 def format_number(v: float | None, digits: int = 4) -> str:
     """A result number for people: `digits` significant digits, U+2212 minus, ∞ and — for the rest.
 

@@ -26,7 +26,7 @@ from ..analysis.method import fmt
 from ..analysis.results import RunResult, TrialResult, Verdict
 from ..analysis.risk import percent, risk_sentence
 from ..analysis.settings import DECISION_RULES, VARIANTS
-from ..analysis.units import SYMBOL, group_digits
+from ..analysis.units import SYMBOL, format_dof, group_digits
 from .layout import Block, Context, DrawBlock, Frame, HtmlBlock, TableBlock
 from .plots import MAX_POINTS, OCPlotData, PlotRenderer, RunPlotData, oc_plot_data, run_plot_data
 from .protocol import NO_REASON, run_coverage
@@ -387,9 +387,10 @@ class Builder:
             "below; in between is the dead zone). Criterion (6) counts the samples beyond the band (*) "
             "c ± L* (n⁺) and beyond the band (**) c ± L** (n⁺⁺): BAD if n⁺ &gt; n(1 − P), GOOD if "
             "n⁺⁺ ≤ n(1 − P). A run is BAD if either criterion says BAD, GOOD if both say GOOD, and "
-            "UNDECIDED otherwise; the trial's verdict is the worst run's (worst case). The confidence "
+            "UNDECIDED otherwise; the trial's verdict is the worst run's (worst case). The paper's "
             f"limits (7) of the TS total error, c ± K<sub>TS</sub>·{self.S_TS} with {self.S_TS} = "
-            f"√({self.D_X} − {self.S_REF}²), are reported and do not decide. The assumption checks "
+            f"√({self.D_X} − {self.S_REF}²), are plug-in values, not confidence limits, reported "
+            "and not deciding. The assumption checks "
             "(section 4) are reported and never change a verdict."
         )
         if s.secant_norms:
@@ -617,7 +618,7 @@ class Builder:
                 f"upper c + K<sub>TS</sub>{self.S_TS} ({u})",
             ],
             [[num(cl.center), num(cl.k), num(cl.sigma_ts), num(cl.low), num(cl.up)]],
-            caption="Confidence limits (7) of the TS total error (reported, not deciding)",
+            caption="The paper's limits (7) of the TS total error (plug-in values, not confidence limits)",
             widths=[18, 14, 18, 25, 25],
             align="ccccc",
             space_after_mm=1.8,
@@ -759,7 +760,7 @@ class Builder:
         return [
             (
                 f"Degrees of freedom ν<sub>eff</sub> of {self.D_X}",
-                f"{num(r.nu_eff)} (Bartlett, from n = {num(run.n)} samples; autocorrelation summed "
+                f"{format_dof(r.nu_eff)} (Bartlett, from n = {num(run.n)} samples; autocorrelation summed "
                 f"over {lags}{rough})",
             ),
             (
@@ -877,7 +878,7 @@ class Builder:
         caption = (
             f'<p class="caption"><b>Figure {fig}.</b> Operating characteristic of run {esc(run.name)}: '
             "the probability of each verdict against the true σ<sub>TS</sub>/σ<sub>max</sub> for this "
-            f"run's n = {num(run.n)}, ν<sub>eff</sub> = {num(run.risk.nu_eff)}, M, P and models; "
+            f"run's n = {num(run.n)}, ν<sub>eff</sub> = {format_dof(run.risk.nu_eff)}, M, P and models; "
             "P(GOOD) green (falling), P(UNDECIDED) orange, P(BAD) vermillion (rising). Wide solid lines: "
             "criterion (5) alone, in closed form (χ²<sub>ν</sub>); narrow dashed lines in a darker shade: "
             "criteria (5) and (6) combined, by Monte Carlo with the run's autocorrelation "
@@ -1029,7 +1030,7 @@ class Builder:
         pairs = [
             (f"Largest {self.D_X}", f"{self.q2(w.variance)} (run {esc(w.variance_run)})"),
             (f"Largest {self.S_TS}", f"{self.q(w.sigma_ts)} (run {esc(w.sigma_ts_run)})"),
-            ("Confidence limits (7) over the trial", f"[{self.q(w.low)}, {self.q(w.up)}]"),
+            ("The paper's limits (7) over the trial (plug-in values)", f"[{self.q(w.low)}, {self.q(w.up)}]"),
             (
                 "Worst verdict",
                 f"{verdict_html(w.verdict)} (run{'s' if len(w.verdict_runs) > 1 else ''} "
@@ -1077,7 +1078,7 @@ class Builder:
                 else "—"
             )
             st = esc(d.stationarity.reading) if d.stationarity is not None else "too few samples"
-            rows.append([esc(r.name), shape, st, fmt(d.lag1_autocorrelation, 3), str(round(d.effective_n))])
+            rows.append([esc(r.name), shape, st, fmt(d.lag1_autocorrelation, 3), format_dof(d.effective_n)])
         self.grid_table(
             ["Run", "Differences x", "Stationarity", "ρ<sub>1</sub>", "ν<sub>eff</sub>"],
             rows,

@@ -387,8 +387,9 @@ def about_text() -> str:
         "σ<sub>max</sub>² + M²σ<sub>ref,max</sub>² (GOOD at or below), the dead zone between them is "
         "UNDECIDED. Criterion (6) counts the samples outside the bands ±L* (*) and ±L** (**) about the "
         "center (variant A: 0, B: the pooled mean, C: each run's mean) against n(1 − P). A run is GOOD when "
-        "both criteria say GOOD, BAD when either says BAD. The limits (7) bound the TS total error with "
-        "probability P; the trial's verdict is its worst run.</p>"
+        "both criteria say GOOD, BAD when either says BAD. The paper's limits (7), c ± K_TS·σ̂_TS, "
+        "bound the TS total error with probability P if σ̂_TS were the true σ_TS: plug-in values, not "
+        "confidence limits; the trial's verdict is its worst run.</p>"
         f"<p>Python {html.escape(platform.python_version())}, PySide6 {html.escape(pyside_version)}, "
         f"pyqtgraph {html.escape(pg_version)}</p>"
     )

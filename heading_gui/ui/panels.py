@@ -48,7 +48,7 @@ from PySide6.QtWidgets import (
 
 from ..analysis import Norms, Run, Settings, SettingsError, TrialResult, Verdict
 from ..analysis.settings import DECISION_RULES, DETRENDS, VARIANTS
-from ..analysis.units import SYMBOL, convert_norm, format_number, group_digits
+from ..analysis.units import SYMBOL, convert_norm, format_dof, format_number, group_digits
 from .dialogs import INVALID_STYLE, parse_latitude, parse_number
 from .guards import prefer_click_focus
 
@@ -1209,8 +1209,10 @@ class ResultsPanel(QWidget):
         "Verdict of the variance criterion (5)",
         "Verdict of the count criterion (6)",
         "Verdict of the run: GOOD if both are GOOD, BAD if either is BAD",
-        "Lower confidence limit (7) of the TS total error",
-        "Upper confidence limit (7) of the TS total error",
+        "Lower limit (7) of the TS total error, as the paper gives it: c − K_TS·σ̂_TS with the "
+        "estimates plugged in (not a confidence limit)",
+        "Upper limit (7) of the TS total error, as the paper gives it: c + K_TS·σ̂_TS with the "
+        "estimates plugged in (not a confidence limit)",
         # the decision risk's columns (analysis.table.RISK_COLUMNS), when the risk is on
         "Effective degrees of freedom of D̃x (Bartlett, from the autocorrelation of the differences)",
         "Probability that the true D_x exceeds the GOOD limit G = σ_max² + M²σ_ref,max² "
@@ -1401,7 +1403,7 @@ class ResultsPanel(QWidget):
                         )
                     else:
                         lines.append(f"&nbsp;&nbsp;• {e(c.name)}: {e(c.reading)}")
-                n_eff = group(round(d.effective_n)) if d.effective_n >= 1000 else num(d.effective_n, 3)
+                n_eff = format_dof(d.effective_n)
                 lines.append(
                     f"Lag-1 autocorrelation {num(d.lag1_autocorrelation, 3)}, effective sample size ≈ "
                     f"{n_eff} of n = {group(r.n)}."

@@ -31,7 +31,7 @@ from PySide6.QtWidgets import (
 )
 
 from ..analysis import Norms, Run, Settings, SettingsError
-from ..analysis.units import SYMBOL, convert_norm, format_number, group_digits
+from ..analysis.units import SYMBOL, convert_norm, format_dof, group_digits
 from .dialogs import INVALID_STYLE, parse_number
 from .guards import prefer_click_focus
 from .panels import P_PRESETS, UNIT_NAMES
@@ -51,7 +51,7 @@ def run_rate(run: Run) -> float | None:
 
 
 def nu_text(nu: float) -> str:
-    return group_digits(round(nu)) if nu >= 1000 else format_number(nu, 4)
+    return format_dof(nu)
 
 
 def duration_text(seconds: float) -> str:
@@ -403,8 +403,11 @@ class PlanDialog(QDialog):
             v["duration"].setText(duration_text(plan.duration_s) + seconds)
             v["n"].setText(group_digits(plan.n))
             v["nu"].setText(nu_text(plan.nu))
-            v["p_good"].setText(f"{plan.p_good_at_ratio_good:.4f} (asked: ≥ {1 - plan.risk:g})")
-            v["p_bad"].setText(f"{plan.p_bad_at_ratio_bad:.4f} (asked: ≥ {1 - plan.risk:g})")
+            from ..analysis.risk import percent
+
+            asked = f" (asked: ≥ {percent(1 - plan.risk)})"
+            v["p_good"].setText(percent(plan.p_good_at_ratio_good) + asked)
+            v["p_bad"].setText(percent(plan.p_bad_at_ratio_bad) + asked)
         else:
             self.headline.setText("No run length can decide this")
             self.headline.setStyleSheet("color: #c62828")
@@ -420,7 +423,7 @@ class PlanDialog(QDialog):
         return out
 
     def _draw(self, plan: Any, settings: Settings) -> None:
-        from ..analysis.risk import oc_criterion5
+        from ..analysis.risk import oc_criterion5, percent
         from .plots import FINE_RATIOS, OCMark
 
         # No planned run, no curve: the reason says why (an empty plot would only puzzle).
@@ -432,7 +435,7 @@ class PlanDialog(QDialog):
             OCMark(
                 plan.ratio_good,
                 f"ratio_good {plan.ratio_good:g}",
-                f"ratio_good {plan.ratio_good:g}: P(GOOD) = {plan.p_good_at_ratio_good:.3f}",
+                f"ratio_good {plan.ratio_good:g}: P(GOOD) = {percent(plan.p_good_at_ratio_good)}",
                 "#006b4f",
                 "dash",
                 0.5,
@@ -440,7 +443,7 @@ class PlanDialog(QDialog):
             OCMark(
                 plan.ratio_bad,
                 f"ratio_bad {plan.ratio_bad:g}",
-                f"ratio_bad {plan.ratio_bad:g}: P(BAD) = {plan.p_bad_at_ratio_bad:.3f}",
+                f"ratio_bad {plan.ratio_bad:g}: P(BAD) = {percent(plan.p_bad_at_ratio_bad)}",
                 "#B04A00",
                 "dash",
                 0.5,

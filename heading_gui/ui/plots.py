@@ -1155,7 +1155,7 @@ class OverviewPlot(_PlotBase):
         legend.addItem(_legend_proxy_area(brush(OKABE_ITO["grey"], 150)), "estimated σ_TS (bar)")
         legend.addItem(
             pg.ScatterPlotItem(symbol="|", size=16, pen=pen("#000000", 2), brush=brush("#000000")),
-            "confidence limits (7):<br>c ± K_TS·σ_TS (error bar)",
+            "the paper's limits (7), plug-in:<br>c ± K_TS·σ̂_TS (error bar)",
         )
         legend.addItem(_legend_proxy_line(pen("norm_line", 3)), "norm σ_max")
         legend.addItem(_legend_proxy_line(kp), "allowed limits<br>±K_TS·σ_max")
@@ -1168,7 +1168,7 @@ class OverviewPlot(_PlotBase):
             )
         self.legend = legend
         self.plot_item.setLabel("bottom", "run")
-        self.plot_item.setLabel("left", "estimated σ_TS, confidence limits [°]")
+        self.plot_item.setLabel("left", "estimated σ_TS, the paper's limits (7) [°]")
         self.set_trial(None)
 
     def verdict_texts(self) -> list[str]:
@@ -1265,7 +1265,7 @@ class OverviewPlot(_PlotBase):
         self.plot_item.getAxis("bottom").setTicks(
             [[(float(x), name) for x, name in zip(xs, self.run_names, strict=True)]]
         )
-        self.plot_item.setLabel("left", f"estimated σ_TS, confidence limits [{sym}]")
+        self.plot_item.setLabel("left", f"estimated σ_TS, the paper's limits (7) [{sym}]")
         worst = trial.worst
         self.plot_item.setTitle(
             f"Trial verdict: <b>{worst.verdict.label}</b> ({', '.join(worst.verdict_runs)}) — "
@@ -1469,7 +1469,9 @@ class OCPlot(_PlotBase):
 
 
 def _nu_text(nu: float) -> str:
-    return fmt_count(round(nu)) if nu >= 1000 else f"{nu:.3g}"
+    from ..analysis.units import format_dof
+
+    return format_dof(nu)
 
 
 class DecisionRiskPlot(OCPlot):
