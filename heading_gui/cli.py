@@ -56,7 +56,15 @@ def _add_settings_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--decision-rule",
         choices=("paper", "risk-guarded"),
-        help="paper (default): the paper's verdicts; risk-guarded: GOOD/BAD only when their risk ≤ 1 − P",
+        help="paper (default): the paper's verdicts; risk-guarded: GOOD/BAD only when their risk is at "
+        "most --risk-limit",
+    )
+    g.add_argument(
+        "--risk-limit",
+        type=float,
+        metavar="R",
+        help="acceptable decision risk in (0, 0.5] (default 0.05): the risk-guarded rule and the "
+        "uncertain-verdict warnings compare a verdict's risk with it",
     )
 
 
@@ -210,6 +218,7 @@ SETTING_OPTIONS = {
     "detrend": "detrend",
     "latitude": "latitude",
     "secant_norms": "secant_norms",
+    "risk_limit": "risk_limit",
 }
 
 
@@ -469,6 +478,7 @@ def _width(text: str) -> int:
 
 def format_table(result: Any) -> str:
     from .analysis.method import fmt
+    from .analysis.risk import percent
     from .analysis.table import TEXTS, frame_keys, table_cells
     from .analysis.units import with_unit
 
@@ -510,6 +520,8 @@ def format_table(result: Any) -> str:
             out.append(f"risk {r.name}: {r.risk.sentence}")
     if s.decision_rule != "paper":
         out.append(f"decision rule: {s.decision_rule}")
+    if s.risk or s.decision_rule != "paper":
+        out.append(f"acceptable decision risk: {percent(s.risk_limit)}")
     for msg in result.warnings:
         out.append(f"warning: {msg}")
     return "\n".join(out)

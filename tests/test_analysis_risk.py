@@ -344,7 +344,7 @@ def test_monte_carlo_is_reproducible_and_bounded_on_a_long_run():
 def test_demo_run4_shows_the_risk_warnings(demo_trial):
     r4 = demo_trial.run("run4")
     assert r4.verdict is Verdict.GOOD and r4.risk.verdict_risk > 0.003 and r4.risk.nu_eff < 30
-    assert any("uncertain" in w and "1 − P" in w for w in r4.risk.warnings)
+    assert any("uncertain" in w and "above the acceptable risk 5 %" in w for w in r4.risk.warnings)
     assert any("effective degrees of freedom" in w for w in r4.risk.warnings)
     assert set(r4.risk.warnings) <= set(r4.warnings)
     assert r4.risk.sentence.startswith("GOOD with a ") and "consumer's risk" in r4.risk.sentence
@@ -679,3 +679,77 @@ def test_degrees_of_freedom_have_one_format(v, text):
 
     assert format_dof(v) == text
     assert format_cell("nu_eff", v) == text
+
+
+# --- the acceptable decision risk (issue 24, item 3) --------------------------------------------------
+
+
+def test_risk_limit_is_a_validated_setting_and_leaves_old_digests_alone():
+    import hashlib
+
+    from heading_gui.analysis.settings import SettingsError
+
+    s = Settings.from_dict(DEMO_SETTINGS)
+    assert s.risk_limit == 0.05
+    for bad in (0, 0.0, -0.01, 0.5000001, 1.0, math.nan, math.inf, True, "0.05", None):
+        with pytest.raises(SettingsError) as e:
+            replace(s, risk_limit=bad)
+        assert e.value.field == "risk_limit"
+    assert replace(s, risk_limit=0.5).risk_limit == 0.5
+    d = replace(s, risk_limit=0.01).to_dict()
+    assert d["risk_limit"] == 0.01 and Settings.from_dict(d).risk_limit == 0.01
+    old = s.to_dict()
+    del old["risk_limit"]  # a project written before the setting existed
+    assert Settings.from_dict(old) == s
+
+    def by_hand(d: dict) -> str:
+        d = json.loads(json.dumps(d))
+        del d["norms"]["unit"], d["effective_norms"]["unit"]
+        return hashlib.sha256(json.dumps(d, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+    # at its default the key is not in the digest (the digest of an old project stays), else it is
+    assert s.digest() == by_hand(old)
+    assert replace(s, risk_limit=0.01).digest() == by_hand(d) != s.digest()
+
+
+def _two_percent_run() -> Run:
+    """White differences, n = 2000, D̃x 6 % below the GOOD limit 0.0164: GOOD with a risk of ≈ 2 %,
+    above 1 − P = 0.3 % and below the default acceptable risk 5 %."""
+    x = np.random.default_rng(0).standard_normal(2000)
+    return run_of((x - x.mean()) / x.std(ddof=1) * 0.124)
+
+
+def test_risk_guarded_rule_and_warnings_use_the_risk_limit_not_1_minus_p():
+    run = _two_percent_run()
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0, p=0.997)
+    paper = analyze_run(run, s)
+    k = paper.risk
+    good = SIGMA_MAX**2 + SIGMA_REF_MAX**2  # M = 1: the GOOD limit is the BAD limit
+    risk = float(stats.chi2.cdf(k.nu_eff * paper.variance / good, k.nu_eff))
+    assert k.verdict_risk == pytest.approx(risk, rel=1e-9)
+    assert 1 - s.p < risk < 0.05 and paper.verdict is Verdict.GOOD
+    assert not any("uncertain" in w for w in k.warnings)
+    kept = analyze_run(run, replace(s, decision_rule="risk-guarded"))
+    assert kept.verdict is Verdict.GOOD  # 2 % ≤ 5 %: under 1 − P = 0.3 % it was UNDECIDED
+    strict = replace(s, decision_rule="risk-guarded", risk_limit=risk / 2)
+    r = analyze_run(run, strict)
+    assert r.verdict is Verdict.UNDECIDED and r.paper_verdict is Verdict.GOOD
+    assert f"above the acceptable risk {R.percent(risk / 2)}" in r.reason
+    flagged = analyze_run(run, replace(s, risk_limit=risk / 2))  # the paper's rule: GOOD, flagged
+    assert flagged.verdict is Verdict.GOOD
+    assert any(
+        "uncertain" in w and f"above the acceptable risk {R.percent(risk / 2)}" in w
+        for w in flagged.risk.warnings
+    )
+    loose = analyze_run(run, replace(s, decision_rule="risk-guarded", risk_limit=risk * 1.01))
+    assert loose.verdict is Verdict.GOOD
+
+
+def test_paper_verdicts_do_not_depend_on_the_risk_limit(demo_trial):
+    runs = demo_runs()
+    paper = [r.verdict for r in demo_trial.runs]
+    for limit in (0.001, 0.05, 0.5):
+        s = replace(demo_trial.settings, risk_limit=limit)
+        assert [r.verdict for r in analyze_trial(runs, s).runs] == paper
+        guarded = analyze_trial(runs, replace(s, decision_rule="risk-guarded"))
+        assert [r.paper_verdict for r in guarded.runs] == paper

@@ -164,6 +164,27 @@ def test_project_input_with_overrides(demo, capsys):
     assert d1["runs"][1]["criterion5"]["limit_good"] == pytest.approx(0.1**2 + 0.08**2)
 
 
+def test_risk_limit_option_sets_the_acceptable_risk_of_the_guarded_rule(demo, capsys):
+    """--risk-limit (issue 24): the guarded rule's reason and the warnings compare with it; the
+    paper's verdicts never move."""
+    project = str(demo / "demo.hgtrial")
+    assert main(["analyze", project, "--json", "-"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["settings"]["risk_limit"] == 0.05  # the demo project has none: the default
+    run4 = next(r for r in d["runs"] if r["name"] == "run4")
+    assert run4["risk"]["verdict_risk"] > 0.5 and run4["verdict"] == "good"
+    assert any("uncertain" in w and "above the acceptable risk 5 %" in w for w in run4["warnings"])
+    args = ["analyze", project, "--decision-rule", "risk-guarded", "--risk-limit", "0.5", "--json", "-"]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["settings"]["risk_limit"] == 0.5
+    assert [r["paper_verdict"] for r in out["runs"]] == [r["verdict"] for r in d["runs"]]
+    guarded4 = next(r for r in out["runs"] if r["name"] == "run4")
+    assert guarded4["verdict"] == "undecided" and "above the acceptable risk 50 %" in guarded4["reason"]
+    assert main(["analyze", project, "--risk-limit", "0.5"]) == 0
+    assert "acceptable decision risk: 50 %" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -184,6 +205,14 @@ def test_project_input_with_overrides(demo, capsys):
         (["analyze", "{bad}", "--sigma-max", "1", "--sigma-ref-max", "1"], "bad.csv"),
         (["analyze", "{f}", "--sigma-max", "1", "--sigma-ref-max", "1", "--ts", "nosuch"], "nosuch"),
         (["analyze", "--sigma-max", "1", "--sigma-ref-max", "1"], "no run files"),
+        (
+            ["analyze", "{f}", "--sigma-max", "1", "--sigma-ref-max", "1", "--risk-limit", "0.6"],
+            "--risk-limit: the acceptable decision risk must lie in (0, 0.5]",
+        ),
+        (
+            ["analyze", "{f}", "--sigma-max", "1", "--sigma-ref-max", "1", "--risk-limit", "0"],
+            "--risk-limit:",
+        ),
     ],
 )
 def test_bad_input_exit_2_with_a_clear_message(tmp_path, capsys, args, message):

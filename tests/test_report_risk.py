@@ -210,8 +210,10 @@ def test_worst_case_risk_in_section_7(paper: dict[str, Any]) -> None:
     check_risk_numbers(text, run, trial.settings, table=False)
     # run4 is GOOD with a 52 % risk (ν_eff ≈ 8): said on the conclusion page, not hidden by run3
     run4 = trial.run("run4")
-    assert run4.risk.verdict_risk > 1 - trial.settings.p
-    assert re.search(r"Other runs whose verdict risk exceeds 1 − P = 0\.3 %: run run4 \(GOOD, \d+ %\)", text)
+    assert run4.risk.verdict_risk > trial.settings.risk_limit
+    assert re.search(
+        r"Other runs whose verdict risk exceeds the acceptable risk 5 %: run run4 \(GOOD, \d+ %\)", text
+    )
 
 
 def test_page_1_states_the_worst_case_risk_and_the_rule(paper: dict[str, Any]) -> None:
@@ -232,8 +234,8 @@ def test_risk_sentence_for_each_verdict(paper: dict[str, Any]) -> None:
     run1, run2, run4 = trial.run("run1"), trial.run("run2"), trial.run("run4")
     pct = f"{100 * run4.risk.verdict_risk:.0f} %"
     assert risk_sentence(run4, s) == (
-        f"GOOD verdict risk {pct} (consumer's risk: D_x in fact above the GOOD limit), above 1 − P = 0.3 %; "
-        "decision rule: the paper's."
+        f"GOOD verdict risk {pct} (consumer's risk: D_x in fact above the GOOD limit), above the "
+        "acceptable risk 5 %; decision rule: the paper's."
     )
     # a RiskResult on its own: the verdict is told from which probability the risk is
     assert risk_sentence(run4.risk, s) == risk_sentence(run4, s)
@@ -308,10 +310,10 @@ def test_paper_rule_is_stated(paper: dict[str, Any]) -> None:
 def test_risk_guarded_rule_is_stated_and_shows_what_it_did(guarded: dict[str, Any]) -> None:
     trial, texts = guarded["trial"], guarded["texts"]
     run4 = trial.run("run4")
-    assert run4.paper_verdict is Verdict.GOOD and run4.verdict is Verdict.UNDECIDED  # risk 52 % > 0.3 %
+    assert run4.paper_verdict is Verdict.GOOD and run4.verdict is Verdict.UNDECIDED  # risk 52 % > 5 %
     assert (
         "Decision rule risk-guarded: (5) and (6) combined per run, then a GOOD or BAD stands only if its "
-        "risk is at most 1 − P = 0.3 %, else UNDECIDED" in texts[0]
+        "risk is at most the acceptable risk 5 %, else UNDECIDED" in texts[0]
     )
     assert "decision rule: risk-guarded." in texts[0]
     section = risk_text(texts, "run4")
@@ -324,7 +326,7 @@ def test_risk_guarded_rule_is_stated_and_shows_what_it_did(guarded: dict[str, An
     assert "The paper's criteria say BAD; under this rule the verdict is BAD." in risk_text(texts, "run3")
     t7 = trial_text(texts)
     assert "Decision rule (ISO/IEC 17025 7.8.6) risk-guarded (GOOD or BAD only when the verdict's risk" in t7
-    assert "then a GOOD stands only if P(Dx > σmax² + M²σref,max²) ≤ 1 − P = 0.3 %" in t7
+    assert "then a GOOD stands only if P(Dx > σmax² + M²σref,max²) ≤ 5 %, the acceptable decision risk" in t7
 
 
 def test_risk_off_says_so_and_still_states_the_rule(risk_off: dict[str, Any]) -> None:

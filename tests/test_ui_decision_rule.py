@@ -64,3 +64,55 @@ def test_the_risk_switch_turns_the_risk_off_and_on(qtbot, demo):  # noqa: F811
     w.act_undo.trigger()
     wait_result(qtbot, w, lambda r: r.settings.risk)
     assert w.result.run("run1").risk is not None
+
+
+def test_acceptable_risk_field_next_to_the_rule_typed_checked_and_undone(qtbot, demo):  # noqa: F811
+    """Issue 24, item 3: settings.risk_limit has its own field; the guarded rule's reasons and the
+    uncertain-verdict warnings follow it, undo takes it back, a value outside (0, 0.5] is refused."""
+    w = demo
+    sp = w.settings_panel
+    assert sp.risk_limit.currentText() == "0.05" and w.project.settings.risk_limit == 0.05
+    # next to the decision rule, in the same box
+    assert sp.risk_limit.parentWidget() is sp.decision_rule.parentWidget()
+    type_into(qtbot, sp.risk_limit.lineEdit(), "0.2")
+    wait_result(qtbot, w, lambda r: r.settings.risk_limit == 0.2)
+    assert w.project.settings.risk_limit == 0.2
+    run4 = w.result.run("run4")
+    assert run4.verdict is Verdict.GOOD  # the paper's rule: the limit only flags the risk
+    assert any("above the acceptable risk 20 %" in x for x in run4.warnings)
+    assert w.act_undo.text() == "Undo acceptable risk 0.05 → 0.2"
+    type_into(qtbot, sp.risk_limit.lineEdit(), "0.7")
+    assert sp.error is not None and sp.error.field == "risk_limit"
+    assert "Acceptable risk" in sp.status.text() and w.project.settings.risk_limit == 0.2
+    type_into(qtbot, sp.risk_limit.lineEdit(), "0.2")
+    w.act_undo.trigger()
+    assert sp.risk_limit.currentText() == "0.05"
+    wait_result(qtbot, w, lambda r: r.settings.risk_limit == 0.05)
+
+
+def test_acceptable_risk_field_ignores_the_wheel_when_not_focused(qtbot, demo):  # noqa: F811
+    from PySide6.QtCore import QPoint, QPointF, Qt
+    from PySide6.QtGui import QWheelEvent
+    from PySide6.QtWidgets import QApplication
+
+    from heading_gui.ui.guards import install_wheel_guard
+
+    install_wheel_guard()
+    sp = demo.settings_panel
+    sp.sigma_max.setFocus()
+    assert sp.risk_limit.focusPolicy() == Qt.FocusPolicy.StrongFocus and not sp.risk_limit.hasFocus()
+    before = sp.risk_limit.currentText()
+    centre = QPointF(sp.risk_limit.rect().center())
+    for steps in (-1, 2):
+        ev = QWheelEvent(
+            centre,
+            QPointF(sp.risk_limit.mapToGlobal(centre.toPoint())),
+            QPoint(0, 0),
+            QPoint(0, 120 * steps),
+            Qt.MouseButton.NoButton,
+            Qt.KeyboardModifier.NoModifier,
+            Qt.ScrollPhase.NoScrollPhase,
+            False,
+        )
+        QApplication.sendEvent(sp.risk_limit, ev)
+    assert sp.risk_limit.currentText() == before and demo.project.settings.risk_limit == 0.05

@@ -616,12 +616,13 @@ def _risk_guarded(
     dof: risk_mod.EffectiveDof,
     upper_variance: float,
 ) -> tuple[Verdict, str]:
-    """Item 3 of issue 11: GOOD only if P(D_x > GOOD limit) <= 1 - P, BAD only if
-    P(D_x <= BAD limit) <= 1 - P; otherwise UNDECIDED, with the reason saying which. The GOOD side
+    """Item 3 of issue 11: GOOD only if P(D_x > GOOD limit) <= risk_limit, BAD only if
+    P(D_x <= BAD limit) <= risk_limit (the acceptable decision risk, issue 24); otherwise
+    UNDECIDED, with the reason saying which. The GOOD side
     takes D̃x + what the pairing may have removed (upper_variance), the BAD side D̃x itself: each
     the conservative end for its verdict."""
     p_above, p_below = risk_mod.conformance(prep.variance, dof.nu, settings, upper_variance)
-    lim = 1.0 - settings.p
+    lim = settings.risk_limit
     risk, what = (
         (p_above, "D_x exceeds the GOOD limit σ_max² + M²σ_ref,max²")
         if paper is Verdict.GOOD
@@ -633,7 +634,7 @@ def _risk_guarded(
     said = reason.split(": ", 1)[1] if ": " in reason else reason
     return Verdict.UNDECIDED, (
         f"UNDECIDED — {who} (risk-guarded decision rule): the paper's criteria say {paper.label} "
-        f"({said}), but the probability that {what} is {risk_mod.percent(risk)}, above 1 − P = "
+        f"({said}), but the probability that {what} is {risk_mod.percent(risk)}, above the acceptable risk "
         f"{risk_mod.percent(lim)} (ν_eff = {format_dof(dof.nu)})"
     )
 

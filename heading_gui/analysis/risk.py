@@ -653,7 +653,7 @@ def assess(
     oc = OperatingCharacteristic(OC_RATIOS, c5, combined, est, note)
 
     unit = settings.units
-    lim = 1.0 - p
+    lim = settings.risk_limit  # the acceptable decision risk; 1 − P is the paper's, for (6) only
     warns: list[str] = []
     if risk is not None and risk > lim:
         side = (
@@ -663,8 +663,9 @@ def assess(
         )
         warns.append(
             f"the {verdict.label} verdict is uncertain: the probability that {side} is {percent(risk)}, "
-            f"above 1 − P = {percent(lim)}; a longer run (see the trial planner: Tools → Plan a trial…, "
-            "or heading-gui plan) would settle it, and the risk-guarded decision rule would report UNDECIDED"
+            f"above the acceptable risk {percent(lim)}; a longer run (see the trial planner: "
+            "Tools → Plan a trial…, or heading-gui plan) would settle it, and the risk-guarded decision "
+            "rule would report UNDECIDED"
         )
     if nu < 30:
         warns.append(
@@ -672,9 +673,9 @@ def assess(
             "correlated samples: "
             "the variance estimate, and with it criterion (5), is uncertain"
         )
-    if n * lim < 1:
+    if n * (1.0 - p) < 1:
         warns.append(
-            f"n·(1 − P) = {_num(n * lim)} < 1: criterion (6) tolerates no sample beyond the band (**), "
+            f"n·(1 − P) = {_num(n * (1.0 - p))} < 1: criterion (6) tolerates no sample beyond the band (**), "
             "so a single one makes the run not GOOD"
         )
     if not dof.converged:
@@ -701,7 +702,7 @@ def assess(
             pr = p_above if paper_verdict is Verdict.GOOD else p_below
             lead = (
                 f"UNDECIDED under the risk-guarded rule: the paper's criteria say {paper_verdict.label}, "
-                f"but with a {percent(pr)} risk, above 1 − P = {percent(lim)}"
+                f"but with a {percent(pr)} risk, above the acceptable risk {percent(lim)}"
             )
         # UNDECIDED claims neither side; what it can say is where the true variance probably lies.
         sentence = (
@@ -959,11 +960,11 @@ def risk_sentence(result: Any, settings: Any) -> str:
         verdict = Verdict.GOOD if vr == risk.p_above_good_limit else Verdict.BAD
     if vr is None or verdict not in (Verdict.GOOD, Verdict.BAD):
         return f"No verdict risk: UNDECIDED claims neither GOOD nor BAD; {rule}."
-    lim = 1.0 - risk.p
+    lim = settings.risk_limit
     what = (
         "consumer's risk: D_x in fact above the GOOD limit"
         if verdict is Verdict.GOOD
         else "producer's risk: D_x in fact within the BAD limit"
     )
-    above = f", above 1 − P = {percent(lim)}" if vr > lim else ""
+    above = f", above the acceptable risk {percent(lim)}" if vr > lim else ""
     return f"{verdict.label} verdict risk {percent(vr)} ({what}){above}; {rule}."

@@ -24,8 +24,12 @@ VARIANTS: dict[str, str] = {
 }
 DECISION_RULES: dict[str, str] = {
     "paper": "the paper's criteria (5) and (6) alone",
-    "risk-guarded": "GOOD or BAD only when the verdict's risk is at most 1 − P, else UNDECIDED",
+    "risk-guarded": "GOOD or BAD only when the verdict's risk is at most the acceptable risk, else UNDECIDED",
 }
+#: The acceptable decision risk (settings.risk_limit) by default, and its largest value: above one
+#: half a verdict would be more likely wrong than right.
+RISK_LIMIT_DEFAULT = 0.05
+RISK_LIMIT_MAX = 0.5
 MAX_LATITUDE = 85.0  # sec(phi) explodes towards the pole; no gyrocompass norm is given beyond this
 #: Every standard deviation (the norms and the known sigma_ref) lies in [SIGMA_MIN, SIGMA_LIMIT)
 #: in the settings' unit: far beyond any heading sensor either way, far from the squares'
@@ -172,6 +176,9 @@ class Settings:
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
     risk: bool = True  # the decision risk of each verdict (risk.py): reported, never changes it
     decision_rule: str = "paper"  # or "risk-guarded" (ISO/IEC 17025 7.8.6: the rule is stated)
+    # the acceptable decision risk: the risk-guarded rule and the "uncertain verdict" warnings
+    # compare a verdict's risk with it (issue 24); P keeps only the paper's roles
+    risk_limit: float = RISK_LIMIT_DEFAULT
 
     def __post_init__(self) -> None:
         # The one place where the ranges are enforced: the window, the CLI and the project file
@@ -224,6 +231,13 @@ class Settings:
         _choice("decision_rule", self.decision_rule, tuple(DECISION_RULES))
         if not isinstance(self.risk, bool):
             raise SettingsError("risk", f"must be true or false, got {describe(self.risk)}")
+        limit = finite_number("risk_limit", self.risk_limit)
+        if not 0 < limit <= RISK_LIMIT_MAX:
+            raise SettingsError(
+                "risk_limit",
+                f"the acceptable decision risk must lie in (0, {RISK_LIMIT_MAX:g}], got {limit!r}",
+            )
+        object.__setattr__(self, "risk_limit", limit)
 
     @property
     def per_degree(self) -> float:
@@ -320,8 +334,12 @@ class Settings:
 
         Without the norms' ``unit`` keys of to_dict: they repeat ``units``, which the digest holds,
         so the same settings keep the digest they had before the norms stated their unit (every
-        settings SHA-256 on an earlier protocol can still be reproduced)."""
+        settings SHA-256 on an earlier protocol can still be reproduced). For the same reason
+        ``risk_limit`` is left out at its default: a project from before it existed loads with the
+        default and keeps its digest; any other value is in it."""
         d = self.to_dict()
         del d["norms"]["unit"], d["effective_norms"]["unit"]
+        if d["risk_limit"] == RISK_LIMIT_DEFAULT:
+            del d["risk_limit"]
         blob = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(blob.encode()).hexdigest()

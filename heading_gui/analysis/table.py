@@ -100,7 +100,8 @@ SETTING_NOTES = {
     "secant_norms": "σ_max given as X·sec(latitude)",
     "diagnostics": "assumption checks run",
     "risk": "decision risk of each verdict reported (the risk columns)",
-    "decision_rule": "paper: the paper's criteria alone; risk-guarded: GOOD/BAD only with risk ≤ 1 − P",
+    "decision_rule": "paper: the paper's criteria alone; risk-guarded: GOOD/BAD only with risk ≤ risk_limit",
+    "risk_limit": "acceptable decision risk: the risk-guarded rule and the uncertain-verdict warnings",
 }
 _ANGLE_SETTINGS = {"norms.sigma_max", "norms.sigma_ref_max", "norms.sigma_ref"} | {
     f"effective_norms.{k}" for k in ("sigma_max", "sigma_ref_max", "sigma_ref")

@@ -688,15 +688,20 @@ class Builder:
         if self.s.decision_rule == "risk-guarded":
             return (
                 "<b>risk-guarded</b>: (5) and (6) combined per run, then a GOOD or BAD stands only if "
-                f"its risk is at most 1 − P = {esc(percent(1.0 - self.s.p))}, else UNDECIDED; worst run "
+                f"its risk is at most the acceptable risk {esc(percent(self.s.risk_limit))}, else "
+                "UNDECIDED; worst run "
                 "for the trial"
             )
-        risk = "decision risk reported, never deciding" if self.s.risk else "decision risk not computed"
+        risk = (
+            f"decision risk reported, never deciding (acceptable risk {esc(percent(self.s.risk_limit))})"
+            if self.s.risk
+            else "decision risk not computed"
+        )
         return f"<b>the paper's</b>: (5) and (6) combined per run; worst run for the trial; {risk}"
 
     def rule_html(self) -> str:
         """The decision rule in force, in words (ISO/IEC 17025 7.8.6: the protocol states it)."""
-        lim = esc(percent(1.0 - self.s.p))
+        lim = esc(percent(self.s.risk_limit))
         good = f"{self.S_MAX}² + M²{self.S_REF_MAX}²"
         bad = f"{self.S_MAX}² + {self.S_REF_MAX}²"
         paper = (
@@ -707,10 +712,10 @@ class Builder:
         if self.s.decision_rule == "risk-guarded":
             return (
                 f"<b>risk-guarded</b> ({esc(DECISION_RULES['risk-guarded'])}): first the paper's rule, "
-                f"{paper}; then a GOOD stands only if P(D<sub>x</sub> &gt; {good}) ≤ 1 − P = {lim} "
-                f"(consumer's risk) and a BAD only if P(D<sub>x</sub> ≤ {bad}) ≤ 1 − P (producer's "
-                "risk), else the run is UNDECIDED, its reason saying which. Each run also states the "
-                "paper's own verdict."
+                f"{paper}; then a GOOD stands only if P(D<sub>x</sub> &gt; {good}) ≤ {lim}, the acceptable "
+                f"decision risk (consumer's risk), and a BAD only if P(D<sub>x</sub> ≤ {bad}) ≤ {lim} "
+                "(producer's risk), else the run is UNDECIDED, its reason saying which. Each run also "
+                "states the paper's own verdict."
             )
         reported = (
             "the decision risk is reported beside each verdict and does not change it"
@@ -812,11 +817,11 @@ class Builder:
     def risk_section(self, k: int, run: RunResult) -> None:
         """Per run: the rule in force, the numbers of the decision risk, its warnings and the OC."""
         self.heading(3, f"3.{k}.1&nbsp;&nbsp;Run {esc(run.name)}: decision rule and risk")
-        lim = esc(percent(1.0 - self.s.p))
+        lim = esc(percent(self.s.risk_limit))
         if self.s.decision_rule == "risk-guarded":
             rule = (
                 "risk-guarded — a GOOD or BAD of criteria (5) and (6) stands only if its risk below is at "
-                f"most 1 − P = {lim}, else the run is UNDECIDED."
+                f"most the acceptable risk {lim}, else the run is UNDECIDED."
             )
             paper = run.paper_verdict or run.verdict
             rule += (
@@ -930,7 +935,7 @@ class Builder:
         for x in run.risk.warnings:
             self.para(f"<b>Warning (run {esc(run.name)}):</b> {self.rich(x)}", "small", space_after_mm=1.0)
         # The worst case's risk is one run's; another run's verdict may be far less sure.
-        lim = 1.0 - self.s.p
+        lim = self.s.risk_limit
         unsure = [
             f"run {esc(r.name)} ({verdict_plain(r.verdict)}, {esc(percent(r.risk.verdict_risk))})"
             for r in self.trial.runs
@@ -941,7 +946,8 @@ class Builder:
         ]
         if unsure:
             self.para(
-                f"Other runs whose verdict risk exceeds 1 − P = {esc(percent(lim))}: {', '.join(unsure)}.",
+                f"Other runs whose verdict risk exceeds the acceptable risk {esc(percent(lim))}: "
+                f"{', '.join(unsure)}.",
                 "small",
                 space_after_mm=2.0,
             )

@@ -72,6 +72,8 @@ DETREND_NAMES = {
     "exp": "exponential (settling) drift",
 }
 P_PRESETS = ("0.95", "0.99", "0.997")
+#: The acceptable decision risk's presets (settings.risk_limit; any value in (0, 0.5] may be typed).
+RISK_LIMIT_PRESETS = ("0.01", "0.05", "0.1")
 
 
 def badge(v: Verdict) -> str:
@@ -177,6 +179,7 @@ FIELD_LABELS = {
     "rs_model": "RS error model",
     "decision_rule": "Decision rule",
     "risk": "Decision risk",
+    "risk_limit": "Acceptable risk",
 }
 
 #: The decision rules as the panel's combo names them (settings.DECISION_RULES says what each does).
@@ -678,9 +681,23 @@ class SettingsPanel(QWidget):
             self.decision_rule.setItemData(self.decision_rule.count() - 1, text, Qt.ItemDataRole.ToolTipRole)
         self.decision_rule.setToolTip(
             "paper: the verdicts of criteria (5) and (6) as they are (the default). risk-guarded: a GOOD "
-            "or BAD stands only if its risk is at most 1 − P, else UNDECIDED. The protocol states the rule."
+            "or BAD stands only if its risk is at most the acceptable risk, else UNDECIDED. The protocol "
+            "states the rule."
         )
         self.decision_rule.currentIndexChanged.connect(self._changed)
+        # its own number, not 1 − P (issue 24): P sets the bands and the allowed count, this the risk
+        self.risk_limit = QComboBox()
+        self.risk_limit.setEditable(True)
+        self.risk_limit.addItems(list(RISK_LIMIT_PRESETS))
+        # typed digits stay as typed: the inline completion turned "0.2" into "0.01" on the way
+        self.risk_limit.setCompleter(None)
+        self.risk_limit.setInsertPolicy(QComboBox.InsertPolicy.NoInsert)
+        self.risk_limit.setToolTip(
+            "Acceptable decision risk in (0, 0.5]: the risk-guarded rule keeps a GOOD or BAD only when its "
+            "risk is at most this, and a verdict whose risk exceeds it is flagged as uncertain (default 0.05)"
+        )
+        self.risk_limit.setProperty("tip", self.risk_limit.toolTip())
+        self.risk_limit.currentTextChanged.connect(self._changed)
         self.risk = QCheckBox("Compute the decision risk (ν_eff, OC curves)")
         self.risk.setToolTip(
             "The risk of each verdict from the autocorrelation of the differences: reported beside the "
@@ -688,6 +705,7 @@ class SettingsPanel(QWidget):
         )
         self.risk.toggled.connect(self._changed)
         decision.addRow("Decision rule:", self.decision_rule)
+        decision.addRow("Acceptable risk:", self.risk_limit)
         decision.addRow(self.risk)
         decision_box = QGroupBox("Decision rule")
         decision_box.setLayout(decision)
@@ -786,6 +804,7 @@ class SettingsPanel(QWidget):
             "latitude": self.latitude,
             "decision_rule": self.decision_rule,
             "risk": self.risk,
+            "risk_limit": self.risk_limit,
         }
         self.set_excluded_run(None, [])
         self._update_unit_labels()
@@ -815,6 +834,7 @@ class SettingsPanel(QWidget):
             self.diagnostics.setChecked(settings.diagnostics)
             self.decision_rule.setCurrentIndex(max(self.decision_rule.findData(settings.decision_rule), 0))
             self.risk.setChecked(settings.risk)
+            self.risk_limit.setCurrentText(f"{settings.risk_limit:.10g}")
             self._extra = dict(settings.extra)
         finally:
             self._loading = False
@@ -906,6 +926,7 @@ class SettingsPanel(QWidget):
             diagnostics=self.diagnostics.isChecked(),
             risk=self.risk.isChecked(),
             decision_rule=self.decision_rule.currentData(),
+            risk_limit=self._number("risk_limit", self.risk_limit),
             # what the panel has no field for travels with the settings, never reset behind the user
             extra=dict(self._extra),
         )

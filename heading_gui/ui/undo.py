@@ -41,6 +41,7 @@ SETTING_LABELS = {
     "diagnostics": "assumption checks",
     "risk": "decision risk",
     "decision_rule": "decision rule",
+    "risk_limit": "acceptable risk",
 }
 #: QUndoCommand ids for merging (one per field; -1, the default, never merges).
 FIELD_IDS = {name: 1000 + i for i, name in enumerate(SETTING_LABELS)}
