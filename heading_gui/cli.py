@@ -413,7 +413,7 @@ def _lag_text(lag: Any) -> str:
 def format_details(result: Any) -> str:
     """`analyze --verbose`: each run's assumption checks and decision risk in full, as plain lines."""
     from .analysis.method import fmt
-    from .analysis.risk import percent
+    from .analysis.risk import bound_words, percent
     from .analysis.units import format_dof, group_digits, with_unit
 
     unit = result.settings.units
@@ -454,7 +454,8 @@ def format_details(result: Any) -> str:
                 + ("" if k.acf_converged else ", not died out within the run")
                 + ")",
                 f"  D_x within [{wu2(lo)}, {wu2(hi)}] at P = {k.p:g}; "
-                f"σ_TS ≤ {wu(k.sigma_ts_upper)} (one-sided)",
+                f"σ_TS ≤ {wu(k.sigma_ts_upper)} (one-sided) "
+                + bound_words(k.sigma_ref_bound, k.sigma_ref_known, unit),
                 f"  P(D_x above the GOOD limit {wu2(k.limit_good)}) = {percent(k.p_above_good_limit)}; "
                 f"P(D_x within the BAD limit {wu2(k.limit_bad)}) = {percent(k.p_below_bad_limit)}; "
                 f"verdict risk {'none' if k.verdict_risk is None else percent(k.verdict_risk)}",

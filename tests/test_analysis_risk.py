@@ -753,3 +753,30 @@ def test_paper_verdicts_do_not_depend_on_the_risk_limit(demo_trial):
         assert [r.verdict for r in analyze_trial(runs, s).runs] == paper
         guarded = analyze_trial(runs, replace(s, decision_rule="risk-guarded"))
         assert [r.paper_verdict for r in guarded.runs] == paper
+
+
+# --- σ_TS's upper bound with M < 1 (issue 24, item 4) ---------------------------------------------------
+
+
+@pytest.mark.parametrize(("m", "known"), [(0.7, None), (1.0, None), (0.7, 0.05)])
+def test_sigma_ts_bound_takes_the_worst_sigma_ref_the_norm_allows(m, known):
+    """σ_ref ∈ [M·σ_ref,max, σ_ref,max] without a known σ_ref: the bound √(ν·D̃x/χ²_{ν;1−P} − σ_ref²)
+    is largest at σ_ref = M·σ_ref,max; a known σ_ref is used as given."""
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX, sigma_ref=known), m=m, p=0.95)
+    r = analyze_run(run_of(ar1(20_000, 0.98, 11, 0.115)), settings)
+    k = r.risk
+    nu, d = k.nu_eff, r.variance
+    q = stats.chi2.ppf(0.05, nu)
+    sr = known if known is not None else m * SIGMA_REF_MAX
+    assert k.sigma_ts_upper == pytest.approx(math.sqrt(nu * d / q - sr**2), rel=1e-9)
+    # never below the bound at σ_ref,max (the old one), and above it exactly when M < 1 and unknown
+    at_max = math.sqrt(nu * d / q - SIGMA_REF_MAX**2)
+    if known is None and m < 1:
+        assert k.sigma_ts_upper > at_max * (1 + 1e-6)
+        assert "M·σ_ref,max = 0.056°" in k.sentence and "the largest bound" in k.sentence
+    elif known is None:
+        assert k.sigma_ts_upper == pytest.approx(at_max, rel=1e-12)
+    else:
+        assert "with the known σ_ref = 0.05°" in k.sentence
+    # the point estimate σ̂_TS keeps the paper's σ_ref (3): σ_ref,max or the known one
+    assert r.sigma_ts == pytest.approx(math.sqrt(d - (known or SIGMA_REF_MAX) ** 2), rel=1e-12)

@@ -85,12 +85,15 @@ def independent(run: Any, settings: Settings) -> dict[str, float]:
     """The issue's χ² formulas on the reported ν_eff, with scipy.stats (the code uses scipy.special)."""
     e = settings.effective()
     nu, d, p = run.risk.nu_eff, run.variance, settings.p
+    n = settings.norms
+    srb = n.sigma_ref if n.sigma_ref is not None else settings.m * n.sigma_ref_max
     good = e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2
     bad = e.sigma_max**2 + e.sigma_ref_max**2
     return {
         "lo": nu * d / chi2.ppf((1 + p) / 2, nu),
         "hi": nu * d / chi2.ppf((1 - p) / 2, nu),
-        "upper": math.sqrt(max(nu * d / chi2.ppf(1 - p, nu) - e.sigma_ref**2, 0.0)),
+        # the bound's σ_ref: the known one, else M·σ_ref,max (the smallest the norm allows)
+        "upper": math.sqrt(max(nu * d / chi2.ppf(1 - p, nu) - srb**2, 0.0)),
         "above": float(chi2.cdf(nu * d / good, nu)),
         "below": float(chi2.sf(nu * d / bad, nu)),
         "good": good,

@@ -161,7 +161,9 @@ def test_risk_columns_are_the_chi2_formulas_with_the_reported_nu():
     assert row["P(D_x > G)"] == pytest.approx(stats.chi2.cdf(nu * d / good, nu), rel=1e-9)
     assert row["P(D_x ≤ T)"] == pytest.approx(stats.chi2.sf(nu * d / bad, nu), rel=1e-9)
     assert row["verdict risk"] == row["P(D_x ≤ T)"]  # BAD: the producer's risk
-    upper = math.sqrt(max(nu * d / stats.chi2.ppf(1 - 0.99, nu) - 0.4**2, 0.0))
+    # M = 0.5 and no known σ_ref: σ_ref may be as small as 0.5·0.4, the worst end for the bound
+    upper = math.sqrt(max(nu * d / stats.chi2.ppf(1 - 0.99, nu) - (0.5 * 0.4) ** 2, 0.0))
+    assert upper > math.sqrt(max(nu * d / stats.chi2.ppf(1 - 0.99, nu) - 0.4**2, 0.0))
     assert row["σ_TS upper bound [′]"] == pytest.approx(60 * upper, rel=1e-9)
     assert frame.attrs["limit_good"] == pytest.approx(3600 * good, rel=1e-12)
     assert frame.attrs["limit_bad"] == pytest.approx(3600 * bad, rel=1e-12)

@@ -110,7 +110,13 @@ def test_tab_draws_the_runs_oc_with_its_estimate_marked(shown, trial, settings, 
     # the run's estimate σ̂_TS/σ_max and its upper confidence bound at P, by hand
     sm, sr, _, _ = _limits(settings)
     est = math.sqrt(max(r.variance - sr**2, 0.0)) / sm
-    upper = math.sqrt(max(nu * r.variance / stats.chi2.ppf(1 - settings.p, nu) - sr**2, 0.0)) / sm
+    # the bound's σ_ref: M·σ_ref,max without a known σ_ref (the worst end, issue 24 item 4)
+    srb = (
+        settings.norms.sigma_ref
+        if settings.norms.sigma_ref is not None
+        else settings.m * settings.norms.sigma_ref_max
+    )
+    upper = math.sqrt(max(nu * r.variance / stats.chi2.ppf(1 - settings.p, nu) - srb**2, 0.0)) / sm
     assert w.estimate_line.value() == pytest.approx(est, rel=1e-12)
     assert w.upper_line.value() == pytest.approx(upper, rel=1e-9)
     assert upper >= est

@@ -320,6 +320,9 @@ class RiskResult:
     limit_bad: float = math.nan
     p: float = math.nan
     rho: tuple[float, ...] = field(default=(), repr=False)  # ρ̂_0..ρ̂_K, for an autocorrelation plot
+    # the σ_ref subtracted in sigma_ts_upper (bound_sigma_ref): the known σ_ref, else M·σ_ref,max
+    sigma_ref_bound: float = math.nan
+    sigma_ref_known: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         def num(v: float | None) -> float | None:
@@ -374,6 +377,28 @@ def variance_interval(
     given: D̃x plus what the pairing may have removed)."""
     up = variance if upper_variance is None else upper_variance
     return nu * variance / chi2_ppf((1 + p) / 2, nu), nu * up / chi2_ppf((1 - p) / 2, nu)
+
+
+def bound_sigma_ref(settings: Any) -> tuple[float, bool]:
+    """The σ_ref that σ_TS's upper bound subtracts, and whether it is a known one.
+
+    Without a known σ_ref the paper allows the RS anywhere in [M·σ_ref,max, σ_ref,max]; the bound
+    √(ν·D̃x/χ²_{ν;1−P} − σ_ref²) is largest at the smallest σ_ref, so it takes M·σ_ref,max, the
+    worst end (σ_ref,max itself when M = 1). A known σ_ref is used as it is."""
+    known = settings.norms.sigma_ref
+    if known is not None:
+        return float(known), True
+    return settings.m * settings.effective().sigma_ref_max, False
+
+
+def bound_words(sigma_ref: float, known: bool, unit: str) -> str:
+    """Which σ_ref the σ_TS bound subtracted, in words, for the sentence, the protocol and the CLI."""
+    if known:
+        return f"with the known σ_ref = {with_unit(_num_u(sigma_ref), unit)}"
+    return (
+        f"with σ_ref = M·σ_ref,max = {with_unit(_num_u(sigma_ref), unit)}, the smallest the RS's norm "
+        "allows and so the largest bound"
+    )
 
 
 def sigma_ts_upper(variance: float, nu: float, p: float, sigma_ref: float) -> float:
@@ -643,7 +668,8 @@ def assess(
     up_var = variance if upper_variance is None else upper_variance
     p_above, p_below = conformance(variance, nu, settings, up_var)
     ci = variance_interval(variance, nu, p, up_var)
-    upper = sigma_ts_upper(up_var, nu, p, e.sigma_ref)
+    sr_bound, sr_known = bound_sigma_ref(settings)
+    upper = sigma_ts_upper(up_var, nu, p, sr_bound)
     risk = {Verdict.GOOD: p_above, Verdict.BAD: p_below}.get(verdict)
     c5 = oc_criterion5(nu, settings)
     combined, count6, note = simulate_oc(
@@ -685,7 +711,7 @@ def assess(
         )
 
     dof_words = f"ν_eff = {format_dof(nu)} effective degrees of freedom of D̃x from n = {_num(n)}"
-    bound = f"σ_TS ≤ {with_unit(_num_u(upper), unit)} at P = {p:g}"
+    bound = f"σ_TS ≤ {with_unit(_num_u(upper), unit)} at P = {p:g} ({bound_words(sr_bound, sr_known, unit)})"
     if verdict is Verdict.GOOD:
         sentence = (
             f"GOOD with a {percent(p_above)} risk that the TS's variance actually exceeds the GOOD limit "
@@ -728,6 +754,8 @@ def assess(
         limit_bad=bad,
         p=p,
         rho=tuple(float(v) for v in dof.rho[: min(dof.rho.size, 4097)]),
+        sigma_ref_bound=sr_bound,
+        sigma_ref_known=sr_known,
     )
 
 

@@ -776,7 +776,13 @@ class Builder:
             (
                 "Upper bound of σ<sub>TS</sub>",
                 f"{self.q(r.sigma_ts_upper)} at P = {p} (one-sided, √(ν{self.D_X}/χ²<sub>ν;1−P</sub> − "
-                f"{self.S_REF}²))",
+                f"{self.S_REF}²) "
+                + (
+                    f"with the known {self.S_REF} = {self.q(r.sigma_ref_bound)})"
+                    if r.sigma_ref_known
+                    else f"with {self.S_REF} = M·{self.S_REF_MAX} = {self.q(r.sigma_ref_bound)}, the "
+                    "smallest the RS norm allows: the largest bound)"
+                ),
             ),
             (
                 f"P(D<sub>x</sub> &gt; GOOD limit {self.q2(r.limit_good)})",
