@@ -479,7 +479,7 @@ def _width(text: str) -> int:
 
 def format_table(result: Any) -> str:
     from .analysis.method import fmt
-    from .analysis.risk import percent
+    from .analysis.risk import percent, trial_risk_sentence
     from .analysis.table import TEXTS, frame_keys, table_cells
     from .analysis.units import with_unit
 
@@ -511,7 +511,8 @@ def format_table(result: Any) -> str:
         "",
         f"bands: L* = ±{wu(fmt(result.runs[0].criterion6.limit_star, 6))}, "
         f"L** = ±{wu(fmt(result.runs[0].criterion6.limit_star_star, 6))}",
-        f"overall: {w.reason}",
+        f"overall: {w.reason}"
+        + (f". Trial risk: {trial_risk_sentence(result)}" if result.trial_risk is not None else ""),
     ]
     for r in result.runs:
         if r.diagnostics is not None:

@@ -780,3 +780,103 @@ def test_sigma_ts_bound_takes_the_worst_sigma_ref_the_norm_allows(m, known):
         assert "with the known σ_ref = 0.05°" in k.sentence
     # the point estimate σ̂_TS keeps the paper's σ_ref (3): σ_ref,max or the known one
     assert r.sigma_ts == pytest.approx(math.sqrt(d - (known or SIGMA_REF_MAX) ** 2), rel=1e-12)
+
+
+# --- the trial's risk (issue 24, item 5) ------------------------------------------------------------
+
+
+def _hand_good_risk(r, settings) -> float:
+    """P(D_x > G) by hand (scipy.stats) with the run's reported ν_eff and its conservative D̃x."""
+    good = settings.effective().sigma_max ** 2 + settings.m**2 * settings.effective().sigma_ref_max ** 2
+    nu = r.risk.nu_eff
+    return float(stats.chi2.cdf(nu * r.variance_conservative / good, nu))
+
+
+def _hand_bound(r, settings) -> float:
+    nu = r.risk.nu_eff
+    sr = settings.m * settings.norms.sigma_ref_max  # no known σ_ref: M·σ_ref,max (item 4)
+    return math.sqrt(max(nu * r.variance_conservative / stats.chi2.ppf(1 - settings.p, nu) - sr**2, 0.0))
+
+
+def test_good_trial_risk_is_one_minus_the_product_and_names_the_riskiest_run():
+    runs = [r for r in demo_runs() if r.name in ("run1", "run4")]
+    s = Settings.from_dict(DEMO_SETTINGS)
+    t = analyze_trial(runs, s)
+    assert t.verdict is Verdict.GOOD
+    r1, r4 = (_hand_good_risk(t.run(n), s) for n in ("run1", "run4"))
+    tr = t.trial_risk
+    assert tr.verdict_risk == pytest.approx(1 - (1 - r1) * (1 - r4), rel=1e-9)
+    assert tr.riskiest_run == "run4" and tr.run_risk == pytest.approx(r4, rel=1e-9)
+    d = json.loads(json.dumps(t.to_dict(), allow_nan=False))
+    assert set(d["trial_risk"]) == {"verdict_risk", "riskiest_run", "method"}
+    assert d["trial_risk"]["riskiest_run"] == "run4" and "independent" in d["trial_risk"]["method"]
+    # the worst case carries the riskiest run's risk and the loosest σ_TS bound
+    assert t.worst.risk_run == "run4" and t.worst.risk is t.run("run4").risk
+    bounds = {n: _hand_bound(t.run(n), s) for n in ("run1", "run4")}
+    assert t.worst.sigma_ts_upper == pytest.approx(max(bounds.values()), rel=1e-9)
+    assert t.worst.sigma_ts_upper_run == max(bounds, key=bounds.get)
+    sentence = R.trial_risk_sentence(t)
+    assert f"GOOD verdict risk {R.percent(tr.verdict_risk)} over its 2 runs" in sentence
+    assert f"riskiest run run4: {R.percent(r4)}" in sentence and "independent" in sentence
+    # the table's worst-case row: the trial's risk and the largest bound; its metadata says whose
+    frame = t.to_frame()
+    worst = frame.iloc[-1]
+    assert worst["verdict risk"] == pytest.approx(tr.verdict_risk, rel=1e-12)
+    assert worst["σ_TS upper bound [°]"] == pytest.approx(max(bounds.values()), rel=1e-9)
+    from heading_gui.analysis.table import metadata_rows
+
+    meta = {item: value for item, value, _, _ in metadata_rows(frame)}
+    assert meta["trial_risk.riskiest_run"] == "run4" and meta["table.risk_run"] == "run4"
+    assert meta["trial_risk.verdict_risk"] == pytest.approx(tr.verdict_risk, rel=1e-12)
+
+
+def _white_run(name: str, ratio: float, seed: int, n: int = 2000) -> Run:
+    """White differences whose D̃x is exactly ratio × the BAD limit σ_max² + σ_ref,max²."""
+    x = np.random.default_rng(seed).standard_normal(n)
+    sd = math.sqrt(ratio * (SIGMA_MAX**2 + SIGMA_REF_MAX**2))
+    return run_of((x - x.mean()) / x.std(ddof=1) * sd, name)
+
+
+def test_bad_trial_risk_is_the_smallest_producers_risk_among_its_bad_runs():
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, p=0.997)
+    t = analyze_trial([_white_run("near", 1.03, 1), _white_run("far", 1.12, 2), _white_run("ok", 0.5, 3)], s)
+    assert [r.verdict for r in t.runs] == [
+        Verdict.BAD,
+        Verdict.BAD,
+        Verdict.GOOD,
+    ] and t.verdict is Verdict.BAD
+    bad = SIGMA_MAX**2 + SIGMA_REF_MAX**2
+    hand = {
+        n: float(stats.chi2.sf(t.run(n).risk.nu_eff * t.run(n).variance / bad, t.run(n).risk.nu_eff))
+        for n in ("near", "far")
+    }
+    assert hand["far"] < hand["near"]
+    tr = t.trial_risk
+    assert tr.verdict_risk == pytest.approx(hand["far"], rel=1e-9) and tr.riskiest_run == "far"
+    assert t.worst.risk_run == "far"
+    assert "run far" in R.trial_risk_sentence(t) and "smallest producer's risk" in tr.method
+
+
+def test_undecided_trial_has_no_trial_risk_and_a_missing_run_risk_is_never_skipped():
+    from heading_gui.analysis.method import _trial_risk
+
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, p=0.997)
+    few = _white_run("few", 0.5, 4, n=10)  # too few samples: UNDECIDED, its risk not available
+    t = analyze_trial([_white_run("ok", 0.5, 3), few], s)
+    assert t.verdict is Verdict.UNDECIDED and t.trial_risk is None
+    assert json.loads(json.dumps(t.to_dict(), allow_nan=False))["trial_risk"] is None
+    # a GOOD trial one of whose runs has no risk: the trial's risk is not available, and says why
+    ok = analyze_trial([_white_run("ok", 0.5, 3), _white_run("ok2", 0.5, 5)], s)
+    assert ok.verdict is Verdict.GOOD and ok.trial_risk.verdict_risk is not None
+    blind = replace(ok.runs[1], risk=None, risk_reason="too few samples for a verdict")
+    tr = _trial_risk((ok.runs[0], blind), Verdict.GOOD)
+    assert tr.verdict_risk is None and tr.riskiest_run is None
+    assert tr.reason == "run ok2: too few samples for a verdict"
+    assert tr.to_dict() == {
+        "verdict_risk": None,
+        "riskiest_run": None,
+        "method": tr.method,
+        "reason": tr.reason,
+    }
+    # the risk off: no trial risk at all
+    assert analyze_trial([_white_run("ok", 0.5, 3)], replace(s, risk=False)).trial_risk is None

@@ -185,6 +185,23 @@ def test_risk_limit_option_sets_the_acceptable_risk_of_the_guarded_rule(demo, ca
     assert "acceptable decision risk: 50 %" in capsys.readouterr().out
 
 
+def test_trial_risk_in_the_json_and_the_overall_line(demo, capsys):
+    """Issue 24, item 5: the trial's risk names the run it comes from, in the JSON and the text."""
+    project = str(demo / "demo.hgtrial")
+    assert main(["analyze", project, "--json", "-"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    bad = [r for r in d["runs"] if r["verdict"] == "bad"]
+    surest = min(bad, key=lambda r: r["risk"]["verdict_risk"])
+    assert d["trial_risk"]["verdict_risk"] == surest["risk"]["verdict_risk"]
+    assert d["trial_risk"]["riskiest_run"] == surest["name"] == "run3"
+    assert set(d["trial_risk"]) == {"verdict_risk", "riskiest_run", "method"}
+    # the worst case's σ_TS bound is the largest over the runs
+    assert d["worst"]["sigma_ts_upper"] == max(r["risk"]["sigma_ts_upper"] for r in d["runs"])
+    assert main(["analyze", project]) == 0
+    overall = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("overall: "))
+    assert "Trial risk: BAD verdict risk < 0.01 %" in overall and "run run3" in overall
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

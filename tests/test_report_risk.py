@@ -26,7 +26,7 @@ from scipy.stats import chi2
 from heading_gui.analysis import analyze_trial
 from heading_gui.analysis.method import fmt
 from heading_gui.analysis.results import Verdict
-from heading_gui.analysis.risk import risk_sentence
+from heading_gui.analysis.risk import risk_sentence, trial_risk_sentence
 from heading_gui.analysis.settings import Settings
 from heading_gui.analysis.simulate import DEMO_SETTINGS, RunSpec, simulate_run
 from heading_gui.io.project import load_project
@@ -222,12 +222,13 @@ def test_worst_case_risk_in_section_7(paper: dict[str, Any]) -> None:
 def test_page_1_states_the_worst_case_risk_and_the_rule(paper: dict[str, Any]) -> None:
     trial, page1 = paper["trial"], paper["texts"][0]
     w = trial.worst
-    sentence = risk_sentence(w, trial.settings)
+    sentence = trial_risk_sentence(trial)
     assert sentence == (
-        "BAD verdict risk < 0.01 % (producer's risk: D_x in fact within the BAD limit); "
-        "decision rule: the paper's."
+        "BAD verdict risk < 0.01 %, the smallest producer's risk among its BAD runs (D_x in fact within "
+        "the BAD limit): run run3; decision rule: the paper's."
     )
-    assert f"Decision risk, worst case (run {w.risk_run}). {sentence}" in page1
+    assert w.risk_run == trial.trial_risk.riskiest_run == "run3"
+    assert f"Decision risk of the trial. {sentence}" in page1
     assert "Decision rule the paper's: (5) and (6) combined per run" in page1
 
 

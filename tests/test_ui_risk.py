@@ -19,7 +19,14 @@ from scipy import stats
 from heading_gui.analysis import Verdict
 from heading_gui.analysis import table as tbl
 from heading_gui.analysis.method import analyze_trial
-from heading_gui.analysis.risk import OC_RATIOS, measure_correlation, percent, plan_trial, risk_sentence
+from heading_gui.analysis.risk import (
+    OC_RATIOS,
+    measure_correlation,
+    percent,
+    plan_trial,
+    risk_sentence,
+    trial_risk_sentence,
+)
 from heading_gui.analysis.settings import Settings
 from heading_gui.analysis.simulate import DEMO_SETTINGS, demo_runs
 from heading_gui.analysis.units import group_digits
@@ -237,14 +244,20 @@ def test_window_table_sentence_and_tab(qtbot, demo_window):
             tbl.format_cell("sigma_ts_upper", rk.sigma_ts_upper),
         ]
     assert "decision risk of run" in t.item(len(res.runs), 18).toolTip()
+    # the worst-case row: the trial's verdict risk, and the largest σ_TS bound over the runs
+    loosest = max(r.risk.sigma_ts_upper for r in res.runs)
+    assert shown[-1][18] == percent(res.trial_risk.verdict_risk)
+    assert shown[-1][19] == tbl.format_cell("sigma_ts_upper", loosest)
     # the demo's fourth run: strongly correlated, its GOOD carries a large risk
     r4 = res.run("run4")
     assert r4.verdict is Verdict.GOOD and r4.risk.verdict_risk > 1 - res.settings.p
-    # the sentence under the big verdict: the worst case's risk and the decision rule
+    # the sentence under the big verdict: the trial's risk, naming its run, and the decision rule
     text = panel.risk_label.text()
     assert panel.risk_label.isVisible()
-    assert text == f"{res.worst.risk_run}: " + risk_sentence(res.worst, res.settings)
-    assert percent(res.worst.risk.verdict_risk) in text and "decision rule: the paper's" in text
+    assert text == trial_risk_sentence(res)
+    assert res.trial_risk.riskiest_run == res.worst.risk_run == "run3"  # the demo is BAD by run3 alone
+    assert f"run {res.trial_risk.riskiest_run}" in text
+    assert percent(res.trial_risk.verdict_risk) in text and "decision rule: the paper's" in text
     assert panel.risk_label.toolTip() == res.worst.risk.sentence
     # the tab follows the selected run
     w.runs_panel.select("run4")

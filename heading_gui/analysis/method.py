@@ -22,6 +22,8 @@ from .drift import remove_drift
 from .exclusions import exclusion_mask
 from .kfactor import band_factor, normal_quantile_two_sided, single_factor
 from .results import (
+    TRIAL_RISK_BAD,
+    TRIAL_RISK_GOOD,
     ConfidenceLimits,
     Criterion5,
     Criterion6,
@@ -30,6 +32,7 @@ from .results import (
     RunResult,
     Series,
     TrialResult,
+    TrialRisk,
     Verdict,
     WorstCase,
 )
@@ -656,7 +659,7 @@ def analyze_run(run: Run, settings: Settings, *, center: float | None = None) ->
     return evaluate(prep, settings, c)
 
 
-def _worst(results: Sequence[RunResult], unit: str) -> WorstCase:
+def _worst(results: Sequence[RunResult], unit: str, trial_risk: TrialRisk | None = None) -> WorstCase:
     iv = max(range(len(results)), key=lambda i: results[i].variance)
     isg = max(range(len(results)), key=lambda i: results[i].sigma_ts)
     verdict = Verdict.worst([r.verdict for r in results])
@@ -665,7 +668,13 @@ def _worst(results: Sequence[RunResult], unit: str) -> WorstCase:
     up = max(r.confidence_limits.up for r in results)
     first = next(r for r in results if r.verdict is verdict)
     with_risk = [r for r in results if r.verdict is verdict and r.risk is not None]
-    risk_run = max(with_risk, key=lambda r: r.variance) if with_risk else None
+    if trial_risk is not None and trial_risk.riskiest_run is not None:
+        # the run the trial's risk comes from, not the largest D̃x (issue 24: run4's 62 % was hidden)
+        risk_run = next(r for r in results if r.name == trial_risk.riskiest_run)
+    else:
+        risk_run = max(with_risk, key=lambda r: r.variance) if with_risk else None
+    bounds = [r for r in results if r.risk is not None]
+    loosest = max(bounds, key=lambda r: r.risk.sigma_ts_upper) if bounds else None
     # no run with the trial's verdict has a risk: say why, from the first that states a reason
     why = None if with_risk else next((r for r in results if r.verdict is verdict and r.risk_reason), None)
     if len(results) == 1:
@@ -691,7 +700,44 @@ def _worst(results: Sequence[RunResult], unit: str) -> WorstCase:
         risk=risk_run.risk if risk_run is not None else None,
         risk_run=risk_run.name if risk_run is not None else None,
         risk_reason=f"run {why.name}: {why.risk_reason}" if why is not None else None,
+        sigma_ts_upper=loosest.risk.sigma_ts_upper if loosest is not None else None,
+        sigma_ts_upper_run=loosest.name if loosest is not None else None,
     )
+
+
+def _trial_risk(results: Sequence[RunResult], verdict: Verdict) -> TrialRisk | None:
+    """The trial verdict's risk (issue 24, item 5), or None for an UNDECIDED trial or when no run
+    had its risk asked for.
+
+    GOOD: every run is GOOD, and the trial's GOOD is wrong if any run's is: 1 − Π(1 − r_i), the runs
+    taken as independent; a run without a risk makes it unavailable (a product without that run
+    would claim too little). BAD: wrong only if every BAD run's BAD is, so at most the smallest
+    producer's risk among the BAD runs that have one."""
+    if verdict is Verdict.UNDECIDED:
+        return None
+    if not any(r.risk is not None or r.risk_reason is not None for r in results):
+        return None  # the risk was not asked for
+    if verdict is Verdict.GOOD:
+        missing = next((r for r in results if r.risk is None or r.risk.verdict_risk is None), None)
+        if missing is not None:
+            why = missing.risk_reason or "its decision risk was not computed"
+            return TrialRisk(
+                verdict, None, None, None, len(results), TRIAL_RISK_GOOD, f"run {missing.name}: {why}"
+            )
+        risks = [(r.risk.verdict_risk, r.name) for r in results]
+        # 1 − Π(1 − r_i) as −expm1(Σ log1p(−r_i)): a few runs of 1e-12 each do not round to 0
+        logs = [math.log1p(-v) if v < 1.0 else -math.inf for v, _ in risks]
+        total = -math.expm1(math.fsum(logs))
+        top, name = max(risks)
+        return TrialRisk(verdict, min(max(total, top), 1.0), name, top, len(risks), TRIAL_RISK_GOOD)
+    bad = [r for r in results if r.verdict is Verdict.BAD]
+    rated = [r for r in bad if r.risk is not None and r.risk.verdict_risk is not None]
+    if not rated:
+        why = next((r.risk_reason for r in bad if r.risk_reason), None) or "no BAD run has a decision risk"
+        return TrialRisk(verdict, None, None, None, 0, TRIAL_RISK_BAD, why)
+    surest = min(rated, key=lambda r: r.risk.verdict_risk)
+    v = surest.risk.verdict_risk
+    return TrialRisk(verdict, v, surest.name, v, len(rated), TRIAL_RISK_BAD)
 
 
 def _means_disagree(preps: Sequence[Prepared], p: float) -> str | None:
@@ -737,11 +783,13 @@ def analyze_trial(runs: Sequence[Run], settings: Settings) -> TrialResult:
         msg = _means_disagree(preps, settings.p)
         if msg:
             warnings.append(msg)
+    trial_risk = _trial_risk(results, Verdict.worst([r.verdict for r in results]))
     return TrialResult(
         settings=settings,
         runs=results,
-        worst=_worst(results, settings.units),
+        worst=_worst(results, settings.units, trial_risk),
         pooled_mean=pooled,
         warnings=tuple(warnings),
         software=dict(SOFTWARE),
+        trial_risk=trial_risk,
     )

@@ -285,10 +285,52 @@ class WorstCase:
     low: float
     up: float
     reason: str
-    risk: Any = None  # RiskResult of risk_run: the run with the trial's verdict and the largest D̃x
+    #: RiskResult of risk_run: the run that carries the trial verdict's risk (TrialRisk.riskiest_run:
+    #: a GOOD trial's riskiest run, a BAD trial's surest BAD run), else the largest D̃x of the verdict
+    risk: Any = None
     risk_run: str | None = None
     #: why no risk is given although asked for (no run with the trial's verdict has one), else None
     risk_reason: str | None = None
+    #: the largest upper bound of σ_TS over the runs (issue 24: the worst case is the loosest bound)
+    sigma_ts_upper: float | None = None
+    sigma_ts_upper_run: str | None = None
+
+
+#: TrialRisk.method, in words (the JSON's trial_risk.method).
+TRIAL_RISK_GOOD = (
+    "GOOD trial: 1 − Π(1 − r_i) over its runs' consumer's risks r_i = P(D_x > GOOD limit), the runs "
+    "assumed independent (the trial's GOOD is wrong if any run's is)"
+)
+TRIAL_RISK_BAD = (
+    "BAD trial: the smallest producer's risk P(D_x ≤ BAD limit) among its BAD runs (the trial's BAD "
+    "is wrong only if every BAD run's is)"
+)
+
+
+@dataclass(frozen=True)
+class TrialRisk:
+    """The decision risk of the trial's verdict (issue 24, item 5); None on the TrialResult for an
+    UNDECIDED trial or when no risk was asked for. verdict_risk is None, with the reason, when a
+    run the figure needs has no risk (never skipped)."""
+
+    verdict: Verdict
+    verdict_risk: float | None
+    riskiest_run: str | None  # GOOD: the largest r_i; BAD: the BAD run with the smallest
+    run_risk: float | None  # that run's own risk
+    runs: int  # the runs the figure combines (GOOD: all; BAD: the BAD ones with a risk)
+    method: str
+    reason: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        v = self.verdict_risk
+        d: dict[str, Any] = {
+            "verdict_risk": float(v) if v is not None and math.isfinite(v) else None,
+            "riskiest_run": self.riskiest_run,
+            "method": self.method,
+        }
+        if self.reason is not None:
+            d["reason"] = self.reason
+        return d
 
 
 @dataclass(frozen=True)
@@ -299,6 +341,7 @@ class TrialResult:
     pooled_mean: float
     warnings: tuple[str, ...]
     software: dict[str, str]
+    trial_risk: TrialRisk | None = None  # the trial verdict's risk (issue 24); None: UNDECIDED or off
 
     @property
     def verdict(self) -> Verdict:
@@ -341,6 +384,7 @@ class TrialResult:
             "worst": worst,
             "pooled_mean": self.pooled_mean,
             "verdict": self.verdict.value,
+            "trial_risk": self.trial_risk.to_dict() if self.trial_risk is not None else None,
             "warnings": list(self.warnings),
         }
 

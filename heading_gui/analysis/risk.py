@@ -996,3 +996,34 @@ def risk_sentence(result: Any, settings: Any) -> str:
     )
     above = f", above the acceptable risk {percent(lim)}" if vr > lim else ""
     return f"{verdict.label} verdict risk {percent(vr)} ({what}){above}; {rule}."
+
+
+def trial_risk_sentence(trial: Any) -> str:
+    """The trial verdict's risk in one sentence, naming the run it comes from (issue 24, item 5):
+    the window's banner, the CLI's overall line and the protocol's summary all say this.
+
+    Without a TrialRisk (an UNDECIDED trial, or the risk off) it is risk_sentence of the worst case,
+    which says why there is no figure."""
+    s = trial.settings
+    tr = getattr(trial, "trial_risk", None)
+    if tr is None:
+        return risk_sentence(trial.worst, s)
+    rule = f"decision rule: {RULE_NAMES.get(s.decision_rule, s.decision_rule)}"
+    if tr.verdict_risk is None:
+        return f"Decision risk not available: {tr.reason}; {rule}."
+    v, lim = tr.verdict_risk, s.risk_limit
+    above = f", above the acceptable risk {percent(lim)}" if v > lim else ""
+    if tr.verdict is Verdict.GOOD:
+        over = (
+            f"over its {tr.runs} runs, 1 − Π(1 − r_i) with the runs taken as independent"
+            if tr.runs > 1
+            else "of its one run"
+        )
+        return (
+            f"GOOD verdict risk {percent(v)} {over} (consumer's risk: D_x in fact above the GOOD limit); "
+            f"riskiest run {tr.riskiest_run}: {percent(tr.run_risk)}{above}; {rule}."
+        )
+    return (
+        f"BAD verdict risk {percent(v)}, the smallest producer's risk among its BAD runs (D_x in fact "
+        f"within the BAD limit): run {tr.riskiest_run}{above}; {rule}."
+    )

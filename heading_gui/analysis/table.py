@@ -188,6 +188,12 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
             **_risk_cells(r.risk, k),
         )
     w = result.worst
+    worst_risk = _risk_cells(w.risk, k)  # the run the trial's risk comes from (WorstCase.risk_run)
+    tr = result.trial_risk
+    if worst_risk and tr is not None:
+        worst_risk["verdict_risk"] = tr.verdict_risk  # the trial's: 1 − Π(1 − r_i) for a GOOD
+    if worst_risk and w.sigma_ts_upper is not None:
+        worst_risk["sigma_ts_upper"] = w.sigma_ts_upper * k  # the loosest bound over the runs
     add(
         run=WORST_ROW,
         variance=w.variance * k * k,
@@ -195,7 +201,7 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
         verdict=w.verdict.value,
         limit_low=w.low * k,
         limit_up=w.up * k,
-        **_risk_cells(w.risk, k),  # the run that carries the trial's verdict (WorstCase.risk_run)
+        **worst_risk,
     )
     data = {}
     for (key, _, _), head in zip(spec, headers(unit, with_risk), strict=True):
@@ -234,6 +240,12 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
 
         good, bad = limits(s)
         frame.attrs["risk_run"] = result.worst.risk_run  # whose risk the worst-case row shows
+        frame.attrs["sigma_ts_upper_run"] = result.worst.sigma_ts_upper_run
+        frame.attrs["trial_risk"] = result.trial_risk.to_dict() if result.trial_risk is not None else None
+        if result.trial_risk is not None:
+            from .risk import trial_risk_sentence
+
+            frame.attrs["trial_risk_sentence"] = trial_risk_sentence(result)
         frame.attrs["limit_good"] = good * k * k
         frame.attrs["limit_bad"] = bad * k * k
         # runs whose risk cannot be supported (too few samples...): "n/a" in the text, the reason in
@@ -356,8 +368,31 @@ def metadata_rows(frame: pd.DataFrame) -> list[tuple[str, Any, str, str]]:
                 t_sq,
                 "T = σ_max² + σ_ref,max², BAD limit of (5), in P(D_x ≤ T)",
             ),
-            ("table.risk_run", a.get("risk_run"), "", "the run whose risk the worst-case row shows"),
+            (
+                "table.risk_run",
+                a.get("risk_run"),
+                "",
+                "the run the trial's risk comes from: its ν_eff and probabilities in the worst-case row",
+            ),
+            (
+                "table.sigma_ts_upper_run",
+                a.get("sigma_ts_upper_run"),
+                "",
+                "the run of the largest σ_TS upper bound, the worst-case row's",
+            ),
         ]
+        tr = a.get("trial_risk")
+        if tr is not None:
+            rows += [
+                (
+                    "trial_risk.verdict_risk",
+                    tr["verdict_risk"],
+                    "",
+                    a.get("trial_risk_sentence") or tr.get("reason") or "",
+                ),
+                ("trial_risk.riskiest_run", tr["riskiest_run"], "", "the run it comes from"),
+                ("trial_risk.method", tr["method"], "", ""),
+            ]
         for run, reason in (a.get("risk_unavailable") or {}).items():
             rows.append(("risk_unavailable", reason, "", f"{run}: no decision risk (its cells are empty)"))
     for f in a.get("inputs", []):

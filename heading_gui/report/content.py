@@ -24,7 +24,7 @@ from PySide6.QtGui import QColor, QFontMetricsF, QPen
 from .._version import __version__
 from ..analysis.method import fmt
 from ..analysis.results import RunResult, TrialResult, Verdict
-from ..analysis.risk import percent, risk_sentence
+from ..analysis.risk import percent, risk_sentence, trial_risk_sentence
 from ..analysis.settings import DECISION_RULES, VARIANTS
 from ..analysis.units import SYMBOL, format_dof, group_digits
 from .layout import Block, Context, DrawBlock, Frame, HtmlBlock, TableBlock
@@ -726,7 +726,10 @@ class Builder:
 
     def worst_risk_line(self) -> str:
         """Page 1, in the verdict box: the worst case's verdict risk and the rule, in one line."""
-        w = self.trial.worst
+        w, tr = self.trial.worst, self.trial.trial_risk
+        if tr is not None:
+            # the trial's own figure, naming the run it comes from (issue 24, item 5)
+            return f"<b>Decision risk of the trial.</b> {self.rich(trial_risk_sentence(self.trial))}"
         sentence = self.rich(risk_sentence(w, self.s))
         return (
             f"<b>Decision risk, worst case (run {esc(w.risk_run)}).</b> {sentence}"
@@ -1051,6 +1054,14 @@ class Builder:
         ]
         if self.s.variant == "B":
             pairs.append(("Pooled mean (centre c, variant B)", self.q(self.trial.pooled_mean)))
+        if self.trial.trial_risk is not None:
+            bound = (
+                f"; largest upper bound of {self.S_TS} {self.q(w.sigma_ts_upper)} (run "
+                f"{esc(w.sigma_ts_upper_run)})"
+                if w.sigma_ts_upper is not None
+                else ""
+            )
+            pairs.append(("Trial verdict risk", self.rich(trial_risk_sentence(self.trial)) + bound))
         self.kv_table(pairs, columns=1, caption="Worst case", label_pct=30)
         zero = [r.name for r in self.trial.runs if r.sigma_ts == 0.0]
         if zero:

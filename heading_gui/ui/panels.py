@@ -1339,12 +1339,16 @@ class ResultsPanel(QWidget):
             self.split.setSizes([table_h, max(total - table_h, 60)])
 
     def _set_risk_text(self, result: TrialResult) -> None:
-        from ..analysis.risk import risk_sentence
+        from ..analysis.risk import risk_sentence, trial_risk_sentence
 
         # The same words as the protocol's first page; the long form is one hover away.
         w, s = result.worst, result.settings
-        lead = f"{w.risk_run}: " if w.risk is not None and w.risk_run else ""
-        self.risk_label.setText(lead + risk_sentence(w, s))
+        if result.trial_risk is not None:
+            # the trial's risk, naming its riskiest run (issue 24: not the largest D̃x's)
+            self.risk_label.setText(trial_risk_sentence(result))
+        else:
+            lead = f"{w.risk_run}: " if w.risk is not None and w.risk_run else ""
+            self.risk_label.setText(lead + risk_sentence(w, s))
         self.risk_label.setToolTip(w.risk.sentence if w.risk is not None else "")
         self.risk_label.setVisible(True)
 
@@ -1352,7 +1356,11 @@ class ResultsPanel(QWidget):
     def _worst_tip(result: TrialResult, col: int) -> str:
         w = result.worst
         if col >= 15:
-            return f"decision risk of run {w.risk_run}: the run with the trial's verdict and the largest D̃x"
+            return (
+                f"decision risk of run {w.risk_run}: the run the trial's risk comes from (a GOOD trial's "
+                "riskiest run, a BAD trial's surest BAD run); the verdict risk is the trial's, the σ_TS "
+                f"upper bound the largest over the runs (run {w.sigma_ts_upper_run})"
+            )
         return {
             3: f"largest D̃x: run {w.variance_run}",
             4: f"largest σ̂_TS: run {w.sigma_ts_run}",
