@@ -59,7 +59,15 @@ def _add_settings_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--decision-rule",
         choices=("paper", "risk-guarded"),
-        help="paper (default): the paper's verdicts; risk-guarded: GOOD/BAD only when their risk ≤ 1 − P",
+        help="paper (default): the paper's verdicts; risk-guarded: GOOD/BAD only when their risk is at "
+        "most --risk-limit",
+    )
+    g.add_argument(
+        "--risk-limit",
+        type=float,
+        metavar="R",
+        help="acceptable decision risk in (0, 0.5] (default 0.05): the risk-guarded rule and the "
+        "uncertain-verdict warnings compare a verdict's risk with it",
     )
 
 
@@ -218,6 +226,7 @@ SETTING_OPTIONS = {
     "detrend": "detrend",
     "latitude": "latitude",
     "secant_norms": "secant_norms",
+    "risk_limit": "risk_limit",
 }
 
 
@@ -414,13 +423,13 @@ def _lag_text(lag: Any) -> str:
 def format_details(result: Any) -> str:
     """`analyze --verbose`: each run's assumption checks and decision risk in full, as plain lines."""
     from .analysis.method import fmt
-    from .analysis.risk import percent
-    from .analysis.units import group_digits, with_unit
+    from .analysis.risk import bound_words, percent
+    from .analysis.units import format_dof, group_digits, with_unit
 
     unit = result.settings.units
 
     def dof(v: float) -> str:
-        return group_digits(round(v)) if v >= 100 else fmt(v, 3)
+        return format_dof(v)
 
     def wu(v: float, digits: int = 4) -> str:
         return with_unit(fmt(v, digits), unit)
@@ -455,7 +464,8 @@ def format_details(result: Any) -> str:
                 + ("" if k.acf_converged else ", not died out within the run")
                 + ")",
                 f"  D_x within [{wu2(lo)}, {wu2(hi)}] at P = {k.p:g}; "
-                f"σ_TS ≤ {wu(k.sigma_ts_upper)} (one-sided)",
+                f"σ_TS ≤ {wu(k.sigma_ts_upper)} (one-sided) "
+                + bound_words(k.sigma_ref_bound, k.sigma_ref_known, unit),
                 f"  P(D_x above the GOOD limit {wu2(k.limit_good)}) = {percent(k.p_above_good_limit)}; "
                 f"P(D_x within the BAD limit {wu2(k.limit_bad)}) = {percent(k.p_below_bad_limit)}; "
                 f"verdict risk {'none' if k.verdict_risk is None else percent(k.verdict_risk)}",
@@ -479,6 +489,7 @@ def _width(text: str) -> int:
 
 def format_table(result: Any) -> str:
     from .analysis.method import fmt
+    from .analysis.risk import percent, trial_risk_sentence
     from .analysis.table import TEXTS, frame_keys, table_cells
     from .analysis.units import with_unit
 
@@ -510,7 +521,8 @@ def format_table(result: Any) -> str:
         "",
         f"bands: L* = ±{wu(fmt(result.runs[0].criterion6.limit_star, 6))}, "
         f"L** = ±{wu(fmt(result.runs[0].criterion6.limit_star_star, 6))}",
-        f"overall: {w.reason}",
+        f"overall: {w.reason}"
+        + (f". Trial risk: {trial_risk_sentence(result)}" if result.trial_risk is not None else ""),
     ]
     for r in result.runs:
         if r.diagnostics is not None:
@@ -520,6 +532,8 @@ def format_table(result: Any) -> str:
             out.append(f"risk {r.name}: {r.risk.sentence}")
     if s.decision_rule != "paper":
         out.append(f"decision rule: {s.decision_rule}")
+    if s.risk or s.decision_rule != "paper":
+        out.append(f"acceptable decision risk: {percent(s.risk_limit)}")
     for msg in result.warnings:
         out.append(f"warning: {msg}")
     return "\n".join(out)

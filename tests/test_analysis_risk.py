@@ -344,7 +344,7 @@ def test_monte_carlo_is_reproducible_and_bounded_on_a_long_run():
 def test_demo_run4_shows_the_risk_warnings(demo_trial):
     r4 = demo_trial.run("run4")
     assert r4.verdict is Verdict.GOOD and r4.risk.verdict_risk > 0.003 and r4.risk.nu_eff < 30
-    assert any("uncertain" in w and "1 − P" in w for w in r4.risk.warnings)
+    assert any("uncertain" in w and "above the acceptable risk 5 %" in w for w in r4.risk.warnings)
     assert any("effective degrees of freedom" in w for w in r4.risk.warnings)
     assert set(r4.risk.warnings) <= set(r4.warnings)
     assert r4.risk.sentence.startswith("GOOD with a ") and "consumer's risk" in r4.risk.sentence
@@ -635,3 +635,248 @@ def test_simulator_schuler_oscillation_adds_its_variance_at_84_4_minutes():
     coef, *_ = np.linalg.lstsq(a, extra, rcond=None)
     assert math.hypot(*coef) == pytest.approx(0.2, rel=1e-6)
     assert np.abs(extra - a @ coef).max() < 1e-6
+
+
+# --- presentation (issue 24, item 7) ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("p", "text"),
+    [
+        (0.0, "< 0.01 %"),
+        (5e-5, "< 0.01 %"),
+        (1e-4, "0.01 %"),
+        (0.0312, "3.1 %"),
+        (0.52, "52 %"),
+        (0.994, "99 %"),
+        (0.997, "99.7 %"),
+        (0.9996, "99.96 %"),
+        (0.99995, "> 99.99 %"),
+        (1.0, "> 99.99 %"),
+    ],
+)
+def test_percent_is_never_0_or_100(p, text):
+    assert R.percent(p) == text
+
+
+def test_percent_never_rounds_to_a_certainty_on_a_fine_grid():
+    for p in np.concatenate([np.linspace(0.0, 1e-3, 1001), np.linspace(0.99, 1.0, 10001)]):
+        s = R.percent(float(p))
+        number = s.removeprefix("< ").removeprefix("> ").removesuffix(" %")
+        assert 0.0 < float(number) < 100.0, (p, s)
+        # a shown number rounds the probability: within half a unit of its last digit
+        if not s.startswith(("<", ">")):
+            decimals = len(number.partition(".")[2])
+            assert abs(float(number) - 100 * p) <= 0.5 * 10**-decimals + 1e-9, (p, s)
+
+
+@pytest.mark.parametrize(
+    ("v", "text"), [(1.77, "1.77"), (52.44, "52.4"), (860.2, "860"), (4321.6, "4\u202f322")]
+)
+def test_degrees_of_freedom_have_one_format(v, text):
+    from heading_gui.analysis.table import format_cell
+    from heading_gui.analysis.units import format_dof
+
+    assert format_dof(v) == text
+    assert format_cell("nu_eff", v) == text
+
+
+# --- the acceptable decision risk (issue 24, item 3) --------------------------------------------------
+
+
+def test_risk_limit_is_a_validated_setting_and_leaves_old_digests_alone():
+    import hashlib
+
+    from heading_gui.analysis.settings import SettingsError
+
+    s = Settings.from_dict(DEMO_SETTINGS)
+    assert s.risk_limit == 0.05
+    for bad in (0, 0.0, -0.01, 0.5000001, 1.0, math.nan, math.inf, True, "0.05", None):
+        with pytest.raises(SettingsError) as e:
+            replace(s, risk_limit=bad)
+        assert e.value.field == "risk_limit"
+    assert replace(s, risk_limit=0.5).risk_limit == 0.5
+    d = replace(s, risk_limit=0.01).to_dict()
+    assert d["risk_limit"] == 0.01 and Settings.from_dict(d).risk_limit == 0.01
+    old = s.to_dict()
+    del old["risk_limit"]  # a project written before the setting existed
+    assert Settings.from_dict(old) == s
+
+    def by_hand(d: dict) -> str:
+        d = json.loads(json.dumps(d))
+        del d["norms"]["unit"], d["effective_norms"]["unit"]
+        return hashlib.sha256(json.dumps(d, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+    # at its default the key is not in the digest (the digest of an old project stays), else it is
+    assert s.digest() == by_hand(old)
+    assert replace(s, risk_limit=0.01).digest() == by_hand(d) != s.digest()
+
+
+def _two_percent_run() -> Run:
+    """White differences, n = 2000, D̃x 6 % below the GOOD limit 0.0164: GOOD with a risk of ≈ 2 %,
+    above 1 − P = 0.3 % and below the default acceptable risk 5 %."""
+    x = np.random.default_rng(0).standard_normal(2000)
+    return run_of((x - x.mean()) / x.std(ddof=1) * 0.124)
+
+
+def test_risk_guarded_rule_and_warnings_use_the_risk_limit_not_1_minus_p():
+    run = _two_percent_run()
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0, p=0.997)
+    paper = analyze_run(run, s)
+    k = paper.risk
+    good = SIGMA_MAX**2 + SIGMA_REF_MAX**2  # M = 1: the GOOD limit is the BAD limit
+    risk = float(stats.chi2.cdf(k.nu_eff * paper.variance / good, k.nu_eff))
+    assert k.verdict_risk == pytest.approx(risk, rel=1e-9)
+    assert 1 - s.p < risk < 0.05 and paper.verdict is Verdict.GOOD
+    assert not any("uncertain" in w for w in k.warnings)
+    kept = analyze_run(run, replace(s, decision_rule="risk-guarded"))
+    assert kept.verdict is Verdict.GOOD  # 2 % ≤ 5 %: under 1 − P = 0.3 % it was UNDECIDED
+    strict = replace(s, decision_rule="risk-guarded", risk_limit=risk / 2)
+    r = analyze_run(run, strict)
+    assert r.verdict is Verdict.UNDECIDED and r.paper_verdict is Verdict.GOOD
+    assert f"above the acceptable risk {R.percent(risk / 2)}" in r.reason
+    flagged = analyze_run(run, replace(s, risk_limit=risk / 2))  # the paper's rule: GOOD, flagged
+    assert flagged.verdict is Verdict.GOOD
+    assert any(
+        "uncertain" in w and f"above the acceptable risk {R.percent(risk / 2)}" in w
+        for w in flagged.risk.warnings
+    )
+    loose = analyze_run(run, replace(s, decision_rule="risk-guarded", risk_limit=risk * 1.01))
+    assert loose.verdict is Verdict.GOOD
+
+
+def test_paper_verdicts_do_not_depend_on_the_risk_limit(demo_trial):
+    runs = demo_runs()
+    paper = [r.verdict for r in demo_trial.runs]
+    for limit in (0.001, 0.05, 0.5):
+        s = replace(demo_trial.settings, risk_limit=limit)
+        assert [r.verdict for r in analyze_trial(runs, s).runs] == paper
+        guarded = analyze_trial(runs, replace(s, decision_rule="risk-guarded"))
+        assert [r.paper_verdict for r in guarded.runs] == paper
+
+
+# --- σ_TS's upper bound with M < 1 (issue 24, item 4) ---------------------------------------------------
+
+
+@pytest.mark.parametrize(("m", "known"), [(0.7, None), (1.0, None), (0.7, 0.05)])
+def test_sigma_ts_bound_takes_the_worst_sigma_ref_the_norm_allows(m, known):
+    """σ_ref ∈ [M·σ_ref,max, σ_ref,max] without a known σ_ref: the bound √(ν·D̃x/χ²_{ν;1−P} − σ_ref²)
+    is largest at σ_ref = M·σ_ref,max; a known σ_ref is used as given."""
+    settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX, sigma_ref=known), m=m, p=0.95)
+    r = analyze_run(run_of(ar1(20_000, 0.98, 11, 0.115)), settings)
+    k = r.risk
+    nu, d = k.nu_eff, r.variance
+    q = stats.chi2.ppf(0.05, nu)
+    sr = known if known is not None else m * SIGMA_REF_MAX
+    assert k.sigma_ts_upper == pytest.approx(math.sqrt(nu * d / q - sr**2), rel=1e-9)
+    # never below the bound at σ_ref,max (the old one), and above it exactly when M < 1 and unknown
+    at_max = math.sqrt(nu * d / q - SIGMA_REF_MAX**2)
+    if known is None and m < 1:
+        assert k.sigma_ts_upper > at_max * (1 + 1e-6)
+        assert "M·σ_ref,max = 0.056°" in k.sentence and "the largest bound" in k.sentence
+    elif known is None:
+        assert k.sigma_ts_upper == pytest.approx(at_max, rel=1e-12)
+    else:
+        assert "with the known σ_ref = 0.05°" in k.sentence
+    # the point estimate σ̂_TS keeps the paper's σ_ref (3): σ_ref,max or the known one
+    assert r.sigma_ts == pytest.approx(math.sqrt(d - (known or SIGMA_REF_MAX) ** 2), rel=1e-12)
+
+
+# --- the trial's risk (issue 24, item 5) ------------------------------------------------------------
+
+
+def _hand_good_risk(r, settings) -> float:
+    """P(D_x > G) by hand (scipy.stats) with the run's reported ν_eff and its conservative D̃x."""
+    good = settings.effective().sigma_max ** 2 + settings.m**2 * settings.effective().sigma_ref_max ** 2
+    nu = r.risk.nu_eff
+    return float(stats.chi2.cdf(nu * r.variance_conservative / good, nu))
+
+
+def _hand_bound(r, settings) -> float:
+    nu = r.risk.nu_eff
+    sr = settings.m * settings.norms.sigma_ref_max  # no known σ_ref: M·σ_ref,max (item 4)
+    return math.sqrt(max(nu * r.variance_conservative / stats.chi2.ppf(1 - settings.p, nu) - sr**2, 0.0))
+
+
+def test_good_trial_risk_is_one_minus_the_product_and_names_the_riskiest_run():
+    runs = [r for r in demo_runs() if r.name in ("run1", "run4")]
+    s = Settings.from_dict(DEMO_SETTINGS)
+    t = analyze_trial(runs, s)
+    assert t.verdict is Verdict.GOOD
+    r1, r4 = (_hand_good_risk(t.run(n), s) for n in ("run1", "run4"))
+    tr = t.trial_risk
+    assert tr.verdict_risk == pytest.approx(1 - (1 - r1) * (1 - r4), rel=1e-9)
+    assert tr.riskiest_run == "run4" and tr.run_risk == pytest.approx(r4, rel=1e-9)
+    d = json.loads(json.dumps(t.to_dict(), allow_nan=False))
+    assert set(d["trial_risk"]) == {"verdict_risk", "riskiest_run", "method"}
+    assert d["trial_risk"]["riskiest_run"] == "run4" and "independent" in d["trial_risk"]["method"]
+    # the worst case carries the riskiest run's risk and the loosest σ_TS bound
+    assert t.worst.risk_run == "run4" and t.worst.risk is t.run("run4").risk
+    bounds = {n: _hand_bound(t.run(n), s) for n in ("run1", "run4")}
+    assert t.worst.sigma_ts_upper == pytest.approx(max(bounds.values()), rel=1e-9)
+    assert t.worst.sigma_ts_upper_run == max(bounds, key=bounds.get)
+    sentence = R.trial_risk_sentence(t)
+    assert f"GOOD verdict risk {R.percent(tr.verdict_risk)} over its 2 runs" in sentence
+    assert f"riskiest run run4: {R.percent(r4)}" in sentence and "independent" in sentence
+    # the table's worst-case row: the trial's risk and the largest bound; its metadata says whose
+    frame = t.to_frame()
+    worst = frame.iloc[-1]
+    assert worst["verdict risk"] == pytest.approx(tr.verdict_risk, rel=1e-12)
+    assert worst["σ_TS upper bound [°]"] == pytest.approx(max(bounds.values()), rel=1e-9)
+    from heading_gui.analysis.table import metadata_rows
+
+    meta = {item: value for item, value, _, _ in metadata_rows(frame)}
+    assert meta["trial_risk.riskiest_run"] == "run4" and meta["table.risk_run"] == "run4"
+    assert meta["trial_risk.verdict_risk"] == pytest.approx(tr.verdict_risk, rel=1e-12)
+
+
+def _white_run(name: str, ratio: float, seed: int, n: int = 2000) -> Run:
+    """White differences whose D̃x is exactly ratio × the BAD limit σ_max² + σ_ref,max²."""
+    x = np.random.default_rng(seed).standard_normal(n)
+    sd = math.sqrt(ratio * (SIGMA_MAX**2 + SIGMA_REF_MAX**2))
+    return run_of((x - x.mean()) / x.std(ddof=1) * sd, name)
+
+
+def test_bad_trial_risk_is_the_smallest_producers_risk_among_its_bad_runs():
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, p=0.997)
+    t = analyze_trial([_white_run("near", 1.03, 1), _white_run("far", 1.12, 2), _white_run("ok", 0.5, 3)], s)
+    assert [r.verdict for r in t.runs] == [
+        Verdict.BAD,
+        Verdict.BAD,
+        Verdict.GOOD,
+    ] and t.verdict is Verdict.BAD
+    bad = SIGMA_MAX**2 + SIGMA_REF_MAX**2
+    hand = {
+        n: float(stats.chi2.sf(t.run(n).risk.nu_eff * t.run(n).variance / bad, t.run(n).risk.nu_eff))
+        for n in ("near", "far")
+    }
+    assert hand["far"] < hand["near"]
+    tr = t.trial_risk
+    assert tr.verdict_risk == pytest.approx(hand["far"], rel=1e-9) and tr.riskiest_run == "far"
+    assert t.worst.risk_run == "far"
+    assert "run far" in R.trial_risk_sentence(t) and "smallest producer's risk" in tr.method
+
+
+def test_undecided_trial_has_no_trial_risk_and_a_missing_run_risk_is_never_skipped():
+    from heading_gui.analysis.method import _trial_risk
+
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, p=0.997)
+    few = _white_run("few", 0.5, 4, n=10)  # too few samples: UNDECIDED, its risk not available
+    t = analyze_trial([_white_run("ok", 0.5, 3), few], s)
+    assert t.verdict is Verdict.UNDECIDED and t.trial_risk is None
+    assert json.loads(json.dumps(t.to_dict(), allow_nan=False))["trial_risk"] is None
+    # a GOOD trial one of whose runs has no risk: the trial's risk is not available, and says why
+    ok = analyze_trial([_white_run("ok", 0.5, 3), _white_run("ok2", 0.5, 5)], s)
+    assert ok.verdict is Verdict.GOOD and ok.trial_risk.verdict_risk is not None
+    blind = replace(ok.runs[1], risk=None, risk_reason="too few samples for a verdict")
+    tr = _trial_risk((ok.runs[0], blind), Verdict.GOOD)
+    assert tr.verdict_risk is None and tr.riskiest_run is None
+    assert tr.reason == "run ok2: too few samples for a verdict"
+    assert tr.to_dict() == {
+        "verdict_risk": None,
+        "riskiest_run": None,
+        "method": tr.method,
+        "reason": tr.reason,
+    }
+    # the risk off: no trial risk at all
+    assert analyze_trial([_white_run("ok", 0.5, 3)], replace(s, risk=False)).trial_risk is None

@@ -26,7 +26,7 @@ from scipy.stats import chi2
 from heading_gui.analysis import analyze_trial
 from heading_gui.analysis.method import fmt
 from heading_gui.analysis.results import Verdict
-from heading_gui.analysis.risk import risk_sentence
+from heading_gui.analysis.risk import risk_sentence, trial_risk_sentence
 from heading_gui.analysis.settings import Settings
 from heading_gui.analysis.simulate import DEMO_SETTINGS, RunSpec, simulate_run
 from heading_gui.io.project import load_project
@@ -85,12 +85,15 @@ def independent(run: Any, settings: Settings) -> dict[str, float]:
     """The issue's χ² formulas on the reported ν_eff, with scipy.stats (the code uses scipy.special)."""
     e = settings.effective()
     nu, d, p = run.risk.nu_eff, run.variance, settings.p
+    n = settings.norms
+    srb = n.sigma_ref if n.sigma_ref is not None else settings.m * n.sigma_ref_max
     good = e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2
     bad = e.sigma_max**2 + e.sigma_ref_max**2
     return {
         "lo": nu * d / chi2.ppf((1 + p) / 2, nu),
         "hi": nu * d / chi2.ppf((1 - p) / 2, nu),
-        "upper": math.sqrt(max(nu * d / chi2.ppf(1 - p, nu) - e.sigma_ref**2, 0.0)),
+        # the bound's σ_ref: the known one, else M·σ_ref,max (the smallest the norm allows)
+        "upper": math.sqrt(max(nu * d / chi2.ppf(1 - p, nu) - srb**2, 0.0)),
         "above": float(chi2.cdf(nu * d / good, nu)),
         "below": float(chi2.sf(nu * d / bad, nu)),
         "good": good,
@@ -107,8 +110,10 @@ def check_risk_numbers(text: str, run: Any, settings: Settings, table: bool = Tr
     criterion (6) numbers are a table row (a run's section), else one line (section 7)."""
     r, ref = run.risk, independent(run, settings)
     u, u2 = "°", "°²"
-    (nu,) = grab(rf"Degrees of freedom νeff of Dx {NUMBER} \(Bartlett", text)
-    assert printed(nu, r.nu_eff)
+    (nu,) = grab(r"Degrees of freedom νeff of Dx ([0-9][0-9 .]*?) \(Bartlett", text)
+    # ν_eff has one format everywhere (issue 24): 3 significant digits, whole and grouped from 1000
+    whole = float(nu.replace(" ", ""))
+    assert printed(nu.replace(" ", ""), r.nu_eff, 3) if r.nu_eff < 1000 else whole == round(r.nu_eff)
     lo, hi = grab(
         rf"Confidence interval of Dx \[{NUMBER}{u2}, {NUMBER}{u2}\] at P = 0\.997 \(two-sided", text
     )
@@ -142,7 +147,7 @@ def check_risk_numbers(text: str, run: Any, settings: Settings, table: bool = Tr
         assert f"(Monte Carlo, {replicas} replicas)" in text
     else:
         allowed, p_exceed, *row = grab(
-            rf"Criterion \(6\) at σmax P\(n⁺⁺ > allowed {NUMBER}\) = {NUMBER} \(\S+ %\); expected "
+            rf"Criterion \(6\) at σmax P\(n⁺⁺ > allowed {NUMBER}\) = {NUMBER} \((?:[<>] )?\S+ %\); expected "
             rf"n⁺ = {NUMBER} \(SD {NUMBER}\), n⁺⁺ = {NUMBER} \(SD {NUMBER}\); Monte Carlo, ",
             text,
         )
@@ -208,19 +213,22 @@ def test_worst_case_risk_in_section_7(paper: dict[str, Any]) -> None:
     check_risk_numbers(text, run, trial.settings, table=False)
     # run4 is GOOD with a 52 % risk (ν_eff ≈ 8): said on the conclusion page, not hidden by run3
     run4 = trial.run("run4")
-    assert run4.risk.verdict_risk > 1 - trial.settings.p
-    assert re.search(r"Other runs whose verdict risk exceeds 1 − P = 0\.3 %: run run4 \(GOOD, \d+ %\)", text)
+    assert run4.risk.verdict_risk > trial.settings.risk_limit
+    assert re.search(
+        r"Other runs whose verdict risk exceeds the acceptable risk 5 %: run run4 \(GOOD, \d+ %\)", text
+    )
 
 
 def test_page_1_states_the_worst_case_risk_and_the_rule(paper: dict[str, Any]) -> None:
     trial, page1 = paper["trial"], paper["texts"][0]
     w = trial.worst
-    sentence = risk_sentence(w, trial.settings)
+    sentence = trial_risk_sentence(trial)
     assert sentence == (
-        "BAD verdict risk < 0.01 % (producer's risk: D_x in fact within the BAD limit); "
-        "decision rule: the paper's."
+        "BAD verdict risk < 0.01 %, the smallest producer's risk among its BAD runs (D_x in fact within "
+        "the BAD limit): run run3; decision rule: the paper's."
     )
-    assert f"Decision risk, worst case (run {w.risk_run}). {sentence}" in page1
+    assert w.risk_run == trial.trial_risk.riskiest_run == "run3"
+    assert f"Decision risk of the trial. {sentence}" in page1
     assert "Decision rule the paper's: (5) and (6) combined per run" in page1
 
 
@@ -230,8 +238,8 @@ def test_risk_sentence_for_each_verdict(paper: dict[str, Any]) -> None:
     run1, run2, run4 = trial.run("run1"), trial.run("run2"), trial.run("run4")
     pct = f"{100 * run4.risk.verdict_risk:.0f} %"
     assert risk_sentence(run4, s) == (
-        f"GOOD verdict risk {pct} (consumer's risk: D_x in fact above the GOOD limit), above 1 − P = 0.3 %; "
-        "decision rule: the paper's."
+        f"GOOD verdict risk {pct} (consumer's risk: D_x in fact above the GOOD limit), above the "
+        "acceptable risk 5 %; decision rule: the paper's."
     )
     # a RiskResult on its own: the verdict is told from which probability the risk is
     assert risk_sentence(run4.risk, s) == risk_sentence(run4, s)
@@ -306,10 +314,10 @@ def test_paper_rule_is_stated(paper: dict[str, Any]) -> None:
 def test_risk_guarded_rule_is_stated_and_shows_what_it_did(guarded: dict[str, Any]) -> None:
     trial, texts = guarded["trial"], guarded["texts"]
     run4 = trial.run("run4")
-    assert run4.paper_verdict is Verdict.GOOD and run4.verdict is Verdict.UNDECIDED  # risk 52 % > 0.3 %
+    assert run4.paper_verdict is Verdict.GOOD and run4.verdict is Verdict.UNDECIDED  # risk 52 % > 5 %
     assert (
         "Decision rule risk-guarded: (5) and (6) combined per run, then a GOOD or BAD stands only if its "
-        "risk is at most 1 − P = 0.3 %, else UNDECIDED" in texts[0]
+        "risk is at most the acceptable risk 5 %, else UNDECIDED" in texts[0]
     )
     assert "decision rule: risk-guarded." in texts[0]
     section = risk_text(texts, "run4")
@@ -322,7 +330,7 @@ def test_risk_guarded_rule_is_stated_and_shows_what_it_did(guarded: dict[str, An
     assert "The paper's criteria say BAD; under this rule the verdict is BAD." in risk_text(texts, "run3")
     t7 = trial_text(texts)
     assert "Decision rule (ISO/IEC 17025 7.8.6) risk-guarded (GOOD or BAD only when the verdict's risk" in t7
-    assert "then a GOOD stands only if P(Dx > σmax² + M²σref,max²) ≤ 1 − P = 0.3 %" in t7
+    assert "then a GOOD stands only if P(Dx > σmax² + M²σref,max²) ≤ 5 %, the acceptable decision risk" in t7
 
 
 def test_risk_off_says_so_and_still_states_the_rule(risk_off: dict[str, Any]) -> None:

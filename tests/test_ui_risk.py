@@ -19,7 +19,14 @@ from scipy import stats
 from heading_gui.analysis import Verdict
 from heading_gui.analysis import table as tbl
 from heading_gui.analysis.method import analyze_trial
-from heading_gui.analysis.risk import OC_RATIOS, measure_correlation, percent, plan_trial, risk_sentence
+from heading_gui.analysis.risk import (
+    OC_RATIOS,
+    measure_correlation,
+    percent,
+    plan_trial,
+    risk_sentence,
+    trial_risk_sentence,
+)
 from heading_gui.analysis.settings import Settings
 from heading_gui.analysis.simulate import DEMO_SETTINGS, demo_runs
 from heading_gui.analysis.units import group_digits
@@ -110,7 +117,13 @@ def test_tab_draws_the_runs_oc_with_its_estimate_marked(shown, trial, settings, 
     # the run's estimate σ̂_TS/σ_max and its upper confidence bound at P, by hand
     sm, sr, _, _ = _limits(settings)
     est = math.sqrt(max(r.variance - sr**2, 0.0)) / sm
-    upper = math.sqrt(max(nu * r.variance / stats.chi2.ppf(1 - settings.p, nu) - sr**2, 0.0)) / sm
+    # the bound's σ_ref: M·σ_ref,max without a known σ_ref (the worst end, issue 24 item 4)
+    srb = (
+        settings.norms.sigma_ref
+        if settings.norms.sigma_ref is not None
+        else settings.m * settings.norms.sigma_ref_max
+    )
+    upper = math.sqrt(max(nu * r.variance / stats.chi2.ppf(1 - settings.p, nu) - srb**2, 0.0)) / sm
     assert w.estimate_line.value() == pytest.approx(est, rel=1e-12)
     assert w.upper_line.value() == pytest.approx(upper, rel=1e-9)
     assert upper >= est
@@ -231,14 +244,20 @@ def test_window_table_sentence_and_tab(qtbot, demo_window):
             tbl.format_cell("sigma_ts_upper", rk.sigma_ts_upper),
         ]
     assert "decision risk of run" in t.item(len(res.runs), 18).toolTip()
+    # the worst-case row: the trial's verdict risk, and the largest σ_TS bound over the runs
+    loosest = max(r.risk.sigma_ts_upper for r in res.runs)
+    assert shown[-1][18] == percent(res.trial_risk.verdict_risk)
+    assert shown[-1][19] == tbl.format_cell("sigma_ts_upper", loosest)
     # the demo's fourth run: strongly correlated, its GOOD carries a large risk
     r4 = res.run("run4")
     assert r4.verdict is Verdict.GOOD and r4.risk.verdict_risk > 1 - res.settings.p
-    # the sentence under the big verdict: the worst case's risk and the decision rule
+    # the sentence under the big verdict: the trial's risk, naming its run, and the decision rule
     text = panel.risk_label.text()
     assert panel.risk_label.isVisible()
-    assert text == f"{res.worst.risk_run}: " + risk_sentence(res.worst, res.settings)
-    assert percent(res.worst.risk.verdict_risk) in text and "decision rule: the paper's" in text
+    assert text == trial_risk_sentence(res)
+    assert res.trial_risk.riskiest_run == res.worst.risk_run == "run3"  # the demo is BAD by run3 alone
+    assert f"run {res.trial_risk.riskiest_run}" in text
+    assert percent(res.trial_risk.verdict_risk) in text and "decision rule: the paper's" in text
     assert panel.risk_label.toolTip() == res.worst.risk.sentence
     # the tab follows the selected run
     w.runs_panel.select("run4")
@@ -292,8 +311,8 @@ def test_plan_dialog_equals_plan_trial_with_a_correlation_time(qtbot, settings):
     assert d.plan == direct and direct.reachable
     v = d.values
     assert v["reachable"] == "yes" and v["n"] == group_digits(direct.n)
-    assert v["p_good"].startswith(f"{direct.p_good_at_ratio_good:.4f}")
-    assert v["p_bad"].startswith(f"{direct.p_bad_at_ratio_bad:.4f}")
+    assert v["p_good"].startswith(percent(direct.p_good_at_ratio_good))
+    assert v["p_bad"].startswith(percent(direct.p_bad_at_ratio_bad))
     assert v["reason"] == direct.reason and direct.duration_s >= 120
     assert f"{group_digits(round(direct.duration_s))} s" in v["duration"]
     # the planned run's OC: criterion (5) at the planned ν, by scipy
@@ -385,3 +404,15 @@ def test_plan_dialog_units_convert_the_norms_and_keep_the_plan(qtbot, settings):
     # the plan depends on the ratios of the norms only: the same run length in any unit
     assert (d.plan.n, d.plan.reachable) == (deg.n, deg.reachable)
     assert d.plan.nu == pytest.approx(deg.nu, rel=1e-12)
+
+
+def test_diagnostics_text_shows_the_effective_n_as_the_table_does(trial):
+    """ν_eff = 1.77 was shown as "2" in the diagnostics (issue 24, item 7): one format everywhere."""
+    from heading_gui.analysis.table import format_cell
+    from heading_gui.ui.panels import ResultsPanel
+
+    r = next(r for r in trial.runs if r.diagnostics is not None)
+    low = replace(r, diagnostics=replace(r.diagnostics, effective_n=1.77))
+    text = ResultsPanel.diagnostics_html(replace(trial, runs=(low,)), low.name)
+    assert "effective sample size ≈ 1.77 of" in text
+    assert format_cell("nu_eff", 1.77) == "1.77"

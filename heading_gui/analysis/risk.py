@@ -35,7 +35,7 @@ from scipy import special
 
 from .kfactor import SQRT3, _nu_tail
 from .results import Verdict
-from .units import with_unit
+from .units import format_dof, with_unit
 
 #: The operating characteristic's grid of true σ_TS / σ_max (31 points, 1.0 among them).
 OC_RATIOS: tuple[float, ...] = tuple(round(0.5 + 0.05 * i, 10) for i in range(31))
@@ -320,6 +320,9 @@ class RiskResult:
     limit_bad: float = math.nan
     p: float = math.nan
     rho: tuple[float, ...] = field(default=(), repr=False)  # ρ̂_0..ρ̂_K, for an autocorrelation plot
+    # the σ_ref subtracted in sigma_ts_upper (bound_sigma_ref): the known σ_ref, else M·σ_ref,max
+    sigma_ref_bound: float = math.nan
+    sigma_ref_known: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         def num(v: float | None) -> float | None:
@@ -374,6 +377,28 @@ def variance_interval(
     given: D̃x plus what the pairing may have removed)."""
     up = variance if upper_variance is None else upper_variance
     return nu * variance / chi2_ppf((1 + p) / 2, nu), nu * up / chi2_ppf((1 - p) / 2, nu)
+
+
+def bound_sigma_ref(settings: Any) -> tuple[float, bool]:
+    """The σ_ref that σ_TS's upper bound subtracts, and whether it is a known one.
+
+    Without a known σ_ref the paper allows the RS anywhere in [M·σ_ref,max, σ_ref,max]; the bound
+    √(ν·D̃x/χ²_{ν;1−P} − σ_ref²) is largest at the smallest σ_ref, so it takes M·σ_ref,max, the
+    worst end (σ_ref,max itself when M = 1). A known σ_ref is used as it is."""
+    known = settings.norms.sigma_ref
+    if known is not None:
+        return float(known), True
+    return settings.m * settings.effective().sigma_ref_max, False
+
+
+def bound_words(sigma_ref: float, known: bool, unit: str) -> str:
+    """Which σ_ref the σ_TS bound subtracted, in words, for the sentence, the protocol and the CLI."""
+    if known:
+        return f"with the known σ_ref = {with_unit(_num_u(sigma_ref), unit)}"
+    return (
+        f"with σ_ref = M·σ_ref,max = {with_unit(_num_u(sigma_ref), unit)}, the smallest the RS's norm "
+        "allows and so the largest bound"
+    )
 
 
 def sigma_ts_upper(variance: float, nu: float, p: float, sigma_ref: float) -> float:
@@ -574,8 +599,9 @@ def simulate_oc(
     if length < n:
         note = (
             f"criteria (5)+(6) simulated on {replicas} series of {length} samples (the run has {n}) with "
-            f"the run's autocorrelation over the same duration: ν = {_num(nu_sim)} (the run's "
-            f"Bartlett ν̂ = {_num(dof.nu_bartlett)}), spreads matched to the ν_eff = {_num(nu)} used; "
+            f"the run's autocorrelation over the same duration: ν = {format_dof(nu_sim)} (the run's "
+            f"Bartlett ν̂ = {format_dof(dof.nu_bartlett)}), spreads matched to the ν_eff = "
+            f"{format_dof(nu)} used; "
             f"counts scaled by n/{length}"
         )
     return combined, count6, note
@@ -593,13 +619,26 @@ def _num(v: float) -> str:
 
 
 def percent(p: float) -> str:
-    """A probability in words: '12 %', '0.31 %', '< 0.01 %'."""
+    """A probability in words: '12 %', '0.31 %', '99.7 %', '< 0.01 %', '> 99.99 %'.
+
+    The one format of a probability everywhere (window, command line, protocol, table cells). Never
+    '0 %' or '100 %': a probability from a finite run is neither, and 99.7 % rounded to '100 %'
+    would read as a certainty."""
+    p = float(p)
+    if math.isnan(p):
+        return "—"
     if p < 1e-4:
         return "< 0.01 %"
     if p > 1 - 1e-4:
-        return "> 99.99 %" if p < 1 else "100 %"
+        return "> 99.99 %"
     v = 100 * p
-    return f"{v:.2g} %" if v < 10 else f"{v:.0f} %"
+    if v < 10:
+        return f"{v:.2g} %"
+    if round(v) < 100:
+        return f"{v:.0f} %"
+    # 99.5 .. 99.99: as many decimals as keep it below 100 (at most two: above, '> 99.99 %')
+    decimals = 1 if round(v, 1) < 100 else 2
+    return f"{v:.{decimals}f} %"
 
 
 def assess(
@@ -629,7 +668,8 @@ def assess(
     up_var = variance if upper_variance is None else upper_variance
     p_above, p_below = conformance(variance, nu, settings, up_var)
     ci = variance_interval(variance, nu, p, up_var)
-    upper = sigma_ts_upper(up_var, nu, p, e.sigma_ref)
+    sr_bound, sr_known = bound_sigma_ref(settings)
+    upper = sigma_ts_upper(up_var, nu, p, sr_bound)
     risk = {Verdict.GOOD: p_above, Verdict.BAD: p_below}.get(verdict)
     c5 = oc_criterion5(nu, settings)
     combined, count6, note = simulate_oc(
@@ -639,7 +679,7 @@ def assess(
     oc = OperatingCharacteristic(OC_RATIOS, c5, combined, est, note)
 
     unit = settings.units
-    lim = 1.0 - p
+    lim = settings.risk_limit  # the acceptable decision risk; 1 − P is the paper's, for (6) only
     warns: list[str] = []
     if risk is not None and risk > lim:
         side = (
@@ -649,17 +689,19 @@ def assess(
         )
         warns.append(
             f"the {verdict.label} verdict is uncertain: the probability that {side} is {percent(risk)}, "
-            f"above 1 − P = {percent(lim)}; a longer run (see the trial planner: Tools → Plan a trial…, "
-            "or heading-gui plan) would settle it, and the risk-guarded decision rule would report UNDECIDED"
+            f"above the acceptable risk {percent(lim)}; a longer run (see the trial planner: "
+            "Tools → Plan a trial…, or heading-gui plan) would settle it, and the risk-guarded decision "
+            "rule would report UNDECIDED"
         )
     if nu < 30:
         warns.append(
-            f"only ν_eff = {_num(nu)} effective degrees of freedom for D̃x from {_num(n)} correlated samples: "
+            f"only ν_eff = {format_dof(nu)} effective degrees of freedom for D̃x from {_num(n)} "
+            "correlated samples: "
             "the variance estimate, and with it criterion (5), is uncertain"
         )
-    if n * lim < 1:
+    if n * (1.0 - p) < 1:
         warns.append(
-            f"n·(1 − P) = {_num(n * lim)} < 1: criterion (6) tolerates no sample beyond the band (**), "
+            f"n·(1 − P) = {_num(n * (1.0 - p))} < 1: criterion (6) tolerates no sample beyond the band (**), "
             "so a single one makes the run not GOOD"
         )
     if not dof.converged:
@@ -668,8 +710,8 @@ def assess(
             "oscillation?): ν_eff is rough and probably optimistic; consider removing a drift"
         )
 
-    dof_words = f"ν_eff = {_num(nu)} effective degrees of freedom of D̃x from n = {_num(n)}"
-    bound = f"σ_TS ≤ {with_unit(_num_u(upper), unit)} at P = {p:g}"
+    dof_words = f"ν_eff = {format_dof(nu)} effective degrees of freedom of D̃x from n = {_num(n)}"
+    bound = f"σ_TS ≤ {with_unit(_num_u(upper), unit)} at P = {p:g} ({bound_words(sr_bound, sr_known, unit)})"
     if verdict is Verdict.GOOD:
         sentence = (
             f"GOOD with a {percent(p_above)} risk that the TS's variance actually exceeds the GOOD limit "
@@ -686,7 +728,7 @@ def assess(
             pr = p_above if paper_verdict is Verdict.GOOD else p_below
             lead = (
                 f"UNDECIDED under the risk-guarded rule: the paper's criteria say {paper_verdict.label}, "
-                f"but with a {percent(pr)} risk, above 1 − P = {percent(lim)}"
+                f"but with a {percent(pr)} risk, above the acceptable risk {percent(lim)}"
             )
         # UNDECIDED claims neither side; what it can say is where the true variance probably lies.
         sentence = (
@@ -712,6 +754,8 @@ def assess(
         limit_bad=bad,
         p=p,
         rho=tuple(float(v) for v in dof.rho[: min(dof.rho.size, 4097)]),
+        sigma_ref_bound=sr_bound,
+        sigma_ref_known=sr_known,
     )
 
 
@@ -896,7 +940,8 @@ def plan_trial(
     duration = n / rate_hz
     binding = "GOOD at ratio_good" if n_good >= n_bad else "BAD at ratio_bad"
     reason = (
-        f"A run of {_duration(duration)} ({n} samples at {rate_hz:g} Hz, ν_eff = {_num(nu)}) judges a TS at "
+        f"A run of {_duration(duration)} ({n} samples at {rate_hz:g} Hz, ν_eff = {format_dof(nu)}) "
+        "judges a TS at "
         f"{ratio_good:g}·σ_max GOOD with probability {p_good(n):.3f} and one at {ratio_bad:g}·σ_max BAD "
         f"with probability {p_bad(n):.3f} by criterion (5) (asked: ≥ {target:g} each; the {binding} "
         f"sets the length), for {source}. Add the stabilization time that will be trimmed."
@@ -943,11 +988,42 @@ def risk_sentence(result: Any, settings: Any) -> str:
         verdict = Verdict.GOOD if vr == risk.p_above_good_limit else Verdict.BAD
     if vr is None or verdict not in (Verdict.GOOD, Verdict.BAD):
         return f"No verdict risk: UNDECIDED claims neither GOOD nor BAD; {rule}."
-    lim = 1.0 - risk.p
+    lim = settings.risk_limit
     what = (
         "consumer's risk: D_x in fact above the GOOD limit"
         if verdict is Verdict.GOOD
         else "producer's risk: D_x in fact within the BAD limit"
     )
-    above = f", above 1 − P = {percent(lim)}" if vr > lim else ""
+    above = f", above the acceptable risk {percent(lim)}" if vr > lim else ""
     return f"{verdict.label} verdict risk {percent(vr)} ({what}){above}; {rule}."
+
+
+def trial_risk_sentence(trial: Any) -> str:
+    """The trial verdict's risk in one sentence, naming the run it comes from (issue 24, item 5):
+    the window's banner, the CLI's overall line and the protocol's summary all say this.
+
+    Without a TrialRisk (an UNDECIDED trial, or the risk off) it is risk_sentence of the worst case,
+    which says why there is no figure."""
+    s = trial.settings
+    tr = getattr(trial, "trial_risk", None)
+    if tr is None:
+        return risk_sentence(trial.worst, s)
+    rule = f"decision rule: {RULE_NAMES.get(s.decision_rule, s.decision_rule)}"
+    if tr.verdict_risk is None:
+        return f"Decision risk not available: {tr.reason}; {rule}."
+    v, lim = tr.verdict_risk, s.risk_limit
+    above = f", above the acceptable risk {percent(lim)}" if v > lim else ""
+    if tr.verdict is Verdict.GOOD:
+        over = (
+            f"over its {tr.runs} runs, 1 − Π(1 − r_i) with the runs taken as independent"
+            if tr.runs > 1
+            else "of its one run"
+        )
+        return (
+            f"GOOD verdict risk {percent(v)} {over} (consumer's risk: D_x in fact above the GOOD limit); "
+            f"riskiest run {tr.riskiest_run}: {percent(tr.run_risk)}{above}; {rule}."
+        )
+    return (
+        f"BAD verdict risk {percent(v)}, the smallest producer's risk among its BAD runs (D_x in fact "
+        f"within the BAD limit): run {tr.riskiest_run}{above}; {rule}."
+    )

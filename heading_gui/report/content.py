@@ -24,9 +24,9 @@ from PySide6.QtGui import QColor, QFontMetricsF, QPen
 from .._version import __version__
 from ..analysis.method import fmt
 from ..analysis.results import RunResult, TrialResult, Verdict
-from ..analysis.risk import percent, risk_sentence
+from ..analysis.risk import percent, risk_sentence, trial_risk_sentence
 from ..analysis.settings import DECISION_RULES, VARIANTS
-from ..analysis.units import SYMBOL, group_digits
+from ..analysis.units import SYMBOL, format_dof, group_digits
 from .layout import Block, Context, DrawBlock, Frame, HtmlBlock, TableBlock
 from .plots import MAX_POINTS, OCPlotData, PlotRenderer, RunPlotData, oc_plot_data, run_plot_data
 from .protocol import NO_REASON, run_coverage
@@ -387,9 +387,10 @@ class Builder:
             "below; in between is the dead zone). Criterion (6) counts the samples beyond the band (*) "
             "c ± L* (n⁺) and beyond the band (**) c ± L** (n⁺⁺): BAD if n⁺ &gt; n(1 − P), GOOD if "
             "n⁺⁺ ≤ n(1 − P). A run is BAD if either criterion says BAD, GOOD if both say GOOD, and "
-            "UNDECIDED otherwise; the trial's verdict is the worst run's (worst case). The confidence "
+            "UNDECIDED otherwise; the trial's verdict is the worst run's (worst case). The paper's "
             f"limits (7) of the TS total error, c ± K<sub>TS</sub>·{self.S_TS} with {self.S_TS} = "
-            f"√({self.D_X} − {self.S_REF}²), are reported and do not decide. The assumption checks "
+            f"√({self.D_X} − {self.S_REF}²), are plug-in values, not confidence limits, reported "
+            "and not deciding. The assumption checks "
             "(section 4) are reported and never change a verdict."
         )
         if s.secant_norms:
@@ -617,7 +618,7 @@ class Builder:
                 f"upper c + K<sub>TS</sub>{self.S_TS} ({u})",
             ],
             [[num(cl.center), num(cl.k), num(cl.sigma_ts), num(cl.low), num(cl.up)]],
-            caption="Confidence limits (7) of the TS total error (reported, not deciding)",
+            caption="The paper's limits (7) of the TS total error (plug-in values, not confidence limits)",
             widths=[18, 14, 18, 25, 25],
             align="ccccc",
             space_after_mm=1.8,
@@ -687,15 +688,20 @@ class Builder:
         if self.s.decision_rule == "risk-guarded":
             return (
                 "<b>risk-guarded</b>: (5) and (6) combined per run, then a GOOD or BAD stands only if "
-                f"its risk is at most 1 − P = {esc(percent(1.0 - self.s.p))}, else UNDECIDED; worst run "
+                f"its risk is at most the acceptable risk {esc(percent(self.s.risk_limit))}, else "
+                "UNDECIDED; worst run "
                 "for the trial"
             )
-        risk = "decision risk reported, never deciding" if self.s.risk else "decision risk not computed"
+        risk = (
+            f"decision risk reported, never deciding (acceptable risk {esc(percent(self.s.risk_limit))})"
+            if self.s.risk
+            else "decision risk not computed"
+        )
         return f"<b>the paper's</b>: (5) and (6) combined per run; worst run for the trial; {risk}"
 
     def rule_html(self) -> str:
         """The decision rule in force, in words (ISO/IEC 17025 7.8.6: the protocol states it)."""
-        lim = esc(percent(1.0 - self.s.p))
+        lim = esc(percent(self.s.risk_limit))
         good = f"{self.S_MAX}² + M²{self.S_REF_MAX}²"
         bad = f"{self.S_MAX}² + {self.S_REF_MAX}²"
         paper = (
@@ -706,10 +712,10 @@ class Builder:
         if self.s.decision_rule == "risk-guarded":
             return (
                 f"<b>risk-guarded</b> ({esc(DECISION_RULES['risk-guarded'])}): first the paper's rule, "
-                f"{paper}; then a GOOD stands only if P(D<sub>x</sub> &gt; {good}) ≤ 1 − P = {lim} "
-                f"(consumer's risk) and a BAD only if P(D<sub>x</sub> ≤ {bad}) ≤ 1 − P (producer's "
-                "risk), else the run is UNDECIDED, its reason saying which. Each run also states the "
-                "paper's own verdict."
+                f"{paper}; then a GOOD stands only if P(D<sub>x</sub> &gt; {good}) ≤ {lim}, the acceptable "
+                f"decision risk (consumer's risk), and a BAD only if P(D<sub>x</sub> ≤ {bad}) ≤ {lim} "
+                "(producer's risk), else the run is UNDECIDED, its reason saying which. Each run also "
+                "states the paper's own verdict."
             )
         reported = (
             "the decision risk is reported beside each verdict and does not change it"
@@ -720,7 +726,10 @@ class Builder:
 
     def worst_risk_line(self) -> str:
         """Page 1, in the verdict box: the worst case's verdict risk and the rule, in one line."""
-        w = self.trial.worst
+        w, tr = self.trial.worst, self.trial.trial_risk
+        if tr is not None:
+            # the trial's own figure, naming the run it comes from (issue 24, item 5)
+            return f"<b>Decision risk of the trial.</b> {self.rich(trial_risk_sentence(self.trial))}"
         sentence = self.rich(risk_sentence(w, self.s))
         return (
             f"<b>Decision risk, worst case (run {esc(w.risk_run)}).</b> {sentence}"
@@ -759,7 +768,7 @@ class Builder:
         return [
             (
                 f"Degrees of freedom ν<sub>eff</sub> of {self.D_X}",
-                f"{num(r.nu_eff)} (Bartlett, from n = {num(run.n)} samples; autocorrelation summed "
+                f"{format_dof(r.nu_eff)} (Bartlett, from n = {num(run.n)} samples; autocorrelation summed "
                 f"over {lags}{rough})",
             ),
             (
@@ -770,7 +779,13 @@ class Builder:
             (
                 "Upper bound of σ<sub>TS</sub>",
                 f"{self.q(r.sigma_ts_upper)} at P = {p} (one-sided, √(ν{self.D_X}/χ²<sub>ν;1−P</sub> − "
-                f"{self.S_REF}²))",
+                f"{self.S_REF}²) "
+                + (
+                    f"with the known {self.S_REF} = {self.q(r.sigma_ref_bound)})"
+                    if r.sigma_ref_known
+                    else f"with {self.S_REF} = M·{self.S_REF_MAX} = {self.q(r.sigma_ref_bound)}, the "
+                    "smallest the RS norm allows: the largest bound)"
+                ),
             ),
             (
                 f"P(D<sub>x</sub> &gt; GOOD limit {self.q2(r.limit_good)})",
@@ -811,11 +826,11 @@ class Builder:
     def risk_section(self, k: int, run: RunResult) -> None:
         """Per run: the rule in force, the numbers of the decision risk, its warnings and the OC."""
         self.heading(3, f"3.{k}.1&nbsp;&nbsp;Run {esc(run.name)}: decision rule and risk")
-        lim = esc(percent(1.0 - self.s.p))
+        lim = esc(percent(self.s.risk_limit))
         if self.s.decision_rule == "risk-guarded":
             rule = (
                 "risk-guarded — a GOOD or BAD of criteria (5) and (6) stands only if its risk below is at "
-                f"most 1 − P = {lim}, else the run is UNDECIDED."
+                f"most the acceptable risk {lim}, else the run is UNDECIDED."
             )
             paper = run.paper_verdict or run.verdict
             rule += (
@@ -877,7 +892,7 @@ class Builder:
         caption = (
             f'<p class="caption"><b>Figure {fig}.</b> Operating characteristic of run {esc(run.name)}: '
             "the probability of each verdict against the true σ<sub>TS</sub>/σ<sub>max</sub> for this "
-            f"run's n = {num(run.n)}, ν<sub>eff</sub> = {num(run.risk.nu_eff)}, M, P and models; "
+            f"run's n = {num(run.n)}, ν<sub>eff</sub> = {format_dof(run.risk.nu_eff)}, M, P and models; "
             "P(GOOD) green (falling), P(UNDECIDED) orange, P(BAD) vermillion (rising). Wide solid lines: "
             "criterion (5) alone, in closed form (χ²<sub>ν</sub>); narrow dashed lines in a darker shade: "
             "criteria (5) and (6) combined, by Monte Carlo with the run's autocorrelation "
@@ -929,7 +944,7 @@ class Builder:
         for x in run.risk.warnings:
             self.para(f"<b>Warning (run {esc(run.name)}):</b> {self.rich(x)}", "small", space_after_mm=1.0)
         # The worst case's risk is one run's; another run's verdict may be far less sure.
-        lim = 1.0 - self.s.p
+        lim = self.s.risk_limit
         unsure = [
             f"run {esc(r.name)} ({verdict_plain(r.verdict)}, {esc(percent(r.risk.verdict_risk))})"
             for r in self.trial.runs
@@ -940,7 +955,8 @@ class Builder:
         ]
         if unsure:
             self.para(
-                f"Other runs whose verdict risk exceeds 1 − P = {esc(percent(lim))}: {', '.join(unsure)}.",
+                f"Other runs whose verdict risk exceeds the acceptable risk {esc(percent(lim))}: "
+                f"{', '.join(unsure)}.",
                 "small",
                 space_after_mm=2.0,
             )
@@ -1029,7 +1045,7 @@ class Builder:
         pairs = [
             (f"Largest {self.D_X}", f"{self.q2(w.variance)} (run {esc(w.variance_run)})"),
             (f"Largest {self.S_TS}", f"{self.q(w.sigma_ts)} (run {esc(w.sigma_ts_run)})"),
-            ("Confidence limits (7) over the trial", f"[{self.q(w.low)}, {self.q(w.up)}]"),
+            ("The paper's limits (7) over the trial (plug-in values)", f"[{self.q(w.low)}, {self.q(w.up)}]"),
             (
                 "Worst verdict",
                 f"{verdict_html(w.verdict)} (run{'s' if len(w.verdict_runs) > 1 else ''} "
@@ -1038,6 +1054,14 @@ class Builder:
         ]
         if self.s.variant == "B":
             pairs.append(("Pooled mean (centre c, variant B)", self.q(self.trial.pooled_mean)))
+        if self.trial.trial_risk is not None:
+            bound = (
+                f"; largest upper bound of {self.S_TS} {self.q(w.sigma_ts_upper)} (run "
+                f"{esc(w.sigma_ts_upper_run)})"
+                if w.sigma_ts_upper is not None
+                else ""
+            )
+            pairs.append(("Trial verdict risk", self.rich(trial_risk_sentence(self.trial)) + bound))
         self.kv_table(pairs, columns=1, caption="Worst case", label_pct=30)
         zero = [r.name for r in self.trial.runs if r.sigma_ts == 0.0]
         if zero:
@@ -1077,7 +1101,7 @@ class Builder:
                 else "—"
             )
             st = esc(d.stationarity.reading) if d.stationarity is not None else "too few samples"
-            rows.append([esc(r.name), shape, st, fmt(d.lag1_autocorrelation, 3), str(round(d.effective_n))])
+            rows.append([esc(r.name), shape, st, fmt(d.lag1_autocorrelation, 3), format_dof(d.effective_n)])
         self.grid_table(
             ["Run", "Differences x", "Stationarity", "ρ<sub>1</sub>", "ν<sub>eff</sub>"],
             rows,

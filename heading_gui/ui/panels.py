@@ -48,7 +48,7 @@ from PySide6.QtWidgets import (
 
 from ..analysis import Norms, Run, Settings, SettingsError, TrialResult, Verdict
 from ..analysis.settings import DECISION_RULES, DETRENDS, VARIANTS
-from ..analysis.units import SYMBOL, convert_norm, format_number, group_digits
+from ..analysis.units import SYMBOL, convert_norm, format_dof, format_number, group_digits
 from .dialogs import INVALID_STYLE, parse_latitude, parse_number
 from .guards import prefer_click_focus
 
@@ -72,6 +72,8 @@ DETREND_NAMES = {
     "exp": "exponential (settling) drift",
 }
 P_PRESETS = ("0.95", "0.99", "0.997")
+#: The acceptable decision risk's presets (settings.risk_limit; any value in (0, 0.5] may be typed).
+RISK_LIMIT_PRESETS = ("0.01", "0.05", "0.1")
 
 
 def badge(v: Verdict) -> str:
@@ -177,6 +179,7 @@ FIELD_LABELS = {
     "rs_model": "RS error model",
     "decision_rule": "Decision rule",
     "risk": "Decision risk",
+    "risk_limit": "Acceptable risk",
 }
 
 #: The decision rules as the panel's combo names them (settings.DECISION_RULES says what each does).
@@ -678,9 +681,23 @@ class SettingsPanel(QWidget):
             self.decision_rule.setItemData(self.decision_rule.count() - 1, text, Qt.ItemDataRole.ToolTipRole)
         self.decision_rule.setToolTip(
             "paper: the verdicts of criteria (5) and (6) as they are (the default). risk-guarded: a GOOD "
-            "or BAD stands only if its risk is at most 1 − P, else UNDECIDED. The protocol states the rule."
+            "or BAD stands only if its risk is at most the acceptable risk, else UNDECIDED. The protocol "
+            "states the rule."
         )
         self.decision_rule.currentIndexChanged.connect(self._changed)
+        # its own number, not 1 − P (issue 24): P sets the bands and the allowed count, this the risk
+        self.risk_limit = QComboBox()
+        self.risk_limit.setEditable(True)
+        self.risk_limit.addItems(list(RISK_LIMIT_PRESETS))
+        # typed digits stay as typed: the inline completion turned "0.2" into "0.01" on the way
+        self.risk_limit.setCompleter(None)
+        self.risk_limit.setInsertPolicy(QComboBox.InsertPolicy.NoInsert)
+        self.risk_limit.setToolTip(
+            "Acceptable decision risk in (0, 0.5]: the risk-guarded rule keeps a GOOD or BAD only when its "
+            "risk is at most this, and a verdict whose risk exceeds it is flagged as uncertain (default 0.05)"
+        )
+        self.risk_limit.setProperty("tip", self.risk_limit.toolTip())
+        self.risk_limit.currentTextChanged.connect(self._changed)
         self.risk = QCheckBox("Compute the decision risk (ν_eff, OC curves)")
         self.risk.setToolTip(
             "The risk of each verdict from the autocorrelation of the differences: reported beside the "
@@ -688,6 +705,7 @@ class SettingsPanel(QWidget):
         )
         self.risk.toggled.connect(self._changed)
         decision.addRow("Decision rule:", self.decision_rule)
+        decision.addRow("Acceptable risk:", self.risk_limit)
         decision.addRow(self.risk)
         decision_box = QGroupBox("Decision rule")
         decision_box.setLayout(decision)
@@ -786,6 +804,7 @@ class SettingsPanel(QWidget):
             "latitude": self.latitude,
             "decision_rule": self.decision_rule,
             "risk": self.risk,
+            "risk_limit": self.risk_limit,
         }
         self.set_excluded_run(None, [])
         self._update_unit_labels()
@@ -815,6 +834,7 @@ class SettingsPanel(QWidget):
             self.diagnostics.setChecked(settings.diagnostics)
             self.decision_rule.setCurrentIndex(max(self.decision_rule.findData(settings.decision_rule), 0))
             self.risk.setChecked(settings.risk)
+            self.risk_limit.setCurrentText(f"{settings.risk_limit:.10g}")
             self._extra = dict(settings.extra)
         finally:
             self._loading = False
@@ -906,6 +926,7 @@ class SettingsPanel(QWidget):
             diagnostics=self.diagnostics.isChecked(),
             risk=self.risk.isChecked(),
             decision_rule=self.decision_rule.currentData(),
+            risk_limit=self._number("risk_limit", self.risk_limit),
             # what the panel has no field for travels with the settings, never reset behind the user
             extra=dict(self._extra),
         )
@@ -1209,8 +1230,10 @@ class ResultsPanel(QWidget):
         "Verdict of the variance criterion (5)",
         "Verdict of the count criterion (6)",
         "Verdict of the run: GOOD if both are GOOD, BAD if either is BAD",
-        "Lower confidence limit (7) of the TS total error",
-        "Upper confidence limit (7) of the TS total error",
+        "Lower limit (7) of the TS total error, as the paper gives it: c − K_TS·σ̂_TS with the "
+        "estimates plugged in (not a confidence limit)",
+        "Upper limit (7) of the TS total error, as the paper gives it: c + K_TS·σ̂_TS with the "
+        "estimates plugged in (not a confidence limit)",
         # the decision risk's columns (analysis.table.RISK_COLUMNS), when the risk is on
         "Effective degrees of freedom of D̃x (Bartlett, from the autocorrelation of the differences)",
         "Probability that the true D_x exceeds the GOOD limit G = σ_max² + M²σ_ref,max² "
@@ -1316,12 +1339,16 @@ class ResultsPanel(QWidget):
             self.split.setSizes([table_h, max(total - table_h, 60)])
 
     def _set_risk_text(self, result: TrialResult) -> None:
-        from ..analysis.risk import risk_sentence
+        from ..analysis.risk import risk_sentence, trial_risk_sentence
 
         # The same words as the protocol's first page; the long form is one hover away.
         w, s = result.worst, result.settings
-        lead = f"{w.risk_run}: " if w.risk is not None and w.risk_run else ""
-        self.risk_label.setText(lead + risk_sentence(w, s))
+        if result.trial_risk is not None:
+            # the trial's risk, naming its riskiest run (issue 24: not the largest D̃x's)
+            self.risk_label.setText(trial_risk_sentence(result))
+        else:
+            lead = f"{w.risk_run}: " if w.risk is not None and w.risk_run else ""
+            self.risk_label.setText(lead + risk_sentence(w, s))
         self.risk_label.setToolTip(w.risk.sentence if w.risk is not None else "")
         self.risk_label.setVisible(True)
 
@@ -1329,7 +1356,11 @@ class ResultsPanel(QWidget):
     def _worst_tip(result: TrialResult, col: int) -> str:
         w = result.worst
         if col >= 15:
-            return f"decision risk of run {w.risk_run}: the run with the trial's verdict and the largest D̃x"
+            return (
+                f"decision risk of run {w.risk_run}: the run the trial's risk comes from (a GOOD trial's "
+                "riskiest run, a BAD trial's surest BAD run); the verdict risk is the trial's, the σ_TS "
+                f"upper bound the largest over the runs (run {w.sigma_ts_upper_run})"
+            )
         return {
             3: f"largest D̃x: run {w.variance_run}",
             4: f"largest σ̂_TS: run {w.sigma_ts_run}",
@@ -1401,7 +1432,7 @@ class ResultsPanel(QWidget):
                         )
                     else:
                         lines.append(f"&nbsp;&nbsp;• {e(c.name)}: {e(c.reading)}")
-                n_eff = group(round(d.effective_n)) if d.effective_n >= 1000 else num(d.effective_n, 3)
+                n_eff = format_dof(d.effective_n)
                 lines.append(
                     f"Lag-1 autocorrelation {num(d.lag1_autocorrelation, 3)}, effective sample size ≈ "
                     f"{n_eff} of n = {group(r.n)}."
