@@ -255,6 +255,16 @@ MORE_CASES = [
     ),
     ("effective_list", setter(settings_of, "effective_norms", [0.1, 0.08]), "settings.effective_norms"),
     (
+        "effective_unit_list",
+        setter(lambda d: d["settings"]["effective_norms"], "unit", ["deg"]),
+        "settings.effective_norms.unit",
+    ),
+    (
+        "effective_unit_unknown",
+        setter(lambda d: d["settings"]["effective_norms"], "unit", "furlong"),
+        "settings.effective_norms.unit",
+    ),
+    (
         "effective_nan",
         setter(lambda d: d["settings"]["effective_norms"], "sigma_ref", NAN_LIT),
         "settings.effective_norms.sigma_ref",

@@ -842,7 +842,7 @@ def _check_effective_norms(path: Path, settings_d: dict[str, Any], settings: Set
     used = {**asdict(settings.effective()), "unit": settings.units}
     _unknown(path, given, used, where)
     unit = given.get("unit") or settings.units  # null: no unit, as for settings.norms
-    if unit not in PER_DEGREE:
+    if not isinstance(unit, str) or unit not in PER_DEGREE:
         raise _fail(path, f"{where}.unit must be one of {', '.join(PER_DEGREE)} (got {describe(unit)})")
     for key, value in given.items():
         w = f"{where}.{key}"
