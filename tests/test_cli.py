@@ -199,7 +199,7 @@ def test_trial_risk_in_the_json_and_the_overall_line(demo, capsys):
     assert d["worst"]["sigma_ts_upper"] == max(r["risk"]["sigma_ts_upper"] for r in d["runs"])
     assert main(["analyze", project]) == 0
     overall = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("overall: "))
-    assert "Trial risk: BAD verdict risk < 0.01 %" in overall and "run run3" in overall
+    assert "Trial risk: BAD verdict risk < 0.01 %" in overall and "limit): run3;" in overall
 
 
 @pytest.mark.parametrize(

@@ -225,7 +225,7 @@ def test_page_1_states_the_worst_case_risk_and_the_rule(paper: dict[str, Any]) -
     sentence = trial_risk_sentence(trial)
     assert sentence == (
         "BAD verdict risk < 0.01 %, the smallest producer's risk among its BAD runs (D_x in fact within "
-        "the BAD limit): run run3; decision rule: the paper's."
+        "the BAD limit): run3; decision rule: the paper's."
     )
     assert w.risk_run == trial.trial_risk.riskiest_run == "run3"
     assert f"Decision risk of the trial. {sentence}" in page1

@@ -256,7 +256,7 @@ def test_window_table_sentence_and_tab(qtbot, demo_window):
     assert panel.risk_label.isVisible()
     assert text == trial_risk_sentence(res)
     assert res.trial_risk.riskiest_run == res.worst.risk_run == "run3"  # the demo is BAD by run3 alone
-    assert f"run {res.trial_risk.riskiest_run}" in text
+    assert "limit): run3;" in text  # the run named, never "run run3"
     assert percent(res.trial_risk.verdict_risk) in text and "decision rule: the paper's" in text
     assert panel.risk_label.toolTip() == res.worst.risk.sentence
     # the tab follows the selected run

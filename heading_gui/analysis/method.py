@@ -699,7 +699,7 @@ def _worst(results: Sequence[RunResult], unit: str, trial_risk: TrialRisk | None
         reason=reason,
         risk=risk_run.risk if risk_run is not None else None,
         risk_run=risk_run.name if risk_run is not None else None,
-        risk_reason=f"run {why.name}: {why.risk_reason}" if why is not None else None,
+        risk_reason=f"{run_label(why.name)}: {why.risk_reason}" if why is not None else None,
         sigma_ts_upper=loosest.risk.sigma_ts_upper if loosest is not None else None,
         sigma_ts_upper_run=loosest.name if loosest is not None else None,
     )

@@ -1004,6 +1004,8 @@ def trial_risk_sentence(trial: Any) -> str:
 
     Without a TrialRisk (an UNDECIDED trial, or the risk off) it is risk_sentence of the worst case,
     which says why there is no figure."""
+    from .method import run_label  # 'run3', never 'run run3' (method imports this module)
+
     s = trial.settings
     tr = getattr(trial, "trial_risk", None)
     if tr is None:
@@ -1025,5 +1027,5 @@ def trial_risk_sentence(trial: Any) -> str:
         )
     return (
         f"BAD verdict risk {percent(v)}, the smallest producer's risk among its BAD runs (D_x in fact "
-        f"within the BAD limit): run {tr.riskiest_run}{above}; {rule}."
+        f"within the BAD limit): {run_label(str(tr.riskiest_run))}{above}; {rule}."
     )
