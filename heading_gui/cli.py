@@ -829,7 +829,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return 0
     if args.json:
         write_text_atomic(args.json, text + "\n")
-    print(("Reachable. " if plan.reachable else "Not reachable: ") + plan.reason)
+    head = (
+        "Not reachable: "
+        if not plan.reachable
+        else ("Reachable. " if plan.practical else "Reachable but impractical. ")
+    )
+    print(head + plan.reason)
     return 0
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -512,6 +513,7 @@ def test_plan_agrees_with_a_bisection_on_the_closed_form(
     assert plan.p_good_at_ratio_good >= 1 - risk and plan.p_bad_at_ratio_bad >= 1 - risk
     assert set(plan.to_dict()) == {
         "reachable",
+        "practical",
         "duration_s",
         "n",
         "nu",
@@ -520,6 +522,56 @@ def test_plan_agrees_with_a_bisection_on_the_closed_form(
         "reason",
     }
     assert len(plan.oc.p_good) == len(plan.sigma_ratio)
+
+
+def test_plan_over_24_h_is_reachable_but_impractical_and_says_what_would_shorten_it():
+    """Issue 24, item 6: τ = 3000 s at 10 Hz needs ν ≈ 109, i.e. about 109·τ ≈ 91 h of data."""
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0)
+    plan = R.plan_trial(s, 10.0, correlation_time_s=3000.0)
+    assert plan.reachable and plan.practical is False
+    assert plan.duration_s > 86_400
+    assert plan.duration_s == pytest.approx(_bisect_duration(s, 10.0, 3000.0, 0.8, 1.2, 0.05), rel=0.02)
+    d = plan.to_dict()
+    assert d["practical"] is False and d["reachable"] is True
+    assert "Impractical: longer than 24 h" in plan.reason
+    assert "a higher sample rate would not help" in plan.reason
+    # each suggested setting, as printed, brings the plan within 24 h (and the bisection agrees)
+    rg = float(re.search(r"ratio_good of at most ([0-9.]+)", plan.reason).group(1))
+    rb = float(re.search(r"ratio_bad of at least ([0-9.]+)", plan.reason).group(1))
+    risk = float(re.search(r"risk of at least ([0-9.]+)", plan.reason).group(1))
+    for kw in ({"ratio_good": rg, "ratio_bad": rb}, {"risk": risk}):
+        shorter = R.plan_trial(s, 10.0, correlation_time_s=3000.0, **kw)
+        assert shorter.practical is True and shorter.duration_s <= 86_400, kw
+        full = {"ratio_good": 0.8, "ratio_bad": 1.2, "risk": 0.05, **kw}
+        assert (
+            _bisect_duration(s, 10.0, 3000.0, full["ratio_good"], full["ratio_bad"], full["risk"])
+            <= 86_400 * 1.01
+        )
+    # and they are not far from enough: a hair less does not do it
+    assert not R.plan_trial(s, 10.0, correlation_time_s=3000.0, risk=risk * 0.97).practical
+
+
+def test_plan_suggests_m_when_good_sets_the_length_and_the_rate_for_white_errors():
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7)
+    plan = R.plan_trial(s, 0.002, correlation_time_s=0.0, ratio_good=0.75, ratio_bad=1.5)
+    assert plan.practical is False and plan.duration_s > 86_400
+    assert "a higher sample rate would shorten it" in plan.reason
+    m = float(re.search(r"an M of at least ([0-9.]+)", plan.reason).group(1))
+    assert 0.7 < m <= 1.0
+    assert R.plan_trial(
+        s.with_changes(m=m), 0.002, correlation_time_s=0.0, ratio_good=0.75, ratio_bad=1.5
+    ).practical
+
+
+def test_plan_under_24_h_is_practical_and_unreachable_is_null():
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=1.0)
+    plan = R.plan_trial(s, 10.0, correlation_time_s=60.0)
+    assert plan.practical is True and plan.duration_s < 86_400 and "impractical" not in plan.reason
+    assert plan.to_dict()["practical"] is True
+    no = R.plan_trial(
+        Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7), 10.0, correlation_time_s=5.0, ratio_good=0.83
+    )
+    assert not no.reachable and no.practical is None and no.to_dict()["practical"] is None
 
 
 def test_plan_says_when_the_dead_zone_makes_good_unreachable_and_what_would():
@@ -573,6 +625,27 @@ def test_cli_plan_json_and_summary(capsys, tmp_path):
     assert main([*args, "--json", str(out)]) == 0
     assert "Reachable. A run of" in capsys.readouterr().out
     assert json.loads(out.read_text()) == d
+
+
+def test_cli_plan_over_24_h_says_impractical(capsys):
+    args = [
+        "plan",
+        "--sigma-max",
+        "0.1",
+        "--sigma-ref-max",
+        "0.08",
+        "--rate",
+        "10",
+        "--correlation-time",
+        "3000",
+    ]
+    assert main([*args, "--json", "-"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["reachable"] is True and d["practical"] is False and d["duration_s"] > 86_400
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("Reachable but impractical. A run of") and "Impractical: longer than 24 h" in out
+    assert "ratio_bad of at least" in out and "a higher sample rate would not help" in out
 
 
 @pytest.mark.parametrize(

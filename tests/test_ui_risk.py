@@ -327,6 +327,24 @@ def test_plan_dialog_equals_plan_trial_with_a_correlation_time(qtbot, settings):
     assert [ln.value() for ln in d.oc_plot.marks] == [0.75, 1.2]
 
 
+def test_plan_dialog_says_a_plan_over_24_h_is_impractical(qtbot, settings):
+    d = _plan_dialog(qtbot, settings)
+    d.rate.setText("10")
+    d.tau.setText("3000")
+    d.replan()
+    direct = plan_trial(settings.with_changes(diagnostics=False, risk=False), 10.0, correlation_time_s=3000.0)
+    assert d.plan == direct and direct.reachable and direct.practical is False
+    assert direct.duration_s > 86_400
+    v = d.values
+    assert v["reachable"] == "yes" and v["practical"].startswith("no")
+    assert v["reason"] == direct.reason and "Impractical: longer than 24 h" in v["reason"]
+    assert "impractical" in d.headline.text()
+    d.tau.setText("5")  # 11 h at the demo's M = 0.7
+    d.replan()
+    assert d.plan.practical is True and d.plan.duration_s < 86_400 and d.values["practical"] == "yes"
+    assert "impractical" not in d.headline.text()
+
+
 def test_plan_dialog_from_a_run_and_an_unreachable_case(qtbot, settings, runs):
     named = {r.name: r for r in runs}
     d = _plan_dialog(qtbot, settings, named, "run4")

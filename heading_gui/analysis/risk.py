@@ -48,6 +48,9 @@ SIM_LENGTH = 1 << 13
 _SIM_BUDGET = MIN_REPLICAS * SIM_LENGTH  # samples × replicas
 _FIRST_LAGS = 2048  # lags of the first autocorrelation pass; grown eightfold until K is found
 _MAX_PLAN_SAMPLES = 10**13  # the planner gives up beyond this (years of data at 100 Hz)
+#: A planned run longer than this is reachable but not practical (issue 24, item 6): a day of
+#: stable conditions on a test bench is already hard to book.
+PRACTICAL_LIMIT_S = 24 * 3600.0
 
 
 # --- χ² helpers (scipy.special kernels: the same functions scipy.stats.chi2 evaluates) ---------
@@ -797,10 +800,13 @@ class TrialPlan:
     risk: float = 0.05
     oc: OCCurves | None = field(default=None, compare=False)  # criterion (5) of the planned run
     sigma_ratio: tuple[float, ...] = OC_RATIOS
+    #: duration_s <= PRACTICAL_LIMIT_S; None when no length is reachable
+    practical: bool | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "reachable": self.reachable,
+            "practical": self.practical,
             "duration_s": self.duration_s,
             "n": self.n,
             "nu": self.nu,
@@ -946,8 +952,96 @@ def plan_trial(
         f"with probability {p_bad(n):.3f} by criterion (5) (asked: ≥ {target:g} each; the {binding} "
         f"sets the length), for {source}. Add the stabilization time that will be trimmed."
     )
+    practical = duration <= PRACTICAL_LIMIT_S
+    if not practical:
+        per_nu_s = correlation_time_s if correlation_time_s is not None else measured.variance_time_s
+        reason += " " + _impractical_advice(
+            settings, rate_hz, g, per_nu_s, nu, ratio_good, ratio_bad, risk, p_good, p_bad
+        )
     oc = oc_criterion5(nu, settings)
-    return TrialPlan(True, duration, n, nu, p_good(n), p_bad(n), reason, oc=oc, **common)
+    return TrialPlan(True, duration, n, nu, p_good(n), p_bad(n), reason, oc=oc, practical=practical, **common)
+
+
+def _sig3(v: float, up: bool) -> str:
+    """v to 3 significant digits, rounded up or down: a suggested setting that suffices as printed."""
+    if v <= 0 or not math.isfinite(v):
+        return f"{v:.3g}"
+    scale = 10 ** (math.floor(math.log10(v)) - 2)
+    q = v / scale
+    # a hair of tolerance: 0.8 must not print as 0.799 from a last-bit error
+    q = math.ceil(q - 1e-9) if up else math.floor(q + 1e-9)
+    return f"{q * scale:.3g}"
+
+
+def _impractical_advice(
+    settings: Any,
+    rate_hz: float,
+    g: float,
+    per_nu_s: float,
+    nu: float,
+    ratio_good: float,
+    ratio_bad: float,
+    risk: float,
+    p_good: Any,
+    p_bad: Any,
+) -> str:
+    """Why a plan over PRACTICAL_LIMIT_S is impractical, and the settings that would bring it within:
+    each found from the same closed form at ν_day, the ν of a run of PRACTICAL_LIMIT_S."""
+    e = settings.effective()
+    good, bad = limits(settings)
+    target = 1.0 - risk
+    limit_h = f"{PRACTICAL_LIMIT_S / 3600:g} h"
+    head = f"Impractical: longer than {limit_h}."
+    n_day = math.floor(PRACTICAL_LIMIT_S * rate_hz)
+    nu_day = (n_day - 1) / g
+    fixes: list[str] = []
+    if nu_day >= 1:
+        # a setting that helps one side only suffices if the other side already holds at ν_day
+        good_fail, bad_fail = p_good(n_day) < target, p_bad(n_day) < target
+        ratios, m_fix = [], None
+        if good_fail:
+            d_star = nu_day * good / chi2_ppf(target, nu_day)
+            if d_star > e.sigma_ref**2:
+                r = math.sqrt(d_star - e.sigma_ref**2) / e.sigma_max
+                ratios.append(f"a ratio_good of at most {_sig3(r, False)}")
+            else:
+                ratios.append("")  # no ratio_good is low enough: the ratios alone cannot do it
+            g_star = true_variance(ratio_good, settings) * chi2_ppf(target, nu_day) / nu_day
+            m_star = math.sqrt(max(g_star - e.sigma_max**2, 0.0)) / e.sigma_ref_max
+            if settings.m < m_star <= 1.0:
+                m_fix = f"an M of at least {_sig3(m_star, True)}"
+        if bad_fail:
+            d_star = nu_day * bad / chi2_ppf(risk, nu_day)
+            r = math.sqrt(d_star - e.sigma_ref**2) / e.sigma_max
+            ratios.append(f"a ratio_bad of at least {_sig3(r, True)}")
+        if ratios and all(ratios):
+            fixes.append(" and ".join(ratios))
+        if m_fix is not None:
+            fixes.append(" and ".join([m_fix, *ratios[1:]]) if bad_fail else m_fix)
+        risk_star = max(1.0 - p_good(n_day), 1.0 - p_bad(n_day))
+        if risk_star < 0.5:
+            fixes.append(f"a risk of at least {_sig3(risk_star, True)}")
+    # ν grows with the duration in correlation times: the duration tends to ν·τ (AR(1)) or
+    # ν·(variance correlation time) (a measured run) however fast the sampling
+    floor_s = nu * per_nu_s
+    if per_nu_s > 0 and floor_s > PRACTICAL_LIMIT_S:
+        rate = (
+            f"a higher sample rate would not help: the errors are correlated in time, ν grows with the "
+            f"duration in correlation times, and at any rate the run takes at least {_duration(floor_s)}"
+        )
+    elif per_nu_s > 0:
+        rate = (
+            f"a higher sample rate helps only down to {_duration(floor_s)}: the errors are correlated in "
+            "time, and beyond that ν grows with the duration, not with the samples"
+        )
+    else:
+        rate = "a higher sample rate would shorten it (the errors are uncorrelated between samples)"
+    tail = (
+        f"Within {limit_h} with the other settings unchanged: " + ", or ".join(fixes) + "; "
+        if fixes
+        else f"No single setting brings it within {limit_h}; "
+    )
+    return f"{head} {tail}{rate}."
 
 
 def _duration(s: float) -> str:
@@ -955,7 +1049,10 @@ def _duration(s: float) -> str:
         return f"{s:.3g} s"
     if s < 7200:
         return f"{s / 60:.3g} min"
-    return f"{s / 3600:.3g} h"
+    h = s / 3600
+    if h < 48:
+        return f"{h:.3g} h"
+    return f"{h:.4g} h ({h / 24:.3g} days)"
 
 
 # --- one line for a summary (protocol page 1, under the window's verdict) -------------------------

@@ -72,7 +72,7 @@ class PlanDialog(QDialog):
     ``plan`` is the last TrialPlan (None while an input is invalid, ``problem`` then says which),
     ``plan_settings`` the Settings it was made with, ``measured`` the MeasuredCorrelation used
     (None with a correlation time), ``values`` the shown result fields by name (reachable,
-    duration, n, nu, p_good, p_bad, reason), ``oc_plot`` the OCPlot."""
+    practical, duration, n, nu, p_good, p_bad, reason), ``oc_plot`` the OCPlot."""
 
     def __init__(
         self,
@@ -212,6 +212,7 @@ class PlanDialog(QDialog):
         values = QFormLayout()
         for key, label in (
             ("reachable", "reachable:"),
+            ("practical", "practical (≤ 24 h):"),
             ("duration", "shortest run:"),
             ("n", "samples n:"),
             ("nu", "ν_eff of D̃x:"),
@@ -394,11 +395,18 @@ class PlanDialog(QDialog):
         v = self.value_labels
         v["reachable"].setText("yes" if plan.reachable else "no")
         if plan.reachable:
-            self.headline.setText(
+            what = (
                 f"A run of at least {duration_text(plan.duration_s)} ({group_digits(plan.n)} samples at "
                 f"{plan.rate_hz:g} Hz) decides"
             )
-            self.headline.setStyleSheet("color: #006b4f")
+            if plan.practical:
+                self.headline.setText(what)
+                self.headline.setStyleSheet("color: #006b4f")
+            else:
+                # reachable, but no bench holds its conditions that long: the reason says what shortens it
+                self.headline.setText(what + ", but that is impractical")
+                self.headline.setStyleSheet("color: #B04A00")
+            v["practical"].setText("yes" if plan.practical else "no: longer than 24 h")
             seconds = f" = {group_digits(round(plan.duration_s))} s" if plan.duration_s >= 120 else ""
             v["duration"].setText(duration_text(plan.duration_s) + seconds)
             v["n"].setText(group_digits(plan.n))
@@ -411,7 +419,7 @@ class PlanDialog(QDialog):
         else:
             self.headline.setText("No run length can decide this")
             self.headline.setStyleSheet("color: #c62828")
-            for key in ("duration", "n", "nu", "p_good", "p_bad"):
+            for key in ("practical", "duration", "n", "nu", "p_good", "p_bad"):
                 v[key].setText("—")
         self.reason.setText(plan.reason)
         self._draw(plan, settings)
