@@ -409,6 +409,42 @@ def test_tools_plan_from_the_window_leaves_the_settings_alone(qtbot, demo_window
     d.close()
 
 
+def test_tools_plan_follows_the_trial_it_was_opened_for(qtbot, demo_window):
+    """Issue 24, item 6: another trial (New, Open, the demo) closes the planner of the last one."""
+    import shiboken6
+
+    w = demo_window
+    demo_names = [e.name for e in w.project.runs]
+    w.act_plan.trigger()
+    d = w.plan_dialog
+    qtbot.waitExposed(d)
+    assert "demo trial" in d.windowTitle()
+    assert [d.run_combo.itemText(i) for i in range(d.run_combo.count())] == demo_names and demo_names
+    # Tools → Plan again: one planner, not two
+    w.act_plan.trigger()
+    again = w.plan_dialog
+    assert again is not d
+    qtbot.waitUntil(lambda: not shiboken6.isValid(d), timeout=5000)
+    assert w.new_trial()
+    assert w.plan_dialog is None
+    qtbot.waitUntil(lambda: not shiboken6.isValid(again), timeout=5000)
+    # opened now, it is the new trial's: no runs to measure, its settings, its name
+    w.act_plan.trigger()
+    fresh = w.plan_dialog
+    qtbot.waitExposed(fresh)
+    assert fresh.run_combo.count() == 0 and not fresh.use_run.isEnabled() and fresh.use_tau.isChecked()
+    new = w.project.settings.effective()
+    assert (
+        fresh.sigma_max.text() == f"{new.sigma_max:.10g}" and fresh.m.text() == f"{w.project.settings.m:.10g}"
+    )
+    assert "untitled trial" in fresh.windowTitle()
+    # and the demo opened again closes that one too
+    assert w.open_demo()
+    assert w.plan_dialog is None
+    qtbot.waitUntil(lambda: not shiboken6.isValid(fresh), timeout=5000)
+    qtbot.waitUntil(lambda: not w.busy, timeout=60_000)
+
+
 def test_plan_dialog_units_convert_the_norms_and_keep_the_plan(qtbot, settings):
     d = _plan_dialog(qtbot, settings)
     d.rate.setText("10")

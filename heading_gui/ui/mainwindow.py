@@ -185,6 +185,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self.dirty = False
         self.is_demo = False
         self.import_dialog: dialogs.ImportDialog | None = None
+        self.plan_dialog: Any = None  # Tools → Plan a trial…, for the trial open when it was opened
         self._report_dialogs: list[QWidget] = []
         self._protocol_busy = False
         self._project_generation = 0
@@ -721,6 +722,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
 
     def _set_project(self, project: Project, *, dirty: bool) -> None:
         self._project_generation += 1
+        self._close_plan_dialog()
         self.analysis.cancel()
         if self._import_job is not None:
             self.tasks.cancel(self._import_job)
@@ -1855,10 +1857,23 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         never changes them)."""
         from .plan import open_plan_dialog
 
+        # one planner, of the trial as it is now: runs loaded since the last one are offered
+        self._close_plan_dialog()
         settings = self.settings_panel.settings() or self.project.settings
         runs = {r.name: r for r in self._analysis_runs()}
-        self.plan_dialog = open_plan_dialog(self, settings, runs, self.selected_run_name())
+        self.plan_dialog = open_plan_dialog(
+            self, settings, runs, self.selected_run_name(), trial_name=self.trial_name()
+        )
         return self.plan_dialog
+
+    def _close_plan_dialog(self) -> None:
+        """The planner holds the runs and settings of the trial it was opened for: when another
+        trial opens (New, Open, the demo) it closes rather than offer a trial no longer shown."""
+        import shiboken6
+
+        dlg, self.plan_dialog = self.plan_dialog, None
+        if dlg is not None and shiboken6.isValid(dlg):  # WA_DeleteOnClose: closed by the user already
+            dlg.close()
 
     # --- output --------------------------------------------------------------------------------
 

@@ -80,9 +80,11 @@ class PlanDialog(QDialog):
         runs: Mapping[str, Run] | None = None,
         selected: str | None = None,
         parent: QWidget | None = None,
+        trial_name: str | None = None,
     ) -> None:
         super().__init__(parent)
-        self.setWindowTitle("Plan a trial")
+        # the trial it was opened for, by name: the window closes it when another trial opens
+        self.setWindowTitle(f"Plan a trial — {trial_name}" if trial_name else "Plan a trial")
         self.setObjectName("plan_dialog")
         self._trial_settings = settings
         self._runs: dict[str, Run] = dict(runs or {})
@@ -476,9 +478,10 @@ def open_plan_dialog(
     settings: Settings | None,
     runs: Mapping[str, Run] | None = None,
     selected: str | None = None,
+    trial_name: str | None = None,
 ) -> PlanDialog:
     """Show the planner (not modal: the trial stays usable beside it); returns the dialog."""
-    dlg = PlanDialog(settings, runs, selected, parent)
+    dlg = PlanDialog(settings, runs, selected, parent, trial_name)
     dlg.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
     dlg.show()
     return dlg
