@@ -184,7 +184,8 @@ def _plan_parser() -> argparse.ArgumentParser:
     p = _OneLineParser(
         prog="heading-gui plan",
         description="The shortest run for which criterion (5) judges a TS at ratio-good·σ_max GOOD and one "
-        "at ratio-bad·σ_max BAD, each with probability ≥ 1 − risk.",
+        "at ratio-bad·σ_max BAD, each with probability ≥ 1 − risk; the probabilities reported are the full "
+        "verdict's, criteria (5) and (6), by Monte Carlo at that length (with their SE).",
     )
     p.add_argument("--sigma-max", type=float, required=True, help="TS norm σ_max")
     p.add_argument("--sigma-ref-max", type=float, required=True, help="RS norm σ_ref,max")

@@ -510,8 +510,12 @@ def test_plan_agrees_with_a_bisection_on_the_closed_form(
     assert plan.duration_s == pytest.approx(
         _bisect_duration(s, rate, tau, ratio_good, ratio_bad, risk), rel=0.02
     )
-    assert plan.p_good_at_ratio_good >= 1 - risk and plan.p_bad_at_ratio_bad >= 1 - risk
-    assert set(plan.to_dict()) == {
+    # the length comes from criterion (5) in closed form; the reported pair is the full verdict's
+    assert plan.p_good_criterion5 >= 1 - risk and plan.p_bad_criterion5 >= 1 - risk
+    assert plan.p_good_at_ratio_good <= plan.p_good_criterion5 + 1e-12
+    assert plan.p_bad_at_ratio_bad >= plan.p_bad_criterion5 - 1e-12
+    d = plan.to_dict()
+    assert set(d) == {
         "reachable",
         "practical",
         "duration_s",
@@ -519,9 +523,39 @@ def test_plan_agrees_with_a_bisection_on_the_closed_form(
         "nu",
         "p_good_at_ratio_good",
         "p_bad_at_ratio_bad",
+        "mc_se",
+        "criterion5",
         "reason",
     }
+    assert set(d["mc_se"]) == {"p_good_at_ratio_good", "p_bad_at_ratio_bad", "replicas"}
     assert len(plan.oc.p_good) == len(plan.sigma_ratio)
+
+
+def test_plan_reports_the_full_verdict_as_a_direct_simulation_of_both_criteria_finds():
+    """Issue 24, item 6: P(GOOD), P(BAD) of (5) and (6) at the planned length, with their MC SE."""
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, p=0.99)
+    rate, tau = 1.0, 2.0
+    plan = R.plan_trial(s, rate, correlation_time_s=tau, ratio_good=0.7, ratio_bad=1.3)
+    assert plan.reachable and plan.replicas >= R.MIN_REPLICAS
+    rho = math.exp(-1 / (rate * tau))
+    reps = 3000
+    p_good, _ = _direct_verdicts(rho, plan.n, 0.7, s, reps, 11)
+    _, p_bad_good = _direct_verdicts(rho, plan.n, 1.3, s, reps, 12)
+    for got, se, want in (
+        (plan.p_good_at_ratio_good, plan.mc_se_good, p_good),
+        (plan.p_bad_at_ratio_bad, plan.mc_se_bad, p_bad_good),
+    ):
+        spread = math.sqrt(se**2 + max(want * (1 - want), 1e-4) / reps)
+        assert abs(got - want) <= 3.5 * spread + 0.005, (got, se, want)
+    # criterion (6) bites here: the full verdict's P(GOOD) lies well below criterion (5)'s
+    assert plan.p_good_criterion5 - plan.p_good_at_ratio_good > 3 * plan.mc_se_good > 0
+    d = plan.to_dict()
+    assert d["mc_se"]["p_good_at_ratio_good"] == plan.mc_se_good and d["mc_se"]["replicas"] == plan.replicas
+    assert d["criterion5"]["p_good_at_ratio_good"] == plan.p_good_criterion5
+    assert f"{plan.p_good_at_ratio_good:.3f} ± {plan.mc_se_good:.3f}" in plan.reason
+    assert "criterion (6) takes P(GOOD) below 0.95" in plan.reason
+    # the same plan twice: the same Monte Carlo (seeded from the plan)
+    assert R.plan_trial(s, rate, correlation_time_s=tau, ratio_good=0.7, ratio_bad=1.3) == plan
 
 
 def test_plan_over_24_h_is_reachable_but_impractical_and_says_what_would_shorten_it():
@@ -599,6 +633,12 @@ def test_plan_from_a_measured_run_matches_the_ar1_plan():
     a = R.plan_trial(s, rate, measured=measured)
     b = R.plan_trial(s, rate, correlation_time_s=tau)
     assert a.duration_s == pytest.approx(b.duration_s, rel=0.25)
+    # the full verdict on the measured ACF (taken at the planned lags) is the AR(1)'s, within its MC
+    assert a.replicas and a.p_good_at_ratio_good == pytest.approx(b.p_good_at_ratio_good, abs=0.05)
+    assert a.p_bad_at_ratio_bad == pytest.approx(b.p_bad_at_ratio_bad, abs=0.05)
+    # at another rate the measured ACF is resampled in time, not in lags
+    c, e = R.plan_trial(s, 1.0, measured=measured), R.plan_trial(s, 1.0, correlation_time_s=tau)
+    assert c.p_good_at_ratio_good == pytest.approx(e.p_good_at_ratio_good, abs=0.05)
 
 
 # --- CLI ------------------------------------------------------------------------------------------

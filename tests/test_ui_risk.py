@@ -311,8 +311,9 @@ def test_plan_dialog_equals_plan_trial_with_a_correlation_time(qtbot, settings):
     assert d.plan == direct and direct.reachable
     v = d.values
     assert v["reachable"] == "yes" and v["n"] == group_digits(direct.n)
-    assert v["p_good"].startswith(percent(direct.p_good_at_ratio_good))
-    assert v["p_bad"].startswith(percent(direct.p_bad_at_ratio_bad))
+    assert v["p_good"].startswith(f"{percent(direct.p_good_at_ratio_good)} ± {percent(direct.mc_se_good)}")
+    assert v["p_bad"].startswith(f"{percent(direct.p_bad_at_ratio_bad)} ± {percent(direct.mc_se_bad)}")
+    assert f"criterion (5) alone: {percent(direct.p_good_criterion5)}" in v["p_good"]
     assert v["reason"] == direct.reason and direct.duration_s >= 120
     assert f"{group_digits(round(direct.duration_s))} s" in v["duration"]
     # the planned run's OC: criterion (5) at the planned ν, by scipy

@@ -777,6 +777,8 @@ class MeasuredCorrelation:
     rate_hz: float
     n: int
     nu: float
+    #: ρ̂_0..ρ̂_K at rate_hz: the planner's Monte Carlo of criteria (5)+(6) uses its shape
+    rho: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @property
     def variance_time_s(self) -> float:
@@ -802,6 +804,14 @@ class TrialPlan:
     sigma_ratio: tuple[float, ...] = OC_RATIOS
     #: duration_s <= PRACTICAL_LIMIT_S; None when no length is reachable
     practical: bool | None = None
+    #: criterion (5) alone in closed form (the length is found with these); p_good_at_ratio_good
+    #: and p_bad_at_ratio_bad are the full verdict's, (5) and (6), by Monte Carlo
+    p_good_criterion5: float | None = None
+    p_bad_criterion5: float | None = None
+    #: the Monte Carlo standard errors of the two full-verdict probabilities, and its replicas
+    mc_se_good: float | None = None
+    mc_se_bad: float | None = None
+    replicas: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -812,6 +822,19 @@ class TrialPlan:
             "nu": self.nu,
             "p_good_at_ratio_good": self.p_good_at_ratio_good,
             "p_bad_at_ratio_bad": self.p_bad_at_ratio_bad,
+            "mc_se": None
+            if self.replicas is None
+            else {
+                "p_good_at_ratio_good": self.mc_se_good,
+                "p_bad_at_ratio_bad": self.mc_se_bad,
+                "replicas": self.replicas,
+            },
+            "criterion5": None
+            if self.p_good_criterion5 is None
+            else {
+                "p_good_at_ratio_good": self.p_good_criterion5,
+                "p_bad_at_ratio_bad": self.p_bad_criterion5,
+            },
             "reason": self.reason,
         }
 
@@ -835,7 +858,7 @@ def measure_correlation(run: Any, settings: Any) -> MeasuredCorrelation:
     dt = dt[dt > 0]
     if dt.size == 0:
         raise ValueError(f"run {run.name!r}: no time steps to measure a sample rate from")
-    return MeasuredCorrelation(run.name, 1.0 / float(np.median(dt)), dof.n, dof.nu_bartlett)
+    return MeasuredCorrelation(run.name, 1.0 / float(np.median(dt)), dof.n, dof.nu_bartlett, dof.rho.copy())
 
 
 def _first_n(ok: Any, lo: int) -> int | None:
@@ -868,7 +891,11 @@ def plan_trial(
 ) -> TrialPlan:
     """The shortest run for which criterion (5) judges a TS at ratio_good·σ_max GOOD and one at
     ratio_bad·σ_max BAD, each with probability >= 1 − risk (closed form, ν(n) = (n − 1)/g with
-    g = 1 + 2·Σρ_k² of AR(1) errors with time constant τ, or of a loaded run at this rate)."""
+    g = 1 + 2·Σρ_k² of AR(1) errors with time constant τ, or of a loaded run at this rate).
+
+    The probabilities reported at that length are the full verdict's, criteria (5) and (6), by
+    simulate_oc (with their Monte Carlo SE); criterion (5)'s own are kept beside them. A length
+    over PRACTICAL_LIMIT_S is reachable but impractical, and the reason says what would shorten it."""
     for name, v in (("rate", rate_hz), ("ratio_good", ratio_good), ("ratio_bad", ratio_bad)):
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {v}")
@@ -945,13 +972,23 @@ def plan_trial(
     nu = nu_of(n)
     duration = n / rate_hz
     binding = "GOOD at ratio_good" if n_good >= n_bad else "BAD at ratio_bad"
+    rho = _plan_rho(rate_hz, n, correlation_time_s, measured)
+    pg, pb, se_g, se_b, replicas = _simulate_plan(settings, n, nu, g, rho, ratio_good, ratio_bad)
     reason = (
         f"A run of {_duration(duration)} ({n} samples at {rate_hz:g} Hz, ν_eff = {format_dof(nu)}) "
         "judges a TS at "
         f"{ratio_good:g}·σ_max GOOD with probability {p_good(n):.3f} and one at {ratio_bad:g}·σ_max BAD "
         f"with probability {p_bad(n):.3f} by criterion (5) (asked: ≥ {target:g} each; the {binding} "
-        f"sets the length), for {source}. Add the stabilization time that will be trimmed."
+        f"sets the length), for {source}. With criterion (6) too, the full verdict: {pg:.3f} ± "
+        f"{se_g:.3f} and {pb:.3f} ± {se_b:.3f} (Monte Carlo of {replicas} series, ± its SE)"
     )
+    short = [w for w, p, se in (("GOOD", pg, se_g), ("BAD", pb, se_b)) if p + 2 * se < target]
+    if short:
+        reason += (
+            f"; criterion (6) takes P({') and P('.join(short)}) below {target:g}: a longer "
+            "run would be needed to keep the asked probability"
+        )
+    reason += ". Add the stabilization time that will be trimmed."
     practical = duration <= PRACTICAL_LIMIT_S
     if not practical:
         per_nu_s = correlation_time_s if correlation_time_s is not None else measured.variance_time_s
@@ -959,7 +996,85 @@ def plan_trial(
             settings, rate_hz, g, per_nu_s, nu, ratio_good, ratio_bad, risk, p_good, p_bad
         )
     oc = oc_criterion5(nu, settings)
-    return TrialPlan(True, duration, n, nu, p_good(n), p_bad(n), reason, oc=oc, practical=practical, **common)
+    return TrialPlan(
+        True,
+        duration,
+        n,
+        nu,
+        pg,
+        pb,
+        reason,
+        oc=oc,
+        practical=practical,
+        p_good_criterion5=p_good(n),
+        p_bad_criterion5=p_bad(n),
+        mc_se_good=se_g,
+        mc_se_bad=se_b,
+        replicas=replicas,
+        **common,
+    )
+
+
+#: The planner's AR(1) autocorrelation is cut where ρ^k falls below this (a negligible tail).
+_PLAN_RHO_TAIL = 1e-6
+_PLAN_MAX_LAGS = 1 << 22
+
+
+def _plan_rho(
+    rate_hz: float, n: int, correlation_time_s: float | None, measured: MeasuredCorrelation | None
+) -> np.ndarray:
+    """ρ_0..ρ_K of the planned run's errors at the planned rate: AR(1) with ρ = exp(−Δt/τ), or the
+    measured run's ACF taken at the planned lags in time (linear interpolation between its lags)."""
+    kmax = max(0, min(n - 1, _PLAN_MAX_LAGS))
+    if correlation_time_s is not None:
+        if correlation_time_s <= 0:
+            return np.ones(1)
+        log_rho = -1.0 / (rate_hz * correlation_time_s)
+        k = min(kmax, math.ceil(math.log(_PLAN_RHO_TAIL) / log_rho))
+        return np.exp(log_rho * np.arange(k + 1))
+    assert measured is not None
+    if measured.rho is None or measured.rho.size < 2:
+        return np.ones(1)
+    scale = measured.rate_hz / rate_hz  # measured lags per planned lag
+    k = min(kmax, int((measured.rho.size - 1) / scale))
+    return np.interp(np.arange(k + 1) * scale, np.arange(measured.rho.size), measured.rho)
+
+
+def _simulate_plan(
+    settings: Any, n: int, nu: float, g: float, rho: np.ndarray, ratio_good: float, ratio_bad: float
+) -> tuple[float, float, float, float, int]:
+    """The full verdict, criteria (5)+(6), at the planned length: simulate_oc (the run risk's own
+    Monte Carlo, circulant embedding) on the planned run's autocorrelation, at ratio_good and
+    ratio_bad. Returns (P(GOOD) at ratio_good, P(BAD) at ratio_bad, their SEs, replicas).
+
+    The SE is that of the Monte Carlo share of replicas whose verdict criterion (6) changes, the only
+    simulated part of the figure (simulate_oc's control variate); 0 when no replica's was changed."""
+    from .method import band_limits  # method imports this module
+
+    dof = EffectiveDof(n=n, nu=nu, lags=rho.size - 1, converged=True, rho=rho, nu_bartlett=nu)
+    ratios = (ratio_good, ratio_bad)
+    c5 = oc_criterion5(nu, settings, ratios)
+    bands = band_limits(settings)
+    comb, _, _ = simulate_oc(
+        dof,
+        settings,
+        (bands[2], bands[3]),
+        centered=settings.variant != "A",
+        # to 9 digits: a measured g differs in its last digits between units, the plan must not
+        seed=_seed(n, float(f"{g:.9g}"), float(f"{nu:.9g}")),
+        ratios=ratios,
+        criterion5=c5,
+    )
+    q_g = min(max(c5.p_good[0] - comb.p_good[0], 0.0), 1.0)
+    q_b = min(max(comb.p_bad[1] - c5.p_bad[1], 0.0), 1.0)
+    r = comb.replicas
+    return (
+        comb.p_good[0],
+        comb.p_bad[1],
+        math.sqrt(q_g * (1 - q_g) / r),
+        math.sqrt(q_b * (1 - q_b) / r),
+        r,
+    )
 
 
 def _sig3(v: float, up: bool) -> str:

@@ -2,8 +2,9 @@
 
 The dialog only gathers the inputs and shows what :func:`heading_gui.analysis.risk.plan_trial`
 answers, with the operating characteristic of the planned run (criterion (5) in closed form,
-``analysis.risk.oc_criterion5`` at the planned ν). It starts from the trial's settings and never
-changes them: what is typed here is for the plan only.
+``analysis.risk.oc_criterion5`` at the planned ν); the probabilities at ratio_good and ratio_bad
+are also given for the full verdict, (5) and (6), by the planner's Monte Carlo. It starts from the
+trial's settings and never changes them: what is typed here is for the plan only.
 """
 
 from __future__ import annotations
@@ -218,8 +219,8 @@ class PlanDialog(QDialog):
             ("duration", "shortest run:"),
             ("n", "samples n:"),
             ("nu", "ν_eff of D̃x:"),
-            ("p_good", "P(GOOD) at ratio_good:"),
-            ("p_bad", "P(BAD) at ratio_bad:"),
+            ("p_good", "P(GOOD) at ratio_good, (5)+(6):"),
+            ("p_bad", "P(BAD) at ratio_bad, (5)+(6):"),
         ):
             lab = QLabel("")
             lab.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
@@ -396,12 +397,27 @@ class PlanDialog(QDialog):
     def _show(self, plan: Any, settings: Settings) -> None:
         v = self.value_labels
         v["reachable"].setText("yes" if plan.reachable else "no")
+        from ..analysis.risk import percent
+
         if plan.reachable:
             what = (
                 f"A run of at least {duration_text(plan.duration_s)} ({group_digits(plan.n)} samples at "
                 f"{plan.rate_hz:g} Hz) decides"
             )
-            if plan.practical:
+            target = 1 - plan.risk
+            short = [
+                f"P({w}) {percent(p)}"
+                for w, p, se in (
+                    ("GOOD", plan.p_good_at_ratio_good, plan.mc_se_good),
+                    ("BAD", plan.p_bad_at_ratio_bad, plan.mc_se_bad),
+                )
+                if p + 2 * se < target
+            ]
+            if short and plan.practical:
+                # the length is criterion (5)'s: (6) may take the full verdict below what was asked
+                self.headline.setText(f"{what} by criterion (5); with (6): {', '.join(short)}")
+                self.headline.setStyleSheet("color: #B04A00")
+            elif plan.practical:
                 self.headline.setText(what)
                 self.headline.setStyleSheet("color: #006b4f")
             else:
@@ -413,11 +429,16 @@ class PlanDialog(QDialog):
             v["duration"].setText(duration_text(plan.duration_s) + seconds)
             v["n"].setText(group_digits(plan.n))
             v["nu"].setText(nu_text(plan.nu))
-            from ..analysis.risk import percent
-
-            asked = f" (asked: ≥ {percent(1 - plan.risk)})"
-            v["p_good"].setText(percent(plan.p_good_at_ratio_good) + asked)
-            v["p_bad"].setText(percent(plan.p_bad_at_ratio_bad) + asked)
+            asked = f"asked: ≥ {percent(1 - plan.risk)}"
+            # the full verdict by Monte Carlo (± its SE); criterion (5) alone set the length
+            v["p_good"].setText(
+                f"{percent(plan.p_good_at_ratio_good)} ± {percent(plan.mc_se_good)} (criterion (5) alone: "
+                f"{percent(plan.p_good_criterion5)}; {asked})"
+            )
+            v["p_bad"].setText(
+                f"{percent(plan.p_bad_at_ratio_bad)} ± {percent(plan.mc_se_bad)} (criterion (5) alone: "
+                f"{percent(plan.p_bad_criterion5)}; {asked})"
+            )
         else:
             self.headline.setText("No run length can decide this")
             self.headline.setStyleSheet("color: #c62828")
@@ -445,7 +466,8 @@ class PlanDialog(QDialog):
             OCMark(
                 plan.ratio_good,
                 f"ratio_good {plan.ratio_good:g}",
-                f"ratio_good {plan.ratio_good:g}: P(GOOD) = {percent(plan.p_good_at_ratio_good)}",
+                f"ratio_good {plan.ratio_good:g}: P(GOOD) = {percent(plan.p_good_criterion5)} (5), "
+                f"{percent(plan.p_good_at_ratio_good)} (5)+(6)",
                 "#006b4f",
                 "dash",
                 0.5,
@@ -453,7 +475,8 @@ class PlanDialog(QDialog):
             OCMark(
                 plan.ratio_bad,
                 f"ratio_bad {plan.ratio_bad:g}",
-                f"ratio_bad {plan.ratio_bad:g}: P(BAD) = {percent(plan.p_bad_at_ratio_bad)}",
+                f"ratio_bad {plan.ratio_bad:g}: P(BAD) = {percent(plan.p_bad_criterion5)} (5), "
+                f"{percent(plan.p_bad_at_ratio_bad)} (5)+(6)",
                 "#B04A00",
                 "dash",
                 0.5,
