@@ -552,8 +552,9 @@ def test_plan_reports_the_full_verdict_as_a_direct_simulation_of_both_criteria_f
     d = plan.to_dict()
     assert d["mc_se"]["p_good_at_ratio_good"] == plan.mc_se_good and d["mc_se"]["replicas"] == plan.replicas
     assert d["criterion5"]["p_good_at_ratio_good"] == plan.p_good_criterion5
-    assert f"{plan.p_good_at_ratio_good:.3f} ± {plan.mc_se_good:.3f}" in plan.reason
-    assert "criterion (6) takes P(GOOD) below 0.95" in plan.reason
+    assert f"{R.percent(plan.p_good_at_ratio_good)} ± {100 * plan.mc_se_good:.2g} points" in plan.reason
+    assert "criterion (6) takes P(GOOD) below 95 %" in plan.reason
+    assert " 0 %" not in plan.reason and "100 %" not in plan.reason
     # the same plan twice: the same Monte Carlo (seeded from the plan)
     assert R.plan_trial(s, rate, correlation_time_s=tau, ratio_good=0.7, ratio_bad=1.3) == plan
 

@@ -35,7 +35,7 @@ from scipy import special
 
 from .kfactor import SQRT3, _nu_tail
 from .results import Verdict
-from .units import format_dof, with_unit
+from .units import format_dof, group_digits, with_unit
 
 #: The operating characteristic's grid of true σ_TS / σ_max (31 points, 1.0 among them).
 OC_RATIOS: tuple[float, ...] = tuple(round(0.5 + 0.05 * i, 10) for i in range(31))
@@ -621,6 +621,14 @@ def _num(v: float) -> str:
     return f"{v:.3g}"
 
 
+def _mc_se_text(se: float) -> str:
+    """A Monte Carlo SE beside its probability, in percentage points; none when no replica differed
+    (an SE of 0 would claim an exact figure)."""
+    if not se > 0:
+        return "(no Monte Carlo error: no series changed its verdict by criterion (6))"
+    return f"± {100 * se:.2g} points"
+
+
 def percent(p: float) -> str:
     """A probability in words: '12 %', '0.31 %', '99.7 %', '< 0.01 %', '> 99.99 %'.
 
@@ -975,17 +983,18 @@ def plan_trial(
     rho = _plan_rho(rate_hz, n, correlation_time_s, measured)
     pg, pb, se_g, se_b, replicas = _simulate_plan(settings, n, nu, g, rho, ratio_good, ratio_bad)
     reason = (
-        f"A run of {_duration(duration)} ({n} samples at {rate_hz:g} Hz, ν_eff = {format_dof(nu)}) "
-        "judges a TS at "
-        f"{ratio_good:g}·σ_max GOOD with probability {p_good(n):.3f} and one at {ratio_bad:g}·σ_max BAD "
-        f"with probability {p_bad(n):.3f} by criterion (5) (asked: ≥ {target:g} each; the {binding} "
-        f"sets the length), for {source}. With criterion (6) too, the full verdict: {pg:.3f} ± "
-        f"{se_g:.3f} and {pb:.3f} ± {se_b:.3f} (Monte Carlo of {replicas} series, ± its SE)"
+        f"A run of {_duration(duration)} ({group_digits(n)} samples at {rate_hz:g} Hz, ν_eff = "
+        f"{format_dof(nu)}) judges a TS at "
+        f"{ratio_good:g}·σ_max GOOD with probability {percent(p_good(n))} and one at {ratio_bad:g}·σ_max "
+        f"BAD with probability {percent(p_bad(n))} by criterion (5) (asked: ≥ {percent(target)} each; the "
+        f"{binding} sets the length), for {source}. With criterion (6) too, the full verdict: "
+        f"{percent(pg)} {_mc_se_text(se_g)} and {percent(pb)} {_mc_se_text(se_b)} (Monte Carlo of "
+        f"{group_digits(replicas)} series)"
     )
     short = [w for w, p, se in (("GOOD", pg, se_g), ("BAD", pb, se_b)) if p + 2 * se < target]
     if short:
         reason += (
-            f"; criterion (6) takes P({') and P('.join(short)}) below {target:g}: a longer "
+            f"; criterion (6) takes P({') and P('.join(short)}) below {percent(target)}: a longer "
             "run would be needed to keep the asked probability"
         )
     reason += ". Add the stabilization time that will be trimmed."
