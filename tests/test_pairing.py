@@ -32,6 +32,18 @@ def write_channel(path: Path, column: str, t: np.ndarray, h: np.ndarray) -> Path
     return path
 
 
+def two_files(tmp_path: Path, t_ts, ts, t_rs, rs) -> list[Path]:
+    """The TS ("gyro") and the RS ("ref") in a file each, as two loggers write them."""
+    return [
+        write_channel(tmp_path / "ts.csv", "gyro", t_ts, ts),
+        write_channel(tmp_path / "rs.csv", "ref", t_rs, rs),
+    ]
+
+
+def load_two(tmp_path: Path, t_ts, ts, t_rs, rs):
+    return load_run(two_files(tmp_path, t_ts, ts, t_rs, rs), ts="gyro", rs="ref")
+
+
 def truth_slow(t: np.ndarray) -> np.ndarray:
     return 100.0 + 5.0 * np.sin(2 * np.pi * t / 600.0)  # a slow swing, ≤ 0.05°/s
 
@@ -48,11 +60,7 @@ def tried_case(tmp_path: Path, truth, seed: int = 7, n: int = 6000):
     t_rs = np.round(t_ts + 0.05, 4)
     ts = np.round(truth(t_ts) + rng.normal(0, 0.10, n), 6) % 360
     rs = np.round(truth(t_rs) + rng.normal(0, 0.08, n), 6) % 360
-    return (
-        write_channel(tmp_path / "ts.csv", "gyro", t_ts, ts),
-        write_channel(tmp_path / "rs.csv", "ref", t_rs, rs),
-        (t_ts, ts, t_rs, rs),
-    )
+    return (*two_files(tmp_path, t_ts, ts, t_rs, rs), (t_ts, ts, t_rs, rs))
 
 
 def own_interpolation(t_new, t, h):
@@ -142,14 +150,7 @@ def test_epochs_within_a_millisecond_take_the_rs_samples_as_they_are(tmp_path: P
     ts = np.round(truth_slow(t) + rng.normal(0, 0.1, t.size), 6)
     t_rs = t + 0.0005  # the same epochs, stamped half a millisecond apart
     rs = np.round(truth_slow(t_rs) + rng.normal(0, 0.08, t.size), 6)
-    loaded = load_run(
-        [
-            write_channel(tmp_path / "ts.csv", "gyro", t, ts),
-            write_channel(tmp_path / "rs.csv", "ref", t_rs, rs),
-        ],
-        ts="gyro",
-        rs="ref",
-    )
+    loaded = load_two(tmp_path, t, ts, t_rs, rs)
     run = loaded.run
     # The first TS epoch lies before the RS's first sample by 0.5 ms: it too is a coincidence.
     assert run.t.size == t.size
@@ -167,14 +168,7 @@ def test_a_slower_rs_keeps_its_epochs_and_the_ts_bound_uses_the_pairs(tmp_path: 
     t_rs = np.round(np.arange(2990) * 0.2 + 0.05, 4)
     ts = np.round(truth_slow(t_ts) + rng.normal(0, 0.1, t_ts.size), 6)
     rs = np.round(truth_slow(t_rs) + rng.normal(0, 0.08, t_rs.size), 6)
-    loaded = load_run(
-        [
-            write_channel(tmp_path / "ts.csv", "gyro", t_ts, ts),
-            write_channel(tmp_path / "rs.csv", "ref", t_rs, rs),
-        ],
-        ts="gyro",
-        rs="ref",
-    )
+    loaded = load_two(tmp_path, t_ts, ts, t_rs, rs)
     s = Settings(NORMS, m=0.75)
     result = analyze_trial([loaded.run], s).runs[0]
     val, g, inside = own_interpolation(t_rs, t_ts, ts)
@@ -194,14 +188,7 @@ def test_trimmed_runs_average_g_over_the_samples_used(tmp_path: Path) -> None:
     t_rs = np.round(np.sort(np.arange(4000) * 0.1 + rng.uniform(0.0, 0.09, 4000)), 4)
     ts = np.round(truth_slow(t_ts) + rng.normal(0, 0.1, t_ts.size), 6)
     rs = np.round(truth_slow(t_rs) + rng.normal(0, 0.08, t_rs.size), 6)
-    loaded = load_run(
-        [
-            write_channel(tmp_path / "ts.csv", "gyro", t_ts, ts),
-            write_channel(tmp_path / "rs.csv", "ref", t_rs, rs),
-        ],
-        ts="gyro",
-        rs="ref",
-    )
+    loaded = load_two(tmp_path, t_ts, ts, t_rs, rs)
     s = Settings(NORMS, trim_start=100.0)
     result = analyze_trial([loaded.run], s).runs[0]
     _, g, inside = own_interpolation(t_ts, t_rs, rs)
@@ -221,11 +208,7 @@ def jittered(tmp_path: Path, truth, seed: int = 17):
     t_rs = np.round(epochs + rng.uniform(-0.1, 0.1, epochs.size), 4)
     ts = np.round(truth(epochs) + rng.normal(0, 0.1, epochs.size), 6)  # the value of the common epoch
     rs = np.round(truth(epochs) + rng.normal(0, 0.08, epochs.size), 6)
-    files = [
-        write_channel(tmp_path / "ts.csv", "gyro", t_ts, ts),
-        write_channel(tmp_path / "rs.csv", "ref", t_rs, rs),
-    ]
-    return files, (t_ts, ts, t_rs, rs)
+    return two_files(tmp_path, t_ts, ts, t_rs, rs), (t_ts, ts, t_rs, rs)
 
 
 def test_nearest_pairing_takes_the_samples_as_they_are(tmp_path: Path) -> None:
