@@ -49,6 +49,7 @@ from .._version import __version__
 from ..analysis.units import group_digits
 from ..io.project import MAX_LINE_CHARS, MAX_REMARKS_CHARS, SUFFIX, TrialMeta
 from ..report.protocol import PAGE_SIZES, ProtocolInfo
+from .guards import prefer_click_focus
 from .workers import Progress, TaskRunner
 
 AUTO = "(auto)"
@@ -809,6 +810,7 @@ class ImportDialog(QDialog):
         self._user_grouped = False
         self.imports: list[Any] = []
         self._build(options or {}, name)
+        prefer_click_focus(self)  # the wheel never changes the pairing or a channel the user is not in
         self._timer = QTimer(self)
         self._timer.setSingleShot(True)
         self._timer.setInterval(200)
