@@ -13,8 +13,9 @@ import numpy as np
 import pypdf
 import pytest
 
-from heading_gui.analysis import Norms, Run, Settings, analyze_trial
+from heading_gui.analysis import Norms, Run, Settings, analyze_run, analyze_trial
 from heading_gui.analysis.method import MIN_VERDICT_SAMPLES
+from heading_gui.analysis.run import Pairing
 from heading_gui.cli import main
 from heading_gui.io.pairing import load_run
 
@@ -394,3 +395,25 @@ def test_a_windows_warnings_hold_its_own_gaps_and_the_records_losses(tmp_path: P
             w.startswith("in the whole record of this run's files:") and "line 102" in w
             for w in run["warnings"]
         )
+
+
+def test_the_sigma_ts_bound_with_the_pairing_cost_covers_at_its_level() -> None:
+    """Calibration by simulation: a TS exactly at σ_max = 0.1° against an RS at σ_ref,max = 0.08°
+    interpolated midway (g = ½). With max_removed added, the one-sided σ_TS bound at P = 0.9 covers
+    the true 0.1° in about 90 % of runs (within 3 SE, both sides: neither optimistic nor a bound that
+    always covers); on the same pairs without the pairing's record it almost never does."""
+    s = Settings(NORMS, p=0.9, diagnostics=False)
+    n, replicas = 1000, 100
+    covered = bare = 0
+    for i in range(replicas):
+        rng = np.random.default_rng(1000 + i)
+        t = np.arange(n) * 0.1
+        ts = 100 + rng.normal(0, 0.1, n)
+        raw = 100 + rng.normal(0, 0.08, n + 1)
+        rs = 0.5 * (raw[:-1] + raw[1:])  # the RS read midway between two of its samples
+        pairing = Pairing("interpolate", "ts", "rs", g=np.full(n, 0.5), offset=np.full(n, 0.05))
+        covered += analyze_run(Run("r", t, ts, rs, pairing=pairing), s).risk.sigma_ts_upper >= 0.1
+        bare += analyze_run(Run("r", t, ts, rs), s).risk.sigma_ts_upper >= 0.1
+    se = math.sqrt(0.9 * 0.1 / replicas)
+    assert abs(covered / replicas - 0.9) <= 3 * se, covered
+    assert bare / replicas < 0.2, bare
