@@ -556,6 +556,7 @@ def _wants_trial(args: argparse.Namespace) -> bool:
 def _analyze_files_as_trial(args: argparse.Namespace, settings: Any) -> Any:
     """Run files as sources of a trial: every TS of --ts against --rs in every window or split."""
     from .analysis.hat import HatError
+    from .analysis.units import run_name_of
     from .trial import (
         Sensor,
         analyze_sensors,
@@ -596,7 +597,7 @@ def _analyze_files_as_trial(args: argparse.Namespace, settings: Any) -> Any:
     groups = [[Path(p)] for p in args.inputs] + [[Path(f) for f in group] for group in args.run]
     if not groups:
         raise CliError("no run files given")
-    stems = [g[0].stem for g in groups]
+    stems = [run_name_of(str(g[0])) for g in groups]
     opts = {
         "time": args.time,
         "sheet": args.sheet,
@@ -774,7 +775,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             write_table(s.result.to_frame(), target)
     if args.json:
         blob = {**analysis.to_dict(), "left_out": left_out}
-        text = json.dumps(blob, indent=2, ensure_ascii=False, allow_nan=False)
+        # a file name that is not UTF-8 (its bytes as lone surrogates) is written as \xNN
+        text = _json_printable(json.dumps(blob, indent=2, ensure_ascii=False, allow_nan=False))
         if args.json == "-" or _is_stdout(args.json):
             sys.stdout.write(text + "\n")
         else:
@@ -918,17 +920,33 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     return (CliError, HeadingImportError, AnalysisError, SettingsError, ReportError)
 
 
+def _json_printable(text: str) -> str:
+    """JSON text that UTF-8 can hold: a lone surrogate (a file name's byte that is not UTF-8) becomes
+    the two-character text \\xNN inside its string, as printable() writes it elsewhere."""
+    import re
+
+    return re.sub(
+        "[\ud800-\udfff]",
+        lambda m: "\\\\x%02x" % (ord(m.group()) - 0xDC00) if ord(m.group()) >= 0xDC80 else "?",
+        text,
+    )
+
+
 def _utf8_streams() -> None:
     # A Windows console or pipe defaults to a code page without σ, ° or the thin space we print:
     # a UnicodeEncodeError halfway through a verdict is worse than a UTF-8 byte stream.
     for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is None:
+            continue
         encoding = getattr(stream, "encoding", None) or "ascii"
         try:
             "σ°±\u202f—".encode(encoding)
         except (UnicodeEncodeError, LookupError):
-            reconfigure = getattr(stream, "reconfigure", None)
-            if reconfigure is not None:
-                reconfigure(encoding="utf-8", errors="replace")
+            reconfigure(encoding="utf-8", errors="replace")
+        else:
+            # a file name that is not UTF-8 carries lone surrogates: printed as \xNN, not a traceback
+            reconfigure(errors="backslashreplace")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

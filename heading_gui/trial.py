@@ -28,6 +28,7 @@ from .analysis import split as splitting
 from .analysis.method import AnalysisError, analyze_trial
 from .analysis.results import TrialResult, Verdict, _plain
 from .analysis.run import Run
+from .analysis.units import run_name_of
 from .io.align import interpolate_heading
 from .io.loader import ImportedFiles, import_files
 from .io.model import HeadingImportError
@@ -154,7 +155,7 @@ def load_source(
         origin = min(a for a, _ in spans.values()) if spans else 0.0
     kinds = {src.channel.time_kind for src in imported.sources}
     return SourceData(
-        name=name or Path(paths[0]).stem,
+        name=name or run_name_of(str(paths[0])),
         imported=imported,
         origin=float(origin),
         epoch=kinds == {"epoch"},

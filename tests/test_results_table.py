@@ -10,6 +10,7 @@ import csv
 import hashlib
 import io
 import math
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -309,3 +310,34 @@ def test_pandas_is_not_imported_with_the_analysis_or_the_window():
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_a_file_name_that_is_not_utf8_is_written_escaped_not_a_traceback(tmp_path):
+    from heading_gui.cli import main
+
+    src = demo_dir() / "run1.csv"
+    name = os.fsdecode(b"r\xffn.csv")  # a logger's Latin-1 file name on a UTF-8 system
+    (tmp_path / name).write_bytes(src.read_bytes())
+    norms = ["--sigma-max", "0.2", "--sigma-ref-max", "0.05", "--trim-start", "900"]
+    for out in ("t.csv", "t.xlsx"):
+        assert main(["analyze", str(tmp_path / name), *norms, "--table", str(tmp_path / out)]) == 0
+    text = (tmp_path / "t.csv").read_text(encoding="utf-8-sig")
+    assert '"r\\xffn"' in text  # the run's row, its name with the byte as \xff
+    assert f"r\\xffn: {tmp_path}/r\\xffn.csv" in text  # the input's SHA-256 row
+    sheets = pd.read_excel(tmp_path / "t.xlsx", sheet_name=None, engine="openpyxl")
+    assert "r\\xffn" in set(next(iter(sheets.values())).iloc[:, 0])
+
+
+def test_a_run_named_from_a_non_utf8_file_name_is_printable_everywhere(tmp_path, capsys):
+    import json
+
+    from heading_gui.cli import main
+
+    name = os.fsdecode(b"r\xffn.csv")
+    (tmp_path / name).write_bytes((demo_dir() / "run1.csv").read_bytes())
+    norms = ["--sigma-max", "0.2", "--sigma-ref-max", "0.05", "--trim-start", "900"]
+    for extra in ([], ["--ts", "ts", "--rs", "rs"]):  # one run; a trial of one source
+        assert main(["analyze", str(tmp_path / name), *norms, *extra, "--json", "-"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        runs = out["runs"] if "runs" in out else out["sensors"][0]["runs"]
+        assert runs[0]["name"] == "r\\xffn"

@@ -727,7 +727,7 @@ def _trial_risk(results: Sequence[RunResult], verdict: Verdict) -> TrialRisk | N
         risks = [(r.risk.verdict_risk, r.name) for r in results]
         # 1 − Π(1 − r_i) as −expm1(Σ log1p(−r_i)): a few runs of 1e-12 each do not round to 0
         logs = [math.log1p(-v) if v < 1.0 else -math.inf for v, _ in risks]
-        total = -math.expm1(math.fsum(logs))
+        total = -math.expm1(math.fsum(logs)) + 0.0  # + 0.0: no "-0.0" when every r_i is 0
         top, name = max(risks)
         return TrialRisk(verdict, min(max(total, top), 1.0), name, top, len(risks), TRIAL_RISK_GOOD)
     bad = [r for r in results if r.verdict is Verdict.BAD]

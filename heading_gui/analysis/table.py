@@ -28,6 +28,7 @@ from .units import (
     format_dof,
     format_number,
     group_digits,
+    printable,
     unit_label,
 )
 
@@ -208,7 +209,8 @@ def trial_frame(result: TrialResult, units: str | None = None) -> pd.DataFrame:
         if key in COUNTS:
             data[head] = pd.array(cols[key], dtype="Int64")
         elif key in TEXTS:
-            data[head] = pd.Series(cols[key])  # pandas' own text dtype, its own missing value
+            # pandas' own text dtype, its own missing value
+            data[head] = pd.Series([v if v is None else printable(v) for v in cols[key]])
         else:
             data[head] = pd.array([math.nan if v is None else v for v in cols[key]], dtype="float64")
     frame = pd.DataFrame(data)
@@ -397,7 +399,7 @@ def metadata_rows(frame: pd.DataFrame) -> list[tuple[str, Any, str, str]]:
             rows.append(("risk_unavailable", reason, "", f"{run}: no decision risk (its cells are empty)"))
     for f in a.get("inputs", []):
         rows.append(("input.sha256", f.get("sha256"), "", f"{f.get('run')}: {f.get('path')}"))
-    return rows
+    return [tuple(printable(v) if isinstance(v, str) else v for v in row) for row in rows]
 
 
 # --- files ---------------------------------------------------------------------------------------
@@ -415,7 +417,7 @@ def _one_line(v: Any) -> str:
     """A header-block value on one line: a comment line ends at the newline, quotes or not."""
     if v is None:
         return ""
-    return re.sub(r"[\r\n]+", " ", repr(v) if isinstance(v, float) else str(v))
+    return printable(re.sub(r"[\r\n]+", " ", repr(v) if isinstance(v, float) else str(v)))
 
 
 def csv_text(frame: pd.DataFrame) -> str:

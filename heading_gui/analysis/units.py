@@ -152,6 +152,24 @@ def unit_label(unit: str, power: int = 1) -> str:
 THOUSANDS_SEP = "\u202f"
 
 
+def printable(text: str) -> str:
+    """Text that UTF-8 can hold: a file name that is not valid UTF-8 reaches us with its bytes as lone
+    surrogates (os.fsdecode); they are written as \\xNN, so the name stays recognisable and the
+    writer does not fail."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+    return text
+
+
+def run_name_of(path: str) -> str:
+    """A run's default name: its file's stem, printable (see printable)."""
+    from pathlib import Path
+
+    return printable(Path(path).stem)
+
+
 def group_digits(n: int) -> str:
     """An integer with thousands separators: 4320000 -> '4 320 000' (minus as U+2212)."""
     text = f"{int(n):,}".replace(",", THOUSANDS_SEP)

@@ -19,7 +19,7 @@ from typing import Any, Literal
 import numpy as np
 
 from heading_gui.analysis.run import PairingMethod, Run
-from heading_gui.analysis.units import group_digits
+from heading_gui.analysis.units import group_digits, run_name_of
 
 from .align import METHODS, Aligned, LagEstimate, align, estimate_lag
 from .loader import (
@@ -447,7 +447,7 @@ def pair_run(
         else:
             t_run = t_run - t0
     run = Run(
-        name=name or ps[0].stem,
+        name=name or run_name_of(str(ps[0])),
         t=t_run,
         ts=aligned.ts,
         rs=aligned.rs,

@@ -46,7 +46,7 @@ from PySide6.QtWidgets import (
 )
 
 from .._version import __version__
-from ..analysis.units import group_digits
+from ..analysis.units import group_digits, run_name_of
 from ..io.project import MAX_LINE_CHARS, MAX_REMARKS_CHARS, SUFFIX, TrialMeta
 from ..report.protocol import PAGE_SIZES, ProtocolInfo
 from .guards import prefer_click_focus
@@ -843,7 +843,7 @@ class ImportDialog(QDialog):
         self.per_file.clicked.connect(self._grouping_chosen)
         self.one_run.clicked.connect(self._grouping_chosen)
 
-        self.name_edit = QLineEdit(name or self._unique(self.paths[0].stem))
+        self.name_edit = QLineEdit(name or self._unique(run_name_of(str(self.paths[0]))))
         self.name_edit.setMaxLength(MAX_LINE_CHARS)
         self.name_edit.setToolTip("The run's name in the trial, the results and the protocol")
         self.name_edit.textChanged.connect(self._validate_name)
@@ -1025,7 +1025,7 @@ class ImportDialog(QDialog):
         taken = set(self._existing)
         names = []
         for g in groups:
-            base = g[0].stem
+            base = run_name_of(str(g[0]))
             name, i = base, 2
             while name in taken:
                 name = f"{base} ({i})"
@@ -1058,7 +1058,7 @@ class ImportDialog(QDialog):
     def _grouping_changed(self) -> None:
         self.name_edit.setEnabled(len(self.groups()) == 1)
         if len(self.groups()) == 1 and not self.name_edit.text().strip():
-            self.name_edit.setText(self._unique(self.paths[0].stem))
+            self.name_edit.setText(self._unique(run_name_of(str(self.paths[0]))))
         self._schedule_preview()
 
     @Slot()
@@ -1077,7 +1077,7 @@ class ImportDialog(QDialog):
             return
         paths = list(self.paths)
         first = self.groups()[0]
-        name = self._names()[0] or first[0].stem
+        name = self._names()[0] or run_name_of(str(first[0]))
         opts = self.options()
 
         def work(progress: Progress) -> tuple[list[Any], Any, str | None]:
