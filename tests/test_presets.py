@@ -25,6 +25,7 @@ def gyro() -> Settings:
         trim_start=900.0,
         detrend="poly1",
         decision_rule="risk-guarded",
+        risk_limit=0.02,
     )
 
 
@@ -49,10 +50,21 @@ def test_round_trip_keeps_the_norms_and_never_the_trials_own_settings(tmp_path: 
         trim_start=0.0,  # the trial's trim and drift removal, never the preset's trial's
         detrend="none",
         decision_rule="risk-guarded",
+        risk_limit=0.02,  # the guarded rule's acceptable risk comes with it
     )
     assert s == expected
     stored = json.loads(path.read_text(encoding="utf-8"))["presets"][0]["settings"]
     assert set(stored) == {*P.PRESET_FIELDS, P.NORM_UNIT} and stored[P.NORM_UNIT] == "deg"
+    assert stored["risk_limit"] == 0.02
+
+
+def test_a_preset_written_before_risk_limit_keeps_the_trials(tmp_path: Path) -> None:
+    old = {"sigma_max": 0.1, "sigma_ref_max": 0.08, "decision_rule": "risk-guarded"}
+    path = _file(tmp_path, [{"name": "old", "settings": old}])
+    found, problems = P.read_presets(path)
+    assert problems == []
+    s = found[0].apply(Settings(Norms(0.2, 0.05), risk_limit=0.01))
+    assert s.risk_limit == 0.01 and s.decision_rule == "risk-guarded" and s.norms.sigma_max == 0.1
 
 
 def _file(tmp_path: Path, presets: list) -> Path:

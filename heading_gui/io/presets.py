@@ -38,6 +38,7 @@ PRESET_FIELDS = (
     "rs_model",
     "variant",
     "decision_rule",
+    "risk_limit",  # the guarded rule's acceptable risk; a preset without it keeps the trial's
 )
 NORM_FIELDS = ("sigma_max", "sigma_ref_max", "sigma_ref")
 #: The unit of the preset's norms, written with them (as a project's ``settings.norms.unit``). A
@@ -133,7 +134,10 @@ def preset_from_dict(d: Any) -> NormPreset:
     )
     if norm_unit != units:
         checked = checked.in_units(units)
-    return NormPreset(name, preset_values(checked))
+    found = preset_values(checked)
+    if "risk_limit" not in values:  # written before it existed: applying it keeps the trial's
+        del found["risk_limit"]
+    return NormPreset(name, found)
 
 
 def presets_path(folder: str | os.PathLike[str]) -> Path:
