@@ -642,14 +642,19 @@ def format_hat(hat: Any) -> str:
     from .analysis.method import fmt
     from .analysis.units import with_unit
 
-    out = [f"{hat.method}, {hat.n} common epochs, intervals at P = {hat.p:g}:"]
+    withheld = hat.independence_rejected
+    ci_words = "intervals withheld (independence rejected)" if withheld else f"intervals at P = {hat.p:g}"
+    out = [f"{hat.method}, {hat.n} common epochs, {ci_words}:"]
     for s in hat.sensors:
-        flag = f" (raw estimate negative: {fmt(s.raw_variance)})" if s.negative else ""
-        out.append(
-            f"  {s.name}: σ = {with_unit(fmt(s.sigma), hat.unit)} [{fmt(s.ci[0])}, {fmt(s.ci[1])}]{flag}"
-        )
+        raw = f"raw estimate {fmt(s.raw_variance)} = {s.z:.1f} SE"
+        flag = f" ({raw}: {s.state})" if s.negative else ""
+        ci = "" if s.ci is None else f" [{fmt(s.ci[0])}, {fmt(s.ci[1])}]"
+        out.append(f"  {s.name}: σ = {with_unit(fmt(s.sigma), hat.unit)}{ci}{flag}")
     for q in hat.pairs:
         out.append(f"  pair {q.a}−{q.b}: n = {q.n}, variance {with_unit(fmt(q.variance), hat.unit, 2)}")
+    if hat.interval_method:
+        out.append(f"  intervals: {hat.interval_method}")
+    out += [f"  limitation: {t}" for t in hat.limitations]
     out += [f"  warning: {w}" for w in hat.warnings]
     return "\n".join(out)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heading_gui.analysis.hat import HatError, n_cornered_hat
+from heading_gui.analysis.hat import HatError, _difference_covariance, constrained_hat, n_cornered_hat
 from heading_gui.analysis.simulate import ShipLogSpec, simulate_ship_log
 from heading_gui.cli import main
 from heading_gui.io.demo import write_three_sensor_trial
@@ -73,9 +73,19 @@ def test_raw_estimate_is_the_covariance_identity():
     # i1 = c + u1, i2 = 2c + u2: raw σ̂_i1² = var(u1) − var(c) < 0, flagged, never NaN
     i1 = r.sensor("i1")
     assert i1.negative and i1.raw_variance < 0 and i1.variance >= 0 and i1.sigma >= 0
-    assert r.method.startswith("constrained")
-    assert any("negative" in w and "correlated" in w for w in r.warnings)
+    # −0.0012 °² against an SE of about 1e-4: independence is rejected, the intervals withheld
+    assert i1.negative_significant and i1.raw_variance < -2 * i1.se and r.independence_rejected
+    assert all(s.ci is None and s.variance_ci is None for s in r.sensors)
+    assert r.method.startswith("constrained") and r.interval_method == ""
+    assert any("negative" in w and "correlated" in w and "withheld" in w for w in r.warnings)
+    assert any("rejected" in t for t in r.limitations)
     json.dumps(r.to_dict(), allow_nan=False)  # no NaN anywhere
+    assert r.to_dict()["sensors"][1]["ci"] is None and r.to_dict()["independence_rejected"] is True
+    # the single-pair bound with i2 is a lower bound of the true ρ(i1, i2) = 0.0032/√(0.002·0.0073)
+    rho = 0.0032 / math.sqrt(0.002 * 0.0073)
+    bound = next(c for c in r.correlations if c["sensor"] == "i1" and c["with"] == "i2")
+    lo, hi = bound["interval"]
+    assert 0 < lo <= bound["rho_min"] <= hi and lo < rho
     # the constrained R is positive semi-definite and reproduces the pair variances
     big_r = np.array(r.covariance)
     assert np.linalg.eigvalsh(big_r).min() > -1e-12
@@ -88,13 +98,17 @@ def test_constrained_n_cornered_hat_recovers_known_sigmas():
     sig = [0.1, 0.05, 0.2, 0.08, 0.03]
     h, e = headings(rng, sig, 20000)
     r = n_cornered_hat(list("abcde"), [h[:10000], h[10000:]], p=0.997)
-    assert r.method == "constrained N-cornered hat (Tavella & Premoli)" and r.n == 20000
-    for s, true, real in zip(r.sensors, sig, e.std(axis=0, ddof=1), strict=True):
+    assert r.method == "N-cornered hat (classic)" and r.n == 20000
+    # the constrained solution, computed on its own from the same pair variances
+    pairs = list(combinations(range(5), 2))
+    s2 = np.array([q.variance for q in r.pairs])
+    tp = np.diag(constrained_hat(_difference_covariance(5, pairs, s2)))
+    for s, true, real, c in zip(r.sensors, sig, e.std(axis=0, ddof=1), tp, strict=True):
         assert s.ci[0] < true < s.ci[1]
         assert s.sigma == pytest.approx(real, rel=0.05)
         # with independent errors the constrained and the classic estimates agree
-        assert s.variance == pytest.approx(s.raw_variance, rel=0.05, abs=2e-5)
-        assert not s.negative
+        assert c == pytest.approx(s.raw_variance, rel=0.05, abs=2e-5)
+        assert s.variance == s.raw_variance and not s.negative
 
 
 def test_intervals_cover_at_their_level():
@@ -164,11 +178,18 @@ def test_acceptance_two_sensors_and_the_hat(three_logs):
     by = dict(zip(names, hat["sensors"], strict=True))
     spec = ShipLogSpec()
     real = realized_sigmas(spec)
-    # the gyro's errors are independent of the INS': its interval holds its simulated σ
-    lo, hi = by["HEHDT"]["ci"]
-    assert lo < real["HEHDT"] < hi and lo < spec.gyro_sigma < hi
-    # the INS share errors: INS1's raw estimate is negative, flagged and explained, never NaN
+    # the gyro's errors are independent of the INS', but the hat cannot know which pair is
+    # correlated: every interval is withheld once independence is rejected
+    assert hat["independence_rejected"] and all(s["ci"] is None for s in hat["sensors"])
+    assert real["HEHDT"] > 0 and spec.gyro_sigma > 0
+    # the INS share errors: INS1's raw estimate is significantly negative, explained, never NaN
     assert by["INHDT"]["negative"] and by["INHDT"]["raw_variance"] < 0
+    assert by["INHDT"]["negative_significant"]
+    assert by["INHDT"]["raw_variance"] < -2 * by["INHDT"]["raw_se"]
+    assert hat["assumption_c"]["ok"] is None and "rejected" in hat["assumption_c"]["reason"]
+    assert any("cannot be detected from the hat alone" in t for t in hat["limitations"])
+    # both pairs with INHDT are candidates: the README's INS1–INS2 among them, neither asserted
+    assert {c["with"] for c in hat["correlations"]} == {"HEHDT", "GPHDT"}
     assert by["INHDT"]["sigma"] >= 0 and not by["GPHDT"]["negative"] and not by["HEHDT"]["negative"]
     assert any("INHDT" in w and "negative" in w and "correlated" in w for w in hat["warnings"])
     assert any("negative" in w for w in d["warnings"])

@@ -13,12 +13,22 @@ sensors' errors that reproduces the observed covariance S of the differences aga
 is positive semi-definite, and has the smallest off-diagonal terms; it is solved with
 scipy.optimize (SLSQP) and is what is reported when a raw estimate is negative or N > 3.
 
-Confidence intervals: each estimate is a linear combination Σ_p w_p s_p² of the pair variances;
-for Gaussian errors Cov(s_p², s_q²) ≈ (2/n)·Σ_k γ_pq(k)² (Bartlett), γ_pq the cross-covariance
-function of the pair difference series, summed up to the autocorrelation cutoff found for each
-series' ν_eff (risk.effective_dof): 2·C_pq²/n for white errors, more for errors correlated in
-time. Satterthwaite's ν = 2·σ̂⁴/Var(σ̂²) then gives a χ²_ν interval (the plain χ²_(n-1) one for
-white errors); a zero estimate, or one from a negative raw estimate, gets [0, a normal upper bound].
+A raw estimate is a linear combination Σ_p w_p s_p² of the pair variances; for Gaussian errors
+Cov(s_p², s_q²) ≈ (2/n)·Σ_k γ_pq(k)² (Bartlett), γ_pq the cross-covariance function of the pair
+difference series, summed up to the autocorrelation cutoff found for each series' ν_eff
+(risk.effective_dof). That gives each estimate its standard error SE (issue 25):
+
+- a negative raw estimate within NEGATIVE_Z standard errors of zero is sampling noise (a good
+  sensor's estimate is a small difference of large pair variances): reported as zero, "consistent
+  with zero", no correlation warning;
+- a significantly negative one rejects the hat's assumption of independent errors: the constrained
+  solution is reported, every estimate is biased, the intervals are withheld, and the warning gives
+  the least correlation that explains it (hat_bootstrap.correlation_bounds);
+- the intervals are a studentized parametric bootstrap (hat_bootstrap), which keeps its coverage
+  when one sensor is much better than the others, where χ² with Satterthwaite's ν did not.
+
+Correlated errors that leave every raw estimate positive bias the estimates without any sign in the
+data: the hat alone cannot detect them (``HatResult.limitations`` says so, always).
 """
 
 from __future__ import annotations
@@ -30,11 +40,29 @@ from typing import Any
 
 import numpy as np
 
-from .kfactor import normal_quantile_two_sided
-from .risk import effective_dof, variance_interval
-from .units import wrap180
+from . import hat_bootstrap
+from .risk import effective_dof
+from .units import with_unit, wrap180
 
 MIN_EPOCHS = 30
+#: A negative raw estimate more than this many standard errors below zero rejects independence
+#: (one-sided false-alarm rate 2.3 % for a sensor whose true σ is zero, less for any other).
+NEGATIVE_Z = 2.0
+#: The level of the correlation bound's interval: the test's own (a bound whose interval reached
+#: zero would contradict the test that rejected independence).
+CORRELATION_P = 0.95
+
+#: Always true of the hat, whatever the data (hat.limitations in the JSON, the window, the protocol).
+UNDETECTABLE = (
+    "Correlated errors that leave every raw estimate positive cannot be detected from the hat alone: "
+    "they bias the estimates (for three sensors σ̂_a² = σ_a² + cov(b, c) − cov(a, b) − cov(a, c)) "
+    "up or down without any sign in the data, and the intervals assume independent errors."
+)
+UNIDENTIFIED = (
+    "Which pair of sensors is correlated, and by how much, cannot be told from the hat: N sensors give "
+    "N(N−1)/2 pair variances for N(N+1)/2 unknown variances and covariances. The bounds given assume "
+    "one pair alone is correlated."
+)
 
 
 class HatError(ValueError):
@@ -44,13 +72,28 @@ class HatError(ValueError):
 @dataclass(frozen=True)
 class HatSensor:
     name: str
-    variance: float  # the estimate reported (raw, or constrained), >= 0
+    variance: float  # the estimate reported (raw, zero, or constrained), >= 0
     sigma: float
-    ci: tuple[float, float]  # of σ, at P
-    variance_ci: tuple[float, float]
+    ci: tuple[float, float] | None  # of σ, at P; None: withheld (independence rejected)
+    variance_ci: tuple[float, float] | None
     raw_variance: float  # the unconstrained (Grubbs / classic) estimate; may be negative
-    negative: bool  # the raw estimate is negative: errors correlated
-    nu: float  # Satterthwaite degrees of freedom of the estimate
+    negative: bool  # the raw estimate is negative (significantly or not)
+    nu: float  # Satterthwaite's ν of the raw estimate (2·σ̂⁴/SE²), for information
+    se: float = 0.0  # standard error of the raw estimate, from the pair variances' covariance
+    negative_significant: bool = False  # more than NEGATIVE_Z standard errors below zero
+
+    @property
+    def z(self) -> float:
+        """The raw estimate in standard errors."""
+        return self.raw_variance / self.se if self.se > 0 else 0.0
+
+    @property
+    def state(self) -> str:
+        if self.negative_significant:
+            return "significantly negative: errors correlated"
+        if self.negative:
+            return "consistent with zero (sampling noise)"
+        return ""
 
 
 @dataclass(frozen=True)
@@ -73,6 +116,13 @@ class HatResult:
     covariance: tuple[tuple[float, ...], ...]  # R of the constrained solution (or diagonal raw)
     warnings: tuple[str, ...] = ()
     assumption_c: dict[str, Any] | None = field(default=None)
+    limitations: tuple[str, ...] = ()
+    interval_method: str = ""
+    correlations: tuple[dict[str, Any], ...] = ()  # single-pair least correlations, when rejected
+
+    @property
+    def independence_rejected(self) -> bool:
+        return any(s.negative_significant for s in self.sensors)
 
     def sensor(self, name: str) -> HatSensor:
         return next(s for s in self.sensors if s.name == name)
@@ -83,22 +133,30 @@ class HatResult:
             "unit": self.unit,
             "p": self.p,
             "n": self.n,
+            "independence_rejected": self.independence_rejected,
+            "negative_z": NEGATIVE_Z,
+            "interval_method": self.interval_method,
             "sensors": [
                 {
                     "name": s.name,
                     "variance": s.variance,
                     "sigma": s.sigma,
-                    "ci": list(s.ci),
-                    "variance_ci": list(s.variance_ci),
+                    "ci": list(s.ci) if s.ci is not None else None,
+                    "variance_ci": list(s.variance_ci) if s.variance_ci is not None else None,
                     "raw_variance": s.raw_variance,
+                    "raw_se": s.se,
+                    "raw_z": s.z,
                     "negative": s.negative,
+                    "negative_significant": s.negative_significant,
                     "nu": s.nu,
                 }
                 for s in self.sensors
             ],
             "pairs": [{"a": q.a, "b": q.b, "n": q.n, "variance": q.variance, "nu": q.nu} for q in self.pairs],
             "covariance": [list(r) for r in self.covariance],
+            "correlations": [dict(c) for c in self.correlations],
             "assumption_c": self.assumption_c,
+            "limitations": list(self.limitations),
             "warnings": list(self.warnings),
         }
 
@@ -238,12 +296,14 @@ def n_cornered_hat(
     scale: float = 1.0,
     reference: str | None = None,
     reference_max: float | None = None,
+    replicas: int = hat_bootstrap.REPLICAS,
 ) -> HatResult:
     """Each sensor's error variance and σ from the headings of N >= 3 sensors on common epochs.
 
     ``blocks``: arrays of shape (epochs, N), headings in degrees (columns in the order of
     ``names``); ``scale``: result units per degree. ``reference`` and ``reference_max``: the RS and
-    its norm σ_ref,max (in the result unit) for the check of the method's assumption (c).
+    its norm σ_ref,max (in the result unit) for the check of the method's assumption (c);
+    ``replicas``: of the intervals' bootstrap (fewer only to make simulations of the hat cheaper).
     """
     n_sensors = len(names)
     if n_sensors < 3:
@@ -260,70 +320,119 @@ def n_cornered_hat(
     raw = w @ s2
     # Var(σ̂_i²) = Σ_pq w_p w_q · Cov(s_p², s_q²)
     var_raw = np.einsum("ip,pq,iq->i", w, cov_s2, w)
+    se = np.sqrt(np.maximum(var_raw, 0.0))
     negative = raw < 0
-    use_constrained = bool(negative.any()) or n_sensors > 3
-    if use_constrained:
+    significant = raw < -NEGATIVE_Z * se
+    rejected = bool(significant.any())
+    limitations = [UNDETECTABLE]
+    if rejected:
         r = constrained_hat(_difference_covariance(n_sensors, pairs, s2))
         reported = np.maximum(np.diag(r), 0.0)
         method = "constrained N-cornered hat (Tavella & Premoli)"
     else:
-        r = np.diag(raw)
-        reported = raw.copy()
-        method = "three-cornered hat (Grubbs)"
-    z = normal_quantile_two_sided(p)
+        # an estimate within NEGATIVE_Z SE below zero is sampling noise: zero, the boundary
+        reported = np.maximum(raw, 0.0)
+        r = np.diag(reported)
+        method = "three-cornered hat (Grubbs)" if n_sensors == 3 else "N-cornered hat (classic)"
+    interval_method = ""
+    cis: list[tuple[float, float] | None] = [None] * n_sensors
+    if not rejected:
+        pivot = hat_bootstrap.pivot_quantiles(reported, w, pairs, float(np.min(nu)), p, replicas)
+        cis = [(float(lo), float(hi)) for lo, hi in hat_bootstrap.variance_intervals(raw, se, pivot)]
+        interval_method = hat_bootstrap.describe(pivot)
     max_nu = float(np.max(nu))
     sensors = []
     for i, name in enumerate(names):
-        v, sd = float(reported[i]), math.sqrt(max(float(var_raw[i]), 0.0))
-        if v > 0 and sd > 0 and not negative[i]:
-            # at least one degree of freedom: below, the χ² quantile of the upper bound underflows
-            nu_i = min(max(2.0 * v * v / (sd * sd), 1.0), max(max_nu, 1.0))
-            lo, hi = variance_interval(v, nu_i, p)
-        else:
-            nu_i = 0.0
-            # zero or from a negative raw estimate: no χ² shape to speak of, a normal upper bound
-            lo, hi = 0.0, max(v, float(raw[i]) + z * sd)
+        v, sd = float(reported[i]), float(se[i])
+        nu_i = min(max(2.0 * v * v / (sd * sd), 1.0), max(max_nu, 1.0)) if v > 0 and sd > 0 else 0.0
+        vci = cis[i]
         sensors.append(
             HatSensor(
                 name=name,
                 variance=v,
                 sigma=math.sqrt(v),
-                ci=(math.sqrt(lo), math.sqrt(hi)),
-                variance_ci=(lo, hi),
+                ci=(math.sqrt(vci[0]), math.sqrt(vci[1])) if vci is not None else None,
+                variance_ci=vci,
                 raw_variance=float(raw[i]),
                 negative=bool(negative[i]),
                 nu=nu_i,
+                se=sd,
+                negative_significant=bool(significant[i]),
             )
         )
-    for i in np.flatnonzero(negative).tolist():
-        corr = _strongest_correlation(names, r)
+
+    def sq(x: float) -> str:
+        return with_unit(f"{x:.4g}", unit, 2)
+
+    def lin(x: float) -> str:
+        return with_unit(f"{x:.4g}", unit)
+
+    correlations: list[dict[str, Any]] = []
+    for i in np.flatnonzero(significant).tolist():
+        bounds = hat_bootstrap.correlation_bounds(i, s2, cov_s2, w, CORRELATION_P)
+        for j, est, lo, hi in bounds:
+            correlations.append(
+                {"sensor": names[i], "with": names[j], "rho_min": est, "interval": [lo, hi]}
+                | {"p": CORRELATION_P}
+            )
+        told = [
+            f"with {names[j]}'s alone, ρ ≥ {est:.2f} [{lo:.2f}, {hi:.2f}]"
+            for j, est, lo, hi in bounds
+            if est < 1.0
+        ]
         warnings.append(
-            f"{names[i]}: the three-cornered hat's raw estimate of its error variance is negative "
-            f"({raw[i]:.4g} {unit}²). A variance cannot be negative: the errors of some sensors are "
-            "correlated (for example two GNSS-aided INS share the GNSS errors), which the hat assumes "
-            f"they are not. Reported instead: the constrained estimate ({reported[i]:.4g} {unit}²)"
-            + (f"; its strongest correlation is {corr}" if corr else "")
-            + ". Every sensor's estimate in this set is biased by the correlation."
+            f"{names[i]}: the raw estimate of its error variance is negative, {sq(raw[i])}, "
+            f"{-raw[i] / se[i]:.1f} standard errors below zero: more than sampling noise. A variance "
+            "cannot be negative: the errors of some sensors are correlated (for example two GNSS-aided "
+            "INS share the GNSS errors), which the hat assumes they are not. "
+            + (
+                f"If {names[i]}'s errors are correlated with one other sensor's, the correlation coefficient "
+                "is at least (interval of that bound at P = "
+                f"{CORRELATION_P:g}): " + "; or ".join(told) + ". The hat cannot tell which pair. "
+                if told
+                else "No single pair of sensors explains it. "
+            )
+            + f"Reported instead: the constrained estimate ({sq(reported[i])}). Every "
+            "sensor's estimate in this set is biased by the correlation: the intervals are withheld."
         )
+    for i in np.flatnonzero(negative & ~significant).tolist():
+        warnings.append(
+            f"{names[i]}: the raw estimate of its error variance is negative ({sq(raw[i])}, "
+            f"{-raw[i] / se[i] if se[i] > 0 else 0.0:.1f} standard errors below zero): consistent with "
+            "zero (sampling noise; a sensor much better than the others has an estimate much smaller "
+            "than its standard error). Reported as 0, with its interval."
+        )
+    if rejected:
+        flagged = ", ".join(names[i] for i in np.flatnonzero(significant).tolist())
+        limitations.append(
+            f"Independence is rejected (significantly negative raw estimate of {flagged}): every "
+            "estimate is biased by the correlation, the intervals are withheld, and no σ̂ may be used "
+            "as a known σ_ref."
+        )
+        limitations.append(UNIDENTIFIED)
     check = None
     if reference is not None and reference in names:
         rs = sensors[names.index(reference)]
         check = {"sensor": reference, "sigma": rs.sigma, "sigma_ref_max": reference_max, "ok": None}
-        if reference_max is not None:
+        if rejected:
+            check["reason"] = (
+                "independence of the errors is rejected: every σ̂ of the hat is biased, the RS's too"
+            )
+            warnings.append(
+                f"assumption (c) of the method (σ_ref ≈ σ_ref,max) cannot be checked by the hat: "
+                f"independence of the errors is rejected, so the RS {reference}'s σ̂ = "
+                f"{lin(rs.sigma)} is biased"
+            )
+        elif reference_max is not None:
             check["ok"] = bool(rs.sigma <= reference_max)
             if rs.sigma > reference_max:
-                sure = rs.ci[0] > reference_max
+                sure = rs.ci is not None and rs.ci[0] > reference_max
                 warnings.append(
                     f"assumption (c) of the method (σ_ref ≈ σ_ref,max) is in doubt: the hat estimates the "
-                    f"RS {reference} at σ = {rs.sigma:.4g} {unit}, larger than σ_ref,max = "
-                    f"{reference_max:.4g} {unit}"
+                    f"RS {reference} at σ = {lin(rs.sigma)}, larger than σ_ref,max = "
+                    f"{lin(reference_max)}"
                     + (" (its whole interval is above)" if sure else " (within its confidence interval)")
                     + "; the verdicts take σ_ref,max as the RS's accuracy."
-                )
-            if rs.negative:
-                warnings.append(
-                    f"the RS {reference}'s raw estimate is negative: its σ is not reliable enough to check "
-                    "assumption (c)"
                 )
     return HatResult(
         method=method,
@@ -337,15 +446,7 @@ def n_cornered_hat(
         covariance=tuple(tuple(float(x) for x in row) for row in r),
         warnings=tuple(warnings),
         assumption_c=check,
+        limitations=tuple(limitations),
+        interval_method=interval_method,
+        correlations=tuple(correlations),
     )
-
-
-def _strongest_correlation(names: list[str], r: np.ndarray) -> str:
-    d = np.sqrt(np.maximum(np.diag(r), 0.0))
-    best, where = 0.0, ""
-    for i, j in combinations(range(len(names)), 2):
-        if d[i] > 0 and d[j] > 0:
-            rho = r[i, j] / (d[i] * d[j])
-            if abs(rho) > abs(best):
-                best, where = float(rho), f"{names[i]}–{names[j]} (ρ = {rho:.2f})"
-    return where if abs(best) > 0.05 else ""

@@ -151,33 +151,47 @@ class PartsBuilder(Builder):
 
     def hat_section(self) -> None:
         hat = self.analysis.hat
+        rejected = bool(getattr(hat, "independence_rejected", False))
         self.heading(2, "Error σ of each sensor without a perfect reference (N-cornered hat)", new_page=True)
+        if rejected:
+            intervals = (
+                "<b>independence of the errors is rejected</b> (a raw estimate significantly below zero), so "
+                "every estimate is biased and <b>no intervals are given</b>"
+            )
+        else:
+            intervals = (
+                f"the intervals are at P = {num_p(hat.p)}, by a {esc(getattr(hat, 'interval_method', ''))}, "
+                "studentized by each estimate's standard error from Bartlett's covariance of the pair "
+                "variances (they keep their coverage when one sensor is much better than the others)"
+            )
         self.para(
             f"Method: {esc(hat.method)} over {hat.n} common epochs of all the sensors (the slowest "
             "sensor's epochs, the others interpolated; each run's window about its own mean). For "
             "uncorrelated errors the pairwise difference variances s<sub>ab</sub>² = σ<sub>a</sub>² + "
             "σ<sub>b</sub>² give each σ² (Grubbs: σ<sub>a</sub>² = (s<sub>ab</sub>² + s<sub>ac</sub>² − "
-            "s<sub>bc</sub>²)/2). Correlated errors bias every estimate and can make one negative; "
-            f"the intervals are at P = {num_p(hat.p)} (χ² with Satterthwaite's ν from Bartlett's "
-            "covariance of the pair variances). Reported for information: the verdicts above do not "
-            "use these estimates."
+            "s<sub>bc</sub>²)/2). A negative raw estimate within 2 standard errors (SE) of zero is "
+            "sampling noise and is reported as 0; one further below rejects the independence the hat "
+            f"assumes. Here {intervals}. Reported for information: the verdicts above do not use these "
+            "estimates."
         )
         rows = []
         for s in hat.sensors:
-            flag = f"negative ({fmt(s.raw_variance, 4)})" if s.negative else fmt(s.raw_variance, 4)
+            raw = fmt(s.raw_variance, 4)
+            if s.negative:
+                raw += " (significant)" if s.negative_significant else " (noise)"
             rows.append(
                 [
                     esc(s.name),
                     self.q(s.sigma),
-                    f"[{fmt(s.ci[0], 4)}, {fmt(s.ci[1], 4)}]",
-                    flag,
-                    fmt(s.nu, 3),
+                    "withheld" if s.ci is None else f"[{fmt(s.ci[0], 4)}, {fmt(s.ci[1], 4)}]",
+                    raw,
+                    f"{s.z:.1f}".replace("-", "−"),
                 ]
             )
         self.grid_table(
-            ["Sensor", "σ estimate", f"interval ({esc(self.u)})", f"raw σ² ({esc(self.u2)})", "ν"],
+            ["Sensor", "σ estimate", f"interval ({esc(self.u)})", f"raw σ² ({esc(self.u2)})", "raw σ² / SE"],
             rows,
-            widths=[18, 20, 26, 24, 12],
+            widths=[18, 18, 26, 26, 12],
             align="lrrrr",
         )
         self.grid_table(
@@ -189,12 +203,25 @@ class PartsBuilder(Builder):
         check = hat.assumption_c
         if check:
             ok = check.get("ok")
-            state = "holds" if ok else ("is in doubt" if ok is False else "not checked")
-            self.para(
-                f"<b>Assumption (c)</b> (σ<sub>ref</sub> ≈ {self.S_REF_MAX}): {state} — the RS "
-                f"{esc(check['sensor'])} is estimated at σ = {self.q(check['sigma'])} against "
-                f"{self.S_REF_MAX} = {self.q(check.get('sigma_ref_max'))}."
-            )
+            head = f"<b>Assumption (c)</b> (σ<sub>ref</sub> ≈ {self.S_REF_MAX}): "
+            if check.get("reason"):
+                # one sentence, one state: a biased σ̂ is not compared with the norm at all
+                self.para(
+                    head + f"cannot be checked by the hat — {esc(check['reason'])} (σ̂ of "
+                    f"{esc(check['sensor'])} = {self.q(check['sigma'])})."
+                )
+            else:
+                state = "holds" if ok else ("is in doubt" if ok is False else "not checked")
+                self.para(
+                    head + f"{state} — the RS {esc(check['sensor'])} is estimated at σ = "
+                    f"{self.q(check['sigma'])} against {self.S_REF_MAX} = "
+                    f"{self.q(check.get('sigma_ref_max'))}."
+                )
+        limits = getattr(hat, "limitations", ())
+        if limits:
+            self.para("<b>What the hat cannot know</b>")
+            for t in limits:
+                self.para(f"• {self.rich(t)}", "small", space_after_mm=1.0)
         for w in hat.warnings:
             self.para(f"• {self.rich(w)}", "small", space_after_mm=1.0)
 

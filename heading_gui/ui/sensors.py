@@ -187,14 +187,19 @@ class SensorBar(QtWidgets.QWidget):
             self.hat_box.setVisible(False)
             return
         u = hat.unit
+        rejected = bool(getattr(hat, "independence_rejected", False))
         self.hat_table.setRowCount(len(hat.sensors))
         for i, s in enumerate(hat.sensors):
+            state = s.state if s.negative else ""
             cells = [
                 s.name,
                 self.roles.get(s.name, ""),
                 f"{fmt(s.sigma)} {u}",
-                f"[{fmt(s.ci[0])}, {fmt(s.ci[1])}] {u}",
-                f"{fmt(s.raw_variance)} {u}²" + ("  ⚠ negative: errors correlated" if s.negative else ""),
+                "withheld (independence rejected)"
+                if s.ci is None
+                else f"[{fmt(s.ci[0])}, {fmt(s.ci[1])}] {u}",
+                f"{fmt(s.raw_variance)} {u}² ({s.z:.1f} SE)"
+                + (f"  {'⚠ ' if s.negative_significant else ''}{state}" if state else ""),
             ]
             for j, text in enumerate(cells):
                 self.hat_table.setItem(i, j, QtWidgets.QTableWidgetItem(text))
@@ -205,17 +210,29 @@ class SensorBar(QtWidgets.QWidget):
         t.setFixedHeight(height)
         self.hat_warnings.setFixedHeight(max(height - self.use_button.sizeHint().height() - 4, 40))
         text = f"{hat.method}, P = {hat.p:g}, {hat.n} common epochs."
+        if getattr(hat, "interval_method", ""):
+            text += f" Intervals: {hat.interval_method}."
         if hat.warnings:
             text += "\n" + "\n".join(f"⚠ {w}" for w in hat.warnings)
+        limits = getattr(hat, "limitations", ())
+        if limits:
+            text += "\nWhat the hat cannot know:\n" + "\n".join(f"• {t}" for t in limits)
         self.hat_warnings.setPlainText(text)
         rs = self.reference()
-        self.use_button.setEnabled(rs is not None and not rs.negative)
+        why = ""
+        if rejected:
+            why = "Independence of the errors is rejected: every σ̂ of the hat is biased, no known σ_ref"
+        elif rs is not None and not rs.sigma > 0:
+            why = "The RS's estimate is zero (consistent with zero): no σ̂ to take as known σ_ref"
+        self.use_button.setEnabled(rs is not None and not why)
         self.use_button.setToolTip(
-            "The RS's raw estimate is negative (correlated errors): its σ̂ is no known σ_ref"
-            if rs is not None and rs.negative
-            else "Sets the RS's known σ_ref (Norms and settings) to the hat's estimate; the protocol says so"
+            why
+            or "Sets the RS's known σ_ref (Norms and settings) to the hat's estimate; the protocol says so"
         )
-        if rs is not None:
+        if rejected:
+            # withheld, not merely greyed out: a biased σ̂ on a button invites its use
+            self.use_button.setText("No known σ_ref from the hat: independence rejected")
+        elif rs is not None:
             self.use_button.setText(f"Use σ̂ of {rs.name} = {fmt(rs.sigma)} {u} as known σ_ref")
 
     def reference(self) -> Any:
@@ -233,7 +250,7 @@ class SensorBar(QtWidgets.QWidget):
 
     def _on_use(self) -> None:
         rs = self.reference()
-        if rs is not None:
+        if rs is not None and self.use_button.isEnabled():
             self.use_sigma_ref.emit(float(rs.sigma), self.origin_text())
 
 
