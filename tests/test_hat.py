@@ -15,6 +15,9 @@ import numpy as np
 import pytest
 
 from heading_gui.analysis.hat import HatError, _difference_covariance, constrained_hat, n_cornered_hat
+from heading_gui.analysis.hat_bootstrap import single_pair_bound, wishart_covariances
+from heading_gui.analysis.kfactor import normal_quantile_two_sided
+from heading_gui.analysis.risk import variance_interval
 from heading_gui.analysis.simulate import ShipLogSpec, simulate_ship_log
 from heading_gui.cli import main
 from heading_gui.io.demo import write_three_sensor_trial
@@ -243,3 +246,142 @@ def test_hat_needs_three_sensors_and_the_demo_project_opens(three_logs):
     assert code == 0, err
     hat = json.loads(out)["hat"]
     assert [s["name"] for s in hat["sensors"]] == ["HEHDT", "GPHDT", "INHDT"] and hat["n"] > 3000
+
+
+# --- issue 25: sampling noise is not correlation; intervals for a much better sensor ----------
+
+
+def test_wishart_draws_have_the_sample_covariance_moments():
+    """E S = diag σ², Var S_ii = 2σ_i⁴/ν, Var S_ij = σ_i²σ_j²/ν (Gaussian sample covariances)."""
+    var = np.array([1e-4, 1e-2, 4e-2])
+    nu = 50.0
+    s = wishart_covariances(var, nu, 200_000, np.random.default_rng(7))
+    assert np.diagonal(s, axis1=1, axis2=2).mean(axis=0) == pytest.approx(var, rel=0.01)
+    assert np.diagonal(s, axis1=1, axis2=2).var(axis=0) == pytest.approx(2 * var**2 / nu, rel=0.03)
+    assert s[:, 0, 2].mean() == pytest.approx(0.0, abs=3 * math.sqrt(var[0] * var[2] / nu / 200_000))
+    assert s[:, 1, 2].var() == pytest.approx(var[1] * var[2] / nu, rel=0.03)
+
+
+@pytest.mark.parametrize("n_sensors", [3, 4])
+def test_single_pair_bound_is_the_least_correlation(n_sensors):
+    """Against a brute-force search over the covariance c of the one correlated pair."""
+    kappa = 2.0 / (n_sensors - 1)
+    for ra, rb in [(-0.0006, 0.005), (-0.002, 0.0021), (-1e-5, 0.01)]:
+        c = -ra / kappa * (1 + np.logspace(-8, 8, 400_001))  # σ_a² = ra + κc > 0
+        rho = c / np.sqrt((ra + kappa * c) * (rb + kappa * c))
+        expect = min(float(rho.min()), 1.0)
+        assert float(single_pair_bound(np.array(ra), np.array(rb), n_sensors)) == pytest.approx(
+            expect, rel=1e-4
+        )
+    assert float(single_pair_bound(np.array(0.001), np.array(0.01), 3)) == 0.0  # nothing to explain
+    assert float(single_pair_bound(np.array(-0.001), np.array(-0.01), 3)) == 1.0  # no single pair
+
+
+def _first(rng, sig, n, want, limit=200):
+    for _ in range(limit):
+        h, e = headings(rng, sig, n)
+        r = n_cornered_hat(list("abc")[: len(sig)], [h], p=0.9, replicas=2000)
+        if want(r):
+            return r, e
+    raise AssertionError("no such replica")
+
+
+def test_negative_within_two_se_is_sampling_noise():
+    """1:10:12, n = 5 000: the good sensor's raw estimate (SE ≈ σ_b·σ_c/√n = 1.7e-4 against a true
+    1e-4) is often negative by noise alone: said so, reported as 0, no correlation warning."""
+    rng = np.random.default_rng(11)
+    r, _ = _first(rng, [0.01, 0.1, 0.12], 5000, lambda r: -2 < r.sensor("a").z < 0)
+    a = r.sensor("a")
+    assert a.negative and not a.negative_significant and not r.independence_rejected
+    assert a.variance == 0.0 and a.sigma == 0.0 and a.ci is not None and a.ci[0] == 0.0 < a.ci[1]
+    assert a.state == "consistent with zero (sampling noise)"
+    assert r.method == "three-cornered hat (Grubbs)" and r.correlations == ()
+    assert not any("correlated" in w and "ρ" in w for w in r.warnings)
+    assert any("consistent with zero" in w for w in r.warnings)
+    assert [t for t in r.limitations] == [r.limitations[0]] and "cannot be detected" in r.limitations[0]
+    # the SE is the hand formula Var(σ̂_a²) = (2/n)(A² + (AB + AC + BC)/2) for white errors, A = σ_a²…
+    A, B, C = 1e-4, 1e-2, 0.0144
+    assert a.se == pytest.approx(math.sqrt(2 / 5000 * (A * A + (A * B + A * C + B * C) / 2)), rel=0.1)
+
+
+def satterthwaite_chi2(s, p, max_nu):
+    """The interval this module gave before issue 25 (χ² with ν = 2σ̂⁴/SE²), for comparison."""
+    v = max(s.raw_variance, 0.0)
+    if v <= 0 or s.se <= 0:
+        return 0.0, s.raw_variance + normal_quantile_two_sided(p) * s.se
+    nu = min(max(2 * v * v / s.se**2, 1.0), max_nu)
+    return variance_interval(v, nu, p)
+
+
+@pytest.mark.parametrize("sig", [[0.01, 0.1, 0.12], [0.01, 0.1, 0.12, 0.08]])
+def test_intervals_keep_coverage_when_one_sensor_is_much_better(sig):
+    """90 % intervals over 200 simulated trials (white errors, n = 2 000, fixed seed): each sensor's
+    coverage within 3 binomial SE (±0.064) of 0.9; the old χ²-Satterthwaite interval of the good
+    sensor, computed here from the same estimates, misses far more often."""
+    rng = np.random.default_rng(12)
+    reps, n, p = 200, 2000, 0.9
+    hits = np.zeros(len(sig))
+    old = 0
+    false_alarm = 0
+    for _ in range(reps):
+        h, _ = headings(rng, sig, n)
+        r = n_cornered_hat(list("abcd")[: len(sig)], [h], p=p, replicas=2000)
+        false_alarm += r.independence_rejected
+        if r.independence_rejected:
+            continue  # no intervals to judge: counted as misses below
+        v2 = np.array(sig) ** 2
+        hits += [s.variance_ci[0] <= t <= s.variance_ci[1] for s, t in zip(r.sensors, v2, strict=True)]
+        lo, hi = satterthwaite_chi2(r.sensors[0], p, n)
+        old += lo <= v2[0] <= hi
+    cover = hits / reps
+    assert np.all(np.abs(cover - p) < 0.064), cover
+    assert old / reps < 0.82, old / reps
+    # independent errors: a false correlation warning needs a raw estimate 2 SE below a truth that
+    # is itself 0.06 SE above zero here: about 2 %; far from the review's 30 %
+    assert false_alarm / reps < 0.06
+
+
+def test_correlation_that_leaves_every_estimate_positive_is_not_detected():
+    """ρ(a, b) = 0.3 between equal sensors: every raw estimate stays positive and nothing is
+    flagged, yet c's estimate is biased by +cov(a, b): what hat.limitations says, always."""
+    rng = np.random.default_rng(13)
+    n = 20000
+    common = rng.normal(0, math.sqrt(0.3) * 0.1, n)
+    e = np.column_stack(
+        [
+            common + rng.normal(0, math.sqrt(0.7) * 0.1, n),
+            common + rng.normal(0, math.sqrt(0.7) * 0.1, n),
+            rng.normal(0, 0.1, n),
+        ]
+    )
+    h = (200 + e) % 360
+    r = n_cornered_hat(list("abc"), [h], p=0.95, replicas=2000)
+    assert not any(s.negative for s in r.sensors) and not r.independence_rejected
+    assert not any("correlated" in w for w in r.warnings)
+    assert "cannot be detected from the hat alone" in r.limitations[0]
+    assert "cannot be detected from the hat alone" in r.to_dict()["limitations"][0]
+    # σ̂_c² = σ_c² + cov(a, b) = 0.01 + 0.003: the interval of c misses its true 0.01
+    assert r.sensor("c").variance_ci[0] > 0.01
+    assert r.sensor("c").variance == pytest.approx(0.013, rel=0.05)
+
+
+@pytest.mark.parametrize("direct", [True, False])
+def test_lagged_squares_by_products_and_by_fft_are_the_hand_sum(direct, monkeypatch):
+    """Σ_{|k| ≤ K_pq} γ_pq(k)², γ_pq(k) = (1/n)·Σ_i d_p(i)·d_q(i + k), summed by hand."""
+    from heading_gui.analysis import hat
+
+    monkeypatch.setattr(hat, "DIRECT_LAGS", 1000 if direct else -1)
+    rng = np.random.default_rng(14)
+    n = 150
+    d = rng.normal(0, 1, (n, 3)).cumsum(axis=0) * 0.1 + rng.normal(0, 1, (n, 3))
+    d -= d.mean(axis=0)
+    lags = [2, 0, 7]
+    got = hat._lagged_squares(d, lags)
+    for p in range(3):
+        for q in range(3):
+            k_max = max(lags[p], lags[q])
+            total = 0.0
+            for k in range(-k_max, k_max + 1):
+                g = sum(d[i, p] * d[i + k, q] for i in range(n) if 0 <= i + k < n) / n
+                total += g * g
+            assert got[p, q] == pytest.approx(total, rel=1e-12)

@@ -62,6 +62,14 @@ def test_protocol_has_one_part_per_sensor_and_the_hat(three, tmp_path):
     for name in ("HEHDT", "GPHDT", "INHDT"):
         assert name in hat
     assert "Assumption (c)" in hat
+    # independence rejected (INHDT significantly negative): one state for (c), no intervals
+    section = " ".join(pages[pages.index(hat) :])
+    assert "cannot be checked by the hat" in section and "holds" not in section
+    assert "not reliable enough" not in section and "withheld" in section
+    assert "cannot be detected from the hat alone" in section
+    # the hat names no most-correlated pair of its own: both pairs with INHDT, the README's among them
+    assert "with GPHDT's alone" in section and "with HEHDT's alone" in section
+    assert "strongest correlation" not in section
     # the per-sensor worst cases are the JSON's
     for s in d["sensors"]:
         assert f"{s['worst']['variance']:.6g}" in text

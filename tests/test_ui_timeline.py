@@ -239,8 +239,15 @@ def test_two_sensors_under_test_have_their_own_verdicts(qtbot, calls, three, tmp
     qtbot.wait(50)
     _save(w, "timeline_sensors.png")
     _save(bar, "timeline_sensor_bar.png")
-    # the RS's raw estimate is negative in this demo (correlated INS): no one-click σ_ref
-    assert hat.sensor("INHDT").negative and not bar.use_button.isEnabled()
+    # the RS's raw estimate is significantly negative in this demo (correlated INS): independence
+    # rejected, so no intervals and no one-click σ_ref; the limitations are said in words
+    assert hat.sensor("INHDT").negative_significant and not bar.use_button.isEnabled()
+    assert "independence rejected" in bar.use_button.text() and "Use σ̂" not in bar.use_button.text()
+    for i in range(3):
+        assert bar.hat_table.item(i, 3).text() == "withheld (independence rejected)"
+    assert "significantly negative" in bar.hat_table.item(2, 4).text()
+    shown = bar.hat_warnings.toPlainText()
+    assert "cannot be detected from the hat alone" in shown and "Independence is rejected" in shown
     # a split every 20 min makes one run per TS on each window, each sensor judged on its own
     dlg = w.split_dialog()
     try:
@@ -285,7 +292,9 @@ def test_hat_estimate_as_known_sigma_ref(qtbot, calls, tmp_path, monkeypatch):  
     rs = project_hat(p, w.project.settings).sensor("INHDT")
     assert not rs.negative and 0.015 < rs.sigma < 0.04  # simulated 0.02° (plus what the gyro adds)
     bar = w.sensor_bar
-    assert bar.use_button.isEnabled()
+    assert bar.use_button.isEnabled() and bar.use_button.text().startswith("Use σ̂ of INHDT")
+    assert all(bar.hat_table.item(i, 3).text().startswith("[") for i in range(3))
+    assert "cannot be detected from the hat alone" in bar.hat_warnings.toPlainText()
     bar.use_button.click()
     assert w.project.settings.norms.sigma_ref == pytest.approx(rs.sigma, rel=1e-5)
     assert w.settings_panel.settings().norms.sigma_ref == pytest.approx(rs.sigma, rel=1e-5)

@@ -202,7 +202,11 @@ def _lagged_squares(d: np.ndarray, lags: list[int]) -> np.ndarray:
     """G[p, q] = Σ_{|k| <= K_pq} γ_pq(k)², γ_pq(k) = (1/n)·Σ_i d_p(i)·d_q(i + k), by FFT."""
     nb, m = d.shape
     k_max = max(lags) if lags else 0
-    nfft = 1 << int(np.ceil(np.log2(nb + k_max + 1)))
+    if k_max <= DIRECT_LAGS:
+        return _lagged_squares_direct(d, lags)
+    from scipy.fft import next_fast_len
+
+    nfft = next_fast_len(nb + k_max + 1, real=True)
     f = np.fft.rfft(d, nfft, axis=0)
     out = np.empty((m, m))
     for p in range(m):
@@ -215,6 +219,25 @@ def _lagged_squares(d: np.ndarray, lags: list[int]) -> np.ndarray:
                 else cc[0] ** 2
             )
             out[p, q] = out[q, p] = g
+    return out
+
+
+#: Up to this many lags the cross-covariances are summed directly (one matrix product per lag):
+#: white errors need one, and an FFT of 4.32 M epochs costs seconds.
+DIRECT_LAGS = 64
+
+
+def _lagged_squares_direct(d: np.ndarray, lags: list[int]) -> np.ndarray:
+    """As _lagged_squares, by products: G_k[p, q] = (1/n)·Σ_i d_p(i)·d_q(i + k); lag −k is G_k[q, p]."""
+    nb, m = d.shape
+    k_pq = np.maximum.outer(np.asarray(lags), np.asarray(lags)) if lags else np.zeros((m, m), dtype=int)
+    g0 = d.T @ d / nb
+    out = g0 * g0
+    for k in range(1, int(k_pq.max()) + 1 if k_pq.size else 1):
+        if k >= nb:
+            break
+        gk = d[: nb - k].T @ d[k:] / nb
+        out += np.where(k <= k_pq, gk * gk + gk.T * gk.T, 0.0)
     return out
 
 

@@ -103,8 +103,11 @@ One NMEA 0183 log per sensor, each line a logger time stamp (ISO 8601, UTC) and 
     INS2.log   $GPHDT at 1 Hz, epochs 0.5 s after INS1's: a second GNSS-aided INS -- tested sensor
 
 The two INS share part of their errors (both are aided by the same GNSS): e_INS1 = c + u1,
-e_INS2 = {k}·c + u2. The three-cornered hat therefore gives a negative raw variance for INS1,
-the known sign of correlated errors. Try
+e_INS2 = {k}·c + u2. The three-cornered hat therefore gives a negative raw variance for INS1
+(INHDT), more than two standard errors below zero: the known sign of correlated errors. The hat
+then withholds its intervals and cannot check assumption (c). Which pair is correlated it cannot
+tell from the data; it gives the least correlation each pair with INHDT would need (here the INS
+pair INHDT-GPHDT is the one simulated). Try
 
     heading-gui analyze --run GYRO.log INS1.log INS2.log --ts HEHDT,GPHDT --rs INHDT --hat \\
         --sigma-max 0.1 --sigma-ref-max 0.05
