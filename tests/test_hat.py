@@ -337,8 +337,8 @@ def test_intervals_keep_coverage_when_one_sensor_is_much_better(sig):
     assert np.all(np.abs(cover - p) < 0.064), cover
     assert old / reps < 0.82, old / reps
     # independent errors: a false correlation warning needs a raw estimate 2 SE below a truth that
-    # is itself 0.06 SE above zero here: about 2 %; far from the review's 30 %
-    assert false_alarm / reps < 0.06
+    # is itself 0.37 SE above zero here (SE = 2.7e-4 °²): Φ(−2.37) ≈ 0.9 %, not the review's 30 %
+    assert false_alarm / reps < 0.04
 
 
 def test_correlation_that_leaves_every_estimate_positive_is_not_detected():

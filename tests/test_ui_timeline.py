@@ -248,6 +248,8 @@ def test_two_sensors_under_test_have_their_own_verdicts(qtbot, calls, three, tmp
     assert "significantly negative" in bar.hat_table.item(2, 4).text()
     shown = bar.hat_warnings.toPlainText()
     assert "cannot be detected from the hat alone" in shown and "Independence is rejected" in shown
+    assert bar.hat_limits.isVisible() and "cannot be detected from the hat alone" in bar.hat_limits.text()
+    assert "Independence of the errors is rejected" in bar.hat_limits.text()
     # a split every 20 min makes one run per TS on each window, each sensor judged on its own
     dlg = w.split_dialog()
     try:
@@ -295,6 +297,11 @@ def test_hat_estimate_as_known_sigma_ref(qtbot, calls, tmp_path, monkeypatch):  
     assert bar.use_button.isEnabled() and bar.use_button.text().startswith("Use σ̂ of INHDT")
     assert all(bar.hat_table.item(i, 3).text().startswith("[") for i in range(3))
     assert "cannot be detected from the hat alone" in bar.hat_warnings.toPlainText()
+    assert "cannot be detected" in bar.hat_limits.text() and "rejected" not in bar.hat_limits.text()
+    bar.hat_button.setChecked(True)
+    w.results_dock.raise_()
+    qtbot.wait(50)
+    _save(bar, "timeline_sensor_bar_independent.png")
     bar.use_button.click()
     assert w.project.settings.norms.sigma_ref == pytest.approx(rs.sigma, rel=1e-5)
     assert w.settings_panel.settings().norms.sigma_ref == pytest.approx(rs.sigma, rel=1e-5)

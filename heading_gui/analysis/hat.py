@@ -55,8 +55,8 @@ CORRELATION_P = 0.95
 #: Always true of the hat, whatever the data (hat.limitations in the JSON, the window, the protocol).
 UNDETECTABLE = (
     "Correlated errors that leave every raw estimate positive cannot be detected from the hat alone: "
-    "they bias the estimates (for three sensors σ̂_a² = σ_a² + cov(b, c) − cov(a, b) − cov(a, c)) "
-    "up or down without any sign in the data, and the intervals assume independent errors."
+    "they bias the estimates up or down without any sign in the data (for three sensors, a's estimate "
+    "is var(a) + cov(b, c) − cov(a, b) − cov(a, c)), and the intervals assume independent errors."
 )
 UNIDENTIFIED = (
     "Which pair of sensors is correlated, and by how much, cannot be told from the hat: N sensors give "

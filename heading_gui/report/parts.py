@@ -207,8 +207,8 @@ class PartsBuilder(Builder):
             if check.get("reason"):
                 # one sentence, one state: a biased σ̂ is not compared with the norm at all
                 self.para(
-                    head + f"cannot be checked by the hat — {esc(check['reason'])} (σ̂ of "
-                    f"{esc(check['sensor'])} = {self.q(check['sigma'])})."
+                    head + f"cannot be checked by the hat — {self.rich(check['reason'])} "
+                    f"({self.SIGMA_HAT} of {esc(check['sensor'])} = {self.q(check['sigma'])})."
                 )
             else:
                 state = "holds" if ok else ("is in doubt" if ok is False else "not checked")

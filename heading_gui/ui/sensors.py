@@ -134,11 +134,18 @@ class SensorBar(QtWidgets.QWidget):
         side.addWidget(self.use_button, 0, QtCore.Qt.AlignmentFlag.AlignRight)
         hl.addLayout(side, 1)
         lay.addWidget(self.hat_box)
+        # what the hat cannot know, always in sight (the box beside the table scrolls)
+        self.hat_limits = QtWidgets.QLabel("")
+        self.hat_limits.setWordWrap(True)
+        self.hat_limits.setTextFormat(QtCore.Qt.TextFormat.PlainText)
+        lay.addWidget(self.hat_limits)
         self.hat_box.setVisible(False)
+        self.hat_limits.setVisible(False)
         self.setVisible(False)
 
     def _show_hat(self, on: bool) -> None:
         self.hat_box.setVisible(on)
+        self.hat_limits.setVisible(on and bool(self.hat_limits.text()))
         self.hat_button.setText("N-cornered hat ▾" if on else "N-cornered hat ▸")
 
     @property
@@ -185,6 +192,7 @@ class SensorBar(QtWidgets.QWidget):
         self.hat_button.setVisible(hat is not None)
         if hat is None:
             self.hat_box.setVisible(False)
+            self.hat_limits.setVisible(False)
             return
         u = hat.unit
         rejected = bool(getattr(hat, "independence_rejected", False))
@@ -218,6 +226,19 @@ class SensorBar(QtWidgets.QWidget):
         if limits:
             text += "\nWhat the hat cannot know:\n" + "\n".join(f"• {t}" for t in limits)
         self.hat_warnings.setPlainText(text)
+        short = []
+        if rejected:
+            short.append(
+                "⚠ Independence of the errors is rejected: every σ̂ is biased, so no intervals and no "
+                "known σ_ref."
+            )
+        if limits:
+            short.append(
+                "Correlation that leaves every estimate positive cannot be detected from the hat alone: "
+                "the intervals assume independent errors."
+            )
+        self.hat_limits.setText("\n".join(short))
+        self.hat_limits.setVisible(self.hat_box.isVisible() and bool(short))
         rs = self.reference()
         why = ""
         if rejected:
