@@ -395,8 +395,13 @@ def n_cornered_hat(
         bounds = hat_bootstrap.correlation_bounds(i, s2, cov_s2, w, CORRELATION_P)
         for j, est, lo, hi in bounds:
             correlations.append(
-                {"sensor": names[i], "with": names[j], "rho_min": est, "interval": [lo, hi]}
-                | {"p": CORRELATION_P}
+                {
+                    "sensor": names[i],
+                    "with": names[j],
+                    "rho_min": est,
+                    "interval": [lo, hi],
+                    "p": CORRELATION_P,
+                }
             )
         told = [
             f"with {names[j]}'s alone, ρ ≥ {est:.2f} [{lo:.2f}, {hi:.2f}]"
