@@ -253,6 +253,8 @@ class SensorBar(QtWidgets.QWidget):
         if rejected:
             # withheld, not merely greyed out: a biased σ̂ on a button invites its use
             self.use_button.setText("No known σ_ref from the hat: independence rejected")
+        elif why:
+            self.use_button.setText(f"No known σ_ref from the hat: σ̂ of {rs.name} is 0")
         elif rs is not None:
             self.use_button.setText(f"Use σ̂ of {rs.name} = {fmt(rs.sigma)} {u} as known σ_ref")
 
