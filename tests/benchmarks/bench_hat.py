@@ -13,6 +13,8 @@ best sensor at σ = 0.01°, white Gaussian errors, n = 5 000 epochs, P = 0.9, ea
   as in the independent case; ρ printed): the detection rate (rejected), and when not rejected the
   coverage of the intervals that are then shown (what the hat cannot detect).
 
+- independent errors correlated in time (AR(1), φ up to 0.97): coverage and false warnings.
+
 Then the time of the hat on one 12 h, 100 Hz three-sensor trial (4.32 M epochs): the whole
 n_cornered_hat, and the bootstrap alone (independent of the number of epochs).
 
@@ -98,6 +100,33 @@ def run_case(ratio: tuple[int, ...], correlated: bool, reps: int, seed: int) -> 
     }
 
 
+AR_CASES = [((1, 5, 6), (0.9, 0.9, 0.9)), ((1, 10, 12), (0.0, 0.95, 0.95)), ((1, 1, 1), (0.97, 0.5, 0.0))]
+
+
+def run_ar(ratio: tuple[int, ...], phis: tuple[float, ...], reps: int, seed: int) -> dict:
+    """Coverage (a rejected replica counted as a miss) with AR(1) errors of unit-variance scale."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    sig = BASE * np.array(ratio, dtype=float)
+    hits = np.zeros(sig.size)
+    rejected = 0
+    for _ in range(reps):
+        e = np.column_stack(
+            [
+                lfilter([1.0], [1.0, -ph], rng.standard_normal(N_EPOCHS)) * np.sqrt(1 - ph * ph) * s
+                for s, ph in zip(sig, phis, strict=True)
+            ]
+        )
+        r = n_cornered_hat(list("abc"), [(10.0 + e) % 360.0], p=P, replicas=BOOT)
+        rejected += r.independence_rejected
+        if not r.independence_rejected:
+            hits += [
+                s.variance_ci[0] <= t <= s.variance_ci[1] for s, t in zip(r.sensors, sig**2, strict=True)
+            ]
+    return {"cover": hits / reps, "rejected": rejected / reps}
+
+
 def fmt_cover(c: np.ndarray) -> str:
     return " ".join(f"{x:5.3f}" for x in c)
 
@@ -132,6 +161,13 @@ def main() -> None:
         rho = correlation(BASE * np.array(ratio, dtype=float))
         print(
             f"{':'.join(map(str, ratio)):<12} {rho:>5.2f} {d['rejected']:>8.3f} {cover:<28} {d['shown']:>5}"
+        )
+    print("\nindependent errors correlated in time (AR(1), φ per sensor), coverage")
+    for k, (ratio, phis) in enumerate(AR_CASES):
+        d = run_ar(ratio, phis, reps, 300 + k)
+        print(
+            f"{':'.join(map(str, ratio)):<12} φ = {phis}  {fmt_cover(d['cover'])}  "
+            f"false warning {d['rejected']:.3f}"
         )
     print(f"\nsimulations: {time.perf_counter() - t0:.1f} s")
 
