@@ -134,11 +134,18 @@ class SensorBar(QtWidgets.QWidget):
         side.addWidget(self.use_button, 0, QtCore.Qt.AlignmentFlag.AlignRight)
         hl.addLayout(side, 1)
         lay.addWidget(self.hat_box)
+        # what the hat cannot know, always in sight (the box beside the table scrolls)
+        self.hat_limits = QtWidgets.QLabel("")
+        self.hat_limits.setWordWrap(True)
+        self.hat_limits.setTextFormat(QtCore.Qt.TextFormat.PlainText)
+        lay.addWidget(self.hat_limits)
         self.hat_box.setVisible(False)
+        self.hat_limits.setVisible(False)
         self.setVisible(False)
 
     def _show_hat(self, on: bool) -> None:
         self.hat_box.setVisible(on)
+        self.hat_limits.setVisible(on and bool(self.hat_limits.text()))
         self.hat_button.setText("N-cornered hat ▾" if on else "N-cornered hat ▸")
 
     @property
@@ -185,16 +192,22 @@ class SensorBar(QtWidgets.QWidget):
         self.hat_button.setVisible(hat is not None)
         if hat is None:
             self.hat_box.setVisible(False)
+            self.hat_limits.setVisible(False)
             return
         u = hat.unit
+        rejected = bool(getattr(hat, "independence_rejected", False))
         self.hat_table.setRowCount(len(hat.sensors))
         for i, s in enumerate(hat.sensors):
+            state = s.state if s.negative else ""
             cells = [
                 s.name,
                 self.roles.get(s.name, ""),
                 f"{fmt(s.sigma)} {u}",
-                f"[{fmt(s.ci[0])}, {fmt(s.ci[1])}] {u}",
-                f"{fmt(s.raw_variance)} {u}²" + ("  ⚠ negative: errors correlated" if s.negative else ""),
+                "withheld (independence rejected)"
+                if s.ci is None
+                else f"[{fmt(s.ci[0])}, {fmt(s.ci[1])}] {u}",
+                f"{fmt(s.raw_variance)} {u}² ({s.z:.1f} SE)"
+                + (f"  {'⚠ ' if s.negative_significant else ''}{state}" if state else ""),
             ]
             for j, text in enumerate(cells):
                 self.hat_table.setItem(i, j, QtWidgets.QTableWidgetItem(text))
@@ -205,17 +218,44 @@ class SensorBar(QtWidgets.QWidget):
         t.setFixedHeight(height)
         self.hat_warnings.setFixedHeight(max(height - self.use_button.sizeHint().height() - 4, 40))
         text = f"{hat.method}, P = {hat.p:g}, {hat.n} common epochs."
+        if getattr(hat, "interval_method", ""):
+            text += f" Intervals: {hat.interval_method}."
         if hat.warnings:
             text += "\n" + "\n".join(f"⚠ {w}" for w in hat.warnings)
+        limits = getattr(hat, "limitations", ())
+        if limits:
+            text += "\nWhat the hat cannot know:\n" + "\n".join(f"• {t}" for t in limits)
         self.hat_warnings.setPlainText(text)
+        short = []
+        if rejected:
+            short.append(
+                "⚠ Independence of the errors is rejected: every σ̂ is biased, so no intervals and no "
+                "known σ_ref."
+            )
+        if limits:
+            short.append(
+                "Correlation that leaves every estimate positive cannot be detected from the hat alone: "
+                "the intervals assume independent errors."
+            )
+        self.hat_limits.setText("\n".join(short))
+        self.hat_limits.setVisible(self.hat_box.isVisible() and bool(short))
         rs = self.reference()
-        self.use_button.setEnabled(rs is not None and not rs.negative)
+        why = ""
+        if rejected:
+            why = "Independence of the errors is rejected: every σ̂ of the hat is biased, no known σ_ref"
+        elif rs is not None and not rs.sigma > 0:
+            why = "The RS's estimate is zero (consistent with zero): no σ̂ to take as known σ_ref"
+        self.use_button.setEnabled(rs is not None and not why)
         self.use_button.setToolTip(
-            "The RS's raw estimate is negative (correlated errors): its σ̂ is no known σ_ref"
-            if rs is not None and rs.negative
-            else "Sets the RS's known σ_ref (Norms and settings) to the hat's estimate; the protocol says so"
+            why
+            or "Sets the RS's known σ_ref (Norms and settings) to the hat's estimate; the protocol says so"
         )
-        if rs is not None:
+        if rejected:
+            # withheld, not merely greyed out: a biased σ̂ on a button invites its use
+            self.use_button.setText("No known σ_ref from the hat: independence rejected")
+        elif why:
+            self.use_button.setText(f"No known σ_ref from the hat: σ̂ of {rs.name} is 0")
+        elif rs is not None:
             self.use_button.setText(f"Use σ̂ of {rs.name} = {fmt(rs.sigma)} {u} as known σ_ref")
 
     def reference(self) -> Any:
@@ -233,7 +273,7 @@ class SensorBar(QtWidgets.QWidget):
 
     def _on_use(self) -> None:
         rs = self.reference()
-        if rs is not None:
+        if rs is not None and self.use_button.isEnabled():
             self.use_sigma_ref.emit(float(rs.sigma), self.origin_text())
 
 
