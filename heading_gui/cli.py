@@ -54,6 +54,13 @@ def _add_settings_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--secant-norms", action="store_true", default=None, help="σ_max is X in a norm X·sec(latitude)"
     )
+    g.add_argument(
+        "--imo-a424",
+        action="store_true",
+        default=None,
+        help="also judge IMO A.424(XI) 4.1.2–4.1.3 (gyrocompass settle point error, RMS, repeatability; "
+        "needs --latitude and runs of 3 h after the trim)",
+    )
     g.add_argument("--no-diagnostics", action="store_true", help="skip the assumption checks (step 9)")
     g.add_argument("--no-risk", action="store_true", help="skip the decision risk of each verdict")
     g.add_argument(
@@ -160,6 +167,13 @@ def build_parser() -> dict[str, argparse.ArgumentParser]:
     report.add_argument("--protocol-number", type=_line_text)
     report.add_argument("--operator", type=_line_text)
     report.add_argument("--page-size", choices=("A4", "Letter"), default="A4")
+    report.add_argument(
+        "--imo-a424",
+        action="store_true",
+        default=None,
+        help="add the IMO A.424(XI) conformity section (over the project's setting; needs a latitude)",
+    )
+    report.add_argument("--latitude", type=float, metavar="DEG", help="trial latitude (over the project's)")
 
     gui = argparse.ArgumentParser(
         prog="heading-gui",
@@ -228,6 +242,7 @@ SETTING_OPTIONS = {
     "latitude": "latitude",
     "secant_norms": "secant_norms",
     "risk_limit": "risk_limit",
+    "imo_a424": "imo_a424",
 }
 
 
@@ -246,6 +261,11 @@ def settings_from_args(args: argparse.Namespace, base: Any = None) -> Any:
         given["risk"] = False
     if getattr(args, "decision_rule", None):
         given["decision_rule"] = args.decision_rule
+    if given.get("imo_a424") and "latitude" not in given and (base is None or base.latitude is None):
+        # the trial's latitude (its metadata, as the window shows it) when the settings have none
+        meta = getattr(getattr(args, "_project", None), "meta", None)
+        if getattr(meta, "latitude", None) is not None:
+            given["latitude"] = meta.latitude
     missing = [o for o in ("sigma_max", "sigma_ref_max") if o not in given]
     if base is None and missing:
         raise CliError("missing norm(s): " + ", ".join("--" + m.replace("_", "-") for m in missing))
@@ -535,6 +555,10 @@ def format_table(result: Any) -> str:
         out.append(f"decision rule: {s.decision_rule}")
     if s.risk or s.decision_rule != "paper":
         out.append(f"acceptable decision risk: {percent(s.risk_limit)}")
+    if result.imo_a424 is not None:
+        from .analysis.imo import text_lines
+
+        out += text_lines(result.imo_a424)
     for msg in result.warnings:
         out.append(f"warning: {msg}")
     return "\n".join(out)
@@ -889,6 +913,14 @@ def cmd_demo_data(args: argparse.Namespace) -> int:
     print(
         f"wrote a second demo trial (two sensors under test, one reference) to {second}: "
         f"{', '.join(f.name for f in logs)}, three_sensors.hgtrial"
+    )
+    from .io.demo_imo import IMO_FOLDER, write_imo_trial
+
+    third = out / IMO_FOLDER
+    runups = write_imo_trial(third)
+    print(
+        f"wrote a third demo trial (IMO A.424(XI) conformity, three 4-hour run-ups) to {third}: "
+        f"{', '.join(f.name for f in runups)}, imo_a424.hgtrial"
     )
     return 0
 

@@ -259,7 +259,7 @@ class SensorResult:
 
     def to_dict(self) -> dict[str, Any]:
         d = self.result.to_dict()
-        return {
+        out = {
             "name": self.sensor.name,
             "role": self.sensor.role,
             "channel": self.sensor.column,
@@ -272,6 +272,9 @@ class SensorResult:
             "verdict": d["verdict"],
             "pooled_mean": d["pooled_mean"],
         }
+        if "imo_a424" in d:
+            out["imo_a424"] = d["imo_a424"]
+        return out
 
 
 @dataclass(frozen=True)

@@ -784,6 +784,11 @@ def analyze_trial(runs: Sequence[Run], settings: Settings) -> TrialResult:
         if msg:
             warnings.append(msg)
     trial_risk = _trial_risk(results, Verdict.worst([r.verdict for r in results]))
+    imo = None
+    if settings.imo_a424:
+        from .imo import conformity
+
+        imo = conformity(results, settings.latitude, settings.units)
     return TrialResult(
         settings=settings,
         runs=results,
@@ -792,4 +797,5 @@ def analyze_trial(runs: Sequence[Run], settings: Settings) -> TrialResult:
         warnings=tuple(warnings),
         software=dict(SOFTWARE),
         trial_risk=trial_risk,
+        imo_a424=imo,
     )

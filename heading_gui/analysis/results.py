@@ -342,6 +342,7 @@ class TrialResult:
     warnings: tuple[str, ...]
     software: dict[str, str]
     trial_risk: TrialRisk | None = None  # the trial verdict's risk (issue 24); None: UNDECIDED or off
+    imo_a424: Any = None  # imo.ImoConformity when settings.imo_a424, else None
 
     @property
     def verdict(self) -> Verdict:
@@ -376,7 +377,7 @@ class TrialResult:
 
             worst["risk"] = unavailable_dict(self.worst.risk_reason)
         worst["confidence_limits"] = {"low": self.worst.low, "up": self.worst.up}
-        return {
+        d = {
             "software": dict(self.software),
             "settings": self.settings.to_dict(),
             "settings_sha256": self.settings.digest(),
@@ -387,6 +388,9 @@ class TrialResult:
             "trial_risk": self.trial_risk.to_dict() if self.trial_risk is not None else None,
             "warnings": list(self.warnings),
         }
+        if getattr(self.settings, "imo_a424", False):
+            d["imo_a424"] = _plain(self.imo_a424.to_dict()) if self.imo_a424 is not None else None
+        return d
 
 
 def _plain(obj: Any, skip: set[str] | None = None) -> Any:

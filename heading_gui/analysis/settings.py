@@ -179,6 +179,8 @@ class Settings:
     # the acceptable decision risk: the risk-guarded rule and the "uncertain verdict" warnings
     # compare a verdict's risk with it (issue 24); P keeps only the paper's roles
     risk_limit: float = RISK_LIMIT_DEFAULT
+    # IMO A.424(XI) 4.1.2–4.1.3 conformity of a gyrocompass (analysis/imo.py); needs the latitude
+    imo_a424: bool = False
 
     def __post_init__(self) -> None:
         # The one place where the ranges are enforced: the window, the CLI and the project file
@@ -238,6 +240,9 @@ class Settings:
                 f"the acceptable decision risk must lie in (0, {RISK_LIMIT_MAX:g}], got {limit!r}",
             )
         object.__setattr__(self, "risk_limit", limit)
+        object.__setattr__(self, "imo_a424", _flag("imo_a424", self.imo_a424))
+        if self.imo_a424 and self.latitude is None:
+            raise SettingsError("latitude", "the IMO A.424(XI) limits (× sec φ) need the trial's latitude")
 
     @property
     def per_degree(self) -> float:
@@ -336,10 +341,12 @@ class Settings:
         so the same settings keep the digest they had before the norms stated their unit (every
         settings SHA-256 on an earlier protocol can still be reproduced). For the same reason
         ``risk_limit`` is left out at its default: a project from before it existed loads with the
-        default and keeps its digest; any other value is in it."""
+        default and keeps its digest; any other value is in it. So is ``imo_a424`` when off."""
         d = self.to_dict()
         del d["norms"]["unit"], d["effective_norms"]["unit"]
         if d["risk_limit"] == RISK_LIMIT_DEFAULT:
             del d["risk_limit"]
+        if not d["imo_a424"]:
+            del d["imo_a424"]
         blob = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(blob.encode()).hexdigest()

@@ -102,6 +102,7 @@ SETTING_NOTES = {
     "risk": "decision risk of each verdict reported (the risk columns)",
     "decision_rule": "paper: the paper's criteria alone; risk-guarded: GOOD/BAD only with risk ≤ risk_limit",
     "risk_limit": "acceptable decision risk: the risk-guarded rule and the uncertain-verdict warnings",
+    "imo_a424": "IMO A.424(XI) 4.1.2–4.1.3 conformity computed (at the latitude)",
 }
 _ANGLE_SETTINGS = {"norms.sigma_max", "norms.sigma_ref_max", "norms.sigma_ref"} | {
     f"effective_norms.{k}" for k in ("sigma_max", "sigma_ref_max", "sigma_ref")

@@ -131,7 +131,9 @@ THREE_SENSOR_FOLDER = "three-sensors"
 
 
 def demo_targets(outdir: str | Path) -> list[Path]:
-    """Every file ``heading-gui demo-data outdir`` writes (the two demo trials)."""
+    """Every file ``heading-gui demo-data outdir`` writes (the three demo trials)."""
+    from .demo_imo import IMO_FOLDER, imo_targets
+
     out = Path(outdir)
     second = out / THREE_SENSOR_FOLDER
     return [
@@ -141,6 +143,7 @@ def demo_targets(outdir: str | Path) -> list[Path]:
         *(second / name for name in THREE_SENSOR_FILES.values()),
         second / "README.txt",
         second / "three_sensors.hgtrial",
+        *imo_targets(out / IMO_FOLDER),
     ]
 
 

@@ -352,6 +352,30 @@ def _analysis(project: Any, runs: list[Any]) -> Any:
     return analysis
 
 
+def _imo_overrides(args: argparse.Namespace, project: Any) -> Any:
+    """The project's settings with ``--imo-a424`` and ``--latitude`` over them (the file is not
+    changed); without a latitude anywhere else, the trial's own (its metadata) is used."""
+    changes: dict[str, Any] = {}
+    if getattr(args, "latitude", None) is not None:
+        changes["latitude"] = args.latitude
+    if getattr(args, "imo_a424", None):
+        changes["imo_a424"] = True
+        if (
+            "latitude" not in changes
+            and project.settings.latitude is None
+            and project.meta.latitude is not None
+        ):
+            changes["latitude"] = project.meta.latitude
+    if not changes:
+        return project.settings
+    from ..analysis.settings import SettingsError
+
+    try:
+        return project.settings.with_changes(**changes)
+    except SettingsError as e:
+        raise ReportError(f"--{e.field.replace('_', '-')}: {e.problem}") from None
+
+
 def write_protocol_cli(args: argparse.Namespace) -> int:
     """`heading-gui report PROJECT -o OUT.pdf [--protocol-number N] [--operator NAME] [--page-size SIZE]`.
 
@@ -370,6 +394,7 @@ def write_protocol_cli(args: argparse.Namespace) -> int:
             raise ReportError(
                 f"{args.project}: the project has no norms and settings; set them in the window first"
             )
+        project.settings = _imo_overrides(args, project)
         runs = []
         for entry in project.runs:
             if entry.include:
