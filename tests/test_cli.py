@@ -292,6 +292,7 @@ def test_demo_data_writes_a_trial(tmp_path, capsys):
     assert names == [
         "README.txt",
         "demo.hgtrial",
+        "imo-a424",
         "run1.csv",
         "run2.csv",
         "run3.csv",
@@ -300,6 +301,8 @@ def test_demo_data_writes_a_trial(tmp_path, capsys):
     ]
     second = sorted(p.name for p in (out / "three-sensors").iterdir())
     assert second == ["GYRO.log", "INS1.log", "INS2.log", "README.txt", "three_sensors.hgtrial"]
+    third = sorted(p.name for p in (out / "imo-a424").iterdir())
+    assert third == ["README.txt", "imo_a424.hgtrial", "runup1.csv", "runup2.csv", "runup3.csv"]
     assert "GOOD" in (out / "README.txt").read_text()
     # Same data as the committed demo trial in resources/ (the simulator is reproducible by seed).
     from heading_gui.resources import demo_dir

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -164,15 +164,29 @@ def conformity_run(
     latitude_deg: float,
     unit: str = "deg",
 ) -> ImoRun:
-    """One run-up from its kept samples: t in seconds from the run's first sample (sorted), ts and
-    rs headings in degrees."""
+    """One run-up from its kept samples: t in seconds from the run's first sample, ts and rs
+    headings in degrees. ``indices`` of the result index these arrays as given."""
+    t = np.asarray(t, dtype=np.float64)
+    order = None
+    if t.size > 1 and not bool(np.all(t[1:] >= t[:-1])):
+        order = np.argsort(t, kind="stable")
+        t = t[order]
+        ts, rs = np.asarray(ts)[order], np.asarray(rs)[order]
+    run = _conformity_sorted(name, t, ts, rs, latitude_deg, unit)
+    if order is not None and run.indices:
+        run = replace(run, indices=tuple(int(order[i]) for i in run.indices))
+    return run
+
+
+def _conformity_sorted(
+    name: str, t: np.ndarray, ts: np.ndarray, rs: np.ndarray, latitude_deg: float, unit: str
+) -> ImoRun:
     if abs(latitude_deg) > MAX_LATITUDE:
         return _not_applicable(
             name,
             f"the latitude {latitude_deg:g}° is beyond ±{MAX_LATITUDE:g}° "
             f"(4.1.2 holds up to {MAX_LATITUDE:g}°)",
         )
-    t = np.asarray(t, dtype=np.float64)
     if t.size < 2:
         return _not_applicable(name, "needs 3 h after the trim: the run has fewer than two samples")
     # The run lasts one sample period beyond its last sample (as a run found in the data does):
@@ -296,11 +310,15 @@ def text_lines(c: ImoConformity) -> list[str]:
     def v(x: float | None) -> str:
         return with_unit(format_number(x, 4), c.unit)
 
-    out = [
-        f"IMO A.424(XI) 4.1.2–4.1.3 at φ = {c.latitude_deg:g}° (sec φ = {format_number(c.sec_latitude, 5)}): "
-        f"limits |settle point error| ≤ {v(c.limit_settle_point_error)}, RMS < {v(c.limit_rms)}, "
-        f"repeatability ≤ {v(c.limit_repeatability)}"
-    ]
+    head = f"IMO A.424(XI) 4.1.2–4.1.3 at φ = {c.latitude_deg:g}°"
+    if abs(c.latitude_deg) > MAX_LATITUDE:
+        out = [head + f": beyond ±{MAX_LATITUDE:g}°, no limits"]
+    else:
+        out = [
+            head + f" (sec φ = {format_number(c.sec_latitude, 5)}): "
+            f"limits |settle point error| ≤ {v(c.limit_settle_point_error)}, RMS < {v(c.limit_rms)}, "
+            f"repeatability ≤ {v(c.limit_repeatability)}"
+        ]
     for r in c.runs:
         if not r.applicable:
             out.append(f"  {r.name}: not applicable: {r.reason}")

@@ -15,8 +15,8 @@ from .project import Project, SensorEntry, TrialMeta
 IMO_FOLDER = "imo-a424"
 IMO_LATITUDE = 59.9
 
-#: Each run-up settles to its own settle point error (the bias), with a Schuler oscillation and
-#: correlated noise on top; the spread of the biases (0.30°) is within 0.25°·sec 59.9° = 0.50°.
+#: Each run-up settles to its own settle point error (the bias), with correlated noise on top; the
+#: spread of the biases (0.30°) is within 0.25°·sec 59.9° = 0.50°.
 IMO_SPECS: tuple[RunSpec, ...] = (
     RunSpec(
         "runup1",
@@ -26,9 +26,8 @@ IMO_SPECS: tuple[RunSpec, ...] = (
         sigma_rs=0.03,
         bias=0.30,
         transient_amp=1.5,
-        transient_tau_s=600.0,
-        tau_ts_s=300.0,
-        schuler_amp=0.12,
+        transient_tau_s=300.0,
+        tau_ts_s=30.0,
         seed=2701,
         start_heading=355.0,
         notes="run-up 1: settles at +0.30°",
@@ -41,9 +40,8 @@ IMO_SPECS: tuple[RunSpec, ...] = (
         sigma_rs=0.03,
         bias=0.45,
         transient_amp=-1.2,
-        transient_tau_s=600.0,
-        tau_ts_s=300.0,
-        schuler_amp=0.10,
+        transient_tau_s=300.0,
+        tau_ts_s=30.0,
         seed=2702,
         start_heading=90.0,
         notes="run-up 2: settles at +0.45°",
@@ -56,9 +54,8 @@ IMO_SPECS: tuple[RunSpec, ...] = (
         sigma_rs=0.03,
         bias=0.15,
         transient_amp=1.0,
-        transient_tau_s=600.0,
-        tau_ts_s=300.0,
-        schuler_amp=0.14,
+        transient_tau_s=300.0,
+        tau_ts_s=30.0,
         seed=2703,
         start_heading=200.0,
         notes="run-up 3: settles at +0.15°",

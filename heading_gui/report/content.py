@@ -1075,6 +1075,11 @@ class Builder:
             )
         self.trial_risk()
         self.verdict_box()
+        imo = getattr(self.trial, "imo_a424", None)
+        if imo is not None:
+            from .conformity import conformity_section
+
+            conformity_section(self, imo)  # issue 27: beside the verdict, never changing it
 
     def diagnostics(self) -> None:
         self.heading(2, "4&nbsp;&nbsp;Assumption checks (diagnostics)")

@@ -62,6 +62,7 @@ from ..report import protocol as report
 from ..report.protocol import ProtocolInfo, ReportError, left_out_text, run_coverage
 from ..resources import demo_dir, resources_dir
 from . import dialogs, state
+from .conformity import install_conformity, mark_readings
 from .guards import install_wheel_guard
 from .history import HistoryMixin
 from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel, field_label, short_problem
@@ -298,6 +299,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         res.export_xlsx_requested.connect(self.export_xlsx)
         res.run_activated.connect(rp.select)
         self._build_timeline()
+        install_conformity(self)  # the IMO A.424(XI) section, tabbed with the results (issue 27)
         self._build_sensor_bar()
 
     def _build_sensor_bar(self) -> None:
@@ -601,7 +603,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self.edit_menu = e
         self._build_preset_menus(e, m, self.act_open)
         v = mb.addMenu("&View")
-        for d in (self.runs_dock, self.settings_dock, self.results_dock):
+        for d in (self.runs_dock, self.settings_dock, self.results_dock, self.conformity_dock):
             v.addAction(d.toggleViewAction())
         v.addSeparator()
         v.addAction(self.act_clock)
@@ -749,6 +751,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             # The trial's latitude (metadata) is the one the settings use; not a user change.
             project.settings = built
         self.results_panel.set_result(None)
+        self.conformity_panel.set_result(None)
         self.results_panel.set_stale(None)
         self.settings_panel.set_derived(None)
         self._clear_analysis_problem()
@@ -1755,6 +1758,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self.result = result
         self._clear_analysis_problem()
         self.results_panel.set_result(result)
+        self.conformity_panel.set_result(result)
         if self.settings_panel.error is None:
             self.results_panel.set_stale(None)
         self.settings_panel.set_derived(result)
@@ -1831,6 +1835,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         keep = diff is not None and rr is not None and name == self._shown_run
         view = diff.plot_item.viewRange() if keep else None
         self.plot_panel.set_result(rr, self.result.settings if self.result else None)
+        mark_readings(diff, rr, self.result)
         if view is not None and rr is not None:
             # Re-analysis of the run on screen: keep the user's zoom rather than jumping back.
             diff.plot_item.setRange(xRange=view[0], yRange=view[1], padding=0.0)

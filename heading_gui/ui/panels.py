@@ -180,6 +180,7 @@ FIELD_LABELS = {
     "decision_rule": "Decision rule",
     "risk": "Decision risk",
     "risk_limit": "Acceptable risk",
+    "imo_a424": "IMO A.424(XI) conformity",
 }
 
 #: The decision rules as the panel's combo names them (settings.DECISION_RULES says what each does).
@@ -609,6 +610,14 @@ class SettingsPanel(QWidget):
         self.effective_label = QLabel("")
         self.effective_label.setWordWrap(True)
         self.effective_label.setStyleSheet("color: #444;")
+        self.imo_a424 = QCheckBox("IMO A.424(XI) conformity (gyrocompass)")
+        self.imo_a424.setToolTip(
+            "Also judge the static settle point error, the RMS of its readings and the repeatability "
+            "over the run-ups (resolution A.424(XI) 4.1.2–4.1.3, limits × sec φ at the latitude above): "
+            "shown in the Conformity section; each run needs 3 h after the stabilization trim"
+        )
+        self.imo_a424.setProperty("tip", self.imo_a424.toolTip())
+        self.imo_a424.toggled.connect(self._changed)
         self.sigma_ref_max = self._line("σ_ref,max: the RS norm")
         self.sigma_ref = self._line("Known σ_ref of the RS, used for σ̂_TS (empty: σ_ref,max)", "= σ_ref,max")
         self.unit_labels: list[QLabel] = [QLabel() for _ in range(3)]
@@ -631,6 +640,7 @@ class SettingsPanel(QWidget):
         norms.addWidget(self.latitude, 5, 1)
         norms.addWidget(QLabel("°"), 5, 2)
         norms.addWidget(self.effective_label, 6, 0, 1, 3)
+        norms.addWidget(self.imo_a424, 7, 0, 1, 3)
         norms_box = QGroupBox("Norms")
         norms_box.setLayout(norms)
 
@@ -805,6 +815,7 @@ class SettingsPanel(QWidget):
             "decision_rule": self.decision_rule,
             "risk": self.risk,
             "risk_limit": self.risk_limit,
+            "imo_a424": self.imo_a424,
         }
         self.set_excluded_run(None, [])
         self._update_unit_labels()
@@ -835,6 +846,7 @@ class SettingsPanel(QWidget):
             self.decision_rule.setCurrentIndex(max(self.decision_rule.findData(settings.decision_rule), 0))
             self.risk.setChecked(settings.risk)
             self.risk_limit.setCurrentText(f"{settings.risk_limit:.10g}")
+            self.imo_a424.setChecked(settings.imo_a424)
             self._extra = dict(settings.extra)
         finally:
             self._loading = False
@@ -927,6 +939,7 @@ class SettingsPanel(QWidget):
             risk=self.risk.isChecked(),
             decision_rule=self.decision_rule.currentData(),
             risk_limit=self._number("risk_limit", self.risk_limit),
+            imo_a424=self.imo_a424.isChecked(),
             # what the panel has no field for travels with the settings, never reset behind the user
             extra=dict(self._extra),
         )

@@ -42,6 +42,7 @@ SETTING_LABELS = {
     "risk": "decision risk",
     "decision_rule": "decision rule",
     "risk_limit": "acceptable risk",
+    "imo_a424": "IMO A.424(XI) conformity",
 }
 #: QUndoCommand ids for merging (one per field; -1, the default, never merges).
 FIELD_IDS = {name: 1000 + i for i, name in enumerate(SETTING_LABELS)}
