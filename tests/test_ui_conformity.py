@@ -156,3 +156,59 @@ def test_the_main_demo_is_not_applicable_and_nothing_fails(qtbot, monkeypatch):
     w.conformity_panel.grab().save(str(OUTPUT / "conformity_demo.png"))
     assert w.conformity_dock.toggleViewAction().text() == "Conformity"
     assert Qt.DockWidgetArea.BottomDockWidgetArea == w.dockWidgetArea(w.conformity_dock)
+
+
+def _pdf_text(pdf: Path) -> str:
+    import re
+
+    import pypdf
+
+    return re.sub(r"\s+", " ", " ".join(p.extract_text() for p in pypdf.PdfReader(pdf).pages))
+
+
+def test_the_protocol_has_the_section_with_the_readings_limits_and_caveat(tmp_path):
+    from heading_gui.analysis.method import fmt
+    from heading_gui.cli import main
+    from heading_gui.io.demo_imo import write_imo_trial
+
+    files = write_imo_trial(tmp_path / "imo")
+    pdf = tmp_path / "imo.pdf"
+    assert main(["report", str(tmp_path / "imo" / "imo_a424.hgtrial"), "-o", str(pdf)]) == 0
+    text = _pdf_text(pdf)
+    assert "7.1 IMO A.424(XI) conformity" in text
+    assert "59.9° (sec φ = 1.99398)" in text
+    for path in files:
+        data = np.loadtxt(path, delimiter=",", skiprows=1)
+        kept = data[data[:, 0] >= 1800.0]
+        for k in (0, 4, 9):
+            i = int(np.argmin(np.abs(kept[:, 0] - (kept[0, 0] + 1200 * k))))
+            d = kept[i, 1] - kept[i, 2]
+            assert fmt(d, 4) in text  # the reading as the readings table prints it
+        spe, rms, _ = _hand(path, 1800.0, 59.9)
+        assert f"{fmt(spe, 6)}°" in text and f"{fmt(rms, 6)}°" in text
+    assert "Conforms." in text and "FAIL" not in text
+    assert "(σref = 0.04°)" in text.replace("σ ref", "σref") and "conservative" in text
+
+
+def test_the_protocol_of_the_main_demo_says_not_applicable(tmp_path):
+    from heading_gui.cli import main
+    from heading_gui.io.demo import write_demo_trial
+
+    write_demo_trial(tmp_path)
+    pdf = tmp_path / "demo.pdf"
+    assert main(["report", str(tmp_path / "demo.hgtrial"), "-o", str(pdf), "--imo-a424"]) == 0
+    text = _pdf_text(pdf)
+    assert "7.1 IMO A.424(XI) conformity" in text
+    assert text.count("not applicable: needs 3 h after the trim") >= 4
+    assert "FAIL" not in text and "Does not conform" not in text
+    # beyond 70°: every run-up of the IMO trial not applicable, no limits stated
+    from heading_gui.io.demo_imo import write_imo_trial
+
+    write_imo_trial(tmp_path / "imo")
+    pdf75 = tmp_path / "imo75.pdf"
+    assert (
+        main(["report", str(tmp_path / "imo" / "imo_a424.hgtrial"), "-o", str(pdf75), "--latitude", "75"])
+        == 0
+    )
+    text = _pdf_text(pdf75)
+    assert "none at φ = 75°" in text and text.count("75° is beyond ±70°") >= 3
