@@ -326,3 +326,30 @@ def test_the_project_keeps_the_switch(tmp_path):
         exp = _expected(f, 1800.0, 59.9)
         assert r["settle_point_error"] == pytest.approx(exp["spe"], abs=1e-9)
         assert r["rms"] == pytest.approx(exp["rms"], abs=1e-9)
+
+
+def test_three_hours_at_1_hz_are_enough_and_one_sample_less_is_not():
+    t = np.arange(10800.0)  # 0 … 10 799 s: three hours, the last lasting to 10 800 s
+    z = np.zeros_like(t)
+    full = conformity_run("full", t, z + 1.0, z, 60.0)
+    assert full.applicable and full.reading_times_s[-1] == 10799.0
+    assert full.settle_point_error == 1.0 and full.rms == 0.0
+    short = conformity_run("short", t[:-1], z[:-1], z[:-1], 60.0)
+    assert not short.applicable
+    assert short.reason == (
+        "needs 3 h after the trim (10 readings 20 min apart); the run has 2 h 59 min (10799 s) after it"
+    )
+
+
+def test_unsorted_times_give_the_same_readings_and_indices_into_the_arrays_given():
+    rng = np.random.default_rng(3)
+    t = np.arange(12000.0)
+    ts, rs = rng.uniform(0, 360, t.size), rng.uniform(0, 360, t.size)
+    order = rng.permutation(t.size)
+    a = conformity_run("a", t, ts, rs, 30.0)
+    b = conformity_run("b", t[order], ts[order], rs[order], 30.0)
+    assert a.readings == b.readings and a.reading_times_s == b.reading_times_s
+    assert [t[order][i] for i in b.indices] == list(a.reading_times_s)
+    # by hand: the wrapped differences at 0, 1200, … 10 800 s
+    exp = [_wrap(ts[int(1200 * k)] - rs[int(1200 * k)]) for k in range(10)]
+    np.testing.assert_allclose(a.readings, exp, rtol=0, atol=1e-9)

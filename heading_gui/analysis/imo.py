@@ -138,10 +138,10 @@ class ImoConformity:
 
 
 def _hours(seconds: float) -> str:
-    if seconds >= 3600:
-        h = seconds / 3600
-        return f"{h:.1f} h".replace(".0 h", " h")
-    return f"{seconds / 60:.0f} min"
+    """Whole minutes, rounded down: 10 799 s is 2 h 59 min, never "3 h" short of three hours."""
+    minutes = int(seconds // 60)
+    h, m = divmod(minutes, 60)
+    return f"{h} h {m} min" if h else f"{m} min"
 
 
 def _not_applicable(name: str, reason: str) -> ImoRun:
@@ -191,9 +191,10 @@ def _conformity_sorted(
         return _not_applicable(name, "needs 3 h after the trim: the run has fewer than two samples")
     # The run lasts one sample period beyond its last sample (as a run found in the data does):
     # three hours of samples at 1 Hz, 0 … 10 799 s, are three hours.
-    period = float(np.median(np.diff(t)))
     t0 = float(t[0])
-    length = float(t[-1]) - t0 + period
+    length = float(t[-1]) - t0
+    if length < SPAN_S:  # the median period only then: a long run's need not be looked for
+        length += float(np.median(np.diff(t)))
     if length < SPAN_S:
         return _not_applicable(
             name,
