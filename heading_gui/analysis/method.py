@@ -21,6 +21,7 @@ from . import risk as risk_mod
 from .drift import remove_drift
 from .exclusions import exclusion_mask
 from .kfactor import band_factor, normal_quantile_two_sided, single_factor
+from .quadform import drift_basis
 from .results import (
     TRIAL_RISK_BAD,
     TRIAL_RISK_GOOD,
@@ -525,14 +526,37 @@ def _evaluate(
     guarded = settings.decision_rule == "risk-guarded"
     need_risk = settings.risk or guarded
     # ν_eff of D̃x serves the risk, the risk-guarded rule and the diagnostics: computed once
-    dof = risk_mod.effective_dof(prep.series.x, prep.mean) if (need_risk or do_diag) else None
+    basis = None
+    if (need_risk or do_diag) and prep.series.drift is not None:
+        # D̃x's quadratic form removes the drift's columns as well as the mean (issue 24, item 1)
+        basis = drift_basis(prep.series.t_source, settings.detrend, prep.preprocessing.detrend_params)
+    dof = risk_mod.effective_dof(prep.series.x, prep.mean, basis) if (need_risk or do_diag) else None
     verdict, reason = paper, _run_reason(prep.run.name, c5, c6, paper, settings.units)
     too_few = prep.n < MIN_VERDICT_SAMPLES
+    no_risk_reason = _too_few_text(prep.n) if too_few else None
+    if not too_few and need_risk and dof is not None:
+        dof = risk_mod.calibrate(
+            dof,
+            prep.variance,
+            tau=prep.series.t_source,
+            detrend=settings.detrend if prep.series.drift is not None else "none",
+            params=prep.preprocessing.detrend_params,
+        )
+        no_risk_reason = dof.reason
     if too_few:
         # the paper sets no minimum, but no GOOD or BAD rests on a handful of pairs; the formal
         # result of (5)/(6) stays in paper_verdict, and no probability is claimed for it
         verdict, reason = Verdict.UNDECIDED, _too_few_reason(prep.run.name, prep.n, paper, reason)
         need_risk = False
+    elif no_risk_reason is not None:
+        # ν̂ too small for the allowance to be calibrated: no figure, and no risk-guarded GOOD/BAD
+        need_risk = False
+        if guarded and paper is not Verdict.UNDECIDED:
+            verdict = Verdict.UNDECIDED
+            reason = (
+                f"UNDECIDED — {run_label(prep.run.name)} (risk-guarded decision rule): the paper's criteria "
+                f"say {paper.label}, but the decision risk is not available: {no_risk_reason}"
+            )
     elif guarded and paper is not Verdict.UNDECIDED:
         verdict, reason = _risk_guarded(prep, settings, paper, reason, dof, upper_variance)
     sigma_ts = math.sqrt(max(prep.variance - e.sigma_ref**2, 0.0))
@@ -572,7 +596,8 @@ def _evaluate(
             upper_variance=upper_variance,
         )
         warnings.extend(risk.warnings)
-    dg = finish_diagnosis(prep.rho1, dof.nu if dof else None) if finish_diagnosis is not None else None
+    nu_diag = None if dof is None else (dof.nu if math.isfinite(dof.nu) else dof.nu_hat)
+    dg = finish_diagnosis(prep.rho1, nu_diag) if finish_diagnosis is not None else None
     return RunResult(
         name=prep.run.name,
         unit=settings.units,
@@ -595,7 +620,7 @@ def _evaluate(
         decision_rule=settings.decision_rule,
         paper_verdict=paper,
         pairing=effect,
-        risk_reason=_too_few_text(prep.n) if too_few and (settings.risk or guarded) else None,
+        risk_reason=no_risk_reason if no_risk_reason is not None and (settings.risk or guarded) else None,
     )
 
 
@@ -624,7 +649,8 @@ def _risk_guarded(
     UNDECIDED, with the reason saying which. The GOOD side
     takes D̃x + what the pairing may have removed (upper_variance), the BAD side D̃x itself: each
     the conservative end for its verdict."""
-    p_above, p_below = risk_mod.conformance(prep.variance, dof.nu, settings, upper_variance)
+    b = dof.bias_used  # the χ² figures take D̃x/b, as the run's risk does
+    p_above, p_below = risk_mod.conformance(prep.variance / b, dof.nu, settings, upper_variance / b)
     lim = settings.risk_limit
     risk, what = (
         (p_above, "D_x exceeds the GOOD limit σ_max² + M²σ_ref,max²")

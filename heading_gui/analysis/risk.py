@@ -81,7 +81,22 @@ class EffectiveDof:
     lags: int  # the cutoff K of the sum
     converged: bool  # False: the blocks never fell to noise and the sum ran to lag n − 1
     rho: np.ndarray  # ρ̂_0 .. ρ̂_K
-    nu_bartlett: float = math.nan  # (n − 1)/(1 + 2·Σρ̂_k²) before the guard of _guarded
+    nu_bartlett: float = math.nan  # (n − 1)/(1 + 2·Σρ̂_k²), Bartlett's approximation
+    #: the exact quadratic form's (quadform): E[D̃x]/D_x and ν̂ = tr(AR̂)²/tr((AR̂)²), the mean (and the
+    #: drift, when one was removed) taken out by A; nu is ν̂ until calibrate() allows for its error
+    bias_factor: float = 1.0
+    nu_hat: float = math.nan
+    #: how ν (nu) was obtained, and when no figure can be supported, why (nu is then NaN)
+    method: str = "Bartlett"
+    reason: str | None = None
+    kappa: float | None = None  # ν = ν̂²/(ν̂ + κ), κ from the parametric bootstrap (calibrate)
+    scale: float = 1.0  # s of the bootstrap: the figures use D̃x/(s·bias_factor)
+    replicas: int = 0  # the bootstrap's series
+
+    @property
+    def bias_used(self) -> float:
+        """The divisor of D̃x in every χ² figure: the exact bias times the bootstrap's scale s."""
+        return self.bias_factor * self.scale
 
     @property
     def variance_inflation(self) -> float:
@@ -165,19 +180,23 @@ def _cutoff(rho: np.ndarray, n: int) -> int | None:
     return None
 
 
-def effective_dof(x: np.ndarray, mean: float | None = None) -> EffectiveDof:
-    """ν̂ = (n − 1)/(1 + 2·Σ_{k=1..K} ρ̂_k²) with the data-driven cutoff K of _cutoff (nu_bartlett),
-    and ν, the one every probability uses: ν̂ reduced for its own estimation error (_guarded)."""
+def effective_dof(x: np.ndarray, mean: float | None = None, basis: np.ndarray | None = None) -> EffectiveDof:
+    """ρ̂_k up to the data-driven cutoff K of _cutoff, Bartlett's (n − 1)/(1 + 2·Σ_{k=1..K} ρ̂_k²)
+    (nu_bartlett), and the exact bias and ν̂ of D̃x as a quadratic form with that autocorrelation
+    (quadform; basis: the rows of the drift's orthonormal basis, mean included, or None for the mean
+    alone). nu is ν̂ itself: calibrate() makes the allowance for its error that the risk uses."""
+    from . import quadform
+
     x = np.asarray(x, dtype=np.float64)
     n = int(x.size)
     if n < 2:
-        return EffectiveDof(n, max(n - 1, 0), 0, True, np.ones(1), max(n - 1, 0))
+        return EffectiveDof(n, max(n - 1, 0), 0, True, np.ones(1), max(n - 1, 0), nu_hat=max(n - 1, 0))
     m = float(np.mean(x)) if mean is None else float(mean)
     max_lag = min(_FIRST_LAGS, n - 1)
     while True:
         c = _lag_products(x, m, max_lag)
         if not c[0] > 0:  # no spread: nothing to correlate
-            return EffectiveDof(n, float(n - 1), 0, True, np.ones(1), float(n - 1))
+            return EffectiveDof(n, float(n - 1), 0, True, np.ones(1), float(n - 1), nu_hat=float(n - 1))
         rho = c / c[0]
         lag = _cutoff(rho, n)
         if lag is None and max_lag >= n - 1:
@@ -190,27 +209,9 @@ def effective_dof(x: np.ndarray, mean: float | None = None) -> EffectiveDof:
         rho = _unbiased(rho[: lag + 1], n)
         total = 1.0 + 2.0 * float(np.sum(rho[1:] ** 2))
         bartlett = (n - 1) / total
-        return EffectiveDof(n, _guarded(bartlett, total), lag, converged, rho, bartlett)
-
-
-#: ν given for D̃x is Bartlett's estimate ν̂ reduced to ν̂²/(ν̂ + NU_GUARD·(1 − 1/ĝ)), ĝ = 1 + 2·Σρ̂_k².
-NU_GUARD = 30.0
-
-
-def _guarded(nu_hat: float, g: float) -> float:
-    """Bartlett's ν̂ made safe to put in a χ² posterior: ν̂²/(ν̂ + NU_GUARD·(1 − 1/ĝ)).
-
-    ν̂ is itself estimated from the few tens of independent stretches it counts, and it errs the
-    wrong way: on AR(1) errors its relative variance is ≈ 5.5/ν and its log correlates with that of
-    D̃x by ≈ −0.5 (a run that wandered little has both a small D̃x and a short-looking
-    autocorrelation), while D̃x about the run's mean is low by ≈ 2/ν. Taken at face value ν̂ made a
-    GOOD at the GOOD limit look safe (risk ≤ 5 %) in 10 % of runs at ν ≈ 40 and in 7.5 % at ν ≈ 100.
-    Reduced by ν̂/(1 + 30/ν̂), on AR(1) errors with ρ from 0.5 to 0.99 and a true ν from 10 to 360,
-    P(risk ≤ r) at the limit exceeds r by 0.021 at most (mostly under 0.01; unguarded up to 0.14 at
-    ν = 10) for r from 1 % to 20 % (tests/benchmarks/calibration_risk.py, 3000 runs a case). The
-    estimate cannot do better with so few independent stretches: at ν̂ ≈ 8 the guarded ν is ≈ 2
-    and says so. 1 − 1/ĝ leaves white noise (ĝ ≈ 1) at n − 1, and ν ≥ 360 within 10 % of ν̂."""
-    return nu_hat * nu_hat / (nu_hat + NU_GUARD * max(0.0, 1.0 - 1.0 / g))
+        bias, nu_hat = quadform.bias_and_nu(rho, n, basis)
+        method = "exact quadratic form" + (" (mean and drift removed)" if basis is not None else "")
+        return EffectiveDof(n, nu_hat, lag, converged, rho, bartlett, bias, nu_hat, method)
 
 
 def _unbiased(rho: np.ndarray, n: int) -> np.ndarray:
@@ -233,6 +234,56 @@ def _unbiased(rho: np.ndarray, n: int) -> np.ndarray:
 
 def nu_eff(x: np.ndarray) -> float:
     return effective_dof(x).nu
+
+
+#: The parametric bootstrap behind ν_eff (nucal): this many series of at most CAL_LENGTH samples.
+CAL_REPLICAS = 400
+CAL_LENGTH = 2048
+
+
+def calibrate(
+    dof: EffectiveDof,
+    variance: float,
+    *,
+    tau: np.ndarray | None = None,
+    detrend: str = "none",
+    params: dict[str, float] | None = None,
+) -> EffectiveDof:
+    """dof with ν = ν_eff, the allowance for ν̂'s own error made by the parametric bootstrap of
+    nucal.calibrate (κ and the scale s), or with ν = NaN and the reason when none can be supported.
+
+    The series are Gaussian with the run's ρ̂ (a run longer than CAL_LENGTH on CAL_LENGTH samples
+    spanning the same duration in correlation times), put through the run's own estimator: the
+    same drift removal (tau, detrend, params: the basis on the shorter series' times) and ρ̂, cutoff
+    and quadratic form. The seed comes from the run's n, D̃x and ν̂: the same run, the same figures."""
+    import dataclasses
+
+    from . import nucal, quadform
+
+    n = dof.n
+    if not (n >= 4 and math.isfinite(dof.nu_hat)):
+        return dataclasses.replace(dof, nu=math.nan, reason="too few samples for the decision risk")
+    length = min(n, CAL_LENGTH)
+    basis = None
+    if detrend != "none" and tau is not None and tau.size > 1:
+        t_l = tau if length == n else np.linspace(float(tau[0]), float(tau[-1]), length)
+        basis = quadform.drift_basis(t_l, detrend, params)
+    reps = nucal.generate(n, dof.rho, dof.lags, length, CAL_REPLICAS, _seed(n, variance, dof.nu_hat))
+    cal = nucal.calibrate(dof.nu_hat, reps, basis)
+    boot = f"parametric bootstrap of {cal.replicas} Gaussian series with ρ̂"
+    if cal.nu_eff is None:
+        return dataclasses.replace(
+            dof, nu=math.nan, reason=cal.reason, method=f"{dof.method}; {boot}", replicas=cal.replicas
+        )
+    method = f"{dof.method}; ν_eff = ν̂²/(ν̂ + κ), κ = {cal.kappa:.3g}, s = {cal.scale:g} by a {boot}"
+    return dataclasses.replace(
+        dof,
+        nu=float(cal.nu_eff),
+        kappa=cal.kappa,
+        scale=float(cal.scale),
+        method=method,
+        replicas=cal.replicas,
+    )
 
 
 # --- result objects -------------------------------------------------------------------------------
@@ -309,7 +360,7 @@ class RiskResult:
 
     nu_eff: float
     acf_lags: int
-    variance_ci: tuple[float, float]  # two-sided χ²_ν interval of D_x at P
+    variance_ci: tuple[float, float]  # two-sided χ²_ν interval of D_x at P (from D̃x/bias_factor)
     sigma_ts_upper: float  # one-sided upper bound of σ_TS at P
     p_above_good_limit: float  # P(D_x > σ_max² + M²σ_ref,max² | D̃x): the GOOD verdict's risk
     p_below_bad_limit: float  # P(D_x ≤ σ_max² + σ_ref,max² | D̃x): the BAD verdict's risk
@@ -326,13 +377,23 @@ class RiskResult:
     # the σ_ref subtracted in sigma_ts_upper (bound_sigma_ref): the known σ_ref, else M·σ_ref,max
     sigma_ref_bound: float = math.nan
     sigma_ref_known: bool = False
+    #: E[D̃x]/D_x as used (the χ² figures take D̃x/bias_factor): the exact quadratic form's
+    #: (bias_exact) times the bootstrap's scale s
+    bias_factor: float = 1.0
+    nu_hat: float = math.nan  # ν̂ of the exact quadratic form, before the allowance for its error
+    method: str = ""  # how bias_factor and nu_eff were obtained
+    bias_exact: float = 1.0
 
     def to_dict(self) -> dict[str, Any]:
         def num(v: float | None) -> float | None:
             return None if v is None or not math.isfinite(v) else float(v)
 
         return {
+            "bias_factor": num(self.bias_factor),
+            "bias_exact": num(self.bias_exact),
+            "nu_hat": num(self.nu_hat),
             "nu_eff": num(self.nu_eff),
+            "method": self.method,
             "acf_lags": self.acf_lags,
             "variance_ci": [num(self.variance_ci[0]), num(self.variance_ci[1])],
             "sigma_ts_upper": num(self.sigma_ts_upper),
@@ -347,7 +408,8 @@ class RiskResult:
 def unavailable_dict(reason: str) -> dict[str, Any]:
     """A run's "risk" in the JSON when no figure can be supported (too few samples...): every key of
     RiskResult.to_dict, null, and the reason; never a "< 0.01 %" or a σ_TS bound of 0."""
-    keys = ("nu_eff", "acf_lags", "variance_ci", "sigma_ts_upper", "p_above_good_limit")
+    keys = ("bias_factor", "bias_exact", "nu_hat", "nu_eff", "method")
+    keys += ("acf_lags", "variance_ci", "sigma_ts_upper", "p_above_good_limit")
     keys += ("p_below_bad_limit", "verdict_risk", "count6", "oc")
     return {**dict.fromkeys(keys), "reason": reason}
 
@@ -415,12 +477,15 @@ def true_variance(ratio: float, settings: Any) -> float:
     return (ratio * e.sigma_max) ** 2 + e.sigma_ref**2
 
 
-def oc_criterion5(nu: float, settings: Any, ratios: tuple[float, ...] = OC_RATIOS) -> OCCurves:
-    """Criterion (5) alone in closed form: P(GOOD) = F_ν(ν·G/D_x(r)), P(BAD) = 1 − F_ν(ν·T/D_x(r))."""
+def oc_criterion5(
+    nu: float, settings: Any, ratios: tuple[float, ...] = OC_RATIOS, bias: float = 1.0
+) -> OCCurves:
+    """Criterion (5) alone in closed form: P(GOOD) = F_ν(ν·G/(b·D_x(r))), P(BAD) = 1 − F_ν(ν·T/(b·D_x(r))),
+    D̃x ≈ b·D_x·χ²_ν/ν with b = E[D̃x]/D_x (1 for independent samples)."""
     good, bad = limits(settings)
     pg, pu, pb = [], [], []
     for r in ratios:
-        d = true_variance(r, settings)
+        d = true_variance(r, settings) * bias
         g = chi2_cdf(nu * good / d, nu)
         b = chi2_sf(nu * bad / d, nu)
         pg.append(g)
@@ -525,6 +590,12 @@ def simulate_oc(
     kk = np.arange(1, rho.size)
     nu_sim = (length - 1) / (1.0 + 2.0 * float(np.sum(((1.0 - kk / length) * realised[1 : rho.size]) ** 2)))
     shrink = math.sqrt(nu_sim / nu) if nu > 0 else 1.0
+    from .quadform import bias_and_nu
+
+    # the replicas' D̃x/D_x has mean b_sim (the mean removed); it is moved to the run's bias, so the
+    # curves are those of D̃x ≈ b·D_x·χ²_ν/ν, as the closed form's
+    b_sim = bias_and_nu(realised[: rho.size], length)[0] if length > 1 else 1.0
+    bias = dof.bias_used
 
     good, bad = limits(settings)
     l_star, l_star_star = bands
@@ -567,7 +638,7 @@ def simulate_oc(
             counts_sorted[j] = length - np.searchsorted(a[j], sorted_t, side="right")
         above[r0:r1, order] = counts_sorted
 
-    s2 = 1.0 + (s2 - 1.0) * shrink
+    s2 = bias + (s2 - b_sim) * shrink
     if length < n:
         above = above.mean(axis=0) + (above - above.mean(axis=0)) * shrink
     n_plus, n_pp = above[:, : len(ratios)], above[:, len(ratios) :]
@@ -576,7 +647,7 @@ def simulate_oc(
     est = s2[:, None] * d_r[None, :]
     g5, b5 = est <= good, est > bad
     g6, b6 = n_pp <= allowed, n_plus > allowed
-    base = criterion5 if criterion5 is not None else oc_criterion5(nu, settings, ratios)
+    base = criterion5 if criterion5 is not None else oc_criterion5(nu, settings, ratios, bias)
     pg, pu, pb = [], [], []
     for i in range(len(ratios)):
         g = base.p_good[i] - float(np.mean(g5[:, i] & ~g6[:, i]))
@@ -673,16 +744,18 @@ def assess(
     risk use it.
     """
     e = settings.effective()
-    dof = dof if dof is not None else effective_dof(x)
+    dof = dof if dof is not None else calibrate(effective_dof(x), variance)
     nu, n, p = dof.nu, dof.n, settings.p
     good, bad = limits(settings)
     up_var = variance if upper_variance is None else upper_variance
-    p_above, p_below = conformance(variance, nu, settings, up_var)
-    ci = variance_interval(variance, nu, p, up_var)
+    # every χ² figure takes D̃x/b, b = E[D̃x]/D_x (the exact bias, times the bootstrap's s)
+    b = dof.bias_used
+    p_above, p_below = conformance(variance / b, nu, settings, up_var / b)
+    ci = variance_interval(variance / b, nu, p, up_var / b)
     sr_bound, sr_known = bound_sigma_ref(settings)
-    upper = sigma_ts_upper(up_var, nu, p, sr_bound)
+    upper = sigma_ts_upper(up_var / b, nu, p, sr_bound)
     risk = {Verdict.GOOD: p_above, Verdict.BAD: p_below}.get(verdict)
-    c5 = oc_criterion5(nu, settings)
+    c5 = oc_criterion5(nu, settings, bias=b)
     combined, count6, note = simulate_oc(
         dof, settings, bands, centered=centered, seed=_seed(n, variance, nu), criterion5=c5
     )
@@ -750,6 +823,10 @@ def assess(
         )
     return RiskResult(
         nu_eff=nu,
+        bias_factor=dof.bias_used,
+        nu_hat=dof.nu_hat,
+        method=dof.method,
+        bias_exact=dof.bias_factor,
         acf_lags=dof.lags,
         variance_ci=ci,
         sigma_ts_upper=upper,
