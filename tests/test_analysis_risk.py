@@ -78,11 +78,19 @@ def test_lag_products_are_the_direct_sums_also_after_the_window_grows():
     raw = c / c[0]
     b = (1 + 2 * dof.rho[1:].sum()) / x.size
     np.testing.assert_allclose(dof.rho[1:], raw[1 : dof.lags + 1] * (1 - b) + b, rtol=1e-12)
-    # and ν̂ is exactly the documented sum up to the cutoff, ν its guarded value ν̂²/(ν̂ + 30(1 − 1/ĝ))
+    # and Bartlett's ν̂ is exactly the documented sum up to the cutoff
     total = 1 + 2 * sum(dof.rho[k] ** 2 for k in range(1, dof.lags + 1))
     nu_hat = (x.size - 1) / total
     assert dof.nu_bartlett == pytest.approx(nu_hat, rel=1e-12)
-    assert dof.nu == pytest.approx(nu_hat**2 / (nu_hat + 30 * (1 - 1 / total)), rel=1e-12)
+    # ν (before calibrate) is the exact quadratic form's tr(AR)²/tr((AR)²), A = I − 11'/n, with R
+    # the Toeplitz matrix of that ρ: here with R·1 by a direct convolution
+    n, r = x.size, dof.rho
+    r1 = np.convolve(np.ones(n), np.concatenate((r[:0:-1], r)), mode="same")
+    lags = np.arange(1, r.size)
+    tr1 = n - r1.sum() / n
+    tr2 = n + 2 * np.sum((n - lags) * r[1:] ** 2) - 2 * np.dot(r1, r1) / n + (r1.sum() / n) ** 2
+    assert dof.nu == dof.nu_hat == pytest.approx(tr1**2 / tr2, rel=1e-9)
+    assert dof.bias_factor == pytest.approx(tr1 / (n - 1), rel=1e-9)
 
 
 def test_nu_eff_sees_a_slow_component_under_white_noise():
@@ -116,7 +124,9 @@ def test_probabilities_ci_bound_and_oc_are_the_chi2_formulas_with_the_reported_n
     x = ar1(20_000, 0.98, 11, 0.115)
     r = analyze_run(run_of(x), settings)
     k = r.risk
-    nu, d = k.nu_eff, r.variance
+    # every χ² figure takes D̃x/b, b = E[D̃x]/D_x as reported (the exact quadratic form × s)
+    nu, d, b = k.nu_eff, r.variance / k.bias_factor, k.bias_factor
+    assert 0.9 < b < 1.0 and k.nu_hat >= nu
     good = SIGMA_MAX**2 + m**2 * SIGMA_REF_MAX**2
     bad = SIGMA_MAX**2 + SIGMA_REF_MAX**2
     chi2 = stats.chi2(nu)
@@ -128,7 +138,7 @@ def test_probabilities_ci_bound_and_oc_are_the_chi2_formulas_with_the_reported_n
     assert k.sigma_ts_upper == pytest.approx(math.sqrt(nu * d / chi2.ppf(0.05) - 0.07**2), rel=1e-9)
     assert len(k.oc.sigma_ratio) >= 31 and k.oc.sigma_ratio[0] == 0.5 and k.oc.sigma_ratio[-1] == 2.0
     for i, ratio in enumerate(k.oc.sigma_ratio):
-        dx = (ratio * SIGMA_MAX) ** 2 + 0.07**2
+        dx = ((ratio * SIGMA_MAX) ** 2 + 0.07**2) * b  # E[D̃x] of a TS at this ratio
         assert k.oc.criterion5.p_good[i] == pytest.approx(chi2.cdf(nu * good / dx), rel=1e-9, abs=1e-300)
         assert k.oc.criterion5.p_bad[i] == pytest.approx(chi2.sf(nu * bad / dx), rel=1e-9, abs=1e-300)
         total = k.oc.criterion5.p_good[i] + k.oc.criterion5.p_undecided[i] + k.oc.criterion5.p_bad[i]
@@ -145,7 +155,11 @@ def test_probabilities_ci_bound_and_oc_are_the_chi2_formulas_with_the_reported_n
 def test_risk_json_has_exactly_the_issue_keys(demo_trial):
     d = json.loads(json.dumps(demo_trial.to_dict(), allow_nan=False))
     keys = {
+        "bias_factor",
+        "bias_exact",
+        "nu_hat",
         "nu_eff",
+        "method",
         "acf_lags",
         "variance_ci",
         "sigma_ts_upper",
@@ -155,7 +169,11 @@ def test_risk_json_has_exactly_the_issue_keys(demo_trial):
         "count6",
         "oc",
     }
-    for risk in [r["risk"] for r in d["runs"]] + [d["worst"]["risk"]]:
+    # run4's ν̂ is too small for the allowance to be calibrated: every key null, and the reason
+    r4 = d["runs"][3]["risk"]
+    assert set(r4) == keys | {"reason"} and all(r4[k] is None for k in keys)
+    assert "too few independent stretches" in r4["reason"]
+    for risk in [r["risk"] for r in d["runs"][:3]] + [d["worst"]["risk"]]:
         assert set(risk) == keys
         assert set(risk["count6"]) == {
             "n_plus_expected",
@@ -342,16 +360,34 @@ def test_monte_carlo_is_reproducible_and_bounded_on_a_long_run():
 # --- warnings and the sentence ---------------------------------------------------------------------
 
 
-def test_demo_run4_shows_the_risk_warnings(demo_trial):
+def test_demo_run4_has_no_risk_figure_and_says_why(demo_trial):
+    """run4's ν̂ (about 12) comes from an autocorrelation so uncertain that no allowance for its error
+    calibrates the bootstrap's tails: not available, never a figure."""
     r4 = demo_trial.run("run4")
-    assert r4.verdict is Verdict.GOOD and r4.risk.verdict_risk > 0.003 and r4.risk.nu_eff < 30
-    assert any("uncertain" in w and "above the acceptable risk 5 %" in w for w in r4.risk.warnings)
-    assert any("effective degrees of freedom" in w for w in r4.risk.warnings)
-    assert set(r4.risk.warnings) <= set(r4.warnings)
-    assert r4.risk.sentence.startswith("GOOD with a ") and "consumer's risk" in r4.risk.sentence
+    assert r4.verdict is Verdict.GOOD and r4.paper_verdict is Verdict.GOOD and r4.risk is None
+    assert "too few independent stretches for the decision risk to be calibrated" in r4.risk_reason
+    assert "Decision risk not available: " in R.risk_sentence(r4, demo_trial.settings)
     for name in ("run1", "run2", "run3"):
         assert demo_trial.run(name).risk.warnings == ()
     assert demo_trial.run("run3").risk.sentence.startswith("BAD with a < 0.01 % risk")
+
+
+def test_a_correlated_run_near_the_limit_shows_the_risk_warnings():
+    # AR(1), ρ = 0.985 over 1500 samples (ν ≈ 23), D̃x at 0.9 × the GOOD limit: GOOD, but uncertain
+    good = SIGMA_MAX**2 + 0.7**2 * SIGMA_REF_MAX**2
+    x = ar1(1500, 0.985, 5)
+    x = (x - x.mean()) / x.std(ddof=1) * math.sqrt(0.9 * good)
+    r = analyze_run(run_of(x), Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, diagnostics=False))
+    k = r.risk
+    assert r.verdict is Verdict.GOOD and k.nu_eff < 30 and k.verdict_risk > 0.05
+    # the risk by hand from what is reported: F_ν(ν·D̃x/(b·G))
+    assert k.verdict_risk == pytest.approx(
+        stats.chi2.cdf(k.nu_eff * r.variance / k.bias_factor / good, k.nu_eff)
+    )
+    assert any("uncertain" in w and "above the acceptable risk 5 %" in w for w in k.warnings)
+    assert any("effective degrees of freedom" in w for w in k.warnings)
+    assert set(k.warnings) <= set(r.warnings)
+    assert k.sentence.startswith("GOOD with a ") and "consumer's risk" in k.sentence
 
 
 def test_warning_when_criterion_6_tolerates_no_sample():
@@ -400,8 +436,9 @@ def test_risk_guarded_rule_makes_risky_verdicts_undecided_and_says_why():
     assert r4.reason.startswith(
         "UNDECIDED — run4 (risk-guarded decision rule): the paper's criteria say GOOD"
     )
-    assert R.percent(r4.risk.p_above_good_limit) in r4.reason
-    assert r4.risk.verdict_risk is None and "under the risk-guarded rule" in r4.risk.sentence
+    # no figure to guard it with (ν̂ too small to calibrate): not GOOD under this rule
+    assert "but the decision risk is not available" in r4.reason and r4.risk is None
+    assert "too few independent stretches" in r4.reason
     # a BAD with too few degrees of freedom: D̃x just above σ_max² + σ_ref,max²
     bad = SIGMA_MAX**2 + SIGMA_REF_MAX**2
     x = ar1(5000, 0.998, 4)
@@ -428,36 +465,41 @@ def _calibration_trials(rho: float, n: int, ratios: list[float], seed: int) -> n
     for i, ratio in enumerate(ratios):
         x = ar1(n, rho, seed + i, math.hypot(ratio * SIGMA_MAX, SIGMA_REF_MAX))
         prep = prepare(run_of(x), settings)
-        dof = R.effective_dof(prep.series.x, prep.mean)
-        risk = R.conformance(prep.variance, dof.nu, settings)[0]
+        dof = R.calibrate(R.effective_dof(prep.series.x, prep.mean), prep.variance)
+        # no figure (ν̂ too small to calibrate) is never a risk ≤ r: NaN
+        risk = (
+            R.conformance(prep.variance / dof.bias_used, dof.nu, settings)[0]
+            if dof.reason is None
+            else np.nan
+        )
         naive = R.chi2_cdf((prep.n - 1) * prep.variance / good, prep.n - 1)
         rows.append((ratio >= 1.0, prep.variance <= good, risk, naive))
     return np.array(rows)
 
 
-@pytest.mark.parametrize(("rho", "n"), [(0.9, 400), (0.99, 4000)])
+@pytest.mark.parametrize(("rho", "n"), [(0.9, 400)])
 def test_reported_risk_is_calibrated_on_correlated_errors(rho, n):
-    """Item 5: AR(1) errors with ν̂ ≈ 40 (ν reported ≈ 25), M = 1, σ_ref = σ_ref,max.
+    """Item 5: AR(1) errors with ν ≈ 40, M = 1, σ_ref = σ_ref,max; ν_eff and b from the bootstrap.
 
     At the GOOD limit itself (ratio 1.0, the worst case) and beyond it (1.1), a wrong GOOD with
     reported risk ≤ r comes in at most r + tolerance of the runs; and with true ratios spread as the
     Jeffreys prior assumes (log-uniform over the OC's 0.5-2), the share of wrong GOODs among GOODs
-    with risk ≤ r is at most r + tolerance. Tolerance: 0.012 (what the guard on ν leaves at the
-    limit in tests/benchmarks/calibration_risk.py, 3000 trials a case) + 3 binomial standard errors
-    of the share measured here, √(r(1 − r)/N). Before the guard, at the limit and r = 5 %, 10 % of
-    the runs were wrong GOODs; the naive ν = n − 1 is the control that must fail."""
+    with risk ≤ r is at most r + tolerance. Tolerance: 0.012 + 3 binomial standard errors of the
+    share measured here, √(r(1 − r)/N). With ν̂ at face value, at the limit and r = 5 %, 10 % of
+    the runs were wrong GOODs; the naive ν = n − 1 is the control that must fail. (The acceptance
+    of issue 24 at ν ≈ 10, 50, 500 and on AR(2): tests/test_risk_calibration.py.)"""
     rng = np.random.default_rng(round(rho * 1000) + n)
     limit, beyond = (
-        _calibration_trials(rho, n, [1.0] * 600, 1000),
-        _calibration_trials(rho, n, [1.1] * 300, 5000),
+        _calibration_trials(rho, n, [1.0] * 200, 1000),
+        _calibration_trials(rho, n, [1.1] * 100, 5000),
     )
-    spread = _calibration_trials(rho, n, list(np.exp(rng.uniform(math.log(0.5), math.log(2.0), 900))), 9000)
+    spread = _calibration_trials(rho, n, list(np.exp(rng.uniform(math.log(0.5), math.log(2.0), 300))), 9000)
     for r in (0.01, 0.02, 0.05, 0.1, 0.2):
         for trials in (limit, beyond):
             share = float(np.mean((trials[:, 1] > 0) & (trials[:, 2] <= r)))
             assert share <= r + 0.012 + 3 * math.sqrt(r * (1 - r) / len(trials)), (r, share, len(trials))
         sel = (spread[:, 1] > 0) & (spread[:, 2] <= r)
-        assert sel.sum() >= 50
+        assert sel.sum() >= 20
         wrong = float(spread[sel, 0].mean())
         assert wrong <= r + 0.012 + 3 * math.sqrt(r * (1 - r) / sel.sum()), (r, wrong, int(sel.sum()))
     # the control: ν = n − 1 calls most runs at the limit safe GOODs
@@ -719,7 +761,7 @@ def test_cli_analyze_risk_options(capsys):
     assert [r["verdict"] for r in d["runs"]] == ["good", "undecided", "bad", "undecided"]
     assert main(["analyze", project]) == 0
     table = capsys.readouterr().out
-    assert "risk run4: GOOD with a" in table
+    assert "risk run3: BAD with a" in table
 
 
 # --- simulator ------------------------------------------------------------------------------------
@@ -839,7 +881,7 @@ def test_risk_guarded_rule_and_warnings_use_the_risk_limit_not_1_minus_p():
     paper = analyze_run(run, s)
     k = paper.risk
     good = SIGMA_MAX**2 + SIGMA_REF_MAX**2  # M = 1: the GOOD limit is the BAD limit
-    risk = float(stats.chi2.cdf(k.nu_eff * paper.variance / good, k.nu_eff))
+    risk = float(stats.chi2.cdf(k.nu_eff * paper.variance / k.bias_factor / good, k.nu_eff))
     assert k.verdict_risk == pytest.approx(risk, rel=1e-9)
     assert 1 - s.p < risk < 0.05 and paper.verdict is Verdict.GOOD
     assert not any("uncertain" in w for w in k.warnings)
@@ -879,7 +921,7 @@ def test_sigma_ts_bound_takes_the_worst_sigma_ref_the_norm_allows(m, known):
     settings = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX, sigma_ref=known), m=m, p=0.95)
     r = analyze_run(run_of(ar1(20_000, 0.98, 11, 0.115)), settings)
     k = r.risk
-    nu, d = k.nu_eff, r.variance
+    nu, d = k.nu_eff, r.variance / k.bias_factor  # the χ² figures take D̃x/b
     q = stats.chi2.ppf(0.05, nu)
     sr = known if known is not None else m * SIGMA_REF_MAX
     assert k.sigma_ts_upper == pytest.approx(math.sqrt(nu * d / q - sr**2), rel=1e-9)
@@ -893,7 +935,7 @@ def test_sigma_ts_bound_takes_the_worst_sigma_ref_the_norm_allows(m, known):
     else:
         assert "with the known σ_ref = 0.05°" in k.sentence
     # the point estimate σ̂_TS keeps the paper's σ_ref (3): σ_ref,max or the known one
-    assert r.sigma_ts == pytest.approx(math.sqrt(d - (known or SIGMA_REF_MAX) ** 2), rel=1e-12)
+    assert r.sigma_ts == pytest.approx(math.sqrt(r.variance - (known or SIGMA_REF_MAX) ** 2), rel=1e-12)
 
 
 # --- the trial's risk (issue 24, item 5) ------------------------------------------------------------
@@ -903,21 +945,22 @@ def _hand_good_risk(r, settings) -> float:
     """P(D_x > G) by hand (scipy.stats) with the run's reported ν_eff and its conservative D̃x."""
     good = settings.effective().sigma_max ** 2 + settings.m**2 * settings.effective().sigma_ref_max ** 2
     nu = r.risk.nu_eff
-    return float(stats.chi2.cdf(nu * r.variance_conservative / good, nu))
+    return float(stats.chi2.cdf(nu * r.variance_conservative / r.risk.bias_factor / good, nu))
 
 
 def _hand_bound(r, settings) -> float:
-    nu = r.risk.nu_eff
+    nu, b = r.risk.nu_eff, r.risk.bias_factor
     sr = settings.m * settings.norms.sigma_ref_max  # no known σ_ref: M·σ_ref,max (item 4)
-    return math.sqrt(max(nu * r.variance_conservative / stats.chi2.ppf(1 - settings.p, nu) - sr**2, 0.0))
+    return math.sqrt(max(nu * r.variance_conservative / b / stats.chi2.ppf(1 - settings.p, nu) - sr**2, 0.0))
 
 
 def test_good_trial_risk_is_one_minus_the_product_and_names_the_riskiest_run():
-    runs = [r for r in demo_runs() if r.name in ("run1", "run4")]
-    s = Settings.from_dict(DEMO_SETTINGS)
-    t = analyze_trial(runs, s)
+    # two GOOD runs, white: D̃x at 0.5 and 0.78 × the BAD limit (the GOOD limit is 0.80 × it)
+    s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX), m=0.7, p=0.997)
+    t = analyze_trial([_white_run("run1", 0.5, 11), _white_run("run4", 0.78, 12)], s)
     assert t.verdict is Verdict.GOOD
     r1, r4 = (_hand_good_risk(t.run(n), s) for n in ("run1", "run4"))
+    assert r1 < r4 and r4 > 1e-3
     tr = t.trial_risk
     assert tr.verdict_risk == pytest.approx(1 - (1 - r1) * (1 - r4), rel=1e-9)
     assert tr.riskiest_run == "run4" and tr.run_risk == pytest.approx(r4, rel=1e-9)
@@ -961,7 +1004,12 @@ def test_bad_trial_risk_is_the_smallest_producers_risk_among_its_bad_runs():
     ] and t.verdict is Verdict.BAD
     bad = SIGMA_MAX**2 + SIGMA_REF_MAX**2
     hand = {
-        n: float(stats.chi2.sf(t.run(n).risk.nu_eff * t.run(n).variance / bad, t.run(n).risk.nu_eff))
+        n: float(
+            stats.chi2.sf(
+                t.run(n).risk.nu_eff * t.run(n).variance / t.run(n).risk.bias_factor / bad,
+                t.run(n).risk.nu_eff,
+            )
+        )
         for n in ("near", "far")
     }
     assert hand["far"] < hand["near"]

@@ -15,12 +15,12 @@ each gets the figure the run would report for a true variance at the limit,
     U_j(κ, s) = F_ν'(ν'·D̃x_j/(s·b̂_j·D)),   ν' = ν̂_j²/(ν̂_j + κ),
 
 the probability the run would report that its variance is above the true one: a calibrated figure
-is uniform. κ is chosen so that, in both tails, the share of series with U_j ≤ α (a GOOD's
-risk ≤ α) and with U_j ≥ 1 − α (a BAD's risk ≤ α) is at most α, for α = 1 %, 5 % and 20 %,
-together with a scale s ≤ 1 of the variance, D̃x_j/(s·b̂_j): a run whose ν̂ is high where D̃x is low has a b̂ too near 1 as well. Of the
-calibrated pairs (κ, s) the one whose shares come closest to the α's is taken. When none is
-calibrated (ν_eff down to NU_EFF_MIN), or ν̂ itself is below NU_MIN, the figures are not available
-(null with a reason): too few independent stretches for the method to be calibrated.
+is uniform. κ is chosen, together with a scale s ≤ 1 of the variance (a run whose ν̂ is high where
+D̃x is low has a b̂ too near 1 as well), so that in both tails the share of series with U_j ≤ α
+(a GOOD's risk ≤ α) and with U_j ≥ 1 − α (a BAD's risk ≤ α) is at most α, for α = 1 %, 5 % and
+20 %; of the calibrated pairs (κ, s) the one whose shares come closest to the α's is taken. When
+none is calibrated (ν_eff down to NU_EFF_MIN), or ν̂ itself is below NU_MIN, the figures are not
+available (null with a reason): too few independent stretches for the method to be calibrated.
 """
 
 from __future__ import annotations
