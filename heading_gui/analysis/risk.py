@@ -897,10 +897,14 @@ class TrialPlan:
     mc_se_good: float | None = None
     mc_se_bad: float | None = None
     replicas: int | None = None
+    #: E[D̃x]/D_x at the planned length (the mean removed, the planned autocorrelation): the
+    #: probabilities take D̃x ≈ b·D_x·χ²_ν/ν (issue 24, item 6)
+    bias_factor: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "reachable": self.reachable,
+            "bias_factor": self.bias_factor,
             "practical": self.practical,
             "duration_s": self.duration_s,
             "n": self.n,
@@ -1004,17 +1008,26 @@ def plan_trial(
     d_good, d_bad = true_variance(ratio_good, settings), true_variance(ratio_bad, settings)
     target = 1.0 - risk
     common = dict(rate_hz=rate_hz, inflation=g, ratio_good=ratio_good, ratio_bad=ratio_bad, risk=risk)
+    from .quadform import moments_mean
+
+    # the planned errors' autocorrelation, once (at the longest lag any plan uses)
+    rho_all = _plan_rho(rate_hz, _PLAN_MAX_LAGS + 1, correlation_time_s, measured)
 
     def nu_of(n: int) -> float:
         return (n - 1) / g
 
+    def bias_of(n: int) -> float:
+        """E[D̃x]/D_x of a run of n samples: tr(AR)/(n − 1), the mean removed (quadform)."""
+        r = rho_all[: min(rho_all.size, n)]
+        return max(moments_mean(r, n)[0] / (n - 1), 1e-12)
+
     def p_good(n: int) -> float:
         nu = nu_of(n)
-        return chi2_cdf(nu * good / d_good, nu)
+        return chi2_cdf(nu * good / (bias_of(n) * d_good), nu)
 
     def p_bad(n: int) -> float:
         nu = nu_of(n)
-        return chi2_sf(nu * bad / d_bad, nu)
+        return chi2_sf(nu * bad / (bias_of(n) * d_bad), nu)
 
     problems = []
     if d_good >= good:
@@ -1039,8 +1052,11 @@ def plan_trial(
         return TrialPlan(False, None, None, None, None, None, "; ".join(problems) + ".", **common)
     # ν >= 1 before asking: χ²_ν with ν -> 0 piles up at 0 and P(GOOD) would tend to 1 there
     lo = max(3, math.ceil(g) + 1)
-    n_good = _first_n(lambda n: p_good(n) >= target, lo)
+    # P(BAD at ratio_bad) grows with n; P(GOOD at ratio_good) need not at first: a run short
+    # against the correlation has a D̃x biased low (E[D̃x]/D_x well below 1), which criterion (5)
+    # calls GOOD. So the length is the first n past the BAD side's at which both hold.
     n_bad = _first_n(lambda n: p_bad(n) >= target, lo)
+    n_good = None if n_bad is None else _first_n(lambda n: p_good(n) >= target and p_bad(n) >= target, n_bad)
     if n_good is None or n_bad is None:
         return TrialPlan(
             False,
@@ -1056,12 +1072,13 @@ def plan_trial(
     n = max(n_good, n_bad)
     nu = nu_of(n)
     duration = n / rate_hz
-    binding = "GOOD at ratio_good" if n_good >= n_bad else "BAD at ratio_bad"
+    binding = "GOOD at ratio_good" if n_good > n_bad else "BAD at ratio_bad"
     rho = _plan_rho(rate_hz, n, correlation_time_s, measured)
-    pg, pb, se_g, se_b, replicas = _simulate_plan(settings, n, nu, g, rho, ratio_good, ratio_bad)
+    b_n = bias_of(n)
+    pg, pb, se_g, se_b, replicas = _simulate_plan(settings, n, nu, g, rho, ratio_good, ratio_bad, b_n)
     reason = (
         f"A run of {_duration(duration)} ({group_digits(n)} samples at {rate_hz:g} Hz, ν_eff = "
-        f"{format_dof(nu)}) judges a TS at "
+        f"{format_dof(nu)}, E[D̃x]/D_x = {b_n:.4g}) judges a TS at "
         f"{ratio_good:g}·σ_max GOOD with probability {percent(p_good(n))} and one at {ratio_bad:g}·σ_max "
         f"BAD with probability {percent(p_bad(n))} by criterion (5) (asked: ≥ {percent(target)} each; the "
         f"{binding} sets the length), for {source}. With criterion (6) too, the full verdict: "
@@ -1081,7 +1098,7 @@ def plan_trial(
         reason += " " + _impractical_advice(
             settings, rate_hz, g, per_nu_s, nu, ratio_good, ratio_bad, risk, p_good, p_bad
         )
-    oc = oc_criterion5(nu, settings)
+    oc = oc_criterion5(nu, settings, bias=b_n)
     return TrialPlan(
         True,
         duration,
@@ -1097,6 +1114,7 @@ def plan_trial(
         mc_se_good=se_g,
         mc_se_bad=se_b,
         replicas=replicas,
+        bias_factor=b_n,
         **common,
     )
 
@@ -1127,7 +1145,14 @@ def _plan_rho(
 
 
 def _simulate_plan(
-    settings: Any, n: int, nu: float, g: float, rho: np.ndarray, ratio_good: float, ratio_bad: float
+    settings: Any,
+    n: int,
+    nu: float,
+    g: float,
+    rho: np.ndarray,
+    ratio_good: float,
+    ratio_bad: float,
+    bias: float = 1.0,
 ) -> tuple[float, float, float, float, int]:
     """The full verdict, criteria (5)+(6), at the planned length: simulate_oc (the run risk's own
     Monte Carlo, circulant embedding) on the planned run's autocorrelation, at ratio_good and
@@ -1137,9 +1162,11 @@ def _simulate_plan(
     simulated part of the figure (simulate_oc's control variate); 0 when no replica's was changed."""
     from .method import band_limits  # method imports this module
 
-    dof = EffectiveDof(n=n, nu=nu, lags=rho.size - 1, converged=True, rho=rho, nu_bartlett=nu)
+    dof = EffectiveDof(
+        n=n, nu=nu, lags=rho.size - 1, converged=True, rho=rho, nu_bartlett=nu, bias_factor=bias, nu_hat=nu
+    )
     ratios = (ratio_good, ratio_bad)
-    c5 = oc_criterion5(nu, settings, ratios)
+    c5 = oc_criterion5(nu, settings, ratios, bias)
     bands = band_limits(settings)
     comb, _, _ = simulate_oc(
         dof,

@@ -767,18 +767,27 @@ class Builder:
         lo, hi = r.variance_ci
         return [
             (
+                f"Bias of {self.D_X}, b = E[{self.D_X}]/D<sub>x</sub>",
+                f"{r.bias_factor:.4g} (exact quadratic form of {self.D_X} with the estimated "
+                f"autocorrelation, the mean{' and the drift' if self.s.detrend != 'none' else ''} removed: "
+                f"{r.bias_exact:.4g}; × the bootstrap's scale s); every χ² figure below uses "
+                f"{self.D_X}/b",
+            ),
+            (
                 f"Degrees of freedom ν<sub>eff</sub> of {self.D_X}",
-                f"{format_dof(r.nu_eff)} (Bartlett, from n = {num(run.n)} samples; autocorrelation summed "
-                f"over {lags}{rough})",
+                f"{format_dof(r.nu_eff)} (ν̂ = {format_dof(r.nu_hat)} = tr(AR)²/tr((AR)²) from n = "
+                f"{num(run.n)} samples, autocorrelation summed over {lags}{rough}; ν<sub>eff</sub> = "
+                "ν̂²/(ν̂ + κ), κ and s calibrated by a parametric bootstrap of Gaussian series with that "
+                "autocorrelation, so that a risk reported as ≤ α comes true at most α of the time)",
             ),
             (
                 "Confidence interval of D<sub>x</sub>",
                 f"[{self.q2(lo)}, {self.q2(hi)}] at P = {p} (two-sided, χ²<sub>ν</sub> with ν = "
-                "ν<sub>eff</sub>)",
+                f"ν<sub>eff</sub>, from {self.D_X}/b)",
             ),
             (
                 "Upper bound of σ<sub>TS</sub>",
-                f"{self.q(r.sigma_ts_upper)} at P = {p} (one-sided, √(ν{self.D_X}/χ²<sub>ν;1−P</sub> − "
+                f"{self.q(r.sigma_ts_upper)} at P = {p} (one-sided, √(ν{self.D_X}/(b·χ²<sub>ν;1−P</sub>) − "
                 f"{self.S_REF}²) "
                 + (
                     f"with the known {self.S_REF} = {self.q(r.sigma_ref_bound)})"

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import risk_sim as S  # noqa: E402
+import risk_sim as S
 
 
 def main() -> int:

@@ -1,7 +1,11 @@
 """Benchmark of the decision risk (issue 11) on one 12 h, 100 Hz run (4.32 M samples).
 
-Target: the whole analyze with risk on costs at most 1.5 s more than with risk off; ν_eff alone at
-most 0.5 s. Both settings are timed side by side in this run (best of several repeats): first the
+Target (issue 24): the whole analyze with risk on costs at most 0.3 s more than the paper's verdict
+alone (risk off), the same run in the same process; the ratio of the two is printed. That covers
+ν̂ and the exact bias (quadform), the bootstrap calibration of ν_eff (nucal, 400 series) and the
+Monte Carlo of criteria (5)+(6). ν_eff alone at most 0.5 s.
+
+Both settings are timed side by side in this run (best of several repeats): first the
 command a user runs, `heading-gui analyze RUN.csv` against `heading-gui analyze RUN.csv --no-risk`
 on a CSV file of 4.32 M rows (subprocesses: reading the file, the analysis, the table), then
 analyze_trial in this process with and without the diagnostics, with white and with correlated
@@ -31,6 +35,8 @@ from heading_gui.analysis import Norms, Settings, analyze_trial
 from heading_gui.analysis.method import prepare
 from heading_gui.analysis.risk import effective_dof
 from heading_gui.analysis.simulate import RunSpec, simulate_run
+
+TARGET_S = 0.3  # the risk's extra CPU time over the paper's verdict alone
 
 
 def best(fn, repeat=3):
@@ -90,11 +96,11 @@ def bench_cli(repeat: int = 3) -> bool:
         t_off, t_on = min(v[i] for v in times["off"]), min(v[i] for v in times["on"])
         extra = t_on - t_off
         if i == 1:
-            ok = extra <= 1.5
+            ok = extra <= TARGET_S
         print(
             f"  heading-gui analyze, {what}: --no-risk {t_off:6.2f} s, with risk {t_on:6.2f} s, "
-            f"ratio {t_on / t_off:5.2f}, extra {extra * 1e3:6.0f} ms (target <= 1500)"
-            + (f"  {verdict(extra, 1.5)}" if i == 1 else "")
+            f"ratio {t_on / t_off:5.2f}, extra {extra * 1e3:6.0f} ms (target <= {TARGET_S * 1e3:.0f})"
+            + (f"  {verdict(extra, TARGET_S)}" if i == 1 else "")
         )
         print(f"    all {what} (s): off " + " ".join(f"{v[i]:.2f}" for v in times["off"]))
         print(f"    all {' ' * len(what)} (s): on  " + " ".join(f"{v[i]:.2f}" for v in times["on"]))
@@ -118,11 +124,12 @@ def main() -> int:
             (w_off, c_off) = best(lambda s=off, r=run: analyze_trial([r], s))
             (w_on, c_on) = best(lambda s=on, r=run: analyze_trial([r], s))
             extra = c_on - c_off
-            ok &= extra <= 1.5
+            ok &= extra <= TARGET_S
             print(
                 f"  analyze, diagnostics {'on ' if diag else 'off'}: CPU risk off {c_off * 1e3:7.0f} ms, "
                 f"risk on {c_on * 1e3:7.0f} ms, ratio {c_on / c_off:5.2f}, extra {extra * 1e3:6.0f} ms "
-                f"(target <= 1500)  {verdict(extra, 1.5)}; wall {w_off * 1e3:.0f} / {w_on * 1e3:.0f} ms"
+                f"(target <= {TARGET_S * 1e3:.0f})  {verdict(extra, TARGET_S)}; "
+                f"wall {w_off * 1e3:.0f} / {w_on * 1e3:.0f} ms"
             )
         prep = prepare(run, Settings(Norms(0.1, 0.08), diagnostics=False))
         w_nu, c_nu = best(lambda p=prep: effective_dof(p.series.x, p.mean), repeat=5)
