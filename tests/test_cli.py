@@ -171,16 +171,24 @@ def test_risk_limit_option_sets_the_acceptable_risk_of_the_guarded_rule(demo, ca
     assert main(["analyze", project, "--json", "-"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["settings"]["risk_limit"] == 0.05  # the demo project has none: the default
+    # run4's ν̂ is too small for a calibrated figure (issue 24, item 2): none, and the reason
     run4 = next(r for r in d["runs"] if r["name"] == "run4")
-    assert run4["risk"]["verdict_risk"] > 0.5 and run4["verdict"] == "good"
-    assert any("uncertain" in w and "above the acceptable risk 5 %" in w for w in run4["warnings"])
-    args = ["analyze", project, "--decision-rule", "risk-guarded", "--risk-limit", "0.5", "--json", "-"]
+    assert run4["risk"]["verdict_risk"] is None and run4["verdict"] == "good"
+    assert "too few independent stretches" in run4["risk"]["reason"]
+    run1 = next(r for r in d["runs"] if r["name"] == "run1")
+    tiny = run1["risk"]["verdict_risk"]
+    assert 0 < tiny < 1e-50 and run1["verdict"] == "good"
+    # an acceptable risk below run1's own: its GOOD is then not kept by the guarded rule
+    limit = f"{tiny / 10:.3g}"
+    args = ["analyze", project, "--decision-rule", "risk-guarded", "--risk-limit", limit, "--json", "-"]
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["settings"]["risk_limit"] == 0.5
+    assert out["settings"]["risk_limit"] == float(limit)
     assert [r["paper_verdict"] for r in out["runs"]] == [r["verdict"] for r in d["runs"]]
+    guarded1 = next(r for r in out["runs"] if r["name"] == "run1")
+    assert guarded1["verdict"] == "undecided" and "above the acceptable risk < 0.01 %" in guarded1["reason"]
     guarded4 = next(r for r in out["runs"] if r["name"] == "run4")
-    assert guarded4["verdict"] == "undecided" and "above the acceptable risk 50 %" in guarded4["reason"]
+    assert guarded4["verdict"] == "undecided" and "decision risk is not available" in guarded4["reason"]
     assert main(["analyze", project, "--risk-limit", "0.5"]) == 0
     assert "acceptable decision risk: 50 %" in capsys.readouterr().out
 
@@ -196,7 +204,8 @@ def test_trial_risk_in_the_json_and_the_overall_line(demo, capsys):
     assert d["trial_risk"]["riskiest_run"] == surest["name"] == "run3"
     assert set(d["trial_risk"]) == {"verdict_risk", "riskiest_run", "method"}
     # the worst case's σ_TS bound is the largest over the runs
-    assert d["worst"]["sigma_ts_upper"] == max(r["risk"]["sigma_ts_upper"] for r in d["runs"])
+    rated = [r["risk"]["sigma_ts_upper"] for r in d["runs"] if r["risk"]["sigma_ts_upper"] is not None]
+    assert len(rated) == 3 and d["worst"]["sigma_ts_upper"] == max(rated)
     assert main(["analyze", project]) == 0
     overall = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("overall: "))
     assert "Trial risk: BAD verdict risk < 0.01 %" in overall and "limit): run3;" in overall

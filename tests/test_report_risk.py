@@ -84,7 +84,8 @@ def trial_text(texts: list[str]) -> str:
 def independent(run: Any, settings: Settings) -> dict[str, float]:
     """The issue's χ² formulas on the reported ν_eff, with scipy.stats (the code uses scipy.special)."""
     e = settings.effective()
-    nu, d, p = run.risk.nu_eff, run.variance, settings.p
+    # every χ² figure takes D̃x/b, b = E[D̃x]/D_x as reported (issue 24, item 1)
+    nu, d, p = run.risk.nu_eff, run.variance / run.risk.bias_factor, settings.p
     n = settings.norms
     srb = n.sigma_ref if n.sigma_ref is not None else settings.m * n.sigma_ref_max
     good = e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2
@@ -110,7 +111,7 @@ def check_risk_numbers(text: str, run: Any, settings: Settings, table: bool = Tr
     criterion (6) numbers are a table row (a run's section), else one line (section 7)."""
     r, ref = run.risk, independent(run, settings)
     u, u2 = "°", "°²"
-    (nu,) = grab(r"Degrees of freedom νeff of Dx ([0-9][0-9 .]*?) \(Bartlett", text)
+    (nu,) = grab(r"Degrees of freedom νeff of Dx ([0-9][0-9 .]*?) \(ν̂ = ", text)
     # ν_eff has one format everywhere (issue 24): 3 significant digits, whole and grouped from 1000
     whole = float(nu.replace(" ", ""))
     assert printed(nu.replace(" ", ""), r.nu_eff, 3) if r.nu_eff < 1000 else whole == round(r.nu_eff)
