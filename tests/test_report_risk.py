@@ -111,7 +111,7 @@ def check_risk_numbers(text: str, run: Any, settings: Settings, table: bool = Tr
     criterion (6) numbers are a table row (a run's section), else one line (section 7)."""
     r, ref = run.risk, independent(run, settings)
     u, u2 = "°", "°²"
-    (nu,) = grab(r"Degrees of freedom νeff of Dx ([0-9][0-9 .]*?) \(ν̂ = ", text)
+    (nu,) = grab(r"Degrees of freedom νeff of Dx ([0-9][0-9 .]*?) \(ν", text)
     # ν_eff has one format everywhere (issue 24): 3 significant digits, whole and grouped from 1000
     whole = float(nu.replace(" ", ""))
     assert printed(nu.replace(" ", ""), r.nu_eff, 3) if r.nu_eff < 1000 else whole == round(r.nu_eff)
@@ -201,6 +201,9 @@ def risk_off(qapp: Any, demo_runs: Any, tmp_path_factory: pytest.TempPathFactory
 def test_each_runs_risk_numbers_equal_the_result_and_the_chi2_formulas(paper: dict[str, Any]) -> None:
     trial = paper["trial"]
     for run in trial.runs:
+        if run.risk is None:  # run4: ν̂ too small for a calibrated figure; the section says why
+            assert run.risk_reason and "not available" in risk_text(paper["texts"], run.name)
+            continue
         check_risk_numbers(risk_text(paper["texts"], run.name), run, trial.settings)
 
 
@@ -212,12 +215,10 @@ def test_worst_case_risk_in_section_7(paper: dict[str, Any]) -> None:
     text = trial_text(paper["texts"])
     assert f"Decision rule and risk of the worst case (run {run.name})" in text
     check_risk_numbers(text, run, trial.settings, table=False)
-    # run4 is GOOD with a 52 % risk (ν_eff ≈ 8): said on the conclusion page, not hidden by run3
+    # run4 has no calibrated figure (ν̂ too small, issue 24 item 2): none is claimed for it
     run4 = trial.run("run4")
-    assert run4.risk.verdict_risk > trial.settings.risk_limit
-    assert re.search(
-        r"Other runs whose verdict risk exceeds the acceptable risk 5 %: run run4 \(GOOD, \d+ %\)", text
-    )
+    assert run4.risk is None and run4.risk_reason
+    assert "run run4 (GOOD, " not in text
 
 
 def test_page_1_states_the_worst_case_risk_and_the_rule(paper: dict[str, Any]) -> None:
@@ -237,13 +238,11 @@ def test_risk_sentence_for_each_verdict(paper: dict[str, Any]) -> None:
     trial = paper["trial"]
     s = trial.settings
     run1, run2, run4 = trial.run("run1"), trial.run("run2"), trial.run("run4")
-    pct = f"{100 * run4.risk.verdict_risk:.0f} %"
     assert risk_sentence(run4, s) == (
-        f"GOOD verdict risk {pct} (consumer's risk: D_x in fact above the GOOD limit), above the "
-        "acceptable risk 5 %; decision rule: the paper's."
+        f"Decision risk not available: {run4.risk_reason}; decision rule: the paper's."
     )
     # a RiskResult on its own: the verdict is told from which probability the risk is
-    assert risk_sentence(run4.risk, s) == risk_sentence(run4, s)
+    assert risk_sentence(run1.risk, s) == risk_sentence(run1, s)
     assert risk_sentence(run1, s).startswith("GOOD verdict risk < 0.01 % (consumer's risk")
     assert (
         risk_sentence(run2, s)
@@ -301,6 +300,8 @@ def test_warning_when_criterion_6_tolerates_no_sample(qapp: Any, tmp_path: Path)
 def test_paper_rule_is_stated(paper: dict[str, Any]) -> None:
     texts = paper["texts"]
     for run in paper["trial"].runs:
+        if run.risk is None:  # run4: no figure, so no "risk below"
+            continue
         assert (
             "Decision rule: the paper's — criteria (5) and (6) decide, a Dx in the dead zone between the "
             "limits gives UNDECIDED; the risk below is reported and does not change the verdict."
@@ -368,6 +369,8 @@ def test_page_counts_stay_reasonable(paper: dict[str, Any], risk_off: dict[str, 
 def test_oc_figure_per_run_in_the_pdf(paper: dict[str, Any]) -> None:
     texts = paper["texts"]
     for run in paper["trial"].runs:
+        if run.risk is None:  # run4: no figure, no operating characteristic
+            continue
         section = risk_text(texts, run.name)
         m = re.search(rf"Figure (\d+)\. Operating characteristic of run {run.name}: ", section)
         assert m, run.name
@@ -402,7 +405,7 @@ def test_oc_plot_draws_the_closed_form_and_the_monte_carlo(qapp: Any, paper: dic
 
     trial = paper["trial"]
     s, e = trial.settings, trial.settings.effective()
-    run = trial.run("run4")
+    run = trial.run("run1")  # run4 has no figure (ν̂ too small to calibrate)
     data = oc_plot_data(run.risk, s)
     assert oc_plot_data(None, s) is None
     assert data.ratio.size >= 31 and data.ratio[0] == 0.5 and data.ratio[-1] == 2.0
