@@ -415,7 +415,8 @@ def test_oc_plot_draws_the_closed_form_and_the_monte_carlo(qapp: Any, paper: dic
     nu = run.risk.nu_eff
     good = e.sigma_max**2 + s.m**2 * e.sigma_ref_max**2
     bad = e.sigma_max**2 + e.sigma_ref_max**2
-    d = data.ratio**2 * e.sigma_max**2 + e.sigma_ref**2
+    # E[D̃x] of a TS at each ratio: b·D_x(r), b = E[D̃x]/D_x as reported (issue 24, item 1)
+    d = (data.ratio**2 * e.sigma_max**2 + e.sigma_ref**2) * run.risk.bias_factor
     p_good, p_bad = chi2.cdf(nu * good / d, nu), chi2.sf(nu * bad / d, nu)
 
     image = QImage(800, 300, QImage.Format.Format_ARGB32)
