@@ -302,7 +302,9 @@ def test_the_boundary_is_thirty_samples(tmp_path: Path) -> None:
     s = Settings(NORMS)
     for n, expected in ((MIN_VERDICT_SAMPLES - 1, "undecided"), (MIN_VERDICT_SAMPLES, "good")):
         t = np.arange(n, dtype=float)
-        x = np.resize([0.02, -0.02], n)  # D̃x ≈ 0.0004: GOOD by the paper, and with 30 samples
+        # white, D̃x ≈ 0.0004: GOOD by the paper, and with 30 samples (an alternating ±0.02 has
+        # ρ_k = (−1)^k, a ν̂ of 2.5 too small for a calibrated risk: not available for that reason)
+        x = np.random.default_rng(n).normal(0.0, 0.02, n)
         r = analyze_trial([Run(f"n{n}", t, 100 + x, np.full(n, 100.0))], s).runs[0]
         assert r.paper_verdict.value == "good" and r.verdict.value == expected, n
         assert (r.risk is None) == (expected == "undecided")

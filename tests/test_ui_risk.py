@@ -72,9 +72,10 @@ def _limits(s: Settings) -> tuple[float, float, float, float]:
     return sm, sr, sm**2 + s.m**2 * srm**2, sm**2 + srm**2
 
 
-def _chi2_oc(nu: float, s: Settings, ratios) -> dict[Verdict, np.ndarray]:
+def _chi2_oc(nu: float, s: Settings, ratios, bias: float = 1.0) -> dict[Verdict, np.ndarray]:
+    """Criterion (5) by hand: D̃x ≈ b·D_x·χ²_ν/ν, b = E[D̃x]/D_x as reported."""
     sm, sr, g, t = _limits(s)
-    d = (np.asarray(ratios) * sm) ** 2 + sr**2
+    d = ((np.asarray(ratios) * sm) ** 2 + sr**2) * bias
     good = stats.chi2.cdf(nu * g / d, nu)
     bad = stats.chi2.sf(nu * t / d, nu)
     return {Verdict.GOOD: good, Verdict.BAD: bad, Verdict.UNDECIDED: np.maximum(0.0, 1 - good - bad)}
@@ -83,7 +84,7 @@ def _chi2_oc(nu: float, s: Settings, ratios) -> dict[Verdict, np.ndarray]:
 # --- the Decision risk tab ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("i", [0, 1, 2, 3])
+@pytest.mark.parametrize("i", [0, 1, 2])  # run4 has no figure (ν̂ too small to calibrate)
 def test_tab_draws_the_runs_oc_with_its_estimate_marked(shown, trial, settings, i):
     r = trial.runs[i]
     w = shown(DecisionRiskPlot())
@@ -92,7 +93,7 @@ def test_tab_draws_the_runs_oc_with_its_estimate_marked(shown, trial, settings, 
     assert w.shown is r and not w.message.isVisible() and w.plot_widget.isVisible()
     nu = r.risk.nu_eff
     # criterion (5): the plotted points are the χ² formulas with the reported ν (scipy, not risk.py)
-    expected = _chi2_oc(nu, settings, FINE_RATIOS)
+    expected = _chi2_oc(nu, settings, FINE_RATIOS, r.risk.bias_factor)
     for v in FIELDS:
         x, y = w.curve_data["criterion5"][v]
         np.testing.assert_array_equal(x, FINE_RATIOS)
@@ -123,7 +124,9 @@ def test_tab_draws_the_runs_oc_with_its_estimate_marked(shown, trial, settings, 
         if settings.norms.sigma_ref is not None
         else settings.m * settings.norms.sigma_ref_max
     )
-    upper = math.sqrt(max(nu * r.variance / stats.chi2.ppf(1 - settings.p, nu) - srb**2, 0.0)) / sm
+    # the bound from D̃x/b, b = E[D̃x]/D_x as reported
+    d = r.variance / r.risk.bias_factor
+    upper = math.sqrt(max(nu * d / stats.chi2.ppf(1 - settings.p, nu) - srb**2, 0.0)) / sm
     assert w.estimate_line.value() == pytest.approx(est, rel=1e-12)
     assert w.upper_line.value() == pytest.approx(upper, rel=1e-9)
     assert upper >= est
@@ -236,6 +239,9 @@ def test_window_table_sentence_and_tab(qtbot, demo_window):
     assert shown == tbl.table_cells(frame)
     for i, r in enumerate(res.runs):  # and those cells are the result object's risk
         rk = r.risk
+        if rk is None:  # run4: ν̂ too small for a calibrated figure
+            assert shown[i][15:] == tbl.table_cells(frame)[i][15:] and r.risk_reason
+            continue
         assert shown[i][15:] == [
             tbl.format_cell("nu_eff", rk.nu_eff),
             percent(rk.p_above_good_limit),
@@ -245,12 +251,12 @@ def test_window_table_sentence_and_tab(qtbot, demo_window):
         ]
     assert "decision risk of run" in t.item(len(res.runs), 18).toolTip()
     # the worst-case row: the trial's verdict risk, and the largest σ_TS bound over the runs
-    loosest = max(r.risk.sigma_ts_upper for r in res.runs)
+    loosest = max(r.risk.sigma_ts_upper for r in res.runs if r.risk is not None)
     assert shown[-1][18] == percent(res.trial_risk.verdict_risk)
     assert shown[-1][19] == tbl.format_cell("sigma_ts_upper", loosest)
-    # the demo's fourth run: strongly correlated, its GOOD carries a large risk
+    # the demo's fourth run: so strongly correlated that no calibrated figure exists for its GOOD
     r4 = res.run("run4")
-    assert r4.verdict is Verdict.GOOD and r4.risk.verdict_risk > 1 - res.settings.p
+    assert r4.verdict is Verdict.GOOD and r4.risk is None and "too few independent" in r4.risk_reason
     # the sentence under the big verdict: the trial's risk, naming its run, and the decision rule
     text = panel.risk_label.text()
     assert panel.risk_label.isVisible()
@@ -317,13 +323,13 @@ def test_plan_dialog_equals_plan_trial_with_a_correlation_time(qtbot, settings):
     assert v["reason"] == direct.reason and direct.duration_s >= 120
     assert f"{group_digits(round(direct.duration_s))} s" in v["duration"]
     # the planned run's OC: criterion (5) at the planned ν, by scipy
-    expected = _chi2_oc(direct.nu, settings, FINE_RATIOS)
+    expected = _chi2_oc(direct.nu, settings, FINE_RATIOS, direct.bias_factor)
     for verdict in FIELDS:
         np.testing.assert_allclose(
             d.oc_plot.curve_data["criterion5"][verdict][1], expected[verdict], rtol=1e-9, atol=1e-12
         )
     # at ratio_good the curve reaches 1 − risk, at ratio_bad too (the plan's own numbers)
-    g = _chi2_oc(direct.nu, settings, [0.75, 1.2])
+    g = _chi2_oc(direct.nu, settings, [0.75, 1.2], direct.bias_factor)
     assert g[Verdict.GOOD][0] >= 0.95 and g[Verdict.BAD][1] >= 0.95
     assert [ln.value() for ln in d.oc_plot.marks] == [0.75, 1.2]
 

@@ -484,7 +484,7 @@ class PlanDialog(QDialog):
         ]
         self.oc_plot.set_curves(
             plan.sigma_ratio,
-            oc_criterion5(plan.nu, settings, FINE_RATIOS),
+            oc_criterion5(plan.nu, settings, FINE_RATIOS, plan.bias_factor or 1.0),
             None,
             criterion5_ratios=FINE_RATIOS,
             nu=plan.nu,

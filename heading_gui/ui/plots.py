@@ -1604,7 +1604,7 @@ class DecisionRiskPlot(OCPlot):
 
         self.set_curves(
             oc.sigma_ratio,
-            oc_criterion5(risk.nu_eff, settings, FINE_RATIOS),
+            oc_criterion5(risk.nu_eff, settings, FINE_RATIOS, risk.bias_factor),
             oc.combined,
             criterion5_ratios=FINE_RATIOS,
             nu=risk.nu_eff,
