@@ -264,18 +264,36 @@ def test_risk_sentence_for_each_verdict(paper: dict[str, Any]) -> None:
     )
 
 
-def test_risk_warnings_are_in_the_risk_section_once(paper: dict[str, Any]) -> None:
-    trial = paper["trial"]
-    run4 = trial.run("run4")
-    assert len(run4.risk.warnings) >= 2  # risk above 1 − P and ν < 30
-    section = risk_text(paper["texts"], "run4")
-    text = " ".join(paper["texts"])
-    first = text[text.index("3.4 Run run4 — ") : text.index("Run run4: decision rule and risk")]
-    for w in run4.risk.warnings:
-        plain = squash(w.replace("D\u0303x", "Dx"))
+def test_risk_warnings_are_in_the_risk_section_once(qapp: Any, tmp_path: Path) -> None:
+    """A correlated GOOD near its limit (AR(1), ρ = 0.985 over 1500 samples, ν ≈ 23, D̃x at 0.9 × the
+    GOOD limit): its risk warnings are in its risk section, once. (The demo's run4, which showed
+    them before, has no calibrated figure now.)"""
+    from scipy.signal import lfilter
+
+    from heading_gui.analysis.run import Run
+    from heading_gui.analysis.settings import Norms
+
+    rng = np.random.default_rng(5)
+    w = rng.standard_normal(1500)
+    w[1:] *= math.sqrt(1 - 0.985**2)
+    x = lfilter([1.0], [1.0, -0.985], w)
+    good = 0.1**2 + 0.7**2 * 0.08**2
+    x = (x - x.mean()) / x.std(ddof=1) * math.sqrt(0.9 * good)
+    t = np.arange(x.size) / 10.0
+    trial = analyze_trial(
+        [Run("corr", t, 100.0 + x, np.full(x.size, 100.0))], Settings(Norms(0.1, 0.08), m=0.7)
+    )
+    run = trial.runs[0]
+    assert run.verdict is Verdict.GOOD and len(run.risk.warnings) >= 2  # risk above 5 % and ν < 30
+    texts = page_texts(write_protocol_pdf(tmp_path / "corr.pdf", trial, None, INFO))
+    section = risk_text(texts, "corr")
+    text = " ".join(texts)
+    first = text[text.index("Run corr — ") : text.index("Run corr: decision rule and risk")]
+    for wn in run.risk.warnings:
+        plain = squash(wn.replace("D\u0303x", "Dx"))
         assert f"Warning: {plain}" in section
         assert plain not in first  # not repeated with the run's other warnings
-    assert f"ν_eff = {run4.risk.nu_eff:.3g} effective degrees of freedom" in section
+    assert f"ν_eff = {run.risk.nu_eff:.3g} effective degrees of freedom" in section
 
 
 def test_warning_when_criterion_6_tolerates_no_sample(qapp: Any, tmp_path: Path) -> None:
@@ -316,19 +334,23 @@ def test_paper_rule_is_stated(paper: dict[str, Any]) -> None:
 def test_risk_guarded_rule_is_stated_and_shows_what_it_did(guarded: dict[str, Any]) -> None:
     trial, texts = guarded["trial"], guarded["texts"]
     run4 = trial.run("run4")
-    assert run4.paper_verdict is Verdict.GOOD and run4.verdict is Verdict.UNDECIDED  # risk 52 % > 5 %
+    # no calibrated figure for run4 (ν̂ too small): nothing to keep its GOOD with under this rule
+    assert run4.paper_verdict is Verdict.GOOD and run4.verdict is Verdict.UNDECIDED and run4.risk is None
     assert (
         "Decision rule risk-guarded: (5) and (6) combined per run, then a GOOD or BAD stands only if its "
         "risk is at most the acceptable risk 5 %, else UNDECIDED" in texts[0]
     )
     assert "decision rule: risk-guarded." in texts[0]
     section = risk_text(texts, "run4")
+    assert "not available" in section and "too few independent stretches" in section
+    run1 = trial.run("run1")
+    section = risk_text(texts, "run1")
     assert (
         "Decision rule: risk-guarded — a GOOD or BAD of criteria (5) and (6) stands only if its risk"
         in section
     )
-    assert "The paper's criteria say GOOD; under this rule the verdict is UNDECIDED." in section
-    check_risk_numbers(section, run4, trial.settings)
+    assert "The paper's criteria say GOOD; under this rule the verdict is GOOD." in section
+    check_risk_numbers(section, run1, trial.settings)
     assert "The paper's criteria say BAD; under this rule the verdict is BAD." in risk_text(texts, "run3")
     t7 = trial_text(texts)
     assert "Decision rule (ISO/IEC 17025 7.8.6) risk-guarded (GOOD or BAD only when the verdict's risk" in t7

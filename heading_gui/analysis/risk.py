@@ -10,10 +10,11 @@ effective degrees of freedom
 
 ρ̂_k from an FFT autocorrelation of x about its mean and K chosen from the data: the initial
 positive sequence of the noise-corrected ρ̂_k² over dyadic blocks of lags (_cutoff). White noise
-gives ν ≈ n − 1; an
-AR(1) error gives ν ≈ n·(1 − ρ²)/(1 + ρ²), which at ρ = 0.999 is n/1000. The ν reported and used
-is that estimate ν̂ reduced to ν̂²/(ν̂ + 30·(1 − 1/ĝ)) (_guarded): ν̂ errs with D̃x, and at a few
-tens of degrees of freedom that made the reported risk of a GOOD about twice too small.
+gives ν ≈ n − 1; an AR(1) error gives ν ≈ n·(1 − ρ²)/(1 + ρ²), which at ρ = 0.999 is n/1000.
+With that autocorrelation D̃x is a quadratic form whose exact bias b = E[D̃x]/D_x and ν̂ are
+computed by quadform (the mean, and a drift, removed), and the ν used, ν_eff, allows for ν̂'s own
+error by a parametric bootstrap (nucal, through calibrate): every χ² figure takes D̃x/b with ν_eff,
+and none is given where no allowance is calibrated.
 
 Everything here is reported; the paper's verdicts are never changed (the optional risk-guarded
 decision rule lives in method.py and is off by default). The χ² functions are scipy.special's

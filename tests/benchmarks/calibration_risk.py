@@ -6,7 +6,8 @@ itself (true D_x = σ_max² + M²σ_ref,max², M = 1: the worst case for a wrong
 
     P(D̃x <= GOOD limit and reported risk <= r)   for r = 1, 2, 5, 10, 20 %,
 
-with ν as reported (guarded), with Bartlett's ν̂ unguarded, and with the true ν, and prints the
+with ν_eff as reported (bootstrap-calibrated, on D̃x/b), with ν̂ at face value, and with the
+true ν, and prints the
 excess over r. A calibrated risk has excess <= 0 up to the binomial spread √(r(1 − r)/N).
 
     uv run python tests/benchmarks/calibration_risk.py [trials per case, default 3000]
@@ -51,13 +52,15 @@ def main() -> int:
             w = rng.standard_normal(n)
             w[1:] *= math.sqrt(1 - rho**2)
             x = lfilter([1.0], [1.0, -rho], w)  # unit D_x: the GOOD limit, scaled out
-            dof = R.effective_dof(x, float(x.mean()))
-            var[i], nu[i], nu_hat[i] = x.var(ddof=1), dof.nu, dof.nu_bartlett
+            v = x.var(ddof=1)
+            dof = R.calibrate(R.effective_dof(x, float(x.mean())), v)
+            # the reported ν_eff on D̃x/b (NaN: not available, never a risk ≤ r); ν̂ at face value
+            var[i], nu[i], nu_hat[i] = v / dof.bias_used, dof.nu, dof.nu_hat
         print(
             f"ρ = {rho}, n = {n}: true ν {nu_true:.1f}, median ν̂ {np.median(nu_hat):.1f}, "
-            f"median ν reported {np.median(nu):.1f} ({time.perf_counter() - t0:.1f} s)"
+            f"median ν reported {np.nanmedian(nu):.1f} ({time.perf_counter() - t0:.1f} s)"
         )
-        for label, v in (("reported ν", nu), ("ν̂ unguarded", nu_hat), ("true ν", np.full(trials, nu_true))):
+        for label, v in (("reported ν", nu), ("ν̂ face value", nu_hat), ("true ν", np.full(trials, nu_true))):
             p = np.array([R.chi2_cdf(a * b, a) for a, b in zip(v, var, strict=True)])
             excess = [float(np.mean(p <= r)) - r for r in RS]
             line = " ".join(f"{e:+.3f}" for e in excess)
