@@ -1097,7 +1097,7 @@ def plan_trial(
     if not practical:
         per_nu_s = correlation_time_s if correlation_time_s is not None else measured.variance_time_s
         reason += " " + _impractical_advice(
-            settings, rate_hz, g, per_nu_s, nu, ratio_good, ratio_bad, risk, p_good, p_bad
+            settings, rate_hz, g, per_nu_s, nu, ratio_good, ratio_bad, risk, p_good, p_bad, bias_of
         )
     oc = oc_criterion5(nu, settings, bias=b_n)
     return TrialPlan(
@@ -1213,6 +1213,7 @@ def _impractical_advice(
     risk: float,
     p_good: Any,
     p_bad: Any,
+    bias_of: Any = None,
 ) -> str:
     """Why a plan over PRACTICAL_LIMIT_S is impractical, and the settings that would bring it within:
     each found from the same closed form at ν_day, the ν of a run of PRACTICAL_LIMIT_S."""
@@ -1223,24 +1224,26 @@ def _impractical_advice(
     head = f"Impractical: longer than {limit_h}."
     n_day = math.floor(PRACTICAL_LIMIT_S * rate_hz)
     nu_day = (n_day - 1) / g
+    # D̃x ≈ b·D_x·χ²_ν/ν at the 24 h length: the settings found below allow for b
+    b_day = bias_of(n_day) if bias_of is not None and n_day > 1 else 1.0
     fixes: list[str] = []
     if nu_day >= 1:
         # a setting that helps one side only suffices if the other side already holds at ν_day
         good_fail, bad_fail = p_good(n_day) < target, p_bad(n_day) < target
         ratios, m_fix = [], None
         if good_fail:
-            d_star = nu_day * good / chi2_ppf(target, nu_day)
+            d_star = nu_day * good / chi2_ppf(target, nu_day) / b_day
             if d_star > e.sigma_ref**2:
                 r = math.sqrt(d_star - e.sigma_ref**2) / e.sigma_max
                 ratios.append(f"a ratio_good of at most {_sig3(r, False)}")
             else:
                 ratios.append("")  # no ratio_good is low enough: the ratios alone cannot do it
-            g_star = true_variance(ratio_good, settings) * chi2_ppf(target, nu_day) / nu_day
+            g_star = b_day * true_variance(ratio_good, settings) * chi2_ppf(target, nu_day) / nu_day
             m_star = math.sqrt(max(g_star - e.sigma_max**2, 0.0)) / e.sigma_ref_max
             if settings.m < m_star <= 1.0:
                 m_fix = f"an M of at least {_sig3(m_star, True)}"
         if bad_fail:
-            d_star = nu_day * bad / chi2_ppf(risk, nu_day)
+            d_star = nu_day * bad / chi2_ppf(risk, nu_day) / b_day
             r = math.sqrt(d_star - e.sigma_ref**2) / e.sigma_max
             ratios.append(f"a ratio_bad of at least {_sig3(r, True)}")
         if ratios and all(ratios):
