@@ -84,7 +84,8 @@ def trial_text(texts: list[str]) -> str:
 def independent(run: Any, settings: Settings) -> dict[str, float]:
     """The issue's χ² formulas on the reported ν_eff, with scipy.stats (the code uses scipy.special)."""
     e = settings.effective()
-    nu, d, p = run.risk.nu_eff, run.variance, settings.p
+    # every χ² figure takes D̃x/b, b = E[D̃x]/D_x as reported (issue 24, item 1)
+    nu, d, p = run.risk.nu_eff, run.variance / run.risk.bias_factor, settings.p
     n = settings.norms
     srb = n.sigma_ref if n.sigma_ref is not None else settings.m * n.sigma_ref_max
     good = e.sigma_max**2 + settings.m**2 * e.sigma_ref_max**2
@@ -110,7 +111,7 @@ def check_risk_numbers(text: str, run: Any, settings: Settings, table: bool = Tr
     criterion (6) numbers are a table row (a run's section), else one line (section 7)."""
     r, ref = run.risk, independent(run, settings)
     u, u2 = "°", "°²"
-    (nu,) = grab(r"Degrees of freedom νeff of Dx ([0-9][0-9 .]*?) \(Bartlett", text)
+    (nu,) = grab(r"Degrees of freedom νeff of Dx ([0-9][0-9 .]*?) \(ν", text)
     # ν_eff has one format everywhere (issue 24): 3 significant digits, whole and grouped from 1000
     whole = float(nu.replace(" ", ""))
     assert printed(nu.replace(" ", ""), r.nu_eff, 3) if r.nu_eff < 1000 else whole == round(r.nu_eff)
@@ -200,6 +201,9 @@ def risk_off(qapp: Any, demo_runs: Any, tmp_path_factory: pytest.TempPathFactory
 def test_each_runs_risk_numbers_equal_the_result_and_the_chi2_formulas(paper: dict[str, Any]) -> None:
     trial = paper["trial"]
     for run in trial.runs:
+        if run.risk is None:  # run4: ν̂ too small for a calibrated figure; the section says why
+            assert run.risk_reason and "not available" in risk_text(paper["texts"], run.name)
+            continue
         check_risk_numbers(risk_text(paper["texts"], run.name), run, trial.settings)
 
 
@@ -211,12 +215,10 @@ def test_worst_case_risk_in_section_7(paper: dict[str, Any]) -> None:
     text = trial_text(paper["texts"])
     assert f"Decision rule and risk of the worst case (run {run.name})" in text
     check_risk_numbers(text, run, trial.settings, table=False)
-    # run4 is GOOD with a 52 % risk (ν_eff ≈ 8): said on the conclusion page, not hidden by run3
+    # run4 has no calibrated figure (ν̂ too small, issue 24 item 2): none is claimed for it
     run4 = trial.run("run4")
-    assert run4.risk.verdict_risk > trial.settings.risk_limit
-    assert re.search(
-        r"Other runs whose verdict risk exceeds the acceptable risk 5 %: run run4 \(GOOD, \d+ %\)", text
-    )
+    assert run4.risk is None and run4.risk_reason
+    assert "run run4 (GOOD, " not in text
 
 
 def test_page_1_states_the_worst_case_risk_and_the_rule(paper: dict[str, Any]) -> None:
@@ -236,13 +238,11 @@ def test_risk_sentence_for_each_verdict(paper: dict[str, Any]) -> None:
     trial = paper["trial"]
     s = trial.settings
     run1, run2, run4 = trial.run("run1"), trial.run("run2"), trial.run("run4")
-    pct = f"{100 * run4.risk.verdict_risk:.0f} %"
     assert risk_sentence(run4, s) == (
-        f"GOOD verdict risk {pct} (consumer's risk: D_x in fact above the GOOD limit), above the "
-        "acceptable risk 5 %; decision rule: the paper's."
+        f"Decision risk not available: {run4.risk_reason}; decision rule: the paper's."
     )
     # a RiskResult on its own: the verdict is told from which probability the risk is
-    assert risk_sentence(run4.risk, s) == risk_sentence(run4, s)
+    assert risk_sentence(run1.risk, s) == risk_sentence(run1, s)
     assert risk_sentence(run1, s).startswith("GOOD verdict risk < 0.01 % (consumer's risk")
     assert (
         risk_sentence(run2, s)
@@ -264,18 +264,36 @@ def test_risk_sentence_for_each_verdict(paper: dict[str, Any]) -> None:
     )
 
 
-def test_risk_warnings_are_in_the_risk_section_once(paper: dict[str, Any]) -> None:
-    trial = paper["trial"]
-    run4 = trial.run("run4")
-    assert len(run4.risk.warnings) >= 2  # risk above 1 − P and ν < 30
-    section = risk_text(paper["texts"], "run4")
-    text = " ".join(paper["texts"])
-    first = text[text.index("3.4 Run run4 — ") : text.index("Run run4: decision rule and risk")]
-    for w in run4.risk.warnings:
-        plain = squash(w.replace("D\u0303x", "Dx"))
+def test_risk_warnings_are_in_the_risk_section_once(qapp: Any, tmp_path: Path) -> None:
+    """A correlated GOOD near its limit (AR(1), ρ = 0.985 over 1500 samples, ν ≈ 23, D̃x at 0.9 × the
+    GOOD limit): its risk warnings are in its risk section, once. (The demo's run4, which showed
+    them before, has no calibrated figure now.)"""
+    from scipy.signal import lfilter
+
+    from heading_gui.analysis.run import Run
+    from heading_gui.analysis.settings import Norms
+
+    rng = np.random.default_rng(5)
+    w = rng.standard_normal(1500)
+    w[1:] *= math.sqrt(1 - 0.985**2)
+    x = lfilter([1.0], [1.0, -0.985], w)
+    good = 0.1**2 + 0.7**2 * 0.08**2
+    x = (x - x.mean()) / x.std(ddof=1) * math.sqrt(0.9 * good)
+    t = np.arange(x.size) / 10.0
+    trial = analyze_trial(
+        [Run("corr", t, 100.0 + x, np.full(x.size, 100.0))], Settings(Norms(0.1, 0.08), m=0.7)
+    )
+    run = trial.runs[0]
+    assert run.verdict is Verdict.GOOD and len(run.risk.warnings) >= 2  # risk above 5 % and ν < 30
+    texts = page_texts(write_protocol_pdf(tmp_path / "corr.pdf", trial, None, INFO))
+    section = risk_text(texts, "corr")
+    text = " ".join(texts)
+    first = text[text.index("Run corr — ") : text.index("Run corr: decision rule and risk")]
+    for wn in run.risk.warnings:
+        plain = squash(wn.replace("D\u0303x", "Dx"))
         assert f"Warning: {plain}" in section
         assert plain not in first  # not repeated with the run's other warnings
-    assert f"ν_eff = {run4.risk.nu_eff:.3g} effective degrees of freedom" in section
+    assert f"ν_eff = {run.risk.nu_eff:.3g} effective degrees of freedom" in section
 
 
 def test_warning_when_criterion_6_tolerates_no_sample(qapp: Any, tmp_path: Path) -> None:
@@ -300,6 +318,8 @@ def test_warning_when_criterion_6_tolerates_no_sample(qapp: Any, tmp_path: Path)
 def test_paper_rule_is_stated(paper: dict[str, Any]) -> None:
     texts = paper["texts"]
     for run in paper["trial"].runs:
+        if run.risk is None:  # run4: no figure, so no "risk below"
+            continue
         assert (
             "Decision rule: the paper's — criteria (5) and (6) decide, a Dx in the dead zone between the "
             "limits gives UNDECIDED; the risk below is reported and does not change the verdict."
@@ -314,19 +334,23 @@ def test_paper_rule_is_stated(paper: dict[str, Any]) -> None:
 def test_risk_guarded_rule_is_stated_and_shows_what_it_did(guarded: dict[str, Any]) -> None:
     trial, texts = guarded["trial"], guarded["texts"]
     run4 = trial.run("run4")
-    assert run4.paper_verdict is Verdict.GOOD and run4.verdict is Verdict.UNDECIDED  # risk 52 % > 5 %
+    # no calibrated figure for run4 (ν̂ too small): nothing to keep its GOOD with under this rule
+    assert run4.paper_verdict is Verdict.GOOD and run4.verdict is Verdict.UNDECIDED and run4.risk is None
     assert (
         "Decision rule risk-guarded: (5) and (6) combined per run, then a GOOD or BAD stands only if its "
         "risk is at most the acceptable risk 5 %, else UNDECIDED" in texts[0]
     )
     assert "decision rule: risk-guarded." in texts[0]
     section = risk_text(texts, "run4")
+    assert "not available" in section and "too few independent stretches" in section
+    run1 = trial.run("run1")
+    section = risk_text(texts, "run1")
     assert (
         "Decision rule: risk-guarded — a GOOD or BAD of criteria (5) and (6) stands only if its risk"
         in section
     )
-    assert "The paper's criteria say GOOD; under this rule the verdict is UNDECIDED." in section
-    check_risk_numbers(section, run4, trial.settings)
+    assert "The paper's criteria say GOOD; under this rule the verdict is GOOD." in section
+    check_risk_numbers(section, run1, trial.settings)
     assert "The paper's criteria say BAD; under this rule the verdict is BAD." in risk_text(texts, "run3")
     t7 = trial_text(texts)
     assert "Decision rule (ISO/IEC 17025 7.8.6) risk-guarded (GOOD or BAD only when the verdict's risk" in t7
@@ -367,6 +391,8 @@ def test_page_counts_stay_reasonable(paper: dict[str, Any], risk_off: dict[str, 
 def test_oc_figure_per_run_in_the_pdf(paper: dict[str, Any]) -> None:
     texts = paper["texts"]
     for run in paper["trial"].runs:
+        if run.risk is None:  # run4: no figure, no operating characteristic
+            continue
         section = risk_text(texts, run.name)
         m = re.search(rf"Figure (\d+)\. Operating characteristic of run {run.name}: ", section)
         assert m, run.name
@@ -401,7 +427,7 @@ def test_oc_plot_draws_the_closed_form_and_the_monte_carlo(qapp: Any, paper: dic
 
     trial = paper["trial"]
     s, e = trial.settings, trial.settings.effective()
-    run = trial.run("run4")
+    run = trial.run("run1")  # run4 has no figure (ν̂ too small to calibrate)
     data = oc_plot_data(run.risk, s)
     assert oc_plot_data(None, s) is None
     assert data.ratio.size >= 31 and data.ratio[0] == 0.5 and data.ratio[-1] == 2.0
@@ -411,7 +437,8 @@ def test_oc_plot_draws_the_closed_form_and_the_monte_carlo(qapp: Any, paper: dic
     nu = run.risk.nu_eff
     good = e.sigma_max**2 + s.m**2 * e.sigma_ref_max**2
     bad = e.sigma_max**2 + e.sigma_ref_max**2
-    d = data.ratio**2 * e.sigma_max**2 + e.sigma_ref**2
+    # E[D̃x] of a TS at each ratio: b·D_x(r), b = E[D̃x]/D_x as reported (issue 24, item 1)
+    d = (data.ratio**2 * e.sigma_max**2 + e.sigma_ref**2) * run.risk.bias_factor
     p_good, p_bad = chi2.cdf(nu * good / d, nu), chi2.sf(nu * bad / d, nu)
 
     image = QImage(800, 300, QImage.Format.Format_ARGB32)
