@@ -873,6 +873,8 @@ def test_risk_limit_is_a_validated_setting_and_leaves_old_digests_alone():
     def by_hand(d: dict) -> str:
         d = json.loads(json.dumps(d))
         del d["norms"]["unit"], d["effective_norms"]["unit"]
+        if d.pop("imo_a424") is not False:  # off, it is left out as it was before it existed
+            raise AssertionError("imo_a424 on in a risk_limit test")
         return hashlib.sha256(json.dumps(d, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
     # at its default the key is not in the digest (the digest of an old project stays), else it is

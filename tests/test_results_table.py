@@ -103,13 +103,12 @@ def test_frame_values_are_the_result_fields(demo_result):
     for (_, row), r in zip(frame.iterrows(), res.runs, strict=False):
         c5, c6, cl = r.criterion5, r.criterion6, r.confidence_limits
         rk = r.risk
-        risk_cells = [
-            rk.nu_eff,
-            rk.p_above_good_limit,
-            rk.p_below_bad_limit,
-            rk.verdict_risk,
-            rk.sigma_ts_upper,
-        ]
+        # a run whose risk is not available (demo run4: no calibrated ν_eff) has empty risk cells
+        risk_cells = (
+            [None] * 5
+            if rk is None
+            else [rk.nu_eff, rk.p_above_good_limit, rk.p_below_bad_limit, rk.verdict_risk, rk.sigma_ts_upper]
+        )
         assert list(row)[15:] == pytest.approx(
             [math.nan if v is None else v for v in risk_cells], rel=0, abs=0, nan_ok=True
         )
@@ -157,7 +156,9 @@ def test_risk_columns_are_the_chi2_formulas_with_the_reported_nu():
     row = frame.iloc[0]
     nu = res.runs[0].risk.nu_eff
     assert row["ν_eff"] == nu and 0 < nu <= 31
-    d = 15.36 / 31  # D̃x by hand (deg²), as above
+    b = res.runs[0].risk.bias_factor  # E[D̃x]/D_x: the χ² figures take D̃x/b (issue 24)
+    assert 0 < b <= 1
+    d = 15.36 / 31 / b  # D̃x by hand (deg²), as above
     good, bad = 0.3**2 + 0.5**2 * 0.4**2, 0.3**2 + 0.4**2
     assert row["P(D_x > G)"] == pytest.approx(stats.chi2.cdf(nu * d / good, nu), rel=1e-9)
     assert row["P(D_x ≤ T)"] == pytest.approx(stats.chi2.sf(nu * d / bad, nu), rel=1e-9)

@@ -341,7 +341,7 @@ class Settings:
         so the same settings keep the digest they had before the norms stated their unit (every
         settings SHA-256 on an earlier protocol can still be reproduced). For the same reason
         ``risk_limit`` is left out at its default: a project from before it existed loads with the
-        default and keeps its digest; any other value is in it. So is ``imo_a424`` when off."""
+        default and keeps its digest; any other value is in it. ``imo_a424`` off is left out too."""
         d = self.to_dict()
         del d["norms"]["unit"], d["effective_norms"]["unit"]
         if d["risk_limit"] == RISK_LIMIT_DEFAULT:
