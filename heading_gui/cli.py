@@ -759,6 +759,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             raise CliError(f"{projects[0]}: {e}") from None
         if args.hat:
             analysis = _project_hat(args, analysis, settings)
+    from .analysis.noise import attach_noise
+
+    attach_noise(analysis)  # each run's noise by time scale and its warning (issue 25)
     if left_out:
         names = ", ".join(f"{d['name']} ({d['reason'] or 'no reason recorded'})" for d in left_out)
         print(f"left out by the user (not in the verdict): {names}", file=sys.stderr)

@@ -239,6 +239,9 @@ class RunResult:
     #: why the decision risk is not available although asked for (risk is then None), e.g. too few
     #: samples for a verdict; None when it was computed or not asked for
     risk_reason: str | None = None
+    #: the noise of x by time scale (analysis.noise.NoiseResult), made after the verdict by
+    #: noise.attach_noise; None until then (noise.NO_NOISE: computed, none for this run)
+    noise: Any = field(default=None, compare=False, repr=False)
 
     @property
     def variance_conservative(self) -> float:
@@ -246,7 +249,8 @@ class RunResult:
         return self.variance + (self.pairing.max_removed if self.pairing is not None else 0.0)
 
     def to_dict(self) -> dict[str, Any]:
-        d = _plain(self, skip={"series", "source", "risk", "pairing", "risk_reason"})
+        d = _plain(self, skip={"series", "source", "risk", "pairing", "risk_reason", "noise"})
+        d["noise"] = self.noise.to_dict() if self.noise is not None else None
         if self.risk is not None:
             d["risk"] = self.risk.to_dict()
         elif self.risk_reason is not None:

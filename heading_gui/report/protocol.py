@@ -172,6 +172,9 @@ def render_protocol(device: Any, trial: Any, project: Any = None, info: Protocol
     if not getattr(trial, "runs", None):
         raise ReportError("the trial has no analysed runs: nothing to report")
     run_coverage(trial, project)  # before anything is painted
+    from ..analysis.noise import attach_noise
+
+    attach_noise(trial)  # the runs' noise by time scale, unless the window made it already
     app = ensure_app()
     if QThread.currentThread() != app.thread():
         # The plots are pyqtgraph widgets, which Qt allows only in the GUI thread.
