@@ -43,13 +43,16 @@ OVERLAPS_KEPT = 8
 #: the noise identification at a τ uses at most this many averages (the first ones): Riley's
 #: lag-1 estimate is settled long before, and allantools' loop is pure Python
 ID_MAX_POINTS = 2000
-#: ... and at least this many (allantools refuses fewer than 30); the dominant noise of the run is
-#: the one identified at the longest τ that still has them: the run's own time scale
-ID_MIN_POINTS = 50
+#: ... and at least this many (allantools refuses fewer than 30)
+ID_MIN_POINTS = 100
+#: the dominant noise of the run: the median of allantools' α over the longest this many octaves of
+#: τ that have ID_MIN_POINTS averages, the run's own time scale. One τ alone names a simulated
+#: flicker x "random walk" about half the time (either gives the warning); three, a third of it.
+ID_LAST_OCTAVES = 3
 #: allantools' default, the 1-σ (68.3 %) interval of Stable32's error bars
 CI_LEVEL = math.erf(1.0 / math.sqrt(2.0))
 #: the fewest samples for which a noise analysis is given
-MIN_SAMPLES = 2 * ID_MIN_POINTS
+MIN_SAMPLES = ID_MIN_POINTS
 
 NOISE_TYPES = ("white", "flicker", "random walk")
 
@@ -74,7 +77,7 @@ class NoiseResult:
     alphas: tuple[int, ...]  # the noise identified at each τ (carried from the last identifiable τ)
     alpha: float  # x's noise exponent at alpha_tau (allantools' float estimate)
     alpha_int: int  # ... rounded as allantools rounds it
-    alpha_tau: float  # the τ of the dominant noise: the longest with ID_MIN_POINTS averages
+    alpha_tau: float  # the longest τ of the dominant noise's octaves (ID_LAST_OCTAVES)
     noise_type: str  # "white", "flicker" or "random walk"
     rate: float  # Hz, 1 / the median sampling interval
     n: int
@@ -193,6 +196,7 @@ def allan_noise(x: np.ndarray, rate: float, unit: str = "", gaps: int = 0) -> No
             dev_at[m] = (m / rate, float(d_k), q, y.size)
     taus, devs, edfs, alphas = [], [], [], []
     id_alpha: tuple[int, float, float] | None = None  # (alpha_int, alpha, tau) at the longest τ so far
+    identified: list[tuple[int, float, float]] = []
     decimated_from: float | None = None
     for m in sorted(dev_at):
         tau, dev, q, size = dev_at[m]
@@ -205,6 +209,7 @@ def allan_noise(x: np.ndarray, rate: float, unit: str = "", gaps: int = 0) -> No
             seg = levels[q][: af * ID_MAX_POINTS]
             a_int, a, _d, _rho = at.autocorr_noise_id(seg, af, data_type="freq", dmin=0, dmax=2)
             id_alpha = (int(a_int), float(a), tau)
+            identified.append(id_alpha)
         if id_alpha is None:  # pragma: no cover - n ≥ MIN_SAMPLES gives m = 1 enough averages
             raise ValueError("too few samples for a noise identification")
         a_edf = min(max(id_alpha[0], -2), 2)  # Greenhall's edf needs α + 2d > 1, d = 2 for the ADEV
@@ -219,14 +224,16 @@ def allan_noise(x: np.ndarray, rate: float, unit: str = "", gaps: int = 0) -> No
         a, b = at.confidence_interval(dev, edf, ci=CI_LEVEL)
         lo.append(float(a))
         hi.append(float(b))
-    assert id_alpha is not None
-    a_int, a, a_tau = id_alpha
+    last = identified[-ID_LAST_OCTAVES:]
+    a = float(np.median([v[1] for v in last]))
+    a_int, a_tau = round(a), last[-1][2]
     method = (
         f"allantools {at.__version__}: oadev of x as a 'freq' series at {rate:.6g} Hz (octave τ from "
         f"1/rate to a third of the run), noise per τ by autocorr_noise_id (lag-1 ACF, at most "
         f"{ID_MAX_POINTS} averages: the first ones), edf_greenhall (overlapping), confidence_interval "
-        f"at {100 * CI_LEVEL:.1f} %; the dominant noise is the one at the longest τ with at least "
-        f"{ID_MIN_POINTS} averages; x after trim, exclusions and drift removal"
+        f"at {100 * CI_LEVEL:.1f} %; the dominant noise is the median α over the longest "
+        f"{ID_LAST_OCTAVES} octaves of τ with at least {ID_MIN_POINTS} averages; x after trim, "
+        "exclusions and drift removal"
     )
     if decimated_from is not None:
         method += (

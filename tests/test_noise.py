@@ -1,0 +1,179 @@
+"""Noise of x by time scale (issue 25, item 4): the overlapping Allan deviation of a run's x,
+computed by allantools, its intervals, the dominant noise and the run warning it gives."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import allantools as at
+import numpy as np
+import pytest
+from scipy import stats
+
+from heading_gui.analysis import Norms, Settings, analyze_trial
+from heading_gui.analysis.noise import (
+    CI_LEVEL,
+    FULL_RESOLUTION_MAX,
+    NO_NOISE,
+    OVERLAPS_KEPT,
+    SCHULER_PERIOD_S,
+    allan_noise,
+    attach_noise,
+    block_means,
+    noise_of,
+    pending_runs,
+)
+from heading_gui.analysis.run import Run
+
+RATE = 10.0
+
+
+def _settings() -> Settings:
+    return Settings(norms=Norms(sigma_max=0.1, sigma_ref_max=0.08), m=0.7)
+
+
+def _run(name: str, x: np.ndarray, rate: float = RATE) -> Run:
+    t = np.arange(x.size) / rate
+    rs = np.full(x.size, 100.0)
+    return Run(name, t, np.mod(rs + x, 360.0), rs)
+
+
+def _flicker(n: int, seed: int) -> np.ndarray:
+    # Kasdin's generator in allantools: b is the exponent of the series' own PSD, f^-1 here
+    np.random.seed(seed)  # noqa: NPY002 - the generator draws from numpy's global state
+    gen = at.Noise(nr=n, qd=1e-4, b=-1)
+    gen.generateNoise()
+    return np.asarray(gen.time_series)
+
+
+def test_adev_equals_allantools_own_on_the_same_x():
+    x = np.random.default_rng(1).normal(0.0, 0.05, 30_000)
+    nr = allan_noise(x, RATE)
+    # octave τ from 1/rate to a third of the run, by hand
+    m = [2**k for k in range(40) if 2**k <= x.size // 3]
+    assert nr.taus == pytest.approx([k / RATE for k in m], rel=1e-12)
+    taus, dev, _, _ = at.oadev(x, rate=RATE, data_type="freq", taus=np.array(nr.taus))
+    assert np.allclose(taus, nr.taus)
+    assert np.max(np.abs(np.array(nr.adev) / dev - 1.0)) < 1e-6
+    # and the ADEV at τ0 of white x is its standard deviation (σ²_A(τ0) = σ² for white "freq" data)
+    assert nr.adev[0] == pytest.approx(np.std(x), rel=0.02)
+
+
+def test_intervals_are_allantools_chi_square_intervals_from_greenhall_edf():
+    x = np.random.default_rng(2).normal(0.0, 1.0, 20_000)
+    nr = allan_noise(x, RATE)
+    for k, tau in enumerate(nr.taus):
+        m = round(tau * RATE)
+        edf = at.edf_greenhall(alpha=nr.alphas[k], d=2, m=m, N=x.size + 1, overlapping=True, modified=False)
+        assert nr.edf[k] == pytest.approx(edf, rel=1e-12)
+        # NIST SP 1065 eqn (45), by hand with scipy's χ²
+        lo_q, hi_q = (1 - CI_LEVEL) / 2, 1 - (1 - CI_LEVEL) / 2
+        dev = nr.adev[k]
+        assert nr.adev_lo[k] == pytest.approx(dev * math.sqrt(edf / stats.chi2.ppf(hi_q, edf)), rel=1e-9)
+        assert nr.adev_hi[k] == pytest.approx(dev * math.sqrt(edf / stats.chi2.ppf(lo_q, edf)), rel=1e-9)
+        assert nr.adev_lo[k] < dev < nr.adev_hi[k]
+
+
+def test_a_long_run_is_decimated_only_where_enough_overlaps_remain():
+    n = FULL_RESOLUTION_MAX + 100_000
+    x = np.random.default_rng(3).normal(0.0, 1.0, n)
+    nr = allan_noise(x, RATE)
+    _, full, _, _ = at.oadev(x, rate=RATE, data_type="freq", taus=np.array(nr.taus))
+    assert "block averages" in nr.method
+    half = (np.array(nr.adev_hi) - np.array(nr.adev_lo)) / 2
+    for k, tau in enumerate(nr.taus):
+        m = round(tau * RATE)
+        if m < 2 * OVERLAPS_KEPT:  # full resolution: allantools' value itself
+            assert nr.adev[k] == pytest.approx(full[k], rel=1e-6)
+            continue
+        q = 2 ** math.floor(math.log2(m / OVERLAPS_KEPT))
+        # exactly allantools' oadev of the q-averages (the values reported are allantools')
+        y = x[: (n // q) * q].reshape(-1, q).mean(axis=1)
+        _, dq, _, _ = at.oadev(y, rate=RATE / q, data_type="freq", taus=[tau])
+        assert nr.adev[k] == pytest.approx(dq[0], rel=1e-6)
+        # and within a small part of the interval of the full computation
+        assert abs(nr.adev[k] - full[k]) < 0.5 * half[k], (tau, nr.adev[k], full[k])
+    assert np.mean(np.abs(np.array(nr.adev) / full - 1)) < 0.01
+
+
+def test_block_means_by_halving_are_the_block_means():
+    x = np.random.default_rng(4).normal(size=1000 * 8 + 5)
+    assert np.allclose(block_means(x, 8), x[:8000].reshape(-1, 8).mean(axis=1), rtol=0, atol=1e-12)
+
+
+def test_white_x_is_white_and_gives_no_warning():
+    x = np.random.default_rng(5).normal(0.0, 0.05, 36_000)
+    trial = attach_noise(analyze_trial([_run("w", x)], _settings()))
+    r = trial.runs[0]
+    nr = noise_of(r)
+    assert nr is not None and nr.noise_type == "white" and nr.alpha_int == 0
+    assert not any("σ alone" in w for w in r.warnings)
+    assert not any("σ alone" in w for w in trial.warnings)
+    # white: the ADEV falls as τ^-1/2 (slope −0.5 within its scatter over three decades)
+    slope = np.polyfit(np.log(nr.taus[:10]), np.log(nr.adev[:10]), 1)[0]
+    assert slope == pytest.approx(-0.5, abs=0.05)
+
+
+def test_a_random_walk_x_is_named_and_warned_about_in_the_run_the_trial_and_the_json():
+    rng = np.random.default_rng(6)
+    x = np.cumsum(rng.normal(0.0, 0.002, 36_000)) + rng.normal(0.0, 0.01, 36_000)
+    white = rng.normal(0.0, 0.05, 36_000)
+    trial = analyze_trial([_run("rw", x), _run("w", white)], _settings())
+    assert trial.runs[0].noise is None  # not on the verdict's path
+    before = len(trial.warnings)
+    attach_noise(trial)
+    rw = trial.run("rw")
+    nr = noise_of(rw)
+    assert nr.noise_type == "random walk" and nr.alpha_int <= -2
+    text = [w for w in rw.warnings if "σ alone" in w]
+    assert len(text) == 1 and "random walk" in text[0] and "depends on the run's length" in text[0]
+    assert trial.warnings[before:] == (f"run rw: {text[0]}",)
+    # a random walk grows as τ^+1/2 at long τ
+    slope = np.polyfit(np.log(nr.taus[-6:]), np.log(nr.adev[-6:]), 1)[0]
+    assert 0.3 < slope < 0.7
+    blob = json.loads(json.dumps(trial.to_dict(), allow_nan=False))
+    j = blob["runs"][0]["noise"]
+    assert {"taus", "adev", "adev_lo", "adev_hi", "alpha", "noise_type", "method"} <= set(j)
+    assert j["noise_type"] == "random walk" and j["adev"] == pytest.approx(list(nr.adev))
+    assert blob["runs"][1]["noise"]["noise_type"] == "white"
+    assert any("σ alone" in w for w in blob["warnings"])
+    # attached once: a second call changes nothing
+    attach_noise(trial)
+    assert len([w for w in trial.run("rw").warnings if "σ alone" in w]) == 1
+    assert pending_runs(trial) == []
+
+
+def test_flicker_x_is_flicker_mostly_and_never_white():
+    # Riley's lag-1 identification tells flicker from a random walk less surely than from white
+    # noise: over 20 simulated flicker runs most are "flicker", the rest "random walk", none white
+    names = [allan_noise(_flicker(2**14, seed), RATE).noise_type for seed in range(20)]
+    assert names.count("white") == 0
+    assert names.count("flicker") >= 11, names
+    # flicker's ADEV is flat: slope about 0
+    nr = allan_noise(_flicker(2**15, 99), RATE)
+    slope = np.polyfit(np.log(nr.taus[2:-2]), np.log(nr.adev[2:-2]), 1)[0]
+    assert abs(slope) < 0.2
+
+
+def test_a_run_too_short_for_a_noise_analysis_has_none_and_json_null():
+    x = np.random.default_rng(7).normal(0.0, 0.05, 60)
+    trial = attach_noise(analyze_trial([_run("s", x)], _settings()))
+    assert trial.runs[0].noise is NO_NOISE and noise_of(trial.runs[0]) is None
+    assert trial.to_dict()["runs"][0]["noise"] is None
+
+
+def test_gaps_are_said_in_the_method():
+    x = np.random.default_rng(8).normal(0.0, 0.05, 5000)
+    t = np.arange(x.size) / RATE
+    t[2500:] += 100.0  # one gap of 100 s
+    rs = np.full(x.size, 10.0)
+    trial = attach_noise(analyze_trial([Run("g", t, rs + x, rs)], _settings()))
+    nr = noise_of(trial.runs[0])
+    assert nr.gaps == 1 and "1 gap(s) in time closed up" in nr.method
+    assert nr.rate == pytest.approx(RATE)
+
+
+def test_schuler_period():
+    # 2π·√(R/g) with R = 6 371 km, g = 9.81 m/s²: 84.4 min
+    assert 2 * math.pi * math.sqrt(6.371e6 / 9.81) == pytest.approx(SCHULER_PERIOD_S, rel=2e-3)
