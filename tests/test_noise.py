@@ -177,3 +177,105 @@ def test_gaps_are_said_in_the_method():
 def test_schuler_period():
     # 2π·√(R/g) with R = 6 371 km, g = 9.81 m/s²: 84.4 min
     assert 2 * math.pi * math.sqrt(6.371e6 / 9.81) == pytest.approx(SCHULER_PERIOD_S, rel=2e-3)
+
+
+# --------------------------------------------------------------------------------------------
+# The Noise tab (pytest-qt, offscreen)
+# --------------------------------------------------------------------------------------------
+
+OUTPUT = __import__("pathlib").Path(__file__).parent / "output"
+
+
+def _log_points(item) -> tuple[np.ndarray, np.ndarray]:
+    # PlotDataItem.getData() gives the displayed (log10) data in log mode
+    x, y = item.getData()
+    return np.asarray(x), np.asarray(y)
+
+
+def test_noise_tab_draws_the_results_values(qtbot):
+    from heading_gui.ui.noise_plot import NoisePlot
+
+    rng = np.random.default_rng(9)
+    x = np.cumsum(rng.normal(0.0, 0.002, 72_000)) + rng.normal(0.0, 0.01, 72_000)  # 2 h at 10 Hz
+    trial = analyze_trial([_run("rw", x)], _settings())
+    r = trial.runs[0]
+    plot = NoisePlot()
+    qtbot.addWidget(plot)
+    plot.resize(900, 500)
+    plot.show()
+    plot.set_result(r, trial.settings)
+    assert plot.shown is None and "computing" in plot.plot_item.titleLabel.text
+    attach_noise(trial)
+    plot.set_result(r, trial.settings)
+    nr = r.noise
+    assert plot.shown is nr
+    px, py = _log_points(plot.adev_curve)
+    assert np.allclose(px, np.log10(nr.taus)) and np.allclose(py, np.log10(nr.adev))
+    ex, ey = _log_points(plot.error_bars)
+    assert np.allclose(ex, np.log10(np.repeat(nr.taus, 2)))
+    assert np.allclose(ey[0::2], np.log10(nr.adev_lo)) and np.allclose(ey[1::2], np.log10(nr.adev_hi))
+    # the guides' slopes on the log–log axes are −1/2, 0, +1/2: white through the first point, the
+    # others through the smallest ADEV
+    k_min = int(np.argmin(nr.adev))
+    for name, slope, k in (("white", -0.5, 0), ("flicker", 0.0, k_min), ("random walk", 0.5, k_min)):
+        gx, gy = _log_points(plot.guides[name])
+        assert gx[0] == pytest.approx(math.log10(nr.taus[k]))
+        assert gy[0] == pytest.approx(math.log10(nr.adev[k]))
+        assert (gy[-1] - gy[0]) / (gx[-1] - gx[0]) == pytest.approx(slope, abs=1e-9)
+    # 2 h: the longest τ (2 400 s) is short of the Schuler period (5 064 s)
+    assert plot.schuler_line.value() == pytest.approx(math.log10(SCHULER_PERIOD_S))
+    assert not plot.schuler_visible and "beyond this run's longest τ" in plot.readout.text()
+    assert "random walk" in plot.plot_item.titleLabel.text and "σ alone" in plot.readout.text()
+
+
+def test_noise_tab_marks_the_schuler_period_on_a_long_run(qtbot):
+    from heading_gui.ui.noise_plot import NoisePlot
+
+    # 8 h at 1 Hz: the longest octave τ is 8 192 s (a third of the run is 9 600 s)
+    x = np.random.default_rng(10).normal(0.0, 0.05, 8 * 3600)
+    trial = attach_noise(analyze_trial([_run("long", x, rate=1.0)], _settings()))
+    plot = NoisePlot()
+    qtbot.addWidget(plot)
+    plot.set_result(trial.runs[0], trial.settings)
+    assert plot.shown.taus[-1] > SCHULER_PERIOD_S
+    assert plot.schuler_visible and plot.schuler_line.isVisible()
+
+
+def test_window_shows_the_verdict_first_then_the_noise(qtbot, monkeypatch):
+    from PySide6.QtWidgets import QApplication
+
+    from heading_gui.ui import dialogs
+    from heading_gui.ui.mainwindow import MainWindow
+
+    monkeypatch.setattr(MainWindow, "_maybe_save", lambda self: True)
+    monkeypatch.setattr(dialogs, "show_error", lambda *a, **k: pytest.fail(f"error dialog: {a[1:]}"))
+    w = MainWindow()
+    qtbot.addWidget(w)
+    w.resize(1600, 1000)
+    w.show()
+    seen: list[tuple[str, bool]] = []
+    w.analysis.result_ready.connect(lambda res, _req: seen.append(("verdict", res.runs[0].noise is None)))
+    w.analysis.noise_ready.connect(lambda res: seen.append(("noise", res.runs[0].noise is not None)))
+    assert w.open_demo()
+    qtbot.waitUntil(lambda: not w.busy and w.result is not None and w.plots_current, timeout=60_000)
+    qtbot.waitUntil(lambda: w.analysis.noise_generation == w.analysis.generation, timeout=60_000)
+    # the verdict was delivered without the noise, the noise after it
+    assert seen[0] == ("verdict", True) and ("noise", True) in seen
+    assert seen.index(("noise", True)) > 0
+    res = w.result
+    w.runs_panel.select("run4")
+    qtbot.waitUntil(lambda: w.plot_panel.noise.shown is res.run("run4").noise)
+    w.plot_panel.setCurrentIndex(w.plot_panel.TAB_NAMES.index("Noise"))
+    QApplication.processEvents()
+    nr = res.run("run4").noise
+    px, py = _log_points(w.plot_panel.noise.adev_curve)
+    assert np.allclose(10**px, nr.taus) and np.allclose(10**py, nr.adev)
+    # the demo's run4 wanders (its GOOD carries a large risk): a random walk, warned about
+    assert nr.noise_type == "random walk"
+    html = w.results_panel.diagnostics.toPlainText()
+    assert "σ alone" in html and "Noise by time scale" in html
+    # the paper's verdict of the demo is unchanged by the noise
+    assert [r.verdict.value for r in res.runs] == ["good", "undecided", "bad", "good"]
+    OUTPUT.mkdir(exist_ok=True)
+    w.plot_panel.noise.save_png(OUTPUT / "noise_tab_demo_run4.png")
+    w.grab().save(str(OUTPUT / "window_noise_tab.png"))

@@ -213,6 +213,8 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self.tasks.progress.connect(self._on_import_progress)
         self.analysis = AnalysisRunner(self)
         self.analysis.result_ready.connect(self._on_result)
+        self.analysis.noise_ready.connect(self._on_noise)
+        self.analysis.noise_failed.connect(self._on_noise_failed)
         self.analysis.failed.connect(self._on_analysis_failed)
         self.analysis.busy_changed.connect(self._on_analysis_busy)
         self._autosave_timer = QTimer(self)
@@ -1768,6 +1770,18 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         if not self._plots_pending:
             self._plots_pending = True
             QTimer.singleShot(0, self._update_plots)
+
+    @Slot(object)
+    def _on_noise(self, _result: Any) -> None:
+        """The runs' noise by time scale arrived after the verdict (issue 25): its warnings join the
+        results panel's, and the Noise tab draws it."""
+        self.results_panel.refresh_notes()
+        if hasattr(self.plot_panel, "noise_updated"):
+            self.plot_panel.noise_updated()
+
+    @Slot(str)
+    def _on_noise_failed(self, message: str) -> None:
+        self.statusBar().showMessage(f"The Allan deviation could not be computed: {message}", 10_000)
 
     @Slot()
     def _update_plots(self) -> None:

@@ -1403,6 +1403,8 @@ class ResultsPanel(QWidget):
     @staticmethod
     def diagnostics_html(result: TrialResult, first: str | None = None) -> str:
         """The assumption checks as text; the run shown in the plots comes first."""
+        from ..analysis.noise import noise_of
+
         e = html.escape
         parts: list[str] = []
         if result.warnings:
@@ -1447,8 +1449,22 @@ class ResultsPanel(QWidget):
                 lines.append("Pairing: " + e(r.pairing.summary(result.settings.units)) + ".")
             if r.risk_reason:
                 lines.append("Decision risk not available: " + e(r.risk_reason) + ".")
+            nr = noise_of(r)
+            if nr is not None:
+                lines.append(
+                    f"Noise by time scale (Noise tab): {e(nr.noise_type)}, α = {num(nr.alpha, 2)} at "
+                    f"τ ≤ {num(nr.alpha_tau, 3)} s (Allan deviation by allantools)."
+                )
             parts.append(f"<p style='margin:0 0 8px 0'>{head}<br>" + "<br>".join(lines) + "</p>")
         return "".join(parts)
+
+    def refresh_notes(self) -> None:
+        """The warnings and checks again, after the result gained a late figure (the noise)."""
+        if self.result is not None:
+            bar = self.diagnostics.verticalScrollBar()
+            pos = bar.value()
+            self.diagnostics.setHtml(self.diagnostics_html(self.result, self._diagnostics_first))
+            bar.setValue(pos)
 
     def highlight_run(self, name: str | None) -> None:
         """Select the row of the run shown in the plots, so table and plot visibly belong together."""

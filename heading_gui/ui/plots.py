@@ -70,8 +70,9 @@ API (all widgets are QWidget subclasses; ``plot_widget`` is their ``pg.PlotWidge
     (the RunResult drawn), ``estimate_line`` (σ̂_TS/σ_max), ``upper_line`` (sigma_ts_upper/σ_max),
     ``message`` (the plain text shown instead of the plot when the risk is off).
 ``PlotPanel(QTabWidget)``
-    Tabs "Differences", "Histogram", "Headings", "Q-Q", "Overview", "Decision risk"; attributes
-    ``differences``, ``histogram``, ``headings``, ``qq``, ``overview``, ``risk``.
+    Tabs "Differences", "Histogram", "Headings", "Q-Q", "Overview", "Decision risk", "Noise"
+    (ui.noise_plot); attributes ``differences``, ``histogram``, ``headings``, ``qq``, ``overview``,
+    ``risk``, ``noise``; ``noise_updated()`` redraws the Noise tab once the noise has arrived.
     ``set_result(run_result | None, settings)`` (the Differences, Decision risk and current tabs
     update at once; other hidden tabs when first shown — ``refresh_all()`` forces them),
     ``set_trial(trial | None)``, ``set_time_mode(mode)``, ``current_plot()``,
@@ -1628,7 +1629,15 @@ class PlotPanel(QtWidgets.QTabWidget):
     dozen points) always update at once."""
 
     trim_region_changed = Signal(float)
-    TAB_NAMES: tuple[str, ...] = ("Differences", "Histogram", "Headings", "Q-Q", "Overview", "Decision risk")
+    TAB_NAMES: tuple[str, ...] = (
+        "Differences",
+        "Histogram",
+        "Headings",
+        "Q-Q",
+        "Overview",
+        "Decision risk",
+        "Noise",
+    )
 
     def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
@@ -1638,6 +1647,9 @@ class PlotPanel(QtWidgets.QTabWidget):
         self.qq = QQPlot()
         self.overview = OverviewPlot()
         self.risk = DecisionRiskPlot()
+        from .noise_plot import NoisePlot  # here: noise_plot builds on this module's _PlotBase
+
+        self.noise = NoisePlot()
         self._widgets: tuple[_PlotBase, ...] = (
             self.differences,
             self.histogram,
@@ -1645,6 +1657,7 @@ class PlotPanel(QtWidgets.QTabWidget):
             self.qq,
             self.overview,
             self.risk,
+            self.noise,
         )
         for w, name in zip(self._widgets, self.TAB_NAMES, strict=True):
             self.addTab(w, name)
@@ -1662,6 +1675,7 @@ class PlotPanel(QtWidgets.QTabWidget):
         self._result, self._settings = run_result, settings
         self.differences.set_result(run_result, settings)
         self.risk.set_result(run_result, settings)
+        self.noise.set_result(run_result, settings)  # a few dozen points, or "computing…"
         self._stale = {self.histogram, self.headings, self.qq}
         cur = self.current_plot()
         if cur in self._stale:
@@ -1670,6 +1684,10 @@ class PlotPanel(QtWidgets.QTabWidget):
     def set_trial(self, trial: TrialResult | None) -> None:
         self.overview.set_trial(trial)
         self.risk.set_trial(trial)
+
+    def noise_updated(self) -> None:
+        """The runs' noise arrived (computed after the verdict): the Noise tab draws it."""
+        self.noise.set_result(self._result, self._settings)
 
     def set_time_mode(self, mode: TimeMode) -> None:
         self.differences.set_time_mode(mode)

@@ -212,6 +212,10 @@ class AnalysisRunner(QObject):
     result_ready = Signal(object, object)  # TrialResult, AnalysisRequest
     failed = Signal(object, object, str)  # exception, AnalysisRequest, formatted traceback
     busy_changed = Signal(bool)
+    #: the runs' noise by time scale (analysis.noise) was attached to the current result, after it
+    #: was shown; noise_failed says why it could not be (the verdict stands either way)
+    noise_ready = Signal(object)
+    noise_failed = Signal(str)
 
     def __init__(self, parent: QObject | None = None, delay_ms: int = ANALYSIS_DEBOUNCE_MS) -> None:
         super().__init__(parent)
@@ -223,6 +227,11 @@ class AnalysisRunner(QObject):
         self._timer.setSingleShot(True)
         self._timer.setInterval(delay_ms)
         self._timer.timeout.connect(self._start_pending)
+        self._noise_tasks = TaskRunner(self)
+        self._noise_tasks.done.connect(self._on_noise_done)
+        self._noise_tasks.failed.connect(self._on_noise_failed)
+        self._noise_jobs: dict[int, tuple[Any, int]] = {}  # job id -> (result, generation)
+        self.noise_generation = 0  # the generation whose noise was last delivered (tests wait on it)
         self._generation = 0
         self._pending: AnalysisRequest | None = None
         self._running: tuple[int, AnalysisRequest] | None = None
@@ -303,6 +312,34 @@ class AnalysisRunner(QObject):
             self.completed_generation = req.generation
             self.result_ready.emit(result, req)
             _prepare_hidden_plots(result)
+            self._start_noise(result, req.generation)
+
+    def _start_noise(self, result: Any, generation: int) -> None:
+        """The Allan deviation of every run (up to ~0.5 s on a 12 h run) once the verdict is on
+        screen: computed on a pool thread, attached on this one (analysis.noise.attach_noise)."""
+        from ..analysis.noise import compute_noise
+
+        job_id, _ = self._noise_tasks.submit(lambda _progress: compute_noise(result))
+        self._noise_jobs[job_id] = (result, generation)
+
+    @Slot(int, object)
+    def _on_noise_done(self, job_id: int, noises: Any) -> None:
+        from ..analysis.noise import attach_noise
+
+        result, generation = self._noise_jobs.pop(job_id, (None, 0))
+        if result is None:
+            return
+        attach_noise(result, noises)  # also when superseded: the result may still be on screen
+        if generation == self._generation:
+            self.noise_generation = generation
+            self.noise_ready.emit(result)
+
+    @Slot(int, object, str)
+    def _on_noise_failed(self, job_id: int, exc: BaseException, _tb: str) -> None:
+        _result, generation = self._noise_jobs.pop(job_id, (None, 0))
+        if generation == self._generation:
+            self.noise_generation = generation
+            self.noise_failed.emit(f"{type(exc).__name__}: {exc}")
 
     @Slot(int, object, str)
     def _on_failed(self, job_id: int, exc: BaseException, tb: str) -> None:
