@@ -629,6 +629,9 @@ class Builder:
             space_after_mm=2.5,
         )
         self.plots(run)
+        from .noise_figure import noise_figure
+
+        noise_figure(self, run)  # the Allan deviation of x (issue 25)
         risk_warnings = set(run.risk.warnings) if run.risk is not None else set()
         for w in run.warnings:
             if w not in risk_warnings:  # those are listed in the run's decision risk

@@ -24,6 +24,7 @@ from PySide6 import QtCore, QtWidgets
 from ..analysis.noise import SCHULER_PERIOD_S, noise_of
 from ..analysis.settings import Settings
 from ..analysis.units import format_number
+from ..report.noise_figure import guide_anchor, guide_line, log_ticks
 from .plots import _PlotBase
 from .plots_common import OKABE_ITO, brush, pen, unit_symbol
 
@@ -129,44 +130,6 @@ class NoisePlot(_PlotBase):
             self._clear_title(f"Run {run_result.name}: computing the Allan deviation…")
         else:
             self._clear_title(f"Run {run_result.name}: too few samples for an Allan deviation")
-
-
-def guide_anchor(adev: np.ndarray, slope: float) -> int:
-    """Where a guide starts: white from the first τ (where white noise shows, if anywhere); flicker
-    and random walk from the smallest ADEV, towards the long τ where they would take over."""
-    return 0 if slope < 0 else int(np.argmin(adev))
-
-
-def log_ticks(lo: float, hi: float) -> list[list[tuple[float, str]]]:
-    """Ticks for a log10 axis from lo to hi: decades labelled as plain numbers (1 000, not 10³ run
-    into the next), 2 and 5 labelled too when the range is under two decades, others unlabelled."""
-    a, b = math.floor(math.log10(lo)), math.ceil(math.log10(hi))
-    few = b - a <= 2
-    major, minor = [], []
-    for k in range(a, b + 1):
-        for d in range(1, 10):
-            v = d * 10.0**k
-            if d == 1:
-                major.append((math.log10(v), format_number(v, 3)))
-            elif few and d in (2, 5):
-                minor.append((math.log10(v), format_number(v, 3)))
-            else:
-                minor.append((math.log10(v), ""))
-    return [major, minor]
-
-
-def guide_line(
-    t0: float, t1: float, y0: float, slope: float, y_lo: float, y_hi: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """A line y = y0·(τ/t0)^slope from t0 towards t1, cut where it leaves [y_lo, y_hi] so that a
-    guide never stretches the plot's range."""
-    end = t1
-    if slope > 0:
-        end = min(t1, t0 * (y_hi / y0) ** (1 / slope))
-    elif slope < 0:
-        end = min(t1, t0 * (y_lo / y0) ** (1 / slope))
-    xs = np.array([t0, max(end, t0)])
-    return xs, y0 * (xs / t0) ** slope
 
 
 def readout_text(nr: Any) -> str:
