@@ -279,3 +279,78 @@ def test_window_shows_the_verdict_first_then_the_noise(qtbot, monkeypatch):
     OUTPUT.mkdir(exist_ok=True)
     w.plot_panel.noise.save_png(OUTPUT / "noise_tab_demo_run4.png")
     w.grab().save(str(OUTPUT / "window_noise_tab.png"))
+
+
+# --------------------------------------------------------------------------------------------
+# CLI and protocol
+# --------------------------------------------------------------------------------------------
+
+
+def _write_csv(path, x: np.ndarray, rate: float = RATE) -> None:
+    t = np.arange(x.size) / rate
+    rs = np.full(x.size, 100.0)
+    np.savetxt(
+        path, np.column_stack([t, np.mod(rs + x, 360.0), rs]), delimiter=",", header="t,ts,rs", comments=""
+    )
+
+
+def test_cli_json_and_text_carry_the_noise_and_its_warning(tmp_path, capsys):
+    from heading_gui.cli import main
+
+    rng = np.random.default_rng(11)
+    _write_csv(tmp_path / "rw.csv", np.cumsum(rng.normal(0.0, 0.002, 20_000)) + rng.normal(0.0, 0.01, 20_000))
+    _write_csv(tmp_path / "w.csv", rng.normal(0.0, 0.05, 20_000))
+    args = ["analyze", str(tmp_path / "rw.csv"), str(tmp_path / "w.csv"), "--sigma-max", "0.1"]
+    args += ["--sigma-ref-max", "0.08", "--time", "t", "--ts", "ts", "--rs", "rs"]
+    assert main([*args, "--json", "-"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    noise = {r["name"]: r["noise"] for r in d["runs"]}
+    assert noise["rw"]["noise_type"] == "random walk" and noise["w"]["noise_type"] == "white"
+    x = np.loadtxt(tmp_path / "rw.csv", delimiter=",", skiprows=1)
+    _, dev, _, _ = at.oadev(x[:, 1] - x[:, 2], rate=RATE, data_type="freq", taus=noise["rw"]["taus"])
+    assert np.max(np.abs(np.array(noise["rw"]["adev"]) / dev - 1)) < 1e-6
+    assert any(w.startswith("run rw:") and "σ alone" in w for w in d["warnings"])
+    assert not any(w.startswith("run w:") and "σ alone" in w for w in d["warnings"])
+    assert main(args) == 0
+    assert "random walk noise" in capsys.readouterr().out
+
+
+def test_protocol_has_a_noise_figure_in_each_run_section(qapp, tmp_path):
+    import re
+    import shutil
+    import subprocess
+
+    import pypdf
+
+    from heading_gui.report.protocol import write_protocol_pdf
+
+    rng = np.random.default_rng(12)
+    rw = np.cumsum(rng.normal(0.0, 0.002, 36_000)) + rng.normal(0.0, 0.01, 36_000)
+    trial = analyze_trial([_run("rw", rw), _run("w", rng.normal(0.0, 0.05, 36_000))], _settings())
+    out = write_protocol_pdf(tmp_path / "noise.pdf", trial, None)
+    assert noise_of(trial.run("rw")) is not None  # the protocol computed what the window had not
+    pages = [re.sub(r"\s+", " ", p.extract_text()) for p in pypdf.PdfReader(out).pages]
+    text = " ".join(pages)
+    for name, kind in (("rw", "random walk"), ("w", "white")):
+        m = re.search(
+            rf"Figure (\d+)\. Noise of x by time scale, run {name}: .*? Dominant noise {kind}", text
+        )
+        assert m, name
+    assert "cannot be compared by σ alone" in text
+    exe = shutil.which("pdftoppm")
+    if exe is not None:  # for a human look, not an assertion
+        OUTPUT.mkdir(exist_ok=True)
+        page = next(i for i, p in enumerate(pages, 1) if "Noise of x by time scale, run rw" in p)
+        args = [
+            exe,
+            "-r",
+            "60",
+            "-f",
+            str(page),
+            "-l",
+            str(page),
+            "-png",
+            str(out),
+            str(OUTPUT / "noise_protocol"),
+        ]
+        subprocess.run(args, check=True, timeout=120)
