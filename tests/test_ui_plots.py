@@ -477,6 +477,7 @@ def test_panel_tabs_lazy_refresh_and_forwarding(shown, trial, settings, qtbot):
         "Q-Q",
         "Overview",
         "Decision risk",
+        "Noise",
     ]
     r = trial.runs[2]
     p.set_result(r, settings)
