@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from PyInstaller.depend import dylib
-from PyInstaller.utils.hooks import collect_submodules
+from PyInstaller.utils.hooks import collect_data_files, collect_submodules
 
 ROOT = Path(SPECPATH).resolve().parent
 sys.path.insert(0, str(ROOT))
@@ -46,8 +46,9 @@ PYARROW_UNUSED = [
 # integrate, interpolate, fft, spatial, ndimage and constants (all kept). No code of those names
 # the subpackages below (only their docstrings do); pyqtgraph does, in functions the app never
 # calls (affine slices, flowchart filters).
+# scipy.signal stays: allantools (the Allan deviation, issue 25) imports it (2.7 MB).
 SCIPY_UNUSED = [
-    "scipy.signal", "scipy.io", "scipy.cluster", "scipy.odr", "scipy.datasets", "scipy.misc",
+    "scipy.io", "scipy.cluster", "scipy.odr", "scipy.datasets", "scipy.misc",
     "scipy.fftpack", "scipy.differentiate",
 ]
 OTHER_UNUSED = [
@@ -60,13 +61,14 @@ OTHER_UNUSED = [
 # necessarily seen by the analysis: named here so that the bundle can read what the app can.
 RUNTIME_IMPORTS = [
     "scipy.special", "scipy.stats", "scipy.optimize", "pandas", "python_calamine", "openpyxl",
-    "dateutil", "tzdata",
+    "dateutil", "tzdata", "allantools",
 ]
 
 a = Analysis(
     [str(ROOT / "installer" / "launcher.py")],
     pathex=[str(ROOT)],
-    datas=[(str(ROOT / "resources"), "resources")],
+    # allantools reads its allantools_info.json (its version) when imported
+    datas=[(str(ROOT / "resources"), "resources"), *collect_data_files("allantools")],
     # Every module of the app, also those imported lazily inside functions.
     hiddenimports=collect_submodules("heading_gui") + RUNTIME_IMPORTS,
     excludes=QT_UNUSED + PYARROW_UNUSED + SCIPY_UNUSED + OTHER_UNUSED,

@@ -324,10 +324,13 @@ def test_bundle_holds_what_the_app_uses_and_not_what_is_excluded(bundle: Bundle)
         "scipy/special",
         "pandas",
         "python_calamine",
+        "allantools",
+        "scipy/signal",  # allantools imports it
     ):
         assert (internal / pkg).is_dir(), f"{pkg} is not bundled"
+    assert (internal / "allantools" / "allantools_info.json").is_file()
     # The spec's excludes (installer/heading-gui.spec) and the rules of installer/bundle_filter.py.
-    for gone in ("scipy/signal", "scipy/io", "pandas/tests", "matplotlib", "PySide6/Qt/translations"):
+    for gone in ("scipy/io", "pandas/tests", "matplotlib", "PySide6/Qt/translations"):
         assert not (internal / gone).exists(), f"{gone} is bundled"
     assert not list((internal / "pyarrow").glob("*flight*"))
     plugins = internal / "PySide6" / "Qt" / "plugins"

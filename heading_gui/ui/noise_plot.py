@@ -126,6 +126,8 @@ class NoisePlot(_PlotBase):
         self.readout.setToolTip("")
         if run_result is None:
             self._clear_title("No run selected")
+        elif getattr(run_result, "series", None) is None:
+            self._clear_title(f"Run {run_result.name}: samples not loaded")
         elif getattr(run_result, "noise", None) is None:
             self._clear_title(f"Run {run_result.name}: computing the Allan deviation…")
         else:
