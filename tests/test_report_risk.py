@@ -356,9 +356,10 @@ def test_risk_off_says_so_and_still_states_the_rule(risk_off: dict[str, Any]) ->
 
 
 def test_page_counts_stay_reasonable(paper: dict[str, Any], risk_off: dict[str, Any]) -> None:
-    """One page more per run for its risk (the OC a half-page figure), none without the risk."""
+    """One page more per run for its risk (the OC a half-page figure) and its Allan deviation (issue
+    25: without the risk, that figure alone may start the run's second page)."""
     assert len(paper["texts"]) <= 7 + len(paper["trial"].runs)
-    assert len(risk_off["texts"]) == 7
+    assert 7 <= len(risk_off["texts"]) <= 7 + len(risk_off["trial"].runs)
 
 
 # -- the operating characteristic -------------------------------------------------------------------

@@ -134,15 +134,15 @@ def noise_figure(builder: Any, run: Any) -> None:
         if nr.length_dependent
         else "white noise at the run's own time scale: σ̂<sub>TS</sub> does not depend on the run's length"
     )
+    version = nr.method.split(":", 1)[0]  # "allantools 2024.06"
     caption = (
-        f'<p class="caption"><b>Figure {fig}.</b> Noise of x by time scale, run {esc(run.name)}: the '
-        f"overlapping Allan deviation of x (blue, with its {100 * nr.ci:.1f} % intervals from Greenhall's "
-        "equivalent degrees of freedom) at octave-spaced τ from 1/rate to a third of the run, both axes "
-        "logarithmic. Dashed slope guides: white noise τ<sup>−1/2</sup> (green, from the first τ), "
-        "flicker τ<sup>0</sup> (orange) and random walk τ<sup>+1/2</sup> (vermillion), both from the "
-        f"smallest ADEV; {schuler}. Dominant noise {esc(nr.noise_type)} (α = "
+        f'<p class="caption"><b>Figure {fig}.</b> Noise of x by time scale, run {esc(run.name)}: '
+        f"overlapping Allan deviation of x (blue; {100 * nr.ci:.1f} % intervals, Greenhall's edf), "
+        "log–log. Dashed guides: white τ<sup>−1/2</sup> (green), flicker τ<sup>0</sup> (orange), random "
+        f"walk τ<sup>+1/2</sup> (vermillion); {schuler}. Dominant noise {esc(nr.noise_type)} (α = "
         f"{format_number(nr.alpha, 2)}, lag-1 autocorrelation identification up to τ = "
-        f"{format_number(nr.alpha_tau, 3)} s): {meaning}. Computed with {esc(nr.method)}.</p>"
+        f"{format_number(nr.alpha_tau, 3)} s): {meaning}. By {esc(version)} (oadev, autocorr_noise_id, "
+        "edf_greenhall, confidence_interval; README, Noise by time scale).</p>"
     )
-    builder.add(DrawBlock(58.0, draw, keep_with_next=True, space_after_mm=1.0))
+    builder.add(DrawBlock(44.0, draw, keep_with_next=True, space_after_mm=1.0))
     builder.add(HtmlBlock(caption, space_after_mm=2.5))
