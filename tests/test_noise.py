@@ -354,3 +354,25 @@ def test_protocol_has_a_noise_figure_in_each_run_section(qapp, tmp_path):
             str(OUTPUT / "noise_protocol"),
         ]
         subprocess.run(args, check=True, timeout=120)
+
+
+def test_a_constant_x_or_a_failure_never_fails_the_verdict_and_a_failure_is_said(monkeypatch):
+    const = np.zeros(5000)
+    trial = attach_noise(analyze_trial([_run("c", const)], _settings()))
+    r = trial.runs[0]
+    assert noise_of(r) is None and "constant" in r.noise.reason
+    assert trial.to_dict()["runs"][0]["noise"] is None
+    assert not any("Allan" in w for w in r.warnings)
+
+    def broken(*_a, **_k):
+        raise ValueError("cannot convert float NaN to integer")
+
+    monkeypatch.setattr(at, "autocorr_noise_id", broken)
+    x = np.random.default_rng(13).normal(0.0, 0.05, 5000)
+    trial = attach_noise(analyze_trial([_run("f", x)], _settings()))
+    r = trial.runs[0]
+    assert noise_of(r) is None and r.noise.failed
+    said = [w for w in r.warnings if "Allan deviation of x could not be computed" in w]
+    assert len(said) == 1 and "NaN" in said[0]
+    assert trial.warnings[-1] == f"run f: {said[0]}"
+    assert r.verdict.value in ("good", "undecided", "bad")

@@ -261,11 +261,13 @@ def allan_noise(x: np.ndarray, rate: float, unit: str = "", gaps: int = 0) -> No
     )
 
 
-def run_noise(run: Any) -> NoiseResult | None:
+def run_noise(run: Any) -> NoiseResult | NoNoise | None:
     """The noise of a RunResult's x, or None when it has no samples loaded or too few of them."""
     s = getattr(run, "series", None)
     if s is None or s.x.size < MIN_SAMPLES:
         return None
+    if not np.ptp(s.x) > 0:
+        return NoNoise("x is constant: no noise to analyse")
     rate, gaps = sampling(s.t_source)
     if not (math.isfinite(rate) and rate > 0):
         return None
@@ -285,19 +287,28 @@ def pending_runs(trial: Any) -> list[Any]:
     return [r for t in _trial_results(trial) for r in t.runs if r.noise is None and r.series is not None]
 
 
-def compute_noise(trial: Any) -> dict[int, NoiseResult | None]:
+def safe_run_noise(run: Any) -> NoiseResult | NoNoise | None:
+    """run_noise, with a failure turned into NoNoise(reason): the verdict never fails for its noise,
+    and the failure is said (a run warning), never silent. None: no samples, or too few."""
+    try:
+        return run_noise(run)
+    except (ValueError, ArithmeticError, FloatingPointError) as e:
+        return NoNoise(f"the Allan deviation of x could not be computed: {e}", failed=True)
+
+
+def compute_noise(trial: Any) -> dict[int, NoiseResult | NoNoise | None]:
     """The noise of every pending run, by id(run): the pure part, safe on a worker thread."""
-    return {id(r): run_noise(r) for r in pending_runs(trial)}
+    return {id(r): safe_run_noise(r) for r in pending_runs(trial)}
 
 
-def attach_noise(trial: Any, noises: dict[int, NoiseResult | None] | None = None) -> Any:
+def attach_noise(trial: Any, noises: dict[int, NoiseResult | NoNoise | None] | None = None) -> Any:
     """Complete the trial's runs with their noise (computed here unless given, as compute_noise
     gives it) and add each length-dependent run's warning to its warnings and the trial's; returns
     the trial.
 
     The one place a result is completed after it was made, in place: the noise is the analysis's
     own figure, made later only so that the window shows the verdict first. A run is completed once
-    (noise None → value; a run that cannot have one gets NO_NOISE); call it on the thread that owns
+    (noise None → value; a run that cannot have one gets a NoNoise); call it on the thread that owns
     the result (the GUI thread in the window)."""
     if trial is None:
         return trial
@@ -325,14 +336,19 @@ def noise_of(run: Any) -> NoiseResult | None:
     return nr if isinstance(nr, NoiseResult) else None
 
 
-class _NoNoise:
-    """The marker of a run that has no noise analysis (too few samples): computed, nothing to show."""
+@dataclass(frozen=True)
+class NoNoise:
+    """A run whose noise was looked at and has none to show: too few samples, x constant, or a
+    failure (then said as a run warning). The JSON's runs[].noise is null."""
 
-    def __repr__(self) -> str:
-        return "NO_NOISE"
+    reason: str
+    failed: bool = False
+
+    def warning(self) -> str | None:
+        return self.reason + "." if self.failed else None
 
     def to_dict(self) -> None:
         return None
 
 
-NO_NOISE: Any = _NoNoise()
+NO_NOISE: Any = NoNoise(f"too few samples for a noise analysis (fewer than {MIN_SAMPLES})")

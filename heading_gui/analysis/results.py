@@ -240,7 +240,7 @@ class RunResult:
     #: samples for a verdict; None when it was computed or not asked for
     risk_reason: str | None = None
     #: the noise of x by time scale (analysis.noise.NoiseResult), made after the verdict by
-    #: noise.attach_noise; None until then (noise.NO_NOISE: computed, none for this run)
+    #: noise.attach_noise; None until then (noise.NoNoise: looked at, none to show, and why)
     noise: Any = field(default=None, compare=False, repr=False)
 
     @property

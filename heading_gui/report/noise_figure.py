@@ -112,7 +112,8 @@ def noise_figure(builder: Any, run: Any) -> None:
 
     nr = noise_of(run)
     if nr is None or builder.renderer is None:
-        why = "too few samples for it" if getattr(run, "noise", None) is not None else "not computed"
+        done = getattr(run, "noise", None)
+        why = esc(getattr(done, "reason", "not computed")) if done is not None else "not computed"
         builder.para(f"Noise by time scale (Allan deviation): {why}.", "small")
         return
     builder.figures += 1

@@ -131,7 +131,8 @@ class NoisePlot(_PlotBase):
         elif getattr(run_result, "noise", None) is None:
             self._clear_title(f"Run {run_result.name}: computing the Allan deviation…")
         else:
-            self._clear_title(f"Run {run_result.name}: too few samples for an Allan deviation")
+            why = getattr(run_result.noise, "reason", "no Allan deviation")
+            self._clear_title(f"Run {run_result.name}: {why}")
 
 
 def readout_text(nr: Any) -> str:

@@ -317,14 +317,14 @@ class AnalysisRunner(QObject):
     def _start_noise(self, result: Any, generation: int) -> None:
         """The Allan deviation of every run (up to ~0.5 s on a 12 h run) once the verdict is on
         screen: computed on a pool thread, attached on this one (analysis.noise.attach_noise)."""
-        from ..analysis.noise import pending_runs, run_noise
+        from ..analysis.noise import pending_runs, safe_run_noise
 
         def work(_progress: Progress) -> dict[int, Any]:
             out: dict[int, Any] = {}
             for r in pending_runs(result):
                 if generation != self._generation:
                     break  # superseded (the trim being dragged): the next result has its own job
-                out[id(r)] = run_noise(r)
+                out[id(r)] = safe_run_noise(r)
             return out
 
         job_id, _ = self._noise_tasks.submit(work)
