@@ -215,8 +215,8 @@ def test_noise_tab_draws_the_results_values(qtbot):
     assert np.allclose(ex, np.log10(np.repeat(nr.taus, 2)))
     assert np.allclose(ey[0::2], np.log10(nr.adev_lo)) and np.allclose(ey[1::2], np.log10(nr.adev_hi))
     # the guides' slopes on the log–log axes are −1/2, 0, +1/2: white through the first point, the
-    # others through the smallest ADEV
-    k_min = int(np.argmin(nr.adev))
+    # others through the smallest ADEV of the first two thirds of the τ
+    k_min = int(np.argmin(nr.adev[: 2 * len(nr.adev) // 3]))
     for name, slope, k in (("white", -0.5, 0), ("flicker", 0.0, k_min), ("random walk", 0.5, k_min)):
         gx, gy = _log_points(plot.guides[name])
         assert gx[0] == pytest.approx(math.log10(nr.taus[k]))

@@ -32,8 +32,9 @@ SCHULER_COLOR = "#CC79A7"
 
 def guide_anchor(adev: np.ndarray, slope: float) -> int:
     """Where a guide starts: white from the first τ (where white noise shows, if anywhere); flicker
-    and random walk from the smallest ADEV, towards the long τ where they would take over."""
-    return 0 if slope < 0 else int(np.argmin(adev))
+    and random walk from the smallest ADEV among the first two thirds of the τ, towards the long τ
+    where they would take over (never from the last τ, where a guide would have no length)."""
+    return 0 if slope < 0 else int(np.argmin(adev[: max(1, 2 * len(adev) // 3)]))
 
 
 def guide_line(

@@ -6,7 +6,8 @@ Everything drawn is ``RunResult.noise`` (analysis.noise.NoiseResult), computed b
 pool thread after the verdict is shown; until it arrives the tab says so. Attributes for tests and
 readers of the picture: ``shown`` (the NoiseResult drawn, or None), ``adev_curve`` (τ, ADEV),
 ``error_bars`` (vertical segments τ: [lo, hi], as pairs), ``guides`` {"white", "flicker",
-"random walk": PlotDataItem; white from the first τ, the others from the smallest ADEV},
+"random walk": PlotDataItem; white from the first τ, the others from the smallest ADEV of the
+first two thirds of the τ},
 ``schuler_line`` (a vertical InfiniteLine at log10 of the period; the
 axes are logarithmic, so items that pyqtgraph does not transform sit at log10 positions),
 ``schuler_visible`` (the period lies within the plotted τ).
