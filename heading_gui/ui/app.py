@@ -12,7 +12,7 @@ import traceback
 from types import TracebackType
 from typing import Any
 
-from PySide6.QtCore import QCoreApplication, QTimer
+from PySide6.QtCore import QCoreApplication, QThreadPool, QTimer
 from PySide6.QtWidgets import QApplication, QWidget
 
 from .._version import __version__
@@ -96,6 +96,8 @@ def install_excepthook() -> Any:
 WARM_UP_MODULES = ("heading_gui.io.delimited", "pandas")
 WARM_UP_LATER = ("scipy.optimize",)
 WARM_UP_LATER_S = 15.0
+#: the longest the app waits at exit for its background jobs
+EXIT_WAIT_MS = 30_000
 
 
 def _warm_up(later_s: float = WARM_UP_LATER_S) -> None:
@@ -132,4 +134,8 @@ def run_gui(files: list[str] | None = None, demo: bool = False) -> int:
 
     # Build the window once the event loop runs, so that the first paint is not delayed by imports.
     QTimer.singleShot(0, build)
-    return int(app.exec())
+    status = int(app.exec())
+    # Background jobs still running (the last result's noise: seconds with allantools' first
+    # import) end before Python tears Qt down: a pool thread alive then aborts the process.
+    QThreadPool.globalInstance().waitForDone(EXIT_WAIT_MS)
+    return status

@@ -109,6 +109,14 @@ class _Job(QRunnable):
 
     def run(self) -> None:  # runs on a pool thread
         try:
+            self._run()
+        except RuntimeError as e:
+            # the runner (its window) was deleted while the job ran: nobody is left to tell
+            if "deleted" not in str(e):
+                raise
+
+    def _run(self) -> None:
+        try:
             result = self._fn(self._progress)
         except Cancelled:
             self._runner.cancelled.emit(self._job_id)
