@@ -57,6 +57,14 @@ OTHER_UNUSED = [
     "pyqtgraph.opengl", "pyqtgraph.examples", "pyqtgraph.jupyter", "OpenGL", "PyQt5", "PyQt6", "PySide2",
     "numpy.tests", "scipy.tests", "pandas.tests", "sqlalchemy", "sqlite3", "PyInstaller",
 ]
+# allantools declares matplotlib and numpydoc (with sphinx, docutils, babel, jinja2, pillow...) as
+# dependencies, for its plots and docs; the app uses its statistics only. Installed, they would be
+# bundled through the optional imports of scipy's and pyarrow's docscrape and of pyqtgraph (+70 MB).
+ALLANTOOLS_DEPS_UNUSED = [
+    "numpydoc", "sphinx", "sphinxcontrib", "docutils", "babel", "jinja2", "markupsafe", "alabaster",
+    "imagesize", "snowballstemmer", "roman_numerals", "PIL", "contourpy", "cycler", "fontTools",
+    "kiwisolver", "pyparsing",
+]
 # Imported lazily or by name (pandas asks importlib for its Excel engine and for tzdata), so not
 # necessarily seen by the analysis: named here so that the bundle can read what the app can.
 RUNTIME_IMPORTS = [
@@ -71,7 +79,7 @@ a = Analysis(
     datas=[(str(ROOT / "resources"), "resources"), *collect_data_files("allantools")],
     # Every module of the app, also those imported lazily inside functions.
     hiddenimports=collect_submodules("heading_gui") + RUNTIME_IMPORTS,
-    excludes=QT_UNUSED + PYARROW_UNUSED + SCIPY_UNUSED + OTHER_UNUSED,
+    excludes=QT_UNUSED + PYARROW_UNUSED + SCIPY_UNUSED + OTHER_UNUSED + ALLANTOOLS_DEPS_UNUSED,
     noarchive=False,
 )
 
