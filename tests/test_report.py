@@ -51,8 +51,23 @@ INFO = ProtocolInfo(
 
 
 def num(v: float) -> str:
-    """The protocol's table format: fmt() at DIGITS significant digits."""
-    return fmt(float(v), DIGITS)
+    """The protocol's table format: fmt() at DIGITS significant digits, minus sign U+2212."""
+    return fmt(float(v), DIGITS).replace("-", "\u2212")
+
+
+def parse(text: str) -> float:
+    """A printed number back to a float (the protocol's minus sign is U+2212)."""
+    return float(text.replace("\u2212", "-"))
+
+
+def run_head(name: str) -> str:
+    """A run at the head of a line: "Run 2", but "run3" (never "Run run3")."""
+    return name if name.lower().startswith("run") else f"Run {name}"
+
+
+def run_ref(name: str) -> str:
+    """A run in a sentence: "run 2", but "run3" (never "run run3")."""
+    return name if name.lower().startswith("run") else f"run {name}"
 
 
 def count(n: int) -> str:
@@ -119,12 +134,12 @@ def demo_copy(tmp_path: Path) -> Path:
 def run_section(demo: dict[str, Any], name: str) -> str:
     """The text of the pages of one run's section (it starts on a new page)."""
     texts = demo["texts"]
-    start = next(i for i, t in enumerate(texts) if re.search(rf"3\.\d+ Run {re.escape(name)} — ", t))
+    start = next(i for i, t in enumerate(texts) if re.search(rf"3\.\d+ {re.escape(run_head(name))} — ", t))
     end = next(
         (
             i
             for i in range(start + 1, len(texts))
-            if re.search(r"3\.\d+ Run \S+ — |4 Assumption checks", texts[i])
+            if re.search(r"3\.\d+ (Run )?\S+ — |4 Assumption checks", texts[i])
         ),
         len(texts),
     )
@@ -200,7 +215,7 @@ def test_run_tables_equal_the_results(demo: dict[str, Any]) -> None:
         conf = f"{num(cl.center)} {num(cl.k)} {num(cl.sigma_ts)} {num(cl.low)} {num(cl.up)}"
         for row in (moments, crit5, crit6, conf):
             assert row in text, f"run {r.name}: row {row!r} not in the protocol"
-        assert f"Verdict of run {r.name}: {r.verdict.label}." in text
+        assert f"Verdict of {run_ref(r.name)}: {r.verdict.label}." in text
 
 
 def test_numbers_parse_back_to_the_results(demo: dict[str, Any]) -> None:
@@ -224,16 +239,16 @@ def test_numbers_parse_back_to_the_results(demo: dict[str, Any]) -> None:
             (sig, r.sigma_ts),
             (allowed, r.criterion6.allowed),
         ):
-            assert within_printed_precision(float(parsed), value), (r.name, parsed, value)
+            assert within_printed_precision(parse(parsed), value), (r.name, parsed, value)
         assert (v5, v6, v) == (r.criterion5.verdict.label, r.criterion6.verdict.label, r.verdict.label)
     w = trial.worst
     m = re.search(r"The paper's limits \(7\) over the trial \(plug-in values\) \[(\S+)°, (\S+)°\]", page)
     assert m
-    assert within_printed_precision(float(m.group(1)), w.low) and within_printed_precision(
-        float(m.group(2)), w.up
+    assert within_printed_precision(parse(m.group(1)), w.low) and within_printed_precision(
+        parse(m.group(2)), w.up
     )
-    m = re.search(r"Largest \S+ ?x (\S+)°² \(run (\S+)\)", page)
-    assert m and m.group(2) == w.variance_run and within_printed_precision(float(m.group(1)), w.variance)
+    m = re.search(r"Largest \S+ ?x (\S+)°² \((?:run )?(\S+)\)", page)
+    assert m and m.group(2) == w.variance_run and within_printed_precision(parse(m.group(1)), w.variance)
 
 
 def test_each_input_sha256_is_in_its_run_section(demo: dict[str, Any]) -> None:
@@ -250,11 +265,11 @@ def test_verdicts(demo: dict[str, Any]) -> None:
     # The demo is built to give one verdict of each kind (run4: a GOOD with a high risk).
     assert [r.verdict for r in trial.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD, Verdict.GOOD]
     for r in trial.runs:
-        assert f"Run {r.name} — {r.verdict.label}" in run_section(demo, r.name)
+        assert f"{run_head(r.name)} — {r.verdict.label}" in run_section(demo, r.name)
     text = demo["all"]
     assert text.count(f"Overall verdict: {trial.verdict.label}") == 2  # on page 1 and with the worst case
     assert "Overall verdict: BAD" in demo["texts"][0]
-    assert f"Worst verdict {trial.worst.verdict.label} (run run3)" in text
+    assert f"Worst verdict {trial.worst.verdict.label} (run3)" in text  # never "run run3"
 
 
 def test_software_version_and_settings_digest(demo: dict[str, Any]) -> None:

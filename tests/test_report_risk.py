@@ -36,7 +36,7 @@ from heading_gui.report.protocol import ProtocolInfo, write_protocol_pdf
 from heading_gui.resources import demo_dir
 
 INFO = ProtocolInfo(protocol_number="HG-RISK-1", operator="A. Tester")
-NUMBER = r"(-?[0-9.]+(?:e[-+]?[0-9]+)?)"
+NUMBER = r"([-\u2212]?[0-9.]+(?:e[-+\u2212]?[0-9]+)?)"
 
 
 def squash(text: str) -> str:
@@ -55,7 +55,7 @@ def count(n: int) -> str:
 
 def printed(text: str, value: float, digits: int = DIGITS) -> bool:
     """The printed number is the value at the protocol's precision (half a unit of its last digit)."""
-    parsed = float(text)
+    parsed = float(text.replace("\u2212", "-"))
     if value == 0 or parsed == 0:
         return abs(parsed - value) <= 1e-300
     half = 0.5 * 10 ** (math.floor(math.log10(abs(value))) - digits + 1)
@@ -71,9 +71,19 @@ def grab(pattern: str, text: str) -> tuple[str, ...]:
 def risk_text(texts: list[str], name: str) -> str:
     """A run's decision rule and risk section, up to the next section."""
     text = " ".join(texts)
-    start = text.index(f"Run {name}: decision rule and risk")
-    ends = [m.start() for m in re.finditer(r"3\.\d+ Run \S+ — |4 Assumption checks", text[start:])]
+    start = text.index(f"{run_head(name)}: decision rule and risk")
+    ends = [m.start() for m in re.finditer(r"3\.\d+ (Run )?\S+ — |4 Assumption checks", text[start:])]
     return text[start : start + ends[0]] if ends else text[start:]
+
+
+def run_head(name: str) -> str:
+    """A run at the head of a line: "Run 2", but "run3" (never "Run run3")."""
+    return name if name.lower().startswith("run") else f"Run {name}"
+
+
+def run_ref(name: str) -> str:
+    """A run in a sentence: "run 2", but "run3" (never "run run3")."""
+    return name if name.lower().startswith("run") else f"run {name}"
 
 
 def trial_text(texts: list[str]) -> str:
@@ -209,13 +219,13 @@ def test_worst_case_risk_in_section_7(paper: dict[str, Any]) -> None:
     run = trial.run(w.risk_run)
     assert run.verdict is w.verdict is Verdict.BAD  # the demo: run3
     text = trial_text(paper["texts"])
-    assert f"Decision rule and risk of the worst case (run {run.name})" in text
+    assert f"Decision rule and risk of the worst case ({run_ref(run.name)})" in text
     check_risk_numbers(text, run, trial.settings, table=False)
     # run4 is GOOD with a 52 % risk (ν_eff ≈ 8): said on the conclusion page, not hidden by run3
     run4 = trial.run("run4")
     assert run4.risk.verdict_risk > trial.settings.risk_limit
     assert re.search(
-        r"Other runs whose verdict risk exceeds the acceptable risk 5 %: run run4 \(GOOD, \d+ %\)", text
+        r"Other runs whose verdict risk exceeds the acceptable risk 5 %: run4 \(GOOD, \d+ %\)", text
     )
 
 
@@ -270,7 +280,7 @@ def test_risk_warnings_are_in_the_risk_section_once(paper: dict[str, Any]) -> No
     assert len(run4.risk.warnings) >= 2  # risk above 1 − P and ν < 30
     section = risk_text(paper["texts"], "run4")
     text = " ".join(paper["texts"])
-    first = text[text.index("3.4 Run run4 — ") : text.index("Run run4: decision rule and risk")]
+    first = text[text.index("3.4 run4 — ") : text.index("run4: decision rule and risk")]
     for w in run4.risk.warnings:
         plain = squash(w.replace("D\u0303x", "Dx"))
         assert f"Warning: {plain}" in section
@@ -368,7 +378,7 @@ def test_oc_figure_per_run_in_the_pdf(paper: dict[str, Any]) -> None:
     texts = paper["texts"]
     for run in paper["trial"].runs:
         section = risk_text(texts, run.name)
-        m = re.search(rf"Figure (\d+)\. Operating characteristic of run {run.name}: ", section)
+        m = re.search(rf"Figure (\d+)\. Operating characteristic of {run_ref(run.name)}: ", section)
         assert m, run.name
         assert f"({count(run.risk.oc.combined.replicas)} replicas" in section
         assert "true σTS / σmax" in section and "probability of the verdict" in section  # the axes
@@ -376,8 +386,9 @@ def test_oc_figure_per_run_in_the_pdf(paper: dict[str, Any]) -> None:
         (est,) = grab(rf"estimate σ̂TS/σmax = {NUMBER}", section)
         assert printed(est, run.risk.oc.estimate_ratio)
         if run.name == paper["trial"].worst.risk_run:
-            assert f"Operating characteristic Figure {m.group(1)} (section 3, run {run.name})" in trial_text(
-                texts
+            assert (
+                f"Operating characteristic Figure {m.group(1)} (section 3, {run_ref(run.name)})"
+                in trial_text(texts)
             )
 
 

@@ -46,8 +46,8 @@ def test_protocol_has_one_part_per_sensor_and_the_hat(three, tmp_path):
     assert code == 0, err
     pages = pdf_pages(pdf)
     text = " ".join(pages)
-    part_a = next(i for i, p in enumerate(pages) if "Part A Sensor under test HEHDT" in p)
-    part_b = next(i for i, p in enumerate(pages) if "Part B Sensor under test GPHDT" in p)
+    part_a = next(i for i, p in enumerate(pages) if "3 Sensor under test HEHDT" in p)
+    part_b = next(i for i, p in enumerate(pages) if "4 Sensor under test GPHDT" in p)
     assert part_a < part_b
     assert f"Sensor under test HEHDT — {verdicts['HEHDT']}" in pages[part_a]
     assert "GX1-0042" in pages[part_a] and "Gyrocompass GX-1 (simulated)" in pages[part_a]
@@ -58,6 +58,8 @@ def test_protocol_has_one_part_per_sensor_and_the_hat(three, tmp_path):
     )
     assert text.count("Method and settings") == 1  # one common method section
     assert "Verdicts per sensor under test" in pages[0]
+    for name, v in verdicts.items():
+        assert f"{name}: overall verdict: {v}" in pages[0]  # one verdict box per sensor on page 1
     hat = next(p for p in pages if "N-cornered hat)" in p)
     for name in ("HEHDT", "GPHDT", "INHDT"):
         assert name in hat
@@ -75,7 +77,7 @@ def test_one_sensor_protocol_has_no_parts(tmp_path):
     code, _, err = run_cli(["report", str(tmp_path / "demo.hgtrial"), "-o", str(pdf)])
     assert code == 0, err
     text = " ".join(pdf_pages(pdf))
-    assert "Part A" not in text and "N-cornered" not in text and "Overall verdict: BAD" in text
+    assert "Sensor under test" not in text and "N-cornered" not in text and "Overall verdict: BAD" in text
 
 
 def test_window_opens_the_new_format_and_the_old(qtbot, calls, three, tmp_path):  # noqa: F811

@@ -39,7 +39,7 @@ def count(n: int) -> str:
 
 def num(v: float) -> str:
     """The protocol's number format (report.content): fmt() at DIGITS significant digits."""
-    return fmt(float(v), DIGITS)
+    return fmt(float(v), DIGITS).replace("-", "\u2212")  # the minus sign U+2212
 
 
 def pdf_text(path: Path) -> tuple[str, int]:
@@ -151,8 +151,9 @@ def limits(trial) -> tuple[float, float]:
 def assert_pdf_shows(text: str, trial) -> None:
     """The protocol's tables hold the numbers of this result object."""
     for r in trial.runs:
-        assert f"Run {r.name} — {r.verdict.label}" in text
-        assert f"Verdict of run {r.name}: {r.verdict.label}." in text
+        head = r.name if r.name.lower().startswith("run") else f"Run {r.name}"  # never "Run run3"
+        assert f"{head} — {r.verdict.label}" in text
+        assert f"Verdict of {head[0].lower()}{head[1:]}: {r.verdict.label}." in text
         # The "All runs" table of section 7: n, x̄, D̃x, σ̂_TS, n+, n++, allowed, (5), (6), verdict.
         row = (
             f"{r.name} {count(r.n)} {num(r.mean)} {num(r.variance)} {num(r.sigma_ts)} "

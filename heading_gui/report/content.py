@@ -22,13 +22,24 @@ from PySide6.QtCore import QLineF, QPointF, QRectF, Qt
 from PySide6.QtGui import QColor, QFontMetricsF, QPen
 
 from .._version import __version__
-from ..analysis.method import fmt
+from ..analysis.method import fmt as _fmt
+from ..analysis.method import run_label, run_title
 from ..analysis.results import RunResult, TrialResult, Verdict
 from ..analysis.risk import percent, risk_sentence, trial_risk_sentence
 from ..analysis.settings import DECISION_RULES, VARIANTS
-from ..analysis.units import SYMBOL, format_dof, group_digits
+from ..analysis.units import SYMBOL, format_dof, group_digits, minus_signs
 from .layout import Block, Context, DrawBlock, Frame, HtmlBlock, TableBlock
-from .plots import MAX_POINTS, OCPlotData, PlotRenderer, RunPlotData, oc_plot_data, run_plot_data
+from .plots import (
+    MAX_POINTS,
+    SENSOR_COLOR_NAMES,
+    OCPlotData,
+    OverviewPlotData,
+    PlotRenderer,
+    RunPlotData,
+    oc_plot_data,
+    overview_plot_data,
+    run_plot_data,
+)
 from .protocol import NO_REASON, run_coverage
 
 #: Significant digits of every number in the protocol's tables.
@@ -41,6 +52,18 @@ PAPER = (
     "Sensor with Zero Systematic Error”, Concern CSRI Elektropribor, St. Petersburg"
 )
 UNIT_NAMES = {"deg": "degrees", "arcmin": "arc minutes", "arcsec": "arc seconds", "mrad": "milliradians"}
+
+
+def fmt(v: float, digits: int = 4) -> str:
+    """analysis.method.fmt for the printed page: negative numbers with the minus sign U+2212."""
+    return _fmt(v, digits).replace("-", "\u2212")
+
+
+def runs_label(names: Sequence[str]) -> str:
+    """ "run 2", "runs 2, 3", or the names alone when they say "run" themselves ("run2, run3")."""
+    if all(n.lower().startswith("run") for n in names):
+        return ", ".join(names)
+    return f"run{'s' if len(names) > 1 else ''} {', '.join(names)}"
 
 
 def esc(text: Any) -> str:
@@ -130,6 +153,11 @@ class Builder:
         self.blocks: list[Block] = []
         self.figures = 0
         self.oc_figures: dict[str, int] = {}  # run name -> number of its operating-characteristic figure
+        # Where the sections are, for the text that points at them (the multi-sensor protocol, see
+        # parts.py, numbers its sections otherwise).
+        self.checks_ref = "section 4"
+        self.results_ref = "section 7"
+        self.runs_ref = "section 3"
         # The accented symbols in a face that places combining accents right (see layout.Fonts).
         face = ctx.fonts.symbol
 
@@ -154,8 +182,9 @@ class Builder:
         )
 
     def rich(self, text: str) -> str:
-        """Escaped text from the analysis with its accented symbols set in the symbol face."""
-        out = esc(text)
+        """Escaped text from the analysis with its accented symbols set in the symbol face (and its
+        negative numbers with the minus sign)."""
+        out = esc(minus_signs(text))
         for plain, html_sym in (
             ("D\u0303x", self.D_X),
             ("σ\u0302_TS", self.S_TS),
@@ -277,6 +306,7 @@ class Builder:
         self.method()
         for k, run in enumerate(self.trial.runs, start=1):
             self.run_section(k, run)
+        self.overview_section(f"3.{len(self.trial.runs) + 1}")
         # The conclusion last, on a page of its own with the signatures under it.
         self.diagnostics()
         self.warnings()
@@ -285,7 +315,7 @@ class Builder:
         self.signatures()
         return self.blocks
 
-    def title(self) -> None:
+    def title(self, heading: str = "1&nbsp;&nbsp;Trial") -> None:
         t = self.text
         number = esc(t.protocol_number) if t.protocol_number else "(not assigned)"
         self.add(
@@ -296,7 +326,7 @@ class Builder:
                 space_after_mm=1.5,
             )
         )
-        self.heading(2, "1&nbsp;&nbsp;Trial")
+        self.heading(2, heading)
         meta = self.meta
         lat = getattr(meta, "latitude", None) if meta is not None else None
         if lat is None:
@@ -350,7 +380,9 @@ class Builder:
             text += f" Left out by the user: {items}."
         return text
 
-    def verdict_box(self) -> None:
+    def verdict_box(self, title: str = "Overall verdict", space_after_mm: float = 3.0) -> None:
+        """The verdict of self.trial (the worst run's) in a box in its colour: page 1 and section 7;
+        title names what it is the verdict of."""
         w = self.trial.worst
         bg = {Verdict.GOOD: "#e3f3e7", Verdict.UNDECIDED: "#fbf0d9", Verdict.BAD: "#f9e0e3"}[w.verdict]
         runs = ", ".join(f"{esc(r.name)}: {verdict_html(r.verdict)}" for r in self.trial.runs)
@@ -364,12 +396,12 @@ class Builder:
                 f'border="{self.ctx.px(0.25)}" '
                 f'style="border-collapse: collapse; border-color: #555555; border-style: solid;">'
                 f'<tr><td bgcolor="{bg}"><span style="font-size: {self.ctx.base_pt + 3}pt;">'
-                "<b>Overall verdict: "
+                f"<b>{title}: "
                 f"{verdict_html(w.verdict)}</b></span><br/>"
                 f"{self.rich(strip_verdict(w.reason, w.verdict))}<br/>"
-                f'<span class="small">Runs: {runs}. Details in section 7.</span>{covers}<br/>'
+                f'<span class="small">Runs: {runs}. Details in {self.results_ref}.</span>{covers}<br/>'
                 f'<span class="small">{self.worst_risk_line()}</span></td></tr></table>',
-                space_after_mm=3.0,
+                space_after_mm=space_after_mm,
                 splittable=False,
             )
         )
@@ -390,8 +422,8 @@ class Builder:
             "UNDECIDED otherwise; the trial's verdict is the worst run's (worst case). The paper's "
             f"limits (7) of the TS total error, c ± K<sub>TS</sub>·{self.S_TS} with {self.S_TS} = "
             f"√({self.D_X} − {self.S_REF}²), are plug-in values, not confidence limits, reported "
-            "and not deciding. The assumption checks "
-            "(section 4) are reported and never change a verdict."
+            f"and not deciding. The assumption checks ({self.checks_ref}) are reported and never "
+            "change a verdict."
         )
         if s.secant_norms:
             norm_ts = (
@@ -486,8 +518,19 @@ class Builder:
         return path
 
     def run_section(self, k: int, run: RunResult) -> None:
+        """Section 3.k of the one-sensor protocol: the run's data and results, its figure, its risk."""
+        self.run_results(f"3.{k}", run)
+        self.run_figures(run)
+        self.risk_section(k, run)
+
+    def run_results(self, number: str, run: RunResult, *, level: int = 2, new_page: bool = True) -> None:
+        """One run's inputs, preprocessing, the tables of criteria (5), (6) and (7), its verdict."""
         u, u2 = esc(self.u), esc(self.u2)
-        self.heading(2, f"3.{k}&nbsp;&nbsp;Run {esc(run.name)} — {verdict_html(run.verdict)}", new_page=True)
+        self.heading(
+            level,
+            f"{number}&nbsp;&nbsp;{esc(run_title(run.name))} — {verdict_html(run.verdict)}",
+            new_page=new_page,
+        )
         files = self._files(run)
         if files:
             rows = [
@@ -507,6 +550,14 @@ class Builder:
             f"{fmt(pre.t_start, 6)} s to {fmt(pre.t_end, 6)} s from the run's first sample "
             f"({_duration(span)})"
         )
+        window = (run.source or {}).get("window")
+        if isinstance(window, dict) and run.series is not None:
+            # A run cut from longer records: its times as the window's Time line shows them too
+            off = float(run.series.t0)
+            when += (
+                f"; {fmt(off + pre.t_start, 6)} s to {fmt(off + pre.t_end, 6)} s from the first common "
+                "sample of the records, as on the window's Time line"
+            )
         epoch0 = run.series.epoch0 if run.series is not None else None
         if epoch0 is not None:
             a = datetime.fromtimestamp(epoch0 + pre.t_start, tz=UTC)
@@ -530,7 +581,7 @@ class Builder:
             else:
                 excl = f"{len(pre.excluded)} intervals, {num(pre.n_excluded)} samples (listed below)"
                 long_excl = (
-                    f'<p class="small"><b>Excluded intervals of run {esc(run.name)}</b> (time from '
+                    f'<p class="small"><b>Excluded intervals of {esc(run_label(run.name))}</b> (time from '
                     f"the run's first sample): " + "; ".join(listed) + ".</p>"
                 )
         if pre.detrend == "none":
@@ -624,16 +675,18 @@ class Builder:
             space_after_mm=1.8,
         )
         self.para(
-            f"<b>Verdict of run {esc(run.name)}: {verdict_html(run.verdict)}.</b> "
+            f"<b>Verdict of {esc(run_label(run.name))}: {verdict_html(run.verdict)}.</b> "
             f"{self.rich(strip_verdict(run.reason, run.verdict))}",
             space_after_mm=2.5,
         )
+
+    def run_figures(self, run: RunResult) -> None:
+        """One run's figure (differences and histogram) and its warnings (not the risk's)."""
         self.plots(run)
         risk_warnings = set(run.risk.warnings) if run.risk is not None else set()
         for w in run.warnings:
             if w not in risk_warnings:  # those are listed in the run's decision risk
                 self.para(f"<b>Warning:</b> {self.rich(w)}", "small", space_after_mm=1.0)
-        self.risk_section(k, run)
 
     def _alignment(self, run: RunResult) -> str:
         al = (run.source or {}).get("alignment")
@@ -732,7 +785,7 @@ class Builder:
             return f"<b>Decision risk of the trial.</b> {self.rich(trial_risk_sentence(self.trial))}"
         sentence = self.rich(risk_sentence(w, self.s))
         return (
-            f"<b>Decision risk, worst case (run {esc(w.risk_run)}).</b> {sentence}"
+            f"<b>Decision risk, worst case ({esc(run_label(w.risk_run))}).</b> {sentence}"
             if w.risk_run
             else sentence
         )
@@ -823,9 +876,11 @@ class Builder:
             space_after_mm=1.8,
         )
 
-    def risk_section(self, k: int, run: RunResult) -> None:
+    def risk_section(self, k: int, run: RunResult, number: str = "") -> None:
         """Per run: the rule in force, the numbers of the decision risk, its warnings and the OC."""
-        self.heading(3, f"3.{k}.1&nbsp;&nbsp;Run {esc(run.name)}: decision rule and risk")
+        self.heading(
+            3, f"{number or f'3.{k}.1'}&nbsp;&nbsp;{esc(run_title(run.name))}: decision rule and risk"
+        )
         lim = esc(percent(self.s.risk_limit))
         if self.s.decision_rule == "risk-guarded":
             rule = (
@@ -890,7 +945,8 @@ class Builder:
         )
         note = f"; {self.rich(oc.note)}" if oc.note else ""
         caption = (
-            f'<p class="caption"><b>Figure {fig}.</b> Operating characteristic of run {esc(run.name)}: '
+            f'<p class="caption"><b>Figure {fig}.</b> Operating characteristic of '
+            f"{esc(run_label(run.name))}: "
             "the probability of each verdict against the true σ<sub>TS</sub>/σ<sub>max</sub> for this "
             f"run's n = {num(run.n)}, ν<sub>eff</sub> = {format_dof(run.risk.nu_eff)}, M, P and models; "
             "P(GOOD) green (falling), P(UNDECIDED) orange, P(BAD) vermillion (rising). Wide solid lines: "
@@ -922,7 +978,9 @@ class Builder:
         pairs = [("Decision rule (ISO/IEC 17025 7.8.6)", self.rule_html())]
         pairs += self.risk_pairs(run)
         if fig is not None:
-            pairs.append(("Operating characteristic", f"Figure {fig} (section 3, run {esc(run.name)})"))
+            pairs.append(
+                ("Operating characteristic", f"Figure {fig} ({self.runs_ref}, {esc(run_label(run.name))})")
+            )
         c = run.risk.count6
         pairs.insert(
             -1 if fig is not None else len(pairs),
@@ -938,15 +996,17 @@ class Builder:
         self.kv_table(
             pairs,
             columns=1,
-            caption=f"Decision rule and risk of the worst case (run {esc(run.name)})",
+            caption=f"Decision rule and risk of the worst case ({esc(run_label(run.name))})",
             label_pct=30,
         )
         for x in run.risk.warnings:
-            self.para(f"<b>Warning (run {esc(run.name)}):</b> {self.rich(x)}", "small", space_after_mm=1.0)
+            self.para(
+                f"<b>Warning ({esc(run_label(run.name))}):</b> {self.rich(x)}", "small", space_after_mm=1.0
+            )
         # The worst case's risk is one run's; another run's verdict may be far less sure.
         lim = self.s.risk_limit
         unsure = [
-            f"run {esc(r.name)} ({verdict_plain(r.verdict)}, {esc(percent(r.risk.verdict_risk))})"
+            f"{esc(run_label(r.name))} ({verdict_plain(r.verdict)}, {esc(percent(r.risk.verdict_risk))})"
             for r in self.trial.runs
             if r is not run
             and r.risk is not None
@@ -986,7 +1046,7 @@ class Builder:
         k = data.hist.outside
         outside = f"; {num(k)} sample{' lies' if k == 1 else 's lie'} outside the plotted range" if k else ""
         caption = (
-            f'<p class="caption"><b>Figure {fig}.</b> Left: x = TS − RS of run {esc(run.name)} after '
+            f'<p class="caption"><b>Figure {fig}.</b> Left: x = TS − RS of {esc(run_label(run.name))} after '
             f"preprocessing (n = {num(run.n)}, {decim}); centre line c = {self.q(data.center)} (black), "
             f"band (*) c ± L* = ±{self.q(data.limit_star)} (vermillion, dashed), band (**) c ± L** = "
             f"±{self.q(data.limit_star_star)} (purple, dash-dotted). Right: histogram of x "
@@ -1001,9 +1061,19 @@ class Builder:
 
     # -- the trial ---------------------------------------------------------------------------------
 
-    def trial_results(self) -> None:
+    def trial_results(
+        self,
+        number: str = "7",
+        *,
+        level: int = 2,
+        new_page: bool = True,
+        box: bool = True,
+        risk: bool = True,
+    ) -> None:
+        """All runs in one table, the worst case, the worst case's decision risk (risk) and the
+        verdict box under it (box)."""
         u, u2 = esc(self.u), esc(self.u2)
-        self.heading(2, "7&nbsp;&nbsp;Results over the trial (worst case)", new_page=True)
+        self.heading(level, f"{number}&nbsp;&nbsp;Results over the trial (worst case)", new_page=new_page)
         rows = [
             [
                 esc(r.name),
@@ -1043,21 +1113,20 @@ class Builder:
         )
         w = self.trial.worst
         pairs = [
-            (f"Largest {self.D_X}", f"{self.q2(w.variance)} (run {esc(w.variance_run)})"),
-            (f"Largest {self.S_TS}", f"{self.q(w.sigma_ts)} (run {esc(w.sigma_ts_run)})"),
+            (f"Largest {self.D_X}", f"{self.q2(w.variance)} ({esc(run_label(w.variance_run))})"),
+            (f"Largest {self.S_TS}", f"{self.q(w.sigma_ts)} ({esc(run_label(w.sigma_ts_run))})"),
             ("The paper's limits (7) over the trial (plug-in values)", f"[{self.q(w.low)}, {self.q(w.up)}]"),
             (
                 "Worst verdict",
-                f"{verdict_html(w.verdict)} (run{'s' if len(w.verdict_runs) > 1 else ''} "
-                f"{esc(', '.join(w.verdict_runs))})",
+                f"{verdict_html(w.verdict)} ({esc(runs_label(w.verdict_runs))})",
             ),
         ]
         if self.s.variant == "B":
             pairs.append(("Pooled mean (centre c, variant B)", self.q(self.trial.pooled_mean)))
         if self.trial.trial_risk is not None:
             bound = (
-                f"; largest upper bound of {self.S_TS} {self.q(w.sigma_ts_upper)} (run "
-                f"{esc(w.sigma_ts_upper_run)})"
+                f"; largest upper bound of {self.S_TS} {self.q(w.sigma_ts_upper)} ("
+                f"{esc(run_label(w.sigma_ts_upper_run))})"
                 if w.sigma_ts_upper is not None
                 else ""
             )
@@ -1067,17 +1136,73 @@ class Builder:
         if zero:
             # A 0 in the σ̂_TS column and limits collapsed to a point are no misprint: say why.
             self.para(
-                f"{self.S_TS} = 0 (run{'s' if len(zero) > 1 else ''} {esc(', '.join(zero))}): "
+                f"{self.S_TS} = 0 ({esc(runs_label(zero))}): "
                 f"{self.D_X} ≤ σ<sub>ref</sub>², the known scatter of the RS explains all of the "
                 "differences, so the limits (7) reduce to the bias c; check σ<sub>ref</sub>.",
                 "small",
                 space_after_mm=1.5,
             )
-        self.trial_risk()
-        self.verdict_box()
+        if risk:
+            self.trial_risk()
+        if box:
+            self.verdict_box()
 
-    def diagnostics(self) -> None:
-        self.heading(2, "4&nbsp;&nbsp;Assumption checks (diagnostics)")
+    def overview_section(self, number: str) -> None:
+        """After the runs: every run's σ̂_TS and its upper bound against the norm, in one figure."""
+        if self.renderer is None or not self.trial.runs:
+            return
+        self.heading(3, f"{number}&nbsp;&nbsp;All runs against the norm")
+        name = getattr(self.meta, "ts_type", "") if self.meta is not None else ""
+        self.overview_figure([(name or "TS", self.trial)])
+
+    def overview_figure(self, groups: Sequence[tuple[str, TrialResult]]) -> None:
+        """σ̂_TS of every run with its upper bound against σ_max, one colour per sensor under test."""
+        data = overview_plot_data(groups)
+        if data is None or self.renderer is None:
+            return
+        self.figures += 1
+        fig = self.figures
+        renderer = self.renderer
+
+        def draw(ctx: Context, rect: QRectF, d: OverviewPlotData = data) -> None:
+            renderer.render_overview(ctx.painter, rect, d)
+
+        p = num(self.s.p)
+        several = len(data.series) > 1
+        colours = "; ".join(
+            f'<span style="color: {x.color};">●</span> {esc(x.name)} ({SENSOR_COLOR_NAMES[i % 7]})'
+            for i, x in enumerate(data.series)
+        )
+        norm = data.common_norm
+        norm_text = (
+            f"dashed black line: the norm {self.S_MAX} = {self.q(norm)}"
+            if norm is not None
+            else f"dashed lines: each sensor's own norm {self.S_MAX}, in its colour"
+        )
+        bound = (
+            f"whisker up to a bar: the one-sided upper bound of σ<sub>TS</sub> at P = {p} (see each "
+            "run's decision risk)"
+            if data.has_bounds
+            else "no upper bounds: the decision risk was not computed"
+        )
+        who = f"one colour per sensor under test: {colours}" if several else f"sensor {colours}"
+        beyond = data.beyond()
+        if beyond:
+            bound += (
+                "; a bar beyond the top of the axis is drawn to it with an arrow head ("
+                + ", ".join(f"{esc(run_label(r))}: {self.q(u)}" for r, u in beyond)
+                + ")"
+            )
+        caption = (
+            f'<p class="caption"><b>Figure {fig}.</b> Overview: the estimate {self.S_TS} of every run '
+            f"(dot), {bound}; {norm_text}. A dot above the line is a run whose scatter exceeds the "
+            f"norm; a bar above it, a run whose data cannot rule that out. {who}.</p>"
+        )
+        self.add(DrawBlock(48.0, draw, keep_with_next=True, space_after_mm=1.0))
+        self.add(HtmlBlock(caption, space_after_mm=2.5))
+
+    def diagnostics(self, number: str = "4", level: int = 2) -> None:
+        self.heading(level, f"{number}&nbsp;&nbsp;Assumption checks (diagnostics)")
         self.para(
             "Reported for information; they never change a verdict. With millions of samples every "
             "normality test rejects real data, so the reading rests on skewness and excess kurtosis "
@@ -1110,21 +1235,21 @@ class Builder:
             min_rows=2,
         )
 
-    def warnings(self) -> None:
-        self.heading(2, "5&nbsp;&nbsp;Warnings")
+    def warnings(self, number: str = "5", level: int = 2) -> None:
+        self.heading(level, f"{number}&nbsp;&nbsp;Warnings")
         items = list(self.trial.warnings)
         for r in self.trial.runs:
             rep = (r.source or {}).get("import")
             if isinstance(rep, dict):
-                items += [f"run {r.name} (import): {w}" for w in rep.get("warnings") or []]
+                items += [f"{run_label(r.name)} (import): {w}" for w in rep.get("warnings") or []]
         if not items:
             self.para("None.")
             return
         for i, w in enumerate(items, start=1):
             self.para(f"{i}. {self.rich(w)}", space_after_mm=1.0)
 
-    def reproducibility(self) -> None:
-        self.heading(2, "6&nbsp;&nbsp;Software and reproducibility")
+    def reproducibility(self, number: str = "6", level: int = 2) -> None:
+        self.heading(level, f"{number}&nbsp;&nbsp;Software and reproducibility")
         sw = self.trial.software or {}
         name, version = sw.get("name", "heading-gui"), sw.get("version", __version__)
         libs = _library_versions()
@@ -1146,8 +1271,8 @@ class Builder:
         ]
         self.kv_table(pairs, columns=1, label_pct=20)
 
-    def signatures(self) -> None:
-        self.heading(2, "8&nbsp;&nbsp;Signatures")
+    def signatures(self, number: str = "8") -> None:
+        self.heading(2, f"{number}&nbsp;&nbsp;Signatures")
         t = self.text
         number = esc(t.protocol_number) if t.protocol_number else "(not assigned)"
         n = len(self.trial.runs)
@@ -1158,8 +1283,7 @@ class Builder:
             left = f" ({len(c.left_out)} left out by the user: {esc(', '.join(k for k, _ in c.left_out))})"
         self.add(
             HtmlBlock(
-                f"<p>Test protocol No. {number}: {analysed} analysed{left}; overall "
-                f"verdict {verdict_html(self.trial.verdict)}.</p>",
+                f"<p>Test protocol No. {number}: {analysed} analysed{left}; {self.signed_verdicts()}.</p>",
                 keep_with_next=True,
                 space_after_mm=1.0,
             )
@@ -1205,6 +1329,10 @@ class Builder:
             p.restore()
 
         self.add(DrawBlock(39.0, draw))
+
+    def signed_verdicts(self) -> str:
+        """What the signatures sign, after the runs analysed."""
+        return f"overall verdict {verdict_html(self.trial.verdict)}"
 
     def frame(self) -> Frame:
         t = self.text

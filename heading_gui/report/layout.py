@@ -141,6 +141,8 @@ class Context:
             "color: #1f3864; }"
             f"h3 {{ font-size: {b + 1.5}pt; font-weight: bold; margin-top: 0; "
             f"margin-bottom: {self.px(0.8)}; }}"
+            f"h4 {{ font-size: {b + 0.5}pt; font-weight: bold; margin-top: 0; "
+            f"margin-bottom: {self.px(0.6)}; }}"
             f"p {{ margin-top: 0; margin-bottom: {self.px(1.2)}; }}"
             f"th {{ background-color: #e6ebf2; font-weight: bold; text-align: left; }}"
             f".mono {{ font-family: '{self.fonts.mono}'; font-size: {b - 1.0}pt; }}"

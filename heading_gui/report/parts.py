@@ -1,7 +1,17 @@
-"""The protocol of a trial with several sensors under test (issue 12): one common method section,
-then one part per tested sensor (its type, serial number, norm, runs, worst case and verdict of its
-own, never pooled with another sensor's), then the N-cornered hat when it was computed, and the
-common warnings, reproducibility and signatures.
+"""The protocol of a trial with several sensors under test (issues 12, 26): its sections in a fixed
+order, each built by a method of its own (a new section hooks in as one more call in ``build``):
+
+    1      summary          the trial, one verdict box per sensor under test, the overview figure
+    2      method           the common method and settings; 2.1 software and reproducibility
+    3, 4…  sensor_part      per sensor under test (its type, serial number, norm, runs, worst case
+                            and verdict of its own, never pooled with another sensor's):
+             .1 sensor_results   each run's data and tables, all runs, the worst case, the
+                                 assumption checks and the sensor's warnings
+             .2 sensor_figures   each run's figure
+             .3 sensor_risk      each run's decision risk and operating characteristic, the worst
+                                 case's risk
+    next   hat_section      the N-cornered hat, when it was computed
+    last   signatures
 
 It reuses ``content.Builder``'s sections: each part points the builder at that sensor's
 ``TrialResult`` and at the project's runs of that sensor.
@@ -9,13 +19,13 @@ It reuses ``content.Builder``'s sections: each part points the builder at that s
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
-from ..analysis.method import fmt
 from ..analysis.results import Verdict
-from .content import Builder, esc, verdict_html
-from .layout import Block, HtmlBlock
+from ..analysis.units import group_digits
+from .content import Builder, esc, fmt, verdict_html
+from .layout import Block, Frame
 from .protocol import Coverage, run_coverage
 
 
@@ -75,24 +85,10 @@ class PartsBuilder(Builder):
             return esc(rs.serial)
         return super().m(attr)
 
-    def verdict_box(self) -> None:
-        if self.trial is not self.overall:
-            super().verdict_box()
-            return
-        parts = ", ".join(
-            f"{esc(s.sensor.name)}: {verdict_html(s.result.verdict)} (part {chr(65 + i)})"
-            for i, s in enumerate(self.analysis.sensors)
-        )
-        self.add(
-            HtmlBlock(
-                f"<p><b>Verdicts per sensor under test</b> (each against the RS, over its own runs; a "
-                f"verdict is never pooled over two sensors): {parts}.</p>",
-                space_after_mm=3.0,
-            )
-        )
-
-    def _point_at(self, sensor_result: Any) -> None:
+    def _point_at(self, sensor_result: Any, no: int = 0) -> None:
         self.trial = sensor_result.result
+        if no:
+            self.checks_ref = self.results_ref = self.runs_ref = f"section {no}"
         self.s = sensor_result.result.settings
         names = {r.name for r in sensor_result.result.runs}
         entries = [e for e in getattr(self.project, "runs", None) or [] if e.name in names]
@@ -108,28 +104,54 @@ class PartsBuilder(Builder):
         self.coverage = self.overall_coverage
 
     def build(self) -> list[Block]:
-        self.title()
+        self.summary()
         self._point_at(self.analysis.sensors[0])
+        self.checks_ref = "in each sensor's results"
         self.method()  # common: the norms of each sensor are in its part
+        self.reproducibility("2.1", level=3)
+        no = 3
         for i, part in enumerate(self.analysis.sensors):
-            self._point_at(part)
-            self.sensor_part(i, part)
+            self._point_at(part, no)
+            self.sensor_part(no, i, part)
+            no += 1
         self._restore()
         if self.analysis.hat is not None:
-            self.hat_section()
-        self.diagnostics()
-        self.warnings()
-        self.reproducibility()
-        self.signatures()
+            self.hat_section(str(no))
+            no += 1
+        self.signatures(str(no))
         return self.blocks
 
-    def sensor_part(self, i: int, part: Any) -> None:
+    def section_of(self, i: int) -> int:
+        """The number of the section of the i-th sensor under test."""
+        return 3 + i
+
+    def summary(self) -> None:
+        """Page 1: the trial, then one verdict box per sensor under test, then the overview."""
+        self.title("1&nbsp;&nbsp;Summary")  # the trial and its remarks; the sensors' boxes below
+        self.para(
+            "<b>Verdicts per sensor under test</b>, each against the RS over its own runs; a verdict is "
+            "never pooled over two sensors.",
+            keep_with_next=True,
+            space_after_mm=1.0,
+        )
+        for i, part in enumerate(self.analysis.sensors):
+            self._point_at(part, self.section_of(i))
+            self.verdict_box(f"{esc(part.sensor.name)}: overall verdict", space_after_mm=1.5)
+        self._restore()
+        self.overview_figure([(s.sensor.name, s.result) for s in self.analysis.sensors])
+
+    def verdict_box(self, title: str = "Overall verdict", space_after_mm: float = 3.0) -> None:
+        if self.trial is self.overall:  # title()'s box: the sensors' boxes follow in summary()
+            return
+        super().verdict_box(title, space_after_mm)
+
+    def sensor_part(self, no: int, i: int, part: Any) -> None:
+        """Section `no`: one sensor under test, its results, figures and risk."""
         sensor, result = part.sensor, part.result
         e = result.settings.effective()
         self.heading(
             2,
-            f"Part {chr(65 + i)}&nbsp;&nbsp;Sensor under test {esc(sensor.name)} — "
-            f"{verdict_html(result.verdict)}",
+            f"{no}&nbsp;&nbsp;Sensor under test {esc(sensor.name)} — {verdict_html(result.verdict)}",
             new_page=True,
         )
         self.kv_table(
@@ -144,16 +166,61 @@ class PartsBuilder(Builder):
             columns=2,
             label_pct=14,
         )
-        self.verdict_box()
-        for k, run in enumerate(result.runs, start=1):
-            self.run_section(k, run)
-        self.trial_results()
-
-    def hat_section(self) -> None:
-        hat = self.analysis.hat
-        self.heading(2, "Error σ of each sensor without a perfect reference (N-cornered hat)", new_page=True)
         self.para(
-            f"Method: {esc(hat.method)} over {hat.n} common epochs of all the sensors (the slowest "
+            f"<b>Verdict of {esc(sensor.name)}: {verdict_html(result.verdict)}</b> — "
+            f"{self.rich(strip_reason(result))} (the worst of its runs; its decision risk in "
+            f"{no}.3).",
+            space_after_mm=2.5,
+        )
+        self.sensor_results(no, part)
+        self.sensor_figures(no, part)
+        self.sensor_risk(no, part)
+
+    def sensor_results(self, no: int, part: Any) -> None:
+        self.heading(3, f"{no}.1&nbsp;&nbsp;Results of {esc(part.sensor.name)}")
+        for k, run in enumerate(part.result.runs, start=1):
+            self.run_results(f"{no}.1.{k}", run, level=4, new_page=False)
+        self.trial_results(
+            f"{no}.1.{len(part.result.runs) + 1}", level=4, new_page=False, box=False, risk=False
+        )
+        k = len(part.result.runs) + 2
+        self.diagnostics(f"{no}.1.{k}", level=4)
+        self.warnings(f"{no}.1.{k + 1}", level=4)
+
+    def sensor_figures(self, no: int, part: Any) -> None:
+        self.heading(3, f"{no}.2&nbsp;&nbsp;Figures of {esc(part.sensor.name)}", new_page=True)
+        for run in part.result.runs:
+            self.run_figures(run)
+
+    def sensor_risk(self, no: int, part: Any) -> None:
+        self.heading(3, f"{no}.3&nbsp;&nbsp;Decision rule and risk of {esc(part.sensor.name)}", new_page=True)
+        for k, run in enumerate(part.result.runs, start=1):
+            self.risk_section(k, run, f"{no}.3.{k}")
+        self.heading(4, f"{no}.3.{len(part.result.runs) + 1}&nbsp;&nbsp;The worst case")
+        self.trial_risk()
+
+    def signed_verdicts(self) -> str:
+        return "verdicts " + ", ".join(
+            f"{esc(s.sensor.name)} {verdict_html(s.result.verdict)}" for s in self.analysis.sensors
+        )
+
+    def frame(self) -> Frame:
+        f = super().frame()
+        # a verdict per sensor: one "overall verdict" would pool them
+        head, _, _ = f.footer_left.partition(" · overall verdict")
+        verdicts = ", ".join(f"{s.sensor.name} {s.result.verdict.label}" for s in self.analysis.sensors)
+        return replace(f, footer_left=f"{head} · verdicts {verdicts}")
+
+    def hat_section(self, number: str = "") -> None:
+        hat = self.analysis.hat
+        self.heading(
+            2,
+            f"{number}&nbsp;&nbsp;Error σ of each sensor without a perfect reference (N-cornered hat)",
+            new_page=True,
+        )
+        self.para(
+            f"Method: {esc(hat.method)} over {group_digits(hat.n)} common epoch{'s' if hat.n != 1 else ''} "
+            "of all the sensors (the slowest "
             "sensor's epochs, the others interpolated; each run's window about its own mean). For "
             "uncorrelated errors the pairwise difference variances s<sub>ab</sub>² = σ<sub>a</sub>² + "
             "σ<sub>b</sub>² give each σ² (Grubbs: σ<sub>a</sub>² = (s<sub>ab</sub>² + s<sub>ac</sub>² − "
@@ -182,7 +249,7 @@ class PartsBuilder(Builder):
         )
         self.grid_table(
             ["Pair", "n", f"difference variance ({esc(self.u2)})"],
-            [[f"{esc(q.a)} − {esc(q.b)}", str(q.n), fmt(q.variance, 6)] for q in hat.pairs],
+            [[f"{esc(q.a)} − {esc(q.b)}", group_digits(q.n), fmt(q.variance, 6)] for q in hat.pairs],
             widths=[40, 20, 40],
             align="lrr",
         )
@@ -197,6 +264,13 @@ class PartsBuilder(Builder):
             )
         for w in hat.warnings:
             self.para(f"• {self.rich(w)}", "small", space_after_mm=1.0)
+
+
+def strip_reason(result: Any) -> str:
+    """The worst case's reason without its leading verdict."""
+    from .content import strip_verdict
+
+    return strip_verdict(result.worst.reason, result.worst.verdict)
 
 
 def num_p(p: float) -> str:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,10 +60,23 @@ COLORS = {
     "oc_estimate": "#000000",
     "oc_limit": "#7F7F7F",
 }
+#: One colour per sensor under test in the overview figure (Okabe-Ito, colour-blind safe; the
+#: colours of the verdicts, green and vermillion, come last so that a sensor is not read as a verdict).
+SENSOR_COLORS = ("#0072B2", "#E69F00", "#CC79A7", "#56B4E9", "#000000", "#009E73", "#D55E00")
+SENSOR_COLOR_NAMES = ("blue", "orange", "purple", "sky blue", "black", "green", "vermillion")
+#: More runs than this and only every k-th run is named under the overview's axis.
+MAX_RUN_LABELS = 12
+#: The overview's axis ends at this many times the largest estimate or norm: an upper bound from a
+#: handful of degrees of freedom can be a hundred times the estimate and would flatten every dot.
+OVERVIEW_CEILING = 3.0
 
 
 class _DirectAxis(pg.AxisItem):
     """An AxisItem that draws into the painter it is given instead of replaying a QPicture."""
+
+    def tickStrings(self, values: list[float], scale: float, spacing: float) -> list[str]:
+        # Negative numbers for people with the minus sign U+2212, as in the protocol's tables.
+        return [t.replace("-", "\u2212") for t in super().tickStrings(values, scale, spacing)]
 
     def paint(self, p: QPainter, opt: object, widget: object) -> None:
         p.save()
@@ -255,6 +269,88 @@ def oc_plot_data(risk: object, settings: object) -> OCPlotData | None:
     )
 
 
+@dataclass(frozen=True)
+class OverviewSeries:
+    """One sensor under test in the overview: σ̂_TS of each of its runs and its upper bound."""
+
+    name: str
+    color: str
+    runs: tuple[str, ...]
+    sigma_ts: np.ndarray
+    upper: np.ndarray  # NaN where the run has no decision risk (no bound)
+    sigma_max: float
+
+
+@dataclass(frozen=True)
+class OverviewPlotData:
+    series: tuple[OverviewSeries, ...]
+    unit: str
+
+    @property
+    def common_norm(self) -> float | None:
+        """The one σ_max of every sensor, or None when the sensors have norms of their own."""
+        norms = {s.sigma_max for s in self.series}
+        return norms.pop() if len(norms) == 1 else None
+
+    @property
+    def has_bounds(self) -> bool:
+        return any(bool(np.isfinite(s.upper).any()) for s in self.series)
+
+    @property
+    def ceiling(self) -> float:
+        """The top of the axis; an upper bound above it is drawn to it, with an arrow head."""
+        top = max(max(float(np.max(s.sigma_ts)), s.sigma_max) for s in self.series)
+        bounds = [
+            float(np.max(s.upper[np.isfinite(s.upper)])) for s in self.series if np.isfinite(s.upper).any()
+        ]
+        top_all = max([top, *bounds])
+        high = OVERVIEW_CEILING * top if top > 0 else top_all
+        return 1.08 * min(top_all, high) if min(top_all, high) > 0 else 1.0
+
+    def beyond(self) -> list[tuple[str, float]]:
+        """(run, upper bound) of every bound above the axis' top."""
+        c = self.ceiling
+        return [
+            (r, float(u))
+            for s in self.series
+            for r, u in zip(s.runs, s.upper, strict=True)
+            if math.isfinite(u) and u > c
+        ]
+
+
+def overview_plot_data(groups: Sequence[tuple[str, object]]) -> OverviewPlotData | None:
+    """(sensor name, its TrialResult) of each sensor under test, in the protocol's order."""
+    series = []
+    unit = ""
+    for i, (name, trial) in enumerate(groups):
+        runs = tuple(trial.runs)  # type: ignore[attr-defined]
+        if not runs:
+            continue
+        unit = trial.settings.units  # type: ignore[attr-defined]
+        series.append(
+            OverviewSeries(
+                name=name,
+                color=SENSOR_COLORS[i % len(SENSOR_COLORS)],
+                runs=tuple(r.name for r in runs),
+                sigma_ts=np.array([float(r.sigma_ts) for r in runs]),
+                upper=np.array(
+                    [float(r.risk.sigma_ts_upper) if r.risk is not None else math.nan for r in runs]
+                ),
+                sigma_max=float(trial.settings.effective().sigma_max),  # type: ignore[attr-defined]
+            )
+        )
+    return OverviewPlotData(tuple(series), unit) if series else None
+
+
+def overview_positions(d: OverviewPlotData) -> list[np.ndarray]:
+    """x of each run: runs side by side, one empty place between two sensors."""
+    out, x = [], 0.0
+    for s in d.series:
+        out.append(x + np.arange(len(s.runs), dtype=np.float64))
+        x += len(s.runs) + 1.0
+    return out
+
+
 class PlotRenderer:
     """Two offscreen plot widgets (series, histogram), reused for every run of a protocol."""
 
@@ -280,6 +376,10 @@ class PlotRenderer:
         pen.setCapStyle(Qt.PenCapStyle.FlatCap)
         pen.setJoinStyle(Qt.PenJoinStyle.RoundJoin)
         return pen
+
+    def _size(self, mm: float) -> float:
+        """A scatter symbol's size: like the cosmetic pens, in device pixels."""
+        return mm * self.dpi / 25.4
 
     def _widget(self, key: str, w_px: int, h_px: int) -> pg.PlotWidget:
         pw = self._widgets.get(key)
@@ -415,6 +515,72 @@ class PlotRenderer:
         pad = 0.015 * (hi - lo)  # room for the first and the last tick label
         plot.setXRange(lo - pad, hi + pad, padding=0)
         plot.setYRange(-0.05, 1.05, padding=0)
+        self._render(pw, painter, target)
+
+    def render_overview(self, painter: QPainter, target: QRectF, d: OverviewPlotData) -> None:
+        """σ̂_TS of every run (dots) with its one-sided upper bound (a whisker up to a cap), one colour
+        per sensor, against σ_max (dashed: black when common, else each sensor's over its runs)."""
+        w_px, h_px = self._scene_size(target)
+        pw = self._widget("overview", w_px, h_px)
+        plot = pw.getPlotItem()
+        plot.clear()
+        self._label(plot, "left", "σ<sub>TS</sub>: estimate, upper bound", SYMBOL[d.unit])
+        plot.setLabel("bottom", "run", **{"font-size": "10px", "color": "#000000"})
+        xs = overview_positions(d)
+        ticks: list[tuple[float, str]] = []
+        n_runs = sum(len(s.runs) for s in d.series)
+        every = max(1, math.ceil(n_runs / MAX_RUN_LABELS))
+        common = d.common_norm
+        cap = 0.16
+        ceiling = d.ceiling
+        for s, x in zip(d.series, xs, strict=True):
+            pen = self._pen(s.color, 0.35)
+            ok = np.isfinite(s.upper)
+            inside = ok & (s.upper <= ceiling)
+            out = ok & ~inside
+            if ok.any():
+                wx = np.repeat(x[ok], 2)
+                wy = np.column_stack((s.sigma_ts[ok], np.minimum(s.upper[ok], ceiling))).ravel()
+                plot.addItem(pg.PlotCurveItem(wx, wy, pen=pen, connect="pairs"))
+            if inside.any():
+                cx = np.column_stack((x[inside] - cap, x[inside] + cap)).ravel()
+                cy = np.repeat(s.upper[inside], 2)
+                plot.addItem(pg.PlotCurveItem(cx, cy, pen=pen, connect="pairs"))
+            if out.any():  # beyond the top: an arrow head at the edge (the caption gives the value)
+                plot.addItem(
+                    pg.ScatterPlotItem(
+                        x[out],
+                        np.full(int(out.sum()), ceiling * 0.985),
+                        symbol="t1",
+                        useCache=False,  # drawn as paths: vectors in the PDF, no pixmaps
+                        size=self._size(2.2),
+                        pen=pen,
+                        brush=pg.mkBrush(s.color),
+                    )
+                )
+            plot.addItem(
+                pg.ScatterPlotItem(
+                    x,
+                    s.sigma_ts,
+                    symbol="o",
+                    useCache=False,
+                    size=self._size(1.6),
+                    pen=self._pen("#000000", 0.12),
+                    brush=pg.mkBrush(s.color),
+                )
+            )
+            if common is None:
+                dashed = self._pen(s.color, 0.3, Qt.PenStyle.DashLine)
+                plot.addItem(pg.PlotCurveItem([x[0] - 0.45, x[-1] + 0.45], [s.sigma_max] * 2, pen=dashed))
+            ticks += [(float(xv), name) for xv, name in zip(x, s.runs, strict=True)]
+        x_lo, x_hi = -0.6, float(xs[-1][-1]) + 0.6
+        if common is not None:
+            dashed = self._pen(COLORS["norm"], 0.3, Qt.PenStyle.DashLine)
+            plot.addItem(pg.PlotCurveItem([x_lo, x_hi], [common, common], pen=dashed))
+        plot.getAxis("bottom").setTicks([ticks[::every], []])
+        plot.showGrid(x=False, y=True, alpha=0.18)
+        plot.setXRange(x_lo, x_hi, padding=0)
+        plot.setYRange(0.0, ceiling, padding=0)
         self._render(pw, painter, target)
 
     def _scene_size(self, target: QRectF) -> tuple[int, int]:

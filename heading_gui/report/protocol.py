@@ -391,7 +391,11 @@ def write_protocol_cli(args: argparse.Namespace) -> int:
         return 2
     cov = run_coverage(trial, project)
     runs = f"{cov.analysed} of {cov.total} runs" if cov.partial else f"{len(trial.runs)} runs"
-    print(f"wrote {out} (overall verdict {trial.verdict.label}, {runs})")
+    if hasattr(trial, "sensors"):  # a verdict per sensor under test, never one pooled over them
+        verdicts = "verdicts " + ", ".join(f"{x.sensor.name} {x.result.verdict.label}" for x in trial.sensors)
+    else:
+        verdicts = f"overall verdict {trial.verdict.label}"
+    print(f"wrote {out} ({verdicts}, {runs})")
     if cov.left_out:
         print(f"left out by the user: {left_out_text(cov.left_out)}")
     return 0
