@@ -28,6 +28,14 @@ class CliError(Exception):
 MAX_LINE_CHARS = 200
 
 
+def minus_signs(text: str) -> str:
+    """Text for people with U+2212 in its negative numbers (analysis.units; imported when used:
+    --help stays light)."""
+    from .analysis.units import minus_signs as to_minus
+
+    return to_minus(text)
+
+
 def _line_text(text: str) -> str:
     """A one-line protocol field: the project's length limit, so the protocol's layout stays quick."""
     if len(text) > MAX_LINE_CHARS:
@@ -423,7 +431,7 @@ def _lag_text(lag: Any) -> str:
 
 def format_details(result: Any) -> str:
     """`analyze --verbose`: each run's assumption checks and decision risk in full, as plain lines."""
-    from .analysis.method import fmt
+    from .analysis.method import fmt, run_label
     from .analysis.risk import bound_words, percent
     from .analysis.units import format_dof, group_digits, with_unit
 
@@ -440,7 +448,7 @@ def format_details(result: Any) -> str:
 
     out: list[str] = []
     for r in result.runs:
-        out.append(f"run {r.name}: {r.verdict.label}, n = {group_digits(r.n)}")
+        out.append(f"{run_label(r.name)}: {r.verdict.label}, n = {group_digits(r.n)}")
         d = r.diagnostics
         if d is not None:
             out.append(
@@ -449,7 +457,8 @@ def format_details(result: Any) -> str:
             )
             for c in d.distributions:
                 out.append(
-                    f"  distribution of {c.name} (n = {c.n}): skewness {fmt(c.skewness, 3)}, excess kurtosis "
+                    f"  distribution of {c.name} (n = {group_digits(c.n)}): skewness "
+                    f"{fmt(c.skewness, 3)}, excess kurtosis "
                     f"{fmt(c.excess_kurtosis, 3)}, {c.test} statistic {fmt(c.statistic, 4)}, "
                     f"p = {fmt(c.p_value, 3)}: {c.reading}"
                 )
@@ -473,8 +482,9 @@ def format_details(result: Any) -> str:
                 f"  criterion (6) at σ_TS = σ_max: n+ ≈ {fmt(c6.n_plus_expected, 4)}, n++ ≈ "
                 f"{fmt(c6.n_plus_plus_expected, 4)} ± {fmt(c6.n_plus_plus_sd, 3)}, "
                 f"P(n++ above the allowed) = {percent(c6.p_exceed_allowed)}",
-                f"  operating characteristic: {k.oc.combined.replicas} simulated runs of "
-                f"{k.oc.combined.series_length} samples" + (f" ({k.oc.note})" if k.oc.note else ""),
+                f"  operating characteristic: {group_digits(k.oc.combined.replicas)} simulated runs of "
+                f"{group_digits(k.oc.combined.series_length)} samples"
+                + (f" ({k.oc.note})" if k.oc.note else ""),
             ]
         for w in r.warnings:
             out.append(f"  warning: {w}")
@@ -640,16 +650,18 @@ def _project_hat(args: argparse.Namespace, analysis: Any, settings: Any) -> Any:
 
 def format_hat(hat: Any) -> str:
     from .analysis.method import fmt
-    from .analysis.units import with_unit
+    from .analysis.units import group_digits, plural, with_unit
 
-    out = [f"{hat.method}, {hat.n} common epochs, intervals at P = {hat.p:g}:"]
+    out = [f"{hat.method}, {plural(hat.n, 'common epoch')}, intervals at P = {hat.p:g}:"]
     for s in hat.sensors:
         flag = f" (raw estimate negative: {fmt(s.raw_variance)})" if s.negative else ""
         out.append(
             f"  {s.name}: σ = {with_unit(fmt(s.sigma), hat.unit)} [{fmt(s.ci[0])}, {fmt(s.ci[1])}]{flag}"
         )
     for q in hat.pairs:
-        out.append(f"  pair {q.a}−{q.b}: n = {q.n}, variance {with_unit(fmt(q.variance), hat.unit, 2)}")
+        out.append(
+            f"  pair {q.a}−{q.b}: n = {group_digits(q.n)}, variance {with_unit(fmt(q.variance), hat.unit, 2)}"
+        )
     out += [f"  warning: {w}" for w in hat.warnings]
     return "\n".join(out)
 
@@ -779,15 +791,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             sys.stdout.write(text + "\n")
         else:
             write_text_atomic(args.json, text + "\n")
-            print(format_analysis(analysis))
+            print(minus_signs(format_analysis(analysis)))
     else:
-        print(format_analysis(analysis))
+        print(minus_signs(format_analysis(analysis)))
     if args.verbose:
         out = sys.stderr if args.json == "-" or (args.json and _is_stdout(args.json)) else sys.stdout
         for s in analysis.sensors:
             if len(analysis.sensors) > 1:
                 print(f"sensor under test {s.sensor.name}:", file=out)
-            print(format_details(s.result), file=out)
+            print(minus_signs(format_details(s.result)), file=out)
     return 0
 
 
@@ -835,7 +847,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if not plan.reachable
         else ("Reachable. " if plan.practical else "Reachable but impractical. ")
     )
-    print(head + plan.reason)
+    print(minus_signs(head + plan.reason))
     return 0
 
 

@@ -219,7 +219,7 @@ def test_clock_ticks_fall_on_round_utc_times():
 def test_time_formatting():
     assert pc.format_elapsed(3600) == "01:00:00"
     assert pc.format_elapsed(59.96, 1) == "00:01:00.0"  # rounded once, never "00:00:60.0"
-    assert pc.format_elapsed(-300) == "-00:05:00"
+    assert pc.format_elapsed(-300) == "\u221200:05:00"  # the minus sign U+2212
     assert pc.format_elapsed(90061.25, 2) == "25:01:01.25"
     assert pc.format_clock(0.0, 1_714_550_400.0) == "08:00:00"
     assert pc.format_clock(0.25, 1_714_550_400.0, 2, with_date=True) == "2024-05-01 08:00:00.25"

@@ -32,7 +32,7 @@ import numpy as np
 
 from .kfactor import normal_quantile_two_sided
 from .risk import effective_dof, variance_interval
-from .units import wrap180
+from .units import SYMBOL, format_number, with_unit, wrap180
 
 MIN_EPOCHS = 30
 
@@ -299,9 +299,9 @@ def n_cornered_hat(
         corr = _strongest_correlation(names, r)
         warnings.append(
             f"{names[i]}: the three-cornered hat's raw estimate of its error variance is negative "
-            f"({raw[i]:.4g} {unit}²). A variance cannot be negative: the errors of some sensors are "
+            f"({_q(raw[i], unit, 2)}). A variance cannot be negative: the errors of some sensors are "
             "correlated (for example two GNSS-aided INS share the GNSS errors), which the hat assumes "
-            f"they are not. Reported instead: the constrained estimate ({reported[i]:.4g} {unit}²)"
+            f"they are not. Reported instead: the constrained estimate ({_q(reported[i], unit, 2)})"
             + (f"; its strongest correlation is {corr}" if corr else "")
             + ". Every sensor's estimate in this set is biased by the correlation."
         )
@@ -315,8 +315,8 @@ def n_cornered_hat(
                 sure = rs.ci[0] > reference_max
                 warnings.append(
                     f"assumption (c) of the method (σ_ref ≈ σ_ref,max) is in doubt: the hat estimates the "
-                    f"RS {reference} at σ = {rs.sigma:.4g} {unit}, larger than σ_ref,max = "
-                    f"{reference_max:.4g} {unit}"
+                    f"RS {reference} at σ = {_q(rs.sigma, unit)}, larger than σ_ref,max = "
+                    f"{_q(reference_max, unit)}"
                     + (" (its whole interval is above)" if sure else " (within its confidence interval)")
                     + "; the verdicts take σ_ref,max as the RS's accuracy."
                 )
@@ -349,3 +349,9 @@ def _strongest_correlation(names: list[str], r: np.ndarray) -> str:
             if abs(rho) > abs(best):
                 best, where = float(rho), f"{names[i]}–{names[j]} (ρ = {rho:.2f})"
     return where if abs(best) > 0.05 else ""
+
+
+def _q(v: float, unit: str, power: int = 1) -> str:
+    """A value in a warning for people: 4 digits, U+2212 minus, the unit's symbol (°², never deg²)."""
+    text = format_number(v, 4)
+    return with_unit(text, unit, power) if unit in SYMBOL else f"{text} {unit}{'²' if power == 2 else ''}"

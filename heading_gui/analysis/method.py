@@ -38,7 +38,7 @@ from .results import (
 )
 from .run import Pairing, Run
 from .settings import Settings
-from .units import fmt_count, format_dof, group_digits, heading_difference, with_unit
+from .units import fmt_count, format_dof, group_digits, heading_difference, plural, with_unit
 
 MIN_SAMPLES = 3
 #: A run of fewer paired samples than this is UNDECIDED ("too few samples for a verdict"), whatever
@@ -205,7 +205,8 @@ def prepare(run: Run, settings: Settings) -> Prepared:
     n = int(x.size)
     if n < MIN_SAMPLES:
         problem = (
-            f"only {n} samples left after preprocessing (of {group_digits(n_raw)}); at least {MIN_SAMPLES} "
+            f"only {plural(n, 'sample')} left after preprocessing (of {group_digits(n_raw)}); at least "
+            f"{group_digits(MIN_SAMPLES)} "
             "are needed"
         )
         field, cause = None, ""
@@ -411,6 +412,12 @@ def run_label(name: str) -> str:
     return name if name.lower().startswith("run") else f"run {name}"
 
 
+def run_title(name: str) -> str:
+    """run_label at the head of a line or a title: 'Run 2', 'Run HEHDT 1', but 'run3'."""
+    label = run_label(name)
+    return label if label == name else "R" + label[1:]
+
+
 def _run_reason(name: str, c5: Criterion5, c6: Criterion6, verdict: Verdict, unit: str) -> str:
     who = run_label(name)
 
@@ -471,7 +478,8 @@ def _quality_warnings(prep: Prepared) -> list[str]:
         total = counts.get(name)
         if isinstance(total, int) and total > 0 and prep.run.n_raw < MIN_PAIRED_FRACTION * total:
             out.append(
-                f"the pairing used only {prep.run.n_raw} of the {total} samples of the "
+                f"the pairing used only {group_digits(prep.run.n_raw)} of the {group_digits(total)} samples "
+                "of the "
                 f"{role.upper()} ({name}, {100 * prep.run.n_raw / total:.1f} %): check the channels "
                 "and their time stamps."
             )
@@ -722,7 +730,7 @@ def _trial_risk(results: Sequence[RunResult], verdict: Verdict) -> TrialRisk | N
         if missing is not None:
             why = missing.risk_reason or "its decision risk was not computed"
             return TrialRisk(
-                verdict, None, None, None, len(results), TRIAL_RISK_GOOD, f"run {missing.name}: {why}"
+                verdict, None, None, None, len(results), TRIAL_RISK_GOOD, f"{run_label(missing.name)}: {why}"
             )
         risks = [(r.risk.verdict_risk, r.name) for r in results]
         # 1 − Π(1 − r_i) as −expm1(Σ log1p(−r_i)): a few runs of 1e-12 each do not round to 0
@@ -778,7 +786,7 @@ def analyze_trial(runs: Sequence[Run], settings: Settings) -> TrialResult:
     preps = [prepare(r, settings) for r in runs]
     pooled = pooled_mean(preps)
     results = tuple(evaluate(p, settings, center_for(settings, p, pooled)) for p in preps)
-    warnings: list[str] = [f"run {r.name}: {w}" for r in results for w in r.warnings]
+    warnings: list[str] = [f"{run_label(r.name)}: {w}" for r in results for w in r.warnings]
     if settings.variant == "B":
         msg = _means_disagree(preps, settings.p)
         if msg:

@@ -601,11 +601,12 @@ def simulate_oc(
     note = ""
     if length < n:
         note = (
-            f"criteria (5)+(6) simulated on {replicas} series of {length} samples (the run has {n}) with "
+            f"criteria (5)+(6) simulated on {group_digits(replicas)} series of {group_digits(length)} "
+            f"samples (the run has {group_digits(n)}) with "
             f"the run's autocorrelation over the same duration: ν = {format_dof(nu_sim)} (the run's "
             f"Bartlett ν̂ = {format_dof(dof.nu_bartlett)}), spreads matched to the ν_eff = "
             f"{format_dof(nu)} used; "
-            f"counts scaled by n/{length}"
+            f"counts scaled by n/{group_digits(length)}"
         )
     return combined, count6, note
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from typing import Literal
 
 import numpy as np
@@ -156,6 +157,22 @@ def group_digits(n: int) -> str:
     """An integer with thousands separators: 4320000 -> '4 320 000' (minus as U+2212)."""
     text = f"{int(n):,}".replace(",", THOUSANDS_SEP)
     return text.replace("-", "\u2212")
+
+
+# A hyphen-minus that starts a number (not one inside a date, a serial number, a name or a range:
+# "2024-05-01", "GX1-0042", "HEHDT-INHDT", "100-110 s"), or that of an exponent ("1.9e-05").
+_NEGATIVE = re.compile(r"(?<![\w.\-])-(?=\.?\d)|(?<=\de)-(?=\d)")
+
+
+def minus_signs(text: str) -> str:
+    """Human-readable text with the minus sign U+2212 in its negative numbers: "c = -0.049" ->
+    "c = −0.049", "1.9e-05" -> "1.9e−05". Machine outputs (CSV, JSON values) keep ASCII '-'."""
+    return _NEGATIVE.sub("\u2212", text)
+
+
+def plural(n: int, word: str, words: str | None = None) -> str:
+    """ "1 epoch", "3 599 epochs": the count grouped, the noun in the number the count asks for."""
+    return f"{group_digits(n)} {word if n == 1 else (words or word + 's')}"
 
 
 def fmt_count(v: float) -> str:

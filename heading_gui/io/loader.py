@@ -18,6 +18,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..analysis.units import plural
 from .hashing import sha256_file
 from .model import (
     PRELUDE_BYTES,
@@ -329,7 +330,10 @@ def _join(imports: list[FileImport], warnings: list[str]) -> list[_Source]:
         ch = Channel(name, t[~dup], h[~dup], time_kind=parts[0][0].time_kind, reference=ref)  # type: ignore[arg-type]
         n_dup = int(np.count_nonzero(dup))
         if n_dup:
-            warnings.append(f"{name}: {n_dup} samples repeated at the joins between files were dropped")
+            warnings.append(
+                f"{name}: {plural(n_dup, 'sample')} repeated at the joins between files "
+                f"{'was' if n_dup == 1 else 'were'} dropped"
+            )
         out.append(_Source(ch, files, {imp.format for _, imp in parts}, n_dup))
     return out
 

@@ -11,6 +11,7 @@ problem is a ``HeadingImportError``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -19,7 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from heading_gui.analysis.run import PairingMethod, Run
-from heading_gui.analysis.units import group_digits
+from heading_gui.analysis.units import group_digits, plural
 
 from .align import METHODS, Aligned, LagEstimate, align, estimate_lag
 from .loader import (
@@ -343,7 +344,8 @@ def pair_run(
     if n < 3:
         raise HeadingImportError(
             where,
-            f"only {n} aligned samples of {tch.name} and {rch.name}: their records hardly overlap in time "
+            f"only {plural(n, 'aligned sample')} of {tch.name} and {rch.name}: their records hardly overlap "
+            "in time "
             f"({tch.name} {_span_text(tch)}, {rch.name} {_span_text(rch)})",
         )
     t0 = float(aligned.t[0])
@@ -359,8 +361,8 @@ def pair_run(
             )
         else:
             why.append(f"{group_digits(dropped['in_gap'])} in its gaps")
-        total = group_digits(sum(dropped.values()))
-        warnings.append(f"{total} epochs of the {whose} dropped in alignment ({', '.join(why)})")
+        total = plural(sum(dropped.values()), "epoch")
+        warnings.append(f"{total} of the {whose} dropped in alignment ({', '.join(why)})")
     gaps = _gap_report(aligned, t0)
     gap_warning = _gaps_text(gaps)
     if gap_warning:
@@ -505,7 +507,13 @@ def cut_window(
     lo, hi = np.searchsorted(rel, a, side="left"), np.searchsorted(rel, b, side="left")
     where = ", ".join(f["path"] for f in src.get("files", [])) or run.name
     if hi - lo == 0:
-        span = f"{rel[0]:.3f} to {rel[-1]:.3f} s" if rel.size else "no samples"
+        span = (
+            f"{float(rel[0]):g} s to {float(rel[-1]):g} s from the first common sample"
+            if rel.size
+            else "no samples"
+        )
+        if rel.size and run.t_epoch0 is not None:
+            span += f", {iso_utc(origin + float(rel[0]))} to {iso_utc(origin + float(rel[-1]))}"
         raise HeadingImportError(
             where, f"run {run.name!r}: the window [{a:g}, {b:g}) s holds no samples (the data span {span})"
         )
@@ -535,6 +543,23 @@ def cut_window(
 
 
 def _span_text(ch: Channel) -> str:
+    """A channel's time span for people: UTC dates for clock times (never "1306933631.000 s")."""
     if not ch.count:
         return "empty"
-    return f"{float(ch.t[0]):.3f} to {float(ch.t[-1]):.3f} s"
+    a, b = float(ch.t[0]), float(ch.t[-1])
+    if ch.time_kind == "epoch":
+        return f"{iso_utc(a)} to {iso_utc(b)}"
+    return f"{a:g} s to {b:g} s"
+
+
+def iso_utc(t: float) -> str:
+    """POSIX seconds as an ISO date and time, UTC (to the millisecond when there is a fraction)."""
+    from datetime import UTC, datetime
+
+    try:
+        d = datetime.fromtimestamp(t, tz=UTC)
+    except (OverflowError, OSError, ValueError):
+        return f"{t:g} s"
+    text = d.strftime("%Y-%m-%d %H:%M:%S")
+    ms = round((t - math.floor(t)) * 1000)
+    return (f"{text}.{ms:03d}" if 0 < ms < 1000 else text) + " UTC"

@@ -46,7 +46,7 @@ from PySide6.QtWidgets import (
 )
 
 from .._version import __version__
-from ..analysis.units import group_digits
+from ..analysis.units import group_digits, plural
 from ..io.project import MAX_LINE_CHARS, MAX_REMARKS_CHARS, SUFFIX, TrialMeta
 from ..report.protocol import PAGE_SIZES, ProtocolInfo
 from .guards import prefer_click_focus
@@ -567,7 +567,7 @@ def report_html(report: dict[str, Any] | None, alignment: dict[str, Any] | None 
         out.append(
             f"<b>Paired samples:</b> {_fmt(aligned.get('samples'))} on the {e(str(aligned.get('epochs')))} "
             f"epochs over {_seconds(aligned.get('span_s'))}"
-            + (f", {_fmt(lost)} epochs dropped" if lost else "")
+            + (f", {plural(lost, 'epoch')} dropped" if lost else "")
         )
     gaps = report.get("gaps") or []
     if gaps:

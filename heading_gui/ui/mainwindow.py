@@ -64,6 +64,7 @@ from ..resources import demo_dir, resources_dir
 from . import dialogs, state
 from .guards import install_wheel_guard
 from .history import HistoryMixin
+from .icons import EXPORT_CSV, EXPORT_EXCEL, resource_icon
 from .panels import ResultsPanel, RunRow, RunsPanel, SettingsPanel, field_label, short_problem
 from .presets_ui import PresetMixin
 from .workers import AnalysisRunner, Progress, TaskRunner
@@ -623,7 +624,11 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         for a in (self.act_new, self.act_open, self.act_save, self.act_add, self.act_meta):
             tb.addAction(a)
         tb.addSeparator()
-        self.act_csv.setIcon(self.style().standardIcon(QStyle.StandardPixmap.SP_DialogSaveButton))
+        # not Save's floppy disk: the two sit side by side in the toolbar
+        self.act_csv.setIcon(resource_icon(EXPORT_CSV, self, QStyle.StandardPixmap.SP_FileDialogListView))
+        self.act_xlsx.setIcon(
+            resource_icon(EXPORT_EXCEL, self, QStyle.StandardPixmap.SP_FileDialogDetailedView)
+        )
         self.act_png.setIcon(self.style().standardIcon(QStyle.StandardPixmap.SP_DesktopIcon))
         for a in (self.act_csv, self.act_png, self.act_pdf):
             tb.addAction(a)

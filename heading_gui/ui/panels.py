@@ -47,10 +47,12 @@ from PySide6.QtWidgets import (
 )
 
 from ..analysis import Norms, Run, Settings, SettingsError, TrialResult, Verdict
+from ..analysis.method import run_label
 from ..analysis.settings import DECISION_RULES, DETRENDS, VARIANTS
 from ..analysis.units import SYMBOL, convert_norm, format_dof, format_number, group_digits
 from .dialogs import INVALID_STYLE, parse_latitude, parse_number
 from .guards import prefer_click_focus
+from .icons import EXPORT_CSV, EXPORT_EXCEL, resource_icon
 
 # Verdict colours: the Okabe-Ito colours of the plots (colour-blind safe), a light tint for table
 # cells so the black word stays readable, the full colour for the large overall label.
@@ -1153,11 +1155,12 @@ class ResultsPanel(QWidget):
             "Copy the results table to the clipboard (tab-separated, for spreadsheets)"
         )
         self.csv_button = QPushButton(
-            st.standardIcon(QStyle.StandardPixmap.SP_DialogSaveButton), "Export CSV…"
+            resource_icon(EXPORT_CSV, self, QStyle.StandardPixmap.SP_FileDialogListView), "Export CSV…"
         )
         self.csv_button.setToolTip("Save the results table as a CSV file (with the norms and settings used)")
         self.xlsx_button = QPushButton(
-            st.standardIcon(QStyle.StandardPixmap.SP_DialogSaveButton), "Export Excel…"
+            resource_icon(EXPORT_EXCEL, self, QStyle.StandardPixmap.SP_FileDialogDetailedView),
+            "Export Excel…",
         )
         self.xlsx_button.setToolTip(
             "Save the results table as an Excel workbook (.xlsx; a second sheet holds the norms and settings)"
@@ -1357,13 +1360,14 @@ class ResultsPanel(QWidget):
         w = result.worst
         if col >= 15:
             return (
-                f"decision risk of run {w.risk_run}: the run the trial's risk comes from (a GOOD trial's "
-                "riskiest run, a BAD trial's surest BAD run); the verdict risk is the trial's, the σ_TS "
-                f"upper bound the largest over the runs (run {w.sigma_ts_upper_run})"
+                f"decision risk of {run_label(str(w.risk_run))}: the run the trial's risk comes from (a "
+                "GOOD trial's riskiest run, a BAD trial's surest BAD run); the verdict risk is the "
+                f"trial's, the σ_TS upper bound the largest over the runs "
+                f"({run_label(str(w.sigma_ts_upper_run))})"
             )
         return {
-            3: f"largest D̃x: run {w.variance_run}",
-            4: f"largest σ̂_TS: run {w.sigma_ts_run}",
+            3: f"largest D̃x: {run_label(w.variance_run)}",
+            4: f"largest σ̂_TS: {run_label(w.sigma_ts_run)}",
             12: f"worst verdict: {', '.join(w.verdict_runs)}",
             13: "lowest lower limit over the runs",
             14: "highest upper limit over the runs",

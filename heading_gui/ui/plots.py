@@ -98,6 +98,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Signal
 
 from ..analysis.kfactor import composition_pdf, composition_ppf
+from ..analysis.method import run_title
 from ..analysis.results import RunResult, TrialResult, Verdict
 from ..analysis.settings import Settings
 from .plots_common import (
@@ -607,7 +608,7 @@ class DifferencePlot(_PlotBase):
 
         s = r.series
         title = (
-            f"Run {r.name}: <b>{r.verdict.label}</b> — n+ = {fmt_count(c6.n_plus)} beyond (*), "
+            f"{run_title(r.name)}: <b>{r.verdict.label}</b> — n+ = {fmt_count(c6.n_plus)} beyond (*), "
             f"n++ = {fmt_count(c6.n_plus_plus)} beyond (**), allowed n(1 − P) = {fmt_count(c6.allowed)}"
         )
         if s is None or s.t.size == 0:
@@ -837,7 +838,7 @@ class HistogramPlot(_PlotBase):
             self.n_outside = 0
             for ln in self._band_lines():
                 ln.setVisible(r is not None)
-            self._clear_title("No run selected" if r is None else f"Run {r.name}: samples not loaded")
+            self._clear_title("No run selected" if r is None else f"{run_title(r.name)}: samples not loaded")
             return
         x = r.series.x
         unit, sym = r.unit, unit_symbol(r.unit)
@@ -893,7 +894,7 @@ class HistogramPlot(_PlotBase):
             ln.setVisible(True)
         self.plot_item.setLabel("left", f"probability density [1/{sym}]")
         self.plot_item.setLabel("bottom", f"x = φ − φ_ref [{sym}]")
-        title = f"Run {r.name}: {fmt_count(n)} samples, {nbins} bins"
+        title = f"{run_title(r.name)}: {fmt_count(n)} samples, {nbins} bins"
         if self.n_outside:
             title += f"; {fmt_count(self.n_outside)} outside the shown range"
         self.plot_item.setTitle(title, size="10pt")
@@ -969,7 +970,7 @@ class HeadingsPlot(_PlotBase):
             self.rs_curve.clear()
             self._epoch0 = None
             self.set_time_mode(self._time_mode)
-            self._clear_title("No run selected" if r is None else f"Run {r.name}: samples not loaded")
+            self._clear_title("No run selected" if r is None else f"{run_title(r.name)}: samples not loaded")
             return
         s = r.series
         data = prepare_heading_data(r)
@@ -991,7 +992,7 @@ class HeadingsPlot(_PlotBase):
         QtCore.QTimer.singleShot(0, set_rs)
         self._epoch0 = s.epoch0
         self.set_time_mode(self._time_mode)
-        self.plot_item.setTitle(f"Run {r.name}: headings of the used samples", size="10pt")
+        self.plot_item.setTitle(f"{run_title(r.name)}: headings of the used samples", size="10pt")
         self.plot_item.setRange(
             xRange=(min(0.0, float(t[0])), float(t[-1])), yRange=heading_y_range(data), padding=0
         )
@@ -1048,7 +1049,7 @@ class QQPlot(_PlotBase):
             self.points.clear()
             self.identity_line.clear()
             self.model_quantiles = self.sample_quantiles = np.empty(0)
-            self._clear_title("No run selected" if r is None else f"Run {r.name}: samples not loaded")
+            self._clear_title("No run selected" if r is None else f"{run_title(r.name)}: samples not loaded")
             return
         x = r.series.x
         n = x.size
@@ -1097,7 +1098,7 @@ class QQPlot(_PlotBase):
         )
         self.plot_item.setLabel("bottom", f"quantile of the fitted model {model_name} [{sym}]")
         self.plot_item.setLabel("left", f"sample quantile of x − x̄ [{sym}]")
-        title = f"Run {r.name}: Q-Q plot, {m} quantiles of {fmt_count(n)} samples"
+        title = f"{run_title(r.name)}: Q-Q plot, {m} quantiles of {fmt_count(n)} samples"
         if n_beyond:
             title += f"; {n_beyond} beyond the view (up to {fmt_value(lim_y, unit)}; zoom out to see them)"
         self.plot_item.setTitle(title, size="10pt")
@@ -1568,8 +1569,10 @@ class DecisionRiskPlot(OCPlot):
             self.show_empty("No run selected" if trial is None else "Select a run (or show the worst case)")
             return
         if r.risk is None:
-            self.show_empty(f"Run {r.name}: no decision risk")
-            self._say(f"Run {r.name} has no decision risk computed (it was analysed with the risk off).")
+            self.show_empty(f"{run_title(r.name)}: no decision risk")
+            self._say(
+                f"{run_title(r.name)} has no decision risk computed (it was analysed with the risk off)."
+            )
             return
         self._say(None)
         risk = self.shown_risk = r.risk
@@ -1610,7 +1613,8 @@ class DecisionRiskPlot(OCPlot):
             nu=risk.nu_eff,
             marks=marks,
             title=(
-                f"Run {r.name} ({r.verdict.label}): operating characteristic for n = {fmt_count(r.n)}, "
+                f"{run_title(r.name)} ({r.verdict.label}): operating characteristic for "
+                f"n = {fmt_count(r.n)}, "
                 f"ν_eff = {_nu_text(risk.nu_eff)}, P = {settings.p:g}, M = {settings.m:g}"
             ),
             text=text,

@@ -210,7 +210,7 @@ def format_elapsed(seconds: float, decimals: int = 0) -> str:
     """Elapsed seconds as hh:mm:ss[.f] ("01:00:00" for 3600; hours are not wrapped at 24)."""
     if not math.isfinite(seconds):
         return "—"
-    sign = "-" if seconds < 0 else ""
+    sign = "\u2212" if seconds < 0 else ""  # the minus sign, as every negative number for people
     whole, frac = _split_seconds(abs(seconds), decimals)
     h, rem = divmod(whole, 3600)
     m, s = divmod(rem, 60)
@@ -236,8 +236,11 @@ class TimeAxisItem(pg.AxisItem):
     elapsed times, so a run starting at 08:00:07 still shows 08:10:00, 08:20:00, ...
     """
 
-    def __init__(self, orientation: str = "bottom", **kwargs: object) -> None:
+    def __init__(
+        self, orientation: str = "bottom", origin: str = "the run's first sample", **kwargs: object
+    ) -> None:
         super().__init__(orientation, **kwargs)
+        self.origin = origin  # what elapsed time 0 is, for the label
         self._mode: TimeMode = "elapsed"
         self._epoch0: float | None = None
         self.enableAutoSIPrefix(False)
@@ -260,7 +263,7 @@ class TimeAxisItem(pg.AxisItem):
             assert self._epoch0 is not None
             day = datetime.fromtimestamp(self._epoch0, tz=UTC).strftime("%Y-%m-%d")
             return f"time of day, UTC, from {day} [hh:mm:ss]"
-        return "time, elapsed from the run's first sample [h:mm:ss]"
+        return f"time, elapsed from {self.origin} [h:mm:ss]"
 
     def format_time(self, seconds: float, decimals: int = 1, with_date: bool = False) -> str:
         if self.mode == "clock":

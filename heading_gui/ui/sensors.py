@@ -19,11 +19,12 @@ from typing import Any
 from PySide6 import QtCore, QtWidgets
 
 from ..analysis.method import fmt
+from ..analysis.units import SYMBOL, minus_signs, plural, with_unit
 from ..io.model import HeadingImportError
 from ..io.project import Project
 
 #: The origin of a known σ_ref taken from the hat, as the protocol prints it.
-HAT_ORIGIN = "the N-cornered hat of {date} ({sensor}: σ = {sigma} {unit}, {n} common epochs)"
+HAT_ORIGIN = "the N-cornered hat of {date} ({sensor}: σ = {sigma}, {n})"
 
 
 def needs_sensors(project: Project) -> bool:
@@ -186,15 +187,15 @@ class SensorBar(QtWidgets.QWidget):
         if hat is None:
             self.hat_box.setVisible(False)
             return
-        u = hat.unit
+        u = hat.unit  # a unit key ("deg"): printed as its symbol, °, never "deg"
         self.hat_table.setRowCount(len(hat.sensors))
         for i, s in enumerate(hat.sensors):
             cells = [
                 s.name,
                 self.roles.get(s.name, ""),
-                f"{fmt(s.sigma)} {u}",
-                f"[{fmt(s.ci[0])}, {fmt(s.ci[1])}] {u}",
-                f"{fmt(s.raw_variance)} {u}²" + ("  ⚠ negative: errors correlated" if s.negative else ""),
+                _q(s.sigma, u),
+                f"[{minus_signs(fmt(s.ci[0]))}, {_q(s.ci[1], u)}]",
+                _q(s.raw_variance, u, 2) + ("  ⚠ negative: errors correlated" if s.negative else ""),
             ]
             for j, text in enumerate(cells):
                 self.hat_table.setItem(i, j, QtWidgets.QTableWidgetItem(text))
@@ -204,7 +205,7 @@ class SensorBar(QtWidgets.QWidget):
         height = t.horizontalHeader().sizeHint().height() + t.verticalHeader().length() + 2 * t.frameWidth()
         t.setFixedHeight(height)
         self.hat_warnings.setFixedHeight(max(height - self.use_button.sizeHint().height() - 4, 40))
-        text = f"{hat.method}, P = {hat.p:g}, {hat.n} common epochs."
+        text = f"{hat.method}, P = {hat.p:g}, {plural(hat.n, 'common epoch')}."
         if hat.warnings:
             text += "\n" + "\n".join(f"⚠ {w}" for w in hat.warnings)
         self.hat_warnings.setPlainText(text)
@@ -216,7 +217,7 @@ class SensorBar(QtWidgets.QWidget):
             else "Sets the RS's known σ_ref (Norms and settings) to the hat's estimate; the protocol says so"
         )
         if rs is not None:
-            self.use_button.setText(f"Use σ̂ of {rs.name} = {fmt(rs.sigma)} {u} as known σ_ref")
+            self.use_button.setText(f"Use σ̂ of {rs.name} = {_q(rs.sigma, u)} as known σ_ref")
 
     def reference(self) -> Any:
         hat = self.analysis.hat if self.analysis is not None else None
@@ -228,7 +229,10 @@ class SensorBar(QtWidgets.QWidget):
     def origin_text(self) -> str:
         hat, rs = self.analysis.hat, self.reference()
         return HAT_ORIGIN.format(
-            date=_dt.date.today().isoformat(), sensor=rs.name, sigma=fmt(rs.sigma), unit=hat.unit, n=hat.n
+            date=_dt.date.today().isoformat(),
+            sensor=rs.name,
+            sigma=_q(rs.sigma, hat.unit),
+            n=plural(hat.n, "common epoch"),
         )
 
     def _on_use(self) -> None:
@@ -250,3 +254,9 @@ def install(window: Any) -> SensorBar:
 
 
 __all__ = ["SensorBar", "analyzer", "install", "is_analysis", "needs_sensors"]
+
+
+def _q(v: float, unit: str, power: int = 1) -> str:
+    """A value of the hat for people: fmt's digits, the minus sign, the unit's symbol (°, °²)."""
+    text = minus_signs(fmt(v))
+    return with_unit(text, unit, power) if unit in SYMBOL else f"{text} {unit}"

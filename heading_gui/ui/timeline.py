@@ -26,7 +26,7 @@ from PySide6 import QtCore, QtWidgets
 from ..analysis.units import unwrap_deg
 from ..io.model import HeadingImportError
 from ..io.project import Project, RunEntry, SensorEntry
-from .plots_common import OKABE_ITO, add_legend, brush, pen
+from .plots_common import OKABE_ITO, TimeAxisItem, add_legend, brush, pen
 
 Window = tuple[float, float]
 
@@ -318,13 +318,15 @@ class TimelineView(QtWidgets.QWidget):
         bar.addWidget(self.split_button)
         bar.addWidget(self.hint, 2)
         lay.addLayout(bar)
-        self.plot = pg.PlotWidget(background="w")
+        # the Headings plot's time format (h:mm:ss), from the records' first common sample
+        self.time_axis = TimeAxisItem("bottom", origin="the first common sample")
+        self.plot = pg.PlotWidget(background="w", axisItems={"bottom": self.time_axis})
         self.plot_item = self.plot.getPlotItem()
         self.view_box = self.plot_item.getViewBox()
         self._drag = _RunDrag(self, self.view_box)
         self.plot_item.showGrid(x=True, y=True, alpha=0.25)
         self.plot_item.setLabel("left", "heading, unwrapped [°]")
-        self.plot_item.setLabel("bottom", "time from the first common sample [s]")
+        self.plot_item.setLabel("bottom", self.time_axis.label_text())
         # under the time axis: a long run fills the view, and a legend inside it hid the curves
         self.legend = add_legend(self.plot_item, below=True, colCount=6)
         self.draft = pg.LinearRegionItem((0, 0), movable=False, brush=brush(OKABE_ITO["orange"], 70))
@@ -487,9 +489,9 @@ class TimelineView(QtWidgets.QWidget):
         pi.setTitle(f"{n} run{'s' if n != 1 else ''} on the time line", size="10pt")
         if np.isfinite(lo):
             margin = max(0.05 * (hi - lo), 0.5)
-            pi.setRange(
-                xRange=(min(0.0, self.span[0]), t_end), yRange=(lo - margin, hi + margin), padding=0.01
-            )
+            # the time axis ends at the data (no padding), the headings keep a margin
+            pi.setXRange(min(0.0, self.span[0]), t_end, padding=0.0)
+            pi.setYRange(lo - margin, hi + margin, padding=0.01)
 
     def y_range(self) -> tuple[float, float]:
         return tuple(self.plot_item.viewRange()[1])  # type: ignore[return-value]
