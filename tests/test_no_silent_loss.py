@@ -92,7 +92,7 @@ def test_pairing_that_used_few_samples_warns() -> None:
     r = analyze_run(_run(40, source=src), _settings())
     hits = [w for w in r.warnings if "pairing used only" in w]
     assert hits == [
-        "the pairing used only 40 of the 5000 samples of the TS (HEHDT, 0.8 %): check the channels and "
+        "the pairing used only 40 of the 5\u202f000 samples of the TS (HEHDT, 0.8 %): check the channels and "
         "their time stamps."
     ]
 

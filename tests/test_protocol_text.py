@@ -169,8 +169,8 @@ def test_no_nearly_empty_page_and_the_page_count(three: dict[str, Any], single: 
         # every page but the last is filled at least a third of the way down (the old page 2 of
         # the three-sensor protocol held one verdict box: a tenth)
         assert all(f >= 0.33 for f in fills[:-1]), fills
-    # four runs of two sensors and the hat: 19 pages before issue 26, 15 after
-    assert len(three["pages"]) <= 15
+    # four runs of two sensors and the hat: 19 pages before issue 26, 14 after
+    assert len(three["pages"]) <= 14
     assert len(single["pages"]) <= 11  # one sensor, four runs: as before the overview figure
 
 

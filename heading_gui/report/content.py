@@ -109,6 +109,15 @@ def strip_verdict(reason: str, v: Verdict) -> str:
     return reason
 
 
+def strip_run(reason: str, name: str) -> str:
+    """The reason without its leading "run3: " where the run was just named ("Verdict of run3")."""
+    for who in (run_label(name), name):
+        if reason.startswith(who + ": "):
+            rest = reason[len(who) + 2 :]
+            return rest[:1].upper() + rest[1:]
+    return reason
+
+
 def or_dash(text: str | None) -> str:
     return esc(text) if text else "—"
 
@@ -551,9 +560,9 @@ class Builder:
             f"({_duration(span)})"
         )
         window = (run.source or {}).get("window")
-        if isinstance(window, dict) and run.series is not None:
+        off = float(run.series.t0) if run.series is not None else 0.0
+        if isinstance(window, dict) and off != 0.0:
             # A run cut from longer records: its times as the window's Time line shows them too
-            off = float(run.series.t0)
             when += (
                 f"; {fmt(off + pre.t_start, 6)} s to {fmt(off + pre.t_end, 6)} s from the first common "
                 "sample of the records, as on the window's Time line"
@@ -676,7 +685,7 @@ class Builder:
         )
         self.para(
             f"<b>Verdict of {esc(run_label(run.name))}: {verdict_html(run.verdict)}.</b> "
-            f"{self.rich(strip_verdict(run.reason, run.verdict))}",
+            f"{self.rich(strip_run(strip_verdict(run.reason, run.verdict), run.name))}",
             space_after_mm=2.5,
         )
 

@@ -188,12 +188,12 @@ class PartsBuilder(Builder):
         self.warnings(f"{no}.1.{k + 1}", level=4)
 
     def sensor_figures(self, no: int, part: Any) -> None:
-        self.heading(3, f"{no}.2&nbsp;&nbsp;Figures of {esc(part.sensor.name)}", new_page=True)
+        self.heading(3, f"{no}.2&nbsp;&nbsp;Figures of {esc(part.sensor.name)}")
         for run in part.result.runs:
             self.run_figures(run)
 
     def sensor_risk(self, no: int, part: Any) -> None:
-        self.heading(3, f"{no}.3&nbsp;&nbsp;Decision rule and risk of {esc(part.sensor.name)}", new_page=True)
+        self.heading(3, f"{no}.3&nbsp;&nbsp;Decision rule and risk of {esc(part.sensor.name)}")
         for k, run in enumerate(part.result.runs, start=1):
             self.risk_section(k, run, f"{no}.3.{k}")
         self.heading(4, f"{no}.3.{len(part.result.runs) + 1}&nbsp;&nbsp;The worst case")
@@ -216,7 +216,7 @@ class PartsBuilder(Builder):
         self.heading(
             2,
             f"{number}&nbsp;&nbsp;Error σ of each sensor without a perfect reference (N-cornered hat)",
-            new_page=True,
+            new_page=False,  # after the last sensor's risk: it fills that page
         )
         self.para(
             f"Method: {esc(hat.method)} over {group_digits(hat.n)} common epoch{'s' if hat.n != 1 else ''} "
