@@ -347,24 +347,37 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
     return runs, base_settings, []
 
 
+def _count(v: Any) -> str:
+    """A count from a report (a JSON value) for people: grouped digits when it is an integer."""
+    if isinstance(v, int) and not isinstance(v, bool):
+        from .analysis.units import group_digits
+
+        return group_digits(v)
+    return str(v)
+
+
 def format_import_report(report: dict[str, Any]) -> str:
     lines = [f"import report: {', '.join(str(f.get('path', f)) for f in report.get('files', []))}"]
     for key in ("lines_read", "lines_used"):
         if key in report:
-            lines.append(f"  {key.replace('_', ' ')}: {report[key]}")
+            lines.append(f"  {key.replace('_', ' ')}: {_count(report[key])}")
     for ch in report.get("channels", []):
         rate = ch.get("rate_hz")
         rate_s = f"{rate:.3g} Hz" if rate else "rate n/a"
-        lines.append(f"  channel {ch.get('name')}: {ch.get('count')} samples, {rate_s}")
+        count = ch.get("count")
+        noun = "sample" if count == 1 else "samples"
+        lines.append(f"  channel {ch.get('name')}: {_count(count)} {noun}, {rate_s}")
     for kind, info in (report.get("rejected") or {}).items():
         first = _line_refs(info.get("first_lines", []))
         more = ", ..." if len(info.get("first_lines", [])) < (info.get("count") or 0) else ""
-        lines.append(f"  dropped {info.get('count')}: {kind}" + (f" ({first}{more})" if first else ""))
+        lines.append(
+            f"  dropped {_count(info.get('count'))}: {kind}" + (f" ({first}{more})" if first else "")
+        )
     gaps = report.get("gaps", [])
     for g in gaps[:10]:
         lines.append(f"  gap: {_gap_text(g)}")
     if len(gaps) > 10:
-        lines.append(f"  ... and {len(gaps) - 10} more gaps")
+        lines.append(f"  ... and {_count(len(gaps) - 10)} more gap{'s' if len(gaps) - 10 != 1 else ''}")
     if "lag" in report:
         lines.append(f"  estimated lag: {_lag_text(report['lag'])}")
     for w in report.get("warnings", []):
@@ -395,8 +408,8 @@ def _gap_text(gap: Any) -> str:
     who = f"{gap['sensor']}: " if gap.get("sensor") else ""
     try:
         return (
-            f"{who}{fmt(float(gap['duration_s']), 3)} s without data, from {fmt(float(gap['start_s']))} s "
-            f"to {fmt(float(gap['end_s']))} s"
+            f"{who}{fmt(float(gap['duration_s']), 3)} s without data, from {fmt(float(gap['start_s']), 6)} s "
+            f"to {fmt(float(gap['end_s']), 6)} s after the first common sample"
         )
     except (KeyError, TypeError, ValueError):
         return who + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in gap.items() if k != "sensor")

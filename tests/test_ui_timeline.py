@@ -304,7 +304,7 @@ def test_hat_estimate_as_known_sigma_ref(qtbot, calls, tmp_path, monkeypatch):  
     out = w.export_protocol(OUTPUT / "timeline_hat_protocol.pdf")
     assert out is not None, calls.errors
     text = " ".join(" ".join(pg.extract_text().split()) for pg in pypdf.PdfReader(str(out)).pages)
-    assert "Part A Sensor under test HEHDT" in text and "Part B Sensor under test GPHDT" in text
+    assert "3 Sensor under test HEHDT" in text and "4 Sensor under test GPHDT" in text
     assert "from the N-cornered hat of" in text
     # the value and its origin are one undo step: undone, no origin is claimed for the old σ_ref
     assert w.act_undo.text().startswith("Undo known σ_ref")

@@ -27,7 +27,7 @@ from ..analysis.method import run_label, run_title
 from ..analysis.results import RunResult, TrialResult, Verdict
 from ..analysis.risk import percent, risk_sentence, trial_risk_sentence
 from ..analysis.settings import DECISION_RULES, VARIANTS
-from ..analysis.units import SYMBOL, format_dof, group_digits, minus_signs
+from ..analysis.units import SYMBOL, format_dof, group_digits, minus_signs, plural
 from .layout import Block, Context, DrawBlock, Frame, HtmlBlock, TableBlock
 from .plots import (
     MAX_POINTS,
@@ -588,7 +588,10 @@ class Builder:
             if len(listed) <= MAX_LISTED_IN_TABLE:
                 excl, long_excl = "; ".join(listed), ""
             else:
-                excl = f"{len(pre.excluded)} intervals, {num(pre.n_excluded)} samples (listed below)"
+                excl = (
+                    f"{plural(len(pre.excluded), 'interval')}, {plural(pre.n_excluded, 'sample')} "
+                    "(listed below)"
+                )
                 long_excl = (
                     f'<p class="small"><b>Excluded intervals of {esc(run_label(run.name))}</b> (time from '
                     f"the run's first sample): " + "; ".join(listed) + ".</p>"
@@ -738,7 +741,7 @@ class Builder:
             )
         gaps = rep.get("gaps") or []
         if gaps:
-            parts.append(f"{len(gaps)} gap(s) in the time stamps")
+            parts.append(f"{plural(len(gaps), 'gap')} in the time stamps")
         for w in rep.get("warnings") or []:
             parts.append(f"warning: {self.rich(w)}")
         return "; ".join(parts)
