@@ -889,7 +889,7 @@ def test_too_many_members_are_refused(tmp_path: Path) -> None:
     rows += [(f"xl/media/pad{i}.bin", empty, 8, 0, 0) for i in range(20_000)]
     path = tmp_path / "members.xlsx"
     path.write_bytes(_zip(rows))
-    _refused(path, f"{len(rows):,} members (at most 10,000)")
+    _refused(path, f"{len(rows):,} members (at most 10,000)".replace(",", "\u202f"))  # thin-space grouping
 
 
 def test_nested_zip_bomb_is_left_packed(tmp_path: Path) -> None:

@@ -57,7 +57,12 @@ def checked_zip(label: str, data: bytes) -> Kind:
         raise HeadingImportError(label, f"corrupt or unreadable workbook ({exc})") from None
     if len(infos) > MAX_MEMBERS:
         raise HeadingImportError(
-            label, f"the archive has {len(infos):,} members (at most {MAX_MEMBERS:,}); not a workbook"
+            # grouped with the thin space (analysis.units.THOUSANDS_SEP; not imported: this module
+            # is light, for the reader's child process)
+            label,
+            f"the archive has {len(infos):,} members (at most {MAX_MEMBERS:,}); not a workbook".replace(
+                ",", "\u202f"
+            ),
         )
     names = [i.filename for i in infos]
     if len(set(names)) != len(names):

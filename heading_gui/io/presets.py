@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ..analysis.settings import Norms, Settings, SettingsError, describe, describe_keys
-from ..analysis.units import PER_DEGREE
+from ..analysis.units import PER_DEGREE, group_digits
 from ..atomic import write_text_atomic
 from .model import HeadingImportError
 
@@ -155,7 +155,9 @@ def read_presets(path: str | os.PathLike[str]) -> tuple[list[NormPreset], list[s
     except OSError as e:
         raise PresetError(str(path), f"cannot be read: {e.strerror or e}") from None
     if len(raw) > MAX_FILE_BYTES:
-        raise PresetError(str(path), f"is larger than {MAX_FILE_BYTES:,} bytes: not a preset file")
+        raise PresetError(
+            str(path), f"is larger than {group_digits(MAX_FILE_BYTES)} bytes: not a preset file"
+        )
     try:
         data = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError) as e:
