@@ -330,3 +330,19 @@ def test_window_labels_icons_and_time_axes(qtbot, calls, three: dict[str, Any]) 
     x_lo, x_hi = tl.plot_item.viewRange()[0]
     assert x_hi == pytest.approx(tl.span[1], abs=1e-6 * max(1.0, tl.span[1]))
     assert math.isfinite(x_lo)
+
+
+def test_a_window_outside_the_data_names_its_span_from_the_first_common_sample(tmp_path: Path) -> None:
+    """The error gives the data's span in the window's origin (seconds from the first common sample,
+    as the Time line shows it) and as UTC dates, never as POSIX seconds."""
+    write_three_sensor_trial(tmp_path)
+    project = load_project(tmp_path / "three_sensors.hgtrial")
+    project.runs[0].window = (5000.0, 6000.0)  # the records last 3600 s
+    project.save(tmp_path / "outside.hgtrial")
+    code, _, err = run_cli(["analyze", str(tmp_path / "outside.hgtrial")])
+    assert code == 2 and err.count("\n") == 1, err
+    assert "holds no samples" in err and "from the first common sample" in err
+    m = re.search(r"the data span (\S+) s to (\S+) s from the first common sample", err)
+    assert m and float(m.group(1)) < 1.0 and 3598.0 < float(m.group(2)) < 3600.0
+    assert re.search(r"\d{4}-\d\d-\d\d \d\d:\d\d:\d\d(\.\d{3})? UTC to \d{4}-\d\d-\d\d", err)
+    assert not forbidden_in(err), err

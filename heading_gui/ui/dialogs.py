@@ -411,7 +411,7 @@ def _fmt(v: Any, digits: int = 4) -> str:
     if isinstance(v, float):
         if not math.isfinite(v):
             return str(v)
-        return f"{v:.{digits}g}"
+        return f"{v:.{digits}g}".replace("-", "\u2212")  # for people: the minus sign
     return str(v)
 
 

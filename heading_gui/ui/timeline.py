@@ -23,6 +23,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtWidgets
 
+from ..analysis.method import run_label
 from ..analysis.units import unwrap_deg
 from ..io.model import HeadingImportError
 from ..io.project import Project, RunEntry, SensorEntry
@@ -535,7 +536,7 @@ class TimelineView(QtWidgets.QWidget):
         base = unique_name(f"run {len(self.regions) + 1}", {e.name for e in self.project.runs})
         runs = added(self.project.runs, self.key, [(a, b)], base)
         self.new_button.setChecked(False)
-        self._request(runs, f"New run {base} [{a:.1f}, {b:.1f}) s")
+        self._request(runs, f"New {run_label(base)} [{a:.1f}, {b:.1f}) s")  # never "run run 3"
 
     def region_moved(self, reg: RunRegion) -> None:
         if self.project is None:
@@ -544,7 +545,7 @@ class TimelineView(QtWidgets.QWidget):
         if (a, b) == tuple(reg.group.window) or b <= a:
             return
         runs = with_window(self.project.runs, reg.group.entries, (a, b))
-        self._request(runs, f"Move run {reg.group.label} to [{a:.1f}, {b:.1f}) s")
+        self._request(runs, f"Move {run_label(reg.group.label)} to [{a:.1f}, {b:.1f}) s")
 
     def rename_region(self, reg: RunRegion) -> None:
         if self.project is None:
@@ -553,13 +554,14 @@ class TimelineView(QtWidgets.QWidget):
         text = self.ask_text("Rename the run", current)
         if text and text.strip():
             self._request(
-                renamed(self.project.runs, reg.group.entries, text.strip()), f"Rename run {reg.group.label}"
+                renamed(self.project.runs, reg.group.entries, text.strip()),
+                f"Rename {run_label(reg.group.label)}",
             )
 
     def delete_region(self, reg: RunRegion) -> None:
         if self.project is None:
             return
-        self._request(without(self.project.runs, reg.group.entries), f"Delete run {reg.group.label}")
+        self._request(without(self.project.runs, reg.group.entries), f"Delete {run_label(reg.group.label)}")
 
     def region_menu(self, reg: RunRegion, where: QtCore.QPoint) -> None:
         menu = QtWidgets.QMenu(self)
