@@ -249,7 +249,7 @@ def test_protocol_explains_sigma_ts_zero_in_the_worst_case_section(qapp, tmp_pat
     assert all(r.sigma_ts == 0.0 for r in trial.runs)
     write_protocol_pdf(out, trial, project, ProtocolInfo(protocol_number="T-13"))
     last = re.sub(r"\s+", " ", pypdf.PdfReader(out).pages[-1].extract_text())
-    assert "= 0 (runs run1, run2, run3, run4)" in last and "reduce to the bias c" in last
+    assert "= 0 (run1, run2, run3, run4)" in last and "reduce to the bias c" in last
     normal = tmp_path / "n.pdf"
     write_protocol_pdf(
         normal, analyze_trial(runs, project.settings), project, ProtocolInfo(protocol_number="T-13")
