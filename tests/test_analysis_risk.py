@@ -252,7 +252,9 @@ def test_combined_oc_is_the_closed_form_where_criterion_6_cannot_bite(seed):
         if c5.p_bad[i] < 1 - 1e-4:
             assert _uniform_normal_tail(l1, ratio * SIGMA_MAX, 0.02) <= 0.4 * lim, ratio
     combined, _, note = R.simulate_oc(dof, settings, (l1, l2), centered=True, seed=seed, criterion5=c5)
-    assert combined.shortened and combined.series_length == R.SIM_LENGTH and "the run has 360000" in note
+    assert (
+        combined.shortened and combined.series_length == R.SIM_LENGTH and "the run has 360\u202f000" in note
+    )
     # the shorter series has the run's ν̂ (its spreads are then matched to the guarded ν)
     assert combined.nu_simulated == pytest.approx(dof.nu_bartlett, rel=0.1)
     assert combined.replicas >= 400
@@ -336,7 +338,7 @@ def test_monte_carlo_is_reproducible_and_bounded_on_a_long_run():
     b = analyze_run(run_of(x, rate=100.0), settings).risk
     assert a == b
     assert a.oc.combined.series_length == R.SIM_LENGTH and a.oc.combined.replicas >= 400
-    assert "1000000" in a.oc.note
+    assert "1\u202f000\u202f000" in a.oc.note  # the run's n, grouped
 
 
 # --- warnings and the sentence ---------------------------------------------------------------------
@@ -931,7 +933,7 @@ def test_good_trial_risk_is_one_minus_the_product_and_names_the_riskiest_run():
     assert t.worst.sigma_ts_upper_run == max(bounds, key=bounds.get)
     sentence = R.trial_risk_sentence(t)
     assert f"GOOD verdict risk {R.percent(tr.verdict_risk)} over its 2 runs" in sentence
-    assert f"riskiest run run4: {R.percent(r4)}" in sentence and "independent" in sentence
+    assert f"riskiest run4: {R.percent(r4)}" in sentence and "independent" in sentence  # not "run run4"
     # the table's worst-case row: the trial's risk and the largest bound; its metadata says whose
     frame = t.to_frame()
     worst = frame.iloc[-1]

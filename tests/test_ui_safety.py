@@ -228,7 +228,7 @@ def test_changed_input_blocks_the_protocol_until_left_out_with_a_reason(qtbot, a
     assert "The trial's verdict covers 3 of 4 runs." in pages[0]
     assert "Left out by the user: run2 (reason: RS log edited after the trial)." in pages[0]
     assert "Runs 3 of 4 (1 left out by the user" in pages[0]
-    assert not any("Run run2 —" in p for p in pages)  # no section for a run not analysed
+    assert not any(re.search(r"3\.\d+ run2 — ", p) for p in pages)  # no section for a run not analysed
     assert "3 of 4 runs analysed (1 left out by the user: run2)" in pages[-1]
     render_page1(out, "protocol-left-out")
 

@@ -1245,7 +1245,7 @@ def trial_risk_sentence(trial: Any) -> str:
         )
         return (
             f"GOOD verdict risk {percent(v)} {over} (consumer's risk: D_x in fact above the GOOD limit); "
-            f"riskiest run {tr.riskiest_run}: {percent(tr.run_risk)}{above}; {rule}."
+            f"riskiest {run_label(str(tr.riskiest_run))}: {percent(tr.run_risk)}{above}; {rule}."
         )
     return (
         f"BAD verdict risk {percent(v)}, the smallest producer's risk among its BAD runs (D_x in fact "
