@@ -28,6 +28,14 @@ class CliError(Exception):
 MAX_LINE_CHARS = 200
 
 
+def minus_signs(text: str) -> str:
+    """Text for people with U+2212 in its negative numbers (analysis.units; imported when used:
+    --help stays light)."""
+    from .analysis.units import minus_signs as to_minus
+
+    return to_minus(text)
+
+
 def _line_text(text: str) -> str:
     """A one-line protocol field: the project's length limit, so the protocol's layout stays quick."""
     if len(text) > MAX_LINE_CHARS:
@@ -359,24 +367,37 @@ def _load_runs(args: argparse.Namespace) -> tuple[list[Any], Any, list[dict[str,
     return runs, base_settings, []
 
 
+def _count(v: Any) -> str:
+    """A count from a report (a JSON value) for people: grouped digits when it is an integer."""
+    if isinstance(v, int) and not isinstance(v, bool):
+        from .analysis.units import group_digits
+
+        return group_digits(v)
+    return str(v)
+
+
 def format_import_report(report: dict[str, Any]) -> str:
     lines = [f"import report: {', '.join(str(f.get('path', f)) for f in report.get('files', []))}"]
     for key in ("lines_read", "lines_used"):
         if key in report:
-            lines.append(f"  {key.replace('_', ' ')}: {report[key]}")
+            lines.append(f"  {key.replace('_', ' ')}: {_count(report[key])}")
     for ch in report.get("channels", []):
         rate = ch.get("rate_hz")
         rate_s = f"{rate:.3g} Hz" if rate else "rate n/a"
-        lines.append(f"  channel {ch.get('name')}: {ch.get('count')} samples, {rate_s}")
+        count = ch.get("count")
+        noun = "sample" if count == 1 else "samples"
+        lines.append(f"  channel {ch.get('name')}: {_count(count)} {noun}, {rate_s}")
     for kind, info in (report.get("rejected") or {}).items():
         first = _line_refs(info.get("first_lines", []))
         more = ", ..." if len(info.get("first_lines", [])) < (info.get("count") or 0) else ""
-        lines.append(f"  dropped {info.get('count')}: {kind}" + (f" ({first}{more})" if first else ""))
+        lines.append(
+            f"  dropped {_count(info.get('count'))}: {kind}" + (f" ({first}{more})" if first else "")
+        )
     gaps = report.get("gaps", [])
     for g in gaps[:10]:
         lines.append(f"  gap: {_gap_text(g)}")
     if len(gaps) > 10:
-        lines.append(f"  ... and {len(gaps) - 10} more gaps")
+        lines.append(f"  ... and {_count(len(gaps) - 10)} more gap{'s' if len(gaps) - 10 != 1 else ''}")
     if "lag" in report:
         lines.append(f"  estimated lag: {_lag_text(report['lag'])}")
     for w in report.get("warnings", []):
@@ -407,8 +428,8 @@ def _gap_text(gap: Any) -> str:
     who = f"{gap['sensor']}: " if gap.get("sensor") else ""
     try:
         return (
-            f"{who}{fmt(float(gap['duration_s']), 3)} s without data, from {fmt(float(gap['start_s']))} s "
-            f"to {fmt(float(gap['end_s']))} s"
+            f"{who}{fmt(float(gap['duration_s']), 3)} s without data, from {fmt(float(gap['start_s']), 6)} s "
+            f"to {fmt(float(gap['end_s']), 6)} s after the first common sample"
         )
     except (KeyError, TypeError, ValueError):
         return who + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in gap.items() if k != "sensor")
@@ -443,7 +464,7 @@ def _lag_text(lag: Any) -> str:
 
 def format_details(result: Any) -> str:
     """`analyze --verbose`: each run's assumption checks and decision risk in full, as plain lines."""
-    from .analysis.method import fmt
+    from .analysis.method import fmt, run_label
     from .analysis.risk import bound_words, percent
     from .analysis.units import format_dof, group_digits, with_unit
 
@@ -460,7 +481,7 @@ def format_details(result: Any) -> str:
 
     out: list[str] = []
     for r in result.runs:
-        out.append(f"run {r.name}: {r.verdict.label}, n = {group_digits(r.n)}")
+        out.append(f"{run_label(r.name)}: {r.verdict.label}, n = {group_digits(r.n)}")
         d = r.diagnostics
         if d is not None:
             out.append(
@@ -469,7 +490,8 @@ def format_details(result: Any) -> str:
             )
             for c in d.distributions:
                 out.append(
-                    f"  distribution of {c.name} (n = {c.n}): skewness {fmt(c.skewness, 3)}, excess kurtosis "
+                    f"  distribution of {c.name} (n = {group_digits(c.n)}): skewness "
+                    f"{fmt(c.skewness, 3)}, excess kurtosis "
                     f"{fmt(c.excess_kurtosis, 3)}, {c.test} statistic {fmt(c.statistic, 4)}, "
                     f"p = {fmt(c.p_value, 3)}: {c.reading}"
                 )
@@ -493,8 +515,9 @@ def format_details(result: Any) -> str:
                 f"  criterion (6) at σ_TS = σ_max: n+ ≈ {fmt(c6.n_plus_expected, 4)}, n++ ≈ "
                 f"{fmt(c6.n_plus_plus_expected, 4)} ± {fmt(c6.n_plus_plus_sd, 3)}, "
                 f"P(n++ above the allowed) = {percent(c6.p_exceed_allowed)}",
-                f"  operating characteristic: {k.oc.combined.replicas} simulated runs of "
-                f"{k.oc.combined.series_length} samples" + (f" ({k.oc.note})" if k.oc.note else ""),
+                f"  operating characteristic: {group_digits(k.oc.combined.replicas)} simulated runs of "
+                f"{group_digits(k.oc.combined.series_length)} samples"
+                + (f" ({k.oc.note})" if k.oc.note else ""),
             ]
         for w in r.warnings:
             out.append(f"  warning: {w}")
@@ -665,18 +688,20 @@ def _project_hat(args: argparse.Namespace, analysis: Any, settings: Any) -> Any:
 
 def format_hat(hat: Any) -> str:
     from .analysis.method import fmt
-    from .analysis.units import with_unit
+    from .analysis.units import group_digits, plural, with_unit
 
     withheld = hat.independence_rejected
     ci_words = "intervals withheld (independence rejected)" if withheld else f"intervals at P = {hat.p:g}"
-    out = [f"{hat.method}, {hat.n} common epochs, {ci_words}:"]
+    out = [f"{hat.method}, {plural(hat.n, 'common epoch')}, {ci_words}:"]
     for s in hat.sensors:
         raw = f"raw estimate {fmt(s.raw_variance)} = {s.z:.1f} SE"
         flag = f" ({raw}: {s.state})" if s.negative else ""
         ci = "" if s.ci is None else f" [{fmt(s.ci[0])}, {fmt(s.ci[1])}]"
         out.append(f"  {s.name}: σ = {with_unit(fmt(s.sigma), hat.unit)}{ci}{flag}")
     for q in hat.pairs:
-        out.append(f"  pair {q.a}−{q.b}: n = {q.n}, variance {with_unit(fmt(q.variance), hat.unit, 2)}")
+        out.append(
+            f"  pair {q.a}−{q.b}: n = {group_digits(q.n)}, variance {with_unit(fmt(q.variance), hat.unit, 2)}"
+        )
     if hat.interval_method:
         out.append(f"  intervals: {hat.interval_method}")
     out += [f"  limitation: {t}" for t in hat.limitations]
@@ -813,15 +838,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             sys.stdout.write(text + "\n")
         else:
             write_text_atomic(args.json, text + "\n")
-            print(format_analysis(analysis))
+            print(minus_signs(format_analysis(analysis)))
     else:
-        print(format_analysis(analysis))
+        print(minus_signs(format_analysis(analysis)))
     if args.verbose:
         out = sys.stderr if args.json == "-" or (args.json and _is_stdout(args.json)) else sys.stdout
         for s in analysis.sensors:
             if len(analysis.sensors) > 1:
                 print(f"sensor under test {s.sensor.name}:", file=out)
-            print(format_details(s.result), file=out)
+            print(minus_signs(format_details(s.result)), file=out)
     return 0
 
 
@@ -869,7 +894,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if not plan.reachable
         else ("Reachable. " if plan.practical else "Reachable but impractical. ")
     )
-    print(head + plan.reason)
+    print(minus_signs(head + plan.reason))
     return 0
 
 

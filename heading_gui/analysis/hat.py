@@ -42,7 +42,7 @@ import numpy as np
 
 from . import hat_bootstrap
 from .risk import effective_dof
-from .units import with_unit, wrap180
+from .units import SYMBOL, format_number, with_unit, wrap180
 
 MIN_EPOCHS = 30
 #: A negative raw estimate more than this many standard errors below zero rejects independence
@@ -385,10 +385,10 @@ def n_cornered_hat(
         )
 
     def sq(x: float) -> str:
-        return with_unit(f"{x:.4g}", unit, 2)
+        return _q(x, unit, 2)
 
     def lin(x: float) -> str:
-        return with_unit(f"{x:.4g}", unit)
+        return _q(x, unit)
 
     correlations: list[dict[str, Any]] = []
     for i in np.flatnonzero(significant).tolist():
@@ -478,3 +478,9 @@ def n_cornered_hat(
         interval_method=interval_method,
         correlations=tuple(correlations),
     )
+
+
+def _q(v: float, unit: str, power: int = 1) -> str:
+    """A value in a warning for people: 4 digits, U+2212 minus, the unit's symbol (°², never deg²)."""
+    text = format_number(v, 4)
+    return with_unit(text, unit, power) if unit in SYMBOL else f"{text} {unit}{'²' if power == 2 else ''}"

@@ -673,11 +673,12 @@ def simulate_oc(
     note = ""
     if length < n:
         note = (
-            f"criteria (5)+(6) simulated on {replicas} series of {length} samples (the run has {n}) with "
+            f"criteria (5)+(6) simulated on {group_digits(replicas)} series of {group_digits(length)} "
+            f"samples (the run has {group_digits(n)}) with "
             f"the run's autocorrelation over the same duration: ν = {format_dof(nu_sim)} (the run's "
             f"Bartlett ν̂ = {format_dof(dof.nu_bartlett)}), spreads matched to the ν_eff = "
             f"{format_dof(nu)} used; "
-            f"counts scaled by n/{length}"
+            f"counts scaled by n/{group_digits(length)}"
         )
     return combined, count6, note
 
@@ -1352,7 +1353,7 @@ def trial_risk_sentence(trial: Any) -> str:
         )
         return (
             f"GOOD verdict risk {percent(v)} {over} (consumer's risk: D_x in fact above the GOOD limit); "
-            f"riskiest run {tr.riskiest_run}: {percent(tr.run_risk)}{above}; {rule}."
+            f"riskiest {run_label(str(tr.riskiest_run))}: {percent(tr.run_risk)}{above}; {rule}."
         )
     return (
         f"BAD verdict risk {percent(v)}, the smallest producer's risk among its BAD runs (D_x in fact "

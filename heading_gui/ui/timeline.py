@@ -23,10 +23,11 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtWidgets
 
+from ..analysis.method import run_label
 from ..analysis.units import unwrap_deg
 from ..io.model import HeadingImportError
 from ..io.project import Project, RunEntry, SensorEntry
-from .plots_common import OKABE_ITO, add_legend, brush, pen
+from .plots_common import OKABE_ITO, TimeAxisItem, add_legend, brush, pen
 
 Window = tuple[float, float]
 
@@ -318,13 +319,15 @@ class TimelineView(QtWidgets.QWidget):
         bar.addWidget(self.split_button)
         bar.addWidget(self.hint, 2)
         lay.addLayout(bar)
-        self.plot = pg.PlotWidget(background="w")
+        # the Headings plot's time format (h:mm:ss), from the records' first common sample
+        self.time_axis = TimeAxisItem("bottom", origin="the first common sample")
+        self.plot = pg.PlotWidget(background="w", axisItems={"bottom": self.time_axis})
         self.plot_item = self.plot.getPlotItem()
         self.view_box = self.plot_item.getViewBox()
         self._drag = _RunDrag(self, self.view_box)
         self.plot_item.showGrid(x=True, y=True, alpha=0.25)
         self.plot_item.setLabel("left", "heading, unwrapped [°]")
-        self.plot_item.setLabel("bottom", "time from the first common sample [s]")
+        self.plot_item.setLabel("bottom", self.time_axis.label_text())
         # under the time axis: a long run fills the view, and a legend inside it hid the curves
         self.legend = add_legend(self.plot_item, below=True, colCount=6)
         self.draft = pg.LinearRegionItem((0, 0), movable=False, brush=brush(OKABE_ITO["orange"], 70))
@@ -487,9 +490,9 @@ class TimelineView(QtWidgets.QWidget):
         pi.setTitle(f"{n} run{'s' if n != 1 else ''} on the time line", size="10pt")
         if np.isfinite(lo):
             margin = max(0.05 * (hi - lo), 0.5)
-            pi.setRange(
-                xRange=(min(0.0, self.span[0]), t_end), yRange=(lo - margin, hi + margin), padding=0.01
-            )
+            # the time axis ends at the data (no padding), the headings keep a margin
+            pi.setXRange(min(0.0, self.span[0]), t_end, padding=0.0)
+            pi.setYRange(lo - margin, hi + margin, padding=0.01)
 
     def y_range(self) -> tuple[float, float]:
         return tuple(self.plot_item.viewRange()[1])  # type: ignore[return-value]
@@ -533,7 +536,7 @@ class TimelineView(QtWidgets.QWidget):
         base = unique_name(f"run {len(self.regions) + 1}", {e.name for e in self.project.runs})
         runs = added(self.project.runs, self.key, [(a, b)], base)
         self.new_button.setChecked(False)
-        self._request(runs, f"New run {base} [{a:.1f}, {b:.1f}) s")
+        self._request(runs, f"New {run_label(base)} [{a:.1f}, {b:.1f}) s")  # never "run run 3"
 
     def region_moved(self, reg: RunRegion) -> None:
         if self.project is None:
@@ -542,7 +545,7 @@ class TimelineView(QtWidgets.QWidget):
         if (a, b) == tuple(reg.group.window) or b <= a:
             return
         runs = with_window(self.project.runs, reg.group.entries, (a, b))
-        self._request(runs, f"Move run {reg.group.label} to [{a:.1f}, {b:.1f}) s")
+        self._request(runs, f"Move {run_label(reg.group.label)} to [{a:.1f}, {b:.1f}) s")
 
     def rename_region(self, reg: RunRegion) -> None:
         if self.project is None:
@@ -551,13 +554,14 @@ class TimelineView(QtWidgets.QWidget):
         text = self.ask_text("Rename the run", current)
         if text and text.strip():
             self._request(
-                renamed(self.project.runs, reg.group.entries, text.strip()), f"Rename run {reg.group.label}"
+                renamed(self.project.runs, reg.group.entries, text.strip()),
+                f"Rename {run_label(reg.group.label)}",
             )
 
     def delete_region(self, reg: RunRegion) -> None:
         if self.project is None:
             return
-        self._request(without(self.project.runs, reg.group.entries), f"Delete run {reg.group.label}")
+        self._request(without(self.project.runs, reg.group.entries), f"Delete {run_label(reg.group.label)}")
 
     def region_menu(self, reg: RunRegion, where: QtCore.QPoint) -> None:
         menu = QtWidgets.QMenu(self)
