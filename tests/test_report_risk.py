@@ -298,7 +298,7 @@ def test_risk_warnings_are_in_the_risk_section_once(qapp: Any, tmp_path: Path) -
     texts = page_texts(write_protocol_pdf(tmp_path / "corr.pdf", trial, None, INFO))
     section = risk_text(texts, "corr")
     text = " ".join(texts)
-    first = text[text.index("3.1 corr — ") : text.index("corr: decision rule and risk")]
+    first = text[text.index("3.1 Run corr — ") : text.index("Run corr: decision rule and risk")]
     for wn in run.risk.warnings:
         plain = squash(wn.replace("D\u0303x", "Dx"))
         assert f"Warning: {plain}" in section
