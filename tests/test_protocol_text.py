@@ -170,7 +170,7 @@ def test_no_nearly_empty_page_and_the_page_count(three: dict[str, Any], single: 
         # the three-sensor protocol held one verdict box: a tenth)
         assert all(f >= 0.33 for f in fills[:-1]), fills
     # four runs of two sensors and the hat: 19 pages before issue 26, 14 after
-    assert len(three["pages"]) <= 14
+    assert len(three["pages"]) <= 15  # 14, and a page for the four runs' noise figures (issue 25)
     assert len(single["pages"]) <= 11  # one sensor, four runs: as before the overview figure
 
 
@@ -194,13 +194,18 @@ def test_overview_figure_data(three: dict[str, Any]) -> None:
     for s in d.series:
         for name, sig, up in zip(s.runs, s.sigma_ts, s.upper, strict=True):
             assert sig == pytest.approx(by_name[name]["sigma_ts"], rel=1e-12)
-            assert up == pytest.approx(by_name[name]["risk"]["sigma_ts_upper"], rel=1e-12)
+            expected = by_name[name]["risk"]["sigma_ts_upper"]
+            if expected is None:  # no calibrated risk (issue 24): no bound drawn
+                assert math.isnan(up)
+            else:
+                assert up == pytest.approx(expected, rel=1e-12)
     # the axis' top: 3 × the largest estimate or norm unless every bound is lower (then 8 % above it)
     top = max(max(float(np.max(s.sigma_ts)), s.sigma_max) for s in d.series)
-    bounds = max(float(np.max(s.upper)) for s in d.series)
+    bounds = max(float(np.nanmax(s.upper)) for s in d.series)  # a run without a bound: NaN
     assert d.ceiling == pytest.approx(1.08 * min(bounds, OVERVIEW_CEILING * top))
     beyond = [(n, float(u)) for s in d.series for n, u in zip(s.runs, s.upper, strict=True) if u > d.ceiling]
-    assert d.beyond() == beyond and beyond  # the demo's HEHDT 2 (ν_eff < 1): its bound tens of degrees
+    # (the demo's HEHDT 2, whose bound was tens of degrees at ν_eff < 1, has no calibrated bound now)
+    assert d.beyond() == beyond
     # the caption gives the value of each bound drawn to the edge
     page1 = three["pages"][0]
     for name, u in beyond:

@@ -312,6 +312,8 @@ def attach_noise(trial: Any, noises: dict[int, NoiseResult | NoNoise | None] | N
     the result (the GUI thread in the window)."""
     if trial is None:
         return trial
+    from .method import run_label
+
     if noises is None:
         noises = compute_noise(trial)
     for t in _trial_results(trial):
@@ -324,7 +326,7 @@ def attach_noise(trial: Any, noises: dict[int, NoiseResult | NoNoise | None] | N
             w = nr.warning() if nr is not None else None
             if w is not None and w not in r.warnings:
                 object.__setattr__(r, "warnings", (*r.warnings, w))
-                added.append(f"run {r.name}: {w}")
+                added.append(f"{run_label(r.name)}: {w}")  # as method.py words the run warnings
         if added:
             object.__setattr__(t, "warnings", (*t.warnings, *added))
     return trial

@@ -316,11 +316,12 @@ class Builder:
         for k, run in enumerate(self.trial.runs, start=1):
             self.run_section(k, run)
         self.overview_section(f"3.{len(self.trial.runs) + 1}")
-        # The conclusion last, on a page of its own with the signatures under it.
+        # The conclusion last, with the signatures under it; it flows on after the reproducibility
+        # table rather than leaving that table alone on a page (the noise figures made it so).
         self.diagnostics()
         self.warnings()
         self.reproducibility()
-        self.trial_results()
+        self.trial_results(new_page=False)
         self.signatures()
         return self.blocks
 

@@ -17,6 +17,7 @@ import pyqtgraph as pg
 from PySide6.QtCore import QRectF, Qt
 from PySide6.QtGui import QPainter
 
+from ..analysis.method import run_label
 from ..analysis.noise import SCHULER_PERIOD_S, NoiseResult, noise_of
 from ..analysis.units import SYMBOL, format_number
 
@@ -138,7 +139,7 @@ def noise_figure(builder: Any, run: Any) -> None:
     )
     version = nr.method.split(":", 1)[0]  # "allantools 2024.06"
     caption = (
-        f'<p class="caption"><b>Figure {fig}.</b> Noise of x by time scale, run {esc(run.name)}: '
+        f'<p class="caption"><b>Figure {fig}.</b> Noise of x by time scale, {esc(run_label(run.name))}: '
         f"overlapping Allan deviation of x (blue; {100 * nr.ci:.1f} % intervals, Greenhall's edf), "
         "log–log. Dashed guides: white τ<sup>−1/2</sup> (green), flicker τ<sup>0</sup> (orange), random "
         f"walk τ<sup>+1/2</sup> (vermillion); {schuler}. Dominant noise {esc(nr.noise_type)} (α = "
