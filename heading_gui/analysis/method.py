@@ -17,6 +17,7 @@ from scipy import special
 
 from .._version import __version__
 from . import diagnostics as diag
+from . import memo
 from . import risk as risk_mod
 from .drift import remove_drift
 from .exclusions import exclusion_mask
@@ -264,6 +265,10 @@ def prepare(run: Run, settings: Settings) -> Prepared:
     return Prepared(run, series, pre, n, mean, variance, rho1, reusable, pairing)
 
 
+#: Criterion (6) keeps this share of a run's largest |x − c| for the next norms (memo): bands down
+#: to about 2σ of the differences are then counted without a pass over the samples.
+TAIL6_MAX_SHARE = 0.05
+
 #: A pairing that may have removed more than this share of D̃x is said in the run's warnings.
 PAIRING_WARN_SHARE = 0.02
 
@@ -386,16 +391,31 @@ def _criterion6(
     deviations: np.ndarray | None = None,
 ) -> Criterion6:
     k1, k2, l1, l2 = bands
-    if deviations is not None:
-        dev = deviations  # exactly x - center, and no longer needed: made absolute in place
+    tail = memo.known(x, ("tail6", center))  # (τ, the sorted |x − c| beyond τ) of an earlier evaluation
+    if tail is not None and tail[0] <= min(l1, l2):
+        # the same samples and center, other bands: the counts from the kept tail, exactly as below
+        n_plus_plus = int(tail[1].size - np.searchsorted(tail[1], l2, side="right"))
+        n_plus = int(tail[1].size - np.searchsorted(tail[1], l1, side="right"))
     else:
-        dev = np.subtract(x, center) if center != 0.0 else x.copy()
-    np.abs(dev, out=dev)
-    # The band (**) is inside the band (*) (L** <= L*): count beyond L** over all samples, then
-    # beyond L* among those few only.
-    beyond2 = dev > l2
-    n_plus_plus = int(np.count_nonzero(beyond2))
-    n_plus = int(np.count_nonzero(dev[beyond2] > l1)) if l1 >= l2 else int(np.count_nonzero(dev > l1))
+        if deviations is not None:
+            dev = deviations  # exactly x - center, and no longer needed: made absolute in place
+        else:
+            dev = np.subtract(x, center) if center != 0.0 else x.copy()
+        np.abs(dev, out=dev)
+        # The band (**) is inside the band (*) (L** <= L*): count beyond L** over all samples, then
+        # beyond L* among those few only.
+        beyond2 = dev > l2
+        n_plus_plus = int(np.count_nonzero(beyond2))
+        n_plus = int(np.count_nonzero(dev[beyond2] > l1)) if l1 >= l2 else int(np.count_nonzero(dev > l1))
+        k = int(TAIL6_MAX_SHARE * dev.size)
+        if k >= 1 and memo.holds(x):
+            # kept for the next norms: the largest k of |x − c|, sorted; every value above their
+            # smallest, τ, is among them, so a band L ≥ τ is counted exactly from them alone
+            where = np.argpartition(dev, dev.size - k)[dev.size - k :]
+            top = dev[where]
+            order = np.argsort(top, kind="stable")
+            top, where = top[order], where[order]
+            memo.remember(x, ("tail6", center), (float(top[0]), top, where))
     allowed = allowed_count(x.size, settings.p)
     if n_plus > allowed:
         v = Verdict.BAD
@@ -404,6 +424,17 @@ def _criterion6(
     else:
         v = Verdict.UNDECIDED
     return Criterion6(k1, k2, l1, l2, center, n_plus, n_plus_plus, float(allowed), v)
+
+
+def beyond_band(x: np.ndarray, center: float, level: float) -> np.ndarray | None:
+    """The indices (ascending) of the samples with |x − center| > level, from what criterion (6)
+    kept of x (analysis.memo), or None when it kept nothing that answers it: the plots mark those
+    samples without a pass over a long run."""
+    tail = memo.known(x, ("tail6", center))
+    if tail is None or not tail[0] <= level:
+        return None
+    i = int(np.searchsorted(tail[1], level, side="right"))
+    return np.sort(tail[2][i:])
 
 
 def run_label(name: str) -> str:
@@ -494,10 +525,26 @@ def evaluate(
     do_diag = settings.diagnostics if with_diagnostics is None else with_diagnostics
     if not do_diag:
         return _evaluate(prep, settings, center, None)
+    s = prep.series
+    kept = memo.known(s.x, "diagnostics")  # (rho1, ν, Diagnostics): they depend on the samples only
+    if kept is not None:
+
+        def again(rho1: float | None, nu: float | None) -> diag.Diagnostics:
+            if (rho1, nu) == kept[:2]:
+                return kept[2]
+            return diag.diagnose(s.x, s.ts, s.rs, rho1, nu)
+
+        return _evaluate(prep, settings, center, again)
     # The checks of step 9 are the longest part: they start first, on two threads of their own,
     # and the criteria, ν_eff and the risk are computed here meanwhile.
     with ThreadPoolExecutor(max_workers=diag.WORKERS, thread_name_prefix="diagnostics") as pool:
-        finish = diag.start_diagnosis(prep.series.x, prep.series.ts, prep.series.rs, pool)
+        start = diag.start_diagnosis(s.x, s.ts, s.rs, pool)
+
+        def finish(rho1: float | None, nu: float | None) -> diag.Diagnostics:
+            d = start(rho1, nu)
+            memo.remember(s.x, "diagnostics", (rho1, nu, d))
+            return d
+
         return _evaluate(prep, settings, center, finish)
 
 
@@ -525,7 +572,13 @@ def _evaluate(
     guarded = settings.decision_rule == "risk-guarded"
     need_risk = settings.risk or guarded
     # ν_eff of D̃x serves the risk, the risk-guarded rule and the diagnostics: computed once
-    dof = risk_mod.effective_dof(prep.series.x, prep.mean) if (need_risk or do_diag) else None
+    dof = (
+        memo.derived(
+            prep.series.x, ("dof", prep.mean), lambda: risk_mod.effective_dof(prep.series.x, prep.mean)
+        )
+        if (need_risk or do_diag)
+        else None
+    )
     verdict, reason = paper, _run_reason(prep.run.name, c5, c6, paper, settings.units)
     too_few = prep.n < MIN_VERDICT_SAMPLES
     if too_few:
@@ -775,7 +828,8 @@ def analyze_trial(runs: Sequence[Run], settings: Settings) -> TrialResult:
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         raise AnalysisError(sorted(dup)[0], "two runs have the same name")
-    preps = [prepare(r, settings) for r in runs]
+    # steps 1-3 once per run's samples and preprocessing: a change of the norms reuses them
+    preps = [memo.prepared(r, settings, prepare) for r in runs]
     pooled = pooled_mean(preps)
     results = tuple(evaluate(p, settings, center_for(settings, p, pooled)) for p in preps)
     warnings: list[str] = [f"run {r.name}: {w}" for r in results for w in r.warnings]

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from scipy import special
 
+from . import memo
 from .kfactor import SQRT3, _nu_tail
 from .results import Verdict
 from .units import format_dof, group_digits, with_unit
@@ -490,6 +491,39 @@ def _allowed(n: int, p: float) -> float:
     return float(n * (1 - Fraction(repr(float(p)))))
 
 
+def _oc_replicas(
+    amp: np.ndarray, size: int, length: int, replicas: int, centered: bool, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """simulate_oc's Gaussian replicas: each one's D̃x/D_x and its sorted |deviations| (about its
+    mean when centered, else |y|), float32, one row per replica."""
+    import scipy.fft as sfft
+
+    rng = np.random.default_rng(seed)
+    s2 = np.empty(replicas)
+    out = np.empty((replicas, length), dtype=np.float32)
+    per_chunk = max(1, (1 << 21) // size)
+    half = amp.size
+    amp32 = amp.astype(np.float32)
+    for r0 in range(0, replicas, per_chunk):
+        r1 = min(replicas, r0 + per_chunk)
+        m = r1 - r0
+        z = np.empty((m, half), dtype=np.complex64)
+        z.real = rng.standard_normal((m, half), dtype=np.float32)
+        z.imag = rng.standard_normal((m, half), dtype=np.float32)
+        z.imag[:, 0] = 0.0
+        if size % 2 == 0:
+            z.imag[:, -1] = 0.0
+        z *= amp32
+        y = sfft.irfft(z, size, axis=1)[:, :length]
+        dev = y - y.mean(axis=1, keepdims=True)
+        # float32 sums are pairwise: D̃x/D_x to ~1e-6, far below its sampling spread
+        s2[r0:r1] = np.square(dev).sum(axis=1) / (length - 1)
+        a = np.abs(dev if centered else y, out=dev)
+        a.sort(axis=1)
+        out[r0:r1] = a
+    return s2, out
+
+
 def simulate_oc(
     dof: EffectiveDof,
     settings: Any,
@@ -536,36 +570,18 @@ def simulate_oc(
     sorted_t = thresholds[order].astype(np.float32)
     n_t = thresholds.size
 
-    rng = np.random.default_rng(seed)
-    s2 = np.empty(replicas)
+    # the replicas' D̃x/D_x and sorted |deviations| depend on the run's autocorrelation only: kept
+    # (analysis.memo) so that a change of the norms, M or P searches them again and no more
+    s2, a_sorted = memo.by_object(
+        dof,
+        ("oc_replicas", centered, seed, length, replicas, size),
+        lambda: _oc_replicas(amp, size, length, replicas, centered, seed),
+    )
     above = np.empty((replicas, n_t))
-    per_chunk = max(1, (1 << 21) // size)
-    half = amp.size
-    amp32 = amp.astype(np.float32)
-    import scipy.fft as sfft
-
-    for r0 in range(0, replicas, per_chunk):
-        r1 = min(replicas, r0 + per_chunk)
-        m = r1 - r0
-        z = np.empty((m, half), dtype=np.complex64)
-        z.real = rng.standard_normal((m, half), dtype=np.float32)
-        z.imag = rng.standard_normal((m, half), dtype=np.float32)
-        z.imag[:, 0] = 0.0
-        if size % 2 == 0:
-            z.imag[:, -1] = 0.0
-        z *= amp32
-        y = sfft.irfft(z, size, axis=1)[:, :length]
-        dev = y - y.mean(axis=1, keepdims=True)
-        # float32 sums are pairwise: D̃x/D_x to ~1e-6, far below its sampling spread
-        s2[r0:r1] = np.square(dev).sum(axis=1) / (length - 1)
-        a = np.abs(dev if centered else y, out=dev)
+    for j in range(replicas):
         # #{a > t_j} = length − #{a <= t_j}, found in each replica's sorted values: a sort (SIMD)
         # and a few dozen searches per replica, ten times faster than a search per sample
-        a.sort(axis=1)
-        counts_sorted = np.empty((m, n_t))
-        for j in range(m):
-            counts_sorted[j] = length - np.searchsorted(a[j], sorted_t, side="right")
-        above[r0:r1, order] = counts_sorted
+        above[j, order] = length - np.searchsorted(a_sorted[j], sorted_t, side="right")
 
     s2 = 1.0 + (s2 - 1.0) * shrink
     if length < n:

@@ -78,12 +78,22 @@ DEFAULT_LEAVE_OUT_REASON = "not part of this evaluation"
 DEFAULT_SETTINGS = Settings(norms=Norms(sigma_max=0.1, sigma_ref_max=0.08), m=1.0, p=0.997)
 #: How long File → Export protocol / Print… wait for an import or analysis in progress.
 PROTOCOL_WAIT_MS = 120_000
+#: The runs table's status of a run being imported.
+LOADING = "loading…"
 PDF_TIP = "Write the test protocol of the results shown as a PDF, ready to sign"
 PRINT_TIP = "Print the test protocol of the results shown (with a print preview)"
 NO_RESULT_TIP = (
     "No results to report yet: open a trial or add runs; the protocol can be written later, "
     "once the analysis has run"
 )
+
+
+def same_preprocessing(a: Settings | None, b: Settings | None) -> bool:
+    """a and b prepare the runs alike (trim, drift removal, unit, variant): b's analysis reuses
+    a's prepared runs, ν̂ and diagnostics (analysis.memo)."""
+    if a is None or b is None:
+        return False
+    return (a.trim_start, a.detrend, a.units, a.variant) == (b.trim_start, b.detrend, b.units, b.variant)
 
 
 def app_icon() -> QIcon:
@@ -739,6 +749,8 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         }
         self.result = None
         self.trial_analysis = None
+        self._analyzer = None
+        self.sensor_bar.set_analysis(None)  # another trial: not the last one's sensors and hat
         self._shown_run = None
         settings = project.settings or self._initial_settings()
         self.settings_panel.set_settings(settings, project.meta.latitude)
@@ -1699,7 +1711,10 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self.project.settings = settings
         self.results_panel.set_stale(None)
         self._push_settings(before, settings)
-        self._request_analysis()
+        # a norm, M, P or the decision rule: the analysis re-evaluates the criteria from its memo
+        # (analysis.memo) in milliseconds, so it starts at once, without the debounce that
+        # coalesces the keystrokes of a slow re-preparation (issue 26, item 8)
+        self._request_analysis(immediate=same_preprocessing(before, settings))
 
     @Slot(object)
     def _on_settings_invalid(self, error: SettingsError) -> None:
@@ -1738,7 +1753,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 runs.append(replace(lr.run, name=e.name, excluded=tuple(tuple(x) for x in e.excluded)))
         return runs
 
-    def _request_analysis(self, *, immediate: bool = False) -> None:
+    def _request_analysis(self, *, immediate: bool = False, delay_ms: int | None = None) -> None:
         settings = self.settings_panel.settings()
         runs = self._analysis_runs()
         if settings is None or not runs:
@@ -1747,7 +1762,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 self._on_result(None, None)
             return
         self.analysis.analyze = self._analysis_function()
-        self.analysis.request(runs, settings, immediate=immediate)
+        self.analysis.request(runs, settings, immediate=immediate, delay_ms=delay_ms)
 
     @Slot(object, object)
     def _on_result(self, result: TrialResult | None, _request: Any) -> None:
@@ -1764,7 +1779,10 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             a.setEnabled(result is not None)
         self._update_protocol_actions()
         # The plots in their own event: redrawing a multi-million-sample run costs the GUI thread
-        # about 0.1 s, and must not add to the table update in one long freeze.
+        # about 0.1 s, and must not add to the table update in one long freeze. The verdict is
+        # painted first, at once: the plots' event may come before the window's next paint.
+        if result is not None and self.results_panel.isVisible():
+            self.results_panel.repaint()
         if not self._plots_pending:
             self._plots_pending = True
             QTimer.singleShot(0, self._update_plots)
@@ -1949,7 +1967,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         """The protocol prints the result on screen: without one, the actions say why they are off;
         with a run that cannot be used they stay on, and say that they will refuse (and why)."""
         have = self.results_panel.result is not None
-        bad = [e.name for e, _ in self.unusable_runs()]
+        bad = [e.name for e, why in self.unusable_runs() if why != LOADING]
         for action, tip in ((self.act_pdf, PDF_TIP), (self.act_print, PRINT_TIP)):
             if have and bad:
                 tip = (
@@ -1965,10 +1983,20 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         """The results dock's title says when the verdict on screen is over fewer runs than the
         trial has, and why (the big verdict label alone would not)."""
         runs = self.project.runs
-        bad = [e.name for e, _ in self.unusable_runs()]
+        unusable = self.unusable_runs()
+        # a run still being imported is not one that cannot be used: no verdict is claimed yet
+        loading = [e.name for e, why in unusable if why == LOADING]
+        bad = [e.name for e, why in unusable if why != LOADING]
         left = [e.name for e in runs if not e.include]
         title = "Results"
-        if runs and (bad or left):
+        if loading:
+            done = sum(1 for e in runs if e.include and id(e) in self.loaded)
+            title = f"Results — loading… ({done} of {done + len(loading)} runs imported)"
+            if self.results_panel.result is None:
+                self.results_panel.reason_label.setText(
+                    f"Loading the runs… ({done} of {done + len(loading)} imported)"
+                )
+        elif runs and (bad or left):
             n = len(runs) - len(bad) - len(left)
             parts = []
             if bad:

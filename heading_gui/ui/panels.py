@@ -1105,6 +1105,32 @@ class SettingsPanel(QWidget):
 # --- results --------------------------------------------------------------------------------------
 
 
+_TABLE_DATA: dict[int, tuple[Any, Any]] = {}
+
+
+def table_data(result: TrialResult) -> tuple[Any, list[list[str]], list[str], dict[int, list[Any]]]:
+    """What the results table shows of a result: its frame, the cells' text, the column keys and
+    the verdict columns' values (which choose the tints). Made once per result (the analysis
+    worker makes it, off the GUI thread: pandas takes tens of milliseconds over it), freed with it."""
+    import weakref
+
+    from ..analysis.table import frame_keys, table_cells
+
+    hit = _TABLE_DATA.get(id(result))
+    if hit is not None and hit[0]() is result:
+        return hit[1]
+    frame = result.to_frame()
+    keys = frame_keys(frame)
+    verdict_cols = {
+        j: frame.iloc[:, j].tolist() for j, k in enumerate(keys) if k in ResultsPanel.VERDICT_KEYS
+    }
+    data = (frame, table_cells(frame), keys, verdict_cols)
+    key = id(result)
+    _TABLE_DATA[key] = (weakref.ref(result), data)
+    weakref.finalize(result, _TABLE_DATA.pop, key, None)
+    return data
+
+
 class ResultsPanel(QWidget):
     """Per-run table with the worst-case row, the overall verdict and its reason, the diagnostics."""
 
@@ -1271,16 +1297,15 @@ class ResultsPanel(QWidget):
             for b in (self.copy_button, self.csv_button, self.xlsx_button):
                 b.setEnabled(False)
             return
-        from ..analysis.table import frame_keys, table_cells
-
         for b in (self.copy_button, self.csv_button, self.xlsx_button):
             b.setEnabled(True)
-        self.frame = frame = result.to_frame()
+        frame, rows, keys, verdict_cols = table_data(result)
+        self.frame = frame
         self._set_headers(result.settings.units, [str(c) for c in frame.columns])
-        rows = table_cells(frame)
-        keys = frame_keys(frame)
-        # The verdict columns' values ("good", ...; missing in the worst row) choose the tints.
-        verdict_cols = {j: frame.iloc[:, j].tolist() for j, k in enumerate(keys) if k in self.VERDICT_KEYS}
+        # Filled with the columns' sizing off, sized once after: ResizeToContents measures every
+        # column again at each item set (a tenth of a second for a short table: issue 26, item 8).
+        header = self.table.horizontalHeader()
+        header.setSectionResizeMode(QHeaderView.ResizeMode.Fixed)
         self.table.setRowCount(len(rows))
         bold = QFont(self.table.font())
         bold.setBold(True)
@@ -1308,6 +1333,7 @@ class ResultsPanel(QWidget):
                     f.setItalic(True)
                     it.setFont(f)
                 self.table.setItem(i, j, it)
+        header.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
         w = result.worst
         self.verdict_label.setText(badge(w.verdict))
         self.verdict_label.setStyleSheet(

@@ -178,7 +178,9 @@ def _sorted_series(r: RunResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     s = r.series
     assert s is not None
     t, x, ts, rs = s.t, s.x, s.ts, s.rs
-    if not is_non_decreasing(t):
+    from ..analysis import memo
+
+    if not memo.derived(x, "t_sorted", lambda: is_non_decreasing(t)):
         # clipToView bisects t; a stable sort keeps the drawing right for unsorted input.
         order = np.argsort(t, kind="stable")
         t, x, ts, rs = t[order], x[order], ts[order], rs[order]
@@ -197,24 +199,35 @@ def prepare_difference_data(r: RunResult) -> dict[str, Any] | None:
         t, x, _, _ = _sorted_series(r)
         c6 = r.criterion6
         l_outer, l_inner = max(c6.limit_star, c6.limit_star_star), min(c6.limit_star, c6.limit_star_star)
-        # |x - c| by blocks: the few samples beyond the inner band, without a full-size copy of x
-        # (35 MB of fresh memory on a 12 h run, while the window waits for its plots)
-        idx_parts, outer_parts = [], []
-        for i in range(0, x.size, _BLOCK):
-            dev = np.subtract(x[i : i + _BLOCK], c6.center)
-            np.abs(dev, out=dev)
-            j = np.flatnonzero(dev > l_inner)
-            idx_parts.append(j + i)
-            outer_parts.append(dev[j] > l_outer)
-        idx = np.concatenate(idx_parts) if idx_parts else np.zeros(0, dtype=np.intp)
-        outer = np.concatenate(outer_parts) if outer_parts else np.zeros(0, dtype=bool)
+        from ..analysis.method import beyond_band
+
+        # the samples criterion (6) counted, when the analysis kept them (a change of the norms)
+        idx = beyond_band(x, c6.center, l_inner) if x is r.series.x else None
+        if idx is not None:
+            outer = np.abs(np.subtract(x[idx], c6.center)) > l_outer
+        else:
+            # |x - c| by blocks: the few samples beyond the inner band, without a full-size copy of
+            # x (35 MB of fresh memory on a 12 h run, while the window waits for its plots)
+            idx_parts, outer_parts = [], []
+            for i in range(0, x.size, _BLOCK):
+                dev = np.subtract(x[i : i + _BLOCK], c6.center)
+                np.abs(dev, out=dev)
+                j = np.flatnonzero(dev > l_inner)
+                idx_parts.append(j + i)
+                outer_parts.append(dev[j] > l_outer)
+            idx = np.concatenate(idx_parts) if idx_parts else np.zeros(0, dtype=np.intp)
+            outer = np.concatenate(outer_parts) if outer_parts else np.zeros(0, dtype=bool)
+        from ..analysis import memo
+
+        # the data range depends on the samples only: kept with them for the next norms
+        x_lo, x_hi = memo.derived(x, "range", lambda: (float(x.min()), float(x.max())))
         cache["difference"] = {
             "t": t,
             "x": x,
             "idx": idx,
             "outer": outer,
-            "x_lo": float(x.min()),
-            "x_hi": float(x.max()),
+            "x_lo": x_lo,
+            "x_hi": x_hi,
         }
     return cache["difference"]
 

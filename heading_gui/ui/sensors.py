@@ -149,6 +149,13 @@ class SensorBar(QtWidgets.QWidget):
         self.analysis = analysis
         self.roles = roles or {}
         if analysis is None:
+            # nothing of the last trial stays behind, hidden: its sensors and its hat are gone
+            with QtCore.QSignalBlocker(self.combo):
+                self.combo.clear()
+            self.verdicts.setText("")
+            self.hat_table.setRowCount(0)
+            self.hat_warnings.clear()
+            self.hat_button.setChecked(False)
             self.setVisible(False)
             return
         keep = self.current

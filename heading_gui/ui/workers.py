@@ -222,6 +222,7 @@ class AnalysisRunner(QObject):
         self._timer = QTimer(self)
         self._timer.setSingleShot(True)
         self._timer.setInterval(delay_ms)
+        self._delay_ms = delay_ms
         self._timer.timeout.connect(self._start_pending)
         self._generation = 0
         self._pending: AnalysisRequest | None = None
@@ -239,7 +240,11 @@ class AnalysisRunner(QObject):
     def generation(self) -> int:
         return self._generation
 
-    def request(self, runs: Sequence[Run], settings: Settings, *, immediate: bool = False) -> int:
+    def request(
+        self, runs: Sequence[Run], settings: Settings, *, immediate: bool = False, delay_ms: int | None = None
+    ) -> int:
+        """Analyse runs with settings after the debounce delay (or ``delay_ms``: short for a change
+        the analysis answers from its memo in milliseconds, e.g. of a norm)."""
         self._generation += 1
         was_busy = self.busy
         self._pending = AnalysisRequest(tuple(runs), settings, self._generation)
@@ -248,8 +253,10 @@ class AnalysisRunner(QObject):
         if immediate:
             self._timer.stop()
             self._start_pending()
+        elif delay_ms is not None:
+            self._timer.start(max(0, int(delay_ms)))
         else:
-            self._timer.start()
+            self._timer.start(self._delay_ms)
         return self._generation
 
     def cancel(self) -> None:
@@ -274,8 +281,12 @@ class AnalysisRunner(QObject):
             # happens here, off the GUI thread, not in the table's first update.
             import pandas  # noqa: F401
 
+            from .panels import table_data
             from .plots import prepare_difference_data
 
+            shown = getattr(trial, "sensors", None)  # a trial.TrialAnalysis: each sensor's table
+            for t in [s.result for s in shown] if shown else [trial]:
+                table_data(t)  # the results table's cells, off the GUI thread
             for r in trial.runs:
                 # what the shown plot derives from a result is made here, off the GUI thread; the
                 # other tabs' data after the result is on screen (_prepare_hidden_plots)
