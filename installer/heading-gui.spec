@@ -66,7 +66,8 @@ RUNTIME_IMPORTS = [
 a = Analysis(
     [str(ROOT / "installer" / "launcher.py")],
     pathex=[str(ROOT)],
-    datas=[(str(ROOT / "resources"), "resources")],
+    # README.md: the user guide Help → User guide (F1) shows (heading_gui.ui.help.readme_path)
+    datas=[(str(ROOT / "resources"), "resources"), (str(ROOT / "README.md"), ".")],
     # Every module of the app, also those imported lazily inside functions.
     hiddenimports=collect_submodules("heading_gui") + RUNTIME_IMPORTS,
     excludes=QT_UNUSED + PYARROW_UNUSED + SCIPY_UNUSED + OTHER_UNUSED,

@@ -193,4 +193,16 @@ def by_object(obj: Any, what: Hashable, compute: Callable[[], Any]) -> Any:
     return value
 
 
-__all__ = ["MAX_SAMPLES", "by_object", "clear", "derived", "holds", "known", "prepare_key", "prepared", "remember", "set_enabled", "stats"]
+__all__ = [
+    "MAX_SAMPLES",
+    "by_object",
+    "clear",
+    "derived",
+    "holds",
+    "known",
+    "prepare_key",
+    "prepared",
+    "remember",
+    "set_enabled",
+    "stats",
+]

@@ -331,10 +331,12 @@ class LeaveOutDialog(QDialog):
         self.problem_label.setWordWrap(True)
         self.problem_label.setStyleSheet(NOTE_STYLE)
         self.problem_label.setVisible(bool(problem))
-        self.reason = QLineEdit(default)
+        # Empty, to be typed: a prefilled reason took one Enter to drop a BAD run (issue 26, item 5).
+        # What the window suggests (the input's problem) shows as the example only.
+        self.reason = QLineEdit("")
         self.reason.setMaxLength(MAX_REASON)
-        self.reason.setPlaceholderText("required, e.g. “RS lost its fix during the run”")
-        self.reason.selectAll()
+        example = default.strip() or "RS lost its fix during the run"
+        self.reason.setPlaceholderText(f"required, e.g. “{example}”")
         self.buttons = QDialogButtonBox(
             QDialogButtonBox.StandardButton.Ok | QDialogButtonBox.StandardButton.Cancel
         )
@@ -359,6 +361,10 @@ class LeaveOutDialog(QDialog):
 
     def value(self) -> str:
         return " ".join(self.reason.text().split())[:MAX_REASON]
+
+    def accept(self) -> None:
+        if self.value():  # never without a reason, however the dialog is accepted (Enter, a shortcut)
+            super().accept()
 
 
 def ask_leave_out_reason(parent: QWidget | None, run: str, default: str, problem: str = "") -> str | None:

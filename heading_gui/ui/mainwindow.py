@@ -78,6 +78,13 @@ DEFAULT_LEAVE_OUT_REASON = "not part of this evaluation"
 DEFAULT_SETTINGS = Settings(norms=Norms(sigma_max=0.1, sigma_ref_max=0.08), m=1.0, p=0.997)
 #: How long File → Export protocol / Print… wait for an import or analysis in progress.
 PROTOCOL_WAIT_MS = 120_000
+#: Small screens (issue 26, item 5): the least height of every plot, of the time line, the settings
+#: panel's and the runs table's least size (the Verdict column and three rows).
+PLOT_MIN_HEIGHT = 250
+TIMELINE_MIN_HEIGHT = 150
+SETTINGS_MIN_HEIGHT = 160
+RUNS_MIN_WIDTH = 400
+RUN_ROW_HEIGHT = 30
 #: The runs table's status of a run being imported.
 LOADING = "loading…"
 PDF_TIP = "Write the test protocol of the results shown as a PDF, ready to sign"
@@ -202,6 +209,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self._import_job: int | None = None
         self._import_pending: list[Any] = []
         self._shown_run: str | None = None
+        self._shown_units: str | None = None  # the unit of the run plot on screen
         self._plots_pending = False
         self.last_error: str | None = None
         self._protocol_remarks = ""  # the protocol's remarks: this trial's, forgotten with it
@@ -236,6 +244,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self._build_actions()
         self._build_menus()
         self._build_statusbar()
+        self._set_usable_minimums()
         self.resize(1600, 1000)
         self._default_state = self.saveState()
         if restore_layout:
@@ -551,11 +560,16 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             "Put the panels back where they were at first start",
         )
         self.act_about = self._action(
-            "&About heading-gui",
-            lambda: dialogs.show_about(self),
-            QKeySequence.StandardKey.HelpContents,
-            sp.SP_MessageBoxInformation,
+            "&About heading-gui", lambda: dialogs.show_about(self), None, sp.SP_MessageBoxInformation
         )
+        self.act_help = self._action(
+            "&User guide",
+            self.show_help,
+            QKeySequence.StandardKey.HelpContents,  # F1
+            sp.SP_DialogHelpButton,
+            "The README's user guide: loading runs, the settings, the plots, the protocol, the method",
+        )
+        self.help_window: Any = None
         self.act_log = self._action(
             "Open the &data folder", self._open_data_folder, None, None, "Crash log and recovery file"
         )
@@ -624,6 +638,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         t = mb.addMenu("&Tools")
         t.addAction(self.act_plan)
         h = mb.addMenu("&Help")
+        h.addAction(self.act_help)
         h.addAction(self.act_about)
         h.addAction(self.act_log)
 
@@ -655,6 +670,38 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
 
     # --- layout and preferences --------------------------------------------------------------
 
+    def _set_usable_minimums(self) -> None:
+        """Every dock and plot keeps a usable size on a small screen (issue 26, item 5: at
+        1024 × 700 the Differences plot was a 20 px strip, at 1366 × 768 the left dock clipped the
+        Verdict column): plots at least PLOT_MIN_HEIGHT px, the runs table its columns and a few
+        rows, the settings panel its fields' width (it scrolls, upward and downward, for the rest)."""
+        from PySide6.QtWidgets import QScrollArea
+
+        for i in range(self.plot_panel.count() if hasattr(self.plot_panel, "count") else 0):
+            plot = getattr(self.plot_panel.widget(i), "plot_widget", None)
+            if plot is not None:
+                plot.setMinimumHeight(PLOT_MIN_HEIGHT)
+        if getattr(self, "timeline", None) is not None:
+            self.timeline.plot.setMinimumHeight(TIMELINE_MIN_HEIGHT)
+            self.timeline.hint.setWordWrap(True)  # its one long line set the dock's minimum width
+        table = self.runs_panel.table
+        table.setMinimumHeight(table.horizontalHeader().sizeHint().height() + 3 * RUN_ROW_HEIGHT)
+        table.setMinimumWidth(RUNS_MIN_WIDTH)
+        scroll = self.settings_panel.findChild(QScrollArea)
+        if scroll is not None and scroll.widget() is not None:
+            bar = scroll.style().pixelMetric(QStyle.PixelMetric.PM_ScrollBarExtent)
+            scroll.setMinimumWidth(scroll.widget().minimumSizeHint().width() + bar + 4)
+            scroll.setMinimumHeight(SETTINGS_MIN_HEIGHT)
+
+    def _uncramp_docks(self) -> None:
+        """A dock width or height saved by an earlier start (on another screen, or dragged small)
+        that leaves a dock below its usable size is not brought back: that dock gets its
+        default size again."""
+        for dock, width in ((self.runs_dock, 440), (self.settings_dock, 440)):
+            need = dock.widget().minimumSizeHint().width() if dock.widget() is not None else 0
+            if dock.isVisible() and not dock.isFloating() and dock.width() < need:
+                self.resizeDocks([dock], [max(width, need)], Qt.Orientation.Horizontal)
+
     def _restore_layout(self) -> None:
         qs = state.qsettings()
         geom = qs.value("window/geometry")
@@ -663,6 +710,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         st = qs.value("window/state")
         if isinstance(st, QByteArray) and not st.isEmpty():
             self.restoreState(st)
+            QTimer.singleShot(0, self._uncramp_docks)  # once laid out: the widths are known then
         self.act_clock.setChecked(str(qs.value("view/time_mode", "elapsed")) == "clock")
         self._toggle_clock()
 
@@ -1846,13 +1894,19 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             except KeyError:
                 rr = None
         diff = getattr(self.plot_panel, "differences", None)
+        units = self.result.settings.units if self.result else None
         keep = diff is not None and rr is not None and name == self._shown_run
         view = diff.plot_item.viewRange() if keep else None
         self.plot_panel.set_result(rr, self.result.settings if self.result else None)
-        if view is not None and rr is not None:
+        if view is not None and rr is not None and units == self._shown_units:
             # Re-analysis of the run on screen: keep the user's zoom rather than jumping back.
             diff.plot_item.setRange(xRange=view[0], yRange=view[1], padding=0.0)
+        elif view is not None and rr is not None:
+            # another unit scales every difference: the time span stays, the values are fitted
+            # again (the old y-range would show a solid block with the bands off it)
+            diff.plot_item.setXRange(*view[0], padding=0.0)
         self._shown_run = name if rr is not None else None
+        self._shown_units = units if rr is not None else None
         self.results_panel.highlight_run(self._shown_run)
 
     def _zoomed_range(self) -> tuple[float, float] | None:
@@ -2272,6 +2326,22 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             return True
         finally:
             self._protocol_busy = False
+
+    @Slot()
+    def show_help(self) -> Any:
+        """Help → User guide (F1): the README's user sections in a window (one, raised again)."""
+        import shiboken6
+
+        from .help import show_help
+
+        win = self.help_window
+        if win is not None and shiboken6.isValid(win):
+            win.show()
+            win.raise_()
+            win.activateWindow()
+            return win
+        self.help_window = show_help(self)
+        return self.help_window
 
     @Slot()
     def _open_data_folder(self) -> None:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from PySide6.QtCore import QPoint, QSignalBlocker, Qt, Signal, Slot
+from PySide6.QtCore import QEvent, QPoint, QSignalBlocker, Qt, Signal, Slot
 from PySide6.QtGui import QColor, QFont, QGuiApplication, QPalette
 from PySide6.QtWidgets import (
     QAbstractItemView,
@@ -256,6 +256,7 @@ class RunsPanel(QWidget):
         self.table.cellDoubleClicked.connect(self._double_clicked)
         self.table.setContextMenuPolicy(Qt.ContextMenuPolicy.CustomContextMenu)
         self.table.customContextMenuRequested.connect(self._context_menu)
+        self.table.installEventFilter(self)  # Ctrl+Tab leaves the table with the run still selected
         # Above the table: a run that cannot be used is never only a tooltip.
         self.problem_label = QLabel("")
         self.problem_label.setWordWrap(True)
@@ -332,6 +333,21 @@ class RunsPanel(QWidget):
         lay.addLayout(buttons)
         self._rows: list[RunRow] = []
         self._update_buttons()
+
+    def eventFilter(self, obj: Any, event: Any) -> bool:
+        """Ctrl+Tab and Ctrl+Shift+Tab in the table move the focus on, as everywhere: the table's
+        own handling took the Ctrl for "toggle the selection" and deselected the run, which blanked
+        every plot (issue 26, item 5)."""
+        if obj is self.table and event.type() == QEvent.Type.KeyPress:
+            ctrl = bool(event.modifiers() & Qt.KeyboardModifier.ControlModifier)
+            if ctrl and event.key() in (Qt.Key.Key_Tab, Qt.Key.Key_Backtab):
+                forward = event.key() == Qt.Key.Key_Tab and not (
+                    event.modifiers() & Qt.KeyboardModifier.ShiftModifier
+                )
+                # the panel's (QWidget's) focus chain, not the table's own (which moves its cell)
+                self.focusNextPrevChild(forward)
+                return True
+        return super().eventFilter(obj, event)
 
     # content
     def set_rows(self, rows: Sequence[RunRow]) -> None:

@@ -89,6 +89,7 @@ import dataclasses
 import math
 import os
 import weakref
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -1471,10 +1472,14 @@ class OCPlot(_PlotBase):
     def _place(self, marks: list[OCMark]) -> None:
         """The view: the OC grid, widened to show the marks (up to 4·σ_max); each mark's label on
         the side of its line that faces the middle of the view, so it is never cut off."""
-        shown = [min(m.value, 4.0) * 1.06 for m in marks if math.isfinite(m.value)]
-        hi = max([self.X_RANGE[1], *shown])
-        self.plot_item.setRange(xRange=(self.X_RANGE[0], hi), yRange=(-0.02, 1.04), padding=0.0)
-        mid = 0.5 * (self.X_RANGE[0] + hi)
+        fitted = getattr(self, "x_range", None)  # set by a subclass that fits its view itself
+        if fitted is not None:
+            lo, hi = fitted
+        else:
+            shown = [min(m.value, 4.0) * 1.06 for m in marks if math.isfinite(m.value)]
+            lo, hi = self.X_RANGE[0], max([self.X_RANGE[1], *shown])
+        self.plot_item.setRange(xRange=(lo, hi), yRange=(-0.02, 1.04), padding=0.0)
+        mid = 0.5 * (lo + hi)
         for ln, m in zip(self.marks, marks, strict=True):
             anchor = (0.0, 0.5) if m.value < mid else (1.0, 0.5)
             ln.label.anchors = [anchor, anchor]
@@ -1485,6 +1490,31 @@ def _nu_text(nu: float) -> str:
     from ..analysis.units import format_dof
 
     return format_dof(nu)
+
+
+#: Where neither P(GOOD) nor P(BAD) of criterion (5) reaches this, the OC is in its transition.
+OC_TRANSITION = (0.01, 0.99)
+#: The widest ratio the decision-risk view shows (a mark beyond it is said to be off the plot).
+OC_MAX_RATIO = 4.0
+
+
+def fit_oc_range(nu: float, settings: Settings, marks: Sequence[float]) -> tuple[float, float]:
+    """The decision-risk view's σ_TS/σ_max range (issue 26, item 4): the marks (the run's estimate
+    and its upper bound) and the OC's transition, where criterion (5) is neither surely GOOD nor
+    surely BAD (P(GOOD) and P(BAD) both under 0.99), with a margin; never beyond OC_MAX_RATIO."""
+    from ..analysis.risk import oc_criterion5
+
+    grid = np.linspace(0.0, OC_MAX_RATIO, 801)
+    c5 = oc_criterion5(nu, settings, tuple(float(v) for v in grid))
+    good, bad = np.asarray(c5.p_good, dtype=float), np.asarray(c5.p_bad, dtype=float)
+    b = OC_TRANSITION[1]
+    moving = np.flatnonzero((good < b) & (bad < b))
+    points = [float(grid[moving[0]]), float(grid[moving[-1]])] if moving.size else [1.0]
+    points += [min(float(v), OC_MAX_RATIO) for v in marks if math.isfinite(v)]
+    points.append(1.0)  # σ_TS = σ_max, the norm's line
+    lo, hi = min(points), max(points)
+    margin = max(0.08 * (hi - lo), 0.05)
+    return max(0.0, lo - margin), min(OC_MAX_RATIO * 1.03, hi + margin)
 
 
 class DecisionRiskPlot(OCPlot):
@@ -1615,11 +1645,13 @@ class DecisionRiskPlot(OCPlot):
             text += " The marks beyond 4·σ_max are off the plot."
         from ..analysis.risk import oc_criterion5
 
+        self.x_range = fit_oc_range(risk.nu_eff, settings, [m.value for m in marks])
+        fine = tuple(float(v) for v in np.linspace(self.x_range[0], self.x_range[1], len(FINE_RATIOS)))
         self.set_curves(
             oc.sigma_ratio,
-            oc_criterion5(risk.nu_eff, settings, FINE_RATIOS),
+            oc_criterion5(risk.nu_eff, settings, fine),
             oc.combined,
-            criterion5_ratios=FINE_RATIOS,
+            criterion5_ratios=fine,
             nu=risk.nu_eff,
             marks=marks,
             title=(

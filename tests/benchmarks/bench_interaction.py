@@ -138,9 +138,14 @@ def main(argv: list[str] | None = None) -> int:
             cold.append(time.perf_counter() - t)
     memo.set_enabled(True)
     t_warm, t_cold = statistics.median(warm), statistics.median(cold)
-    print(f"(b) analyze_trial, first (memo filled):        {ms(t_first)}  (without the memo {ms(t_first_plain)})")
+    print(
+        f"(b) analyze_trial, first (memo filled):        {ms(t_first)}  "
+        f"(without the memo {ms(t_first_plain)})"
+    )
     print(f"    analyze_trial after an edit, memo warm:    median {ms(t_warm)}")
-    print(f"    analyze_trial after an edit, no memo:      median {ms(t_cold)}   ratio {t_cold / t_warm:.1f}x")
+    print(
+        f"    analyze_trial after an edit, no memo:      median {ms(t_cold)}   ratio {t_cold / t_warm:.1f}x"
+    )
 
     # (c) the window: edit -> verdict painted ---------------------------------------------------------
     w = MainWindow(restore_layout=False)
@@ -152,7 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     w._set_project(project, dirty=False)
     w.loaded[id(entry)] = SimpleNamespace(run=run, report={}, alignment={})
     n = run.n_raw
-    w.run_info[id(entry)] = RunRow("long", True, duration_s=float(run.t[-1] - run.t[0]), samples=n, rate_hz=100.0)
+    w.run_info[id(entry)] = RunRow(
+        "long", True, duration_s=float(run.t[-1] - run.t[0]), samples=n, rate_hz=100.0
+    )
     memo.clear()
     w._refresh_runs()
     w._request_analysis(immediate=True)
@@ -181,13 +188,18 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 widget.setText(text)
             want = panel.settings()
-            settle(lambda want=want: w.result is not None and w.result.settings == want and clock.last > t)
+            settle(
+                lambda want=want, t=t: w.result is not None and w.result.settings == want and clock.last > t
+            )
             figures.setdefault(name, []).append(clock.last - t)
             settle(lambda: not w.busy and w.plots_current)  # the plots follow; not part of the figure
     all_edits = [v for vs in figures.values() for v in vs]
     t_gui = statistics.median(all_edits)
     for name, vs in figures.items():
-        print(f"(c) edit {name:<10} -> verdict painted:        median {ms(statistics.median(vs))}  (max {ms(max(vs))})")
+        print(
+            f"(c) edit {name:<10} -> verdict painted:        median {ms(statistics.median(vs))}  "
+            f"(max {ms(max(vs))})"
+        )
     ok = t_gui <= TARGET_MS / 1e3
     print(
         f"(c) every edit -> verdict painted:             median {ms(t_gui)}  target <= {TARGET_MS:.0f} ms  "
