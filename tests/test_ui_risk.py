@@ -92,20 +92,17 @@ def test_tab_draws_the_runs_oc_with_its_estimate_marked(shown, trial, settings, 
     assert w.shown is r and not w.message.isVisible() and w.plot_widget.isVisible()
     nu = r.risk.nu_eff
     # criterion (5): the plotted points are the χ² formulas with the reported ν (scipy, not risk.py)
-    expected = _chi2_oc(nu, settings, FINE_RATIOS)
+    # (drawn on a fine grid over the view, which fits the estimate, its bound and the transition:
+    # issue 26, item 4)
+    lo, hi = w.plot_item.viewRange()[0]
     for v in FIELDS:
         x, y = w.curve_data["criterion5"][v]
-        np.testing.assert_array_equal(x, FINE_RATIOS)
-        np.testing.assert_allclose(y, expected[v], rtol=1e-9, atol=1e-12)
-    # and at the result's own grid they are the result's closed form
-    on_grid = [FINE_RATIOS.index(q) for q in OC_RATIOS]
+        assert x.size == len(FINE_RATIOS) and x[0] == pytest.approx(lo) and x[-1] == pytest.approx(hi)
+        np.testing.assert_allclose(y, _chi2_oc(nu, settings, x)[v], rtol=1e-9, atol=1e-12)
+    # and at the result's own grid the formulas are the result's closed form
+    on_grid = _chi2_oc(nu, settings, OC_RATIOS)
     for v, name in FIELDS.items():
-        np.testing.assert_allclose(
-            w.curve_data["criterion5"][v][1][on_grid],
-            getattr(r.risk.oc.criterion5, name),
-            rtol=1e-12,
-            atol=1e-15,
-        )
+        np.testing.assert_allclose(on_grid[v], getattr(r.risk.oc.criterion5, name), rtol=1e-9, atol=1e-12)
     # criteria (5)+(6): the Monte Carlo curves are the result's, point for point
     for v, name in FIELDS.items():
         x, y = w.curve_data["combined"][v]
@@ -127,8 +124,7 @@ def test_tab_draws_the_runs_oc_with_its_estimate_marked(shown, trial, settings, 
     assert w.estimate_line.value() == pytest.approx(est, rel=1e-12)
     assert w.upper_line.value() == pytest.approx(upper, rel=1e-9)
     assert upper >= est
-    lo, hi = w.plot_item.viewRange()[0]
-    assert lo <= 0.5 and hi >= min(max(2.0, upper), 4.0)  # the grid and both marks in view
+    assert lo <= min(est, 1.0) and hi >= min(max(1.0, upper), 4.0)  # both marks and the norm in view
     assert r.risk.sentence in w.readout.text()
 
 

@@ -111,6 +111,23 @@ def test_the_planner_follows_the_trial(qtbot, window, three):
     fresh.close()
 
 
+def test_a_planner_opened_while_the_trial_loads_offers_its_runs_once_loaded(qtbot, window):
+    w = window()
+    assert w.open_demo()
+    w.act_plan.trigger()  # at once: nothing imported yet
+    d = w.plan_dialog
+    assert d.run_combo.count() == 0 and not d.use_run.isEnabled()
+    _done(qtbot, w)
+    names = [e.name for e in load_project(DEMO).runs]
+    assert [d.run_combo.itemText(i) for i in range(d.run_combo.count())] == names
+    assert d.use_run.isEnabled()
+    d.use_run.setChecked(True)
+    d.run_combo.setCurrentText("run2")
+    d.replan()
+    assert d.plan is not None and d.measured is not None
+    d.close()
+
+
 def test_a_trial_still_loading_says_loading_not_cannot_be_used(qtbot, window):
     w = window()
     assert w.open_demo()
@@ -314,3 +331,23 @@ def test_a_cramped_dock_saved_by_an_earlier_start_is_not_brought_back(qtbot, win
     need = again.runs_panel.minimumSizeHint().width()
     assert again.runs_dock.width() >= need
     assert math.isfinite(need) and need >= 300  # the Verdict column's room, not a sliver
+
+
+def test_the_results_table_data_made_in_the_worker_are_the_frames():
+    """Issue 26, item 8: the table's cells and tints, made off the GUI thread from the result,
+    are what the result's frame holds."""
+    import pandas as pd
+
+    from heading_gui.analysis import analyze_trial
+    from heading_gui.analysis.settings import Settings
+    from heading_gui.analysis.simulate import DEMO_SETTINGS, demo_runs
+    from heading_gui.analysis.table import table_cells
+    from heading_gui.ui.panels import ResultsPanel, table_data
+
+    result = analyze_trial(demo_runs(scale=0.5), Settings.from_dict(DEMO_SETTINGS))
+    frame, rows, keys, tints = table_data(result)
+    assert table_data(result)[0] is frame  # made once per result
+    assert rows == table_cells(result.to_frame())
+    assert sorted(keys[j] for j in tints) == sorted(ResultsPanel.VERDICT_KEYS)
+    for j, values in tints.items():
+        assert values == [None if pd.isna(v) else v for v in frame.iloc[:, j].tolist()]

@@ -80,10 +80,12 @@ DEFAULT_SETTINGS = Settings(norms=Norms(sigma_max=0.1, sigma_ref_max=0.08), m=1.
 PROTOCOL_WAIT_MS = 120_000
 #: Small screens (issue 26, item 5): the least height of every plot, of the time line, the settings
 #: panel's and the runs table's least size (the Verdict column and three rows).
-PLOT_MIN_HEIGHT = 250
+PLOT_MIN_HEIGHT = 300
 TIMELINE_MIN_HEIGHT = 150
 SETTINGS_MIN_HEIGHT = 160
 RUNS_MIN_WIDTH = 400
+DIAGNOSTICS_MIN_HEIGHT = 40
+RESULTS_TABLE_MIN_HEIGHT = 60
 RUN_ROW_HEIGHT = 30
 #: The runs table's status of a run being imported.
 LOADING = "loading…"
@@ -687,6 +689,9 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         table = self.runs_panel.table
         table.setMinimumHeight(table.horizontalHeader().sizeHint().height() + 3 * RUN_ROW_HEIGHT)
         table.setMinimumWidth(RUNS_MIN_WIDTH)
+        # the diagnostics scroll: a few lines of them leave the plot its height on a small screen
+        self.results_panel.diagnostics.setMinimumHeight(DIAGNOSTICS_MIN_HEIGHT)
+        self.results_panel.table.setMinimumHeight(RESULTS_TABLE_MIN_HEIGHT)
         scroll = self.settings_panel.findChild(QScrollArea)
         if scroll is not None and scroll.widget() is not None:
             bar = scroll.style().pixelMetric(QStyle.PixelMetric.PM_ScrollBarExtent)
@@ -1826,6 +1831,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         for a in (self.act_csv, self.act_xlsx):
             a.setEnabled(result is not None)
         self._update_protocol_actions()
+        self._offer_plan_runs()
         # The plots in their own event: redrawing a multi-million-sample run costs the GUI thread
         # about 0.1 s, and must not add to the table update in one long freeze. The verdict is
         # painted first, at once: the plots' event may come before the window's next paint.
@@ -1937,6 +1943,15 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             self, settings, runs, self.selected_run_name(), trial_name=self.trial_name()
         )
         return self.plan_dialog
+
+    def _offer_plan_runs(self) -> None:
+        """An open planner offers the runs of its trial as they are now (it may have been opened
+        while they were still loading)."""
+        import shiboken6
+
+        dlg = self.plan_dialog
+        if dlg is not None and shiboken6.isValid(dlg):
+            dlg.offer_runs({r.name: r for r in self._analysis_runs()})
 
     def _close_plan_dialog(self) -> None:
         """The planner holds the runs and settings of the trial it was opened for: when another

@@ -1137,9 +1137,16 @@ def table_data(result: TrialResult) -> tuple[Any, list[list[str]], list[str], di
         return hit[1]
     frame = result.to_frame()
     keys = frame_keys(frame)
-    verdict_cols = {
-        j: frame.iloc[:, j].tolist() for j, k in enumerate(keys) if k in ResultsPanel.VERDICT_KEYS
+    # the values the frame holds in those columns (analysis.table.trial_frame), from the result: the
+    # criteria's verdicts of each run (none in the worst row), the verdicts and the trial's; pandas
+    # reads its own text columns back ten times slower
+    runs = result.runs
+    of = {
+        "criterion5": [r.criterion5.verdict.value for r in runs] + [None],
+        "criterion6": [r.criterion6.verdict.value for r in runs] + [None],
+        "verdict": [r.verdict.value for r in runs] + [result.worst.verdict.value],
     }
+    verdict_cols = {j: of[k] for j, k in enumerate(keys) if k in ResultsPanel.VERDICT_KEYS}
     data = (frame, table_cells(frame), keys, verdict_cols)
     key = id(result)
     _TABLE_DATA[key] = (weakref.ref(result), data)
@@ -1226,11 +1233,21 @@ class ResultsPanel(QWidget):
 
         head = QHBoxLayout()
         head.addWidget(self.verdict_label)
-        text = QVBoxLayout()
+        # The verdict's sentences scroll in a narrow window rather than be drawn over each other
+        # (issue 26, item 5: at 1024 px the head has room for a few wrapped lines only).
+        text_box = QWidget()
+        text = QVBoxLayout(text_box)
+        text.setContentsMargins(0, 0, 0, 0)
         text.addWidget(self.reason_label, 1)
         text.addWidget(self.risk_label)
         text.addWidget(self.stale_label)
-        head.addLayout(text, 1)
+        self.head_scroll = QScrollArea()
+        self.head_scroll.setWidget(text_box)
+        self.head_scroll.setWidgetResizable(True)
+        self.head_scroll.setFrameShape(QFrame.Shape.NoFrame)
+        self.head_scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        self.head_scroll.setMinimumHeight(60)
+        head.addWidget(self.head_scroll, 1)
         # Two by two: a fourth button in the column would make the head taller than the verdict box.
         btns = QGridLayout()
         for i, b in enumerate((self.copy_button, self.png_button, self.csv_button, self.xlsx_button)):

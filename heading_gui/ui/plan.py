@@ -262,6 +262,31 @@ class PlanDialog(QDialog):
         self._loading = False
         self.replan()
 
+    def offer_runs(self, runs: Mapping[str, Run]) -> None:
+        """The trial's runs as they are now (imported after the planner opened, renamed, removed):
+        the run list follows them; a run's measured correlation is measured again when chosen."""
+        runs = dict(runs)
+        if list(runs) == list(self._runs) and all(runs[k] is self._runs[k] for k in runs):
+            return
+        current = self.run_combo.currentText()
+        self._runs = runs
+        self._measured_cache.clear()
+        self._loading = True
+        try:
+            self.run_combo.clear()
+            for name in runs:
+                self.run_combo.addItem(name)
+            if current in runs:
+                self.run_combo.setCurrentText(current)
+            has = bool(runs)
+            self.use_run.setEnabled(has)
+            self.run_combo.setEnabled(has)
+            if not has:
+                self.use_tau.setChecked(True)
+        finally:
+            self._loading = False
+        self._schedule()
+
     def _line(self, text: str, tip: str, placeholder: str = "") -> QLineEdit:
         e = QLineEdit(text)
         e.setToolTip(tip)
