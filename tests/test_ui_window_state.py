@@ -351,3 +351,25 @@ def test_the_results_table_data_made_in_the_worker_are_the_frames():
     assert sorted(keys[j] for j in tints) == sorted(ResultsPanel.VERDICT_KEYS)
     for j, values in tints.items():
         assert values == [None if pd.isna(v) else v for v in frame.iloc[:, j].tolist()]
+
+
+def test_a_norm_edit_is_analysed_at_once_and_a_trim_after_the_debounce(qtbot, window):
+    """Issue 26, item 8: a norm, M or P re-evaluates from the memo, so its analysis starts without
+    the debounce that coalesces the keystrokes of a re-preparation (trim, drift, unit, variant)."""
+    from heading_gui.ui.mainwindow import same_preprocessing
+
+    w = window()
+    assert w.open_demo()
+    _done(qtbot, w)
+    s = w.project.settings
+    assert same_preprocessing(s, s.with_changes(sigma_max=0.2, m=0.5, p=0.99))
+    assert not same_preprocessing(s, s.with_changes(trim_start=s.trim_start + 1))
+    assert not same_preprocessing(s, s.with_changes(units="arcmin"))
+    w.settings_panel.sigma_max.setText("0.12")
+    assert w.analysis._running is not None and not w.analysis._timer.isActive()
+    _done(qtbot, w)
+    assert w.result.settings.norms.sigma_max == 0.12
+    w.settings_panel.trim.setText(f"{s.trim_start + 60:g}")
+    assert w.analysis._running is None and w.analysis._timer.isActive()
+    _done(qtbot, w)
+    assert w.result.settings.trim_start == s.trim_start + 60

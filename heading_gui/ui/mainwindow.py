@@ -794,6 +794,9 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self.project = project
         self._protocol_remarks = ""
         self.loaded = {}
+        from ..analysis import memo
+
+        memo.clear()  # the last trial's prepared runs: not kept alive beside the next one
         if getattr(self, "timeline", None) is not None:
             self.timeline.forget_sources()  # another trial: its files are read again
         self.run_info = {
