@@ -80,7 +80,7 @@ DEFAULT_SETTINGS = Settings(norms=Norms(sigma_max=0.1, sigma_ref_max=0.08), m=1.
 PROTOCOL_WAIT_MS = 120_000
 #: Small screens (issue 26, item 5): the least height of every plot, of the time line, the settings
 #: panel's and the runs table's least size (the Verdict column and three rows).
-PLOT_MIN_HEIGHT = 300
+PLOT_MIN_HEIGHT = 260
 TIMELINE_MIN_HEIGHT = 150
 SETTINGS_MIN_HEIGHT = 160
 RUNS_MIN_WIDTH = 400
