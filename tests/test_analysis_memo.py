@@ -31,7 +31,7 @@ EDITS = (
 
 @pytest.fixture(scope="module")
 def runs():
-    return demo_runs(scale=0.5)
+    return demo_runs(scale=0.5)[1:3]  # an UNDECIDED and a BAD run: both sides of the bands
 
 
 @pytest.fixture(autouse=True)
