@@ -75,8 +75,13 @@ RUNTIME_IMPORTS = [
 a = Analysis(
     [str(ROOT / "installer" / "launcher.py")],
     pathex=[str(ROOT)],
-    # allantools reads its allantools_info.json (its version) when imported
-    datas=[(str(ROOT / "resources"), "resources"), *collect_data_files("allantools")],
+    # allantools reads its allantools_info.json (its version) when imported; README.md: the user
+    # guide Help → User guide (F1) shows (heading_gui.ui.help.readme_path)
+    datas=[
+        (str(ROOT / "resources"), "resources"),
+        (str(ROOT / "README.md"), "."),
+        *collect_data_files("allantools"),
+    ],
     # Every module of the app, also those imported lazily inside functions.
     hiddenimports=collect_submodules("heading_gui") + RUNTIME_IMPORTS,
     excludes=QT_UNUSED + PYARROW_UNUSED + SCIPY_UNUSED + OTHER_UNUSED + ALLANTOOLS_DEPS_UNUSED,

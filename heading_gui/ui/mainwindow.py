@@ -80,12 +80,31 @@ DEFAULT_LEAVE_OUT_REASON = "not part of this evaluation"
 DEFAULT_SETTINGS = Settings(norms=Norms(sigma_max=0.1, sigma_ref_max=0.08), m=1.0, p=0.997)
 #: How long File → Export protocol / Print… wait for an import or analysis in progress.
 PROTOCOL_WAIT_MS = 120_000
+#: Small screens (issue 26, item 5): the least height of every plot, of the time line, the settings
+#: panel's and the runs table's least size (the Verdict column and three rows).
+PLOT_MIN_HEIGHT = 260
+TIMELINE_MIN_HEIGHT = 150
+SETTINGS_MIN_HEIGHT = 160
+RUNS_MIN_WIDTH = 400
+DIAGNOSTICS_MIN_HEIGHT = 40
+RESULTS_TABLE_MIN_HEIGHT = 60
+RUN_ROW_HEIGHT = 30
+#: The runs table's status of a run being imported.
+LOADING = "loading…"
 PDF_TIP = "Write the test protocol of the results shown as a PDF, ready to sign"
 PRINT_TIP = "Print the test protocol of the results shown (with a print preview)"
 NO_RESULT_TIP = (
     "No results to report yet: open a trial or add runs; the protocol can be written later, "
     "once the analysis has run"
 )
+
+
+def same_preprocessing(a: Settings | None, b: Settings | None) -> bool:
+    """a and b prepare the runs alike (trim, drift removal, unit, variant): b's analysis reuses
+    a's prepared runs, ν̂ and diagnostics (analysis.memo)."""
+    if a is None or b is None:
+        return False
+    return (a.trim_start, a.detrend, a.units, a.variant) == (b.trim_start, b.detrend, b.units, b.variant)
 
 
 def app_icon() -> QIcon:
@@ -194,6 +213,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self._import_job: int | None = None
         self._import_pending: list[Any] = []
         self._shown_run: str | None = None
+        self._shown_units: str | None = None  # the unit of the run plot on screen
         self._plots_pending = False
         self.last_error: str | None = None
         self._protocol_remarks = ""  # the protocol's remarks: this trial's, forgotten with it
@@ -230,6 +250,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self._build_actions()
         self._build_menus()
         self._build_statusbar()
+        self._set_usable_minimums()
         self.resize(1600, 1000)
         self._default_state = self.saveState()
         if restore_layout:
@@ -546,11 +567,16 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             "Put the panels back where they were at first start",
         )
         self.act_about = self._action(
-            "&About heading-gui",
-            lambda: dialogs.show_about(self),
-            QKeySequence.StandardKey.HelpContents,
-            sp.SP_MessageBoxInformation,
+            "&About heading-gui", lambda: dialogs.show_about(self), None, sp.SP_MessageBoxInformation
         )
+        self.act_help = self._action(
+            "&User guide",
+            self.show_help,
+            QKeySequence.StandardKey.HelpContents,  # F1
+            sp.SP_DialogHelpButton,
+            "The README's user guide: loading runs, the settings, the plots, the protocol, the method",
+        )
+        self.help_window: Any = None
         self.act_log = self._action(
             "Open the &data folder", self._open_data_folder, None, None, "Crash log and recovery file"
         )
@@ -619,6 +645,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         t = mb.addMenu("&Tools")
         t.addAction(self.act_plan)
         h = mb.addMenu("&Help")
+        h.addAction(self.act_help)
         h.addAction(self.act_about)
         h.addAction(self.act_log)
 
@@ -654,6 +681,41 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
 
     # --- layout and preferences --------------------------------------------------------------
 
+    def _set_usable_minimums(self) -> None:
+        """Every dock and plot keeps a usable size on a small screen (issue 26, item 5: at
+        1024 × 700 the Differences plot was a 20 px strip, at 1366 × 768 the left dock clipped the
+        Verdict column): plots at least PLOT_MIN_HEIGHT px, the runs table its columns and a few
+        rows, the settings panel its fields' width (it scrolls, upward and downward, for the rest)."""
+        from PySide6.QtWidgets import QScrollArea
+
+        for i in range(self.plot_panel.count() if hasattr(self.plot_panel, "count") else 0):
+            plot = getattr(self.plot_panel.widget(i), "plot_widget", None)
+            if plot is not None:
+                plot.setMinimumHeight(PLOT_MIN_HEIGHT)
+        if getattr(self, "timeline", None) is not None:
+            self.timeline.plot.setMinimumHeight(TIMELINE_MIN_HEIGHT)
+            self.timeline.hint.setWordWrap(True)  # its one long line set the dock's minimum width
+        table = self.runs_panel.table
+        table.setMinimumHeight(table.horizontalHeader().sizeHint().height() + 3 * RUN_ROW_HEIGHT)
+        table.setMinimumWidth(RUNS_MIN_WIDTH)
+        # the diagnostics scroll: a few lines of them leave the plot its height on a small screen
+        self.results_panel.diagnostics.setMinimumHeight(DIAGNOSTICS_MIN_HEIGHT)
+        self.results_panel.table.setMinimumHeight(RESULTS_TABLE_MIN_HEIGHT)
+        scroll = self.settings_panel.findChild(QScrollArea)
+        if scroll is not None and scroll.widget() is not None:
+            bar = scroll.style().pixelMetric(QStyle.PixelMetric.PM_ScrollBarExtent)
+            scroll.setMinimumWidth(scroll.widget().minimumSizeHint().width() + bar + 4)
+            scroll.setMinimumHeight(SETTINGS_MIN_HEIGHT)
+
+    def _uncramp_docks(self) -> None:
+        """A dock width or height saved by an earlier start (on another screen, or dragged small)
+        that leaves a dock below its usable size is not brought back: that dock gets its
+        default size again."""
+        for dock, width in ((self.runs_dock, 440), (self.settings_dock, 440)):
+            need = dock.widget().minimumSizeHint().width() if dock.widget() is not None else 0
+            if dock.isVisible() and not dock.isFloating() and dock.width() < need:
+                self.resizeDocks([dock], [max(width, need)], Qt.Orientation.Horizontal)
+
     def _restore_layout(self) -> None:
         qs = state.qsettings()
         geom = qs.value("window/geometry")
@@ -662,6 +724,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         st = qs.value("window/state")
         if isinstance(st, QByteArray) and not st.isEmpty():
             self.restoreState(st)
+            QTimer.singleShot(0, self._uncramp_docks)  # once laid out: the widths are known then
         self.act_clock.setChecked(str(qs.value("view/time_mode", "elapsed")) == "clock")
         self._toggle_clock()
 
@@ -740,6 +803,9 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self.project = project
         self._protocol_remarks = ""
         self.loaded = {}
+        from ..analysis import memo
+
+        memo.clear()  # the last trial's prepared runs: not kept alive beside the next one
         if getattr(self, "timeline", None) is not None:
             self.timeline.forget_sources()  # another trial: its files are read again
         self.run_info = {
@@ -748,6 +814,8 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         }
         self.result = None
         self.trial_analysis = None
+        self._analyzer = None
+        self.sensor_bar.set_analysis(None)  # another trial: not the last one's sensors and hat
         self._shown_run = None
         settings = project.settings or self._initial_settings()
         self.settings_panel.set_settings(settings, project.meta.latitude)
@@ -1709,7 +1777,10 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         self.project.settings = settings
         self.results_panel.set_stale(None)
         self._push_settings(before, settings)
-        self._request_analysis()
+        # a norm, M, P or the decision rule: the analysis re-evaluates the criteria from its memo
+        # (analysis.memo) in milliseconds, so it starts at once, without the debounce that
+        # coalesces the keystrokes of a slow re-preparation (issue 26, item 8)
+        self._request_analysis(immediate=same_preprocessing(before, settings))
 
     @Slot(object)
     def _on_settings_invalid(self, error: SettingsError) -> None:
@@ -1748,7 +1819,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 runs.append(replace(lr.run, name=e.name, excluded=tuple(tuple(x) for x in e.excluded)))
         return runs
 
-    def _request_analysis(self, *, immediate: bool = False) -> None:
+    def _request_analysis(self, *, immediate: bool = False, delay_ms: int | None = None) -> None:
         settings = self.settings_panel.settings()
         runs = self._analysis_runs()
         if settings is None or not runs:
@@ -1757,7 +1828,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
                 self._on_result(None, None)
             return
         self.analysis.analyze = self._analysis_function()
-        self.analysis.request(runs, settings, immediate=immediate)
+        self.analysis.request(runs, settings, immediate=immediate, delay_ms=delay_ms)
 
     @Slot(object, object)
     def _on_result(self, result: TrialResult | None, _request: Any) -> None:
@@ -1774,8 +1845,12 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         for a in (self.act_csv, self.act_xlsx):
             a.setEnabled(result is not None)
         self._update_protocol_actions()
+        self._offer_plan_runs()
         # The plots in their own event: redrawing a multi-million-sample run costs the GUI thread
-        # about 0.1 s, and must not add to the table update in one long freeze.
+        # about 0.1 s, and must not add to the table update in one long freeze. The verdict is
+        # painted first, at once: the plots' event may come before the window's next paint.
+        if result is not None and self.results_panel.isVisible():
+            self.results_panel.repaint()
         if not self._plots_pending:
             self._plots_pending = True
             QTimer.singleShot(0, self._update_plots)
@@ -1851,14 +1926,20 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             except KeyError:
                 rr = None
         diff = getattr(self.plot_panel, "differences", None)
+        units = self.result.settings.units if self.result else None
         keep = diff is not None and rr is not None and name == self._shown_run
         view = diff.plot_item.viewRange() if keep else None
         self.plot_panel.set_result(rr, self.result.settings if self.result else None)
         mark_readings(diff, rr, self.result)
-        if view is not None and rr is not None:
+        if view is not None and rr is not None and units == self._shown_units:
             # Re-analysis of the run on screen: keep the user's zoom rather than jumping back.
             diff.plot_item.setRange(xRange=view[0], yRange=view[1], padding=0.0)
+        elif view is not None and rr is not None:
+            # another unit scales every difference: the time span stays, the values are fitted
+            # again (the old y-range would show a solid block with the bands off it)
+            diff.plot_item.setXRange(*view[0], padding=0.0)
         self._shown_run = name if rr is not None else None
+        self._shown_units = units if rr is not None else None
         self.results_panel.highlight_run(self._shown_run)
 
     def _zoomed_range(self) -> tuple[float, float] | None:
@@ -1889,6 +1970,15 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             self, settings, runs, self.selected_run_name(), trial_name=self.trial_name()
         )
         return self.plan_dialog
+
+    def _offer_plan_runs(self) -> None:
+        """An open planner offers the runs of its trial as they are now (it may have been opened
+        while they were still loading)."""
+        import shiboken6
+
+        dlg = self.plan_dialog
+        if dlg is not None and shiboken6.isValid(dlg):
+            dlg.offer_runs({r.name: r for r in self._analysis_runs()})
 
     def _close_plan_dialog(self) -> None:
         """The planner holds the runs and settings of the trial it was opened for: when another
@@ -1973,7 +2063,7 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         """The protocol prints the result on screen: without one, the actions say why they are off;
         with a run that cannot be used they stay on, and say that they will refuse (and why)."""
         have = self.results_panel.result is not None
-        bad = [e.name for e, _ in self.unusable_runs()]
+        bad = [e.name for e, why in self.unusable_runs() if why != LOADING]
         for action, tip in ((self.act_pdf, PDF_TIP), (self.act_print, PRINT_TIP)):
             if have and bad:
                 tip = (
@@ -1989,10 +2079,20 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         """The results dock's title says when the verdict on screen is over fewer runs than the
         trial has, and why (the big verdict label alone would not)."""
         runs = self.project.runs
-        bad = [e.name for e, _ in self.unusable_runs()]
+        unusable = self.unusable_runs()
+        # a run still being imported is not one that cannot be used: no verdict is claimed yet
+        loading = [e.name for e, why in unusable if why == LOADING]
+        bad = [e.name for e, why in unusable if why != LOADING]
         left = [e.name for e in runs if not e.include]
         title = "Results"
-        if runs and (bad or left):
+        if loading:
+            done = sum(1 for e in runs if e.include and id(e) in self.loaded)
+            title = f"Results — loading… ({done} of {done + len(loading)} runs imported)"
+            if self.results_panel.result is None:
+                self.results_panel.reason_label.setText(
+                    f"Loading the runs… ({done} of {done + len(loading)} imported)"
+                )
+        elif runs and (bad or left):
             n = len(runs) - len(bad) - len(left)
             parts = []
             if bad:
@@ -2268,6 +2368,22 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             return True
         finally:
             self._protocol_busy = False
+
+    @Slot()
+    def show_help(self) -> Any:
+        """Help → User guide (F1): the README's user sections in a window (one, raised again)."""
+        import shiboken6
+
+        from .help import show_help
+
+        win = self.help_window
+        if win is not None and shiboken6.isValid(win):
+            win.show()
+            win.raise_()
+            win.activateWindow()
+            return win
+        self.help_window = show_help(self)
+        return self.help_window
 
     @Slot()
     def _open_data_folder(self) -> None:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from PySide6.QtCore import QPoint, QSignalBlocker, Qt, Signal, Slot
+from PySide6.QtCore import QEvent, QPoint, QSignalBlocker, Qt, Signal, Slot
 from PySide6.QtGui import QColor, QFont, QGuiApplication, QPalette
 from PySide6.QtWidgets import (
     QAbstractItemView,
@@ -259,6 +259,7 @@ class RunsPanel(QWidget):
         self.table.cellDoubleClicked.connect(self._double_clicked)
         self.table.setContextMenuPolicy(Qt.ContextMenuPolicy.CustomContextMenu)
         self.table.customContextMenuRequested.connect(self._context_menu)
+        self.table.installEventFilter(self)  # Ctrl+Tab leaves the table with the run still selected
         # Above the table: a run that cannot be used is never only a tooltip.
         self.problem_label = QLabel("")
         self.problem_label.setWordWrap(True)
@@ -335,6 +336,21 @@ class RunsPanel(QWidget):
         lay.addLayout(buttons)
         self._rows: list[RunRow] = []
         self._update_buttons()
+
+    def eventFilter(self, obj: Any, event: Any) -> bool:
+        """Ctrl+Tab and Ctrl+Shift+Tab in the table move the focus on, as everywhere: the table's
+        own handling took the Ctrl for "toggle the selection" and deselected the run, which blanked
+        every plot (issue 26, item 5)."""
+        if obj is self.table and event.type() == QEvent.Type.KeyPress:
+            ctrl = bool(event.modifiers() & Qt.KeyboardModifier.ControlModifier)
+            if ctrl and event.key() in (Qt.Key.Key_Tab, Qt.Key.Key_Backtab):
+                forward = event.key() == Qt.Key.Key_Tab and not (
+                    event.modifiers() & Qt.KeyboardModifier.ShiftModifier
+                )
+                # the panel's (QWidget's) focus chain, not the table's own (which moves its cell)
+                self.focusNextPrevChild(forward)
+                return True
+        return super().eventFilter(obj, event)
 
     # content
     def set_rows(self, rows: Sequence[RunRow]) -> None:
@@ -1120,6 +1136,39 @@ class SettingsPanel(QWidget):
 # --- results --------------------------------------------------------------------------------------
 
 
+_TABLE_DATA: dict[int, tuple[Any, Any]] = {}
+
+
+def table_data(result: TrialResult) -> tuple[Any, list[list[str]], list[str], dict[int, list[Any]]]:
+    """What the results table shows of a result: its frame, the cells' text, the column keys and
+    the verdict columns' values (which choose the tints). Made once per result (the analysis
+    worker makes it, off the GUI thread: pandas takes tens of milliseconds over it), freed with it."""
+    import weakref
+
+    from ..analysis.table import frame_keys, table_cells
+
+    hit = _TABLE_DATA.get(id(result))
+    if hit is not None and hit[0]() is result:
+        return hit[1]
+    frame = result.to_frame()
+    keys = frame_keys(frame)
+    # the values the frame holds in those columns (analysis.table.trial_frame), from the result: the
+    # criteria's verdicts of each run (none in the worst row), the verdicts and the trial's; pandas
+    # reads its own text columns back ten times slower
+    runs = result.runs
+    of = {
+        "criterion5": [r.criterion5.verdict.value for r in runs] + [None],
+        "criterion6": [r.criterion6.verdict.value for r in runs] + [None],
+        "verdict": [r.verdict.value for r in runs] + [result.worst.verdict.value],
+    }
+    verdict_cols = {j: of[k] for j, k in enumerate(keys) if k in ResultsPanel.VERDICT_KEYS}
+    data = (frame, table_cells(frame), keys, verdict_cols)
+    key = id(result)
+    _TABLE_DATA[key] = (weakref.ref(result), data)
+    weakref.finalize(result, _TABLE_DATA.pop, key, None)
+    return data
+
+
 class ResultsPanel(QWidget):
     """Per-run table with the worst-case row, the overall verdict and its reason, the diagnostics."""
 
@@ -1200,11 +1249,21 @@ class ResultsPanel(QWidget):
 
         head = QHBoxLayout()
         head.addWidget(self.verdict_label)
-        text = QVBoxLayout()
+        # The verdict's sentences scroll in a narrow window rather than be drawn over each other
+        # (issue 26, item 5: at 1024 px the head has room for a few wrapped lines only).
+        text_box = QWidget()
+        text = QVBoxLayout(text_box)
+        text.setContentsMargins(0, 0, 0, 0)
         text.addWidget(self.reason_label, 1)
         text.addWidget(self.risk_label)
         text.addWidget(self.stale_label)
-        head.addLayout(text, 1)
+        self.head_scroll = QScrollArea()
+        self.head_scroll.setWidget(text_box)
+        self.head_scroll.setWidgetResizable(True)
+        self.head_scroll.setFrameShape(QFrame.Shape.NoFrame)
+        self.head_scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        self.head_scroll.setMinimumHeight(60)
+        head.addWidget(self.head_scroll, 1)
         # Two by two: a fourth button in the column would make the head taller than the verdict box.
         btns = QGridLayout()
         for i, b in enumerate((self.copy_button, self.png_button, self.csv_button, self.xlsx_button)):
@@ -1287,16 +1346,15 @@ class ResultsPanel(QWidget):
             for b in (self.copy_button, self.csv_button, self.xlsx_button):
                 b.setEnabled(False)
             return
-        from ..analysis.table import frame_keys, table_cells
-
         for b in (self.copy_button, self.csv_button, self.xlsx_button):
             b.setEnabled(True)
-        self.frame = frame = result.to_frame()
+        frame, rows, keys, verdict_cols = table_data(result)
+        self.frame = frame
         self._set_headers(result.settings.units, [str(c) for c in frame.columns])
-        rows = table_cells(frame)
-        keys = frame_keys(frame)
-        # The verdict columns' values ("good", ...; missing in the worst row) choose the tints.
-        verdict_cols = {j: frame.iloc[:, j].tolist() for j, k in enumerate(keys) if k in self.VERDICT_KEYS}
+        # Filled with the columns' sizing off, sized once after: ResizeToContents measures every
+        # column again at each item set (a tenth of a second for a short table: issue 26, item 8).
+        header = self.table.horizontalHeader()
+        header.setSectionResizeMode(QHeaderView.ResizeMode.Fixed)
         self.table.setRowCount(len(rows))
         bold = QFont(self.table.font())
         bold.setBold(True)
@@ -1324,6 +1382,7 @@ class ResultsPanel(QWidget):
                     f.setItalic(True)
                     it.setFont(f)
                 self.table.setItem(i, j, it)
+        header.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
         w = result.worst
         self.verdict_label.setText(badge(w.verdict))
         self.verdict_label.setStyleSheet(

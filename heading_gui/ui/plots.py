@@ -90,6 +90,7 @@ import dataclasses
 import math
 import os
 import weakref
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -180,7 +181,9 @@ def _sorted_series(r: RunResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     s = r.series
     assert s is not None
     t, x, ts, rs = s.t, s.x, s.ts, s.rs
-    if not is_non_decreasing(t):
+    from ..analysis import memo
+
+    if not memo.derived(x, "t_sorted", lambda: is_non_decreasing(t)):
         # clipToView bisects t; a stable sort keeps the drawing right for unsorted input.
         order = np.argsort(t, kind="stable")
         t, x, ts, rs = t[order], x[order], ts[order], rs[order]
@@ -199,24 +202,35 @@ def prepare_difference_data(r: RunResult) -> dict[str, Any] | None:
         t, x, _, _ = _sorted_series(r)
         c6 = r.criterion6
         l_outer, l_inner = max(c6.limit_star, c6.limit_star_star), min(c6.limit_star, c6.limit_star_star)
-        # |x - c| by blocks: the few samples beyond the inner band, without a full-size copy of x
-        # (35 MB of fresh memory on a 12 h run, while the window waits for its plots)
-        idx_parts, outer_parts = [], []
-        for i in range(0, x.size, _BLOCK):
-            dev = np.subtract(x[i : i + _BLOCK], c6.center)
-            np.abs(dev, out=dev)
-            j = np.flatnonzero(dev > l_inner)
-            idx_parts.append(j + i)
-            outer_parts.append(dev[j] > l_outer)
-        idx = np.concatenate(idx_parts) if idx_parts else np.zeros(0, dtype=np.intp)
-        outer = np.concatenate(outer_parts) if outer_parts else np.zeros(0, dtype=bool)
+        from ..analysis.method import beyond_band
+
+        # the samples criterion (6) counted, when the analysis kept them (a change of the norms)
+        idx = beyond_band(x, c6.center, l_inner) if x is r.series.x else None
+        if idx is not None:
+            outer = np.abs(np.subtract(x[idx], c6.center)) > l_outer
+        else:
+            # |x - c| by blocks: the few samples beyond the inner band, without a full-size copy of
+            # x (35 MB of fresh memory on a 12 h run, while the window waits for its plots)
+            idx_parts, outer_parts = [], []
+            for i in range(0, x.size, _BLOCK):
+                dev = np.subtract(x[i : i + _BLOCK], c6.center)
+                np.abs(dev, out=dev)
+                j = np.flatnonzero(dev > l_inner)
+                idx_parts.append(j + i)
+                outer_parts.append(dev[j] > l_outer)
+            idx = np.concatenate(idx_parts) if idx_parts else np.zeros(0, dtype=np.intp)
+            outer = np.concatenate(outer_parts) if outer_parts else np.zeros(0, dtype=bool)
+        from ..analysis import memo
+
+        # the data range depends on the samples only: kept with them for the next norms
+        x_lo, x_hi = memo.derived(x, "range", lambda: (float(x.min()), float(x.max())))
         cache["difference"] = {
             "t": t,
             "x": x,
             "idx": idx,
             "outer": outer,
-            "x_lo": float(x.min()),
-            "x_hi": float(x.max()),
+            "x_lo": x_lo,
+            "x_hi": x_hi,
         }
     return cache["difference"]
 
@@ -1460,10 +1474,14 @@ class OCPlot(_PlotBase):
     def _place(self, marks: list[OCMark]) -> None:
         """The view: the OC grid, widened to show the marks (up to 4·σ_max); each mark's label on
         the side of its line that faces the middle of the view, so it is never cut off."""
-        shown = [min(m.value, 4.0) * 1.06 for m in marks if math.isfinite(m.value)]
-        hi = max([self.X_RANGE[1], *shown])
-        self.plot_item.setRange(xRange=(self.X_RANGE[0], hi), yRange=(-0.02, 1.04), padding=0.0)
-        mid = 0.5 * (self.X_RANGE[0] + hi)
+        fitted = getattr(self, "x_range", None)  # set by a subclass that fits its view itself
+        if fitted is not None:
+            lo, hi = fitted
+        else:
+            shown = [min(m.value, 4.0) * 1.06 for m in marks if math.isfinite(m.value)]
+            lo, hi = self.X_RANGE[0], max([self.X_RANGE[1], *shown])
+        self.plot_item.setRange(xRange=(lo, hi), yRange=(-0.02, 1.04), padding=0.0)
+        mid = 0.5 * (lo + hi)
         for ln, m in zip(self.marks, marks, strict=True):
             anchor = (0.0, 0.5) if m.value < mid else (1.0, 0.5)
             ln.label.anchors = [anchor, anchor]
@@ -1474,6 +1492,31 @@ def _nu_text(nu: float) -> str:
     from ..analysis.units import format_dof
 
     return format_dof(nu)
+
+
+#: Where neither P(GOOD) nor P(BAD) of criterion (5) reaches this, the OC is in its transition.
+OC_TRANSITION = (0.01, 0.99)
+#: The widest ratio the decision-risk view shows (a mark beyond it is said to be off the plot).
+OC_MAX_RATIO = 4.0
+
+
+def fit_oc_range(nu: float, settings: Settings, marks: Sequence[float]) -> tuple[float, float]:
+    """The decision-risk view's σ_TS/σ_max range (issue 26, item 4): the marks (the run's estimate
+    and its upper bound) and the OC's transition, where criterion (5) is neither surely GOOD nor
+    surely BAD (P(GOOD) and P(BAD) both under 0.99), with a margin; never beyond OC_MAX_RATIO."""
+    from ..analysis.risk import oc_criterion5
+
+    grid = np.linspace(0.0, OC_MAX_RATIO, 801)
+    c5 = oc_criterion5(nu, settings, tuple(float(v) for v in grid))
+    good, bad = np.asarray(c5.p_good, dtype=float), np.asarray(c5.p_bad, dtype=float)
+    b = OC_TRANSITION[1]
+    moving = np.flatnonzero((good < b) & (bad < b))
+    points = [float(grid[moving[0]]), float(grid[moving[-1]])] if moving.size else [1.0]
+    points += [min(float(v), OC_MAX_RATIO) for v in marks if math.isfinite(v)]
+    points.append(1.0)  # σ_TS = σ_max, the norm's line
+    lo, hi = min(points), max(points)
+    margin = max(0.08 * (hi - lo), 0.05)
+    return max(0.0, lo - margin), min(OC_MAX_RATIO * 1.03, hi + margin)
 
 
 class DecisionRiskPlot(OCPlot):
@@ -1606,11 +1649,13 @@ class DecisionRiskPlot(OCPlot):
             text += " The marks beyond 4·σ_max are off the plot."
         from ..analysis.risk import oc_criterion5
 
+        self.x_range = fit_oc_range(risk.nu_eff, settings, [m.value for m in marks])
+        fine = tuple(float(v) for v in np.linspace(self.x_range[0], self.x_range[1], len(FINE_RATIOS)))
         self.set_curves(
             oc.sigma_ratio,
-            oc_criterion5(risk.nu_eff, settings, FINE_RATIOS, risk.bias_factor),
+            oc_criterion5(risk.nu_eff, settings, fine, risk.bias_factor),
             oc.combined,
-            criterion5_ratios=FINE_RATIOS,
+            criterion5_ratios=fine,
             nu=risk.nu_eff,
             marks=marks,
             title=(
