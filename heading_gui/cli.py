@@ -24,8 +24,10 @@ class CliError(Exception):
     """Bad input: printed as one clear line on stderr, exit status 2."""
 
 
-#: As the project file's one-line fields (io.project.MAX_LINE_CHARS; not imported: --help stays light).
+#: As the project file's one-line fields and remarks (io.project.MAX_LINE_CHARS, MAX_REMARKS_CHARS;
+#: not imported: --help stays light).
 MAX_LINE_CHARS = 200
+MAX_REMARKS_CHARS = 10_000
 
 
 def _line_text(text: str) -> str:
@@ -33,6 +35,25 @@ def _line_text(text: str) -> str:
     if len(text) > MAX_LINE_CHARS:
         raise argparse.ArgumentTypeError(f"{len(text)} characters; at most {MAX_LINE_CHARS} are allowed")
     return text
+
+
+def _remarks_text(text: str) -> str:
+    if len(text) > MAX_REMARKS_CHARS:
+        raise argparse.ArgumentTypeError(f"{len(text)} characters; at most {MAX_REMARKS_CHARS} are allowed")
+    return text
+
+
+def _issue_date(text: str) -> str:
+    """The date of issue as the protocol dialog takes it: a calendar date YYYY-MM-DD."""
+    from datetime import date
+
+    t = text.strip()
+    try:
+        if not re.fullmatch(r"\d{4}-\d{2}-\d{2}", t):
+            raise ValueError
+        return date.fromisoformat(t).isoformat()
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a date as YYYY-MM-DD (e.g. 2024-05-02)") from None
 
 
 def _add_settings_options(p: argparse.ArgumentParser) -> None:
@@ -158,7 +179,32 @@ def build_parser() -> dict[str, argparse.ArgumentParser]:
     report.add_argument("project", help="trial project (.hgtrial)")
     report.add_argument("-o", "--output", required=True, help="PDF file to write")
     report.add_argument("--protocol-number", type=_line_text)
-    report.add_argument("--operator", type=_line_text)
+    report.add_argument("--operator", type=_line_text, help="performed by (default: the trial's operator)")
+    # The other fields of the window's protocol dialog (report.protocol.ProtocolInfo).
+    report.add_argument("--organisation", type=_line_text, help="default: the trial's organisation")
+    report.add_argument("--checked-by", type=_line_text, help="name for the signature line")
+    report.add_argument("--approved-by", type=_line_text, help="name for the signature line")
+    report.add_argument(
+        "--date",
+        dest="date_of_issue",
+        type=_issue_date,
+        metavar="YYYY-MM-DD",
+        help="date of issue (default: today)",
+    )
+    report.add_argument(
+        "--remarks", type=_remarks_text, help="protocol remarks, printed under the title block"
+    )
+    report.add_argument(
+        "--conditions",
+        type=_line_text,
+        help='trial conditions, e.g. "sea state 3, 12 kn" (default: the trial\'s)',
+    )
+    report.add_argument(
+        "--sigma-ref-basis",
+        type=_line_text,
+        metavar="TEXT",
+        help='the basis of σ_ref, e.g. "calibration certificate No. …" (default: the trial\'s)',
+    )
     report.add_argument("--page-size", choices=("A4", "Letter"), default="A4")
 
     gui = argparse.ArgumentParser(

@@ -158,6 +158,10 @@ class TrialMeta:
     #: The test protocol's number: this trial's, never taken over by the next one.
     protocol_number: str = ""
     sigma_ref_origin: str = ""  # where the known σ_ref came from (e.g. the N-cornered hat), for the protocol
+    #: The trial's conditions ("sea state 3, 12 kn") and the basis of σ_ref ("calibration certificate
+    #: …"): this trial's, entered in the protocol dialog or `heading-gui report`, printed on the protocol.
+    conditions: str = ""
+    sigma_ref_basis: str = ""
 
 
 @dataclass

@@ -103,6 +103,8 @@ class ProtocolText:
     checked_by: str
     approved_by: str
     generated_utc: str
+    conditions: str = ""
+    sigma_ref_basis: str = ""
 
 
 class Builder:
@@ -309,6 +311,7 @@ class Builder:
             ("Ship / platform", self.m("ship")),
             ("Dates", or_dash(dates)),
             ("Place", self.m("place")),
+            ("Conditions", or_dash(t.conditions)),
             ("Latitude φ", f"{fmt(lat, 6)}°" if lat is not None else "—"),
             ("Runs", self._runs_count()),
             ("Tested sensor (TS)", self.m("ts_type")),
@@ -421,6 +424,11 @@ class Builder:
             (f"TS norm {self.S_MAX}", norm_ts),
             (f"RS norm {self.S_REF_MAX}", self.q(e.sigma_ref_max)),
             (f"RS {self.S_REF} used for {self.S_TS}", f"{self.q(e.sigma_ref)}{ref_note}"),
+            *(
+                [(f"Basis of {self.S_REF}", esc(self.text.sigma_ref_basis))]
+                if self.text.sigma_ref_basis
+                else []
+            ),
             (
                 "Criterion (5): GOOD if",
                 f"{self.D_X} ≤ {self.S_MAX}² + M²·{self.S_REF_MAX}² = {self.q2(r0.criterion5.limit_good)}",

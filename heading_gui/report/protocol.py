@@ -55,6 +55,9 @@ class ProtocolInfo:
     checked_by: str = ""
     approved_by: str = ""
     organisation: str = ""
+    #: The trial's own (saved in its metadata): empty falls back to the project's.
+    conditions: str = ""
+    sigma_ref_basis: str = ""
 
     def to_dict(self) -> dict[str, str]:
         return asdict(self)
@@ -153,6 +156,8 @@ def _resolve_text(project: Any, info: ProtocolInfo | None) -> Any:
         date_of_issue=info.date_of_issue.strip() or date.today().isoformat(),
         checked_by=info.checked_by.strip(),
         approved_by=info.approved_by.strip(),
+        conditions=info.conditions.strip() or (getattr(meta, "conditions", "") or "").strip(),
+        sigma_ref_basis=info.sigma_ref_basis.strip() or (getattr(meta, "sigma_ref_basis", "") or "").strip(),
         generated_utc=datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
     )
 
@@ -352,8 +357,15 @@ def _analysis(project: Any, runs: list[Any]) -> Any:
     return analysis
 
 
+#: The protocol's fields `heading-gui report` takes as options (--protocol-number, --checked-by, …;
+#: --date is date_of_issue): those of the window's protocol dialog.
+CLI_FIELDS = tuple(f.name for f in fields(ProtocolInfo))
+
+
 def write_protocol_cli(args: argparse.Namespace) -> int:
-    """`heading-gui report PROJECT -o OUT.pdf [--protocol-number N] [--operator NAME] [--page-size SIZE]`.
+    """`heading-gui report PROJECT -o OUT.pdf [--protocol-number N] [--operator NAME] [--page-size SIZE]`
+    and the other fields of ProtocolInfo (--organisation, --checked-by, --approved-by, --remarks,
+    --date, --conditions, --sigma-ref-basis); an empty one falls back to the project, as in the window.
 
     A protocol that cannot be written is exit status 2 with one line on stderr; errors in the project
     or its data (HeadingImportError, AnalysisError, SettingsError) are left to the CLI's handler.
@@ -380,7 +392,9 @@ def write_protocol_cli(args: argparse.Namespace) -> int:
         if not runs:
             raise ReportError(f"{args.project}: no runs are included in the trial")
         trial = _analysis(project, runs)
-        info = ProtocolInfo(protocol_number=args.protocol_number or "", operator=args.operator or "")
+        info = ProtocolInfo(
+            **{name: getattr(args, name, None) or "" for name in CLI_FIELDS},
+        )
         out = write_protocol_pdf(
             args.output, trial, project, info, page_size=getattr(args, "page_size", "A4")
         )

@@ -1304,6 +1304,8 @@ META_LABELS: dict[str, str] = {
     "remarks": "Remarks",
     "protocol_number": "Test protocol No.",
     "sigma_ref_origin": "Known σ_ref taken from",
+    "conditions": "Trial conditions",
+    "sigma_ref_basis": "Basis of σ_ref",
 }
 
 
@@ -1424,6 +1426,8 @@ PROTOCOL_LABELS = {
     "checked_by": "Checked by",
     "approved_by": "Approved by",
     "date_of_issue": "Date of issue",
+    "conditions": "Trial conditions",
+    "sigma_ref_basis": "Basis of σ_ref",
     "remarks": "Remarks",
 }
 PROTOCOL_PLACEHOLDERS = {
@@ -1433,6 +1437,8 @@ PROTOCOL_PLACEHOLDERS = {
     "checked_by": "name for the signature line (optional)",
     "approved_by": "name for the signature line (optional)",
     "remarks": "printed under the title block (optional)",
+    "conditions": "e.g. sea state 3, 12 kn (saved with the trial)",
+    "sigma_ref_basis": "e.g. calibration certificate No. … (saved with the trial)",
 }
 NOTE_STYLE = "background: #fff3cd; color: #6b4e00; padding: 4px; border-radius: 3px;"
 
@@ -1516,7 +1522,8 @@ class ProtocolDialog(QDialog):
         self.buttons.accepted.connect(self.accept)
         self.buttons.rejected.connect(self.reject)
         hint = QLabel(
-            "The protocol number and the remarks belong to this trial (the number is saved with it); "
+            "The protocol number, the conditions, the basis of σ_ref and the remarks belong to this trial "
+            "(all but the remarks are saved with it); "
             "the names are remembered for the next protocol; the date of issue is not."
         )
         hint.setWordWrap(True)

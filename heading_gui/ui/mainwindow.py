@@ -2092,6 +2092,8 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
         return replace(
             info,
             protocol_number=meta.protocol_number or "",
+            conditions=meta.conditions or "",
+            sigma_ref_basis=meta.sigma_ref_basis or "",
             remarks=self._protocol_remarks,
             operator=info.operator or meta.operator or "",
             organisation=info.organisation or meta.organisation or "",
@@ -2112,6 +2114,12 @@ class MainWindow(HistoryMixin, PresetMixin, QMainWindow):
             before = copy.deepcopy(meta)
             meta.protocol_number = number
             self._push_meta(before, f"protocol number '{number}'" if number else "protocol number removed")
+        trial_own = {"conditions": info.conditions.strip(), "sigma_ref_basis": info.sigma_ref_basis.strip()}
+        if any(getattr(meta, k) != v for k, v in trial_own.items()):
+            before = copy.deepcopy(meta)
+            for k, v in trial_own.items():
+                setattr(meta, k, v)
+            self._push_meta(before, "trial conditions and basis of σ_ref")
 
     def _ask_protocol(self, title: str, ok_text: str) -> tuple[TrialResult, ProtocolInfo, str, bool] | None:
         """The result to print (the one on screen, after any analysis in progress), the protocol's

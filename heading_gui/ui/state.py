@@ -142,7 +142,7 @@ def save_import_grouping(value: str) -> None:
 
 #: Fields of ``report.protocol.ProtocolInfo`` that are not remembered: a date of issue is the day's,
 #: the number and the remarks are one trial's (the number is kept in its metadata).
-PROTOCOL_NOT_REMEMBERED = ("date_of_issue", "protocol_number", "remarks")
+PROTOCOL_NOT_REMEMBERED = ("date_of_issue", "protocol_number", "remarks", "conditions", "sigma_ref_basis")
 
 
 def save_protocol_info(info_dict: dict[str, Any]) -> None:
