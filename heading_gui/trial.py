@@ -427,11 +427,33 @@ def project_hat(project: Any, settings: Any) -> Any:
     return compute_hat(sources, sensors, windows, settings)
 
 
+def analyze_project(project: Any, settings: Any = None, *, hat: bool = True) -> TrialAnalysis:
+    """A loaded trial project analysed as `heading-gui analyze PROJECT` does: its included runs, each
+    judged for its own sensor under test, with the project's settings (or ``settings``) and, for
+    three or more sensors, the N-cornered hat. The public entry point for scripts (see examples/)."""
+    settings = settings if settings is not None else project.settings
+    if settings is None:
+        from .io.project import ProjectError
+
+        raise ProjectError(str(project.path), "the project has no norms and settings; set them in the window")
+    runs = []
+    for entry in project.runs:
+        if entry.include:
+            run = project.load_run(entry).run
+            if entry.sensor:
+                run.source["sensor_name"] = entry.sensor
+            runs.append(run)
+    analysis = analyze_sensors(group_by_sensor(runs, project.sensors), settings)
+    found = project_hat(project, settings) if hat else None
+    return with_hat(analysis, found) if found is not None else analysis
+
+
 __all__ = [
     "Sensor",
     "SensorResult",
     "SourceData",
     "TrialAnalysis",
+    "analyze_project",
     "analyze_sensors",
     "common_epochs",
     "compute_hat",
