@@ -1,7 +1,7 @@
 """Hostile input and races: special files, oversized files, an input swapped while it is imported.
 
-Each test is bounded in time (the special files would hang a reader that waits on them), so CI
-keeps them.
+A call that could wait on a special file runs under a hang guard (_without_hanging), so a reader
+that waits fails its test instead of hanging the run; no test asserts how fast anything is.
 """
 
 from __future__ import annotations
@@ -47,18 +47,30 @@ def _nmea(offset: float, n: int = 400) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
-def _elapsed_under(limit: float):
-    class _Timer:
-        def __enter__(self):
-            self.t0 = time.perf_counter()
-            return self
+#: A call that waits on a special file (a FIFO with no writer, a device) never returns: such a call
+#: is failed after this long. A bound for a hang, not a speed requirement (timing: tests/benchmarks/).
+HANG_S = 120.0
 
-        def __exit__(self, *exc):
-            self.dt = time.perf_counter() - self.t0
-            assert self.dt < limit, f"took {self.dt:.2f} s (limit {limit} s)"
-            return False
 
-    return _Timer()
+def _without_hanging(fn, *args):
+    """fn(*args) in a daemon thread: its result or its exception; a call still running after HANG_S
+    fails the test instead of hanging the test run."""
+    out: dict[str, object] = {}
+
+    def work() -> None:
+        try:
+            out["value"] = fn(*args)
+        except BaseException as e:  # handed to the test's thread below
+            out["error"] = e
+
+    thread = threading.Thread(target=work, daemon=True)
+    thread.start()
+    thread.join(HANG_S)
+    if thread.is_alive():
+        pytest.fail(f"{getattr(fn, '__name__', fn)} is still waiting after {HANG_S:g} s: it blocks")
+    if "error" in out:
+        raise out["error"]  # type: ignore[misc]
+    return out.get("value")
 
 
 # -- special and oversized files ---------------------------------------------------------------
@@ -68,8 +80,8 @@ def _elapsed_under(limit: float):
 def test_fifo_is_refused_without_blocking(tmp_path: Path) -> None:
     fifo = tmp_path / "run.csv"
     os.mkfifo(fifo)
-    with _elapsed_under(2.0), pytest.raises(HeadingImportError, match=r"run\.csv: is a FIFO"):
-        load_run([fifo])
+    with pytest.raises(HeadingImportError, match=r"run\.csv: is a FIFO"):
+        _without_hanging(load_run, [fifo])
 
 
 @posix_only
@@ -79,8 +91,8 @@ def test_symlink_to_a_device_is_refused(tmp_path: Path, device: str) -> None:
         pytest.skip(f"{device} missing")
     link = tmp_path / "gyro.log"
     link.symlink_to(device)
-    with _elapsed_under(2.0), pytest.raises(HeadingImportError, match=r"gyro\.log: is a device"):
-        load_run([link])
+    with pytest.raises(HeadingImportError, match=r"gyro\.log: is a device"):
+        _without_hanging(load_run, [link])
 
 
 def test_symlink_to_a_regular_file_is_followed(tmp_path: Path) -> None:
@@ -99,13 +111,13 @@ def test_sparse_huge_file_is_refused_before_any_read(tmp_path: Path) -> None:
     big = tmp_path / "huge.csv"
     with open(big, "wb") as fh:
         fh.truncate(1 << 40)  # 1 TB, sparse: nothing is on disk
-    with _elapsed_under(2.0), pytest.raises(HeadingImportError, match=r"huge\.csv: is 1024\.0 GB"):
-        load_run([big])
+    with pytest.raises(HeadingImportError, match=r"huge\.csv: is 1024\.0 GB"):
+        _without_hanging(load_run, [big])
     # The project's hash check goes through the same guard.
     p = Project(path=tmp_path / "t.hgtrial")
     p.runs.append(RunEntry("big", ["huge.csv"], ["0" * 64]))
-    with _elapsed_under(2.0), pytest.raises(HeadingImportError, match="GB"):
-        p.load_run(p.runs[0])
+    with pytest.raises(HeadingImportError, match="GB"):
+        _without_hanging(p.load_run, p.runs[0])
 
 
 def test_limit_is_configurable_and_exact(tmp_path: Path) -> None:
@@ -193,7 +205,6 @@ def test_swap_race_never_gives_new_data_with_old_hash(tmp_path: Path, make) -> N
     thread = threading.Thread(target=swapper, daemon=True)
     thread.start()
     outcomes = {"old": 0, "refused": 0}
-    t0 = time.perf_counter()
     try:
         for _ in range(100):
             try:
@@ -209,7 +220,6 @@ def test_swap_race_never_gives_new_data_with_old_hash(tmp_path: Path, make) -> N
         stop.set()
         thread.join()
     assert sum(outcomes.values()) == 100
-    assert time.perf_counter() - t0 < 60
 
 
 # -- writes --------------------------------------------------------------------------------------
@@ -1149,8 +1159,7 @@ def test_import_dialog_preview_refuses_a_fifo(tmp_path: Path) -> None:
 
     fifo = tmp_path / "gyro.log"
     os.mkfifo(fifo)
-    with _elapsed_under(2.0):
-        text = _read_head(fifo)
+    text = _without_hanging(_read_head, fifo)
     assert text == "(cannot read gyro.log: is a FIFO (named pipe), not a regular file: refused)"
 
 
