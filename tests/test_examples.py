@@ -24,10 +24,18 @@ EXAMPLES = ROOT / "examples"
 DEMO_VERDICTS = {"run1": "good", "run2": "undecided", "run3": "bad", "run4": "good"}
 
 
+def _checkout_files() -> list[str]:
+    """The checkout's top level and examples/, without what tools running beside (pytest-xdist's
+    other workers) may add: hidden folders (.hypothesis, .pytest_cache) and the bundle's build/, dist/."""
+    names = [p.name for p in ROOT.iterdir()] + [f"examples/{p.name}" for p in EXAMPLES.iterdir()]
+    others = ("build", "dist", "examples/__pycache__")
+    return sorted(n for n in names if not n.startswith(".") and n not in others)
+
+
 def run_example(name: str, tmp_path: Path) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "TMPDIR": str(tmp_path), "TEMP": str(tmp_path), "TMP": str(tmp_path)}
     env["QT_QPA_PLATFORM"] = "offscreen"
-    before = sorted(p.name for p in ROOT.iterdir())
+    before = _checkout_files()
     proc = subprocess.run(
         [sys.executable, str(EXAMPLES / name)],
         cwd=ROOT,
@@ -39,7 +47,7 @@ def run_example(name: str, tmp_path: Path) -> subprocess.CompletedProcess[str]:
     )
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
-    assert sorted(p.name for p in ROOT.iterdir()) == before  # nothing written into the checkout
+    assert _checkout_files() == before  # nothing written into the checkout
     return proc
 
 

@@ -5,6 +5,8 @@ tests what it would accept but what would silently stop checking or releasing.""
 from __future__ import annotations
 
 import re
+import shlex
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -67,7 +69,24 @@ def test_ci_run_lints_before_the_readme_test_command() -> None:
         readme_test_command(),
     ]
     assert [lines.index(c) for c in order] == sorted(lines.index(c) for c in order)
-    assert lines[-1] == readme_test_command()
+    # the README's command as written, then the slow tests it leaves out: the last two lines
+    assert lines[-2:] == [readme_test_command(), f"{readme_test_command()} -m slow"]
+
+
+def test_the_readme_test_command_lists_the_slowest_and_leaves_out_the_slow() -> None:
+    """`uv run pytest` is all of .ci/run's default run: the options are pyproject's addopts."""
+    assert readme_test_command() == "uv run pytest"
+    pytest_ini = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["pytest"]
+    addopts = shlex.split(pytest_ini["ini_options"]["addopts"])
+    assert "--durations=10" in addopts
+    assert addopts[addopts.index("-m") + 1] == "not slow"
+    assert any(m.startswith("slow:") for m in pytest_ini["ini_options"]["markers"])
+
+
+def test_ci_runs_the_slow_tests_after_the_readme_test_command() -> None:
+    (job,) = [j for j in _load("ci.yml")["jobs"].values() if readme_test_command() in _runs(j)]
+    runs = _runs(job)
+    assert runs.index(f"{readme_test_command()} -m slow") > runs.index(readme_test_command())
 
 
 @pytest.fixture(scope="module")

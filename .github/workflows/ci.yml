@@ -59,3 +59,5 @@ jobs:
       - run: uv sync --locked
       - name: Tests (the README's test command)
         run: uv run pytest
+      - name: The slow tests (the bundle build and run on Linux, long validations)
+        run: uv run pytest -m slow
