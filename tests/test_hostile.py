@@ -977,6 +977,7 @@ def test_far_away_cell_is_bounded(tmp_path: Path, extra: str, read: bool) -> Non
     assert out["channels"]["ts"] == [100.0 + i for i in range(20)]
 
 
+@pytest.mark.slow  # a big workbook read in its own interpreter
 def test_cells_without_references_far_away_are_bounded(tmp_path: Path) -> None:
     """Cells and rows without r="..." take the next position: one far row, then 2,000 cells on it
     (40 M cells); the same sheet without that row, and without any reference at all, reads."""
@@ -1054,6 +1055,7 @@ def _ods(extra_rows: str) -> bytes:
     return _zip(rows)
 
 
+@pytest.mark.slow  # a big workbook read in its own interpreter
 @pytest.mark.parametrize(
     "extra",
     [
@@ -1078,6 +1080,7 @@ def test_ods_repeat_bombs_are_refused(tmp_path: Path, extra: str) -> None:
     assert _OVER_MEMORY in message or "corrupt or unreadable .ods file" in message, message
 
 
+@pytest.mark.slow  # a big workbook read in its own interpreter
 def test_ods_with_the_usual_empty_repeats_reads(tmp_path: Path) -> None:
     """LibreOffice ends a sheet with a million repeated empty rows and columns: not cells."""
     path = tmp_path / "libre.ods"
@@ -1139,6 +1142,7 @@ def _xlsb_far_cell(row: int, col: int, part: str = "worksheets/sheet1.bin") -> b
     return _members_zip(members)
 
 
+@pytest.mark.slow  # a big workbook read in its own interpreter
 def test_xlsb_far_away_cell_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "far.xlsb"
     path.write_bytes(_xlsb_far_cell(1_048_575, 16_383))
@@ -1194,6 +1198,7 @@ print(json.dumps({"status": proc.returncode, "stderr": proc.stderr, "peak_bytes"
 """
 
 
+@pytest.mark.slow  # a big workbook read in its own interpreter
 def test_shared_strings_bomb_exits_2_naming_the_file_and_the_limit(tmp_path: Path) -> None:
     """20 M shared strings (340 MB of XML in 5 MB) pass the archive's bounds; with the reader's
     memory set to 700 MB the CLI exits 2 naming the file and that limit, and no process of the

@@ -46,6 +46,7 @@ RUNTIME_MODULES = ("scipy.special", "scipy.stats", "scipy.optimize", "pandas", "
 DEMO_OPTIONS = ("--sigma-max", "0.1", "--sigma-ref-max", "0.08", "--m", "0.7", "--variant", "C")
 
 pytestmark = [
+    pytest.mark.slow,  # a bundle build: `uv run pytest -m slow` (.ci/run, CI), not `uv run pytest`
     pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the Linux bundle builds on Linux only"),
     pytest.mark.skipif(
         os.environ.get("CI", "").lower() not in ("true", "1")

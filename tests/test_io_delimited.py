@@ -193,6 +193,7 @@ def test_impossible_dates_scattered_in_a_long_file_keep_every_other_time_exactly
     assert fi.rejected.counts["non-numeric value"] == 3
 
 
+@pytest.mark.slow  # a million rows
 def test_one_impossible_date_in_a_million_rows_keeps_arrows_own_parse(tmp_path: Path) -> None:
     """Nanosecond time stamps, one 30 February among 1 M rows: every other time is the one Arrow
     gives for that cell alone (the fast path's parse), to the nanosecond; the bad line is named."""

@@ -397,6 +397,7 @@ def test_a_windows_warnings_hold_its_own_gaps_and_the_records_losses(tmp_path: P
         )
 
 
+@pytest.mark.slow  # a long simulation of the bound's coverage
 def test_the_sigma_ts_bound_with_the_pairing_cost_covers_at_its_level() -> None:
     """Calibration by simulation: a TS exactly at σ_max = 0.1° against an RS at σ_ref,max = 0.08°
     interpolated midway (g = ½). With max_removed added, the one-sided σ_TS bound at P = 0.9 covers

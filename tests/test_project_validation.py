@@ -813,11 +813,24 @@ def mutation_folder(demo):
     return demo
 
 
-@settings(
-    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large]
-)
+MUTATION_CHECKS = [HealthCheck.too_slow, HealthCheck.data_too_large]
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=MUTATION_CHECKS)
 @given(data=st.data())
 def test_random_mutations_give_a_clear_error_or_a_valid_result(mutation_folder, demo_dict, data):
+    check_mutation(mutation_folder, demo_dict, data)
+
+
+@pytest.mark.slow  # 150 analyses of the demo project: `uv run pytest -m slow`
+@settings(max_examples=150, deadline=None, suppress_health_check=MUTATION_CHECKS)
+@given(data=st.data())
+def test_many_random_mutations_give_a_clear_error_or_a_valid_result(mutation_folder, demo_dict, data):
+    check_mutation(mutation_folder, demo_dict, data)
+
+
+def check_mutation(mutation_folder: Path, demo_dict: dict[str, Any], data: Any) -> None:
+    """A randomly mutated demo project: exit 2 naming the field, or exit 0 with exactly its settings."""
     d, names = data.draw(mutations(demo_dict))
     path = mutation_folder / "mutated.hgtrial"
     path.write_text(dump(d))

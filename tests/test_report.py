@@ -82,9 +82,10 @@ def demo_trial_runs(project: Project) -> list[Any]:
 
 
 def render_pngs(pdf: Path, stem: str) -> None:
-    """Pages as PNG for a human look (not an assertion); needs poppler's pdftoppm."""
+    """Pages as PNG for a human look (not an assertion), with HEADING_GUI_TEST_PICTURES=1 (they cost
+    seconds a protocol, and no test reads them); needs poppler's pdftoppm."""
     exe = shutil.which("pdftoppm")
-    if exe is None:
+    if exe is None or os.environ.get("HEADING_GUI_TEST_PICTURES") != "1":
         return
     OUTPUT.mkdir(parents=True, exist_ok=True)
     for old in OUTPUT.glob(f"{stem}-*.png"):

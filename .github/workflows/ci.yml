@@ -1,6 +1,7 @@
 # The checks of every push and pull request: the linters, and the README's test command on Linux
-# and Windows. On Linux the suite includes the bundle test (tests/test_installer.py builds and runs
-# the bundle when CI=true, which GitHub sets). .ci/run does the same on a bare Debian machine.
+# and Windows, then the `slow` tests it leaves out: on Linux those include the bundle test
+# (tests/test_installer.py builds and runs the bundle when CI=true, which GitHub sets). .ci/run does
+# the same on a bare Debian machine.
 name: CI
 
 on:
