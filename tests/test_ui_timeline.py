@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -170,13 +171,17 @@ def test_split_by_gaps_gives_three_runs(qtbot, gap_window):
     assert [r.n for r in w.result.runs] == [r.n for r in analyze_trial(cuts, w.result.settings).runs]
 
 
-def test_old_format_trial_still_opens(qtbot, calls):  # noqa: F811
+def test_old_format_trial_still_opens(qtbot, calls, tmp_path):  # noqa: F811
+    # A copy: a window holds a lock beside the project it opens, which must never be in the checkout
+    # (other tests copy resources/demo/, a lock with them, while this one runs beside them).
+    shutil.copytree(DEMO.parent, tmp_path / "demo")
+    demo = tmp_path / "demo" / DEMO.name
     w = make_window(qtbot)
-    w.open_project(DEMO)
+    w.open_project(demo)
     wait_result(qtbot, w)
-    assert len(w.result.runs) == len(load_project(DEMO).runs)
+    assert len(w.result.runs) == len(load_project(demo).runs)
     _settle(qtbot, w)
-    assert w.timeline.source_combo.count() == len(load_project(DEMO).runs)  # one source per run file
+    assert w.timeline.source_combo.count() == len(load_project(demo).runs)  # one source per run file
 
 
 @pytest.fixture(scope="module")
