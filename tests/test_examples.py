@@ -61,7 +61,7 @@ def test_batch_analyse_writes_one_table_of_every_trial(tmp_path: Path) -> None:
     [out] = list(tmp_path.glob("heading-gui-batch-*/batch-results.xlsx"))
     assert f"wrote {out}" in proc.stdout
     folder = out.parent
-    table = pd.read_excel(out, sheet_name="runs")
+    table = pd.read_excel(out, sheet_name="runs", engine="openpyxl")
     # Every included run of every project under the folder, as the projects list them.
     expected: list[tuple[str, str]] = []
     for path in sorted(folder.rglob("*.hgtrial")):

@@ -954,6 +954,7 @@ def _rows_xml(n: int, refs: bool = True) -> str:
     return header + "".join(out)
 
 
+@pytest.mark.slow  # a big workbook read in its own interpreter
 @pytest.mark.parametrize(
     ("extra", "read"),
     [
@@ -995,6 +996,7 @@ def test_cells_without_references_far_away_are_bounded(tmp_path: Path) -> None:
     assert out["channels"]["rs"] == [100.5 + i for i in range(20)]
 
 
+@pytest.mark.slow  # a big workbook read in its own interpreter
 def test_xls_far_away_cell_is_refused(tmp_path: Path) -> None:
     """An .xls (not compressed) whose one cell sits at row 65536, column 65536: 4.3 G cells, over the
     reader's memory; the same file with the cell where xlwt put it reads."""
