@@ -69,13 +69,15 @@ def test_batch_analyse_writes_one_table_of_every_trial(tmp_path: Path) -> None:
         expected += [(path.name, r["name"]) for r in d["runs"] if r["include"]]
     runs = table[table["Run"] != "worst case"]
     assert sorted(zip(runs["Trial"], runs["Run"], strict=True)) == sorted(expected)
-    assert len(expected) == 8  # the demo's 4, and 2 sensors × 2 runs of the three-sensor trial
-    # one worst-case row per sensor under test: 1 in the demo, 2 in the three-sensor trial
-    assert (table["Run"] == "worst case").sum() == 3
+    # the demo's 4, 2 sensors × 2 runs of the three-sensor trial, the IMO A.424 trial's 3 run-ups
+    assert len(expected) == 11
+    # one worst-case row per sensor under test: 1 in the demo, 2 in the three-sensor trial, 1 IMO
+    assert (table["Run"] == "worst case").sum() == 4
     demo = runs[runs["Trial"] == "demo.hgtrial"].set_index("Run")["Verdict"].to_dict()
     assert demo == DEMO_VERDICTS
     assert set(table[table["Trial"] == "demo.hgtrial"]["Trial verdict"]) == {"bad"}
-    assert set(table["σ_max [°]"]) == {0.1}
+    assert set(table["σ_max [°]"]) == {0.1, 0.15}  # the IMO trial's gyrocompass: 0.15°
+    assert set(table[table["Trial"] == "imo_a424.hgtrial"]["σ_max [°]"]) == {0.15}
     assert set(table[table["Trial"] == "demo.hgtrial"]["σ_ref,max [°]"]) == {0.08}
     assert set(table[table["Trial"] == "three_sensors.hgtrial"]["σ_ref,max [°]"]) == {0.05}
 
