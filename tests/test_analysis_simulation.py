@@ -66,7 +66,9 @@ def test_demo_trial_shows_good_undecided_bad():
     assert [r.verdict for r in tr.runs] == [Verdict.GOOD, Verdict.UNDECIDED, Verdict.BAD, Verdict.GOOD]
     assert tr.verdict is Verdict.BAD
     assert not any("risk" in w for r in tr.runs[:3] for w in r.warnings)
-    assert any("uncertain" in w for w in tr.runs[3].warnings)
+    # its ν̂ (≈ 12) is too small for a calibrated risk: none is claimed, and the warnings say so
+    assert tr.runs[3].risk is None and "calibrated" in tr.runs[3].risk_reason
+    assert any("has no decision risk" in w for w in tr.runs[3].warnings)
 
 
 def test_moments_and_readings_of_the_normality_check():

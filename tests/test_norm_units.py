@@ -49,13 +49,16 @@ ANGLES = {
     "norm",
     "segment_means",
     "segment_stds",
+    "adev",  # the Allan deviation of x and its interval (issue 25)
+    "adev_lo",
+    "adev_hi",
 }
 SQUARES = {"variance", "variance_ci", "limit_good", "limit_bad"}
 UNIT_KEYS = {"unit", "units", "norm_unit"}
 SENTENCES = {"reason"}  # for people, with the numbers in their unit
-#: Monte Carlo figures (criteria (5)+(6), criterion (6) at σ_max): their seed is taken from the
-#: bits of the run's D̃x and ν, which differ in the last place between units, so another unit
-#: draws other replicas (analysis.risk._seed, left as it is). Checked for their shape only.
+#: Monte Carlo figures (criteria (5)+(6), criterion (6) at σ_max): their seed is taken from
+#: unit-free figures rounded to 9 digits (analysis.risk._unit_free_seed); a rounding boundary could
+#: still split them, so they are checked for their shape only.
 MONTE_CARLO = {"combined", "count6"}
 
 

@@ -79,7 +79,8 @@ def test_acceptable_risk_field_next_to_the_rule_typed_checked_and_undone(qtbot, 
     assert w.project.settings.risk_limit == 0.2
     run4 = w.result.run("run4")
     assert run4.verdict is Verdict.GOOD  # the paper's rule: the limit only flags the risk
-    assert any("above the acceptable risk 20 %" in x for x in run4.warnings)
+    # (its risk is not available now, issue 24: ν̂ ≈ 12 cannot be calibrated; its warning says so)
+    assert run4.risk is None and any("has no decision risk" in x for x in run4.warnings)
     assert w.act_undo.text() == "Undo acceptable risk 0.05 → 0.2"
     type_into(qtbot, sp.risk_limit.lineEdit(), "0.7")
     assert sp.error is not None and sp.error.field == "risk_limit"

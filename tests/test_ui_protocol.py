@@ -162,7 +162,7 @@ def assert_pdf_shows(text: str, trial) -> None:
         )
         assert row in text, row
     w = trial.worst
-    m = re.search(r"Largest \S+ ?x (\S+)°² \(run (\S+)\)", text)
+    m = re.search(r"Largest \S+ ?x (\S+)°² \((\S+)\)", text)  # "(run3)", never "(run run3)"
     assert m and m.groups() == (num(w.variance), w.variance_run)
     assert f"Overall verdict: {trial.verdict.label}" in text
     good, bad = limits(trial)

@@ -248,7 +248,9 @@ def test_protocol_explains_sigma_ts_zero_in_the_worst_case_section(qapp, tmp_pat
     trial = analyze_trial(runs, zero)
     assert all(r.sigma_ts == 0.0 for r in trial.runs)
     write_protocol_pdf(out, trial, project, ProtocolInfo(protocol_number="T-13"))
-    last = re.sub(r"\s+", " ", pypdf.PdfReader(out).pages[-1].extract_text())
+    pages = pypdf.PdfReader(out).pages
+    # section 7 (the worst case) may begin on the page before the signatures
+    last = re.sub(r"\s+", " ", " ".join(p.extract_text() for p in pages[-2:]))
     assert "= 0 (run1, run2, run3, run4)" in last and "reduce to the bias c" in last
     normal = tmp_path / "n.pdf"
     write_protocol_pdf(

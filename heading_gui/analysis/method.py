@@ -599,12 +599,18 @@ def _evaluate(
     too_few = prep.n < MIN_VERDICT_SAMPLES
     no_risk_reason = _too_few_text(prep.n) if too_few else None
     if not too_few and need_risk and dof is not None:
-        dof = risk_mod.calibrate(
-            dof,
-            prep.variance,
-            tau=prep.series.t_source,
-            detrend=settings.detrend if prep.series.drift is not None else "none",
-            params=prep.preprocessing.detrend_params,
+        uncalibrated = dof
+        # the bootstrap's allowance depends on the run's ρ̂ and drift model only: memoised too
+        dof = memo.derived(
+            prep.series.x,
+            ("dof_calibrated", prep.mean, settings.detrend),
+            lambda: risk_mod.calibrate(
+                uncalibrated,
+                prep.variance,
+                tau=prep.series.t_source,
+                detrend=settings.detrend if prep.series.drift is not None else "none",
+                params=prep.preprocessing.detrend_params,
+            ),
         )
         no_risk_reason = dof.reason
     if too_few:
@@ -630,6 +636,12 @@ def _evaluate(
     data = (prep.run.source or {}).get("data_warnings") or []
     warnings: list[str] = [str(w) for w in data]
     warnings += _quality_warnings(prep) + _pairing_warnings(effect, prep.variance, settings)
+    if not too_few and no_risk_reason is not None and paper is not Verdict.UNDECIDED and settings.risk:
+        # a GOOD or BAD without a risk figure is not a sure one: said where the warnings are read
+        warnings.append(
+            f"the {paper.label} verdict of the paper's criteria has no decision risk: {no_risk_reason}. "
+            "How likely it is to be wrong cannot be told from this run; a longer run would tell."
+        )
     if sigma_ts == 0.0:
         warnings.append(
             f"σ̂_TS = 0: D̃x = {fmt(prep.variance)} ≤ σ_ref² = {fmt(e.sigma_ref**2)}, "

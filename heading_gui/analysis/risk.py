@@ -270,7 +270,8 @@ def calibrate(
     if detrend != "none" and tau is not None and tau.size > 1:
         t_l = tau if length == n else np.linspace(float(tau[0]), float(tau[-1]), length)
         basis = quadform.drift_basis(t_l, detrend, params)
-    reps = nucal.generate(n, dof.rho, dof.lags, length, CAL_REPLICAS, _seed(n, variance, dof.nu_hat))
+    rho1 = float(dof.rho[1]) if dof.rho.size > 1 else 0.0
+    reps = nucal.generate(n, dof.rho, dof.lags, length, CAL_REPLICAS, _unit_free_seed(n, dof.nu_hat, rho1))
     cal = nucal.calibrate(dof.nu_hat, reps, basis)
     boot = f"parametric bootstrap of {cal.replicas} Gaussian series with ρ̂"
     if cal.nu_eff is None:
@@ -533,6 +534,12 @@ def _seed(n: int, variance: float, nu: float) -> int:
     return int.from_bytes(hashlib.sha256(blob).digest()[:8], "little")
 
 
+def _unit_free_seed(n: int, a: float, b: float) -> int:
+    """_seed of unit-free figures rounded to 9 digits: the same run in arcmin or mrad draws the same
+    replicas as in degrees (its D̃x and ν differ in the last bits between units)."""
+    return _seed(n, float(f"{a:.9g}"), float(f"{b:.9g}"))
+
+
 def _circulant_amplitudes(rho: np.ndarray, length: int) -> tuple[np.ndarray, int, np.ndarray]:
     """Square-root spectrum of a circulant embedding of ρ_0..ρ_K for series of `length` samples
     (negative eigenvalues, from the truncation, clipped), its size, and the embedded ACF realised."""
@@ -775,7 +782,12 @@ def assess(
     risk = {Verdict.GOOD: p_above, Verdict.BAD: p_below}.get(verdict)
     c5 = oc_criterion5(nu, settings, bias=b)
     combined, count6, note = simulate_oc(
-        dof, settings, bands, centered=centered, seed=_seed(n, variance, nu), criterion5=c5
+        dof,
+        settings,
+        bands,
+        centered=centered,
+        seed=_unit_free_seed(n, nu, float(dof.rho[1]) if dof.rho.size > 1 else 0.0),
+        criterion5=c5,
     )
     est = math.sqrt(max(variance - e.sigma_ref**2, 0.0)) / e.sigma_max
     oc = OperatingCharacteristic(OC_RATIOS, c5, combined, est, note)
