@@ -26,6 +26,7 @@ available (null with a reason): too few independent stretches for the method to 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,12 +73,24 @@ def circulant_amplitudes(rho: np.ndarray, length: int) -> tuple[np.ndarray, int,
     return amp, size, realised
 
 
-def generate(n: int, rho: np.ndarray, lags: int, length: int, replicas: int, seed: int) -> Replicas:
-    """`replicas` series of `length` samples whose autocorrelation is ρ_0..ρ_lags of a run of n
-    samples, sampled every (n − 1)/(length − 1) lags when length < n (the same duration in
-    correlation times, so about the same ν)."""
-    import scipy.fft as sfft
+@dataclass(frozen=True, eq=False)
+class Embedding:
+    """The circulant embedding behind Gaussian series of `length` samples with a run's autocorrelation
+    (the bootstrap here and risk.simulate_oc's replicas)."""
 
+    amp: np.ndarray  # square-root spectrum (circulant_amplitudes)
+    size: int  # the circulant's size
+    rho: np.ndarray  # the autocorrelation asked for, ρ_0..ρ_K in the series' own lags
+    acf: np.ndarray  # the autocorrelation realised, lags 0..length − 1
+    variance: float  # the series' true variance (1 but for the circulant's clipped eigenvalues)
+    step: float  # the run's lags per simulated lag (1: the run's own length)
+    nu_sim: float  # Bartlett's ν of D̃x about the mean on these series
+
+
+def embed(n: int, rho: np.ndarray, lags: int, length: int) -> Embedding:
+    """The embedding of ρ_0..ρ_lags of a run of n samples for series of `length` samples, sampled
+    every (n − 1)/(length − 1) lags when length < n (the same duration in correlation times, so
+    about the same ν)."""
     step = (n - 1) / (length - 1) if length > 1 else 1.0
     if length == n:
         r = rho[: max(1, min(lags, length - 1)) + 1]
@@ -90,8 +103,17 @@ def generate(n: int, rho: np.ndarray, lags: int, length: int, replicas: int, see
     kk = np.arange(1, r.size)
     acf = realised / c0 if c0 > 0 else realised
     nu_sim = (length - 1) / (1.0 + 2.0 * float(np.sum(((1.0 - kk / length) * acf[1 : r.size]) ** 2)))
+    return Embedding(amp, size, r, acf, c0, step, nu_sim)
+
+
+def gaussian_chunks(
+    amp: np.ndarray, size: int, length: int, replicas: int, seed: int
+) -> Iterator[tuple[int, int, np.ndarray]]:
+    """(r0, r1, y): replicas r0..r1 − 1 of the series of spectrum `amp`, float32, drawn in chunks of
+    about 2 M values (the same seed, the same series, whatever reads them)."""
+    import scipy.fft as sfft
+
     rng = np.random.default_rng(seed)
-    y = np.empty((replicas, length), dtype=np.float32)
     per_chunk = max(1, (1 << 21) // size)
     half = amp.size
     amp32 = amp.astype(np.float32)
@@ -105,8 +127,17 @@ def generate(n: int, rho: np.ndarray, lags: int, length: int, replicas: int, see
         if size % 2 == 0:
             z.imag[:, -1] = 0.0
         z *= amp32
-        y[r0:r1] = sfft.irfft(z, size, axis=1)[:, :length]
-    return Replicas(y, length, nu_sim, acf[: r.size].copy(), c0, step, seed)
+        yield r0, r1, sfft.irfft(z, size, axis=1)[:, :length]
+
+
+def generate(n: int, rho: np.ndarray, lags: int, length: int, replicas: int, seed: int) -> Replicas:
+    """`replicas` series of `length` samples whose autocorrelation is ρ_0..ρ_lags of a run of n
+    samples (embed)."""
+    e = embed(n, rho, lags, length)
+    y = np.empty((replicas, length), dtype=np.float32)
+    for r0, r1, chunk in gaussian_chunks(e.amp, e.size, length, replicas, seed):
+        y[r0:r1] = chunk
+    return Replicas(y, length, e.nu_sim, e.acf[: e.rho.size].copy(), e.variance, e.step, seed)
 
 
 def cutoffs(rho: np.ndarray, n: int) -> np.ndarray:

@@ -540,26 +540,6 @@ def _unit_free_seed(n: int, a: float, b: float) -> int:
     return _seed(n, float(f"{a:.9g}"), float(f"{b:.9g}"))
 
 
-def _circulant_amplitudes(rho: np.ndarray, length: int) -> tuple[np.ndarray, int, np.ndarray]:
-    """Square-root spectrum of a circulant embedding of ρ_0..ρ_K for series of `length` samples
-    (negative eigenvalues, from the truncation, clipped), its size, and the embedded ACF realised."""
-    import scipy.fft as sfft
-
-    k = rho.size - 1
-    size = sfft.next_fast_len(length + k, real=True)
-    c = np.zeros(size)
-    c[: k + 1] = rho
-    if k:
-        c[size - k :] = rho[1:][::-1]
-    lam = np.clip(sfft.rfft(c).real, 0.0, None)
-    realised = sfft.irfft(lam, size)[:length]
-    amp = np.sqrt(lam * size / 2.0)
-    amp[0] = math.sqrt(lam[0] * size)
-    if size % 2 == 0:
-        amp[-1] = math.sqrt(lam[-1] * size)
-    return amp, size, realised / realised[0] if realised[0] > 0 else realised
-
-
 def _allowed(n: int, p: float) -> float:
     return float(n * (1 - Fraction(repr(float(p)))))
 
@@ -569,25 +549,11 @@ def _oc_replicas(
 ) -> tuple[np.ndarray, np.ndarray]:
     """simulate_oc's Gaussian replicas: each one's D̃x/D_x and its sorted |deviations| (about its
     mean when centered, else |y|), float32, one row per replica."""
-    import scipy.fft as sfft
+    from .nucal import gaussian_chunks
 
-    rng = np.random.default_rng(seed)
     s2 = np.empty(replicas)
     out = np.empty((replicas, length), dtype=np.float32)
-    per_chunk = max(1, (1 << 21) // size)
-    half = amp.size
-    amp32 = amp.astype(np.float32)
-    for r0 in range(0, replicas, per_chunk):
-        r1 = min(replicas, r0 + per_chunk)
-        m = r1 - r0
-        z = np.empty((m, half), dtype=np.complex64)
-        z.real = rng.standard_normal((m, half), dtype=np.float32)
-        z.imag = rng.standard_normal((m, half), dtype=np.float32)
-        z.imag[:, 0] = 0.0
-        if size % 2 == 0:
-            z.imag[:, -1] = 0.0
-        z *= amp32
-        y = sfft.irfft(z, size, axis=1)[:, :length]
+    for r0, r1, y in gaussian_chunks(amp, size, length, replicas, seed):
         dev = y - y.mean(axis=1, keepdims=True)
         # float32 sums are pairwise: D̃x/D_x to ~1e-6, far below its sampling spread
         s2[r0:r1] = np.square(dev).sum(axis=1) / (length - 1)
@@ -622,21 +588,16 @@ def simulate_oc(
     n, nu = dof.n, dof.nu
     length = min(n, SIM_LENGTH)
     replicas = int(min(MAX_REPLICAS, max(MIN_REPLICAS, _SIM_BUDGET // max(length, 1))))
-    step = (n - 1) / (length - 1) if length > 1 else 1.0
-    if length == n:
-        rho = dof.rho[: max(1, min(dof.lags, length - 1)) + 1]
-    else:
-        kmax = min(int(dof.lags / step), length - 1)
-        rho = np.interp(np.arange(kmax + 1) * step, np.arange(dof.rho.size), dof.rho)
-    amp, size, realised = _circulant_amplitudes(np.asarray(rho, dtype=np.float64), length)
-    kk = np.arange(1, rho.size)
-    nu_sim = (length - 1) / (1.0 + 2.0 * float(np.sum(((1.0 - kk / length) * realised[1 : rho.size]) ** 2)))
+    from .nucal import embed
+
+    e_sim = embed(n, dof.rho, dof.lags, length)
+    amp, size, nu_sim = e_sim.amp, e_sim.size, e_sim.nu_sim
     shrink = math.sqrt(nu_sim / nu) if nu > 0 else 1.0
     from .quadform import bias_and_nu
 
     # the replicas' D̃x/D_x has mean b_sim (the mean removed); it is moved to the run's bias, so the
     # curves are those of D̃x ≈ b·D_x·χ²_ν/ν, as the closed form's
-    b_sim = bias_and_nu(realised[: rho.size], length)[0] if length > 1 else 1.0
+    b_sim = bias_and_nu(e_sim.acf[: e_sim.rho.size], length)[0] if length > 1 else 1.0
     bias = dof.bias_used
 
     good, bad = limits(settings)
