@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 import io
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..analysis.settings import Settings
-from ..analysis.simulate import DEMO_SETTINGS, DEMO_SPECS, ShipLogSpec, simulate_run, simulate_ship_log
+from ..analysis.simulate import (
+    DEMO_SETTINGS,
+    DEMO_SPECS,
+    RunSpec,
+    ShipLogSpec,
+    simulate_run,
+    simulate_ship_log,
+)
 from ..atomic import write_text_atomic
 from .project import Project, SensorEntry, TrialMeta
 
@@ -59,27 +68,41 @@ def run_csv_text(t: np.ndarray, ts: np.ndarray, rs: np.ndarray) -> str:
 
 def write_demo_trial(outdir: str | Path) -> list[Path]:
     """Write run1.csv ..., README.txt and demo.hgtrial into outdir; return the run files."""
+    return write_simulated_trial(outdir, DEMO_SPECS, DEMO_META, DEMO_SETTINGS, "demo.hgtrial", README)
+
+
+def write_simulated_trial(
+    outdir: str | Path,
+    specs: Sequence[RunSpec],
+    meta: TrialMeta,
+    settings: dict[str, Any],
+    project_name: str,
+    readme: str,
+    **readme_fields: Any,
+) -> list[Path]:
+    """A simulated TS/RS trial: one CSV per run spec, README.txt (the template with its fields and
+    {runs}, a line per run) and the project; return the run files."""
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
     lines = []
-    for spec in DEMO_SPECS:
+    for spec in specs:
         run = simulate_run(spec)
         path = out / f"{spec.name}.csv"
         write_text_atomic(path, run_csv_text(run.t, run.ts, run.rs))
         files.append(path)
         lines.append(f"  {path.name}: {spec.notes}")
-    write_text_atomic(out / "README.txt", README.format(runs="\n".join(lines)))
+    write_text_atomic(out / "README.txt", readme.format(runs="\n".join(lines), **readme_fields))
     project = Project(
-        meta=DEMO_META,
-        settings=Settings.from_dict(DEMO_SETTINGS),
-        path=(out / "demo.hgtrial").resolve(),
+        meta=meta,
+        settings=Settings.from_dict(settings),
+        path=(out / project_name).resolve(),
         sensors=[
-            SensorEntry("ts", "TS", "ts", DEMO_META.ts_type, DEMO_META.ts_serial),
-            SensorEntry("rs", "RS", "rs", DEMO_META.rs_type, DEMO_META.rs_serial),
+            SensorEntry("ts", "TS", "ts", meta.ts_type, meta.ts_serial),
+            SensorEntry("rs", "RS", "rs", meta.rs_type, meta.rs_serial),
         ],
     )
-    for spec, path in zip(DEMO_SPECS, files, strict=True):
+    for spec, path in zip(specs, files, strict=True):
         project.add_run(spec.name, [path], options={"time": "t", "ts": "ts", "rs": "rs"})
     project.save()
     return files

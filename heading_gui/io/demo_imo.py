@@ -6,10 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..analysis.settings import Settings
-from ..analysis.simulate import DEMO_SETTINGS, RunSpec, simulate_run
-from ..atomic import write_text_atomic
-from .project import Project, SensorEntry, TrialMeta
+from ..analysis.simulate import DEMO_SETTINGS, RunSpec
+from .project import TrialMeta
 
 #: The sub-folder of ``heading-gui demo-data DIR`` that holds this trial.
 IMO_FOLDER = "imo-a424"
@@ -17,49 +15,29 @@ IMO_LATITUDE = 59.9
 
 #: Each run-up settles to its own settle point error (the bias), with correlated noise on top; the
 #: spread of the biases (0.30°) is within 0.25°·sec 59.9° = 0.50°.
-IMO_SPECS: tuple[RunSpec, ...] = (
+_RUNUP = {
+    "duration_s": 4 * 3600.0,
+    "rate_hz": 1.0,
+    "sigma_ts": 0.06,
+    "sigma_rs": 0.03,
+    "transient_tau_s": 300.0,
+    "tau_ts_s": 30.0,
+}
+#: (bias, transient amplitude, start heading) of each run-up
+_RUNUPS = ((0.30, 1.5, 355.0), (0.45, -1.2, 90.0), (0.15, 1.0, 200.0))
+IMO_SPECS: tuple[RunSpec, ...] = tuple(
     RunSpec(
-        "runup1",
-        duration_s=4 * 3600.0,
-        rate_hz=1.0,
-        sigma_ts=0.06,
-        sigma_rs=0.03,
-        bias=0.30,
-        transient_amp=1.5,
-        transient_tau_s=300.0,
-        tau_ts_s=30.0,
-        seed=2701,
-        start_heading=355.0,
-        notes="run-up 1: settles at +0.30°",
-    ),
-    RunSpec(
-        "runup2",
-        duration_s=4 * 3600.0,
-        rate_hz=1.0,
-        sigma_ts=0.06,
-        sigma_rs=0.03,
-        bias=0.45,
-        transient_amp=-1.2,
-        transient_tau_s=300.0,
-        tau_ts_s=30.0,
-        seed=2702,
-        start_heading=90.0,
-        notes="run-up 2: settles at +0.45°",
-    ),
-    RunSpec(
-        "runup3",
-        duration_s=4 * 3600.0,
-        rate_hz=1.0,
-        sigma_ts=0.06,
-        sigma_rs=0.03,
-        bias=0.15,
-        transient_amp=1.0,
-        transient_tau_s=300.0,
-        tau_ts_s=30.0,
-        seed=2703,
-        start_heading=200.0,
-        notes="run-up 3: settles at +0.15°",
-    ),
+        f"runup{k}",
+        bias=bias,
+        transient_amp=transient,
+        seed=2700 + k,
+        start_heading=heading,
+        notes=f"run-up {k}: settles at +{bias:.2f}°",
+        **_RUNUP,
+    )
+    for k, (bias, transient, heading) in enumerate(
+        ((0.30, 1.5, 355.0), (0.45, -1.2, 90.0), (0.15, 1.0, 200.0)), 1
+    )
 )
 
 IMO_SETTINGS = {
@@ -96,18 +74,8 @@ def imo_targets(outdir: str | Path) -> list[Path]:
 
 def write_imo_trial(outdir: str | Path) -> list[Path]:
     """Write runup1.csv …, README.txt and imo_a424.hgtrial into outdir; return the run files."""
-    from .demo import run_csv_text
+    from .demo import write_simulated_trial
 
-    out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
-    files, lines = [], []
-    for spec in IMO_SPECS:
-        run = simulate_run(spec)
-        path = out / f"{spec.name}.csv"
-        write_text_atomic(path, run_csv_text(run.t, run.ts, run.rs))
-        files.append(path)
-        lines.append(f"  {path.name}: {spec.notes}")
-    write_text_atomic(out / "README.txt", IMO_README.format(lat=IMO_LATITUDE, runs="\n".join(lines)))
     meta = TrialMeta(
         title="Demo gyrocompass acceptance: IMO A.424(XI) static conformity (simulated)",
         ship="MV Demonstrator",
@@ -122,19 +90,9 @@ def write_imo_trial(outdir: str | Path) -> list[Path]:
         latitude=IMO_LATITUDE,
         remarks="Simulated data: three 4-hour run-ups, each trimmed by 30 min of settling.",
     )
-    project = Project(
-        meta=meta,
-        settings=Settings.from_dict(IMO_SETTINGS),
-        path=(out / "imo_a424.hgtrial").resolve(),
-        sensors=[
-            SensorEntry("ts", "TS", "ts", meta.ts_type, meta.ts_serial),
-            SensorEntry("rs", "RS", "rs", meta.rs_type, meta.rs_serial),
-        ],
+    return write_simulated_trial(
+        outdir, IMO_SPECS, meta, IMO_SETTINGS, "imo_a424.hgtrial", IMO_README, lat=IMO_LATITUDE
     )
-    for spec, path in zip(IMO_SPECS, files, strict=True):
-        project.add_run(spec.name, [path], options={"time": "t", "ts": "ts", "rs": "rs"})
-    project.save()
-    return files
 
 
 __all__ = ["IMO_FOLDER", "IMO_SETTINGS", "IMO_SPECS", "imo_targets", "write_imo_trial"]
