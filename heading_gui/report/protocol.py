@@ -346,15 +346,13 @@ def write_protocol_pdf(
     return target
 
 
-def _analysis(project: Any, runs: list[Any]) -> Any:
-    """The project's result: one TrialResult for one sensor under test (as ever), else each sensor's
-    own (trial.TrialAnalysis), with the N-cornered hat when the project has three or more sensors."""
-    from ..trial import analyze_sensors, group_by_sensor, project_hat, with_hat
+def _analysis(project: Any) -> Any:
+    """The project's result as `heading-gui analyze` finds it (trial.analyze_project): one TrialResult
+    for one sensor under test (as ever), else each sensor's own (trial.TrialAnalysis), with the
+    N-cornered hat when the project has three or more sensors."""
+    from ..trial import analyze_project
 
-    analysis = analyze_sensors(group_by_sensor(runs, project.sensors), project.settings)
-    hat = project_hat(project, project.settings)
-    if hat is not None:
-        analysis = with_hat(analysis, hat)
+    analysis = analyze_project(project)
     if len(analysis.sensors) == 1 and analysis.hat is None:
         return analysis.sensors[0].result
     return analysis
@@ -410,16 +408,9 @@ def write_protocol_cli(args: argparse.Namespace) -> int:
                 f"{args.project}: the project has no norms and settings; set them in the window first"
             )
         project.settings = _imo_overrides(args, project)
-        runs = []
-        for entry in project.runs:
-            if entry.include:
-                run = project.load_run(entry).run
-                if entry.sensor:
-                    run.source["sensor_name"] = entry.sensor
-                runs.append(run)
-        if not runs:
+        if not any(entry.include for entry in project.runs):
             raise ReportError(f"{args.project}: no runs are included in the trial")
-        trial = _analysis(project, runs)
+        trial = _analysis(project)
         info = ProtocolInfo(
             **{name: getattr(args, name, None) or "" for name in CLI_FIELDS},
         )
