@@ -701,18 +701,11 @@ def test_plan_from_a_measured_run_matches_the_ar1_plan():
 # --- CLI ------------------------------------------------------------------------------------------
 
 
+PLAN_ARGS = ["plan", "--sigma-max", "0.1", "--sigma-ref-max", "0.08", "--rate", "10"]
+
+
 def test_cli_plan_json_and_summary(capsys, tmp_path):
-    args = [
-        "plan",
-        "--sigma-max",
-        "0.1",
-        "--sigma-ref-max",
-        "0.08",
-        "--rate",
-        "10",
-        "--correlation-time",
-        "60",
-    ]
+    args = [*PLAN_ARGS, "--correlation-time", "60"]
     assert main([*args, "--json", "-"]) == 0
     d = json.loads(capsys.readouterr().out)
     s = Settings(Norms(SIGMA_MAX, SIGMA_REF_MAX))
@@ -725,17 +718,7 @@ def test_cli_plan_json_and_summary(capsys, tmp_path):
 
 
 def test_cli_plan_over_24_h_says_impractical(capsys):
-    args = [
-        "plan",
-        "--sigma-max",
-        "0.1",
-        "--sigma-ref-max",
-        "0.08",
-        "--rate",
-        "10",
-        "--correlation-time",
-        "3000",
-    ]
+    args = [*PLAN_ARGS, "--correlation-time", "3000"]
     assert main([*args, "--json", "-"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["reachable"] is True and d["practical"] is False and d["duration_s"] > 86_400
